@@ -1,0 +1,40 @@
+"""reshadow: depth-image compositing with post-processed shadows.
+
+The core works on numpy arrays (``[row, col, channel]``); ``reshadow.io``
+reads and writes depth images by the contract. Heavy modules (trimesh,
+OpenCV, pyvista) load only when a function that needs them runs.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__version__ = "0.1.0"
+
+#: Public name -> module that defines it (imported on first use).
+_LAZY = {
+    "Camera": "reshadow.camera",
+    "require_same_view": "reshadow.camera",
+    "ViewMismatchError": "reshadow.camera",
+    "Light": "reshadow.lights",
+    "lights_from_json": "reshadow.lights",
+    "lights_to_json": "reshadow.lights",
+    "DepthImage": "reshadow.io",
+    "DepthImageError": "reshadow.io",
+    "OIIOError": "reshadow.io",
+    "read_depth_image": "reshadow.io",
+    "write_depth_image": "reshadow.io",
+    "write_preview_png": "reshadow.io",
+}
+
+__all__ = ["__version__", *_LAZY]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'reshadow' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)

@@ -1,0 +1,430 @@
+"""Camera geometry of depth images: pixel rays, world points, the same-view test.
+
+Conventions are those of the depth-image contract (``shared/CONTRACT.md``):
+
+* matrices are 4x4, applied to row vectors (``p' = p @ M``), as OpenEXR's
+  ``worldToCamera`` and ``worldToNDC`` attributes are;
+* camera space is left-handed: eye at the origin, +x right, +y up, +z the
+  viewing direction;
+* NDC (0, 0) is the upper-left and (1, 1) the lower-right corner of the display
+  window; the z of the projected point is discarded;
+* pixel (i, j) (column, row) is sampled at NDC ((i + .5)/W, (j + .5)/H) for
+  ``center`` sampling and (i/W, j/H) for ``corner`` sampling.
+
+Pixel rays are found by intersecting the two planes ``X - u W = 0`` and
+``Y - v W = 0`` of the camera-to-NDC projection. That is the unprojection
+through the inverse of the 4x4 matrix, but it never needs the discarded z
+column, so it also works for writers that leave that column degenerate
+(a singular matrix has no inverse).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from ._constants import SAME_VIEW_RTOL
+from ._validation import validate_method
+
+__all__ = [
+    "Camera",
+    "ViewMismatchError",
+    "look_at_matrix",
+    "perspective_matrix",
+    "require_same_view",
+]
+
+Sampling = Literal["center", "corner"]
+DepthMode = Literal["planar", "ray"]
+
+
+class ViewMismatchError(ValueError):
+    """Two depth images that must share a view do not."""
+
+
+def _as_matrix(m, name: str) -> np.ndarray:
+    arr = np.asarray(m, dtype=np.float64)
+    if arr.size != 16:
+        raise ValueError(f"`{name}` must be a 4x4 matrix, got {arr.size} values")
+    arr = arr.reshape(4, 4)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"`{name}` has non-finite entries")
+    return arr
+
+
+def look_at_matrix(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
+    """World-to-camera matrix (row vectors) of an eye looking at a target.
+
+    The world is taken right-handed with `up` roughly up; the camera space is
+    the contract's left-handed one (+x right, +y up, +z forward).
+    """
+    eye = np.asarray(eye, np.float64)
+    fwd = np.asarray(target, np.float64) - eye
+    if not np.linalg.norm(fwd) > 0:
+        raise ValueError("`target` must differ from `eye`")
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, np.asarray(up, np.float64))
+    if not np.linalg.norm(right) > 1e-12:
+        raise ValueError("`up` must not be parallel to the viewing direction")
+    right /= np.linalg.norm(right)
+    upv = np.cross(right, fwd)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2] = right, upv, fwd
+    m[3, :3] = -eye @ m[:3, :3]
+    return m
+
+
+def perspective_matrix(
+    fov: float, width: int, height: int, *, principal=(0.5, 0.5)
+) -> np.ndarray:
+    """Camera-to-NDC matrix of a pinhole camera with horizontal field of view.
+
+    Parameters
+    ----------
+    fov : float
+        Horizontal field of view in degrees (square pixels).
+    width, height : int
+        Image size; the vertical field of view follows from the aspect ratio.
+    principal : (float, float)
+        NDC position of the principal point (where the optical axis lands).
+
+    Returns
+    -------
+    P : ndarray of shape (4, 4)
+        Row-vector matrix; NDC z after the divide is 1/z (discarded anyway).
+    """
+    if not 0 < fov < 180:
+        raise ValueError(f"`fov` must be in (0, 180) degrees, got {fov}")
+    a = math.tan(math.radians(fov) / 2)
+    b = a * height / width
+    return _pinhole(0.5 / a, 0.5 / b, principal)
+
+
+def _pinhole(sx: float, sy: float, principal) -> np.ndarray:
+    cx, cy = principal
+    p = np.zeros((4, 4))
+    p[0, 0] = sx  # X = sx * x + cx * z
+    p[1, 1] = -sy  # Y = -sy * y + cy * z (NDC y grows downwards)
+    p[2, 0], p[2, 1], p[2, 3] = cx, cy, 1.0  # W = z
+    p[3, 2] = 1.0  # Z = 1: keeps the matrix invertible, NDC z = 1/z
+    return p
+
+
+@dataclass(frozen=True)
+class Camera:
+    """The camera of a depth image, as the contract stores it.
+
+    Parameters
+    ----------
+    world_to_camera, world_to_ndc : ndarray of shape (4, 4)
+        Row-vector matrices (``p' = p @ M``).
+    width, height : int
+        Size of the display window in pixels.
+    sampling : {'center', 'corner'}
+        Where in the pixel the depth sample lies.
+    depth : {'planar', 'ray'}
+        Camera-space z, or Euclidean distance from the eye along the ray.
+    """
+
+    world_to_camera: np.ndarray
+    world_to_ndc: np.ndarray
+    width: int
+    height: int
+    sampling: Sampling = "center"
+    depth: DepthMode = "planar"
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(
+            self, "world_to_camera", _as_matrix(self.world_to_camera, "worldToCamera")
+        )
+        object.__setattr__(
+            self, "world_to_ndc", _as_matrix(self.world_to_ndc, "worldToNDC")
+        )
+        if int(self.width) < 1 or int(self.height) < 1:
+            raise ValueError(
+                f"camera size must be positive, got {self.width}x{self.height}"
+            )
+        object.__setattr__(self, "width", int(self.width))
+        object.__setattr__(self, "height", int(self.height))
+        validate_method(self.sampling, ("center", "corner"), "sampling")
+        validate_method(self.depth, ("planar", "ray"), "depth")
+        if abs(np.linalg.det(self.world_to_camera)) < 1e-300:
+            raise ValueError("`worldToCamera` is singular")
+
+    # construction -----------------------------------------------------------
+    @classmethod
+    def look_at(
+        cls,
+        eye,
+        target,
+        up=(0.0, 1.0, 0.0),
+        *,
+        fov: float = 45.0,
+        width: int = 64,
+        height: int = 64,
+        sampling: Sampling = "center",
+        depth: DepthMode = "planar",
+    ) -> Camera:
+        """Pinhole camera at `eye` looking at `target` (horizontal `fov`)."""
+        w2c = look_at_matrix(eye, target, up)
+        return cls(
+            w2c,
+            w2c @ perspective_matrix(fov, width, height),
+            width,
+            height,
+            sampling,
+            depth,
+        )
+
+    @classmethod
+    def from_intrinsics(
+        cls,
+        fx: float,
+        fy: float,
+        cx: float,
+        cy: float,
+        width: int,
+        height: int,
+        *,
+        world_to_camera=None,
+        depth: DepthMode = "planar",
+    ) -> Camera:
+        """Pinhole camera from OpenCV/Middlebury intrinsics (pixel units).
+
+        OpenCV's pixel coordinates put pixel centres on integers and +y down;
+        the contract's NDC puts the centre of pixel i at (i + 0.5)/W. So the
+        principal point ``cx`` in pixels is at NDC ``(cx + 0.5)/W``.
+        """
+        w2c = np.eye(4) if world_to_camera is None else _as_matrix(world_to_camera, "")
+        p = _pinhole(fx / width, fy / height, ((cx + 0.5) / width, (cy + 0.5) / height))
+        return cls(w2c, w2c @ p, width, height, "center", depth)
+
+    def with_size(self, width: int, height: int) -> Camera:
+        """The same projection over a display window of another pixel count."""
+        return replace(self, width=width, height=height, _cache={})
+
+    # matrices ---------------------------------------------------------------
+    @property
+    def camera_to_world(self) -> np.ndarray:
+        """Inverse of `world_to_camera`."""
+        if "c2w" not in self._cache:
+            self._cache["c2w"] = np.linalg.inv(self.world_to_camera)
+        return self._cache["c2w"]
+
+    @property
+    def camera_to_ndc(self) -> np.ndarray:
+        """Projection from camera space to NDC: ``inverse(w2c) @ w2ndc``."""
+        if "c2n" not in self._cache:
+            self._cache["c2n"] = self.camera_to_world @ self.world_to_ndc
+        return self._cache["c2n"]
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(height, width), the shape of the image arrays."""
+        return (self.height, self.width)
+
+    # pixels and rays --------------------------------------------------------
+    def pixel_ndc(self, offsets=None) -> np.ndarray:
+        """NDC of every pixel's sample point, shape (H, W, 2) as (u, v).
+
+        `offsets`, optional (dx, dy) in pixels, shifts every sample (used for
+        supersampling: offsets in [-0.5, 0.5] cover the pixel's footprint).
+        """
+        shift = 0.5 if self.sampling == "center" else 0.0
+        dx, dy = (0.0, 0.0) if offsets is None else offsets
+        u = (np.arange(self.width) + shift + dx) / self.width
+        v = (np.arange(self.height) + shift + dy) / self.height
+        uu, vv = np.meshgrid(u, v)
+        return np.stack([uu, vv], axis=-1)
+
+    def ndc_rays(self, ndc) -> tuple[np.ndarray, np.ndarray]:
+        """Camera-space rays through NDC points.
+
+        Parameters
+        ----------
+        ndc : array_like of shape (..., 2)
+
+        Returns
+        -------
+        origins : ndarray of shape (..., 3)
+            The ray's point on the plane z = 0 (the eye, for a pinhole).
+        directions : ndarray of shape (..., 3)
+            Unit vectors pointing into the scene (towards +W).
+        """
+        ndc = np.asarray(ndc, np.float64)
+        u, v = ndc[..., 0:1], ndc[..., 1:2]
+        c = self.camera_to_ndc
+        # Planes X - u W = 0 and Y - v W = 0 in camera space (a.p + d = 0)
+        p1 = c[:, 0] - u * c[:, 3]
+        p2 = c[:, 1] - v * c[:, 3]
+        n1, d1 = p1[..., :3], p1[..., 3]
+        n2, d2 = p2[..., :3], p2[..., 3]
+        direction = np.cross(n1, n2)
+        # Orient towards increasing W: the side in front of the camera
+        sign = np.sign(direction @ c[:3, 3])
+        sign[sign == 0] = 1.0
+        direction *= sign[..., None]
+        direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
+        # The ray's point with z = 0: solve the planes for (x, y) (Cramer)
+        det = n1[..., 0] * n2[..., 1] - n1[..., 1] * n2[..., 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = (-d1 * n2[..., 1] + d2 * n1[..., 1]) / det
+            y = (-d2 * n1[..., 0] + d1 * n2[..., 0]) / det
+        origin = np.stack([x, y, np.zeros_like(x)], axis=-1)
+        origin[~np.isfinite(origin)] = 0.0
+        return origin, direction
+
+    def rays(self, offsets=None) -> tuple[np.ndarray, np.ndarray]:
+        """Camera-space ray (origin, unit direction) of every pixel, (H, W, 3)."""
+        return self.ndc_rays(self.pixel_ndc(offsets))
+
+    @property
+    def is_perspective(self) -> bool:
+        """True when every pixel ray passes through the camera-space origin."""
+        o, _ = self.ndc_rays(np.array([[0.0, 0.0], [1.0, 1.0]]))
+        return bool(np.all(np.abs(o) < 1e-9))
+
+    # depth <-> points ---------------------------------------------------------
+    def points(self, depth, *, offsets=None) -> np.ndarray:
+        """Camera-space point of every pixel from its depth.
+
+        Parameters
+        ----------
+        depth : ndarray of shape (H, W)
+            In this camera's depth convention; +inf or NaN where no depth.
+
+        Returns
+        -------
+        points : ndarray of float64, shape (H, W, 3)
+            NaN where the pixel has no depth.
+        """
+        depth = np.asarray(depth, np.float64)
+        if depth.shape != self.shape:
+            raise ValueError(
+                f"`depth` has shape {depth.shape}, expected {self.shape} "
+                "for this camera"
+            )
+        origin, direction = self.rays(offsets)
+        if self.depth == "ray":
+            t = depth
+        else:
+            # Planar: z = o_z + t d_z  ->  t = (z - o_z) / d_z
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (depth - origin[..., 2]) / direction[..., 2]
+        pts = origin + t[..., None] * direction
+        pts[~np.isfinite(depth)] = np.nan
+        return pts
+
+    def depth_of(self, points) -> np.ndarray:
+        """Depth, in this camera's convention, of camera-space points (..., 3)."""
+        points = np.asarray(points, np.float64)
+        if self.depth == "planar":
+            return points[..., 2].copy()
+        if self.is_perspective:
+            return np.linalg.norm(points, axis=-1)
+        # Orthographic: distance from the z = 0 plane along the ray
+        _, d = self.ndc_rays(self.project(points))
+        return points[..., 2] / d[..., 2]
+
+    def world_points(self, depth) -> np.ndarray:
+        """World-space point of every pixel, (H, W, 3); NaN where no depth."""
+        return self.to_world(self.points(depth))
+
+    def to_world(self, points) -> np.ndarray:
+        """Camera-space points (..., 3) to this camera's world space."""
+        return _apply(points, self.camera_to_world)
+
+    def to_camera(self, points) -> np.ndarray:
+        """World-space points (..., 3) to camera space."""
+        return _apply(points, self.world_to_camera)
+
+    def project(self, points) -> np.ndarray:
+        """NDC (u, v) of camera-space points (..., 3)."""
+        p = np.asarray(points, np.float64)
+        c = self.camera_to_ndc
+        h = p @ c[:3] + c[3]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return h[..., :2] / h[..., 3:4]
+
+    def ndc_to_pixel(self, ndc) -> np.ndarray:
+        """Continuous (col, row) in which pixel (i, j)'s sample is at (i, j)."""
+        ndc = np.asarray(ndc, np.float64)
+        shift = 0.5 if self.sampling == "center" else 0.0
+        return np.stack(
+            [ndc[..., 0] * self.width - shift, ndc[..., 1] * self.height - shift],
+            axis=-1,
+        )
+
+    # descriptions -------------------------------------------------------------
+    def field_of_view(self) -> tuple[float, float]:
+        """(horizontal, vertical) field of view in degrees, edge to edge."""
+        _, d = self.ndc_rays(np.array([[0, 0.5], [1, 0.5], [0.5, 0], [0.5, 1]]))
+        ang = [
+            math.degrees(math.acos(float(np.clip(d[a] @ d[b], -1, 1))))
+            for a, b in ((0, 1), (2, 3))
+        ]
+        return ang[0], ang[1]
+
+    def principal_point(self) -> tuple[float, float]:
+        """NDC where the camera's +z axis lands."""
+        c = self.camera_to_ndc
+        h = c[2] + c[3]  # camera point (0, 0, 1)
+        return float(h[0] / h[3]), float(h[1] / h[3])
+
+    def view_differences(self, other: Camera) -> list[str]:
+        """What differs between this view and `other` (empty when the same).
+
+        Compares the sizes and the projections from camera space to NDC up to
+        a common factor, within the contract's 1e-6 relative. The discarded z
+        column is not compared: it does not move any pixel.
+        """
+        diffs = []
+        if (self.width, self.height) != (other.width, other.height):
+            diffs.append(
+                f"size {self.width}x{self.height} vs {other.width}x{other.height}"
+            )
+        if self.sampling != other.sampling:
+            diffs.append(f"sampling {self.sampling} vs {other.sampling}")
+        a = self.camera_to_ndc[:, [0, 1, 3]]
+        b = other.camera_to_ndc[:, [0, 1, 3]]
+        # Best common factor s minimising |a - s b| (least squares)
+        s = float(np.sum(a * b) / np.sum(b * b))
+        rel = np.linalg.norm(a - s * b) / np.linalg.norm(a)
+        if not rel <= SAME_VIEW_RTOL:
+            fa, fb = self.field_of_view(), other.field_of_view()
+            pa, pb = self.principal_point(), other.principal_point()
+            if abs(fa[0] - fb[0]) > 1e-6 * max(fa[0], 1e-9):
+                diffs.append(
+                    f"horizontal field of view {fa[0]:.4g} vs {fb[0]:.4g} degrees"
+                )
+            if abs(fa[1] - fb[1]) > 1e-6 * max(fa[1], 1e-9):
+                diffs.append(
+                    f"vertical field of view {fa[1]:.4g} vs {fb[1]:.4g} degrees"
+                )
+            if max(abs(pa[0] - pb[0]), abs(pa[1] - pb[1])) > 1e-6:
+                diffs.append(
+                    f"principal point ({pa[0]:.4g}, {pa[1]:.4g}) vs "
+                    f"({pb[0]:.4g}, {pb[1]:.4g}) in NDC"
+                )
+            if len(diffs) == 0 or diffs[-1].startswith(("size", "sampling")):
+                diffs.append(f"projection differs by {rel:.3g} (relative)")
+        return diffs
+
+
+def _apply(points, m: np.ndarray) -> np.ndarray:
+    p = np.asarray(points, np.float64)
+    h = p @ m[:3] + m[3]
+    return h[..., :3] / h[..., 3:4]
+
+
+def require_same_view(a: Camera, b: Camera, names=("A", "B")) -> None:
+    """Raise ViewMismatchError naming what differs unless `a` and `b` match."""
+    diffs = a.view_differences(b)
+    if diffs:
+        raise ViewMismatchError(
+            f"{names[0]} and {names[1]} are not the same view ({'; '.join(diffs)})"
+        )
