@@ -695,14 +695,18 @@ def to_imagebuf(
         dtype = {1: np.uint8, 2: np.uint16, 3: np.uint32, 4: np.uint32}[zbytes]
         tmax = float(np.iinfo(dtype).max)
         data = np.empty((h, w, len(names)), dtype)
+
         # Colour and extras: normalized integers (clipped to [0, 1])
+        def norm(c):
+            # float64: float32 rounds 2^32 - 1 up to 2^32, which overflows
+            c = np.nan_to_num(np.asarray(c, np.float64), nan=0.0)
+            return np.rint(np.clip(c, 0, 1) * tmax).astype(dtype)
+
         for k in range(4):
-            data[..., k] = np.rint(np.clip(img.rgba[..., k], 0, 1) * tmax).astype(dtype)
+            data[..., k] = norm(img.rgba[..., k])
         data[..., 4] = v
         for k, n in enumerate(extra_names):
-            data[..., 5 + k] = np.rint(np.clip(img.channels[n], 0, 1) * tmax).astype(
-                dtype
-            )
+            data[..., 5 + k] = norm(img.channels[n])
         fmt = {np.uint8: oiio.UINT8, np.uint16: oiio.UINT16, np.uint32: oiio.UINT32}[
             dtype
         ]

@@ -1,0 +1,137 @@
+"""Camera geometry: rays, points for both depth modes and samplings, same view."""
+
+import math
+
+import numpy as np
+import pytest
+from _tolerances import rtol
+
+from reshadow.camera import Camera, ViewMismatchError, require_same_view
+
+
+def _sphere_hit(o, d, c, r):
+    oc = o - c
+    b = np.sum(oc * d, -1)
+    disc = b * b - (np.sum(oc * oc, -1) - r * r)
+    t = -b - np.sqrt(np.where(disc >= 0, disc, np.nan))
+    return np.where(disc >= 0, t, np.inf)
+
+
+@pytest.mark.parametrize("sampling", ["center", "corner"])
+@pytest.mark.parametrize("depth", ["planar", "ray"])
+def test_points_round_trip_on_sphere(sampling, depth):
+    cam = Camera.look_at(
+        (1.0, 2.0, 9.0),
+        (0, 0, 0),
+        fov=35,
+        width=40,
+        height=30,
+        sampling=sampling,
+        depth=depth,
+    )
+    o, d = cam.rays()
+    centre_w = np.array([0.3, -0.2, 0.5])
+    centre = cam.to_camera(centre_w)
+    t = _sphere_hit(o, d, centre, 1.5)
+    hit = np.isfinite(t)
+    assert hit.sum() > 100
+    p = o + np.where(hit, t, 0)[..., None] * d
+    z = np.where(hit, cam.depth_of(p), np.inf)
+    back = cam.world_points(z)
+    dist = np.linalg.norm(back[hit] - centre_w, axis=-1)
+    np.testing.assert_allclose(dist, 1.5, rtol=rtol(np.float32))
+    assert np.isnan(back[~hit]).all()
+    # Every point projects back onto its own pixel's sample position
+    ndc = cam.project(cam.points(z))[hit]
+    np.testing.assert_allclose(ndc, cam.pixel_ndc()[hit], atol=1e-9)
+
+
+def test_pixel_ndc_follows_sampling():
+    c = Camera.look_at((0, 0, 5), (0, 0, 0), width=4, height=2)
+    k = Camera.look_at((0, 0, 5), (0, 0, 0), width=4, height=2, sampling="corner")
+    np.testing.assert_allclose(c.pixel_ndc()[0, 0], [0.125, 0.25])
+    np.testing.assert_allclose(k.pixel_ndc()[1, 3], [0.75, 0.5])
+
+
+def test_planar_depth_is_camera_z(camera, plane_depth):
+    pts = camera.points(plane_depth)
+    ok = np.isfinite(plane_depth)
+    np.testing.assert_allclose(pts[ok][:, 2], plane_depth[ok], rtol=1e-6)
+    world = camera.to_world(pts[ok])
+    np.testing.assert_allclose(world[:, 1], 0.0, atol=1e-5)
+
+
+def test_field_of_view_and_principal_point():
+    cam = Camera.look_at((0, 0, 5), (0, 0, 0), fov=60, width=64, height=32)
+    h, v = cam.field_of_view()
+    assert h == pytest.approx(60)
+    assert v == pytest.approx(
+        math.degrees(2 * math.atan(math.tan(math.radians(30)) / 2))
+    )
+    assert cam.principal_point() == pytest.approx((0.5, 0.5))
+
+
+def test_same_view_up_to_common_factor_and_world_frame():
+    cam = Camera.look_at((0, 1, 6), (0, 0, 0), fov=40, width=16, height=12)
+    scaled = Camera(cam.world_to_camera, cam.world_to_ndc * -3.5, 16, 12)
+    assert cam.view_differences(scaled) == []
+    # Another world frame, same projection from camera space
+    shift = np.eye(4)
+    shift[3, :3] = (10, -4, 2)
+    moved = Camera(
+        np.linalg.inv(shift) @ cam.world_to_camera,
+        np.linalg.inv(shift) @ cam.world_to_ndc,
+        16,
+        12,
+    )
+    require_same_view(cam, moved)
+
+
+def test_view_mismatch_says_what_differs():
+    a = Camera.look_at((0, 1, 6), (0, 0, 0), fov=40, width=16, height=12)
+    b = Camera.look_at((0, 1, 6), (0, 0, 0), fov=45, width=16, height=12)
+    with pytest.raises(ViewMismatchError, match="horizontal field of view 40 vs 45"):
+        require_same_view(a, b, ("a.exr", "b.exr"))
+    c = a.with_size(32, 24)
+    with pytest.raises(ViewMismatchError, match="size 16x12 vs 32x24"):
+        require_same_view(a, c)
+
+
+def test_degenerate_z_column_still_gives_rays():
+    cam = Camera.look_at((0, 0, 5), (0, 0, 0), fov=50, width=8, height=8)
+    c2n = cam.camera_to_ndc.copy()
+    c2n[:, 2] = 0.0  # the discarded z column left empty: a singular matrix
+    flat = Camera(cam.world_to_camera, cam.world_to_camera @ c2n, 8, 8)
+    np.testing.assert_allclose(flat.rays()[1], cam.rays()[1], atol=1e-12)
+
+
+def test_orthographic_camera_points():
+    w2n = np.zeros((4, 4))
+    w2n[0, 0], w2n[1, 1], w2n[3, 0], w2n[3, 1], w2n[3, 3] = 0.1, -0.1, 0.5, 0.5, 1
+    w2n[2, 2] = 1
+    cam = Camera(np.eye(4), w2n, 10, 10)
+    assert not cam.is_perspective
+    p = cam.points(np.full((10, 10), 3.0))
+    np.testing.assert_allclose(p[..., 2], 3.0)
+    np.testing.assert_allclose(p[0, 0, :2], [-4.5, 4.5])
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(world_to_camera=np.zeros((4, 4))), "singular"),
+        (dict(width=0), "size"),
+        (dict(sampling="edge"), "sampling"),
+        (dict(world_to_ndc=np.ones(9)), "4x4"),
+    ],
+)
+def test_bad_camera(kwargs, match):
+    args = dict(world_to_camera=np.eye(4), world_to_ndc=np.eye(4), width=4, height=4)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        Camera(**args)
+
+
+def test_points_shape_mismatch(camera):
+    with pytest.raises(ValueError, match="expected"):
+        camera.points(np.ones((3, 3)))

@@ -1,0 +1,314 @@
+"""Depth-image I/O by the contract: round trips, quantized depth, bad input."""
+
+import json
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+from reshadow.camera import Camera
+from reshadow.io import (
+    DepthImage,
+    DepthImageError,
+    OIIOError,
+    depth_sidecar,
+    dequantize_depth,
+    quantize_depth,
+    read_depth_image,
+    write_depth_image,
+    write_preview_png,
+)
+from reshadow.lights import Light
+
+
+@pytest.fixture
+def image(rng):
+    cam = Camera.look_at(
+        (0.5, 2.0, 8.0),
+        (0, 0, 0),
+        fov=40,
+        width=12,
+        height=9,
+        sampling="corner",
+        depth="ray",
+    )
+    z = rng.uniform(2, 20, (9, 12)).astype(np.float32)
+    z[0, 0], z[3, 4] = np.inf, np.inf
+    rgba = rng.uniform(0, 1, (9, 12, 4)).astype(np.float32)
+    rgba[..., :3] *= rgba[..., 3:]
+    lights = [
+        Light("point", (2.5, 7, 5), color=(1, 0.9, 0.8), intensity=60),
+        Light("sphere", (0, 5, 0), radius=0.5),
+        Light("rect", (0, 4, 0), u=(1, 0, 0), v=(0, 0, 1)),
+        Light("directional", direction=(0, -1, -0.2)),
+    ]
+    chans = {
+        "shadow": rng.uniform(0, 1, (9, 12)),
+        "id": np.ones((9, 12)),
+        "P.X": rng.normal(size=(9, 12)),
+    }
+    attrs = [("comment", "string", "kept"), ("myfloat", "float", 2.5)]
+    return DepthImage(rgba, z, cam, lights, chans, attrs)
+
+
+def _same(a: DepthImage, b: DepthImage, ztol=0.0):
+    assert a.camera.view_differences(b.camera) == []
+    assert (a.camera.sampling, a.camera.depth) == (b.camera.sampling, b.camera.depth)
+    np.testing.assert_array_equal(np.isinf(a.z), np.isinf(b.z))
+    ok = np.isfinite(a.z)
+    np.testing.assert_allclose(a.z[ok], b.z[ok], atol=ztol, rtol=0)
+    assert [x.to_dict() for x in a.lights] == [x.to_dict() for x in b.lights]
+
+
+def test_exr_round_trip_every_attribute(image, tmp_path):
+    path = tmp_path / "a.exr"
+    write_depth_image(image, path)
+    back = read_depth_image(path)
+    _same(image, back)
+    np.testing.assert_array_equal(back.rgba, image.rgba)
+    for k, v in image.channels.items():
+        np.testing.assert_array_equal(back.channels[k], v)
+    got = {n: v for n, _, v in back.attributes}
+    assert got["comment"] == "kept" and got["myfloat"] == 2.5
+    # Read, modify, write: other attributes survive
+    back.rgba[..., 0] *= 0.5
+    write_depth_image(back, tmp_path / "b.exr")
+    again = read_depth_image(tmp_path / "b.exr")
+    assert {n: v for n, _, v in again.attributes}["comment"] == "kept"
+    _same(image, again)
+
+
+def test_exr_read_by_openexr_package(image, tmp_path):
+    openexr = pytest.importorskip("OpenEXR")
+    path = tmp_path / "a.exr"
+    write_depth_image(image, path)
+    f = openexr.File(str(path))
+    h = f.header()
+    np.testing.assert_allclose(
+        np.asarray(h["worldToCamera"]).ravel(),
+        image.camera.world_to_camera.ravel(),
+        rtol=1e-6,
+        atol=1e-6,
+    )
+    np.testing.assert_allclose(
+        np.asarray(h["worldToNDC"]).ravel(),
+        image.camera.world_to_ndc.ravel(),
+        rtol=1e-6,
+        atol=1e-6,
+    )
+    assert h["reshadow:sampling"] == "corner" and h["reshadow:depth"] == "ray"
+    assert json.loads(h["reshadow:lights"])[0]["intensity"] == 60
+    z = f.channels()["Z"].pixels
+    assert z.dtype == np.float32
+    np.testing.assert_array_equal(z, image.z)
+
+
+@pytest.mark.skipif(shutil.which("oiiotool") is None, reason="no oiiotool binary")
+def test_exr_read_by_oiiotool(image, tmp_path):
+    path = tmp_path / "a.exr"
+    write_depth_image(image, path)
+    out = subprocess.run(
+        ["oiiotool", "--info", "-v", str(path)], capture_output=True, text=True
+    ).stdout
+    for key in ("worldToCamera", "worldToNDC", "reshadow:lights", "reshadow:depth"):
+        assert key in out
+    line = next(x for x in out.splitlines() if "channel list" in x)
+    assert set(line.split(":")[1].replace(",", " ").split()) == {
+        "R",
+        "G",
+        "B",
+        "A",
+        "Z",
+        "shadow",
+        "id",
+        "P.X",
+    }
+
+
+def test_half_colour_keeps_float_depth(image, tmp_path):
+    image.z[1, :4] = [1000.3, 2049.0, 70000.0, 1e-8]
+    path = tmp_path / "h.exr"
+    write_depth_image(image, path, half=True)
+    back = read_depth_image(path)
+    np.testing.assert_array_equal(
+        back.z[1, :4], np.float32([1000.3, 2049, 70000, 1e-8])
+    )
+    spec = oiio.ImageInput.open(str(path)).spec()
+    assert spec.channelformats[0] == oiio.HALF and spec.channelformats[4] == oiio.FLOAT
+
+
+@pytest.mark.parametrize("nbytes", [1, 2, 3, 4])
+def test_quantize_error_at_most_one_step(nbytes, rng):
+    z = rng.uniform(1.0, 50.0, (20, 20))
+    z[3, 3] = np.nan
+    z[4, 4] = np.inf
+    v, lo, hi = quantize_depth(z, nbytes)
+    assert v[3, 3] == v[4, 4] == 2 ** (8 * nbytes) - 1
+    back = dequantize_depth(v, nbytes, lo, hi)
+    step = (hi - lo) / (2 ** (8 * nbytes) - 2)
+    ok = np.isfinite(z)
+    # Half a step from rounding; float32 output adds ~1 ULP of 50
+    assert np.abs(back[ok] - z[ok]).max() <= 0.5 * step + 50 * 2**-23
+    assert np.isinf(back[~ok]).all()
+
+
+@pytest.mark.parametrize(
+    "ext, nbytes",
+    [(".tif", 1), (".tif", 2), (".tif", 3), (".tif", 4), (".png", 1), (".png", 2)],
+)
+def test_quantized_file_round_trip(image, tmp_path, ext, nbytes):
+    path = tmp_path / f"q{ext}"
+    write_depth_image(image, path, zbytes=nbytes)
+    back = read_depth_image(path)
+    lo, hi = (
+        np.min(image.z[np.isfinite(image.z)]),
+        np.max(image.z[np.isfinite(image.z)]),
+    )
+    step = (hi - lo) / (2 ** (8 * nbytes) - 2)
+    _same(image, back, ztol=0.5 * step + 20 * 2**-22)
+    if ext == ".png":
+        assert depth_sidecar(path).exists()
+
+
+def test_preview_png(image, tmp_path):
+    path = tmp_path / "p.png"
+    write_preview_png(image, path)
+    buf = oiio.ImageBuf(str(path))
+    assert buf.spec().nchannels == 3 and buf.spec().format == oiio.UINT8
+
+
+def _write_raw(path, data, names, attrs=()):
+    spec = oiio.ImageSpec(data.shape[1], data.shape[0], data.shape[2], oiio.FLOAT)
+    spec.channelnames = tuple(names)
+    for a in attrs:
+        spec.attribute(*a)
+    buf = oiio.ImageBuf(spec)
+    buf.set_pixels(oiio.ROI(), data.astype(np.float32))
+    assert buf.write(str(path))
+
+
+@pytest.mark.parametrize(
+    "names, fill, attrs, match",
+    [
+        ("RGBA", 1.0, (), "no depth channel"),
+        ("RGBAZ", -1.0, (), "negative depth"),
+        ("RGBAZ", np.nan, (), "NaN at every pixel"),
+        ("RGBAZ", 1.0, (("reshadow:lights", "[{oops"),), "not valid JSON"),
+        ("RGBAZ", 1.0, (("reshadow:lights", '[{"type": "spot"}]'),), "type 'spot'"),
+    ],
+)
+def test_bad_files_name_file_and_reason(tmp_path, names, fill, attrs, match):
+    path = tmp_path / "bad.exr"
+    names = list(names)
+    data = np.full((4, 5, len(names)), fill)
+    data[..., :4] = 0.5
+    _write_raw(path, data, names, attrs)
+    with pytest.raises(DepthImageError, match=match) as exc:
+        read_depth_image(path)
+    assert str(path) in str(exc.value)
+
+
+def test_ambiguous_depth_lists_channels_and_never_picks_normal(tmp_path):
+    path = tmp_path / "n.exr"
+    _write_raw(path, np.ones((3, 3, 5)), ["R", "G", "B", "depth.Z", "N.z"])
+    img = read_depth_image(path)
+    assert "N.z" in img.channels and np.all(img.z == 1)
+    _write_raw(path, np.ones((3, 3, 3)), ["Z", "depth.Z", "N.z"])
+    with pytest.raises(DepthImageError, match="ambiguous depth.*Z, depth.Z"):
+        read_depth_image(path)
+
+
+def test_zeroisinf(tmp_path):
+    path = tmp_path / "z.exr"
+    data = np.ones((3, 3, 5))
+    data[0, 0, 4] = 0
+    _write_raw(path, data, "RGBAZ")
+    assert read_depth_image(path).z[0, 0] == 0
+    assert np.isinf(read_depth_image(path, zeroisinf=True).z[0, 0])
+
+
+def test_truncated_exr_is_an_error(image, tmp_path):
+    big = DepthImage(
+        np.ones((256, 256, 4)),
+        np.full((256, 256), 3.0),
+        None,
+        [],
+        {"x": np.ones((256, 256))},
+    )
+    path = tmp_path / "t.exr"
+    write_depth_image(big, path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(OIIOError, match=str(path)):
+        read_depth_image(path)
+
+
+@pytest.mark.parametrize("content", [b"", b"this is not an image at all" * 10])
+def test_empty_and_corrupt_files(tmp_path, content):
+    path = tmp_path / "c.exr"
+    path.write_bytes(content)
+    with pytest.raises((OIIOError, DepthImageError), match=str(path)):
+        read_depth_image(path)
+
+
+def test_unknown_format_and_missing_file(tmp_path):
+    path = tmp_path / "c.qqq"
+    path.write_bytes(b"\x00" * 64)
+    with pytest.raises((OIIOError, DepthImageError), match=str(path)):
+        read_depth_image(path)
+    with pytest.raises(DepthImageError, match="no such file"):
+        read_depth_image(tmp_path / "missing.exr")
+
+
+def test_huge_header_refused_before_allocating(image, tmp_path):
+    path = tmp_path / "a.exr"
+    write_depth_image(image, path)
+    with pytest.raises(DepthImageError, match="over the limit"):
+        read_depth_image(path, max_pixels=50)
+
+
+def test_zero_size_array():
+    with pytest.raises(DepthImageError, match="non-empty"):
+        DepthImage(None, np.zeros((0, 4)))
+
+
+def test_atomic_write_failure_leaves_existing_file(image, tmp_path, monkeypatch):
+    path = tmp_path / "keep.exr"
+    path.write_bytes(b"precious")
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "replace", boom)
+    with pytest.raises(OSError, match="disk full"):
+        write_depth_image(image, path)
+    assert path.read_bytes() == b"precious"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.exr"]
+
+
+def test_write_into_missing_directory(image, tmp_path):
+    with pytest.raises(OIIOError, match="does not exist"):
+        write_depth_image(image, tmp_path / "nope" / "a.exr")
+
+
+def test_data_window_placed_in_display_window(tmp_path):
+    spec = oiio.ImageSpec(2, 2, 5, oiio.FLOAT)
+    spec.channelnames = tuple("RGBAZ")
+    spec.x, spec.y = 1, 1
+    spec.full_x, spec.full_y, spec.full_width, spec.full_height = 0, 0, 4, 3
+    buf = oiio.ImageBuf(spec)
+    buf.set_pixels(oiio.ROI(), np.full((2, 2, 5), 2.0, np.float32))
+    path = tmp_path / "dw.exr"
+    assert buf.write(str(path))
+    img = read_depth_image(path)
+    assert img.shape == (3, 4)
+    assert np.isinf(img.z[0]).all() and (img.z[1:3, 1:3] == 2).all()
+
+
+def test_missing_camera_says_so(tmp_path):
+    img = DepthImage(None, np.ones((2, 2)), source="x.png")
+    with pytest.raises(DepthImageError, match="drop the camera matrices"):
+        img.require_camera("reshadowing")
