@@ -26,6 +26,7 @@ import json
 import logging
 import os
 import tempfile
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -481,6 +482,15 @@ def from_imagebuf(
     else:
         zraw, zint = raw[..., zi], is_int
         zattrs, zheader = attrs, header
+        fmts = list(spec.channelformats) or [fmt] * spec.nchannels
+        if fmts[zi].basetype == oiio.HALF:
+            # Half floats hold depth to 1/2048 relative and overflow at 65504
+            warnings.warn(
+                f"{source}: depth channel {names[zi]} is stored as half floats "
+                "(depths over 65504 read as no depth; 11-bit precision)",
+                UserWarning,
+                stacklevel=3,
+            )
 
     # Depth: dequantize integers, map every no-depth sentinel to +inf
     if zint:
