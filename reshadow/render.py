@@ -1,0 +1,528 @@
+"""The reference renderer: ground-truth depth images of TOML scenes.
+
+It plays the part of the thesis' raytracer *optik* (Appendix A): it renders
+colour, alpha and depth with supersampling, and picks the antialiased depth by
+one of optik's rules (the minimum, the maximum, or a fixed sub-sample) or the
+mean. Rendering only some layers, with shadows from those layers only, gives
+the images to composite and reshadow; rendering every layer gives the ground
+truth they should match.
+
+Geometry. Spheres, planes, quads and boxes are intersected analytically in
+float64, so rendered depth is exact to float32 rounding; triangle meshes go
+through the Embree backend (:func:`reshadow.ray.get_backend`). Surfaces are
+two-sided: the shading normal faces the viewer.
+
+Shading. ``'lambert'``: ``albedo * (ambient + sum_l lit_l * color_l *
+intensity_l * max(N.L, 0))``, averaged over each light's samples, with no
+distance falloff (as optik's default lights; a light's ``intensity`` is the
+irradiance it gives a surface facing it). ``'flat'``: each light adds
+``color * intensity`` wherever it is visible, whatever N.L, so a shadowed pixel
+keeps only its ambient term; with ``ambient`` equal to a light's
+``color * intensity`` a shadow halves the colour, which is the thesis'
+default reshadowing (section 5.3). Area lights (sphere, rect) are sampled at
+``samples`` points (:meth:`reshadow.lights.Light.sample_points`), each
+carrying an equal part of the light, which gives soft shadows.
+
+Shadow channel. A light sample is *blocked* at a surface point when a
+rendered object lies between them, or (``'lambert'``) when the surface faces
+away from it (attached shadow: the thesis' "shadow" is the light a pixel does
+not get). ``shadow`` = the light-power-weighted fraction of blocked samples
+(:func:`reshadow.lights.light_shares`), averaged over the pixel's covered
+sub-samples: 0 fully lit, 1 fully shadowed.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from ._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL
+from ._instrument import count
+from ._validation import validate_method
+from .lights import light_shares
+from .scene import Scene, load_scene
+
+__all__ = ["render", "render_layers", "subsample_offsets", "DEPTH_RULES"]
+
+log = logging.getLogger(__name__)
+
+#: Ways to pick an antialiased pixel's depth from its covered sub-samples.
+DEPTH_RULES = ("min", "max", "mean", "sample")
+
+
+def subsample_offsets(n: int) -> np.ndarray:
+    """Stratified sub-pixel offsets of an n x n supersampling grid.
+
+    Returns
+    -------
+    offsets : ndarray of shape (n * n, 2)
+        (dx, dy) in pixels, the centres of an n x n grid over
+        [-0.5, 0.5]^2, row by row from the top (dy grows downwards, as image
+        rows do). ``n = 1`` gives the single offset (0, 0): the pixel's own
+        sample point.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"`supersample` must be an integer >= 1, got {n!r}")
+    c = (np.arange(n) + 0.5) / n - 0.5
+    dx, dy = np.meshgrid(c, c)
+    return np.stack([dx.ravel(), dy.ravel()], axis=-1)
+
+
+# ---------------------------------------------------------------------------
+# analytic intersections (float64); each returns the nearest t > tmin or inf
+
+
+def _hit_sphere(o, d, center, radius, tmin=0.0):
+    f = o - center
+    b = -np.einsum("...j,...j->...", f, d)
+    # Stable discriminant r^2 - |f + b d|^2: no cancellation between b^2 and
+    # |f|^2 - r^2 for rays from far away (Haines et al., Ray Tracing Gems ch. 7)
+    perp = f + b[:, None] * d
+    disc = radius * radius - np.einsum("ij,ij->i", perp, perp)
+    t = np.full(len(d), np.inf)
+    ok = disc >= 0
+    if not ok.any():
+        return t
+    bb, sq = b[ok], np.sqrt(disc[ok])
+    c = np.einsum("...j,...j->...", f, f) - radius * radius
+    c = c[ok] if np.ndim(c) else c
+    # q = b + sign(b) sqrt(disc): the root pair c/q, q without cancellation
+    q = bb + np.where(bb >= 0, sq, -sq)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = c / q
+    t1 = q
+    near, far = np.minimum(t0, t1), np.maximum(t0, t1)
+    near = np.where(np.isnan(near), far, near)
+    t[ok] = np.where(near > tmin, near, np.where(far > tmin, far, np.inf))
+    return t
+
+
+def _hit_plane(o, d, point, normal, tmin=0.0):
+    denom = d @ normal
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = ((point - o) @ normal) / denom
+    return np.where(t > tmin, t, np.inf)
+
+
+def _hit_quad(o, d, corner, u, v, tmin=0.0):
+    n = np.cross(u, v)
+    t = _hit_plane(o, d, corner, n, tmin)
+    ok = np.isfinite(t)
+    if not ok.any():
+        return t
+    oo = o[ok] if o.ndim == 2 else o
+    w = oo + t[ok, None] * d[ok] - corner
+    nn = n @ n
+    # Parallelogram coordinates of the hit, w = a u + b v, by the triple
+    # products (w x v).n = w.(v x n) and (u x w).n = w.(n x u)
+    a = w @ (np.cross(v, n) / nn)
+    b = w @ (np.cross(n, u) / nn)
+    inside = (a >= 0) & (a <= 1) & (b >= 0) & (b <= 1)
+    tt = t[ok]
+    tt[~inside] = np.inf
+    t[ok] = tt
+    return t
+
+
+def _hit_box(o, d, center, half, axes, tmin=0.0):
+    # Slab test in the box's frame (axes rows are its local x, y, z)
+    ol = (o - center) @ axes.T
+    dl = d @ axes.T
+    # A zero direction component becomes tiny: its slab is then +-inf wide
+    dl = np.where(np.abs(dl) < 1e-300, 1e-300, dl)
+    t1 = (-half - ol) / dl
+    t2 = (half - ol) / dl
+    tnear = np.minimum(t1, t2).max(axis=-1)
+    tfar = np.maximum(t1, t2).min(axis=-1)
+    hit = (tnear <= tfar) & (tfar > tmin)
+    t = np.where(tnear > tmin, tnear, tfar)
+    return np.where(hit, t, np.inf)
+
+
+def _box_normal(p, center, half, axes):
+    q = (p - center) @ axes.T / half
+    k = np.argmax(np.abs(q), axis=-1)
+    nl = np.zeros_like(q)
+    rows = np.arange(len(q))
+    nl[rows, k] = np.sign(q[rows, k])
+    return nl @ axes
+
+
+class _Tracer:
+    """The rendered objects, ready for primary and shadow rays."""
+
+    def __init__(self, scene: Scene, ids: list[int], engine: str):
+        self.analytic = []  # (oid, kind, geometry)
+        mesh_v, mesh_f, mesh_oid = [], [], []
+        nv = 0
+        for oid in ids:
+            o = scene.objects[oid - 1]
+            g = o.geometry
+            if o.type == "sphere":
+                self.analytic.append((oid, "sphere", g))
+            elif o.type == "box":
+                self.analytic.append((oid, "box", g))
+            elif o.type == "plane" and "normal" in g:
+                self.analytic.append((oid, "plane", g))
+            elif o.type in ("plane", "quad"):
+                self.analytic.append((oid, "quad", g))
+            else:
+                mesh_v.append(g["vertices"])
+                mesh_f.append(g["faces"] + nv)
+                mesh_oid.append(np.full(len(g["faces"]), oid))
+                nv += len(g["vertices"])
+        self.bvh = None
+        if mesh_v:
+            from .ray import get_backend
+
+            v = np.concatenate(mesh_v)
+            f = np.concatenate(mesh_f)
+            self.bvh = get_backend(engine).build(v, f)
+            self.face_oid = np.concatenate(mesh_oid)
+            tri = v[f]
+            n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+            norm = np.linalg.norm(n, axis=-1, keepdims=True)
+            self.face_normal = n / np.where(norm > 0, norm, 1.0)
+
+    @staticmethod
+    def _hit(kind, g, o, d, tmin):
+        if kind == "sphere":
+            return _hit_sphere(o, d, g["center"], g["radius"], tmin)
+        if kind == "plane":
+            return _hit_plane(o, d, g["point"], g["normal"], tmin)
+        if kind == "quad":
+            return _hit_quad(o, d, g["corner"], g["u"], g["v"], tmin)
+        return _hit_box(o, d, g["center"], g["half"], g["axes"], tmin)
+
+    def intersect(self, o, d):
+        """Nearest hit: t (inf: none), object id (0: none), unit normal."""
+        n = len(d)
+        best = np.full(n, np.inf)
+        oid = np.zeros(n, np.int64)
+        which = np.full(n, -1, np.int64)  # index into analytic, or -2: mesh
+        face = None
+        for k, (i, kind, g) in enumerate(self.analytic):
+            t = self._hit(kind, g, o, d, 0.0)
+            closer = t < best
+            best[closer], oid[closer], which[closer] = t[closer], i, k
+        if self.bvh is not None:
+            oo = np.broadcast_to(o, d.shape)
+            tm, face = self.bvh.intersect(oo, d)
+            tm = tm.astype(np.float64)
+            closer = (face >= 0) & (tm < best)
+            best[closer], which[closer] = tm[closer], -2
+            oid[closer] = self.face_oid[face[closer]]
+        count("render_rays", n)
+        # Normals of the hit surfaces
+        normal = np.zeros((n, 3))
+        # Hit points where there is a hit (inf * 0 elsewhere would make NaN)
+        p = np.zeros((n, 3))
+        hit = oid > 0
+        p[hit] = (o[hit] if o.ndim == 2 else o) + best[hit, None] * d[hit]
+        for k, (_, kind, g) in enumerate(self.analytic):
+            m = which == k
+            if not m.any():
+                continue
+            if kind == "sphere":
+                normal[m] = (p[m] - g["center"]) / g["radius"]
+            elif kind == "plane":
+                normal[m] = g["normal"]
+            elif kind == "quad":
+                nq = np.cross(g["u"], g["v"])
+                normal[m] = nq / np.linalg.norm(nq)
+            else:
+                normal[m] = _box_normal(p[m], g["center"], g["half"], g["axes"])
+        if face is not None:
+            m = which == -2
+            normal[m] = self.face_normal[face[m]]
+        return best, oid, normal
+
+    def occluded(self, o, d, tmax):
+        """True where an object lies on o + t d, 0 < t < tmax."""
+        occ = np.zeros(len(d), bool)
+        for _, kind, g in self.analytic:
+            todo = ~occ
+            if not todo.any():
+                break
+            t = self._hit(kind, g, o[todo], d[todo], 0.0)
+            occ[todo] = t < tmax[todo]
+        if self.bvh is not None:
+            todo = ~occ
+            if todo.any():
+                occ[todo] = self.bvh.occluded(o[todo], d[todo], tmax[todo])
+        count("render_shadow_rays", len(d))
+        return occ
+
+
+def _resolve(scene, frame, width, height, sampling, depth) -> Scene:
+    scene = load_scene(scene)
+    if frame is not None:
+        if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)):
+            raise ValueError(f"`frame` must be an integer, got {frame!r}")
+        scene = scene.at_frame(int(frame))
+    if sampling is not None:
+        validate_method(sampling, ("center", "corner"), "sampling")
+    if depth is not None:
+        validate_method(depth, ("planar", "ray"), "depth")
+    return scene.with_camera(width=width, height=height, sampling=sampling, depth=depth)
+
+
+def render(
+    scene,
+    *,
+    layers=None,
+    width: int | None = None,
+    height: int | None = None,
+    supersample: int = 4,
+    depth_rule: str = "min",
+    sampling: str | None = None,
+    depth: str | None = None,
+    shading: str | None = None,
+    light_samples: int | None = None,
+    frame: int | None = None,
+    engine: str = "auto",
+):
+    """Render a scene, or some of its layers, to a depth image.
+
+    Parameters
+    ----------
+    scene : Scene, path, TOML text or dict
+        Anything :func:`reshadow.scene.load_scene` reads.
+    layers : str or sequence of str, optional
+        Render only the objects of these layers, shadowed only by each other.
+        If None, every object.
+    width, height : int, optional
+        Image size; one alone keeps the scene's aspect ratio. If None, the
+        scene's.
+    supersample : int
+        ``n`` gives ``n x n`` stratified sub-samples per pixel, over the pixel's
+        footprint around its sample point (see :func:`subsample_offsets`).
+    depth_rule : {'min', 'max', 'mean', 'sample'}
+        Depth of an antialiased pixel, over its covered sub-samples: the
+        minimum (the contract's rule, thesis section 3.2), the maximum, the
+        mean (the averaging the thesis warns against, figure 3.4), or
+        ``'sample'``: always the lower-left sub-sample, +inf when it missed
+        (optik's "consistent sample number", figure 3.5).
+    sampling : {'center', 'corner'}, optional
+        Pixel sample point; if None, the scene camera's.
+    depth : {'planar', 'ray'}, optional
+        Depth convention; if None, the scene camera's.
+    shading : {'lambert', 'flat'}, optional
+        If None, the scene's.
+    light_samples : int, optional
+        Shadow rays per area light, for every area light; if None, each
+        light's ``samples``.
+    frame : int, optional
+        Animation frame (:meth:`Scene.at_frame`); if None, the scene as given.
+    engine : str
+        Ray backend for triangle meshes (:func:`reshadow.ray.get_backend`).
+
+    Returns
+    -------
+    image : reshadow.io.DepthImage
+        ``rgba`` (H, W, 4) float32 premultiplied, alpha the covered fraction
+        of sub-samples; ``z`` (H, W) float32, +inf where nothing was hit;
+        ``channels['shadow']`` (H, W) float32 in [0, 1]; ``channels['id']``
+        (H, W) float32, the 1-based index in ``scene.objects`` of the object
+        most of the pixel's covered sub-samples hit (ties: the lower id),
+        0 for background. ``camera`` is the rendering camera and ``lights``
+        the scene's lights in world space, so writing the image gives a
+        contract file.
+
+    Raises
+    ------
+    ValueError
+        For an unknown layer, rule or option, or `supersample` < 1.
+
+    Examples
+    --------
+    >>> from reshadow.render import render
+    >>> from reshadow.scene import DEFAULT_SCENE
+    >>> img = render(DEFAULT_SCENE, width=32, supersample=1)
+    >>> img.shape
+    (24, 32)
+    >>> sorted(img.channels)
+    ['id', 'shadow']
+    """
+    from .io import DepthImage
+
+    offsets = subsample_offsets(supersample)
+    validate_method(depth_rule, DEPTH_RULES, "depth_rule")
+    scene = _resolve(scene, frame, width, height, sampling, depth)
+    shading = scene.shading if shading is None else shading
+    validate_method(shading, ("lambert", "flat"), "shading")
+    if light_samples is not None and (
+        isinstance(light_samples, bool)
+        or not isinstance(light_samples, (int, np.integer))
+        or light_samples < 1
+    ):
+        raise ValueError(
+            f"`light_samples` must be an integer >= 1, got {light_samples!r}"
+        )
+    ids = scene.object_ids(layers)
+    cam = scene.camera
+    h, w = cam.shape
+    tracer = _Tracer(scene, ids, engine)
+
+    # Light samples in world space, each with its share of the shadow channel
+    shares = light_shares(scene.lights)
+    lights = []
+    for light, n, share in zip(scene.lights, scene.light_samples, shares, strict=True):
+        if light.is_area and light_samples is not None:
+            n = int(light_samples)
+        if light.type == "directional":
+            lights.append((light, None, share))
+        else:
+            lights.append(
+                (light, light.sample_points(n if light.is_area else 1), share)
+            )
+    albedo = np.zeros((len(scene.objects) + 1, 3))
+    for i, o in enumerate(scene.objects):
+        albedo[i + 1] = o.color
+    ambient = np.asarray(scene.ambient, np.float64)
+
+    # Accumulators over the sub-samples
+    npx = h * w
+    s_total = len(offsets)
+    rgb = np.zeros((npx, 3))
+    cover = np.zeros(npx, np.int64)
+    shadow = np.zeros(npx)
+    zmin = np.full(npx, np.inf)
+    zmax = np.full(npx, -np.inf)
+    zsum = np.zeros(npx)
+    zpick = np.full(npx, np.inf)
+    # The lower-left sub-sample: smallest dx, largest dy (rows grow downwards)
+    pick = int(np.lexsort((offsets[:, 0], -offsets[:, 1]))[0])
+    rendered = sorted(ids)
+    slot = {oid: k for k, oid in enumerate(rendered)}
+    votes = np.zeros((len(rendered), npx), np.uint16 if s_total > 255 else np.uint8)
+
+    c2w = cam.camera_to_world
+    # A pinhole: every ray starts at the eye, one origin for all
+    eye = cam.to_world(np.zeros(3)) if cam.is_perspective else None
+    for s, off in enumerate(offsets):
+        # Primary rays, carried to world space
+        oc, dc = cam.rays(off)
+        oc, dc = oc.reshape(-1, 3), dc.reshape(-1, 3)
+        o = eye if eye is not None else cam.to_world(oc)
+        d = dc @ c2w[:3, :3]
+        d /= np.linalg.norm(d, axis=-1, keepdims=True)
+        t, oid, normal = tracer.intersect(o, d)
+        hit = np.flatnonzero(oid > 0)
+        if hit.size == 0:
+            continue
+        dh = d[hit]
+        p = (o if o.ndim == 1 else o[hit]) + t[hit, None] * dh
+        # Two-sided surfaces: the shading normal faces the viewer
+        nf = normal[hit]
+        nf *= np.where(np.einsum("ij,ij->i", nf, dh) > 0, -1.0, 1.0)[:, None]
+        zs = cam.depth_of(cam.to_camera(p))
+
+        # Shading: ambient plus each light's visible share
+        light_sum = np.zeros((len(hit), 3))
+        blocked = np.zeros(len(hit))
+        if lights:
+            eps = RAY_OFFSET_REL * np.abs(p).max(axis=-1) + RAY_OFFSET_ABS
+        for light, pts, share in lights:
+            if pts is None:
+                dirs = [
+                    (-np.asarray(light.direction) / np.linalg.norm(light.direction))
+                ]
+            else:
+                dirs = pts
+            lit_sum = np.zeros(len(hit))
+            lam_sum = np.zeros(len(hit))
+            for q in dirs:
+                if pts is None:
+                    lv = np.broadcast_to(q, p.shape)
+                    dist = np.full(len(hit), np.inf)
+                else:
+                    lv = q - p
+                    dist = np.linalg.norm(lv, axis=-1)
+                    lv = lv / np.where(dist > 0, dist, 1.0)[:, None]
+                cos = np.einsum("ij,ij->i", nf, lv)
+                need = cos > 0 if shading == "lambert" else dist > 0
+                lit = np.zeros(len(hit), bool)
+                if need.all():
+                    k = slice(None)  # no gather when every point needs a ray
+                elif need.any():
+                    k = np.flatnonzero(need)
+                else:
+                    k = None
+                if k is not None:
+                    # Offset the origin off the surface, to the light's side
+                    side = np.where(cos[k] >= 0, eps[k], -eps[k])
+                    origin = p[k] + side[:, None] * nf[k]
+                    lit[k] = ~tracer.occluded(
+                        origin, np.ascontiguousarray(lv[k]), dist[k]
+                    )
+                lit_sum += lit
+                lam_sum += np.where(lit, cos, 0.0)
+            n = len(dirs)
+            gain = (lam_sum if shading == "lambert" else lit_sum) / n
+            light_sum += gain[:, None] * (np.asarray(light.color) * light.intensity)
+            blocked += share * (1.0 - lit_sum / n)
+        colour = albedo[oid[hit]] * (ambient + light_sum)
+
+        # Accumulate the sub-sample (scattered once into full-size arrays:
+        # cheaper than a gather and a scatter per accumulator)
+        mask = oid > 0
+        full = np.zeros((npx, 5))
+        full[hit, :3] = colour
+        full[hit, 3] = blocked
+        full[hit, 4] = zs
+        rgb += full[:, :3]
+        shadow += full[:, 3]
+        zsum += full[:, 4]
+        cover += mask
+        zfull = np.where(mask, full[:, 4], np.inf)
+        np.minimum(zmin, zfull, out=zmin)
+        np.maximum(zmax, np.where(mask, zfull, -np.inf), out=zmax)
+        if s == pick:
+            zpick = zfull
+        for oid_k in np.unique(oid[hit]):
+            votes[slot[int(oid_k)]] += oid == oid_k
+
+    # Resolve the pixel values
+    covered = cover > 0
+    rgba = np.empty((npx, 4), np.float32)
+    rgba[:, :3] = rgb / s_total
+    rgba[:, 3] = cover / s_total
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sh = np.where(covered, shadow / np.maximum(cover, 1), 0.0)
+        if depth_rule == "min":
+            z = zmin
+        elif depth_rule == "max":
+            z = np.where(covered, zmax, np.inf)
+        elif depth_rule == "mean":
+            z = np.where(covered, zsum / np.maximum(cover, 1), np.inf)
+        else:
+            z = zpick
+    idc = np.zeros(npx)
+    if rendered:
+        # argmax takes the first of equal counts: ties go to the lower id
+        best = np.argmax(votes, axis=0)
+        idc = np.where(covered, np.asarray(rendered)[best], 0)
+    log.debug("rendered %dx%d, %d sub-samples, objects %s", w, h, s_total, rendered)
+    return DepthImage(
+        rgba=rgba.reshape(h, w, 4),
+        z=z.reshape(h, w).astype(np.float32),
+        camera=cam,
+        lights=list(scene.lights),
+        channels={
+            "shadow": np.clip(sh, 0.0, 1.0).reshape(h, w).astype(np.float32),
+            "id": idc.reshape(h, w).astype(np.float32),
+        },
+    )
+
+
+def render_layers(scene, layers=None, **kwargs) -> dict:
+    """Render each layer on its own: ``{layer: DepthImage}``.
+
+    Each image holds one layer's objects, shadowed by that layer only: the
+    inputs of a composite whose ground truth is ``render(scene)``.
+    """
+    scene = load_scene(scene)
+    names = scene.layers if layers is None else list(layers)
+    return {name: render(scene, layers=[name], **kwargs) for name in names}
