@@ -1,0 +1,188 @@
+"""The command registry: one decorated function per command.
+
+>>> from oiio_plugins._registry import command
+>>> @command("--mycmd", ninputs=1, help="Do something (options: strength=1)")
+... def _mycmd(op, a):
+...     ...
+
+Every module in :mod:`oiio_plugins.commands` is imported by
+:func:`load_commands`, so adding a command is adding one function to one of
+them (or a new module there). Command modules must not import OpenImageIO,
+numpy or other heavy modules at import time: ``reshadow --help`` loads them
+all and must start fast.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from ._options import parse_option_defaults
+
+__all__ = [
+    "COMMANDS",
+    "Command",
+    "command",
+    "display_name",
+    "load_commands",
+    "lookup",
+]
+
+
+@dataclass(frozen=True)
+class Command:
+    """One command of the ``reshadow`` command line.
+
+    Attributes
+    ----------
+    name : str
+        The spelling it was registered with (``"--zcomposite"``, ``"-o"``).
+    ninputs : int
+        Images popped from the stack (in command-line order, A first).
+    metavars : tuple of str
+        Names of the arguments that follow the command (``("GEOM",)``).
+    help : str
+        One line; lists every modifier as ``(options: name=default, ...)``.
+    impl : callable or None
+        ``impl(op, *images)``; returns an image, a tuple of images (all
+        pushed, in order), or None (nothing pushed). None for flags.
+    section : str
+        Heading under which ``--help`` lists the command.
+    options : dict of str to str
+        Known modifiers and their defaults (from the help when not given).
+    kind : {'op', 'flag'}
+        'flag' commands set a run-wide setting when the command line is
+        parsed (``-v``, ``--frames``); 'op' commands run in order.
+    ninputs_from : str or None
+        A modifier that overrides `ninputs` (``--zcomposite:n=3``).
+    aliases : tuple of str
+        Other spellings accepted for the command.
+    reads, writes : bool
+        The first argument is a file the command reads (``-i``) or writes
+        (``-o``): checked before anything runs.
+    """
+
+    name: str
+    ninputs: int
+    metavars: tuple[str, ...]
+    help: str
+    impl: Callable | None
+    section: str
+    options: dict = field(default_factory=dict)
+    kind: str = "op"
+    ninputs_from: str | None = None
+    aliases: tuple[str, ...] = ()
+    reads: bool = False
+    writes: bool = False
+
+    @property
+    def display(self) -> str:
+        """The one-dash form used in messages (``-zcomposite``)."""
+        return display_name(self.name)
+
+
+#: Canonical name (two dashes) -> Command, in registration order.
+COMMANDS: dict[str, Command] = {}
+_ALIASES: dict[str, str] = {}
+_LOADED = False
+
+
+def _canonical(name: str) -> str:
+    return "--" + name.lstrip("-")
+
+
+def display_name(token: str) -> str:
+    """``--zcomposite:n=3`` -> ``-zcomposite`` (how oiiotool names commands)."""
+    return "-" + token.split(":", 1)[0].lstrip("-")
+
+
+def command(
+    name: str,
+    *,
+    ninputs: int = 0,
+    metavars: tuple[str, ...] | list[str] = (),
+    help: str = "",
+    section: str = "Other commands",
+    options: dict | None = None,
+    kind: str = "op",
+    ninputs_from: str | None = None,
+    aliases: tuple[str, ...] = (),
+    reads: bool = False,
+    writes: bool = False,
+):
+    """Register the decorated function as command `name`.
+
+    Parameters
+    ----------
+    name : str
+        ``"--name"`` or ``"-n"``; both one- and two-dash spellings are
+        accepted on the command line.
+    ninputs : int
+        Images the command pops.
+    metavars : sequence of str
+        Names of the arguments it reads after itself.
+    help : str
+        One line; must list every modifier as ``(options: name=default, ...)``.
+    section : str
+        ``--help`` heading.
+    options : dict, optional
+        Known modifiers and their defaults; derived from `help` when None.
+    """
+    if options is None:
+        options = parse_option_defaults(help)
+    else:
+        options = {k: str(v) for k, v in options.items()}
+        missing = [k for k in options if f"{k}=" not in help and k not in help]
+        if missing:
+            raise ValueError(
+                f"help of {name} must list its options {missing} "
+                "as (options: name=default, ...)"
+            )
+
+    def register(impl):
+        key = _canonical(name)
+        if key in COMMANDS and COMMANDS[key].impl is not impl:
+            raise ValueError(f"command {name} is registered twice")
+        COMMANDS[key] = Command(
+            name,
+            int(ninputs),
+            tuple(metavars),
+            help,
+            impl,
+            section,
+            dict(options),
+            kind,
+            ninputs_from,
+            tuple(aliases),
+            reads,
+            writes,
+        )
+        for alias in aliases:
+            _ALIASES[_canonical(alias)] = key
+        return impl
+
+    return register
+
+
+def load_commands() -> dict[str, Command]:
+    """Import every module of :mod:`oiio_plugins.commands` (once)."""
+    global _LOADED
+    if not _LOADED:
+        package = importlib.import_module("oiio_plugins.commands")
+        for info in sorted(
+            pkgutil.iter_modules(package.__path__), key=lambda m: m.name
+        ):
+            if not info.name.startswith("_"):
+                importlib.import_module(f"{package.__name__}.{info.name}")
+        _LOADED = True
+    return COMMANDS
+
+
+def lookup(token: str) -> Command | None:
+    """The command a token names (``-zcomposite:n=3`` too), or None."""
+    load_commands()
+    key = _canonical(token.split(":", 1)[0])
+    key = _ALIASES.get(key, key)
+    return COMMANDS.get(key)

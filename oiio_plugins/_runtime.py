@@ -1,0 +1,274 @@
+"""What commands see when they run: stack images, the op, the run context.
+
+An :class:`Image` on the stack holds an OpenImageIO ``ImageBuf``, a
+:class:`reshadow.io.DepthImage`, or both, and converts on demand: a file name
+pushes an image that is read only when a command needs its pixels, through
+``reshadow.io.read_depth_image`` when the command wants a depth image and as
+an ``ImageBuf`` for plain oiiotool-style ops.
+
+Nothing here imports OpenImageIO or numpy at import time.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+
+from reshadow._constants import MAX_PIXELS_DEFAULT
+
+from ._options import CommandError, Options
+
+__all__ = ["Context", "Image", "Op", "check_buf", "oiio"]
+
+#: Depth channel names (the contract's, as OIIO's ``spec.z_channel``).
+Z_NAMES = ("Z", "depth.Z", "depth")
+
+
+def oiio():
+    """The OpenImageIO module (imported on first use: start-up stays fast)."""
+    import OpenImageIO
+
+    return OpenImageIO
+
+
+def check_buf(buf, what: str):
+    """Return `buf`, or raise OIIOError with OIIO's message if it has an error."""
+    from reshadow.io import OIIOError
+
+    if buf is None:
+        raise OIIOError(f"{what}: no result")
+    if buf.has_error:
+        raise OIIOError(f"{what}: {buf.geterror()}")
+    return buf
+
+
+class Image:
+    """One image on the stack.
+
+    Parameters
+    ----------
+    buf : ImageBuf, optional
+    depth : DepthImage, optional
+    path : str, optional
+        The file it is read from (read lazily).
+    name : str, optional
+        For messages; the path when read from a file.
+    zeroisinf : bool
+        Read Z = 0 as no depth (``-i:zeroisinf=1``).
+    depth_path : str, optional
+        A depth-only image to pair with an RGBA file (``-i:depth=FILE``).
+    max_pixels : int, optional
+        Largest accepted image (``--maxpixels``).
+    """
+
+    def __init__(
+        self,
+        *,
+        buf=None,
+        depth=None,
+        path: str | None = None,
+        name: str | None = None,
+        zeroisinf: bool = False,
+        depth_path: str | None = None,
+        max_pixels: int | None = None,
+    ):
+        self._buf = buf
+        self._depth = depth
+        self.path = path
+        self.name = name or path or getattr(depth, "source", None) or "<image>"
+        self.zeroisinf = zeroisinf
+        self.depth_path = depth_path
+        self.max_pixels = max_pixels
+        #: The representation that is authoritative ('buf' or 'depth').
+        self.primary = "depth" if depth is not None and buf is None else "buf"
+        self._header = None
+
+    # construction ---------------------------------------------------------
+    @classmethod
+    def from_file(cls, path: str, **kw) -> Image:
+        """Push a file: check it exists and its header reads; pixels later."""
+        from reshadow.io import DepthImageError
+
+        if not os.path.exists(path):
+            raise DepthImageError(f"{path}: no such file")
+        if os.path.isdir(path):
+            raise DepthImageError(f"{path}: is a directory, not an image")
+        if os.path.getsize(path) == 0:
+            raise DepthImageError(f"{path}: empty file")
+        img = cls(path=path, **kw)
+        img.header()  # unknown formats and bad headers fail here, naming the file
+        return img
+
+    def header(self):
+        """The ImageSpec (from the file header when not yet read)."""
+        if self._buf is not None:
+            return self._buf.spec()
+        if self._header is None and self.path is not None:
+            from reshadow.io import DepthImageError, OIIOError
+
+            o = oiio()
+            buf = o.ImageBuf(self.path)
+            if not buf.init_spec(self.path, 0, 0) or buf.has_error:
+                msg = buf.geterror() or o.geterror() or "unknown format"
+                raise OIIOError(f"{self.path}: cannot read: {msg}")
+            spec = buf.spec()
+            w, h = spec.width, spec.height
+            if w <= 0 or h <= 0 or spec.nchannels <= 0:
+                raise DepthImageError(
+                    f"{self.path}: zero-size image ({w}x{h}, {spec.nchannels} channels)"
+                )
+            limit = MAX_PIXELS_DEFAULT if self.max_pixels is None else self.max_pixels
+            if w * h > limit:
+                raise DepthImageError(
+                    f"{self.path}: header claims {w}x{h} = {w * h} pixels, over the "
+                    f"limit of {limit} (raise it with --maxpixels)"
+                )
+            self._header = spec
+        if self._header is None:
+            return self.buf.spec()
+        return self._header
+
+    # representations -----------------------------------------------------
+    @property
+    def buf(self):
+        """The image as an ImageBuf (read or converted on first use)."""
+        if self._buf is None:
+            if self._depth is not None:
+                from reshadow.io import to_imagebuf
+
+                self._buf = to_imagebuf(self._depth)
+            else:
+                self._buf = self._read_buf()
+        return self._buf
+
+    def _read_buf(self):
+        from reshadow.io import OIIOError
+
+        self.header()
+        buf = oiio().ImageBuf(self.path)
+        if not buf.read(0, 0, force=True) or buf.has_error:
+            raise OIIOError(f"{self.path}: cannot read: {buf.geterror()}")
+        return buf
+
+    def depth(self):
+        """The image as a DepthImage, validated by the contract."""
+        if self._depth is None:
+            from reshadow.io import from_imagebuf, read_depth_image
+
+            if self.path is not None and self._buf is None:
+                self._depth = read_depth_image(
+                    self.path,
+                    zeroisinf=self.zeroisinf,
+                    depth_path=self.depth_path,
+                    max_pixels=self.max_pixels,
+                )
+            else:
+                self._depth = from_imagebuf(
+                    self.buf,
+                    source=self.name,
+                    zeroisinf=self.zeroisinf,
+                    max_pixels=self.max_pixels,
+                )
+        return self._depth
+
+    @property
+    def is_direct_read(self) -> bool:
+        """True while the image is the unmodified content of its file."""
+        return self.path is not None
+
+    @property
+    def channel_names(self) -> list[str]:
+        """Channel names (from the header when not yet read)."""
+        if self.primary == "depth" and self._buf is None:
+            return ["R", "G", "B", "A", "Z", *self._depth.channels]
+        return list(self.header().channelnames)
+
+    @property
+    def has_z(self) -> bool:
+        """True if the image has a depth channel."""
+        return self.primary == "depth" or any(n in Z_NAMES for n in self.channel_names)
+
+    def __repr__(self) -> str:
+        return f"Image({self.name!r})"
+
+
+@dataclass
+class Context:
+    """The state of one run of the command line (one frame)."""
+
+    command_line: str
+    settings: dict
+    stack: list = field(default_factory=list)
+    out: object = None
+    err: object = None
+    frame: int | None = None
+    #: -d: 'half', 'float' or another OIIO type name; None = as read.
+    output_format: str | None = None
+    #: Thresholds of --diff (oiiotool's defaults).
+    diff: dict = field(
+        default_factory=lambda: {
+            "fail": 1e-6,
+            "failpercent": 0.0,
+            "hardfail": math.inf,
+            "warn": 1e-6,
+            "warnpercent": 0.0,
+            "hardwarn": math.inf,
+        }
+    )
+    #: The first image read: its per-channel formats are the default output.
+    first_input: Image | None = None
+    rc: int = 0
+
+    def __post_init__(self):
+        if self.out is None:
+            self.out = sys.stdout
+        if self.err is None:
+            self.err = sys.stderr
+
+    @property
+    def verbose(self) -> bool:
+        return bool(self.settings.get("verbose")) and not self.settings.get("quiet")
+
+    def print(self, text: str = "") -> None:
+        """Write a line to standard output (not in quiet mode)."""
+        if not self.settings.get("quiet"):
+            self.out.write(text + "\n")
+
+    def warning(self, command: str, message: str) -> None:
+        """``reshadow WARNING: -cmd : message`` on standard error."""
+        self.err.write(f"reshadow WARNING: {command} : {message}\n")
+
+    def error(self, command: str, message: str) -> None:
+        """oiiotool's error format, with the full command line."""
+        self.err.write(
+            f"reshadow ERROR: {command} : {message}\n"
+            f"Full command line was:\n> {self.command_line}\n"
+        )
+
+
+@dataclass
+class Op:
+    """One command as invoked: its arguments, modifiers and the run context."""
+
+    command: object
+    token: str
+    args: list
+    options: Options
+    ctx: Context
+
+    @property
+    def name(self) -> str:
+        """One-dash display name (``-zcomposite``)."""
+        return self.command.display
+
+    def warn(self, message: str) -> None:
+        self.ctx.warning(self.name, message)
+
+    def arg(self, i: int) -> str:
+        return self.args[i]
+
+    def fail(self, message: str):
+        """Raise the CommandError that the CLI prints for this command."""
+        raise CommandError(message)

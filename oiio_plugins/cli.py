@@ -1,0 +1,630 @@
+"""The ``reshadow`` command line, in oiiotool's conventions.
+
+The command line is processed left to right. A file name pushes an image on
+a stack; a command pops its inputs (in command-line order: A is the first
+read), runs, and pushes its result; ``-o FILE`` writes the top image.
+Modifiers follow a command after colons (``--zcomposite:filter=box``).
+A frame wildcard (``img.#.exr``) runs the whole command line once per frame.
+
+Differences from oiiotool, on purpose:
+
+* an unknown modifier is a warning (oiiotool ignores it silently);
+* ``-o`` refuses to overwrite any input of the command line, and checks
+  that every output directory exists and is writable before anything runs;
+  every write goes through a temporary file and a rename, so a failure
+  leaves no partial file and never touches an existing one;
+* ``-n`` prints the commands that would run, for each frame, and runs none.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import sys
+from dataclasses import dataclass, field
+
+from . import _frames
+from ._options import CommandError, Options, extract_options
+from ._registry import COMMANDS, command, display_name, load_commands, lookup
+from ._runtime import Context, Image, Op
+
+__all__ = ["main", "run_frame"]
+
+PROG = "reshadow"
+
+_HEADER = f"""\
+{PROG} -- depth-image compositing and reshadowing, in oiiotool's conventions
+
+Usage: {PROG} [filename|command]...
+
+  * The command line is processed in order, LEFT to RIGHT, on a STACK of
+    images: a file name pushes an image; a command pops its inputs (the first
+    read is A), and pushes its result; -o FILE writes the top image.
+  * One or two dashes are equivalent (-zcomposite, --zcomposite).
+  * Modifiers follow a command after colons: --zcomposite:filter=box:n=3;
+    values may be quoted ('a:b' or "a:b"). An unknown modifier is a warning.
+  * A frame wildcard runs the whole command line once per frame:
+        {PROG} --frames 1-24 fg.#.exr bg.#.exr --zcomposite -o comp.#.exr
+    (# = 4 digits or --framepadding, @ = one digit, %04d printf style).
+"""
+
+_SETTINGS_DEFAULTS = {
+    "verbose": False,
+    "quiet": False,
+    "dry_run": False,
+    "no_error_exit": False,
+    "frames": None,
+    "framepadding": 4,
+    "parallel_frames": False,
+    "progress": False,
+    "skip_bad_frames": False,
+    "maxpixels": None,
+    "info": False,
+    "help": False,
+    "version": False,
+}
+
+_GENERAL = "General flags"
+_FRAMES = "Frame sequences"
+#: --help lists these sections first; others follow in registration order.
+_SECTION_ORDER = (
+    _GENERAL,
+    "Reading and writing images",
+    "Image stack manipulation",
+    "Metadata and channels",
+    "Image operations (OpenImageIO)",
+    "Geometry",
+    "Comparing images",
+    "Depth compositing",
+    _FRAMES,
+)
+
+
+def _flag(name, key, help, metavars=(), aliases=(), section=_GENERAL):
+    command(
+        name,
+        metavars=metavars,
+        help=help,
+        section=section,
+        kind="flag",
+        aliases=aliases,
+        options={},
+    )(key)
+
+
+_flag("--help", "help", "Print this help (every command with its options)")
+_flag("--version", "version", "Print the version")
+_flag("-v", "verbose", "Verbose status messages")
+_flag("-q", "quiet", "Quiet mode (no printed output but errors and warnings)")
+_flag(
+    "-n",
+    "dry_run",
+    "Dry run: print the commands that would run, for each frame; run none",
+    aliases=("--dry-run",),
+)
+_flag(
+    "--no-error-exit",
+    "no_error_exit",
+    "Do not stop on an error; go on with the next command (danger!)",
+)
+_flag(
+    "--info",
+    "info",
+    "Print resolution and basic info on every input; metadata too with -v",
+)
+_flag(
+    "--maxpixels",
+    "maxpixels",
+    "Largest image accepted from a file header (default 8192x8192)",
+    ("N",),
+)
+_flag(
+    "--frames",
+    "frames",
+    "Frame range for wildcards (1-24, 1-24x2, 1,3,5)",
+    ("RANGE",),
+    section=_FRAMES,
+)
+_flag(
+    "--framepadding",
+    "framepadding",
+    "Digits of each # wildcard (default 4)",
+    ("NDIGITS",),
+    section=_FRAMES,
+)
+_flag(
+    "--parallel-frames",
+    "parallel_frames",
+    "Run frames in a pool of processes, one per CPU (outputs as serial)",
+    section=_FRAMES,
+)
+_flag(
+    "--skip-bad-frames",
+    "skip_bad_frames",
+    "On an error, report it and go on with the next frame",
+    section=_FRAMES,
+)
+_flag(
+    "--progress",
+    "progress",
+    "Show a progress bar over frames (default: when stderr is a terminal)",
+    section=_FRAMES,
+)
+
+
+class _ParseError(Exception):
+    def __init__(self, command: str, message: str):
+        super().__init__(message)
+        self.command = command
+
+
+@dataclass
+class Step:
+    """One element of the command line: a file to read or a command."""
+
+    command: object  # Command, or None for a file name
+    token: str
+    args: list = field(default_factory=list)
+    options: dict = field(default_factory=dict)
+
+    @property
+    def display(self) -> str:
+        return "-i" if self.command is None else self.command.display
+
+    def expanded(self, frame: int | None, padding: int) -> Step:
+        if frame is None:
+            return self
+        if self.command is None:
+            return Step(None, _frames.expand(self.token, frame, padding))
+        args = [_frames.expand(a, frame, padding) for a in self.args]
+        return Step(self.command, self.token, args, self.options)
+
+    def text(self) -> str:
+        return " ".join([self.token, *self.args])
+
+    @property
+    def input_path(self) -> str | None:
+        if self.command is None:
+            return self.token
+        return self.args[0] if self.command.reads else None
+
+    @property
+    def output_path(self) -> str | None:
+        return (
+            self.args[0] if self.command is not None and self.command.writes else None
+        )
+
+
+def _is_command_token(tok: str) -> bool:
+    if not tok.startswith("-") or len(tok) < 2:
+        return False
+    try:
+        float(tok)  # "-1" or "-0.5" is a value, not a command
+        return False
+    except ValueError:
+        return True
+
+
+def parse(argv: list[str]) -> tuple[dict, list[Step], list[tuple[str, str]]]:
+    """Parse the command line into run-wide settings and ordered steps.
+
+    Returns
+    -------
+    settings : dict
+    steps : list of Step
+    warnings : list of (command, message)
+
+    Raises
+    ------
+    _ParseError
+        Unknown command, missing argument, bad flag value.
+    """
+    load_commands()
+    settings = dict(_SETTINGS_DEFAULTS)
+    steps: list[Step] = []
+    warnings: list[tuple[str, str]] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        i += 1
+        if not _is_command_token(tok):
+            steps.append(Step(None, tok))
+            continue
+        cmd = lookup(tok)
+        if cmd is None:
+            raise _ParseError(
+                display_name(tok),
+                f"unknown command {tok.split(':', 1)[0]!r} (see {PROG} --help)",
+            )
+        nargs = len(cmd.metavars)
+        if i + nargs > len(argv):
+            got = len(argv) - i
+            raise _ParseError(
+                cmd.display,
+                f"needs {nargs} argument{'s' if nargs > 1 else ''} "
+                f"({' '.join(cmd.metavars)}), got {got}",
+            )
+        args = argv[i : i + nargs]
+        i += nargs
+        _, options = extract_options(tok)
+        for name in Options(options, cmd.options).unknown():
+            known = ", ".join(cmd.options) or "none"
+            warnings.append(
+                (cmd.display, f"unknown modifier {name!r} (known: {known})")
+            )
+        if cmd.kind == "flag":
+            settings[cmd.impl] = args[0] if args else True
+            continue
+        steps.append(Step(cmd, tok, args, options))
+    for key in ("maxpixels", "framepadding"):
+        if settings[key] is not None and not isinstance(settings[key], int):
+            try:
+                settings[key] = int(settings[key])
+                if settings[key] < 1:
+                    raise ValueError
+            except ValueError:
+                raise _ParseError(
+                    f"-{key}", f"expected a positive integer, got {settings[key]!r}"
+                ) from None
+    return settings, steps, warnings
+
+
+def help_text() -> str:
+    """Every command, grouped by section, with its options."""
+    load_commands()
+    sections: dict[str, list] = {name: [] for name in _SECTION_ORDER}
+    for cmd in COMMANDS.values():
+        sections.setdefault(cmd.section, []).append(cmd)
+    lines = [_HEADER]
+    for section, cmds in sections.items():
+        if not cmds:
+            continue
+        lines.append(f"{section}:")
+        for cmd in cmds:
+            usage = " ".join([cmd.name, *cmd.metavars])
+            if cmd.aliases:
+                usage += ", " + ", ".join(cmd.aliases)
+            pad = max(30 - len(usage), 2)
+            lines.append(f"    {usage}{' ' * pad}{cmd.help}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------
+# Running
+
+
+def _user_error(exc: BaseException) -> str | None:
+    """The message to print for an error the user can act on, else None."""
+    if isinstance(exc, CommandError | ValueError | ImportError):
+        return str(exc)
+    if isinstance(exc, OSError):
+        if exc.filename:
+            return f"{exc.filename}: {exc.strerror or exc}"
+        return str(exc)
+    io_mod = sys.modules.get("reshadow.io")
+    if io_mod is not None and isinstance(exc, io_mod.OIIOError):
+        return str(exc)
+    return None
+
+
+def _ninputs(step: Step) -> int:
+    cmd = step.command
+    n = cmd.ninputs
+    if cmd.ninputs_from:
+        n = Options(step.options).get_int(cmd.ninputs_from, n)
+        if n < 1:
+            raise CommandError(
+                f"Invalid value {n} for modifier {cmd.ninputs_from!r} (expected >= 1)"
+            )
+    return n
+
+
+def _too_few(need: int, stack: list) -> CommandError:
+    have = len(stack)
+    names = f" ({', '.join(img.name for img in stack)})" if stack else ""
+    return CommandError(
+        f"needs {need} image{'s' if need > 1 else ''} on the stack, "
+        f"but there {'is' if have == 1 else 'are'} {have}{names}"
+    )
+
+
+def _push_result(ctx: Context, result, step: Step, inputs: list) -> None:
+    """Push what a command returned (an image, several, or nothing)."""
+    if result is None:
+        return
+    items = result if isinstance(result, tuple | list) else (result,)
+    label = step.command.display.lstrip("-")
+    for item in items:
+        if not isinstance(item, Image):
+            kw = {"depth": item} if hasattr(item, "rgba") else {"buf": item}
+            name = f"{label}({', '.join(i.name for i in inputs)})"
+            item = Image(name=name, max_pixels=ctx.settings["maxpixels"], **kw)
+        ctx.stack.append(item)
+
+
+def _read(ctx: Context, path: str, options: dict) -> None:
+    opts = Options(options)
+    img = Image.from_file(
+        path,
+        zeroisinf=opts.get_bool("zeroisinf", False),
+        depth_path=opts.get_str("depth"),
+        max_pixels=ctx.settings["maxpixels"],
+    )
+    if ctx.first_input is None:
+        ctx.first_input = img
+    ctx.stack.append(img)
+    if ctx.settings["info"]:
+        from .commands.io import print_info
+
+        print_info(ctx, img, verbose=ctx.verbose)
+
+
+def _run_op(ctx: Context, step: Step) -> None:
+    cmd = step.command
+    need = _ninputs(step)
+    if len(ctx.stack) < need:
+        raise _too_few(need, ctx.stack)
+    inputs = ctx.stack[len(ctx.stack) - need :] if need else []
+    del ctx.stack[len(ctx.stack) - need :]
+    op = Op(cmd, step.token, list(step.args), Options(step.options, cmd.options), ctx)
+    if ctx.verbose:
+        ctx.print(f"{PROG}: {step.text()}")
+    try:
+        result = cmd.impl(op, *inputs)
+    except BaseException:
+        ctx.stack.extend(inputs)  # --no-error-exit goes on with the stack as it was
+        raise
+    _push_result(ctx, result, step, inputs)
+
+
+def run_steps(ctx: Context, steps: list[Step]) -> int:
+    """Run one frame's steps in order; errors are caught and printed here."""
+    pending: Step | None = None  # a command given before its inputs
+
+    def run(step: Step) -> None:
+        if step.command is None:
+            _read(ctx, step.token, {})
+        elif step.command.reads:
+            _read(ctx, step.args[0], step.options)
+        else:
+            _run_op(ctx, step)
+
+    current = None
+    for index, step in enumerate(steps):
+        try:
+            current = step
+            pushes = step.command is None or step.command.reads
+            if pending is not None and not pushes:
+                current = pending
+                raise _too_few(_ninputs(pending), ctx.stack)
+            if (
+                not pushes
+                and step.command.ninputs
+                and len(ctx.stack) < _ninputs(step)
+                and pending is None
+                and any(s.input_path is not None for s in steps[index + 1 :])
+            ):
+                pending = step  # postponed until its inputs are read
+                continue
+            run(step)
+            if pending is not None and len(ctx.stack) >= _ninputs(pending):
+                current, pending = pending, None
+                run(current)
+        except Exception as exc:  # the one place errors are reported
+            message = _user_error(exc)
+            if message is None:
+                raise
+            ctx.error(current.display, message)
+            ctx.rc = 1
+            pending = None
+            if not ctx.settings["no_error_exit"]:
+                return ctx.rc
+    if pending is not None:
+        ctx.error(pending.display, str(_too_few(_ninputs(pending), ctx.stack)))
+        ctx.rc = 1
+    return ctx.rc
+
+
+def _frames_of(settings: dict, steps: list[Step]) -> list[int | None]:
+    words = [a for s in steps for a in ([s.token] if s.command is None else s.args)]
+    if not any(_frames.has_wildcard(w) for w in words):
+        if settings["frames"] is not None:
+            return _frames.parse_frame_range(settings["frames"])
+        return [None]
+    if settings["frames"] is not None:
+        return _frames.parse_frame_range(settings["frames"])
+    for s in steps:
+        path = s.input_path
+        if path and _frames.has_wildcard(path):
+            found = _frames.find_frames(path, settings["framepadding"])
+            if not found:
+                raise _ParseError(
+                    s.display, f"no files match {path} (give the range with --frames)"
+                )
+            return found
+    raise _ParseError(
+        "-frames", "wildcards but no input sequence: give the range with --frames"
+    )
+
+
+def _same_file(a: str, b: str) -> bool:
+    if os.path.exists(a) and os.path.exists(b):
+        return os.path.samefile(a, b)
+    return os.path.realpath(a) == os.path.realpath(b)
+
+
+def _check_paths(steps: list[Step]) -> tuple[str, str] | None:
+    """Check outputs and inputs before anything runs: (command, message) or None."""
+    inputs: list[str] = []
+    written: list[str] = []
+    for step in steps:
+        path = step.input_path
+        if path is not None:
+            if not any(_same_file(path, w) for w in written) and not os.path.exists(
+                path
+            ):
+                return step.display, f"{path}: no such file"
+            inputs.append(path)
+        out = step.output_path
+        if out is None:
+            continue
+        targets = [out]
+        if out.lower().endswith(".png") and step.command.name == "-o":
+            stem, ext = os.path.splitext(out)
+            targets.append(f"{stem}.Z{ext}")  # reshadow.io's depth sidecar
+        for target in targets:
+            for path in inputs + [s.input_path for s in steps if s.input_path]:
+                if _same_file(target, path):
+                    return step.display, (
+                        f"refusing to overwrite the input {path} (write elsewhere)"
+                    )
+        directory = os.path.dirname(out) or "."
+        if not os.path.exists(directory):
+            return step.display, f"{out}: output directory {directory} does not exist"
+        if not os.path.isdir(directory):
+            return step.display, f"{out}: {directory} is not a directory"
+        if not os.access(directory, os.W_OK):
+            return step.display, f"{out}: output directory {directory} is not writable"
+        if os.path.isdir(out):
+            return step.display, f"{out}: is a directory"
+        written.append(out)
+    return None
+
+
+def run_frame(
+    argv: list[str], frame: int | None, settings: dict, steps: list[Step], out, err
+) -> int:
+    """Run the whole command line for one frame (wildcards expanded)."""
+    ctx = Context(f"{PROG} {' '.join(argv)}", settings, out=out, err=err, frame=frame)
+    concrete = [s.expanded(frame, settings["framepadding"]) for s in steps]
+    if settings["dry_run"]:
+        ctx.out.write(f"{PROG} {' '.join(s.text() for s in concrete)}\n")
+        return 0
+    return run_steps(ctx, concrete)
+
+
+def _frame_worker(job) -> tuple[int, str, str]:
+    """Process-pool entry: run one frame, return (rc, stdout, stderr)."""
+    argv, frame = job
+    settings, steps, _ = parse(argv)
+    out, err = io.StringIO(), io.StringIO()
+    rc = run_frame(argv, frame, settings, steps, out, err)
+    return rc, out.getvalue(), err.getvalue()
+
+
+class _Progress:
+    """A progress bar over frames on stderr (tqdm when it is installed)."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.bar = None
+        self.total = total
+        self.done = 0
+        self.enabled = enabled and total > 1
+        if self.enabled:
+            try:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, unit="frame", file=sys.stderr)
+            except ImportError:
+                self.bar = None
+
+    def update(self) -> None:
+        self.done += 1
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.update(1)
+        else:
+            sys.stderr.write(f"\r{PROG}: frame {self.done}/{self.total}")
+            if self.done == self.total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the ``reshadow`` command line; return the exit status.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments (without the program name); default ``sys.argv[1:]``.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    boot = Context(f"{PROG} {' '.join(argv)}", dict(_SETTINGS_DEFAULTS))
+    try:
+        settings, steps, warnings = parse(argv)
+        if settings["help"] or not argv:
+            sys.stdout.write(help_text())
+            return 0
+        if settings["version"]:
+            from reshadow import __version__
+
+            sys.stdout.write(f"{PROG} {__version__}\n")
+            return 0
+        for cmd, message in warnings:
+            boot.warning(cmd, message)
+        frames = _frames_of(settings, steps)
+    except _ParseError as exc:
+        boot.error(exc.command, str(exc))
+        return 1
+    except ValueError as exc:
+        boot.error("-frames", str(exc))
+        return 1
+
+    # Checks before anything runs: outputs never overwrite inputs, and every
+    # output directory exists and is writable
+    good: list[int | None] = []
+    rc = 0
+    for frame in frames:
+        problem = _check_paths(
+            [s.expanded(frame, settings["framepadding"]) for s in steps]
+        )
+        if problem is None:
+            good.append(frame)
+            continue
+        boot.error(*problem)
+        rc = 1
+        if not settings["skip_bad_frames"]:
+            return rc
+
+    progress = _Progress(len(good), settings["progress"] or sys.stderr.isatty())
+    try:
+        if settings["parallel_frames"] and len(good) > 1 and not settings["dry_run"]:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            workers = min(os.cpu_count() or 1, len(good))
+            # spawn: OpenImageIO's thread pools do not survive a fork safely
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(workers, mp_context=context) as pool:
+                results = pool.map(_frame_worker, [(argv, f) for f in good])
+                for frame_rc, out, err in results:
+                    sys.stdout.write(out)
+                    sys.stderr.write(err)
+                    progress.update()
+                    rc = max(rc, frame_rc)
+                    if frame_rc and not settings["skip_bad_frames"]:
+                        break
+        else:
+            for frame in good:
+                frame_rc = run_frame(
+                    argv, frame, settings, steps, sys.stdout, sys.stderr
+                )
+                progress.update()
+                rc = max(rc, frame_rc)
+                if frame_rc and not settings["skip_bad_frames"]:
+                    break
+    finally:
+        progress.close()
+    if rc and settings["skip_bad_frames"] and len(frames) > 1 and not settings["quiet"]:
+        boot.warning("-skip-bad-frames", "some frames failed (see the errors above)")
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

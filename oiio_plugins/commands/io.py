@@ -1,0 +1,214 @@
+"""Reading, writing and describing images: -i, -o, -d, --preview, --printinfo."""
+
+from __future__ import annotations
+
+import os
+
+from .._options import CommandError
+from .._registry import command
+from .._runtime import Z_NAMES, Image, check_buf, oiio
+
+_READ = "Reading and writing images"
+
+#: Output data types accepted by -d and -o:type= (OIIO's names).
+_TYPES = (
+    "float",
+    "half",
+    "double",
+    "uint8",
+    "uint16",
+    "uint32",
+    "int8",
+    "int16",
+    "int32",
+)
+#: Formats without float pixels, where depth is stored quantized by the contract.
+_QUANTIZED = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp", ".ppm")
+
+
+@command(
+    "-i",
+    metavars=("FILENAME",),
+    reads=True,
+    section=_READ,
+    help="Read a file (same as naming it) "
+    "(options: zeroisinf=0, depth=) depth= names a depth-only image to pair with it",
+)
+def _input(op):  # pragma: no cover - reads are run by the CLI itself
+    raise CommandError("-i is handled by the command line")
+
+
+def _write_formats(ctx, img: Image, requested: str | None):
+    """Per-channel write formats, or None to write the buffer as it is.
+
+    oiiotool's rule: an explicit request wins; an unmodified input keeps its
+    file's formats; a computed image takes the first input's formats. Depth
+    stays float under ``half``: half would turn 70000 into inf and 1e-8 into 0.
+    """
+    o = oiio()
+    names = list(img.buf.spec().channelnames)
+    if requested:
+        if requested not in _TYPES:
+            raise CommandError(
+                f"unknown data type {requested!r} (expected one of {', '.join(_TYPES)})"
+            )
+        base = o.TypeDesc(requested)
+        keep_z = base.basetype == o.HALF
+        return tuple(o.FLOAT if keep_z and n in Z_NAMES else base for n in names)
+    if img.is_direct_read or ctx.first_input is None:
+        return None
+    first = ctx.first_input.header()
+    formats = list(first.channelformats) or [first.format] * first.nchannels
+    by_name = dict(zip(first.channelnames, formats, strict=False))
+    return tuple(by_name.get(n, first.format) for n in names)
+
+
+def write_image(op, img: Image, path: str) -> None:
+    """Write `img` atomically by the options of `op` (-o)."""
+    from reshadow.io import atomic_write, write_depth_image
+
+    opts = op.options
+    zbytes = opts.get_int("zbytes", None)
+    requested = opts.get_str("type") or op.ctx.output_format
+    if opts.get_bool("half", False):
+        requested = "half"
+    ext = os.path.splitext(path)[1].lower()
+    if zbytes is not None or (ext in _QUANTIZED and img.has_z):
+        # The contract's quantized depth (zbytes, zmin, zmax) for integer files
+        write_depth_image(
+            img.depth(),
+            path,
+            zbytes=zbytes,
+            zmin=opts.get_float("zmin", None),
+            zmax=opts.get_float("zmax", None),
+        )
+        return
+    buf = img.buf
+    formats = _write_formats(op.ctx, img, requested)
+    if formats is not None:
+        buf.set_write_format(formats)
+    atomic_write(buf, path)
+
+
+@command(
+    "-o",
+    ninputs=1,
+    metavars=("FILENAME",),
+    writes=True,
+    section=_READ,
+    help="Write the top image (atomically; never over an input) "
+    "(options: type=, half=0, zbytes=, zmin=, zmax=) "
+    "zbytes=1..4 quantizes depth as the contract says",
+)
+def _output(op, img):
+    write_image(op, img, op.args[0])
+    return img
+
+
+@command(
+    "-d",
+    metavars=("TYPE",),
+    section=_READ,
+    help="Data type of later outputs: float, half (depth stays float), uint8, "
+    "uint16 ...",
+)
+def _datatype(op):
+    kind = op.args[0]
+    if "=" in kind:
+        raise CommandError(
+            f"per-channel types ({kind!r}) are not supported; use -d TYPE"
+        )
+    if kind not in _TYPES:
+        raise CommandError(
+            f"unknown data type {kind!r} (expected one of {', '.join(_TYPES)})"
+        )
+    op.ctx.output_format = kind
+
+
+@command(
+    "--preview",
+    ninputs=1,
+    metavars=("FILENAME",),
+    writes=True,
+    section=_READ,
+    help="Write the top image as an sRGB PNG a person can look at "
+    "(options: background=) background=R,G,B is composited under it",
+)
+def _preview(op, img):
+    from reshadow.io import write_preview_png
+
+    background = op.options.get_str("background")
+    if background is not None:
+        try:
+            background = [float(x) for x in background.split(",")]
+        except ValueError:
+            raise CommandError(
+                f"Invalid value {op.options['background']!r} for modifier "
+                "'background' (expected R,G,B)"
+            ) from None
+        if len(background) == 1:
+            background *= 3
+        if len(background) != 3:
+            raise CommandError("modifier 'background' needs 1 or 3 numbers")
+    if img.has_z:
+        source = img.depth()
+    else:
+        o = oiio()
+        buf = img.buf
+        pixels = check_buf(buf, img.name).get_pixels(o.FLOAT)
+        n = pixels.shape[-1]
+        source = pixels[..., 0] if n < 3 else pixels[..., : min(n, 4)]
+        if n == 3:
+            import numpy as np
+
+            source = np.concatenate([source, np.ones_like(source[..., :1])], axis=-1)
+    write_preview_png(source, op.args[0], background=background)
+    return img
+
+
+def print_info(ctx, img: Image, *, verbose: bool = False) -> None:
+    """One line per image as oiiotool's --info prints it; metadata if verbose."""
+    spec = img.header()
+    fmt = str(spec.format)
+    name = img.name
+    size = f"{spec.width:4d} x {spec.height:4d}"
+    kind = ""
+    if img.path is not None:
+        reader = oiio().ImageInput.open(img.path)
+        if reader is not None:
+            kind = " " + reader.format_name()
+            reader.close()
+    ctx.print(f"{name:<20} : {size}, {spec.nchannels} channel, {fmt}{kind}")
+    if not verbose:
+        return
+    ctx.print(f"    channel list: {', '.join(spec.channelnames)}")
+    if (spec.full_width, spec.full_height, spec.full_x, spec.full_y) != (
+        spec.width,
+        spec.height,
+        spec.x,
+        spec.y,
+    ):
+        ctx.print(
+            f"    full/display size: {spec.full_width} x {spec.full_height}"
+            f" at {spec.full_x},{spec.full_y}"
+        )
+    for attr in spec.extra_attribs:
+        value = attr.value
+        if isinstance(value, tuple):
+            value = ", ".join(
+                f"{v:g}" if isinstance(v, float) else str(v) for v in value
+            )
+        elif isinstance(value, str):
+            value = f'"{value}"'
+        ctx.print(f"    {attr.name}: {value}")
+
+
+@command(
+    "--printinfo",
+    ninputs=1,
+    section=_READ,
+    help="Print the size, channels and metadata of the top image (options: verbose=1)",
+)
+def _printinfo(op, img):
+    print_info(op.ctx, img, verbose=op.options.get_bool("verbose", True))
+    return img
