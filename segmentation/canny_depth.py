@@ -1,0 +1,569 @@
+"""Depth edges by OpenCV's Canny on relative depth, and their classes.
+
+The thesis (section 4.2.2) proposes finding object boundaries by running an
+edge detector on the depth image "considered as intensity information, that
+is each depth value is mapped to a displayable greyscale value". Done
+literally this throws away what matters: an 8-bit grey image of a scene that
+spans 1 to 100 units has steps of 0.4 units, and a fixed intensity threshold
+means a 10 cm step is an edge at 1 m and noise at 100 m. Here instead:
+
+* Depth is never quantized: the detector works on ``log(depth)``, whose
+  differences are relative depth jumps (a 1 cm step 1 m away and a 10 cm step
+  10 m away are the same jump, and scaling a scene about the eye changes
+  nothing).
+* Only *jumps* are edges, not slopes. A surface seen at a grazing angle has a
+  large depth gradient but no discontinuity; a jump is a pixel-to-pixel
+  difference that stands out over the differences beside it (the "excess",
+  see :func:`jump_excess`). Smooth curvature and creases never stand out:
+  across a crease the slope changes, but the difference at the crease lies
+  between the slopes on either side. So the thesis' prism ridge (fig. 4.2's
+  discussion) is not a boundary, as it must not be.
+* The excess is handed to ``cv2.Canny`` in its gradient form
+  (``cv2.Canny(dx, dy, threshold1, threshold2, L2gradient=True)``, int16
+  gradients), so OpenCV does the non-maximum suppression and the hysteresis
+  that links a boundary across places where the jump weakens.
+* No-depth pixels (+inf, NaN) take part in no difference: a pair with a
+  no-depth end has no difference, so nothing is invented across the border
+  of the sky; such pixels' neighbours are classed ``NAN_BOUNDARY``.
+
+Edge classes follow the Point Cloud Library's organized edge detection:
+``OCCLUDING`` is the near side of a jump, ``OCCLUDED`` the far side,
+``HIGH_CURVATURE`` a crease (normals turn, depth is continuous) and
+``NAN_BOUNDARY`` a pixel next to no depth.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+from typing import Literal
+
+import numpy as np
+
+from reshadow._instrument import count
+from reshadow._validation import check_depth, validate_method
+
+__all__ = [
+    "EdgeClass",
+    "depth_edges",
+    "classify_edges",
+    "jump_excess",
+    "DEFAULT_LOW",
+    "DEFAULT_HIGH",
+    "DEFAULT_CREASE_ANGLE",
+    "GRADIENT_SCALE",
+]
+
+#: Hysteresis thresholds of the Canny depth edges, as relative depth jumps
+#: across one pixel (0.02 = the far side is 2 % deeper than the near side),
+#: in excess of the slope on either side. Chosen by measurement
+#: (examples/segmentation_experiments.py --sweep): on the example scenes at
+#: 320x240 every threshold pair from 1 %/2 % to 4 %/8 % gives the same
+#: regions, because a real occlusion in those scenes is a jump of 10 % or
+#: more while the largest slope change of a continuous surface is far under
+#: 1 %; the pair sits low in that plateau so that shallow occlusions (a ball
+#: just above a plane) are still found, and high enough that 16-bit quantized
+#: depth (steps of 2e-4 relative) and float16 depth (5e-4) stay silent.
+DEFAULT_LOW = 0.01
+DEFAULT_HIGH = 0.02
+
+#: Angle between the normals two pixels apart, in degrees, above which a
+#: pixel is a crease (HIGH_CURVATURE). A sphere 20 pixels in radius turns its
+#: normal ~6 degrees over two pixels away from its silhouette; a box edge or
+#: a prism ridge turns it 45 to 90.
+DEFAULT_CREASE_ANGLE = 20.0
+
+#: int16 units per unit of log depth in the gradients given to cv2.Canny.
+#: Why 2048: a relative jump of 1 % is ~20 units, so thresholds resolve to
+#: 0.05 %; the int16 ceiling (32767) is a log jump of 16 (a depth ratio of
+#: 9e6), far above any threshold, so clipping only flattens jumps that are
+#: edges anyway. The L2 magnitude OpenCV computes, dx^2 + dy^2 in int32,
+#: cannot overflow: 2 * 32767^2 < 2^31.
+GRADIENT_SCALE = 2048.0
+
+#: Luminance gradient (per pixel, linear [0, 1] units) of a colour edge:
+#: Canny hysteresis thresholds for the optional colour-seeded edges.
+COLOR_LOW, COLOR_HIGH = 0.05, 0.10
+#: A colour edge splits regions only where the depth also jumps by at least
+#: this fraction of `low` (a "weak" jump): colour alone (texture, shading)
+#: never splits an object.
+COLOR_WEAK_FRACTION = 0.25
+
+
+class EdgeClass(IntEnum):
+    """Edge classes of :func:`classify_edges` (the Point Cloud Library's)."""
+
+    NONE = 0
+    #: Near side of a depth jump: this surface hides the one behind.
+    OCCLUDING = 1
+    #: Far side of a depth jump: hidden in part by the near side.
+    OCCLUDED = 2
+    #: A crease: normals change, depth is continuous. Never a boundary.
+    HIGH_CURVATURE = 3
+    #: Next to a pixel with no depth.
+    NAN_BOUNDARY = 4
+
+
+# --------------------------------------------------------------------------
+# relative depth and its jumps
+
+
+def _log_depth(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """log(depth) (NaN where no depth) and the valid mask.
+
+    Zero depth (a point on the eye) has no relative scale: it counts as no
+    depth here.
+    """
+    valid = np.isfinite(z) & (z > 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ld = np.log(np.where(valid, z, np.nan), dtype=np.float32)
+    return ld, valid
+
+
+def _smooth(ld: np.ndarray, valid: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur of valid log depths only (normalized convolution)."""
+    import cv2
+
+    w = valid.astype(np.float32)
+    num = cv2.GaussianBlur(np.where(valid, ld, 0).astype(np.float32), (0, 0), sigma)
+    den = cv2.GaussianBlur(w, (0, 0), sigma)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = num / den
+    out[~valid] = np.nan
+    return out
+
+
+def _pair_excess(d: np.ndarray, axis: int) -> np.ndarray:
+    """Excess of each pair difference over the ones before and after it.
+
+    `d` holds the differences along `axis` (NaN for a pair with a no-depth
+    end). Returns ``|d_k| - max(|d_{k-1}|, |d_{k+1}|)``, where a missing
+    neighbour (image border, no depth) stands in as the other neighbour:
+    slopes are not invented, and a jump next to a hole is judged against the
+    slope on its other side. 0 where the pair itself is missing.
+    """
+    a = np.abs(d)
+    before = np.full_like(a, np.nan)
+    after = np.full_like(a, np.nan)
+    sl = [slice(None)] * 2
+    s0, s1 = list(sl), list(sl)
+    s0[axis], s1[axis] = slice(1, None), slice(None, -1)
+    before[tuple(s0)] = a[tuple(s1)]
+    after[tuple(s1)] = a[tuple(s0)]
+    before = np.where(np.isnan(before), after, before)
+    after = np.where(np.isnan(after), before, after)
+    side = np.fmax(before, after)
+    side = np.where(np.isnan(side), 0, side)
+    ex = a - side
+    return np.where(np.isnan(ex), 0, ex).astype(np.float32)
+
+
+def jump_excess(
+    depth,
+    *,
+    sigma: float | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Relative depth jumps between 4-neighbours, in excess of the slopes.
+
+    Parameters
+    ----------
+    depth : array_like of shape (M, N)
+        Depth; +inf, NaN (and 0) mean no depth.
+    sigma : float, optional
+        Gaussian blur of log depth (pixels) before differencing, for noisy
+        depth (stereo). If None or 0, none: rendered depth is noise-free and
+        a blur would turn jumps into slopes.
+
+    Returns
+    -------
+    dx : ndarray of float32, shape (M, N - 1)
+        ``log z[:, j + 1] - log z[:, j]``, NaN where either end has no depth.
+    ex : ndarray of float32, shape (M, N - 1)
+        Excess of ``|dx|`` over the horizontal differences on either side
+        (0 where the pair is missing); > 0 only at a jump.
+    dy, ey : ndarray of float32, shape (M - 1, N)
+        The same down the columns.
+    """
+    z = check_depth(depth)
+    ld, valid = _log_depth(z)
+    if sigma:
+        ld = _smooth(ld, valid, float(sigma))
+    dx = ld[:, 1:] - ld[:, :-1]
+    dy = ld[1:, :] - ld[:-1, :]
+    return dx, _pair_excess(dx, 1), dy, _pair_excess(dy, 0)
+
+
+def _pixel_field(d: np.ndarray, ex: np.ndarray, axis: int) -> np.ndarray:
+    """Per-pixel signed jump: the larger excess of the two pairs it ends.
+
+    A pixel between pairs k-1 and k along `axis` takes the signed excess of
+    whichever is larger, so both pixels of a jump carry it (as a central
+    difference would) and Canny's non-maximum suppression keeps one of them.
+    """
+    signed = np.where(ex > 0, np.copysign(ex, np.nan_to_num(d)), 0).astype(np.float32)
+    shape = list(ex.shape)
+    shape[axis] += 1
+    lo = np.zeros(shape, np.float32)  # pair ending at the pixel (k - 1)
+    hi = np.zeros(shape, np.float32)  # pair starting at the pixel (k)
+    s_first = [slice(None)] * 2
+    s_last = [slice(None)] * 2
+    s_first[axis] = slice(1, None)
+    s_last[axis] = slice(None, -1)
+    lo[tuple(s_first)] = signed
+    hi[tuple(s_last)] = signed
+    return np.where(np.abs(hi) >= np.abs(lo), hi, lo)
+
+
+def _to_int16(g: np.ndarray) -> np.ndarray:
+    # Scaled so thresholds are relative jumps; clipped into int16 (why: see
+    # GRADIENT_SCALE)
+    return np.clip(np.rint(g * GRADIENT_SCALE), -32767, 32767).astype(np.int16)
+
+
+def _threshold(rel: float) -> float:
+    """A relative jump as a threshold on the scaled log-depth excess."""
+    return float(np.log1p(rel) * GRADIENT_SCALE)
+
+
+def _check_thresholds(low, high) -> tuple[float, float]:
+    low = DEFAULT_LOW if low is None else float(low)
+    # A given `low` alone keeps the default high/low ratio of 2
+    high = max(DEFAULT_HIGH, 2 * low) if high is None else float(high)
+    if not (np.isfinite(low) and low > 0):
+        raise ValueError(f"`low` must be a positive relative jump, got {low}")
+    if not (np.isfinite(high) and high >= low):
+        raise ValueError(f"`high` must be >= `low` ({low}), got {high}")
+    return low, high
+
+
+def _color_edges(rgb, shape) -> np.ndarray:
+    """Canny edges of the colour image's luminance (gradient form, int16)."""
+    import cv2
+
+    arr = np.asarray(rgb, np.float32)
+    if arr.ndim != 3 or arr.shape[:2] != tuple(shape) or arr.shape[2] not in (3, 4):
+        raise ValueError(
+            f"`rgb` must be an array of shape {(*shape, 3)} or {(*shape, 4)}, "
+            f"got shape {arr.shape}"
+        )
+    lum = arr[..., 0] * 0.2126 + arr[..., 1] * 0.7152 + arr[..., 2] * 0.0722
+    lum = np.nan_to_num(lum, nan=0.0, posinf=1.0, neginf=0.0)
+    # Central differences as int16, in the same units as the depth edges
+    gx = np.zeros(shape, np.float32)
+    gy = np.zeros(shape, np.float32)
+    gx[:, 1:-1] = (lum[:, 2:] - lum[:, :-2]) * 0.5
+    gy[1:-1, :] = (lum[2:, :] - lum[:-2, :]) * 0.5
+    e = cv2.Canny(
+        _to_int16(gx),
+        _to_int16(gy),
+        COLOR_LOW * GRADIENT_SCALE,
+        COLOR_HIGH * GRADIENT_SCALE,
+        L2gradient=True,
+    )
+    return e > 0
+
+
+class _Jumps:
+    """Everything the edge and region stages share about one depth image."""
+
+    def __init__(self, depth, *, low, high, sigma, method, rgb=None):
+        import cv2
+
+        method = validate_method(method, ("canny", "ratio"))
+        self.low, self.high = _check_thresholds(low, high)
+        self.z = check_depth(depth)
+        self.shape = self.z.shape
+        self.ld, self.valid = _log_depth(self.z)
+        if sigma:
+            self.ld_s = _smooth(self.ld, self.valid, float(sigma))
+        else:
+            self.ld_s = self.ld
+        ld = self.ld_s
+        self.dx = ld[:, 1:] - ld[:, :-1]
+        self.dy = ld[1:, :] - ld[:-1, :]
+        self.ex = _pair_excess(self.dx, 1)
+        self.ey = _pair_excess(self.dy, 0)
+        self.method = method
+        count("segmentation_pixels", self.z.size)
+        if method == "ratio":
+            # Plain depth-ratio culling: every pair over `high` is a jump, and
+            # the pair's whole difference is its strength (no slope excess)
+            t = np.log1p(self.high)
+            ax = np.nan_to_num(np.abs(self.dx))
+            ay = np.nan_to_num(np.abs(self.dy))
+            jx, jy = ax > t, ay > t
+            self.ex = np.where(jx, ax, 0).astype(np.float32)
+            self.ey = np.where(jy, ay, 0).astype(np.float32)
+            edges = np.zeros(self.shape, bool)
+            edges[:, :-1] |= jx
+            edges[:, 1:] |= jx
+            edges[:-1, :] |= jy
+            edges[1:, :] |= jy
+        else:
+            # Canny on the per-pixel jump field: NMS + hysteresis by OpenCV
+            gx = _pixel_field(self.dx, self.ex, 1)
+            gy = _pixel_field(self.dy, self.ey, 0)
+            edges = (
+                cv2.Canny(
+                    _to_int16(gx),
+                    _to_int16(gy),
+                    _threshold(self.low),
+                    _threshold(self.high),
+                    L2gradient=True,
+                )
+                > 0
+            )
+        if rgb is not None:
+            # Colour edges count only where the depth also jumps a little
+            weak = self._max_excess() >= np.log1p(self.low * COLOR_WEAK_FRACTION)
+            edges |= _color_edges(rgb, self.shape) & weak
+        self.edges = edges & self.valid
+        self._near_far()
+
+    def _max_excess(self) -> np.ndarray:
+        """Largest excess over the four pairs of each pixel."""
+        m = np.zeros(self.shape, np.float32)
+        m[:, :-1] = np.maximum(m[:, :-1], self.ex)
+        m[:, 1:] = np.maximum(m[:, 1:], self.ex)
+        m[:-1, :] = np.maximum(m[:-1, :], self.ey)
+        m[1:, :] = np.maximum(m[1:, :], self.ey)
+        return m
+
+    def _best_pair(self):
+        """Per pixel: the (dr, dc) of its largest-excess pair, and that excess."""
+        h, w = self.shape
+        cand = np.zeros((4, h, w), np.float32)  # right, left, down, up
+        cand[0, :, :-1] = self.ex
+        cand[1, :, 1:] = self.ex
+        cand[2, :-1, :] = self.ey
+        cand[3, 1:, :] = self.ey
+        k = np.argmax(cand, axis=0)
+        return k, np.take_along_axis(cand, k[None], 0)[0]
+
+    def _near_far(self) -> None:
+        """Split edge pixels and their jump partners into near and far sides."""
+        h, w = self.shape
+        k, best = self._best_pair()
+        r, c = np.nonzero(self.edges & (best > 0))
+        kk = k[r, c]
+        dr = np.array([0, 0, 1, -1])[kk]
+        dc = np.array([1, -1, 0, 0])[kk]
+        r2, c2 = r + dr, c + dc
+        near_first = self.ld[r, c] <= self.ld[r2, c2]
+        occluding = np.zeros(self.shape, bool)
+        occluded = np.zeros(self.shape, bool)
+        occluding[r[near_first], c[near_first]] = True
+        occluding[r2[~near_first], c2[~near_first]] = True
+        occluded[r[~near_first], c[~near_first]] = True
+        occluded[r2[near_first], c2[near_first]] = True
+        # A pixel in front of one thing and behind another is occluding
+        occluded &= ~occluding
+        self.occluding = occluding & self.valid
+        self.occluded = occluded & self.valid
+        # Partner-free edge pixels (a colour edge with no jump pair) are kept
+        # as splitting pixels too
+        lone = self.edges & ~(self.occluding | self.occluded)
+        self.occluding |= lone & self.valid
+        self.jump_k, self.jump_best = k, best
+
+    @property
+    def jump_pixels(self) -> np.ndarray:
+        """Pixels on either side of a detected jump (they split regions)."""
+        return self.occluding | self.occluded
+
+
+def depth_edges(
+    depth,
+    *,
+    camera=None,
+    low: float | None = None,
+    high: float | None = None,
+    sigma: float | None = None,
+    method: Literal["canny", "ratio"] = "canny",
+) -> np.ndarray:
+    """Depth-jump edges: Canny on relative depth (thesis section 4.2.2, improved).
+
+    Parameters
+    ----------
+    depth : array_like of shape (M, N)
+        Depth, planar or ray (log depth makes either relative); +inf, NaN and
+        0 mean no depth.
+    camera : Camera, optional
+        Not needed for jumps (accepted so that every function of the package
+        takes the same arguments).
+    low, high : float, optional
+        Canny hysteresis thresholds, as relative depth jumps across one
+        pixel in excess of the neighbouring slopes (0.02 = 2 %). If None,
+        :data:`DEFAULT_LOW` and :data:`DEFAULT_HIGH`.
+    sigma : float, optional
+        Gaussian blur (pixels) of log depth before differencing; None or 0:
+        none (see :func:`jump_excess`).
+    method : {'canny', 'ratio'}
+        'canny': OpenCV's Canny on the jump excess (one pixel per jump,
+        hysteresis links weak stretches). 'ratio': every pixel whose depth
+        ratio to a 4-neighbour exceeds ``1 + high`` (both sides of a jump;
+        slopes count too: the plain culling baseline).
+
+    Returns
+    -------
+    edges : ndarray of bool, shape (M, N)
+        True on both sides of every detected jump (the near and the far
+        pixel); False where there is no depth.
+
+    Raises
+    ------
+    ValueError
+        If `depth` is not a non-empty 2-D array, holds negative values, or
+        the thresholds are not positive with ``high >= low``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> z = np.full((6, 8), 10.0, np.float32); z[:, :4] = 1.0
+    >>> np.nonzero(depth_edges(z)[0])[0].tolist()
+    [3, 4]
+    """
+    return _Jumps(depth, low=low, high=high, sigma=sigma, method=method).jump_pixels
+
+
+def _camera_points(z: np.ndarray, camera) -> np.ndarray:
+    """Camera-space points of the pixels (NaN where no depth)."""
+    from reshadow.camera import Camera
+
+    if camera is None:
+        # Image-space stand-in: a pinhole with focal length = the larger image
+        # side (a ~53 degree field), planar depth. Angles between normals do
+        # not depend on the depth's scale, only roughly on this focal length.
+        h, w = z.shape
+        f = float(max(h, w))
+        camera = Camera.from_intrinsics(f, f, (w - 1) / 2, (h - 1) / 2, w, h)
+    return camera.points(np.where(np.isfinite(z) & (z > 0), z, np.inf))
+
+
+def _normals(points: np.ndarray, ld: np.ndarray) -> np.ndarray:
+    """Unit normals from one-sided tangents on the smoother side of each pixel.
+
+    Each tangent is the difference to the 4-neighbour with the smaller
+    relative depth change (left or right, up or down), so a pixel beside a
+    jump or a crease takes the normal of its own surface, not an average
+    across. NaN where no tangent exists.
+    """
+    h, w = ld.shape
+    nan3 = np.full((h, w, 3), np.nan)
+
+    def tangent(axis):
+        fwd, bwd = nan3.copy(), nan3.copy()
+        dl_f = np.full((h, w), np.inf)
+        dl_b = np.full((h, w), np.inf)
+        if axis == 1:
+            fwd[:, :-1] = points[:, 1:] - points[:, :-1]
+            bwd[:, 1:] = fwd[:, :-1]
+            dl_f[:, :-1] = np.abs(ld[:, 1:] - ld[:, :-1])
+            dl_b[:, 1:] = dl_f[:, :-1]
+        else:
+            fwd[:-1] = points[1:] - points[:-1]
+            bwd[1:] = fwd[:-1]
+            dl_f[:-1] = np.abs(ld[1:] - ld[:-1])
+            dl_b[1:] = dl_f[:-1]
+        dl_f = np.where(np.isnan(dl_f), np.inf, dl_f)
+        dl_b = np.where(np.isnan(dl_b), np.inf, dl_b)
+        return np.where((dl_f <= dl_b)[..., None], fwd, bwd)
+
+    n = np.cross(tangent(1), tangent(0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return n
+
+
+def _crease_pixels(n: np.ndarray, usable: np.ndarray, angle: float) -> np.ndarray:
+    """Pixels where the normals two pixels apart turn by more than `angle`.
+
+    Thinned to one pixel by non-maximum suppression along each axis (the
+    strict-left / non-strict-right rule of OpenCV's Canny).
+    """
+    h, w = usable.shape
+    cos_t = np.cos(np.radians(angle))
+    out = np.zeros((h, w), bool)
+    for axis in (0, 1):
+        s = np.zeros((h, w), np.float32)
+        if axis == 1:
+            ok = usable[:, :-2] & usable[:, 2:]
+            dot = np.einsum("ijk,ijk->ij", n[:, :-2], n[:, 2:])
+            s[:, 1:-1] = np.where(ok, 1 - np.nan_to_num(dot, nan=1.0), 0)
+            left = np.zeros_like(s)
+            right = np.zeros_like(s)
+            left[:, 1:] = s[:, :-1]
+            right[:, :-1] = s[:, 1:]
+        else:
+            ok = usable[:-2] & usable[2:]
+            dot = np.einsum("ijk,ijk->ij", n[:-2], n[2:])
+            s[1:-1] = np.where(ok, 1 - np.nan_to_num(dot, nan=1.0), 0)
+            left = np.zeros_like(s)
+            right = np.zeros_like(s)
+            left[1:] = s[:-1]
+            right[:-1] = s[1:]
+        out |= (s > 1 - cos_t) & (s > left) & (s >= right)
+    return out
+
+
+def classify_edges(
+    depth,
+    *,
+    camera=None,
+    low: float | None = None,
+    high: float | None = None,
+    sigma: float | None = None,
+    method: Literal["canny", "ratio"] = "canny",
+    crease_angle: float | None = None,
+    rgb=None,
+) -> np.ndarray:
+    """Edge class of every pixel, in the Point Cloud Library's vocabulary.
+
+    Parameters
+    ----------
+    depth : array_like of shape (M, N)
+        Depth in `camera`'s convention; +inf, NaN and 0 mean no depth.
+    camera : Camera, optional
+        Gives the normals for creases (:meth:`Camera.points`). If None, an
+        image-space stand-in (a pinhole whose focal length is the larger
+        image side, planar depth).
+    low, high, sigma, method
+        As :func:`depth_edges`.
+    crease_angle : float, optional
+        Degrees the normal must turn over two pixels for HIGH_CURVATURE; if
+        None, :data:`DEFAULT_CREASE_ANGLE`.
+    rgb : array_like of shape (M, N, 3) or (M, N, 4), optional
+        Colour image whose Canny edges count where the depth also has a weak
+        jump (a quarter of `low`); see :func:`segmentation.segment_depth`.
+
+    Returns
+    -------
+    classes : ndarray of uint8, shape (M, N)
+        :class:`EdgeClass` values. Jumps win over NAN_BOUNDARY, which wins
+        over HIGH_CURVATURE; no-depth pixels are NONE.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> z = np.full((5, 6), 10.0, np.float32); z[:, :3] = 1.0
+    >>> classify_edges(z)[2].tolist()
+    [0, 0, 1, 2, 0, 0]
+    """
+    import cv2
+
+    angle = DEFAULT_CREASE_ANGLE if crease_angle is None else float(crease_angle)
+    if not (0 < angle < 180):
+        raise ValueError(f"`crease_angle` must be in (0, 180) degrees, got {angle}")
+    jumps = _Jumps(depth, low=low, high=high, sigma=sigma, method=method, rgb=rgb)
+    valid = jumps.valid
+    out = np.zeros(jumps.shape, np.uint8)
+    # Creases: normals of the camera's points, away from jumps and holes
+    pts = _camera_points(jumps.z, camera)
+    n = _normals(pts, jumps.ld)
+    usable = valid & ~jumps.jump_pixels & np.isfinite(n).all(-1)
+    out[_crease_pixels(n, usable, angle) & usable] = EdgeClass.HIGH_CURVATURE
+    # Pixels next to no depth (8-neighbourhood)
+    holes = cv2.dilate((~valid).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    out[holes & valid] = EdgeClass.NAN_BOUNDARY
+    out[jumps.occluded] = EdgeClass.OCCLUDED
+    out[jumps.occluding] = EdgeClass.OCCLUDING
+    return out
