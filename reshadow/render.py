@@ -47,6 +47,11 @@ __all__ = ["render", "render_layers", "subsample_offsets", "DEPTH_RULES"]
 
 log = logging.getLogger(__name__)
 
+#: Primary rays traced together: large enough to amortize numpy's per-call
+#: cost, small enough that a tile's temporaries (~40 arrays of 3 x 8 bytes per
+#: ray) stay in cache and in memory the allocator reuses.
+CHUNK = 1 << 15
+
 #: Ways to pick an antialiased pixel's depth from its covered sub-samples.
 DEPTH_RULES = ("min", "max", "mean", "sample")
 
@@ -67,6 +72,21 @@ def subsample_offsets(n: int) -> np.ndarray:
     c = (np.arange(n) + 0.5) / n - 0.5
     dx, dy = np.meshgrid(c, c)
     return np.stack([dx.ravel(), dy.ravel()], axis=-1)
+
+
+def _xform(v, m):
+    """Row vectors (N, 3) times a 3x3 matrix.
+
+    einsum, not ``@``: numpy hands ``(N, 3) @ (3, 3)`` to BLAS as a skinny
+    matrix product, which is some 20 times slower than the plain loop.
+    """
+    return np.einsum("ij,jk->ik", v, m)
+
+
+def _to_camera(p, m):
+    """World points (N, 3) to camera space through the 4x4 row-vector `m`."""
+    h = np.einsum("ij,jk->ik", p, m[:3]) + m[3]
+    return h[:, :3] / h[:, 3:4]
 
 
 # ---------------------------------------------------------------------------
@@ -127,8 +147,8 @@ def _hit_quad(o, d, corner, u, v, tmin=0.0):
 
 def _hit_box(o, d, center, half, axes, tmin=0.0):
     # Slab test in the box's frame (axes rows are its local x, y, z)
-    ol = (o - center) @ axes.T
-    dl = d @ axes.T
+    ol = _xform(np.atleast_2d(o - center), axes.T)
+    dl = _xform(d, axes.T)
     # A zero direction component becomes tiny: its slab is then +-inf wide
     dl = np.where(np.abs(dl) < 1e-300, 1e-300, dl)
     t1 = (-half - ol) / dl
@@ -141,12 +161,12 @@ def _hit_box(o, d, center, half, axes, tmin=0.0):
 
 
 def _box_normal(p, center, half, axes):
-    q = (p - center) @ axes.T / half
+    q = _xform(p - center, axes.T) / half
     k = np.argmax(np.abs(q), axis=-1)
     nl = np.zeros_like(q)
     rows = np.arange(len(q))
     nl[rows, k] = np.sign(q[rows, k])
-    return nl @ axes
+    return _xform(nl, axes)
 
 
 class _Tracer:
@@ -266,6 +286,75 @@ def _resolve(scene, frame, width, height, sampling, depth) -> Scene:
     if depth is not None:
         validate_method(depth, ("planar", "ray"), "depth")
     return scene.with_camera(width=width, height=height, sampling=sampling, depth=depth)
+
+
+def _trace_tile(o, d, tracer, cam, lights, shading, albedo, ambient):
+    """Trace and shade one tile of primary rays.
+
+    Returns
+    -------
+    mask : (N,) bool
+        Rays that hit.
+    oid : (N,) int
+        Object ids (0: none).
+    colour : (M, 3), blocked : (M,), zs : (M,)
+        Colour, blocked light fraction and depth of the M hits.
+    """
+    t, oid, normal = tracer.intersect(o, d)
+    mask = oid > 0
+    hit = np.flatnonzero(mask)
+    if hit.size == 0:
+        return mask, oid, np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+    dh = d[hit]
+    p = (o if o.ndim == 1 else o[hit]) + t[hit, None] * dh
+    # Two-sided surfaces: the shading normal faces the viewer
+    nf = normal[hit]
+    nf *= np.where(np.einsum("ij,ij->i", nf, dh) > 0, -1.0, 1.0)[:, None]
+    zs = cam.depth_of(_to_camera(p, cam.world_to_camera))
+
+    # Shading: ambient plus each light's visible share
+    m = len(hit)
+    light_sum = np.zeros((m, 3))
+    blocked = np.zeros(m)
+    if lights:
+        eps = RAY_OFFSET_REL * np.abs(p).max(axis=-1) + RAY_OFFSET_ABS
+    for light, pts, share in lights:
+        if pts is None:
+            dirs = [-np.asarray(light.direction) / np.linalg.norm(light.direction)]
+        else:
+            dirs = pts
+        lit_sum = np.zeros(m)
+        lam_sum = np.zeros(m)
+        for q in dirs:
+            if pts is None:
+                lv = np.broadcast_to(q, p.shape)
+                dist = np.full(m, np.inf)
+            else:
+                lv = q - p
+                dist = np.linalg.norm(lv, axis=-1)
+                lv = lv / np.where(dist > 0, dist, 1.0)[:, None]
+            cos = np.einsum("ij,ij->i", nf, lv)
+            need = cos > 0 if shading == "lambert" else dist > 0
+            lit = np.zeros(m, bool)
+            if need.all():
+                k = slice(None)  # no gather when every point needs a ray
+            elif need.any():
+                k = np.flatnonzero(need)
+            else:
+                k = None
+            if k is not None:
+                # Offset the origin off the surface, to the light's side
+                side = np.where(cos[k] >= 0, eps[k], -eps[k])
+                origin = p[k] + side[:, None] * nf[k]
+                lit[k] = ~tracer.occluded(origin, np.ascontiguousarray(lv[k]), dist[k])
+            lit_sum += lit
+            lam_sum += np.where(lit, cos, 0.0)
+        n = len(dirs)
+        gain = (lam_sum if shading == "lambert" else lit_sum) / n
+        light_sum += gain[:, None] * (np.asarray(light.color) * light.intensity)
+        blocked += share * (1.0 - lit_sum / n)
+    colour = albedo[oid[hit]] * (ambient + light_sum)
+    return mask, oid, colour, blocked, zs
 
 
 def render(
@@ -405,84 +494,31 @@ def render(
         # Primary rays, carried to world space
         oc, dc = cam.rays(off)
         oc, dc = oc.reshape(-1, 3), dc.reshape(-1, 3)
-        o = eye if eye is not None else cam.to_world(oc)
-        d = dc @ c2w[:3, :3]
-        d /= np.linalg.norm(d, axis=-1, keepdims=True)
-        t, oid, normal = tracer.intersect(o, d)
-        hit = np.flatnonzero(oid > 0)
-        if hit.size == 0:
-            continue
-        dh = d[hit]
-        p = (o if o.ndim == 1 else o[hit]) + t[hit, None] * dh
-        # Two-sided surfaces: the shading normal faces the viewer
-        nf = normal[hit]
-        nf *= np.where(np.einsum("ij,ij->i", nf, dh) > 0, -1.0, 1.0)[:, None]
-        zs = cam.depth_of(cam.to_camera(p))
-
-        # Shading: ambient plus each light's visible share
-        light_sum = np.zeros((len(hit), 3))
-        blocked = np.zeros(len(hit))
-        if lights:
-            eps = RAY_OFFSET_REL * np.abs(p).max(axis=-1) + RAY_OFFSET_ABS
-        for light, pts, share in lights:
-            if pts is None:
-                dirs = [
-                    (-np.asarray(light.direction) / np.linalg.norm(light.direction))
-                ]
-            else:
-                dirs = pts
-            lit_sum = np.zeros(len(hit))
-            lam_sum = np.zeros(len(hit))
-            for q in dirs:
-                if pts is None:
-                    lv = np.broadcast_to(q, p.shape)
-                    dist = np.full(len(hit), np.inf)
-                else:
-                    lv = q - p
-                    dist = np.linalg.norm(lv, axis=-1)
-                    lv = lv / np.where(dist > 0, dist, 1.0)[:, None]
-                cos = np.einsum("ij,ij->i", nf, lv)
-                need = cos > 0 if shading == "lambert" else dist > 0
-                lit = np.zeros(len(hit), bool)
-                if need.all():
-                    k = slice(None)  # no gather when every point needs a ray
-                elif need.any():
-                    k = np.flatnonzero(need)
-                else:
-                    k = None
-                if k is not None:
-                    # Offset the origin off the surface, to the light's side
-                    side = np.where(cos[k] >= 0, eps[k], -eps[k])
-                    origin = p[k] + side[:, None] * nf[k]
-                    lit[k] = ~tracer.occluded(
-                        origin, np.ascontiguousarray(lv[k]), dist[k]
-                    )
-                lit_sum += lit
-                lam_sum += np.where(lit, cos, 0.0)
-            n = len(dirs)
-            gain = (lam_sum if shading == "lambert" else lit_sum) / n
-            light_sum += gain[:, None] * (np.asarray(light.color) * light.intensity)
-            blocked += share * (1.0 - lit_sum / n)
-        colour = albedo[oid[hit]] * (ambient + light_sum)
-
-        # Accumulate the sub-sample (scattered once into full-size arrays:
-        # cheaper than a gather and a scatter per accumulator)
-        mask = oid > 0
-        full = np.zeros((npx, 5))
-        full[hit, :3] = colour
-        full[hit, 3] = blocked
-        full[hit, 4] = zs
-        rgb += full[:, :3]
-        shadow += full[:, 3]
-        zsum += full[:, 4]
-        cover += mask
-        zfull = np.where(mask, full[:, 4], np.inf)
-        np.minimum(zmin, zfull, out=zmin)
-        np.maximum(zmax, np.where(mask, zfull, -np.inf), out=zmax)
-        if s == pick:
-            zpick = zfull
-        for oid_k in np.unique(oid[hit]):
-            votes[slot[int(oid_k)]] += oid == oid_k
+        # Tiles of CHUNK rays: their temporaries stay in reused, cached memory
+        for a in range(0, npx, CHUNK):
+            sl = slice(a, min(a + CHUNK, npx))
+            o = eye if eye is not None else cam.to_world(oc[sl])
+            d = _xform(dc[sl], c2w[:3, :3])
+            d /= np.linalg.norm(d, axis=-1, keepdims=True)
+            mask, oid, colour, blocked, zs = _trace_tile(
+                o, d, tracer, cam, lights, shading, albedo, ambient
+            )
+            # Accumulate the sub-sample
+            full = np.zeros((len(d), 5))
+            full[mask, :3] = colour
+            full[mask, 3] = blocked
+            full[mask, 4] = zs
+            rgb[sl] += full[:, :3]
+            shadow[sl] += full[:, 3]
+            zsum[sl] += full[:, 4]
+            cover[sl] += mask
+            zfull = np.where(mask, full[:, 4], np.inf)
+            np.minimum(zmin[sl], zfull, out=zmin[sl])
+            np.maximum(zmax[sl], np.where(mask, zfull, -np.inf), out=zmax[sl])
+            if s == pick:
+                zpick[sl] = zfull
+            for oid_k in np.unique(oid[mask]):
+                votes[slot[int(oid_k)], sl] += oid == oid_k
 
     # Resolve the pixel values
     covered = cover > 0
