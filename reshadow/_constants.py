@@ -33,3 +33,10 @@ DEGENERATE_AREA_REL = 1e-12
 #: Largest image (width * height) accepted from a file header unless the user
 #: raises it: refuse before allocating (64 Mpixel = 8K x 8K).
 MAX_PIXELS_DEFAULT = 8192 * 8192
+
+#: Back-surface completion ('mirror') leaves a segment open when more than this
+#: fraction of its boundary pixels lie on the image border: such a segment is
+#: background seen through the frame (a ground plane that fills it), whose
+#: silhouette is the frame, not an object outline. A compact object clipped by
+#: the frame on one side keeps well under a third of its outline there.
+MIRROR_BORDER_FRACTION = 0.3

@@ -14,7 +14,13 @@ import importlib
 __all__ = ["get_backend", "available_backends", "BACKENDS"]
 
 #: Backend name -> (module, the import it needs).
-BACKENDS = {"embree": ("reshadow.ray._embree", "embreex")}
+BACKENDS = {
+    # Embree 4 through ctypes + numba: zero-copy geometry, compiled ray loop
+    # (build ~3x and queries ~2x faster than embreex at 1080p: see
+    # examples/bench_reshadow.py); needs embreex for the library itself
+    "embree_direct": ("reshadow.ray._embree_direct", "numba"),
+    "embree": ("reshadow.ray._embree", "embreex"),
+}
 
 
 def available_backends() -> list[str]:

@@ -1,0 +1,353 @@
+"""Applying shadow maps to images, and reshadowing a pair (thesis 5.3, 5.4).
+
+The thesis darkens a pixel of colour c under shadow-map value S (1 lit,
+0 black) to ``c' = (S (1 - D) + D) c``. It calls D "the intensity reduction
+to be performed when S is 0", but at S = 0 the formula gives ``c' = D c``:
+D is the fraction of the intensity *kept*. Its default halves the colour
+(D = 0.5), which both readings agree on. This module exposes the unambiguous
+``strength = 1 - D``, the fraction of the colour a full shadow removes, and
+evaluates the thesis' formula exactly: ``c' = (1 - strength (1 - S)) c``.
+
+Several lights: each light's map removes only that light's share of the
+colour (:func:`reshadow.lights.light_shares`),
+``c' = (1 - strength * sum_l share_l (1 - S_l)) c``.
+
+Double shadowing (thesis 5.4), two remedies:
+
+* ``'channel'``: the contract's ``shadow`` channel (0 lit .. 1 shadowed)
+  says how much shadow a pixel already has. The new amount is
+  ``max(old, cast)`` and the pixel is darkened only by the increase,
+  ``c' = (1 - strength * max(0, cast - old)) c``. Why max and not the
+  independent-occluder union ``old + (1 - old) cast``: a point blocked from a
+  light by two objects is no darker than one blocked by one, and the common
+  case is the same light (the thesis' case: "a pixel already in shadow is
+  not darkened again"). The union would darken such pixels a second time.
+  The channel is updated to the new amount.
+* ``'selfmap'``: the receiver's own reconstruction shadows it from each light
+  (the thesis' second method); where it already is shadowed from a light,
+  the new shadow from that light is removed: ``cast_l = max(0, cast_l -
+  self_l)`` (binary maps: black in both -> white, as the thesis says).
+
+Colour channels only; alpha is unchanged, which keeps premultiplied colour
+premultiplied. A shadow never brightens a pixel.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+from typing import Literal
+
+import numpy as np
+
+from ._validation import check_rgba, validate_method
+from .filtering import FILTERS, filter_shadow_map
+from .lights import Light, light_shares
+
+__all__ = ["apply_shadow", "reshadow_pair", "union_lights", "DOUBLE_MODES"]
+
+log = logging.getLogger(__name__)
+
+DOUBLE_MODES = ("channel", "selfmap", "none")
+
+
+def apply_shadow(
+    rgba,
+    shadow_map,
+    *,
+    strength: float = 0.5,
+    share=None,
+    shadow=None,
+    self_map=None,
+    double: Literal["channel", "selfmap", "none"] = "channel",
+) -> tuple[np.ndarray, np.ndarray]:
+    """Darken an image where a shadow map is dark (thesis section 5.3).
+
+    Parameters
+    ----------
+    rgba : array_like of shape (M, N, 4)
+        Premultiplied colour and alpha.
+    shadow_map : array_like of shape (M, N) or (L, M, N)
+        1 lit, 0 shadowed, one map per light; NaN (no depth) counts as lit.
+    strength : float, optional
+        Fraction of the colour a full shadow (S = 0) removes: the thesis'
+        ``1 - D``; default 0.5 (the thesis' halving).
+    share : array_like of shape (L,), optional
+        Each light's share of the light; None: equal shares.
+    shadow : array_like of shape (M, N), optional
+        The image's ``shadow`` channel (0 lit .. 1 shadowed); None: 0.
+    self_map : array_like of shape (M, N) or (L, M, N), optional
+        The receiver's own shadow map per light, for ``double='selfmap'``.
+    double : {'channel', 'selfmap', 'none'}, optional
+        Remedy against darkening twice (module docstring).
+
+    Returns
+    -------
+    rgba : ndarray of float32, shape (M, N, 4)
+        The darkened image (alpha unchanged).
+    shadow : ndarray of float32, shape (M, N)
+        The updated ``shadow`` channel: ``max(old, new shadow)``.
+
+    Raises
+    ------
+    ValueError
+        On shapes that do not match, `strength` outside [0, 1], or a
+        `double` mode without the input it needs.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> c = np.ones((1, 2, 4), np.float32)
+    >>> s = np.array([[0.0, 1.0]], np.float32)
+    >>> apply_shadow(c, s)[0][0, :, 0].tolist()  # halved in full shadow
+    [0.5, 1.0]
+    """
+    double = validate_method(double, DOUBLE_MODES, "double")
+    img = check_rgba(rgba).astype(np.float32)
+    h, w = img.shape[:2]
+    if not 0.0 <= float(strength) <= 1.0:
+        raise ValueError(f"`strength` must be in [0, 1], got {strength}")
+    maps = _as_maps(shadow_map, (h, w), "shadow_map")
+    n = maps.shape[0]
+    if share is None:
+        wts = np.full(n, 1.0 / n)
+    else:
+        wts = np.asarray(share, np.float64).reshape(-1)
+        if wts.shape != (n,):
+            raise ValueError(f"`share` must have {n} values, got {wts.size}")
+    # Blackness per light: 1 - S, no depth = lit
+    black = np.where(np.isfinite(maps), 1.0 - np.clip(maps, 0.0, 1.0), 0.0)
+    if double == "selfmap":
+        if self_map is None:
+            raise ValueError("`double='selfmap'` needs `self_map`")
+        sm = _as_maps(self_map, (h, w), "self_map")
+        if sm.shape[0] != n:
+            raise ValueError(f"`self_map` must hold {n} maps, got {sm.shape[0]}")
+        self_black = np.where(np.isfinite(sm), 1.0 - np.clip(sm, 0.0, 1.0), 0.0)
+        present = np.tensordot(wts, np.maximum(black, self_black), axes=1)
+        black = np.maximum(0.0, black - self_black)
+    cast = np.clip(np.tensordot(wts, black, axes=1), 0.0, 1.0)
+    old = np.zeros((h, w))
+    if shadow is not None:
+        old = np.asarray(shadow, np.float64)
+        if old.shape != (h, w):
+            raise ValueError(f"`shadow` must have shape {(h, w)}, got {old.shape}")
+        old = np.clip(np.nan_to_num(old, nan=0.0, posinf=1.0, neginf=0.0), 0, 1)
+    if double == "channel":
+        darken = np.maximum(0.0, cast - old)
+        new = np.maximum(old, cast)
+    elif double == "selfmap":
+        darken = cast
+        new = np.maximum(old, present)
+    else:
+        darken = cast
+        new = np.maximum(old, cast)
+    factor = (1.0 - float(strength) * darken).astype(np.float32)
+    out = img.copy()
+    out[..., :3] *= factor[..., None]
+    return out, new.astype(np.float32)
+
+
+def _as_maps(m, shape, name) -> np.ndarray:
+    a = np.asarray(m, np.float64)
+    if a.ndim == 2:
+        a = a[None]
+    if a.ndim != 3 or a.shape[1:] != tuple(shape) or a.shape[0] == 0:
+        raise ValueError(
+            f"`{name}` must have shape {tuple(shape)} or (L, *{tuple(shape)}), "
+            f"got {np.asarray(m).shape}"
+        )
+    return a
+
+
+def _same_light(a: Light, b: Light) -> bool:
+    da, db = a.to_dict(), b.to_dict()
+    if da.keys() != db.keys():
+        return False
+    for k, va in da.items():
+        vb = db[k]
+        if isinstance(va, (list, tuple, float, int)) and not isinstance(va, bool):
+            x, y = np.asarray(va, float), np.asarray(vb, float)
+            if x.shape != y.shape or not np.allclose(x, y, rtol=1e-6, atol=1e-9):
+                return False
+        elif va != vb:
+            return False
+    return True
+
+
+def union_lights(*groups) -> list[Light]:
+    """The lights of all `groups` (camera space), each distinct light once."""
+    out: list[Light] = []
+    for group in groups:
+        for light in group:
+            if not any(_same_light(light, o) for o in out):
+                out.append(light)
+    return out
+
+
+def _footprint(points: np.ndarray) -> np.ndarray:
+    """Distance to the neighbouring pixel's point (NaN-safe), shape (M, N)."""
+    d = np.full(points.shape[:2], np.nan)
+    for axis in (1, 0):
+        diff = np.linalg.norm(np.diff(points, axis=axis), axis=-1)
+        pad = [(0, 0), (0, 0)]
+        pad[axis] = (0, 1)
+        f = np.pad(diff, pad, constant_values=np.nan)
+        b = np.pad(diff, [(p[1], p[0]) for p in pad], constant_values=np.nan)
+        d = np.fmin(d, np.fmin(f, b))
+    return d
+
+
+def reshadow_pair(
+    a,
+    b,
+    *,
+    mutual: bool = True,
+    strength: float = 0.5,
+    filter: str = "weighted",
+    width: int = 1,
+    samples: int = 1,
+    lights=None,
+    double: Literal["channel", "selfmap", "none"] = "channel",
+    back: Literal["none", "mirror"] = "mirror",
+    engine: str = "auto",
+    extrapolate: bool = False,
+    labels_a=None,
+    labels_b=None,
+):
+    """Give two depth images of one view the shadows they cast on each other.
+
+    A's visible surface is reconstructed (:func:`reshadow.surface.reconstruct`)
+    and shadows B (thesis chapter 5); with `mutual`, B's shadows A as well.
+
+    Parameters
+    ----------
+    a, b : DepthImage
+        The same view (:func:`reshadow.camera.require_same_view`).
+    mutual : bool, optional
+        Also shadow A by B (the thesis' mutual reshadowing). If False only B
+        is reshadowed and A comes back unchanged.
+    strength : float, optional
+        Fraction of the colour a full shadow removes (thesis' ``1 - D``).
+    filter : {'weighted', 'box', 'gaussian', 'bilateral', 'none'}, optional
+        Shadow-map filter (:func:`reshadow.filtering.filter_shadow_map`).
+    width : int, optional
+        Filter half-width.
+    samples : int, optional
+        Shadow rays per area light.
+    lights : sequence of Light, optional
+        Lights in the shared camera space. None: the union of both files'
+        lights, each carried into camera space by its own file's
+        ``worldToCamera``, every distinct light once.
+    double : {'channel', 'selfmap', 'none'}, optional
+        Double-shadow remedy (:func:`apply_shadow`).
+    back : {'none', 'mirror'}, optional
+        Close each caster segment with a mirrored back surface
+        (:func:`reshadow.surface.reconstruct`): recovers the part of a
+        shadow cast by the caster's hidden back. The default 'mirror' was
+        chosen by measurement (``examples/reshadow_accuracy.py``).
+    engine : str, optional
+        Ray backend (:func:`reshadow.ray.get_backend`).
+    extrapolate : bool, optional
+        Reconstruct with extrapolated silhouette corners.
+    labels_a, labels_b : ndarray of int, shape (M, N), optional
+        Region labels of each image: segments reconstructed separately.
+
+    Returns
+    -------
+    a2, b2 : DepthImage
+        Copies with darkened colour and updated ``shadow`` channel. When
+        there are no lights, or the caster is empty, the inputs come back
+        unchanged (and the reason is logged at INFO level).
+
+    Notes
+    -----
+    A point light inside a caster's bounding box is handled like any other:
+    a receiver point is shadowed when the caster's surface lies between it
+    and the light. A light enclosed by a mirrored (closed) caster therefore
+    shadows every receiver point; results stay finite in every case.
+    """
+    from .camera import require_same_view
+
+    validate_method(filter, FILTERS, "filter")
+    validate_method(double, DOUBLE_MODES, "double")
+    validate_method(back, ("none", "mirror"), "back")
+    ca = a.require_camera("reshadowing")
+    cb = b.require_camera("reshadowing")
+    require_same_view(ca, cb, (a.name, b.name))
+    if lights is None:
+        lights = union_lights(a.camera_lights(), b.camera_lights())
+    lights = list(lights)
+    if not lights:
+        log.info("reshadow: neither %s nor %s has lights: unchanged", a.name, b.name)
+        return a, b
+    from .shadow import ShadowCaster
+    from .surface import reconstruct
+
+    kw = dict(extrapolate=extrapolate, back=back)
+    mesh = {
+        "a": reconstruct(a.z, ca, labels=labels_a, **kw),
+        "b": reconstruct(b.z, cb, labels=labels_b, **kw),
+    }
+    casters: dict = {}
+
+    def caster(key):
+        if key not in casters:
+            casters[key] = ShadowCaster(mesh[key], engine=engine)
+        return casters[key]
+
+    shares = light_shares(lights)
+
+    def shade(recv, key_recv, key_cast):
+        if mesh[key_cast].is_empty:
+            log.info(
+                "reshadow: %s has no surface to cast shadows: %s unchanged",
+                (a if key_cast == "a" else b).name,
+                recv.name,
+            )
+            return recv
+        cam = recv.camera
+        pts = cam.points(recv.z)
+        frac = _fraction(pts, caster(key_cast), lights, samples, engine)
+        maps = np.stack(
+            [
+                filter_shadow_map(1.0 - f, kind=filter, width=width, depth=recv.z)
+                for f in frac
+            ]
+        )
+        self_map = None
+        if double == "selfmap":
+            if mesh[key_recv].is_empty:
+                self_map = np.ones_like(maps)
+            else:
+                from .shadow import grid_normals
+
+                sf = _fraction(
+                    pts, caster(key_recv), lights, samples, engine,
+                    normals=grid_normals(pts), offset=_footprint(pts),
+                )  # fmt: skip
+                self_map = 1.0 - np.nan_to_num(sf, nan=0.0)
+        rgba, shadow = apply_shadow(
+            recv.rgba,
+            maps,
+            strength=strength,
+            share=shares,
+            shadow=recv.channels.get("shadow"),
+            self_map=self_map,
+            double=double,
+        )
+        channels = dict(recv.channels)
+        channels["shadow"] = shadow
+        return replace(recv, rgba=rgba, channels=channels)
+
+    b2 = shade(b, "b", "a")
+    a2 = shade(a, "a", "b") if mutual else a
+    return a2, b2
+
+
+def _fraction(pts, caster, lights, samples, engine, **kw):
+    from .shadow import shadow_fraction
+
+    return shadow_fraction(
+        pts, caster, lights, samples=samples, per_light=True, engine=engine, **kw
+    )

@@ -1,0 +1,282 @@
+"""Shadow maps by ray casting against a reconstructed caster (thesis 5.1).
+
+From every receiver point a ray goes to each light; a ray that meets the
+caster's reconstruction before reaching the light makes the point shadowed
+from that light. Area lights are sampled, giving fractional (soft) results.
+
+Numerics: the caster's BVH is built in coordinates relative to the centre of
+its bounding box (ray origins are moved the same way, in float64, before the
+float32 conversion Embree needs). Far from the camera-space origin
+(|x| = 1e4..1e6) this keeps the float32 grid as fine as the mesh's own extent
+allows instead of as coarse as its distance from the origin. Ray origins are
+pushed off the receiver by ``RAY_OFFSET_REL`` times their magnitude in that
+frame plus ``RAY_OFFSET_ABS`` (see :mod:`reshadow._constants`), along the
+surface normal when one is given, else along the ray.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+
+from ._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL
+from ._instrument import count
+from ._validation import validate_method
+from .lights import Light, light_shares
+
+__all__ = ["ShadowCaster", "shadow_fraction", "shadow_map", "grid_normals"]
+
+Engine = Literal["auto", "embree_direct", "embree"]
+
+#: Receiver points per batch of rays: bounds the temporaries (~150 MB).
+CHUNK = 1 << 20
+
+
+class ShadowCaster:
+    """A caster mesh in a ray-casting BVH, reusable for many shadow queries.
+
+    Parameters
+    ----------
+    mesh : Mesh
+        The caster's surface in camera space (:func:`reshadow.surface.reconstruct`).
+    engine : {'auto', 'embree_direct', 'embree'}, optional
+        Ray backend (:func:`reshadow.ray.get_backend`).
+    """
+
+    def __init__(self, mesh, *, engine: str = "auto"):
+        from .ray import BACKENDS, get_backend
+
+        validate_method(engine, ("auto", *BACKENDS), "engine")
+        self.mesh = mesh
+        self.engine = engine
+        self._scene = None
+        self.origin = np.zeros(3)
+        if mesh.is_empty:
+            return
+        # Local frame: the centre of the bounding box (why: module docstring)
+        lo, hi = mesh.bounds
+        self.origin = 0.5 * (lo + hi)
+        backend = get_backend(engine)
+        self._scene = backend.build(mesh.vertices - self.origin, mesh.faces)
+
+    @property
+    def is_empty(self) -> bool:
+        """True when the caster has no triangles (it shadows nothing)."""
+        return self._scene is None
+
+    def occluded(self, origins, directions, tmax) -> np.ndarray:
+        """Hit test of rays given in camera space (origins float64 (n, 3))."""
+        n = len(origins)
+        if self._scene is None or n == 0:
+            return np.zeros(n, bool)
+        return self._scene.occluded(origins - self.origin, directions, tmax)
+
+
+def grid_normals(points) -> np.ndarray:
+    """Unit normals of a grid of points (M, N, 3) by central differences.
+
+    One-sided differences where a neighbour has no point; NaN where neither
+    side has one. Oriented towards the camera (negative z component).
+    """
+    p = np.asarray(points, np.float64)
+
+    def diff(axis):
+        n = p.shape[axis]
+        fwd = np.full_like(p, np.nan)
+        bwd = np.full_like(p, np.nan)
+        sl = [slice(None)] * 3
+        a, b = list(sl), list(sl)
+        a[axis], b[axis] = slice(0, n - 1), slice(1, n)
+        fwd[tuple(a)] = p[tuple(b)] - p[tuple(a)]
+        bwd[tuple(b)] = p[tuple(b)] - p[tuple(a)]
+        cen = 0.5 * (fwd + bwd)
+        out = np.where(np.isnan(cen), np.where(np.isnan(fwd), bwd, fwd), cen)
+        return out
+
+    n = np.cross(diff(1), diff(0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        n *= np.where(n[..., 2:3] > 0, -1.0, 1.0)
+    return n
+
+
+def _check_points(points) -> np.ndarray:
+    arr = np.asarray(points, np.float64)
+    if arr.ndim < 2 or arr.shape[-1] != 3 or arr.size == 0:
+        raise ValueError(
+            f"`points` must be a non-empty array of shape (M, N, 3), got shape "
+            f"{arr.shape}"
+        )
+    return arr
+
+
+def _light_rays(light: Light, samples: int):
+    """(targets (S, 3) or None, direction (3,) or None) of one light."""
+    if light.type == "directional":
+        d = -np.asarray(light.direction, np.float64)
+        return None, d / np.linalg.norm(d)
+    n = samples if light.is_area else 1
+    return light.sample_points(n), None
+
+
+def shadow_fraction(
+    points,
+    caster,
+    lights: Sequence[Light],
+    *,
+    samples: int = 1,
+    offset=None,
+    normals="auto",
+    per_light: bool = False,
+    engine: str = "auto",
+) -> np.ndarray:
+    """Fraction of the light that a caster blocks at each receiver point.
+
+    Parameters
+    ----------
+    points : ndarray of shape (M, N, 3)
+        Receiver points in the shared camera space; NaN where the receiver
+        has no depth. Any leading shape (..., 3) works.
+    caster : Mesh or ShadowCaster
+        The caster's reconstructed surface; pass a :class:`ShadowCaster` to
+        reuse its BVH across calls.
+    lights : sequence of Light
+        Lights in the same camera space.
+    samples : int, optional
+        Shadow rays per area light (sphere, rect); point and directional
+        lights always take one.
+    offset : float or ndarray of shape (M, N), optional
+        Distance the ray origin is pushed off the receiver. None: scaled to
+        each point's magnitude (``RAY_OFFSET_REL``, ``RAY_OFFSET_ABS``).
+    normals : ndarray of shape (M, N, 3) or 'auto' or None, optional
+        Receiver normals: the offset goes along the normal (turned towards
+        the light), which stays off the surface at grazing light where an
+        offset along the ray does not. 'auto' (default) estimates them from
+        the grid of `points` (:func:`grid_normals`) when `points` is 3-D;
+        None offsets along the ray.
+    per_light : bool, optional
+        Return one map per light, shape (L, M, N), instead of their sum
+        weighted by :func:`reshadow.lights.light_shares`.
+    engine : {'auto', 'embree_direct', 'embree'}, optional
+        Ray backend.
+
+    Returns
+    -------
+    blocked : ndarray of float32, shape (M, N) or (L, M, N)
+        0 where the light reaches the point, 1 where all of it is blocked;
+        NaN where `points` is NaN. A point light at the receiver point itself
+        counts as reaching it. With no lights, zeros.
+
+    Raises
+    ------
+    ValueError
+        If `points` is not of shape (..., 3), or `samples` < 1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from reshadow.surface import Mesh
+    >>> from reshadow.lights import Light
+    >>> plane = np.zeros((4, 4, 3)); plane[..., 2] = 5.0
+    >>> light = Light("point", position=(0.0, 5.0, 0.0))
+    >>> float(shadow_fraction(plane, Mesh.empty(), [light]).max())
+    0.0
+    """
+    pts = _check_points(points)
+    if int(samples) != samples or samples < 1:
+        raise ValueError(f"`samples` must be an integer >= 1, got {samples}")
+    lights = list(lights)
+    if not isinstance(caster, ShadowCaster):
+        caster = ShadowCaster(caster, engine=engine)
+    shape = pts.shape[:-1]
+    flat = pts.reshape(-1, 3)
+    good = np.isfinite(flat).all(1)
+    out = np.zeros((len(lights), flat.shape[0]), np.float32)
+    nrm = None
+    if isinstance(normals, str):
+        validate_method(normals, ("auto",), "normals")
+        normals = grid_normals(pts) if pts.ndim == 3 else None
+    if normals is not None:
+        nrm = np.asarray(normals, np.float64).reshape(-1, 3)
+        if nrm.shape != flat.shape:
+            raise ValueError(
+                f"`normals` must have shape {pts.shape}, got "
+                f"{np.asarray(normals).shape}"
+            )
+    off = None
+    if offset is not None:
+        off = np.broadcast_to(np.asarray(offset, np.float64), shape).reshape(-1)
+    idx = np.flatnonzero(good)
+    count("shadow_points", len(idx) * len(lights))
+    if not caster.is_empty and len(idx):
+        for li, light in enumerate(lights):
+            targets, direction = _light_rays(light, int(samples))
+            for s in range(0, len(idx), CHUNK):
+                sel = idx[s : s + CHUNK]
+                out[li, sel] = _blocked(
+                    caster, flat[sel], targets, direction,
+                    None if nrm is None else nrm[sel],
+                    None if off is None else off[sel],
+                )  # fmt: skip
+    out[:, ~good] = np.nan
+    out = out.reshape((len(lights),) + shape)
+    if per_light:
+        return out
+    if not lights:
+        res = np.zeros(shape, np.float32)
+        res[~good.reshape(shape)] = np.nan
+        return res
+    w = light_shares(lights).astype(np.float32)
+    return np.tensordot(w, out, axes=1).astype(np.float32)
+
+
+def _blocked(caster, p, targets, direction, nrm, off) -> np.ndarray:
+    """Blocked fraction for points p (n, 3) from one light's samples."""
+    local = p - caster.origin
+    # Self-intersection-safe offset, scaled to the float32 grid at the point
+    eps = RAY_OFFSET_REL * np.abs(local).max(axis=1) + RAY_OFFSET_ABS
+    if off is not None:
+        # A given offset where it is usable (finite, larger than the floor)
+        eps = np.where(np.isfinite(off) & (off > eps), off, eps)
+    if direction is not None:
+        dirs = [np.broadcast_to(direction, p.shape)]
+        dists = [np.full(len(p), np.inf)]
+    else:
+        dirs, dists = [], []
+        for t in targets:
+            v = t - p
+            dist = np.linalg.norm(v, axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                dirs.append(v / dist[:, None])
+            dists.append(dist)
+    acc = np.zeros(len(p), np.float32)
+    for d, dist in zip(dirs, dists, strict=True):
+        if nrm is not None:
+            # Along the normal, turned to the light's side of the surface
+            side = np.sign((nrm * d).sum(1))
+            side[side == 0] = 1.0
+            shift = nrm * side[:, None]
+            shift[~np.isfinite(shift).all(1)] = d[~np.isfinite(shift).all(1)]
+        else:
+            shift = d
+        origin = p + eps[:, None] * shift
+        tmax = dist - 2.0 * eps
+        # A light at (or within the offset of) the point reaches it
+        ok = np.isfinite(d).all(1) & (tmax > 0)
+        hit = np.zeros(len(p), bool)
+        if ok.any():
+            hit[ok] = caster.occluded(
+                origin[ok], d[ok].astype(np.float32), tmax[ok].astype(np.float32)
+            )
+        acc += hit
+    return acc / len(dirs)
+
+
+def shadow_map(points, caster, lights, **kwargs) -> np.ndarray:
+    """The thesis' shadow map: ``1 - shadow_fraction(...)`` (1 lit, 0 shadowed).
+
+    Takes the arguments of :func:`shadow_fraction`.
+    """
+    return (1.0 - shadow_fraction(points, caster, lights, **kwargs)).astype(np.float32)

@@ -1,0 +1,678 @@
+"""Visible-surface reconstruction from a depth image (thesis section 4.1).
+
+Every pixel becomes four triangles that share a vertex at the pixel's middle.
+For centre-sampled images the middle vertex is the pixel's own point and each
+corner is the mean of the non-null points of the (up to four) pixels around
+that corner (thesis fig. 4.5); for corner-sampled images the samples are the
+corners of a grid of cells and each cell's middle vertex is the mean of its
+non-null corners (fig. 4.4). A triangle with a null vertex is dropped.
+
+Where the thesis is vague this module decides, and says so:
+
+* In a centre-sampled image a valid pixel contributes to each of its own four
+  corners, so none of its corners is ever null: only corner-sampled images
+  drop triangles at silhouettes, and only they change with `extrapolate`.
+* `extrapolate` (fig. 4.7, "sampled depth values are assigned to all parts of
+  the pixel") puts a null corner on its own pixel ray at the depth of the
+  cell's middle vertex. Assigning the middle *point* itself, as a literal
+  reading suggests, would give zero-area triangles (removed as degenerate);
+  the depth gives the "flanged" triangles parallel to the image plane that
+  the thesis describes.
+* Triangles of zero area (collinear or coincident vertices, e.g. depth 0 in a
+  pinhole camera) are removed at build, so no face has an undefined normal.
+* With `labels`, no triangle crosses a label boundary: corners are averaged
+  over same-label pixels only, and pixels of different labels never share a
+  vertex (thesis section 4.2: objects are reconstructed separately).
+* `back='mirror'` (beyond the thesis) closes each connected segment with a
+  back surface: the front mirrored about the depth of the segment's
+  silhouette, stitched to the front along the silhouette. The front-only
+  surface misses the part of a shadow that an object's hidden back casts.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from ._constants import DEGENERATE_AREA_REL, MIRROR_BORDER_FRACTION
+from ._instrument import count
+from ._validation import check_depth, validate_method
+
+__all__ = ["Mesh", "reconstruct", "segments"]
+
+log = logging.getLogger(__name__)
+
+# Corner order around a pixel or cell: top-left, top-right, bottom-right,
+# bottom-left (row offset, column offset). Triangle k joins corners k, k + 1
+# and the middle vertex; in the contract's camera space (+y up) that winding
+# gives normals facing the camera.
+_CORNERS = ((0, 0), (0, 1), (1, 1), (1, 0))
+
+
+@dataclass
+class Mesh:
+    """A triangle mesh in camera space.
+
+    Parameters
+    ----------
+    vertices : ndarray of float64, shape (V, 3)
+        Vertex positions (camera space of the image it was built from).
+    faces : ndarray of int32, shape (F, 3)
+        Vertex indices of each triangle.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    def __post_init__(self):
+        self.vertices = np.ascontiguousarray(self.vertices, np.float64).reshape(-1, 3)
+        self.faces = np.ascontiguousarray(self.faces, np.int32).reshape(-1, 3)
+
+    @classmethod
+    def empty(cls) -> Mesh:
+        """A mesh with no vertices and no faces."""
+        return cls(np.zeros((0, 3)), np.zeros((0, 3), np.int32))
+
+    @property
+    def is_empty(self) -> bool:
+        """True when the mesh has no faces."""
+        return len(self.faces) == 0
+
+    @property
+    def bounds(self) -> np.ndarray | None:
+        """(2, 3) array of the minimum and maximum corner; None when empty."""
+        if self.is_empty:
+            return None
+        used = self.vertices[np.unique(self.faces)]
+        return np.stack([used.min(axis=0), used.max(axis=0)])
+
+    @property
+    def face_normals(self) -> np.ndarray:
+        """Unit normal of each face, shape (F, 3)."""
+        v = self.vertices[self.faces]
+        n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+    def to_trimesh(self):
+        """The mesh as a :class:`trimesh.Trimesh` (no merging or repair)."""
+        import trimesh
+
+        return trimesh.Trimesh(self.vertices, self.faces, process=False)
+
+    def export(self, path: str | os.PathLike, file_type: str | None = None) -> None:
+        """Write the mesh (PLY, OBJ, glTF/GLB, ... by suffix) atomically.
+
+        The file is written next to `path` under a temporary name and renamed,
+        so a reader never sees a half-written mesh.
+        """
+        path = Path(path)
+        file_type = file_type or path.suffix.lstrip(".").lower()
+        if not file_type:
+            raise ValueError(f"cannot tell the mesh format of {str(path)!r}")
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent or "."
+        )
+        os.close(fd)
+        try:
+            self.to_trimesh().export(tmp, file_type=file_type)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+
+    @staticmethod
+    def concatenate(meshes) -> Mesh:
+        """One mesh holding all faces of `meshes`."""
+        meshes = [m for m in meshes if not m.is_empty]
+        if not meshes:
+            return Mesh.empty()
+        offsets = np.cumsum([0] + [len(m.vertices) for m in meshes[:-1]])
+        return Mesh(
+            np.concatenate([m.vertices for m in meshes]),
+            np.concatenate([m.faces + o for m, o in zip(meshes, offsets, strict=True)]),
+        )
+
+
+# ---------------------------------------------------------------------------
+# helpers
+
+
+def _ray_points(camera, ndc: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """Camera-space points at `depth` (camera's convention) on NDC rays."""
+    origin, direction = camera.ndc_rays(ndc)
+    if camera.depth == "ray":
+        t = depth
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (depth - origin[..., 2]) / direction[..., 2]
+    return origin + t[..., None] * direction
+
+
+def _shift(a: np.ndarray, dr: int, dc: int, fill) -> np.ndarray:
+    """`a` (rows, cols, ...) read at (r + dr, c + dc); `fill` outside."""
+    out = np.full_like(a, fill)
+    h, w = a.shape[:2]
+    rs, re = max(0, -dr), min(h, h - dr)
+    cs, ce = max(0, -dc), min(w, w - dc)
+    if rs < re and cs < ce:
+        out[rs:re, cs:ce] = a[rs + dr : re + dr, cs + dc : ce + dc]
+    return out
+
+
+def _check_grid(arr, shape, name, kind):
+    if arr is None:
+        return None
+    a = np.asarray(arr)
+    if a.shape != tuple(shape):
+        raise ValueError(f"`{name}` must have shape {tuple(shape)}, got {a.shape}")
+    if kind == "bool":
+        return a.astype(bool)
+    if not np.issubdtype(a.dtype, np.integer):
+        raise TypeError(f"`{name}` must be an integer array, got dtype {a.dtype}")
+    return a.astype(np.int64)
+
+
+def segments(valid: np.ndarray, labels: np.ndarray | None = None) -> np.ndarray:
+    """Connected segments of the valid pixels, 8-connected within one label.
+
+    Parameters
+    ----------
+    valid : ndarray of bool, shape (M, N)
+    labels : ndarray of int, shape (M, N), optional
+        Pixels of different labels never join one segment.
+
+    Returns
+    -------
+    seg : ndarray of int32, shape (M, N)
+        0 where not valid, else the segment number (1, 2, ...).
+    """
+    import cv2
+
+    valid = np.asarray(valid, bool)
+    if labels is None:
+        _, seg = cv2.connectedComponents(valid.astype(np.uint8), connectivity=8)
+        return seg.astype(np.int32)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    # Union of same-label 8-neighbour links as a sparse graph
+    h, w = valid.shape
+    idx = np.arange(h * w).reshape(h, w)
+    rows, cols = [], []
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        ok = valid & _shift(valid, dr, dc, False)
+        ok &= labels == _shift(labels, dr, dc, -1)
+        r, c = np.nonzero(ok)
+        rows.append(idx[r, c])
+        cols.append(idx[r + dr, c + dc])
+    r = np.concatenate(rows)
+    c = np.concatenate(cols)
+    g = coo_matrix((np.ones(len(r), np.int8), (r, c)), shape=(h * w, h * w))
+    _, comp = connected_components(g, directed=False)
+    comp = comp.reshape(h, w)
+    # Renumber the valid components 1.. in order of first appearance
+    _, inv = np.unique(comp[valid], return_inverse=True)
+    seg = np.zeros((h, w), np.int32)
+    seg[valid] = inv + 1
+    return seg
+
+
+# ---------------------------------------------------------------------------
+# grid construction: corner ids (h, w, 4), middle ids (h, w), vertex array
+
+
+def _centre_grid(points, valid, labels, camera, extrapolate, depth):
+    """Cells = pixels; middle vertex = the pixel's point (fig. 4.5)."""
+    h, w = valid.shape
+    pz = np.where(valid[..., None], points, 0.0)
+    if labels is None:
+        # Corner (i, j) = mean of the valid pixels (i-1..i, j-1..j)
+        s = np.zeros((h + 1, w + 1, 3))
+        n = np.zeros((h + 1, w + 1))
+        for dr, dc in _CORNERS:
+            s[dr : dr + h, dc : dc + w] += pz
+            n[dr : dr + h, dc : dc + w] += valid
+        with np.errstate(invalid="ignore", divide="ignore"):
+            corner_pts = (s / n[..., None]).reshape(-1, 3)
+        gid = np.arange((h + 1) * (w + 1)).reshape(h + 1, w + 1)
+        cid = np.stack([gid[dr : dr + h, dc : dc + w] for dr, dc in _CORNERS], -1)
+        cid = np.where(valid[..., None], cid, -1)
+    else:
+        # Around grid corner (i, j) sit four pixels, slot s at (i-1+sr, j-1+sc).
+        # A corner vertex is owned by the first slot holding its label; its
+        # position is the mean over the valid pixels of that label.
+        slots = _CORNERS
+        lab_p = np.where(valid, labels, -1)
+        lab = np.full((h + 2, w + 2), -1, np.int64)
+        lab[1:-1, 1:-1] = lab_p
+        pts = np.zeros((h + 2, w + 2, 3))
+        pts[1:-1, 1:-1] = pz
+        sl = [lab[sr : sr + h + 1, sc : sc + w + 1] for sr, sc in slots]
+        sp = [pts[sr : sr + h + 1, sc : sc + w + 1] for sr, sc in slots]
+        corner_pts = np.full((h + 1, w + 1, 4, 3), np.nan)
+        counts = np.zeros((h + 1, w + 1, 4))
+        for s in range(4):
+            first = sl[s] >= 0
+            for t in range(s):
+                first &= sl[t] != sl[s]
+            acc = np.zeros((h + 1, w + 1, 3))
+            cnt = np.zeros((h + 1, w + 1))
+            for t in range(4):
+                same = (sl[t] == sl[s]) & first
+                acc += np.where(same[..., None], sp[t], 0.0)
+                cnt += same
+            counts[:, :, s] = cnt
+            with np.errstate(invalid="ignore", divide="ignore"):
+                corner_pts[:, :, s] = np.where(
+                    first[..., None], acc / cnt[..., None], np.nan
+                )
+        corner_pts = corner_pts.reshape(-1, 3)
+        # Owner slot of each label at each corner, then per pixel and corner
+        owner = np.full((h + 1, w + 1, 4), -1, np.int64)
+        for s in range(4):
+            for t in range(3, -1, -1):
+                owner[:, :, s] = np.where(
+                    (sl[t] == sl[s]) & (sl[s] >= 0), t, owner[:, :, s]
+                )
+        gid = np.arange((h + 1) * (w + 1)).reshape(h + 1, w + 1)
+        cid = np.empty((h, w, 4), np.int64)
+        for k, (dr, dc) in enumerate(_CORNERS):
+            # The pixel sits in the slot opposite its corner k
+            s = (k + 2) % 4
+            own = owner[dr : dr + h, dc : dc + w, s]
+            cid[..., k] = gid[dr : dr + h, dc : dc + w] * 4 + own
+        cid = np.where(valid[..., None], cid, -1)
+    nc = len(corner_pts)
+    mid = np.where(valid, nc + np.arange(h * w).reshape(h, w), -1)
+    parts = [corner_pts, points.reshape(-1, 3)]
+    if extrapolate:
+        # Silhouette corners (a pixel around them null or of another label)
+        # move onto their own ray at the mean depth of their pixels: the
+        # surface then covers whole pixels instead of stopping at the pixel
+        # centres, and stays watertight (the vertex is still shared)
+        hh, ww = h + 1, w + 1
+        gi, gj = np.mgrid[0:hh, 0:ww]
+        ndc = np.stack([gj / w, gi / h], -1).astype(np.float64)
+        zc = np.where(valid, depth, 0.0).astype(np.float64)
+        if labels is None:
+            zs = np.zeros((hh, ww))
+            for dr, dc in _CORNERS:
+                zs[dr : dr + h, dc : dc + w] += zc
+            with np.errstate(invalid="ignore", divide="ignore"):
+                zm = zs / n
+            part = (n > 0) & (n < 4)
+            corner_pts[part.ravel()] = _ray_points(camera, ndc[part], zm[part])
+        else:
+            zp = np.zeros((h + 2, w + 2))
+            zp[1:-1, 1:-1] = zc
+            sz = [zp[sr : sr + hh, sc : sc + ww] for sr, sc in _CORNERS]
+            cp = corner_pts.reshape(hh, ww, 4, 3)
+            for s in range(4):
+                zsum = np.zeros((hh, ww))
+                for t in range(4):
+                    zsum += np.where(sl[t] == sl[s], sz[t], 0.0)
+                part = (counts[:, :, s] > 0) & (counts[:, :, s] < 4)
+                zm = zsum[part] / counts[:, :, s][part]
+                cp[:, :, s][part] = _ray_points(camera, ndc[part], zm)
+    vertices = np.concatenate(parts)
+    return vertices, cid, mid, valid
+
+
+def _corner_grid(points, valid, labels, camera, extrapolate):
+    """Cells between samples; middle vertex = mean of valid corners (fig. 4.4)."""
+    hh, ww = valid.shape
+    h, w = hh - 1, ww - 1
+    gid = np.arange(hh * ww).reshape(hh, ww)
+    cv = np.stack([valid[dr : dr + h, dc : dc + w] for dr, dc in _CORNERS], -1)
+    cp = np.stack([points[dr : dr + h, dc : dc + w] for dr, dc in _CORNERS], -2)
+    cg = np.stack([gid[dr : dr + h, dc : dc + w] for dr, dc in _CORNERS], -1)
+    if labels is None:
+        cl = np.where(cv, 0, -1)
+    else:
+        cl = np.stack([labels[dr : dr + h, dc : dc + w] for dr, dc in _CORNERS], -1)
+        cl = np.where(cv, cl, -1)
+    # One layer per distinct label among a cell's corners (at most four)
+    layers = []
+    for m in range(1 if labels is None else 4):
+        lab_m = cl[..., m] if labels is not None else np.zeros((h, w), np.int64)
+        active = cv[..., m] if labels is not None else cv.any(-1)
+        for t in range(m):
+            active &= cl[..., t] != lab_m
+        member = cv & (cl == lab_m[..., None]) & active[..., None]
+        n = member.sum(-1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            centre = (np.where(member[..., None], cp, 0.0).sum(-2)) / n[..., None]
+        layers.append((active & (n > 0), member, centre))
+    extra_pts = []
+    nsamp = hh * ww
+    base = nsamp
+    out_cid, out_mid, out_ok, mids = [], [], [], []
+    if extrapolate:
+        # The corner's own ray, to put a null corner at the middle's depth
+        ndc = np.stack(
+            [camera.pixel_ndc()[dr : dr + h, dc : dc + w] for dr, dc in _CORNERS],
+            -2,
+        )
+    for active, member, centre in layers:
+        cid = np.where(member, cg, -1)
+        if extrapolate:
+            need = active[..., None] & ~member
+            zc = camera.depth_of(centre)
+            ext = _ray_points(camera, ndc, np.broadcast_to(zc[..., None], need.shape))
+            k = int(need.sum())
+            ids = np.full(need.shape, -1, np.int64)
+            ids[need] = base + np.arange(k)
+            extra_pts.append(ext[need])
+            base += k
+            cid = np.where(need, ids, cid)
+        mids.append((active, centre))
+        out_cid.append(cid)
+        out_ok.append(active)
+    # Middle vertices after samples and extrapolated corners
+    allmid = []
+    for active, centre in mids:
+        k = int(active.sum())
+        mid = np.full((h, w), -1, np.int64)
+        mid[active] = base + np.arange(k)
+        base += k
+        allmid.append(centre[active])
+        out_mid.append(mid)
+    vertices = np.concatenate([points.reshape(-1, 3), *extra_pts, *allmid])
+    return vertices, out_cid, out_mid, out_ok
+
+
+def _tri(cid, mid):
+    """Vertex ids (h, w, 4, 3) of the four triangles of every cell."""
+    tri = np.empty(cid.shape + (3,), np.int64)
+    for k in range(4):
+        tri[..., k, 0] = cid[..., k]
+        tri[..., k, 1] = cid[..., (k + 1) % 4]
+        tri[..., k, 2] = mid
+    return tri
+
+
+def _faces(vertices, cid, mid, ok):
+    """Which of the four triangles of each cell are kept, (h, w, 4) bool.
+
+    A triangle is kept when its cell is valid, none of its vertices is null
+    and it is not degenerate (doubled area at most ``DEGENERATE_AREA_REL``
+    times its longest edge squared).
+    """
+    from ._surface_kernels import keep_triangles
+
+    keep = np.empty(cid.shape, bool)
+    keep_triangles(
+        np.ascontiguousarray(vertices, np.float64),
+        np.ascontiguousarray(cid, np.int64),
+        np.ascontiguousarray(mid, np.int64),
+        np.ascontiguousarray(ok, bool),
+        DEGENERATE_AREA_REL,
+        keep,
+    )
+    return keep
+
+
+def _gather(cid, mid, keep):
+    """Faces (F, 3) int64 of the kept triangles, cell by cell."""
+    from ._surface_kernels import gather_faces
+
+    return gather_faces(
+        np.ascontiguousarray(cid, np.int64),
+        np.ascontiguousarray(mid, np.int64),
+        np.ascontiguousarray(keep, bool),
+    )
+
+
+def _compact(vertices, faces):
+    """Drop unreferenced vertices; renumber faces."""
+    if len(faces) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3), np.int32)
+    from ._surface_kernels import compact
+
+    used, remap = compact(len(vertices), np.ascontiguousarray(faces, np.int64))
+    return vertices[used], remap
+
+
+# ---------------------------------------------------------------------------
+# back-surface completion
+
+
+def _boundary_edges(tri, keep):
+    """Front-surface edges used by one kept triangle only: (n, 2) vertex ids.
+
+    Found on the cell grid (no edge sort): an outer edge is shared with the
+    neighbouring cell's opposite triangle when that one is kept with the same
+    two vertices; a spoke to the middle vertex with the cell's previous or
+    next triangle.
+    """
+    edges = []
+    # Outer edge k of cell (r, c) against edge k + 2 of the cell across it
+    across = {0: (-1, 0), 1: (0, 1), 2: (1, 0), 3: (0, -1)}
+    for k, (dr, dc) in across.items():
+        j = (k + 2) % 4
+        nb_tri = _shift(tri[..., j, :2], dr, dc, -1)
+        nb_keep = _shift(keep[..., j], dr, dc, False)
+        shared = (
+            nb_keep
+            & (nb_tri[..., 0] == tri[..., k, 1])
+            & (nb_tri[..., 1] == tri[..., k, 0])
+        )
+        b = keep[..., k] & ~shared
+        edges.append(tri[..., k, :2][b])
+    # Spoke into corner k: edge (mid -> corner k) of triangle k, shared with
+    # edge (corner k -> mid) of triangle k - 1
+    for k in range(4):
+        p = (k - 1) % 4
+        b = keep[..., k] & ~keep[..., p]
+        edges.append(np.stack([tri[..., k, 2][b], tri[..., k, 0][b]], -1))
+        b = keep[..., p] & ~keep[..., k]
+        edges.append(np.stack([tri[..., p, 0][b], tri[..., p, 2][b]], -1))
+    return np.concatenate(edges) if edges else np.zeros((0, 2), np.int64)
+
+
+def _twins(depth_pts, valid, seg):
+    """Which segments get a back surface, and each one's silhouette depth."""
+    h, w = valid.shape
+    nseg = int(seg.max())
+    if nseg == 0:
+        return None
+    # Boundary pixels: a 4-neighbour outside the segment (or off the image)
+    pad = np.pad(seg, 1, constant_values=0)
+    inner = np.ones_like(valid)
+    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+        inner &= pad[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] == seg
+    boundary = valid & ~inner
+    border = np.zeros_like(valid)
+    border[0, :] = border[-1, :] = border[:, 0] = border[:, -1] = True
+    nb = np.bincount(seg[boundary], minlength=nseg + 1)
+    nbord = np.bincount(seg[boundary & border], minlength=nseg + 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = nbord / np.maximum(nb, 1)
+    twin = (frac <= MIRROR_BORDER_FRACTION) & (nb > 0)
+    twin[0] = False
+    # Silhouette depth: deepest boundary pixel off the image border
+    z = depth_pts[..., 2]
+    sil = boundary & ~border
+    zs = np.full(nseg + 1, -np.inf)
+    np.maximum.at(zs, seg[sil], z[sil])
+    twin &= np.isfinite(zs)
+    skipped = int(((frac > MIRROR_BORDER_FRACTION) & (nb > 0))[1:].sum())
+    if skipped:
+        log.info(
+            "back='mirror': %d segment(s) touch the image border on more than "
+            "%.0f%% of their outline (background): no back surface",
+            skipped,
+            100 * MIRROR_BORDER_FRACTION,
+        )
+    if not twin.any():
+        return None
+    return twin, zs
+
+
+def _complete_back(vertices, tri, keep, cell_seg, twin, zs, camera):
+    """Append mirrored back faces and silhouette stitches for `twin` segments."""
+    sel = keep & twin[cell_seg][..., None]
+    if not sel.any():
+        return vertices, np.zeros((0, 3), np.int64)
+    front = tri[sel]
+    used = np.unique(front)
+    # Segment of each used vertex (8-connected segments never share one)
+    vseg = np.zeros(len(vertices), np.int64)
+    segs = np.broadcast_to(cell_seg[..., None, None], tri.shape)[sel]
+    vseg[front.ravel()] = segs.ravel()
+    p = vertices[used]
+    zb = np.maximum(2.0 * zs[vseg[used]] - p[:, 2], p[:, 2])
+    # Move each vertex along its own pixel ray to the mirrored planar depth
+    o, d = camera.ndc_rays(camera.project(p))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = p + d * ((zb - p[:, 2]) / d[:, 2])[:, None]
+    bad = ~np.isfinite(q).all(1)
+    q[bad] = p[bad]
+    twin_id = np.full(len(vertices), -1, np.int64)
+    twin_id[used] = len(vertices) + np.arange(len(used))
+    back = twin_id[front][:, ::-1]
+    # Stitch: quad between each boundary edge (a, b) and its twin (a', b')
+    e = _boundary_edges(tri, sel)
+    a, b = e[:, 0], e[:, 1]
+    at, bt = twin_id[a], twin_id[b]
+    stitch = np.concatenate([np.stack([b, a, at], 1), np.stack([b, at, bt], 1)])
+    faces = np.concatenate([back, stitch])
+    allv = np.concatenate([vertices, q])
+    # Drop stitches that collapsed (front and back meet at the silhouette)
+    fv = allv[faces]
+    with np.errstate(invalid="ignore", over="ignore"):
+        u = fv[:, 1] - fv[:, 0]
+        v = fv[:, 2] - fv[:, 0]
+        area2 = np.linalg.norm(np.cross(u, v), axis=1)
+        edge2 = np.maximum(
+            np.maximum((u * u).sum(1), (v * v).sum(1)), ((u - v) ** 2).sum(1)
+        )
+    good = np.isfinite(area2) & (area2 > DEGENERATE_AREA_REL * edge2)
+    return allv, faces[good]
+
+
+# ---------------------------------------------------------------------------
+
+
+def reconstruct(
+    depth,
+    camera,
+    *,
+    extrapolate: bool = False,
+    mask=None,
+    labels=None,
+    back: Literal["none", "mirror"] = "none",
+) -> Mesh:
+    """Triangulate the visible surface of a depth image (thesis section 4.1).
+
+    Parameters
+    ----------
+    depth : array_like of shape (M, N)
+        Depth in `camera`'s convention; +inf or NaN = no depth (null).
+    camera : Camera
+        The image's camera (:class:`reshadow.camera.Camera`); its
+        ``sampling`` picks centre- or corner-sampled reconstruction.
+    extrapolate : bool, optional
+        Put null corners of a cell on their own ray at the depth of the
+        cell's middle vertex instead of dropping the triangles that use them
+        (thesis fig. 4.7). Only corner-sampled images have null corners.
+    mask : ndarray of bool, shape (M, N), optional
+        Reconstruct only these pixels (the others count as null).
+    labels : ndarray of int, shape (M, N), optional
+        Region labels: no triangle crosses a label boundary and corners are
+        averaged over same-label pixels only.
+    back : {'none', 'mirror'}, optional
+        'mirror' closes each connected segment (8-connected, within one
+        label) with its front mirrored about the depth of its silhouette
+        (the deepest boundary pixel not on the image border), stitched to
+        the front along the silhouette. Segments with more than
+        ``MIRROR_BORDER_FRACTION`` of their boundary on the image border
+        (a background such as a ground plane filling the frame) get none.
+
+    Returns
+    -------
+    mesh : Mesh
+        Vertices (float64, camera space) and faces (int32), four faces per
+        reconstructed cell at most, no degenerate faces, no unused vertices.
+
+    Raises
+    ------
+    ValueError
+        If `depth` does not match the camera, or `mask`/`labels` do not match
+        `depth`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from reshadow.camera import Camera
+    >>> cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=3, height=2)
+    >>> len(reconstruct(np.full((2, 3), 5.0), cam).faces)
+    24
+    """
+    back = validate_method(back, ("none", "mirror"), "back")
+    z = check_depth(depth)
+    if z.shape != camera.shape:
+        raise ValueError(
+            f"`depth` has shape {z.shape}, expected {camera.shape} for the camera"
+        )
+    mask = _check_grid(mask, z.shape, "mask", "bool")
+    labels = _check_grid(labels, z.shape, "labels", "int")
+    # World coordinate retrieval (thesis 4.1.1), in camera space
+    points = camera.points(z.astype(np.float64))
+    valid = np.isfinite(z) & np.isfinite(points).all(-1)
+    if mask is not None:
+        valid &= mask
+    # Surface construction (4.1.2): corner/middle vertices per cell
+    if camera.sampling == "center":
+        vertices, cid, mid, ok = _centre_grid(
+            points, valid, labels, camera, extrapolate, z
+        )
+        layers = [(cid, mid, ok)]
+        cell_valid = valid
+    else:
+        if min(z.shape) < 2:
+            return Mesh.empty()
+        vertices, cids, mids, oks = _corner_grid(
+            points, valid, labels, camera, extrapolate
+        )
+        layers = list(zip(cids, mids, oks, strict=True))
+        cell_valid = None
+    keeps = [_faces(vertices, cid, mid, ok) for cid, mid, ok in layers]
+    faces = np.concatenate(
+        [_gather(c, m, k) for (c, m, _), k in zip(layers, keeps, strict=True)]
+    )
+    if back == "mirror" and len(faces):
+        seg = segments(valid, labels)
+        res = _twins(points, valid, seg)
+        if res is not None:
+            twin, zs = res
+            extra = []
+            for (cid, mid, _), keep in zip(layers, keeps, strict=True):
+                tri = _tri(cid, mid)
+                if cell_valid is not None:
+                    cell_seg = seg
+                else:
+                    # A cell's valid corners are 8-adjacent: one segment
+                    cs = np.stack(
+                        [
+                            seg[dr : dr + tri.shape[0], dc : dc + tri.shape[1]]
+                            for dr, dc in _CORNERS
+                        ],
+                        -1,
+                    )
+                    cell_seg = cs.max(-1)
+                vertices, f = _complete_back(
+                    vertices, tri, keep, cell_seg, twin, zs, camera
+                )
+                extra.append(f)
+            faces = np.concatenate([faces] + extra)
+    vertices, faces = _compact(vertices, faces)
+    count("triangles", len(faces))
+    return Mesh(vertices, faces)
