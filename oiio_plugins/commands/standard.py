@@ -88,7 +88,7 @@ def attribute_value(name: str, value: str, type_name: str | None):
         raise CommandError(
             f"Invalid value {value!r} for attribute {name!r} (expected {type_name})"
         ) from None
-    count = t.numelements() * t.aggregate
+    count = t.size() // t.basesize()
     if len(nums) != count:
         raise CommandError(
             f"attribute {name!r} of type {type_name} needs {count} "
@@ -311,8 +311,22 @@ def _g(x: float) -> str:
     return "inf" if math.isinf(x) else ("nan" if math.isnan(x) else f"{x:.6g}")
 
 
+def _float(v: float) -> str:
+    """Shortest text that reads back as the same float32 (oiiotool's fmt)."""
+    import numpy as np
+
+    text = str(np.float32(v))
+    return text[:-2] if text.endswith(".0") else text
+
+
+def _double(v: float) -> str:
+    """Shortest text of a double, without a trailing '.0' (oiiotool's fmt)."""
+    text = repr(float(v))
+    return text[:-2] if text.endswith(".0") else text
+
+
 def _pixel(buf, x, y) -> str:
-    return ", ".join(f"{v:.8g}" for v in buf.getpixel(x, y))
+    return ", ".join(_float(v) for v in buf.getpixel(x, y))
 
 
 @command(
@@ -354,7 +368,7 @@ def _diff(op, a, b):
         say(f"  Mean error = {_g(cr.meanerror)}")
         say(f"  RMS error = {_g(cr.rms_error)}")
         say(f"  Peak SNR = {_g(cr.PSNR)}")
-        line = f"  Max error  = {float(cr.maxerror)!r}"
+        line = f"  Max error  = {_double(cr.maxerror)}"
         if cr.maxerror != 0:
             names = list(sa.channelnames)
             chan = names[cr.maxc] if 0 <= cr.maxc < len(names) else str(cr.maxc)

@@ -1,0 +1,520 @@
+"""The reshadow command line: stack, outputs, errors, help, metadata, --diff."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from _helpers import channel_names, oiiotool, read_pixels, run_module
+
+import reshadow.io
+from oiio_plugins._registry import COMMANDS
+from oiio_plugins.cli import help_text, main
+from reshadow.camera import Camera
+from reshadow.io import read_depth_image
+
+
+def err_of(capsys) -> str:
+    return capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------
+# Stack semantics
+
+
+def test_inputs_reach_the_command_in_command_line_order(pair, tmp_path):
+    a, b = pair
+    out = tmp_path / "d.exr"
+    assert main([a, b, "--sub", "-o", str(out)]) == 0
+    rgba = read_pixels(out)
+    # A - B: red minus blue
+    assert np.allclose(rgba[0, 0, :3], [1, 0, -1])
+
+
+def test_swap_reverses_the_order(pair, tmp_path):
+    a, b = pair
+    out = tmp_path / "d.exr"
+    assert main([a, b, "--swap", "--sub", "-o", str(out)]) == 0
+    assert np.allclose(read_pixels(out)[0, 0, :3], [-1, 0, 1])
+
+
+def test_dup_and_pop(pair, tmp_path):
+    a, b = pair
+    dup = tmp_path / "dup.exr"
+    assert main([a, "--dup", "--add", "-o", str(dup)]) == 0
+    assert np.allclose(read_pixels(dup)[0, 0, :4], [2, 0, 0, 2])
+    popped = tmp_path / "pop.exr"
+    assert main([a, b, "--pop", "-o", str(popped)]) == 0
+    assert np.allclose(read_pixels(popped)[0, 0, :3], [1, 0, 0])
+
+
+def test_too_few_inputs_is_an_error(pair, tmp_path, capsys):
+    a, _ = pair
+    out = tmp_path / "c.exr"
+    rc = main([a, "--zcomposite", "-o", str(out)])
+    err = err_of(capsys)
+    assert rc == 1
+    assert err.startswith(
+        "reshadow ERROR: -zcomposite : needs 2 images on the stack, but there is 1"
+    )
+    assert "Full command line was:\n> reshadow " in err
+    assert not out.exists()
+
+
+def test_command_before_its_inputs_is_postponed(pair, tmp_path):
+    a, b = pair
+    early, late = tmp_path / "early.exr", tmp_path / "late.exr"
+    assert main(["--sub", a, b, "-o", str(early)]) == 0
+    assert main([a, b, "--sub", "-o", str(late)]) == 0
+    assert np.array_equal(read_pixels(early), read_pixels(late))
+
+
+def test_output_on_empty_stack_is_an_error(tmp_path, capsys):
+    rc = main(["-o", str(tmp_path / "x.exr")])
+    assert rc == 1
+    assert err_of(capsys).startswith("reshadow ERROR: -o : needs 1 image")
+
+
+def test_one_and_two_dashes_are_the_same(pair, tmp_path):
+    a, b = pair
+    one, two = tmp_path / "one.exr", tmp_path / "two.exr"
+    assert main([a, b, "-zcomposite", "-o", str(one)]) == 0
+    assert main([a, b, "--zcomposite", "--o", str(two)]) == 0
+    assert np.array_equal(read_pixels(one), read_pixels(two))
+
+
+def test_unknown_command(pair, capsys):
+    rc = main([pair[0], "--nosuchcommand"])
+    assert rc == 1
+    assert err_of(capsys).startswith(
+        "reshadow ERROR: -nosuchcommand : unknown command '--nosuchcommand'"
+    )
+
+
+def test_missing_argument(pair, capsys):
+    rc = main([pair[0], "--resize"])
+    assert rc == 1
+    assert err_of(capsys).startswith(
+        "reshadow ERROR: -resize : needs 1 argument (GEOM), got 0"
+    )
+
+
+def test_no_error_exit_goes_on(pair, tmp_path, capsys):
+    a, b = pair
+    out = tmp_path / "c.exr"
+    rc = main(["--no-error-exit", a, "--blur", "bad", "-o", str(out)])
+    assert rc == 1  # the error still makes the exit status non-zero
+    assert err_of(capsys).startswith("reshadow ERROR: -blur : invalid size 'bad'")
+    assert out.exists()  # ...but the next command ran, on the stack as it was
+
+
+# --------------------------------------------------------------------------
+# Outputs
+
+
+def test_output_refuses_to_overwrite_an_input(pair, tmp_path, capsys):
+    a, b = pair
+    before = Path(a).read_bytes()
+    rc = main([a, b, "--zcomposite", "-o", os.path.join(tmp_path, ".", "a.exr")])
+    assert rc == 1
+    assert err_of(capsys).startswith(
+        f"reshadow ERROR: -o : refusing to overwrite the input {a}"
+    )
+    assert Path(a).read_bytes() == before
+
+
+def test_output_checks_run_before_any_processing(pair, tmp_path, capsys):
+    a, b = pair
+    first = tmp_path / "first.exr"
+    bad = tmp_path / "missing" / "c.exr"
+    rc = main([a, "-o", str(first), b, "--zcomposite", "-o", str(bad)])
+    assert rc == 1
+    assert "output directory" in err_of(capsys)
+    assert not first.exists()  # nothing ran: the check came first
+
+
+def test_output_directory_that_is_a_file(pair, tmp_path, capsys):
+    a, _ = pair
+    rc = main([a, "-o", os.path.join(a, "x.exr")])
+    assert rc == 1
+    assert err_of(capsys).startswith("reshadow ERROR: -o : ")
+
+
+@pytest.mark.skipif(
+    hasattr(os, "geteuid") and os.geteuid() == 0, reason="root writes anywhere"
+)
+def test_unwritable_output_directory(pair, tmp_path, capsys):
+    a, _ = pair
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        rc = main([a, "-o", str(locked / "x.exr")])
+        assert rc == 1
+        assert "not writable" in err_of(capsys)
+    finally:
+        locked.chmod(0o700)
+
+
+def test_failed_write_leaves_nothing_and_keeps_the_old_file(
+    pair, tmp_path, capsys, monkeypatch
+):
+    a, b = pair
+    out = tmp_path / "c.exr"
+    out.write_bytes(b"old content")
+
+    def boom(src, dst):
+        raise OSError(28, "No space left on device", str(dst))
+
+    monkeypatch.setattr(reshadow.io.os, "replace", boom)
+    rc = main([a, b, "--zcomposite", "-o", str(out)])
+    assert rc == 1
+    assert "No space left on device" in err_of(capsys)
+    assert out.read_bytes() == b"old content"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.exr", "b.exr", "c.exr"]
+
+
+def test_half_output_keeps_depth_float(pair, tmp_path):
+    a, b = pair
+    for args in (["-d", "half"], []):
+        out = tmp_path / f"c{len(args)}.exr"
+        extra = [] if args else ["-o:half=1"]
+        cmd = [a, b, *args, "--zcomposite", *(extra or ["-o"]), str(out)]
+        assert main(cmd) == 0
+        spec = oiio.ImageInput.open(str(out)).spec()
+        formats = dict(zip(spec.channelnames, spec.channelformats, strict=True))
+        assert formats["R"] == oiio.HALF and formats["A"] == oiio.HALF
+        assert formats["Z"] == oiio.FLOAT
+
+
+def test_bad_data_type(pair, tmp_path, capsys):
+    rc = main([pair[0], "-d", "float7", "-o", str(tmp_path / "x.exr")])
+    assert rc == 1
+    assert err_of(capsys).startswith("reshadow ERROR: -d : unknown data type 'float7'")
+
+
+def test_quantized_png_output_and_back(pair, tmp_path):
+    a, b = pair
+    png = tmp_path / "c.png"
+    assert main([a, b, "--zcomposite", "-o:zbytes=2", str(png)]) == 0
+    assert (tmp_path / "c.Z.png").exists()  # the contract's depth sidecar
+    back = read_depth_image(png)
+    step = (5.0 - 3.0) / (2**16 - 2)
+    assert np.allclose(back.z[:, :16], 3.0, atol=step)
+
+
+def test_dry_run_prints_and_writes_nothing(pair, tmp_path, capsys):
+    a, b = pair
+    out = tmp_path / "c.exr"
+    rc = main(["-n", a, b, "--zcomposite:filter=none", "-o", str(out)])
+    assert rc == 0
+    assert capsys.readouterr().out == (
+        f"reshadow {a} {b} --zcomposite:filter=none -o {out}\n"
+    )
+    assert not out.exists()
+
+
+# --------------------------------------------------------------------------
+# Bad input files: a clear error naming the file, exit 1, nothing written
+
+
+def _write_buf(path, names, data, attrs=()):
+    spec = oiio.ImageSpec(data.shape[1], data.shape[0], len(names), oiio.FLOAT)
+    spec.channelnames = tuple(names)
+    for name, value in attrs:
+        spec.attribute(name, value)
+    buf = oiio.ImageBuf(spec)
+    buf.set_pixels(oiio.ROI(), np.ascontiguousarray(data, np.float32))
+    assert buf.write(str(path)), buf.geterror()
+    return str(path)
+
+
+def _rgbaz(z):
+    data = np.zeros((*np.shape(z), 5), np.float32)
+    data[..., 0] = data[..., 3] = 1
+    data[..., 4] = z
+    return data
+
+
+def _bad_file(kind, tmp_path, camera):
+    path = tmp_path / "bad.exr"
+    z = np.full((camera.height, camera.width), 2.0, np.float32)
+    if kind == "missing":
+        return str(path), "no such file"
+    if kind == "no Z":
+        return _write_buf(path, "RGBA", _rgbaz(z)[..., :4]), "no depth channel"
+    if kind == "negative Z":
+        z[0, :3] = -1
+        return _write_buf(path, "RGBAZ", _rgbaz(z)), "3 pixel(s) have negative depth"
+    if kind == "all-NaN Z":
+        return _write_buf(path, "RGBAZ", _rgbaz(z * np.nan)), "NaN at every pixel"
+    if kind == "empty":
+        path.write_bytes(b"")
+        return str(path), "empty file"
+    if kind == "truncated":
+        rng = np.random.RandomState(5)
+        full = _write_buf(path, "RGBAZ", rng.rand(64, 64, 5))
+        data = Path(full).read_bytes()
+        path.write_bytes(data[: len(data) // 2])
+        return str(path), "corrupted"
+    if kind == "not an image":
+        path.write_text("this is not an image\n" * 20)
+        return str(path), "cannot read"
+    if kind == "unknown format":
+        other = tmp_path / "bad.xyz"
+        other.write_bytes(b"\x00\x01\x02" * 100)
+        return str(other), "cannot read"
+    if kind == "bad lights":
+        attrs = [("reshadow:lights", '[{"type": "point", "position": [1, 2')]
+        return _write_buf(path, "RGBAZ", _rgbaz(z), attrs), "not valid JSON"
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize(
+    "kind",
+    [
+        "missing",
+        "no Z",
+        "negative Z",
+        "all-NaN Z",
+        "empty",
+        "truncated",
+        "not an image",
+        "unknown format",
+        "bad lights",
+    ],
+)
+def test_bad_input_is_a_clear_error(kind, pair, tmp_path, camera, capsys):
+    a, _ = pair
+    bad, reason = _bad_file(kind, tmp_path, camera)
+    out = tmp_path / "c.exr"
+    before = sorted(p.name for p in tmp_path.iterdir())
+    rc = main([a, bad, "--zcomposite", "-o", str(out)])
+    err = err_of(capsys)
+    assert rc == 1
+    assert err.startswith("reshadow ERROR: -")
+    first = err.splitlines()[0]
+    assert bad in first and reason in first, first
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written
+
+
+def test_mismatched_views_are_an_error(pair, tmp_path, write_image, camera, capsys):
+    a, _ = pair
+    other = Camera.look_at(
+        (0.0, 2.0, 8.0), (0.0, 0.0, 0.0), fov=45, width=32, height=24
+    )
+    b = write_image(tmp_path / "wide.exr", np.full((24, 32), 4.0), cam=other)
+    out = tmp_path / "c.exr"
+    rc = main([a, b, "--zcomposite", "-o", str(out)])
+    err = err_of(capsys)
+    assert rc == 1
+    assert err.startswith(
+        f"reshadow ERROR: -zcomposite : {a} and {b} are not the same view"
+    )
+    assert "horizontal field of view" in err
+    assert not out.exists()
+
+
+def test_maxpixels_refuses_large_images(pair, tmp_path, capsys):
+    rc = main(["--maxpixels", "100", pair[0], "-o", str(tmp_path / "x.exr")])
+    assert rc == 1
+    assert "over the limit of 100" in err_of(capsys)
+
+
+# --------------------------------------------------------------------------
+# Help, version, info
+
+
+def test_help_lists_every_command_with_its_options(capsys):
+    assert main(["--help"]) == 0
+    text = capsys.readouterr().out
+    assert text == help_text()
+    lines = text.splitlines()
+    for cmd in COMMANDS.values():
+        line = next(
+            (
+                ln
+                for ln in lines
+                if ln.strip().startswith((cmd.name + " ", cmd.name + ","))
+            ),
+            None,
+        )
+        assert line is not None, f"{cmd.name} missing from --help"
+        for option, default in cmd.options.items():
+            assert f"{option}={default}" in line, (cmd.name, option)
+    for name in ("--zcomposite", "--zover", "--diff", "--frames", "-o", "--pd"):
+        assert name in COMMANDS or f"-{name.lstrip('-')}" in text
+
+
+def test_module_help_runs_as_a_subprocess():
+    proc = run_module("--help")
+    assert proc.returncode == 0, proc.stderr
+    assert "--zcomposite" in proc.stdout and "Depth compositing:" in proc.stdout
+
+
+def test_version(capsys):
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.startswith("reshadow ")
+
+
+def test_info_and_verbose_info(pair, capsys):
+    a, _ = pair
+    assert main(["--info", a]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(a) and "32 x   24, 5 channel, float openexr" in out
+    assert main(["--info", "-v", a]) == 0
+    out = capsys.readouterr().out
+    assert "channel list: R, G, B, A, Z" in out and "worldToCamera" in out
+
+
+# --------------------------------------------------------------------------
+# Metadata and channels
+
+
+def test_attrib_types(pair, tmp_path):
+    a, _ = pair
+    out = tmp_path / "x.exr"
+    m = " ".join(str(float(v)) for v in np.eye(4).ravel() * 2)
+    rc = main(
+        [
+            a,
+            "--attrib",
+            "count",
+            "3",
+            "--attrib",
+            "gain",
+            "0.5",
+            "--attrib",
+            "who",
+            "me",
+        ]
+        + ["--attrib:type=matrix", "worldToCamera", m.replace(" ", ","), "-o", str(out)]
+    )
+    assert rc == 0
+    spec = oiio.ImageBuf(str(out)).spec()
+    assert spec.getattribute("count") == 3
+    assert spec.getattribute("gain") == 0.5
+    assert spec.getattribute("who") == "me"
+    assert np.allclose(spec.getattribute("worldToCamera"), np.eye(4).ravel() * 2)
+
+
+def test_attrib_wrong_count(pair, tmp_path, capsys):
+    rc = main(
+        [pair[0], "--attrib:type=matrix", "m", "1,2,3", "-o", str(tmp_path / "x.exr")]
+    )
+    assert rc == 1
+    assert "needs 16 values, got 3" in err_of(capsys)
+
+
+def test_ch_selects_renames_and_fills(pair, tmp_path):
+    a, _ = pair
+    out = tmp_path / "x.exr"
+    assert main([a, "--ch", "R=B,G,B=R,A=0.25,depth=Z", "-o", str(out)]) == 0
+    # OpenEXR sorts channels by name: compare by name
+    px = dict(zip(channel_names(out), read_pixels(out)[0, 0], strict=True))
+    assert px == {"R": 0.0, "G": 0.0, "B": 1.0, "A": 0.25, "depth": 3.0}
+    # selection by index drops the others
+    sel = tmp_path / "sel.exr"
+    assert main([a, "--ch", "0,4", "-o", str(sel)]) == 0
+    assert channel_names(sel) == ["R", "Z"]
+    # the renamed depth channel is still found as depth
+    assert np.allclose(read_depth_image(out).z[0, 0], 3.0)
+
+
+def test_ch_unknown_channel(pair, tmp_path, capsys):
+    rc = main([pair[0], "--ch", "R,Q", "-o", str(tmp_path / "x.exr")])
+    assert rc == 1
+    assert "has no channel 'Q'" in err_of(capsys)
+
+
+def test_chnames(pair, tmp_path):
+    out = tmp_path / "x.exr"
+    assert main([pair[0], "--chnames", "r,,b", "-o", str(out)]) == 0
+    assert channel_names(out) == ["r", "G", "b", "A", "Z"]
+
+
+@pytest.mark.parametrize(
+    "op",
+    [["--blur", "3x3"], ["--colorconvert", "linear", "sRGB"], ["--add"], ["--over"]],
+)
+def test_metadata_survives_ops(op, pair, tmp_path):
+    a, b = pair
+    out = tmp_path / "x.exr"
+    inputs = [a, b] if op[0] in ("--add", "--over") else [a]
+    assert main([*inputs, *op, "-o", str(out)]) == 0
+    src, got = read_depth_image(a), read_depth_image(out)
+    assert got.camera is not None
+    assert got.camera.view_differences(src.camera) == []
+    assert got.lights == src.lights
+
+
+def test_resize_and_crop_keep_a_valid_camera(pair, tmp_path):
+    a, _ = pair
+    half, crop = tmp_path / "half.exr", tmp_path / "crop.exr"
+    assert main([a, "--resize", "50%", "-o", str(half)]) == 0
+    small = read_depth_image(half)
+    assert small.shape == (12, 16)
+    src = read_depth_image(a).camera
+    assert small.camera.view_differences(src.with_size(16, 12)) == []
+    assert main([a, "--crop", "8x8+4+2", "-o", str(crop)]) == 0
+    cropped = read_depth_image(crop)
+    assert cropped.shape == (24, 32)  # the display window stays
+    assert np.isinf(cropped.z[0, 0]) and cropped.z[2, 4] == 3.0
+
+
+def test_flop_mirrors_the_camera(pair, tmp_path):
+    a, _ = pair
+    out = tmp_path / "x.exr"
+    assert main([a, "--flop", "-o", str(out)]) == 0
+    src, got = read_depth_image(a), read_depth_image(out)
+    assert np.array_equal(got.z, src.z[:, ::-1])
+    _, d_src = src.camera.rays()
+    _, d_got = got.camera.rays()
+    assert np.allclose(d_got, d_src[:, ::-1], atol=1e-6)
+
+
+def test_flip_twice_is_identity(pair, tmp_path):
+    a, _ = pair
+    out = tmp_path / "x.exr"
+    assert main([a, "--flip", "--flip", "-o", str(out)]) == 0
+    src, got = read_depth_image(a), read_depth_image(out)
+    assert np.array_equal(got.z, src.z)
+    assert np.allclose(got.camera.world_to_ndc, src.camera.world_to_ndc)
+
+
+# --------------------------------------------------------------------------
+# --diff
+
+
+def test_diff_pass_and_failure(pair, capsys):
+    a, b = pair
+    assert main([a, a, "--diff"]) == 0
+    assert capsys.readouterr().out.endswith("PASS\n")
+    assert main([a, b, "--diff"]) == 1
+    out = capsys.readouterr().out
+    assert "Mean error = " in out and out.endswith("FAILURE\n")
+
+
+def test_diff_thresholds(pair, capsys):
+    a, b = pair
+    # every pixel differs: allowed by --failpercent 100, but over the warning
+    assert main(["--failpercent", "100", a, b, "--diff"]) == 0
+    assert capsys.readouterr().out.endswith("WARNING\n")
+    assert main(["--fail", "10", "--warn", "10", a, b, "--diff"]) == 0
+    assert capsys.readouterr().out.endswith("PASS\n")
+    # --hardfail fails on one pixel even when the percentage allows it
+    assert main(["--failpercent", "100", "--hardfail", "0.5", a, b, "--diff"]) == 1
+    assert capsys.readouterr().out.endswith("FAILURE\n")
+
+
+def test_diff_prints_as_oiiotool(pair):
+    tool = oiiotool()
+    a, b = pair
+    ours = run_module(a, b, "--diff")
+    theirs = subprocess.run([tool, a, b, "--diff"], capture_output=True, text=True)
+    assert ours.returncode == theirs.returncode == 1
+    assert ours.stdout == theirs.stdout
