@@ -25,6 +25,13 @@ _LAZY = {
     "read_depth_image": "reshadow.io",
     "write_depth_image": "reshadow.io",
     "write_preview_png": "reshadow.io",
+    "render": "reshadow.render",
+    "render_layers": "reshadow.render",
+    "load_scene": "reshadow.scene",
+    "Scene": "reshadow.scene",
+    "SceneError": "reshadow.scene",
+    "DEFAULT_SCENE": "reshadow.scene",
+    "default_scene": "reshadow.scene",
 }
 
 __all__ = ["__version__", *_LAZY]

@@ -256,26 +256,35 @@ class Camera:
             Unit vectors pointing into the scene (towards +W).
         """
         ndc = np.asarray(ndc, np.float64)
-        u, v = ndc[..., 0:1], ndc[..., 1:2]
+        u, v = ndc[..., 0], ndc[..., 1]
         c = self.camera_to_ndc
-        # Planes X - u W = 0 and Y - v W = 0 in camera space (a.p + d = 0)
-        p1 = c[:, 0] - u * c[:, 3]
-        p2 = c[:, 1] - v * c[:, 3]
-        n1, d1 = p1[..., :3], p1[..., 3]
-        n2, d2 = p2[..., :3], p2[..., 3]
-        direction = np.cross(n1, n2)
+        # Planes X - u W = 0 and Y - v W = 0 in camera space (n.p + d = 0),
+        # n1 = A - u Wc, n2 = B - v Wc. Their cross product is bilinear in
+        # (u, v) and Wc x Wc = 0, so the direction is affine in (u, v):
+        # A x B + u (B x Wc) - v (A x Wc): three constant vectors, no per-pixel
+        # cross products.
+        a, b, wc = c[:3, 0], c[:3, 1], c[:3, 3]
+        k0, ku, kv = np.cross(a, b), np.cross(b, wc), -np.cross(a, wc)
+        direction = np.empty((*u.shape, 3))
+        for i in range(3):
+            direction[..., i] = k0[i] + u * ku[i] + v * kv[i]
         # Orient towards increasing W: the side in front of the camera
-        sign = np.sign(direction @ c[:3, 3])
-        sign[sign == 0] = 1.0
-        direction *= sign[..., None]
-        direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
-        # The ray's point with z = 0: solve the planes for (x, y) (Cramer)
-        det = n1[..., 0] * n2[..., 1] - n1[..., 1] * n2[..., 0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            x = (-d1 * n2[..., 1] + d2 * n1[..., 1]) / det
-            y = (-d2 * n1[..., 0] + d1 * n2[..., 0]) / det
-        origin = np.stack([x, y, np.zeros_like(x)], axis=-1)
-        origin[~np.isfinite(origin)] = 0.0
+        front = direction[..., 0] * wc[0] + direction[..., 1] * wc[1]
+        front += direction[..., 2] * wc[2]
+        direction[front < 0] *= -1.0
+        norm = np.sqrt(np.einsum("...i,...i->...", direction, direction))
+        direction /= norm[..., None]
+        origin = np.zeros_like(direction)
+        d1, d2 = c[3, 0] - u * c[3, 3], c[3, 1] - v * c[3, 3]
+        if np.any(d1 != 0) or np.any(d2 != 0):
+            # Not a pinhole at the origin: the ray's point with z = 0 (Cramer)
+            n1 = a[:2] - u[..., None] * wc[:2]
+            n2 = b[:2] - v[..., None] * wc[:2]
+            det = n1[..., 0] * n2[..., 1] - n1[..., 1] * n2[..., 0]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                origin[..., 0] = (-d1 * n2[..., 1] + d2 * n1[..., 1]) / det
+                origin[..., 1] = (-d2 * n1[..., 0] + d1 * n2[..., 0]) / det
+            origin[~np.isfinite(origin)] = 0.0
         return origin, direction
 
     def rays(self, offsets=None) -> tuple[np.ndarray, np.ndarray]:
@@ -315,8 +324,11 @@ class Camera:
             # Planar: z = o_z + t d_z  ->  t = (z - o_z) / d_z
             with np.errstate(divide="ignore", invalid="ignore"):
                 t = (depth - origin[..., 2]) / direction[..., 2]
+        finite = np.isfinite(depth)
+        # inf * 0 (a zero direction component) would warn: mask first
+        t = np.where(finite, t, 0.0)
         pts = origin + t[..., None] * direction
-        pts[~np.isfinite(depth)] = np.nan
+        pts[~finite] = np.nan
         return pts
 
     def depth_of(self, points) -> np.ndarray:
@@ -345,8 +357,7 @@ class Camera:
     def project(self, points) -> np.ndarray:
         """NDC (u, v) of camera-space points (..., 3)."""
         p = np.asarray(points, np.float64)
-        c = self.camera_to_ndc
-        h = p @ c[:3] + c[3]
+        h = _affine(p, self.camera_to_ndc)
         with np.errstate(divide="ignore", invalid="ignore"):
             return h[..., :2] / h[..., 3:4]
 
@@ -415,10 +426,21 @@ class Camera:
         return diffs
 
 
+def _affine(p: np.ndarray, m: np.ndarray) -> np.ndarray:
+    # Column by column, not matmul: (N, 3) @ (3, 4) goes through BLAS with a
+    # strided copy and is ~20x slower for millions of rows
+    out = np.empty((*p.shape[:-1], 4))
+    for j in range(4):
+        out[..., j] = p[..., 0] * m[0, j] + p[..., 1] * m[1, j]
+        out[..., j] += p[..., 2] * m[2, j] + m[3, j]
+    return out
+
+
 def _apply(points, m: np.ndarray) -> np.ndarray:
     p = np.asarray(points, np.float64)
-    h = p @ m[:3] + m[3]
-    return h[..., :3] / h[..., 3:4]
+    h = _affine(p, m)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return h[..., :3] / h[..., 3:4]
 
 
 def require_same_view(a: Camera, b: Camera, names=("A", "B")) -> None:
