@@ -16,7 +16,8 @@ def write_image(camera):
 
     def write(path, z, color=(1.0, 0.0, 0.0), *, cam=camera, lights=(), channels=None):
         z = np.asarray(z, np.float32)
-        img = DepthImage(solid(z.shape, color), z, cam, list(lights), channels or {})
+        rgba = solid(z.shape, color) * np.isfinite(z)[..., None]  # clear: no depth
+        img = DepthImage(rgba, z, cam, list(lights), channels or {})
         write_depth_image(img, path)
         return str(path)
 

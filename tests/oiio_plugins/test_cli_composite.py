@@ -1,0 +1,209 @@
+"""Depth-compositing commands: --zcomposite, --zover, --pd, --position, --zmerge."""
+
+from __future__ import annotations
+
+import subprocess
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from _helpers import channel_names, oiiotool, read_pixels
+from _tolerances import atol, rtol
+
+from oiio_plugins.cli import main
+from reshadow.composite import porter_duff, zcomposite
+from reshadow.io import read_depth_image
+
+
+def test_zcomposite_matches_the_core(pair, tmp_path):
+    a, b = pair
+    out = tmp_path / "c.exr"
+    assert main([a, b, "--zcomposite:filter=center", "-o", str(out)]) == 0
+    A, B = read_depth_image(a), read_depth_image(b)
+    rgba, z = zcomposite(A.rgba, A.z, B.rgba, B.z, filter="center")
+    got = read_depth_image(out)
+    np.testing.assert_allclose(
+        got.rgba, rgba, rtol=rtol(np.float32), atol=atol(np.float32)
+    )
+    np.testing.assert_array_equal(got.z, z)
+    # red (A, depth 3) in front on the left, blue (B, depth 4) on the right
+    assert np.allclose(got.rgba[0, 0], [1, 0, 0, 1]) and got.z[0, 0] == 3
+    assert np.allclose(got.rgba[0, -1], [0, 0, 1, 1]) and got.z[0, -1] == 4
+    # A's camera, and both files' lights
+    assert got.camera.view_differences(A.camera) == []
+    assert len(got.lights) == 2
+
+
+def test_zcomposite_swapped_inputs(pair, tmp_path):
+    a, b = pair
+    ab, ba = tmp_path / "ab.exr", tmp_path / "ba.exr"
+    assert main([a, b, "--zcomposite", "-o", str(ab)]) == 0
+    assert main([b, a, "--zcomposite", "-o", str(ba)]) == 0
+    np.testing.assert_allclose(
+        read_depth_image(ab).rgba, read_depth_image(ba).rgba, atol=atol(np.float32)
+    )
+
+
+def test_zcomposite_of_n_inputs(pair, tmp_path, write_image):
+    a, b = pair
+    near = np.full((24, 32), 10.0, np.float32)
+    near[:4] = 1.0  # a green band nearest of all at the top
+    c = write_image(tmp_path / "g.exr", near, (0, 1, 0))
+    out3, chain = tmp_path / "three.exr", tmp_path / "chain.exr"
+    assert main([a, b, c, "--zcomposite:n=3:filter=none", "-o", str(out3)]) == 0
+    assert (
+        main(
+            [
+                a,
+                b,
+                "--zcomposite:filter=none",
+                c,
+                "--zcomposite:filter=none",
+                "-o",
+                str(chain),
+            ]
+        )
+        == 0
+    )
+    three = read_depth_image(out3)
+    assert np.array_equal(three.rgba, read_depth_image(chain).rgba)
+    assert np.allclose(three.rgba[0, -1], [0, 1, 0, 1])
+    assert np.allclose(three.rgba[10, 0], [1, 0, 0, 1])
+
+
+def test_zcomposite_bad_n(pair, capsys):
+    a, b = pair
+    assert main([a, b, "--zcomposite:n=0"]) == 1
+    assert capsys.readouterr().err.startswith("reshadow ERROR: -zcomposite : ")
+
+
+def test_zcomposite_bad_filter(pair, tmp_path, capsys):
+    a, b = pair
+    rc = main([a, b, "--zcomposite:filter=bogus", "-o", str(tmp_path / "c.exr")])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert err.startswith("reshadow ERROR: -zcomposite : ") and "bogus" in err
+
+
+def test_zcomposite_keeps_extra_channels_of_the_nearer(tmp_path, write_image):
+    h, w = 24, 32
+    za = np.full((h, w), 5.0)
+    za[:, :16] = 3.0
+    shadow = np.full((h, w), 0.75, np.float32)
+    a = write_image(tmp_path / "a.exr", za, channels={"shadow": shadow})
+    b = write_image(tmp_path / "b.exr", np.full((h, w), 4.0), (0, 0, 1))
+    out = tmp_path / "c.exr"
+    assert main([a, b, "--zcomposite:filter=none", "-o", str(out)]) == 0
+    got = read_depth_image(out)
+    assert np.all(got.channels["shadow"][:, :16] == 0.75)
+    assert np.all(got.channels["shadow"][:, 16:] == 0)  # B is nearer and has none
+
+
+def test_zover_equals_oiiotool(pair, tmp_path):
+    tool = oiiotool()
+    a, b = pair
+    ours, theirs = tmp_path / "ours.exr", tmp_path / "theirs.exr"
+    assert main([a, b, "--zover", "-o", str(ours)]) == 0
+    subprocess.run([tool, a, b, "--zover", "-o", str(theirs)], check=True)
+    assert np.array_equal(read_pixels(ours), read_pixels(theirs))
+    assert channel_names(ours) == channel_names(theirs)
+
+
+def test_zover_zeroisinf_equals_oiiotool(tmp_path, write_image):
+    tool = oiiotool()
+    z = np.full((24, 32), 2.0, np.float32)
+    z[:, :10] = 0.0  # no depth, written as 0
+    a = write_image(tmp_path / "a.exr", z)
+    b = write_image(tmp_path / "b.exr", np.full((24, 32), 3.0), (0, 0, 1))
+    ours, theirs = tmp_path / "ours.exr", tmp_path / "theirs.exr"
+    assert main([a, b, "--zover:zeroisinf=1", "-o", str(ours)]) == 0
+    subprocess.run([tool, a, b, "--zover:zeroisinf=1", "-o", str(theirs)], check=True)
+    assert np.array_equal(read_pixels(ours), read_pixels(theirs))
+    assert np.allclose(read_pixels(ours)[0, 0, :3], [0, 0, 1])  # B shows where A is 0
+
+
+def test_zcomposite_none_equals_zover_on_opaque_layers(pair, tmp_path):
+    a, b = pair
+    zc, zo = tmp_path / "zc.exr", tmp_path / "zo.exr"
+    assert main([a, b, "--zcomposite:filter=none", "-o", str(zc)]) == 0
+    assert main([a, b, "--zover", "-o", str(zo)]) == 0
+    assert np.array_equal(read_depth_image(zc).rgba, read_depth_image(zo).rgba)
+
+
+@pytest.mark.parametrize("op", ["over", "in", "out", "atop", "xor", "under"])
+def test_porter_duff_commands(op, tmp_path, write_image):
+    h, w = 24, 32
+    za = np.full((h, w), np.inf, np.float32)
+    za[:, :20] = 2.0
+    zb = np.full((h, w), np.inf, np.float32)
+    zb[:, 12:] = 3.0
+    a = write_image(tmp_path / "a.exr", za)
+    b = write_image(tmp_path / "b.exr", zb, (0, 0, 1))
+    out = tmp_path / "c.exr"
+    assert main([a, b, "--pd", op, "-o", str(out)]) == 0
+    A, B = read_depth_image(a), read_depth_image(b)
+    got = read_depth_image(out)
+    np.testing.assert_allclose(got.rgba, porter_duff(op, A.rgba, B.rgba), atol=1e-6)
+    covered = got.rgba[..., 3] > 0
+    assert np.all(np.isfinite(got.z[covered])) and np.all(np.isinf(got.z[~covered]))
+
+
+def test_pd_unknown_operator(pair, capsys):
+    a, b = pair
+    assert main([a, b, "--pd", "sideways"]) == 1
+    assert capsys.readouterr().err.startswith(
+        "reshadow ERROR: -pd : unknown Porter-Duff operator 'sideways'"
+    )
+
+
+def test_position_pass(pair, tmp_path):
+    a, _ = pair
+    out = tmp_path / "p.exr"
+    assert main([a, "--position", "-o", str(out)]) == 0
+    assert channel_names(out) == ["P.X", "P.Y", "P.Z"]
+    src = read_depth_image(a)
+    want = src.camera.to_world(src.camera.points(src.z))
+    np.testing.assert_allclose(read_pixels(out), want, rtol=1e-5, atol=1e-5)
+    # keeps the metadata (camera)
+    assert oiio.ImageBuf(str(out)).spec().getattribute("worldToCamera") is not None
+
+
+def test_position_append_and_no_depth_is_nan(tmp_path, write_image):
+    z = np.full((24, 32), 4.0, np.float32)
+    z[0, 0] = np.inf
+    a = write_image(tmp_path / "a.exr", z)
+    out = tmp_path / "p.exr"
+    assert main([a, "--position:append=1", "-o", str(out)]) == 0
+    got = read_depth_image(out)
+    assert set(got.channels) == {"P.X", "P.Y", "P.Z"}
+    assert np.isnan(got.channels["P.X"][0, 0]) and np.isfinite(
+        got.channels["P.X"][1, 1]
+    )
+
+
+def test_position_without_camera_is_a_clear_error(tmp_path, write_image, capsys):
+    a = write_image(tmp_path / "a.exr", np.full((24, 32), 4.0), cam=None)
+    assert main([a, "--position", "-o", str(tmp_path / "p.exr")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"reshadow ERROR: -position : {a}: a position pass needs")
+    assert "worldToCamera" in err
+    assert not (tmp_path / "p.exr").exists()
+
+
+def test_zmerge_attaches_depth(pair, tmp_path):
+    a, _ = pair
+    rgba, depth, out = (tmp_path / n for n in ("rgba.exr", "z.exr", "m.exr"))
+    assert main([a, "--ch", "R,G,B,A", "-o", str(rgba)]) == 0
+    assert main([a, "--ch", "Z", "-o", str(depth)]) == 0
+    assert main([str(rgba), str(depth), "--zmerge", "-o", str(out)]) == 0
+    got, src = read_depth_image(out), read_depth_image(a)
+    assert np.array_equal(got.z, src.z) and np.array_equal(got.rgba, src.rgba)
+
+
+def test_preview_png(pair, tmp_path):
+    a, b = pair
+    png = tmp_path / "look.png"
+    assert main([a, b, "--zcomposite", "--preview", str(png)]) == 0
+    px = read_pixels(png)
+    assert px.shape == (24, 32, 3)
+    assert np.allclose(px[0, 0], [1, 0, 0]) and np.allclose(px[0, -1], [0, 0, 1])
