@@ -34,9 +34,42 @@ DEGENERATE_AREA_REL = 1e-12
 #: raises it: refuse before allocating (64 Mpixel = 8K x 8K).
 MAX_PIXELS_DEFAULT = 8192 * 8192
 
+#: Alpha at or above which a layer counts as opaque in a pixel for the
+#: depth composite's sub-pixel crossing estimate. A 16x16 supersampled pixel
+#: that misses one sample has alpha 255/256 ~ 0.9961, below this; float16
+#: stores 1.0 exactly and rounds values near 1 by 2**-11, above the margin.
+OPAQUE_ALPHA = 1.0 - 2.0**-10
+
+#: Offset, in pixels, from the centre of a pixel's footprint to the sub-sample
+#: that holds its minimum depth on a plane, per axis (the contract stores the
+#: minimum). An n x n stratified grid puts its outermost samples (n-1)/(2n)
+#: from the centre (0.375 at n=4, 0.47 at n=16); 0.5 is the limit for fine or
+#: jittered sampling, and errs by at most 1/8 pixel at n=4.
+MIN_DEPTH_OFFSET = 0.5
+
+#: Two one-sided depth differences whose ratio lies within [1/r, r] (same
+#: sign) belong to one smooth surface, and their mean is the slope; otherwise
+#: a crease or a depth edge lies between them and the gentler one is used.
+SLOPE_AGREEMENT = 2.0
+
 #: Back-surface completion ('mirror') leaves a segment open when more than this
 #: fraction of its boundary pixels lie on the image border: such a segment is
 #: background seen through the frame (a ground plane that fills it), whose
 #: silhouette is the frame, not an object outline. A compact object clipped by
 #: the frame on one side keeps well under a third of its outline there.
 MIRROR_BORDER_FRACTION = 0.3
+
+#: Stereo import: confidence (0..1) above which a matched depth is trusted
+#: (alpha 1). The WLS confidence is nearly binary on real pairs: on the
+#: Middlebury Motorcycle pair 80 % of the pixels score above 0.9 (1.4 % of
+#: them off by more than 2 px) and 15 % score 0 (28 % off); the pixels in
+#: between are depth edges. 0.5 splits the two groups.
+STEREO_CONFIDENCE_THRESHOLD = 0.5
+
+#: Stereo import: local standard deviation of the grey image (8-bit levels,
+#: 7x7 window) below which a match has no evidence of its own. One level is
+#: the quantization step: flatter windows match equally well at every
+#: disparity, so their value comes from the smoothness term alone.
+#: Confidence is scaled by ``min(1, std / this)``; on Motorcycle 0.15 % of
+#: the pixels fall below half of it.
+STEREO_TEXTURE_STD = 1.0
