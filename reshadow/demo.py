@@ -13,13 +13,14 @@ from __future__ import annotations
 
 import argparse
 import logging
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["run_demo", "DemoResult", "shadow_iou", "psnr"]
+__all__ = ["run_demo", "DemoResult", "format_result", "shadow_iou", "psnr"]
 
 log = logging.getLogger(__name__)
 
@@ -94,8 +95,9 @@ def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 
     darkened = np.any(rgba[..., :3] < plain_rgba[..., :3] - 1e-4, axis=-1)
     truth = full.channels["shadow"] > 0.5
     iou = shadow_iou(darkened, truth)
-    p_re, p_plain = psnr(rgba[..., :3], full.rgba[..., :3]), psnr(
-        plain_rgba[..., :3], full.rgba[..., :3]
+    p_re, p_plain = (
+        psnr(rgba[..., :3], full.rgba[..., :3]),
+        psnr(plain_rgba[..., :3], full.rgba[..., :3]),
     )
 
     files = []
@@ -123,6 +125,12 @@ def main(argv=None) -> int:
     res = run_demo(
         args.outdir, width=args.width, height=args.height, supersample=args.supersample
     )
+    sys.stdout.write(format_result(res))
+    return 0
+
+
+def format_result(res: DemoResult) -> str:
+    """The demo's report, one line per figure."""
     lines = [
         "reshadow demo: ball over plane (thesis fig. 5.4)",
         *(f"  wrote {f}" for f in res.files),
@@ -132,10 +140,7 @@ def main(argv=None) -> int:
         f"  reshadow + composite {res.seconds_reshadow:.2f} s; "
         f"full re-render {res.seconds_render_full:.2f} s",
     ]
-    import sys
-
-    sys.stdout.write("\n".join(lines) + "\n")
-    return 0
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

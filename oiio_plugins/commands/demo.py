@@ -1,0 +1,37 @@
+"""--demo: the main job on the embedded default example (ball over plane)."""
+
+from __future__ import annotations
+
+from .._options import CommandError
+from .._registry import command
+
+
+@command(
+    "--demo",
+    ninputs=0,
+    metavars=("OUTDIR",),
+    section="Examples",
+    help=(
+        "Render the embedded ball-over-plane example (layers and full scene), "
+        "reshadow and depth-composite the layers, write the depth images and "
+        "a side-by-side PNG (plain composite | reshadowed | full render) to "
+        "OUTDIR, and print the shadow IoU and PSNR against the full render "
+        "(options: width=320, height=240, supersample=4)"
+    ),
+)
+def _demo(op):
+    import sys
+
+    from reshadow.demo import format_result, run_demo
+
+    try:
+        res = run_demo(
+            op.arg(0),
+            width=op.options.get_int("width", 320),
+            height=op.options.get_int("height", 240),
+            supersample=op.options.get_int("supersample", 4),
+        )
+    except OSError as exc:
+        raise CommandError(f"{op.arg(0)}: {exc}") from None
+    sys.stdout.write(format_result(res))
+    return None
