@@ -66,10 +66,10 @@ __all__ = [
 DEFAULT_LOW = 0.01
 DEFAULT_HIGH = 0.02
 
-#: Angle between the normals two pixels apart, in degrees, above which a
-#: pixel is a crease (HIGH_CURVATURE). A sphere 20 pixels in radius turns its
-#: normal ~6 degrees over two pixels away from its silhouette; a box edge or
-#: a prism ridge turns it 45 to 90.
+#: Degrees the surface must turn at a pixel, in excess of its turn two pixels
+#: to either side (see _turn_excess), to be a crease (HIGH_CURVATURE). Smooth
+#: surfaces have an excess near 0 or below (a sphere's turn grows gradually
+#: towards its silhouette); a box edge or a prism ridge has 45 to 90.
 DEFAULT_CREASE_ANGLE = 20.0
 
 #: int16 units per unit of log depth in the gradients given to cv2.Canny.
@@ -80,7 +80,7 @@ DEFAULT_CREASE_ANGLE = 20.0
 #: cannot overflow: 2 * 32767^2 < 2^31.
 GRADIENT_SCALE = 2048.0
 
-#: Luminance gradient (per pixel, linear [0, 1] units) of a colour edge:
+#: Luminance step (linear [0, 1] units, across one pixel) of a colour edge:
 #: Canny hysteresis thresholds for the optional colour-seeded edges.
 COLOR_LOW, COLOR_HIGH = 0.05, 0.10
 #: A colour edge splits regions only where the depth also jumps by at least
@@ -132,29 +132,53 @@ def _smooth(ld: np.ndarray, valid: np.ndarray, sigma: float) -> np.ndarray:
     return out
 
 
-def _pair_excess(d: np.ndarray, axis: int) -> np.ndarray:
-    """Excess of each pair difference over the ones before and after it.
+def _shifted(a: np.ndarray, axis: int, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """`a` shifted by `step` along `axis` both ways: (value before, after).
 
-    `d` holds the differences along `axis` (NaN for a pair with a no-depth
-    end). Returns ``|d_k| - max(|d_{k-1}|, |d_{k+1}|)``, where a missing
-    neighbour (image border, no depth) stands in as the other neighbour:
-    slopes are not invented, and a jump next to a hole is judged against the
-    slope on its other side. 0 where the pair itself is missing.
+    NaN past the border.
     """
-    a = np.abs(d)
     before = np.full_like(a, np.nan)
     after = np.full_like(a, np.nan)
-    sl = [slice(None)] * 2
-    s0, s1 = list(sl), list(sl)
-    s0[axis], s1[axis] = slice(1, None), slice(None, -1)
-    before[tuple(s0)] = a[tuple(s1)]
-    after[tuple(s1)] = a[tuple(s0)]
+    n = a.shape[axis]
+    if n > step:
+        s0 = [slice(None)] * 2
+        s1 = [slice(None)] * 2
+        s0[axis], s1[axis] = slice(step, None), slice(None, n - step)
+        before[tuple(s0)] = a[tuple(s1)]
+        after[tuple(s1)] = a[tuple(s0)]
+    return before, after
+
+
+def _excess(a: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """``a - max(before, after)``; a missing (NaN) side stands in as the other.
+
+    The value is judged against what is known beside it, nothing is
+    invented. 0 where `a` is NaN; against 0 where both sides are NaN.
+    """
     before = np.where(np.isnan(before), after, before)
     after = np.where(np.isnan(after), before, after)
     side = np.fmax(before, after)
     side = np.where(np.isnan(side), 0, side)
     ex = a - side
     return np.where(np.isnan(ex), 0, ex).astype(np.float32)
+
+
+def _pair_excess(d: np.ndarray, axis: int) -> np.ndarray:
+    """Excess of each pair difference over the slopes before and after it.
+
+    `d` holds the differences along `axis` (NaN for a pair with a no-depth
+    end): ``|d_k| - max(|d_{k-1}|, |d_{k+1}|)`` (see :func:`_excess`), where
+    a neighbour of the opposite sign counts as no slope (0): it is not the
+    continuation of a ramp but the other flank of a ridge, or of a thin
+    object whose far side jumps back. Smooth surfaces, slopes and creases
+    give <= 0; a jump gives the jump less the steeper same-direction slope
+    beside it, and a one-pixel pole in front of a wall gives both its jumps.
+    """
+    before, after = _shifted(d, axis, 1)
+    with np.errstate(invalid="ignore"):
+        before = np.where(before * d < 0, 0, np.abs(before))
+        after = np.where(after * d < 0, 0, np.abs(after))
+    return _excess(np.abs(d), before, after)
 
 
 def jump_excess(
@@ -250,8 +274,9 @@ def _color_edges(rgb, shape) -> np.ndarray:
     # Central differences as int16, in the same units as the depth edges
     gx = np.zeros(shape, np.float32)
     gy = np.zeros(shape, np.float32)
-    gx[:, 1:-1] = (lum[:, 2:] - lum[:, :-2]) * 0.5
-    gy[1:-1, :] = (lum[2:, :] - lum[:-2, :]) * 0.5
+    # (not halved: a step of 0.1 gives 0.1, as a depth step gives its jump)
+    gx[:, 1:-1] = lum[:, 2:] - lum[:, :-2]
+    gy[1:-1, :] = lum[2:, :] - lum[:-2, :]
     e = cv2.Canny(
         _to_int16(gx),
         _to_int16(gy),
@@ -312,6 +337,9 @@ class _Jumps:
                 )
                 > 0
             )
+        # Pairs at least this strong are cut even where Canny's non-maximum
+        # suppression dropped them (see _near_far)
+        self._strong = np.log1p(self.high)
         if rgb is not None:
             # Colour edges count only where the depth also jumps a little
             weak = self._max_excess() >= np.log1p(self.low * COLOR_WEAK_FRACTION)
@@ -340,14 +368,27 @@ class _Jumps:
         return k, np.take_along_axis(cand, k[None], 0)[0]
 
     def _near_far(self) -> None:
-        """Split edge pixels and their jump partners into near and far sides."""
-        h, w = self.shape
+        """Split edge pixels and their jump partners into near and far sides.
+
+        Each Canny pixel is paired with the 4-neighbour across its largest
+        jump. Every pair whose jump reaches `high` is added as well, whether
+        Canny kept it or not: non-maximum suppression keeps one of two jumps
+        one or two pixels apart (the two sides of a thin pole), and a region
+        boundary must not have such holes.
+        """
         k, best = self._best_pair()
         r, c = np.nonzero(self.edges & (best > 0))
         kk = k[r, c]
         dr = np.array([0, 0, 1, -1])[kk]
         dc = np.array([1, -1, 0, 0])[kk]
         r2, c2 = r + dr, c + dc
+        t = self._strong
+        sr, sc = np.nonzero(self.ex >= t)
+        vr, vc = np.nonzero(self.ey >= t)
+        r = np.concatenate([r, sr, vr])
+        c = np.concatenate([c, sc, vc])
+        r2 = np.concatenate([r2, sr, vr + 1])
+        c2 = np.concatenate([c2, sc + 1, vc])
         near_first = self.ld[r, c] <= self.ld[r2, c2]
         occluding = np.zeros(self.shape, bool)
         occluded = np.zeros(self.shape, bool)
@@ -436,72 +477,60 @@ def _camera_points(z: np.ndarray, camera) -> np.ndarray:
         h, w = z.shape
         f = float(max(h, w))
         camera = Camera.from_intrinsics(f, f, (w - 1) / 2, (h - 1) / 2, w, h)
-    return camera.points(np.where(np.isfinite(z) & (z > 0), z, np.inf))
+    # inf depth times a zero direction component is NaN, as wanted: silence
+    # the warning numpy gives for it
+    with np.errstate(invalid="ignore"):
+        return camera.points(np.where(np.isfinite(z) & (z > 0), z, np.inf))
 
 
-def _normals(points: np.ndarray, ld: np.ndarray) -> np.ndarray:
-    """Unit normals from one-sided tangents on the smoother side of each pixel.
+def _turn_excess(points: np.ndarray, usable: np.ndarray, axis: int) -> np.ndarray:
+    """How much more the surface turns at each pixel than just beside it.
 
-    Each tangent is the difference to the 4-neighbour with the smaller
-    relative depth change (left or right, up or down), so a pixel beside a
-    jump or a crease takes the normal of its own surface, not an average
-    across. NaN where no tangent exists.
+    With tangents ``t_k = P[k+1] - P[k]`` along `axis`, the turn at k is the
+    angle between ``t_{k-1}`` and ``t_{k+1}``: the tangent ``t_k`` that may
+    straddle a crease is skipped, so a crease anywhere between pixels k and
+    k+1 shows its full angle. Its excess over the turns two pixels before
+    and after (:func:`_excess`) is what makes a crease: a curved surface
+    turns about as much everywhere (a sphere near its silhouette turns fast,
+    but gradually), a crease turns at one place. Degrees, at pixel k; 0
+    where any of the pixels k-1 .. k+2 is not `usable`.
     """
-    h, w = ld.shape
-    nan3 = np.full((h, w, 3), np.nan)
-
-    def tangent(axis):
-        fwd, bwd = nan3.copy(), nan3.copy()
-        dl_f = np.full((h, w), np.inf)
-        dl_b = np.full((h, w), np.inf)
-        if axis == 1:
-            fwd[:, :-1] = points[:, 1:] - points[:, :-1]
-            bwd[:, 1:] = fwd[:, :-1]
-            dl_f[:, :-1] = np.abs(ld[:, 1:] - ld[:, :-1])
-            dl_b[:, 1:] = dl_f[:, :-1]
-        else:
-            fwd[:-1] = points[1:] - points[:-1]
-            bwd[1:] = fwd[:-1]
-            dl_f[:-1] = np.abs(ld[1:] - ld[:-1])
-            dl_b[1:] = dl_f[:-1]
-        dl_f = np.where(np.isnan(dl_f), np.inf, dl_f)
-        dl_b = np.where(np.isnan(dl_b), np.inf, dl_b)
-        return np.where((dl_f <= dl_b)[..., None], fwd, bwd)
-
-    n = np.cross(tangent(1), tangent(0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    return n
+    p = points if axis == 1 else points.transpose(1, 0, 2)
+    ok = usable if axis == 1 else usable.T
+    h, w = ok.shape
+    turn = np.full((h, max(w - 1, 0)), np.nan, np.float32)
+    if w >= 4:
+        t = p[:, 1:] - p[:, :-1]
+        a, b = t[:, : w - 3], t[:, 2:]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = np.einsum("ijk,ijk->ij", a, b) / (
+                np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
+            )
+        ang = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+        good = ok[:, : w - 3] & ok[:, 1 : w - 2] & ok[:, 2 : w - 1] & ok[:, 3:]
+        turn[:, 1 : w - 2] = np.where(good, ang, np.nan)
+    ex = _excess(turn, *_shifted(turn, 1, 2))
+    out = np.zeros((h, w), np.float32)
+    out[:, : w - 1] = ex
+    return out if axis == 1 else out.T
 
 
-def _crease_pixels(n: np.ndarray, usable: np.ndarray, angle: float) -> np.ndarray:
-    """Pixels where the normals two pixels apart turn by more than `angle`.
+def _crease_pixels(points: np.ndarray, usable: np.ndarray, angle: float) -> np.ndarray:
+    """Pixels whose turn excess along an axis exceeds `angle` degrees.
 
-    Thinned to one pixel by non-maximum suppression along each axis (the
-    strict-left / non-strict-right rule of OpenCV's Canny).
+    Thinned to one pixel by non-maximum suppression along that axis (the
+    strict-before / non-strict-after rule of OpenCV's Canny).
     """
-    h, w = usable.shape
-    cos_t = np.cos(np.radians(angle))
-    out = np.zeros((h, w), bool)
+    out = np.zeros(usable.shape, bool)
     for axis in (0, 1):
-        s = np.zeros((h, w), np.float32)
+        s = _turn_excess(points, usable, axis)
+        before = np.zeros_like(s)
+        after = np.zeros_like(s)
         if axis == 1:
-            ok = usable[:, :-2] & usable[:, 2:]
-            dot = np.einsum("ijk,ijk->ij", n[:, :-2], n[:, 2:])
-            s[:, 1:-1] = np.where(ok, 1 - np.nan_to_num(dot, nan=1.0), 0)
-            left = np.zeros_like(s)
-            right = np.zeros_like(s)
-            left[:, 1:] = s[:, :-1]
-            right[:, :-1] = s[:, 1:]
+            before[:, 1:], after[:, :-1] = s[:, :-1], s[:, 1:]
         else:
-            ok = usable[:-2] & usable[2:]
-            dot = np.einsum("ijk,ijk->ij", n[:-2], n[2:])
-            s[1:-1] = np.where(ok, 1 - np.nan_to_num(dot, nan=1.0), 0)
-            left = np.zeros_like(s)
-            right = np.zeros_like(s)
-            left[1:] = s[:-1]
-            right[:-1] = s[1:]
-        out |= (s > 1 - cos_t) & (s > left) & (s >= right)
+            before[1:], after[:-1] = s[:-1], s[1:]
+        out |= (s > angle) & (s > before) & (s >= after)
     return out
 
 
@@ -523,14 +552,16 @@ def classify_edges(
     depth : array_like of shape (M, N)
         Depth in `camera`'s convention; +inf, NaN and 0 mean no depth.
     camera : Camera, optional
-        Gives the normals for creases (:meth:`Camera.points`). If None, an
-        image-space stand-in (a pinhole whose focal length is the larger
-        image side, planar depth).
+        Gives the camera-space points whose turn (the change of their
+        tangents, so of their normals) finds creases (:meth:`Camera.points`).
+        If None, an image-space stand-in: a pinhole whose focal length is
+        the larger image side, planar depth.
     low, high, sigma, method
         As :func:`depth_edges`.
     crease_angle : float, optional
-        Degrees the normal must turn over two pixels for HIGH_CURVATURE; if
-        None, :data:`DEFAULT_CREASE_ANGLE`.
+        Degrees the surface must turn at a pixel more than beside it (see
+        :func:`_turn_excess`) for HIGH_CURVATURE; if None,
+        :data:`DEFAULT_CREASE_ANGLE`.
     rgb : array_like of shape (M, N, 3) or (M, N, 4), optional
         Colour image whose Canny edges count where the depth also has a weak
         jump (a quarter of `low`); see :func:`segmentation.segment_depth`.
@@ -556,11 +587,10 @@ def classify_edges(
     jumps = _Jumps(depth, low=low, high=high, sigma=sigma, method=method, rgb=rgb)
     valid = jumps.valid
     out = np.zeros(jumps.shape, np.uint8)
-    # Creases: normals of the camera's points, away from jumps and holes
+    # Creases: the turn of the camera's points, away from jumps and holes
     pts = _camera_points(jumps.z, camera)
-    n = _normals(pts, jumps.ld)
-    usable = valid & ~jumps.jump_pixels & np.isfinite(n).all(-1)
-    out[_crease_pixels(n, usable, angle) & usable] = EdgeClass.HIGH_CURVATURE
+    usable = valid & ~jumps.jump_pixels & np.isfinite(pts).all(-1)
+    out[_crease_pixels(pts, usable, angle) & usable] = EdgeClass.HIGH_CURVATURE
     # Pixels next to no depth (8-neighbourhood)
     holes = cv2.dilate((~valid).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     out[holes & valid] = EdgeClass.NAN_BOUNDARY

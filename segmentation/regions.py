@@ -120,6 +120,7 @@ def _merge_small(labels: np.ndarray, ld: np.ndarray, min_size: int) -> np.ndarra
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
+    # No depth is +inf: gaps to it are inf (or NaN, dropped by lexsort last)
     ld = np.where(np.isfinite(ld), ld, np.inf)
     for _ in range(16):
         n = int(labels.max()) + 1
@@ -131,9 +132,13 @@ def _merge_small(labels: np.ndarray, ld: np.ndarray, min_size: int) -> np.ndarra
         # Boundary pairs between two labelled regions, with their depth gap
         a = np.concatenate([labels[:, :-1].ravel(), labels[:-1, :].ravel()])
         b = np.concatenate([labels[:, 1:].ravel(), labels[1:, :].ravel()])
-        gap = np.concatenate(
-            [np.abs(ld[:, 1:] - ld[:, :-1]).ravel(), np.abs(ld[1:] - ld[:-1]).ravel()]
-        )
+        with np.errstate(invalid="ignore"):
+            gap = np.concatenate(
+                [
+                    np.abs(ld[:, 1:] - ld[:, :-1]).ravel(),
+                    np.abs(ld[1:] - ld[:-1]).ravel(),
+                ]
+            )
         m = (a != b) & (a > 0) & (b > 0)
         a, b, gap = a[m], b[m], gap[m]
         a, b = np.concatenate([a, b]), np.concatenate([b, a])

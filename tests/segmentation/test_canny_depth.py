@@ -1,0 +1,295 @@
+"""Tests for segmentation.canny_depth: Canny depth edges and edge classes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _seg_scenes import eye_camera, raycast, sphere_on_plane
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from reshadow.camera import Camera
+from reshadow.io import dequantize_depth, quantize_depth
+from segmentation import EdgeClass, classify_edges, depth_edges, jump_excess
+
+OCC, OCD, CRE, NAN = (
+    EdgeClass.OCCLUDING,
+    EdgeClass.OCCLUDED,
+    EdgeClass.HIGH_CURVATURE,
+    EdgeClass.NAN_BOUNDARY,
+)
+
+
+def _two_steps(near_left: float, step: float) -> np.ndarray:
+    """A 12x16 depth: `near_left` on the left half, `near_left + step` right."""
+    z = np.full((12, 16), near_left, np.float32)
+    z[:, 8:] += step
+    return z
+
+
+# -- relative thresholds -------------------------------------------------------
+
+
+def test_one_cm_at_one_metre_equals_ten_cm_at_ten_metres():
+    kw = dict(low=0.005, high=0.008)  # a 1 % step is above both
+    e1 = depth_edges(_two_steps(1.0, 0.01), **kw)
+    e10 = depth_edges(_two_steps(10.0, 0.1), **kw)
+    assert e1.any()
+    np.testing.assert_array_equal(e1, e10)
+    # The step is found on both of its sides, nowhere else
+    assert set(np.nonzero(e1)[1]) == {7, 8}
+
+
+def test_same_absolute_step_farther_away_is_weaker():
+    # Relative, not absolute: 1 cm at 10 m is a 0.1 % jump, not an edge
+    kw = dict(low=0.005, high=0.008)
+    assert depth_edges(_two_steps(1.0, 0.01), **kw).any()
+    assert not depth_edges(_two_steps(10.0, 0.01), **kw).any()
+
+
+def test_default_thresholds_find_a_two_percent_jump_not_a_half_percent_one():
+    assert depth_edges(_two_steps(5.0, 0.1)).any()
+    assert not depth_edges(_two_steps(5.0, 0.025)).any()
+
+
+def test_slope_is_not_an_edge_even_when_steep():
+    # A plane at a grazing angle: 8 % deeper per pixel, but no jump
+    z = (2.0 * 1.08 ** np.arange(20))[None, :].repeat(10, 0).astype(np.float32)
+    assert not depth_edges(z).any()
+    # ...where the plain ratio test calls every pixel an edge
+    assert depth_edges(z, method="ratio").all()
+
+
+def test_jump_on_a_slope_is_found():
+    z = (2.0 * 1.05 ** np.arange(20))[None, :].repeat(10, 0)
+    z[:, 10:] *= 1.2
+    e = depth_edges(z.astype(np.float32))
+    assert set(np.nonzero(e)[1]) == {9, 10}
+
+
+def test_jump_excess_is_zero_on_planes_and_the_jump_on_steps():
+    dx, ex, dy, ey = jump_excess(_two_steps(2.0, 2.0))
+    assert dx.shape == (12, 15) and dy.shape == (11, 16)
+    np.testing.assert_allclose(ex[:, 7], np.log(2.0), rtol=1e-5)
+    assert np.all(ex[:, np.arange(15) != 7] <= 0)
+    assert np.all(ey == 0)
+
+
+# -- classes -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("use_camera", [True, False])
+def test_prism_ridge_is_high_curvature_not_a_jump(use_camera):
+    cam = eye_camera()
+    z, _ = raycast(cam, [("ridge", (5.0, 0.8))])
+    cls = classify_edges(z, camera=cam if use_camera else None)
+    assert not np.isin(cls, (OCC, OCD)).any()
+    cols = np.nonzero(cls == CRE)[1]
+    # Every row has its ridge pixel, at the ridge (between columns 31 and 32)
+    assert len(cols) == z.shape[0]
+    assert set(cols) <= {31, 32}
+
+
+def test_valley_crease_is_high_curvature():
+    cam = eye_camera()
+    z, _ = raycast(cam, [("ridge", (5.0, -0.5))])
+    cls = classify_edges(z, camera=cam)
+    assert np.count_nonzero(cls == CRE) == z.shape[0]
+    assert not np.isin(cls, (OCC, OCD)).any()
+
+
+def test_gentle_crease_below_the_angle_is_not_marked():
+    cam = eye_camera()
+    z, _ = raycast(cam, [("ridge", (5.0, 0.05))])  # turns ~6 degrees
+    assert not (classify_edges(z, camera=cam) == CRE).any()
+    assert (classify_edges(z, camera=cam, crease_angle=3.0) == CRE).any()
+
+
+def test_sphere_in_front_of_plane_occluding_and_occluded_sides():
+    cam, z, ids = sphere_on_plane()
+    cls = classify_edges(z, camera=cam)
+    occ, ocd = cls == OCC, cls == OCD
+    # The whole silhouette is found: every sphere pixel with a plane
+    # 4-neighbour is OCCLUDING...
+    sphere = ids == 1
+    border = np.zeros_like(sphere)
+    border[:, :-1] |= sphere[:, :-1] & ~sphere[:, 1:]
+    border[:, 1:] |= sphere[:, 1:] & ~sphere[:, :-1]
+    border[:-1] |= sphere[:-1] & ~sphere[1:]
+    border[1:] |= sphere[1:] & ~sphere[:-1]
+    assert np.all(occ[border])
+    # ...occluding pixels are sphere, occluded ones plane, nothing else jumps
+    assert np.all(ids[occ] == 1)
+    assert np.all(ids[ocd] == 2)
+    # Every occluding pixel faces an occluded one across its jump
+    pad = np.pad(ocd, 1)
+    facing = pad[:-2, 1:-1] | pad[2:, 1:-1] | pad[1:-1, :-2] | pad[1:-1, 2:]
+    assert np.all(facing[occ])
+    # No crease on a smooth sphere or a plane
+    assert not (cls == CRE).any()
+
+
+def test_nan_and_inf_give_nan_boundary_neighbours():
+    cam = eye_camera(32, 24)
+    z, _ = raycast(cam, [("plane", ((0, 0, 6.0), (0.0, 0.2, 1.0)))])
+    z[5:9, 5:9] = np.inf
+    z[15, 20] = np.nan
+    cls = classify_edges(z, camera=cam)
+    holes = ~np.isfinite(z)
+    ring = np.zeros_like(holes)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            ring |= np.roll(np.roll(holes, dr, 0), dc, 1)
+    ring &= ~holes
+    assert np.all(cls[ring] == NAN)
+    assert np.all(cls[~ring] == EdgeClass.NONE)
+    # No edge is invented across the holes
+    assert not depth_edges(z).any()
+
+
+def test_zero_depth_is_no_depth():
+    z = np.full((6, 6), 3.0, np.float32)
+    z[2, 2] = 0.0
+    cls = classify_edges(z)
+    assert cls[2, 2] == EdgeClass.NONE
+    assert cls[1, 1] == NAN
+
+
+def test_image_border_is_not_a_nan_boundary():
+    cls = classify_edges(np.full((5, 7), 2.0, np.float32))
+    assert not cls.any()
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    hnp.arrays(
+        np.float32,
+        hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=12),
+        elements=st.one_of(
+            st.floats(0.0, 1e6, width=32),
+            st.sampled_from([np.inf, np.nan, 0.0, 1e-30, 3e38]),
+        ),
+    )
+)
+def test_any_depth_with_nan_inf_never_raises(z):
+    e = depth_edges(z)
+    cls = classify_edges(z)
+    assert e.shape == z.shape and e.dtype == bool
+    assert cls.shape == z.shape and cls.dtype == np.uint8
+    nodepth = ~(np.isfinite(z) & (z > 0))
+    assert not e[nodepth].any()
+    assert np.all(cls[nodepth] == 0)
+    assert set(np.unique(cls)) <= {0, 1, 2, 3, 4}
+
+
+# -- stability ---------------------------------------------------------------------
+
+
+def test_scaling_the_scene_by_1000_changes_nothing():
+    cam, z, _ = sphere_on_plane()
+    base = classify_edges(z, camera=cam)
+    np.testing.assert_array_equal(classify_edges(z * 1000, camera=cam), base)
+    np.testing.assert_array_equal(depth_edges(z * 1000), depth_edges(z))
+
+
+def test_moving_the_world_1000_units_changes_nothing():
+    # The scene and its camera moved together 1000 units in every world axis:
+    # the camera-space points, and so the edges and creases, are the same.
+    cam, z, _ = sphere_on_plane()
+    z2, _ = raycast(cam, [("ridge", (5.0, 0.8))])
+    t = np.eye(4)
+    t[3, :3] = 1000.0  # row vectors: p_world' = p_world @ t
+    inv = np.linalg.inv(t)
+    moved = Camera(
+        inv @ cam.world_to_camera, inv @ cam.world_to_ndc, cam.width, cam.height
+    )
+    for depth in (z, z2):
+        np.testing.assert_array_equal(
+            classify_edges(depth, camera=moved), classify_edges(depth, camera=cam)
+        )
+
+
+def test_16_bit_quantized_depth_gives_the_same_edges():
+    cam, z, _ = sphere_on_plane(eye_camera(128, 96))
+    v, zmin, zmax = quantize_depth(z, 2)
+    zq = dequantize_depth(v, 2, zmin, zmax)
+    e, eq = depth_edges(z), depth_edges(zq)
+    # One quantization step (1.5e-5 relative here) moves at most a few edge
+    # pixels, and never more than one pixel away
+    diff = np.count_nonzero(e ^ eq)
+    assert diff <= 0.02 * np.count_nonzero(e)
+    import cv2
+
+    for a, b in ((e, eq), (eq, e)):
+        dist = cv2.distanceTransform((~b).astype(np.uint8), cv2.DIST_L2, 3)
+        assert dist[a].max() <= 1.0
+
+
+def test_float16_depth_gives_the_same_edges():
+    cam, z, _ = sphere_on_plane()
+    e = depth_edges(z)
+    assert np.count_nonzero(e ^ depth_edges(z.astype(np.float16))) <= 0.02 * e.sum()
+
+
+def test_sigma_smooths_noise_away():
+    rng = np.random.RandomState(7)
+    cam, z, _ = sphere_on_plane()
+    noisy = z * np.exp(rng.normal(0, 0.004, z.shape)).astype(np.float32)
+    raw = depth_edges(noisy)
+    smooth = depth_edges(noisy, sigma=1.5)
+    clean = depth_edges(z)
+    assert np.count_nonzero(raw & ~clean) > np.count_nonzero(smooth & ~clean)
+
+
+# -- colour and validation -------------------------------------------------------
+
+
+def test_color_edge_counts_only_with_a_weak_depth_jump():
+    z = _two_steps(4.0, 0.0)
+    rgb = np.zeros((12, 16, 3), np.float32)
+    rgb[:, 8:] = 1.0
+    # No depth jump: colour alone never makes an edge
+    assert not np.isin(classify_edges(z, rgb=rgb), (OCC, OCD)).any()
+    # A 0.5 % jump (under `low`) is not an edge by itself, but is with colour
+    zw = _two_steps(4.0, 0.02)
+    assert not depth_edges(zw).any()
+    cls = classify_edges(zw, rgb=rgb)
+    assert set(np.nonzero(cls == OCC)[1]) == {7}
+    assert set(np.nonzero(cls == OCD)[1]) == {8}
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(low=0.0), "`low` must be a positive"),
+        (dict(low=-1.0), "`low` must be a positive"),
+        (dict(low=0.05, high=0.01), "`high` must be >= `low`"),
+        (dict(low=np.nan), "`low` must be a positive"),
+        (dict(method="sobel"), "`method` must be one of"),
+    ],
+)
+def test_bad_thresholds_raise(kw, match):
+    with pytest.raises(ValueError, match=match):
+        depth_edges(np.ones((4, 4), np.float32), **kw)
+
+
+@pytest.mark.parametrize("shape", [(0, 4), (4,), (2, 3, 4)])
+def test_bad_depth_shape_raises(shape):
+    with pytest.raises(ValueError, match="`depth` must be a non-empty 2-D array"):
+        depth_edges(np.ones(shape, np.float32))
+
+
+def test_negative_depth_raises():
+    z = np.ones((4, 4), np.float32)
+    z[1, 1] = -1
+    with pytest.raises(ValueError, match="negative depth"):
+        classify_edges(z)
+
+
+def test_bad_crease_angle_and_rgb_raise():
+    z = np.ones((4, 4), np.float32)
+    with pytest.raises(ValueError, match="`crease_angle` must be in"):
+        classify_edges(z, crease_angle=0)
+    with pytest.raises(ValueError, match="`rgb` must be an array of shape"):
+        classify_edges(z, rgb=np.ones((4, 5, 3)))
