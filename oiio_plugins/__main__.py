@@ -4,4 +4,6 @@ import sys
 
 from .cli import main
 
-sys.exit(main())
+# Guarded: --parallel-frames starts worker processes that import this module
+if __name__ == "__main__":
+    sys.exit(main())

@@ -456,16 +456,13 @@ def _same_file(a: str, b: str) -> bool:
 
 def _check_paths(steps: list[Step]) -> tuple[str, str] | None:
     """Check outputs and inputs before anything runs: (command, message) or None."""
-    inputs: list[str] = []
+    inputs = [s.input_path for s in steps if s.input_path is not None]
     written: list[str] = []
     for step in steps:
         path = step.input_path
-        if path is not None:
-            if not any(_same_file(path, w) for w in written) and not os.path.exists(
-                path
-            ):
+        if path is not None and not os.path.exists(path):
+            if not any(_same_file(path, w) for w in written):  # made earlier
                 return step.display, f"{path}: no such file"
-            inputs.append(path)
         out = step.output_path
         if out is None:
             continue
@@ -474,7 +471,7 @@ def _check_paths(steps: list[Step]) -> tuple[str, str] | None:
             stem, ext = os.path.splitext(out)
             targets.append(f"{stem}.Z{ext}")  # reshadow.io's depth sidecar
         for target in targets:
-            for path in inputs + [s.input_path for s in steps if s.input_path]:
+            for path in inputs:
                 if _same_file(target, path):
                     return step.display, (
                         f"refusing to overwrite the input {path} (write elsewhere)"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import OpenImageIO as oiio
 import pytest
-from _helpers import read_pixels
+from _helpers import read_pixels, run_module
 
 from oiio_plugins._frames import expand, find_frames, parse_frame_range
 from oiio_plugins.cli import main
@@ -183,3 +183,20 @@ def test_dry_run_prints_every_frame(sequence, capsys):
         f"reshadow {d / 'a.0002.exr'} -o {d / 'x.0002.exr'}",
     ]
     assert not list(d.glob("x.*"))
+
+
+def test_parallel_frames_from_the_module_entry_point(sequence):
+    d = sequence
+    proc = run_module(
+        "--parallel-frames",
+        "a.#.exr",
+        "b.#.exr",
+        "--zcomposite",
+        "-o",
+        "p.#.exr",
+        cwd=d,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in d.glob("p.*")) == [
+        f"p.{f:04d}.exr" for f in (1, 2, 3)
+    ]

@@ -1,0 +1,117 @@
+"""Whole-command timings of the reshadow CLI against oiiotool, same files, same run.
+
+    PYTHONPATH=. python examples/bench_cli.py [--size 1920x1080] [--repeat 5]
+
+Times, as separate processes (start-up, reading, compositing and writing
+included), on the same two 1080p RGBA+Z EXR files:
+
+* ``reshadow A.exr B.exr --zcomposite -o C.exr`` (antialiased, filter=auto)
+* ``reshadow A.exr B.exr --zcomposite:filter=none -o C.exr`` (point test)
+* ``reshadow A.exr B.exr --zover -o C.exr`` (delegated to ImageBufAlgo.zover)
+* ``oiiotool A.exr B.exr --zover -o C.exr`` (the anchor)
+* ``reshadow --help`` (start-up alone)
+
+The commands are interleaved round by round, so that a slower moment of the
+machine hits them all alike; medians are reported, with each as a ratio to
+the oiiotool anchor measured in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from reshadow.camera import Camera
+from reshadow.io import DepthImage, write_depth_image
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def make_inputs(directory: Path, width: int, height: int) -> tuple[str, str]:
+    """Two views of the same camera: a tilted plane and a sphere-ish bump."""
+    cam = Camera.look_at((0, 2, 8), (0, 0, 0), fov=40, width=width, height=height)
+    yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
+    za = 4.0 + 3.0 * yy / height  # a ramp: crosses B along a line
+    zb = np.full((height, width), 5.5, np.float32)
+    r2 = ((xx - width / 2) ** 2 + (yy - height / 2) ** 2) / (0.3 * height) ** 2
+    zb[r2 < 1] = 3.0 + r2[r2 < 1]
+    ca = np.zeros((height, width, 4), np.float32)
+    ca[..., 0], ca[..., 3] = 0.8, 1.0
+    cb = np.zeros((height, width, 4), np.float32)
+    cb[..., 2], cb[..., 3] = 0.7, 1.0
+    a, b = directory / "A.exr", directory / "B.exr"
+    write_depth_image(DepthImage(ca, za, cam), a)
+    write_depth_image(DepthImage(cb, zb, cam), b)
+    return str(a), str(b)
+
+
+def reshadow_cmd() -> list[str]:
+    """The installed entry point, else ``python -m oiio_plugins`` on this tree."""
+    exe = shutil.which("reshadow")
+    return [exe] if exe else [sys.executable, "-m", "oiio_plugins"]
+
+
+def timed(cmd: list[str], env: dict) -> float:
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    dt = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"failed: {' '.join(cmd)}\n{proc.stderr}")
+    return dt
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", default="1920x1080")
+    parser.add_argument("--repeat", type=int, default=5)
+    args = parser.parse_args()
+    width, height = (int(v) for v in args.size.split("x"))
+    tool = shutil.which("oiiotool")
+    if tool is None:
+        raise SystemExit("oiiotool is not on PATH")
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    rs = reshadow_cmd()
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        a, b = make_inputs(d, width, height)
+        out = str(d / "C.exr")
+        cases = {
+            "oiiotool --zover": [tool, a, b, "--zover", "-o", out],
+            "reshadow --zcomposite": [*rs, a, b, "--zcomposite", "-o", out],
+            "reshadow --zcomposite:filter=none": [
+                *rs,
+                a,
+                b,
+                "--zcomposite:filter=none",
+                "-o",
+                out,
+            ],  # fmt: skip
+            "reshadow --zover": [*rs, a, b, "--zover", "-o", out],
+            "reshadow --help": [*rs, "--help"],
+        }
+        for cmd in cases.values():  # warm caches (files, numba's kernel cache)
+            timed(cmd, env)
+        times: dict[str, list[float]] = {k: [] for k in cases}
+        for _ in range(args.repeat):
+            for name, cmd in cases.items():
+                times[name].append(timed(cmd, env))
+    anchor = statistics.median(times["oiiotool --zover"])
+    print(f"{width}x{height} RGBA+Z float EXR, median of {args.repeat} runs each")
+    print(f"{'command':<38} {'median s':>9} {'x oiiotool':>11}")
+    for name, values in times.items():
+        med = statistics.median(values)
+        print(f"{name:<38} {med:9.3f} {med / anchor:11.2f}")
+
+
+if __name__ == "__main__":
+    main()
