@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 from reshadow._constants import MAX_PIXELS_DEFAULT
 
-from ._options import CommandError, Options
+from ._options import Options
 
 __all__ = ["Context", "Image", "Op", "check_buf", "oiio"]
 
@@ -264,11 +264,5 @@ class Op:
         return self.command.display
 
     def warn(self, message: str) -> None:
+        """``reshadow WARNING: -cmd : message`` (the run goes on)."""
         self.ctx.warning(self.name, message)
-
-    def arg(self, i: int) -> str:
-        return self.args[i]
-
-    def fail(self, message: str):
-        """Raise the CommandError that the CLI prints for this command."""
-        raise CommandError(message)

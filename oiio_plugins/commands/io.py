@@ -44,6 +44,8 @@ def _write_formats(ctx, img: Image, requested: str | None):
     oiiotool's rule: an explicit request wins; an unmodified input keeps its
     file's formats; a computed image takes the first input's formats. Depth
     stays float under ``half``: half would turn 70000 into inf and 1e-8 into 0.
+    Integer formats of the first input are not taken (float instead): they
+    would quantize computed depth without the contract's zmin/zmax.
     """
     o = oiio()
     names = list(img.buf.spec().channelnames)
@@ -60,7 +62,14 @@ def _write_formats(ctx, img: Image, requested: str | None):
     first = ctx.first_input.header()
     formats = list(first.channelformats) or [first.format] * first.nchannels
     by_name = dict(zip(first.channelnames, formats, strict=False))
-    return tuple(by_name.get(n, first.format) for n in names)
+    floats = (o.HALF, o.FLOAT, o.DOUBLE)
+
+    def pick(name):
+        # an integer input (PNG, TIFF) must not narrow computed depth or colour
+        fmt = by_name.get(name, first.format)
+        return fmt if fmt.basetype in floats else o.TypeDesc(o.FLOAT)
+
+    return tuple(pick(n) for n in names)
 
 
 def write_image(op, img: Image, path: str) -> None:

@@ -518,3 +518,14 @@ def test_diff_prints_as_oiiotool(pair):
     theirs = subprocess.run([tool, a, b, "--diff"], capture_output=True, text=True)
     assert ours.returncode == theirs.returncode == 1
     assert ours.stdout == theirs.stdout
+
+
+def test_integer_first_input_does_not_narrow_computed_depth(pair, tmp_path):
+    a, b = pair
+    png = tmp_path / "a.png"
+    assert main([a, "-o", str(png)]) == 0  # the contract's 16-bit quantized pair
+    out = tmp_path / "c.exr"
+    assert main([str(png), b, "--zcomposite", "-o", str(out)]) == 0
+    spec = oiio.ImageInput.open(str(out)).spec()
+    assert spec.format == oiio.FLOAT and not spec.channelformats
+    assert np.allclose(read_depth_image(out).z[:, :16], 3.0, atol=1e-4)

@@ -148,6 +148,13 @@ def test_porter_duff_commands(op, tmp_path, write_image):
     assert np.all(np.isfinite(got.z[covered])) and np.all(np.isinf(got.z[~covered]))
 
 
+def test_pd_lists_the_cores_operators():
+    from oiio_plugins.commands.composite import _PD_OPS
+    from reshadow.composite import PORTER_DUFF_OPS
+
+    assert _PD_OPS == PORTER_DUFF_OPS
+
+
 def test_pd_unknown_operator(pair, capsys):
     a, b = pair
     assert main([a, b, "--pd", "sideways"]) == 1
