@@ -529,3 +529,27 @@ def test_integer_first_input_does_not_narrow_computed_depth(pair, tmp_path):
     spec = oiio.ImageInput.open(str(out)).spec()
     assert spec.format == oiio.FLOAT and not spec.channelformats
     assert np.allclose(read_depth_image(out).z[:, :16], 3.0, atol=1e-4)
+
+
+def test_input_modifier_zeroisinf(tmp_path, write_image):
+    z = np.full((24, 32), 2.0, np.float32)
+    z[:, :10] = 0.0  # a renderer that writes no depth as 0
+    a = write_image(tmp_path / "a.exr", z)
+    b = write_image(tmp_path / "b.exr", np.full((24, 32), 3.0), (0, 0, 1))
+    plain, zero = tmp_path / "plain.exr", tmp_path / "zero.exr"
+    assert main([a, b, "--zcomposite:filter=none", "-o", str(plain)]) == 0
+    assert (
+        main(["-i:zeroisinf=1", a, b, "--zcomposite:filter=none", "-o", str(zero)]) == 0
+    )
+    assert np.allclose(read_pixels(plain)[0, 0, :3], [1, 0, 0])  # 0 is nearest
+    assert np.allclose(read_pixels(zero)[0, 0, :3], [0, 0, 1])  # 0 is no depth
+
+
+def test_verbose_and_quiet(pair, tmp_path, capsys):
+    a, b = pair
+    out = tmp_path / "c.exr"
+    assert main(["-v", a, b, "--zcomposite", "-o", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "reshadow: --zcomposite" in said and f"reshadow: -o {out}" in said
+    assert main(["-q", "--info", a]) == 0
+    assert capsys.readouterr().out == ""
