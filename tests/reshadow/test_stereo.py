@@ -433,3 +433,116 @@ def test_bad_2_below_plain_sgbm(motorcycle_half):
     bad_plain, bad_ours = _bad(plain_disp, gt, 1.0), _bad(ours, gt, 1.0)
     assert bad_ours < 0.7 * bad_plain, (bad_ours, bad_plain)
     assert np.isfinite(ours).all()
+
+
+# --------------------------------------------------------------------------
+# Command line: reshadow im0.png im1.png --stereo:calib=calib.txt -o set.exr
+
+
+@pytest.fixture
+def pair_files(tmp_path):
+    """im0.png, im1.png (a textured plane at disparity 8) and calib.txt."""
+    a, b = _textured_pair(disparity=8)
+    cv2.imwrite(str(tmp_path / "im0.png"), a)
+    cv2.imwrite(str(tmp_path / "im1.png"), b)
+    calib = StereoCalib.uncalibrated(120, 64, fov=50.0, baseline=100.0)
+    k0, k1 = calib.cam0, calib.cam1
+
+    def mat(k):
+        return "[" + "; ".join(" ".join(repr(float(x)) for x in r) for r in k) + "]"
+
+    (tmp_path / "calib.txt").write_text(
+        f"cam0={mat(k0)}\ncam1={mat(k1)}\ndoffs=0\nbaseline=100\n"
+        "width=120\nheight=64\nndisp=32\n"
+    )
+    return tmp_path
+
+
+def test_cli_stereo_command_form(pair_files, capsys):
+    main = pytest.importorskip("oiio_plugins.cli").main
+    from reshadow.io import read_depth_image
+
+    d = pair_files
+    out = d / "set.exr"
+    rc = main(
+        [str(d / "im0.png"), str(d / "im1.png"), f"--stereo:calib={d / 'calib.txt'}"]
+        + ["-o", str(out)]
+    )
+    assert rc == 0, capsys.readouterr().err
+    img = read_depth_image(out)
+    assert {"Z.confidence", "Z.filled"} <= set(img.channels)
+    np.testing.assert_array_equal(img.camera.world_to_camera, np.eye(4))
+    lib = import_stereo(
+        d / "im0.png", d / "im1.png", read_middlebury_calib(d / "calib.txt")
+    )
+    np.testing.assert_array_equal(img.z, lib.z)
+    np.testing.assert_array_equal(img.rgba, lib.rgba)
+
+
+def test_cli_stereo_q_file_and_scale(pair_files, capsys):
+    main = pytest.importorskip("oiio_plugins.cli").main
+    from reshadow.io import read_depth_image
+
+    d = pair_files
+    lib = import_stereo(
+        d / "im0.png", d / "im1.png", read_middlebury_calib(d / "calib.txt")
+    )
+    # The same calibration as an OpenCV Q file, and the depth scale modifiers
+    qfile = d / "Q.yml"
+    fs = cv2.FileStorage(str(qfile), cv2.FILE_STORAGE_WRITE)
+    fs.write("Q", read_middlebury_calib(d / "calib.txt").q_matrix())
+    fs.release()
+    out_q = d / "q.exr"
+    rc = main(
+        [str(d / "im0.png"), str(d / "im1.png"), f"--stereo:q={qfile}:scale=2:units=mm"]
+        + ["-o", str(out_q)]
+    )
+    assert rc == 0, capsys.readouterr().err
+    np.testing.assert_allclose(
+        read_depth_image(out_q).z, 2000 * lib.z, rtol=rtol(np.float32)
+    )
+
+
+def test_cli_stereo_writes_float_depth(pair_files):
+    # Regression: 8-bit PNG inputs once made -o write a half-float EXR
+    main = pytest.importorskip("oiio_plugins.cli").main
+    import OpenImageIO as oiio
+
+    d = pair_files
+    out = d / "set.exr"
+    rc = main(
+        [str(d / "im0.png"), str(d / "im1.png"), f"--stereo:calib={d / 'calib.txt'}"]
+        + ["-o", str(out)]
+    )
+    assert rc == 0
+    spec = oiio.ImageInput.open(str(out)).spec()
+    formats = list(spec.channelformats) or [spec.format] * spec.nchannels
+    z = list(spec.channelnames).index("Z")
+    assert formats[z] == oiio.FLOAT
+
+
+def test_cli_stereo_bad_pairs(pair_files, capsys):
+    main = pytest.importorskip("oiio_plugins.cli").main
+    from reshadow.io import read_depth_image
+
+    d = pair_files
+    small = d / "small.png"
+    cv2.imwrite(str(small), cv2.imread(str(d / "im1.png"))[:, :100])
+    rc = main([str(d / "im0.png"), str(small), "--stereo", "-o", str(d / "x.exr")])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert err.startswith("reshadow ERROR: -stereo : ")
+    assert "im0.png and " in err and "small.png differ in size" in err
+    assert not (d / "x.exr").exists()
+    # Identical images: no depth anywhere, said as a warning, not inf garbage
+    same = d / "same.exr"
+    rc = main(
+        [str(d / "im0.png"), str(d / "im0.png"), f"--stereo:calib={d / 'calib.txt'}"]
+        + ["-o", str(same)]
+    )
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "reshadow WARNING: -stereo : " in err and "no depth" in err
+    img = read_depth_image(same)
+    assert np.all(np.isposinf(img.z))
+    np.testing.assert_array_equal(img.rgba[..., 3], 0.0)
