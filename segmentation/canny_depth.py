@@ -356,16 +356,23 @@ class _Jumps:
         m[1:, :] = np.maximum(m[1:, :], self.ey)
         return m
 
-    def _best_pair(self):
-        """Per pixel: the (dr, dc) of its largest-excess pair, and that excess."""
+    def best_pair_at(self, r: np.ndarray, c: np.ndarray):
+        """For pixels (r, c): index of the largest-excess pair and its excess.
+
+        The index is 0 right, 1 left, 2 down, 3 up (a missing pair counts 0).
+        """
         h, w = self.shape
-        cand = np.zeros((4, h, w), np.float32)  # right, left, down, up
-        cand[0, :, :-1] = self.ex
-        cand[1, :, 1:] = self.ex
-        cand[2, :-1, :] = self.ey
-        cand[3, 1:, :] = self.ey
+        cand = np.zeros((4, len(r)), np.float32)
+        ok = c < w - 1
+        cand[0, ok] = self.ex[r[ok], c[ok]]
+        ok = c > 0
+        cand[1, ok] = self.ex[r[ok], c[ok] - 1]
+        ok = r < h - 1
+        cand[2, ok] = self.ey[r[ok], c[ok]]
+        ok = r > 0
+        cand[3, ok] = self.ey[r[ok] - 1, c[ok]]
         k = np.argmax(cand, axis=0)
-        return k, np.take_along_axis(cand, k[None], 0)[0]
+        return k, cand[k, np.arange(len(r))]
 
     def _near_far(self) -> None:
         """Split edge pixels and their jump partners into near and far sides.
@@ -376,9 +383,9 @@ class _Jumps:
         one or two pixels apart (the two sides of a thin pole), and a region
         boundary must not have such holes.
         """
-        k, best = self._best_pair()
-        r, c = np.nonzero(self.edges & (best > 0))
-        kk = k[r, c]
+        r, c = np.nonzero(self.edges)
+        kk, best = self.best_pair_at(r, c)
+        r, c, kk = r[best > 0], c[best > 0], kk[best > 0]
         dr = np.array([0, 0, 1, -1])[kk]
         dc = np.array([1, -1, 0, 0])[kk]
         r2, c2 = r + dr, c + dc
@@ -404,7 +411,6 @@ class _Jumps:
         # as splitting pixels too
         lone = self.edges & ~(self.occluding | self.occluded)
         self.occluding |= lone & self.valid
-        self.jump_k, self.jump_best = k, best
 
     @property
     def jump_pixels(self) -> np.ndarray:

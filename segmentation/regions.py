@@ -88,8 +88,8 @@ def _assign_jump_pixels(labels: np.ndarray, jumps: _Jumps) -> np.ndarray:
     if len(r) == 0:
         return labels
     # The pixel's own jump: the pair of largest excess and its |difference|
-    k = jumps.jump_k[r, c]
-    # Same order as _Jumps._best_pair: right, left, down, up
+    k, best = jumps.best_pair_at(r, c)
+    # Same order as _Jumps.best_pair_at: right, left, down, up
     dr = np.array([o[0] for o in _OFFSETS])
     dc = np.array([o[1] for o in _OFFSETS])
     h, w = labels.shape
@@ -97,7 +97,7 @@ def _assign_jump_pixels(labels: np.ndarray, jumps: _Jumps) -> np.ndarray:
     c2 = np.clip(c + dc[k], 0, w - 1)
     jump = np.abs(ld[r2, c2] - ld[r, c])
     jump = np.where(np.isfinite(jump), jump, np.inf)
-    limit = jump - 0.5 * jumps.jump_best[r, c]
+    limit = jump - 0.5 * best
     nb_ld = _neighbour_values(ld, r, c, np.inf)
     dl = np.abs(nb_ld - ld[r, c][None])
     dl = np.where(np.isfinite(dl), dl, np.inf)
@@ -171,12 +171,11 @@ def _merge_small(labels: np.ndarray, ld: np.ndarray, min_size: int) -> np.ndarra
 
 
 def _renumber(labels: np.ndarray) -> np.ndarray:
-    """Labels 1..K in raster order of first appearance; 0 stays 0."""
-    flat = labels.ravel()
-    uniq, first = np.unique(flat, return_index=True)
-    order = np.argsort(first[uniq > 0])
-    mapping = np.zeros(int(uniq.max()) + 1 if len(uniq) else 1, np.int32)
-    mapping[uniq[uniq > 0][order]] = np.arange(1, len(order) + 1, dtype=np.int32)
+    """Labels 1..K, in the order of the old ones; 0 stays 0."""
+    present = np.bincount(labels.ravel()) > 0
+    present[0] = False
+    mapping = np.zeros(len(present), np.int32)
+    mapping[present] = np.arange(1, int(present.sum()) + 1, dtype=np.int32)
     return mapping[labels]
 
 
@@ -260,9 +259,9 @@ def segment_depth(
     Returns
     -------
     labels : ndarray of int32, shape (M, N)
-        0 where there is no depth, 1..K elsewhere (raster order of first
-        pixel). Two objects that touch with no depth jump between them share
-        a label: depth alone cannot tell them apart.
+        0 where there is no depth, 1..K elsewhere. Two objects that touch
+        with no depth jump between them share a label: depth alone cannot
+        tell them apart.
 
     Raises
     ------
@@ -307,7 +306,7 @@ def depth_ratio_labels(depth, *, ratio: float = DEFAULT_RATIO) -> np.ndarray:
     Returns
     -------
     labels : ndarray of int32, shape (M, N)
-        0 where there is no depth, 1..K elsewhere (raster order).
+        0 where there is no depth, 1..K elsewhere.
 
     Examples
     --------
