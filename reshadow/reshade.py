@@ -308,7 +308,15 @@ def reshadow_pair(
             return recv
         cam = recv.camera
         pts = cam.points(recv.z)
-        frac = _fraction(pts, caster(key_cast), lights, samples, engine)
+        ray_kw = {}
+        if double == "selfmap":
+            from .shadow import grid_normals
+
+            # One set of ray origins for the cast and the self-shadow map, off
+            # the receiver by a pixel's footprint (its own facets are that
+            # close), so that the two maps agree where both are dark
+            ray_kw = dict(normals=grid_normals(pts), offset=_footprint(pts))
+        frac = _fraction(pts, caster(key_cast), lights, samples, engine, **ray_kw)
         maps = np.stack(
             [
                 filter_shadow_map(1.0 - f, kind=filter, width=width, depth=recv.z)
@@ -320,12 +328,7 @@ def reshadow_pair(
             if mesh[key_recv].is_empty:
                 self_map = np.ones_like(maps)
             else:
-                from .shadow import grid_normals
-
-                sf = _fraction(
-                    pts, caster(key_recv), lights, samples, engine,
-                    normals=grid_normals(pts), offset=_footprint(pts),
-                )  # fmt: skip
+                sf = _fraction(pts, caster(key_recv), lights, samples, engine, **ray_kw)
                 self_map = 1.0 - np.nan_to_num(sf, nan=0.0)
         rgba, shadow = apply_shadow(
             recv.rgba,

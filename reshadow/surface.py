@@ -473,7 +473,7 @@ def _boundary_edges(tri, keep):
         b = keep[..., k] & ~keep[..., p]
         edges.append(np.stack([tri[..., k, 2][b], tri[..., k, 0][b]], -1))
         b = keep[..., p] & ~keep[..., k]
-        edges.append(np.stack([tri[..., p, 0][b], tri[..., p, 2][b]], -1))
+        edges.append(np.stack([tri[..., p, 1][b], tri[..., p, 2][b]], -1))
     return np.concatenate(edges) if edges else np.zeros((0, 2), np.int64)
 
 
@@ -535,8 +535,13 @@ def _complete_back(vertices, tri, keep, cell_seg, twin, zs, camera):
         q = p + d * ((zb - p[:, 2]) / d[:, 2])[:, None]
     bad = ~np.isfinite(q).all(1)
     q[bad] = p[bad]
+    # A vertex the mirror leaves in place (on the silhouette) is its own twin:
+    # front and back then share it and the closed mesh has no slit
+    moved = zb > p[:, 2]
     twin_id = np.full(len(vertices), -1, np.int64)
-    twin_id[used] = len(vertices) + np.arange(len(used))
+    twin_id[used] = used
+    twin_id[used[moved]] = len(vertices) + np.arange(int(moved.sum()))
+    q = q[moved]
     back = twin_id[front][:, ::-1]
     # Stitch: quad between each boundary edge (a, b) and its twin (a', b')
     e = _boundary_edges(tri, sel)

@@ -1,0 +1,265 @@
+"""Tests of reshadow.reshade: applying shadow maps, reshadowing a pair."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from reshadow.camera import Camera, ViewMismatchError
+from reshadow.lights import Light
+from reshadow.reshade import apply_shadow, reshadow_pair, union_lights
+
+SCENES = Path(__file__).resolve().parents[2] / "examples" / "scenes"
+
+
+def img(value=0.8, shape=(4, 5)):
+    rgba = np.full((*shape, 4), value, np.float32)
+    rgba[..., 3] = 1.0
+    return rgba
+
+
+@pytest.mark.parametrize("strength", [0.0, 0.3, 0.5, 1.0])
+def test_thesis_formula_exact(strength, rng):
+    c = rng.rand(4, 5, 4).astype(np.float32)
+    s = rng.rand(4, 5).astype(np.float32)
+    out, _ = apply_shadow(c, s, strength=strength)
+    d = 1.0 - strength  # the thesis' D: fraction kept at S = 0
+    expect = ((s * (1 - d)) + d)[..., None] * c[..., :3]
+    assert np.allclose(out[..., :3], expect, rtol=1e-6)
+    assert np.array_equal(out[..., 3], c[..., 3])
+
+
+def test_thesis_example_halves():
+    c = np.array([[[150, 90, 60, 255]]], np.float32) / 255
+    out, shadow = apply_shadow(c, np.zeros((1, 1)))
+    assert np.allclose(out[0, 0, :3] * 255, [75, 45, 30], atol=1e-4)
+    assert shadow[0, 0] == 1.0
+
+
+def test_two_lights_each_remove_their_share():
+    maps = np.ones((2, 1, 3), np.float32)
+    maps[0, 0, 0] = 0  # shadowed from light 0 only
+    maps[1, 0, 1] = 0  # from light 1 only
+    maps[:, 0, 2] = 0  # from both
+    out, shadow = apply_shadow(img(1.0, (1, 3)), maps, strength=1.0, share=[0.75, 0.25])
+    assert np.allclose(out[0, :, 0], [0.25, 0.75, 0.0])
+    assert np.allclose(shadow[0], [0.75, 0.25, 1.0])
+
+
+def test_channel_not_darkened_twice():
+    s = np.zeros((1, 2), np.float32)  # a new shadow on both pixels
+    old = np.array([[1.0, 0.0]], np.float32)  # the first already shadowed
+    out, new = apply_shadow(img(0.6, (1, 2)), s, shadow=old, double="channel")
+    assert out[0, 0, 0] == pytest.approx(0.6) and out[0, 1, 0] == pytest.approx(0.3)
+    assert np.allclose(new, 1.0)
+    # Without the remedy the shadowed pixel darkens again
+    out, _ = apply_shadow(img(0.6, (1, 2)), s, shadow=old, double="none")
+    assert out[0, 0, 0] == pytest.approx(0.3)
+    # A partial old shadow: darkened only by the increase
+    out, _ = apply_shadow(img(1.0, (1, 1)), np.zeros((1, 1)), shadow=[[0.4]])
+    assert out[0, 0, 0] == pytest.approx(1 - 0.5 * 0.6)
+
+
+def test_selfmap_not_darkened_twice():
+    s = np.zeros((1, 2), np.float32)
+    self_map = np.array([[0.0, 1.0]], np.float32)  # own shadow on the first
+    out, new = apply_shadow(img(0.6, (1, 2)), s, self_map=self_map, double="selfmap")
+    assert out[0, 0, 0] == pytest.approx(0.6) and out[0, 1, 0] == pytest.approx(0.3)
+    with pytest.raises(ValueError, match="needs `self_map`"):
+        apply_shadow(img(), np.ones((4, 5)), double="selfmap")
+
+
+@given(
+    hnp.arrays(np.float32, (3, 4), elements=st.floats(-2, 3, width=32)),
+    hnp.arrays(np.float32, (3, 4), elements=st.floats(0, 1, width=32)),
+    st.floats(0, 1),
+)
+def test_never_brightens(s, old, strength):
+    c = img(0.7, (3, 4))
+    out, new = apply_shadow(c, s, strength=strength, shadow=old)
+    assert (out[..., :3] <= c[..., :3] + 1e-7).all() and np.isfinite(out).all()
+    assert (new >= old - 1e-7).all()
+
+
+def test_validation():
+    with pytest.raises(ValueError, match="`strength` must be in"):
+        apply_shadow(img(), np.ones((4, 5)), strength=2)
+    with pytest.raises(ValueError, match="`shadow_map` must have shape"):
+        apply_shadow(img(), np.ones((3, 5)))
+    with pytest.raises(ValueError, match="`share` must have 1"):
+        apply_shadow(img(), np.ones((4, 5)), share=[0.5, 0.5])
+    with pytest.raises(ValueError, match="`double` must be one of"):
+        apply_shadow(img(), np.ones((4, 5)), double="twice")
+
+
+def test_union_lights_dedupes():
+    a = Light("point", position=(1.0, 2.0, 3.0))
+    b = Light("point", position=(1.0, 2.0, 3.0 + 1e-9))
+    c = Light("directional", direction=(0.0, -1.0, 0.0))
+    assert union_lights([a, c], [b]) == [a, c]
+
+
+# --- pairs of depth images -----------------------------------------------------
+
+
+def depth_image(z, rgba=None, lights=(), camera=None, **ch):
+    from reshadow.io import DepthImage
+
+    return DepthImage(
+        rgba, z.astype(np.float32), camera=camera, lights=list(lights), channels=ch
+    )
+
+
+@pytest.fixture
+def pair(camera, plane_depth):
+    """A ball hovering over the ground plane, as two images."""
+    o, d = camera.rays()
+    eye = camera.to_world(np.zeros(3))
+    w = camera.to_world(o + d) - eye
+    oc = eye - np.array([0.0, 1.0, 0.0])
+    b = w @ oc
+    disc = b * b - (oc @ oc - 0.6**2)
+    with np.errstate(invalid="ignore"):
+        t = -b - np.sqrt(disc)
+    zs = np.where(disc > 0, t * d[..., 2], np.inf)
+    light = Light("point", position=(0.0, 5.0, 1.0))
+    a = depth_image(zs, img(0.9, zs.shape), [light], camera)
+    b = depth_image(plane_depth, img(0.8, zs.shape), [light], camera)
+    return a, b
+
+
+def test_pair_shadows_receiver_only(pair):
+    a, b = pair
+    a2, b2 = reshadow_pair(a, b)
+    assert (b2.rgba[..., :3] < b.rgba[..., :3] - 1e-3).any()
+    assert (b2.rgba[..., :3] <= b.rgba[..., :3] + 1e-7).all()
+    assert np.array_equal(b2.rgba[..., 3], b.rgba[..., 3])
+    assert "shadow" in b2.channels and b2.channels["shadow"].max() > 0.5
+    # The plane under a light overhead casts nothing on the square above it
+    assert np.allclose(a2.rgba, a.rgba)
+
+
+def test_pair_no_lights_or_caster_unchanged(pair, caplog, camera):
+    a, b = pair
+    a0 = depth_image(a.z, a.rgba, [], camera)
+    b0 = depth_image(b.z, b.rgba, [], camera)
+    with caplog.at_level(logging.INFO, logger="reshadow.reshade"):
+        a2, b2 = reshadow_pair(a0, b0)
+    assert a2 is a0 and b2 is b0 and "has lights" in caplog.text
+    empty = depth_image(np.full(a.z.shape, np.inf), None, a.lights, camera)
+    _, b3 = reshadow_pair(empty, b)
+    assert np.array_equal(b3.rgba, b.rgba)
+
+
+def test_pair_double_remedies(pair):
+    a, b = pair
+    _, first = reshadow_pair(a, b, filter="none", mutual=False)
+    for double in ("channel", "selfmap"):
+        # Reshadowing the result again by the same caster changes nothing
+        _, again = reshadow_pair(a, first, filter="none", double=double, mutual=False)
+        if double == "channel":
+            assert np.allclose(again.rgba, first.rgba)
+    _, twice = reshadow_pair(a, first, filter="none", double="none", mutual=False)
+    assert (twice.rgba[..., 0] < first.rgba[..., 0] - 1e-3).any()
+
+
+def test_pair_selfmap_leaves_own_shadow(camera):
+    # The receiver is a step whose tall part already shadows its low part
+    z = np.full((camera.height, camera.width), 9.0, np.float32)
+    z[:, camera.width // 2 :] = 6.0
+    light = Light("point", position=(30.0, 0.0, 7.5))  # camera space, to the right
+    world_light = light.transformed(np.linalg.inv(camera.world_to_camera))
+    b = depth_image(z, img(0.8, z.shape), [world_light], camera)
+    a = depth_image(z, img(0.8, z.shape), [world_light], camera)
+    _, none = reshadow_pair(a, b, double="none", back="none", filter="none")
+    _, selfm = reshadow_pair(a, b, double="selfmap", back="none", filter="none")
+    assert (none.rgba[..., 0] < 0.8 - 1e-3).any()
+    assert np.allclose(selfm.rgba, b.rgba)
+
+
+def test_pair_needs_same_view(pair):
+    a, b = pair
+    other = Camera.look_at(
+        (0.0, 2.0, 8.0), (0.0, 0.0, 0.0), fov=45, width=32, height=24
+    )
+    b_other = depth_image(b.z, b.rgba, b.lights, other)
+    with pytest.raises(ViewMismatchError, match="field of view"):
+        reshadow_pair(a, b_other)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    hnp.arrays(
+        np.float32, (6, 7),
+        elements=st.sampled_from([np.inf, np.nan, 0.0, 1e-30, 1.0, 3.0, 7.5, 1e30]),
+    ),
+    hnp.arrays(
+        np.float32, (6, 7), elements=st.sampled_from([np.inf, np.nan, 2.0, 5.0])
+    ),
+)  # fmt: skip
+def test_pair_nan_inf_depths_give_finite_output(za, zb):
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=7, height=6)
+    light = Light("point", position=(1.0, 3.0, 2.0))
+    a = depth_image(
+        np.where(np.isnan(za), np.inf, za), img(0.5, za.shape), [light], cam
+    )
+    b = depth_image(
+        np.where(np.isnan(zb), np.inf, zb), img(0.5, zb.shape), [light], cam
+    )
+    for double in ("channel", "selfmap"):
+        a2, b2 = reshadow_pair(a, b, double=double)
+        for im in (a2, b2):
+            shadow = im.channels.get("shadow", np.zeros(im.shape))
+            assert np.isfinite(im.rgba).all() and np.isfinite(shadow).all()
+            assert (im.rgba[..., :3] <= 0.5 + 1e-7).all()
+
+
+# --- against the reference renderer ---------------------------------------------
+
+
+def composite(a, b):
+    try:
+        from reshadow.composite import zcomposite
+    except ImportError:  # plain point-sampled Z select
+        front = (a.z <= b.z)[..., None]
+        return np.where(front, a.rgba, b.rgba)
+    return zcomposite(a.rgba, a.z, b.rgba, b.z)[0]
+
+
+def shadow_iou(scene_file, *, back="mirror", width=160):
+    render = pytest.importorskip("reshadow.render")
+    from reshadow.lights import light_shares
+
+    path = SCENES / scene_file
+    if not path.exists():
+        pytest.skip(f"{path} not there")
+    kw = dict(width=width, height=width * 3 // 4, supersample=1)
+    full = render.render(path, **kw)
+    ball = render.render(path, layers=["ball"], **kw)
+    plane = render.render(path, layers=["plane"], **kw)
+    a2, b2 = reshadow_pair(ball, plane, back=back, filter="none")
+    out = composite(a2, b2)
+    base = composite(ball, plane)
+    tau = 0.5 * light_shares(full.lights).min()
+    plane_id = plane.channels["id"][-1, width // 2]
+    on_plane = (full.channels["id"] == plane_id) & (full.rgba[..., 3] > 0.99)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dark = 1 - out[..., :3].sum(-1) / base[..., :3].sum(-1)
+    truth = (full.channels["shadow"] > tau) & on_plane
+    ours = (dark > 0.5 * tau) & on_plane
+    return (truth & ours).sum() / max((truth | ours).sum(), 1)
+
+
+@pytest.mark.parametrize("scene_file", ["ball_over_plane.toml", "two_lights.toml"])
+def test_matches_full_render(scene_file):
+    assert shadow_iou(scene_file) >= 0.95
+
+
+def test_front_only_misses_the_back_shadow():
+    assert shadow_iou("two_lights.toml", back="none") < 0.9

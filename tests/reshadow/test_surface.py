@@ -1,0 +1,216 @@
+"""Tests of reshadow.surface: the thesis' four-triangles-per-pixel mesh."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reshadow._constants import DEGENERATE_AREA_REL
+from reshadow.camera import Camera
+from reshadow.surface import Mesh, reconstruct, segments
+
+
+def cam(w, h, sampling="center", **kw):
+    return Camera.look_at(
+        (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), fov=40, width=w, height=h,
+        sampling=sampling, **kw,
+    )  # fmt: skip
+
+
+def reference_faces(depth, camera):
+    """Literal per-pixel reading of thesis 4.1.2 (centre sampling), as points."""
+    h, w = depth.shape
+    p = camera.points(np.where(np.isfinite(depth), depth, np.inf))
+    ok = np.isfinite(depth)
+    out = []
+    for r in range(h):
+        for c in range(w):
+            if not ok[r, c]:
+                continue
+            corners = []
+            for dr, dc in ((0, 0), (0, 1), (1, 1), (1, 0)):
+                around = [
+                    p[rr, cc]
+                    for rr in (r + dr - 1, r + dr)
+                    for cc in (c + dc - 1, c + dc)
+                    if 0 <= rr < h and 0 <= cc < w and ok[rr, cc]
+                ]
+                corners.append(np.mean(around, axis=0))
+            for k in range(4):
+                tri = np.array([corners[k], corners[(k + 1) % 4], p[r, c]])
+                u, v = tri[0] - tri[2], tri[1] - tri[2]
+                area2 = np.linalg.norm(np.cross(u, v))
+                edge2 = max(u @ u, v @ v, (u - v) @ (u - v))
+                if area2 > DEGENERATE_AREA_REL * edge2:
+                    out.append(tri)
+    return out
+
+
+def canon(tris):
+    return sorted(tuple(np.round(t, 9).ravel()) for t in tris)
+
+
+def test_two_by_two_hand_count():
+    # Border corners collapse onto pixel centres: two triangles per pixel
+    m = reconstruct(np.full((2, 2), 5.0), cam(2, 2))
+    assert len(m.faces) == 8
+    assert m.faces.dtype == np.int32 and m.vertices.dtype == np.float64
+
+
+@pytest.mark.parametrize("null", [np.inf, np.nan])
+def test_counts_with_nulls_match_thesis_reading(null, rng):
+    z = 4.0 + rng.rand(5, 6)
+    z[1, 2] = null
+    z[3, 0] = null
+    z[4, 5] = null
+    c = cam(6, 5)
+    m = reconstruct(z, c)
+    ref = reference_faces(np.where(np.isnan(z), np.inf, z), c)
+    assert len(m.faces) == len(ref)
+    assert canon(m.vertices[m.faces]) == canon(ref)
+
+
+def test_corner_is_mean_of_surrounding_points():
+    z = np.array([[4.0, 5.0], [6.0, 7.0]])
+    c = cam(2, 2)
+    m = reconstruct(z, c)
+    mean = c.points(z).reshape(-1, 3).mean(0)
+    assert np.min(np.abs(m.vertices - mean).max(1)) < 1e-12
+
+
+def test_corner_sampling_counts_and_extrapolate():
+    c = cam(3, 2, "corner")
+    z = np.full((2, 3), 5.0)
+    assert len(reconstruct(z, c).faces) == 8
+    z[0, 0] = np.inf
+    # The cell with the null corner keeps only the two triangles without it
+    assert len(reconstruct(z, c).faces) == 6
+    m = reconstruct(z, c, extrapolate=True)
+    assert len(m.faces) == 8
+    # The flange lies on the null corner's own ray at the cell's middle depth
+    o, d = c.rays()
+    mid_depth = 5.0
+    flange = o[0, 0] + d[0, 0] * (mid_depth / d[0, 0, 2])
+    assert np.min(np.abs(m.vertices - flange).max(1)) < 1e-9
+
+
+def test_extrapolate_centre_covers_whole_pixels():
+    c = cam(3, 2)
+    z = np.full((2, 3), 5.0)
+    plain = reconstruct(z, c)
+    ext = reconstruct(z, c, extrapolate=True)
+    assert len(ext.faces) == 24 > len(plain.faces)
+    # Outline at the pixel edges: the image's corner rays at depth 5
+    o, d = c.ndc_rays(np.array([[0.0, 0.0], [1.0, 1.0]]))
+    lo = np.minimum(*(o + d * (5.0 / d[:, 2:3])))
+    assert np.allclose(ext.bounds[0], lo)
+
+
+def test_labels_keep_regions_apart(step_depth):
+    c = cam(16, 16)
+    labels = (step_depth < 5).astype(int)
+    m = reconstruct(step_depth, c, labels=labels)
+    zs = np.unique(np.round(m.vertices[:, 2], 9))
+    # Corners averaged over one label only: no vertex between the two depths
+    assert set(zs) <= {1.0, 10.0}
+    unl = reconstruct(step_depth, c)
+    assert np.any((unl.vertices[:, 2] > 1.0 + 1e-9) & (unl.vertices[:, 2] < 10 - 1e-9))
+
+
+def test_labels_corner_sampling(step_depth):
+    c = cam(16, 16, "corner")
+    labels = (step_depth < 5).astype(int)
+    m = reconstruct(step_depth, c, labels=labels)
+    fz = m.vertices[m.faces][..., 2]
+    assert np.all(np.ptp(fz, axis=1) < 1e-9)
+
+
+def test_mask_restricts():
+    z = np.full((4, 4), 5.0)
+    mask = np.zeros((4, 4), bool)
+    mask[:2, :2] = True
+    assert len(reconstruct(z, cam(4, 4), mask=mask).faces) == 8
+
+
+def test_degenerate_removed_no_nan_normals(rng):
+    # Depth 0 in a pinhole camera: every point is the eye
+    assert reconstruct(np.zeros((3, 3)), cam(3, 3)).is_empty
+    m = reconstruct(1.0 + rng.rand(8, 8), cam(8, 8))
+    assert np.isfinite(m.face_normals).all()
+    # Collinear: a plane seen exactly edge-on by an orthographic-like row
+    z = np.full((1, 5), 3.0)
+    assert reconstruct(z, cam(5, 1)).is_empty
+
+
+def test_empty_and_export(tmp_path):
+    assert Mesh.empty().is_empty and Mesh.empty().bounds is None
+    m = reconstruct(np.full((3, 3), 2.0), cam(3, 3))
+    for ext in ("ply", "obj", "glb"):
+        path = tmp_path / f"m.{ext}"
+        m.export(path)
+        assert path.stat().st_size > 0
+    import trimesh
+
+    back = trimesh.load(tmp_path / "m.ply", process=False)
+    assert len(back.faces) == len(m.faces)
+    assert not list(tmp_path.glob(".m.*"))
+
+
+def test_validation():
+    with pytest.raises(ValueError, match="expected"):
+        reconstruct(np.ones((3, 4)), cam(3, 3))
+    with pytest.raises(ValueError, match="`mask` must have shape"):
+        reconstruct(np.ones((3, 3)), cam(3, 3), mask=np.ones((2, 2), bool))
+    with pytest.raises(TypeError, match="`labels` must be an integer"):
+        reconstruct(np.ones((3, 3)), cam(3, 3), labels=np.ones((3, 3)))
+    with pytest.raises(ValueError, match="`back` must be one of"):
+        reconstruct(np.ones((3, 3)), cam(3, 3), back="twin")
+    with pytest.raises(ValueError, match="negative"):
+        reconstruct(-np.ones((3, 3)), cam(3, 3))
+
+
+def sphere_depth(c, centre=(0.0, 0.0, 6.0), radius=1.5):
+    o, d = c.rays()
+    oc = o - np.asarray(centre)
+    b = (oc * d).sum(-1)
+    disc = b * b - ((oc * oc).sum(-1) - radius**2)
+    t = -b - np.sqrt(np.where(disc > 0, disc, np.nan))
+    return np.where(disc > 0, t * d[..., 2], np.inf)
+
+
+def test_mirror_closes_ball_not_background():
+    c = cam(40, 40)
+    z = sphere_depth(c)
+    front = reconstruct(z, c)
+    closed = reconstruct(z, c, back="mirror")
+    assert len(closed.faces) > 2 * len(front.faces)
+    # The back reaches behind the silhouette, about one radius
+    assert closed.bounds[1, 2] > front.bounds[1, 2] + 1.0
+    # Closed: every ray from the ball's centre meets the surface
+    pytest.importorskip("embreex")
+    from reshadow.shadow import ShadowCaster
+
+    d = np.random.RandomState(5).normal(size=(500, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = np.tile([0.0, 0.0, 6.0], (500, 1))
+    assert ShadowCaster(closed).occluded(o, d, np.full(500, 10.0)).all()
+    assert not ShadowCaster(front).occluded(o, d, np.full(500, 10.0)).all()
+    # A plane filling the frame is background: no twin
+    plane = np.full((20, 20), 5.0)
+    assert len(reconstruct(plane, cam(20, 20), back="mirror").faces) == len(
+        reconstruct(plane, cam(20, 20)).faces
+    )
+
+
+def test_segments_by_label():
+    v = np.ones((3, 4), bool)
+    lab = np.array([[0, 0, 1, 1]] * 3)
+    assert segments(v).max() == 1
+    assert segments(v, lab).max() == 2
+
+
+@pytest.mark.slow
+def test_1080p_builds():
+    c = cam(1920, 1080)
+    m = reconstruct(np.full((1080, 1920), 5.0), c)
+    assert len(m.faces) > 8_000_000
