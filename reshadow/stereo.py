@@ -84,12 +84,12 @@ _MM_PER_UNIT = {"m": 1000.0, "mm": 1.0}
 #: ``python examples/bench_stereo.py``). Percentages are bad-2.0 over all
 #: ground-truth pixels at 100 % density; times the median of 3 runs.
 #:
-#: * ``draft``: 3-way SGBM, 3x3 blocks, WLS; ~7.3 % bad-2.0 in ~0.15 s.
+#: * ``draft``: 3-way SGBM, 3x3 blocks, WLS; 7.2 % bad-2.0 in ~0.15 s.
 #: * ``default``: 4-path SGBM (``MODE_HH4``, better than the 8-path ``HH``
 #:   and the 5-path ``SGBM`` modes on this pair, and faster than ``HH``),
-#:   3x3 blocks, uniqueness 10, WLS; ~6.1 % in ~0.3 s.
+#:   3x3 blocks, uniqueness 10, WLS; 6.1 % in 0.2 to 0.3 s.
 #: * ``final``: ``default`` on the pair enlarged 2x (sub-pixel accuracy:
-#:   mean error 0.97 px instead of 1.17); ~5.7 % in ~3.5 s.
+#:   mean error 0.97 px instead of 1.17); 5.7 % in 1.6 to 3.6 s.
 #:
 #: Measured alternatives that lost: 5x5 or 7x7 blocks (+0.5 to +1 point),
 #: grey instead of colour (+3 points), larger P2 (P1/P2 = 8/64: +1 point),
