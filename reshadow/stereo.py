@@ -94,8 +94,8 @@ _MM_PER_UNIT = {"m": 1000.0, "mm": 1.0}
 #: Measured alternatives that lost: 5x5 or 7x7 blocks (+0.5 to +1 point),
 #: grey instead of colour (+3 points), larger P2 (P1/P2 = 8/64: +1 point),
 #: WLS sigma 1.5 with lambda 8000 (the ximgproc sample's values: +1 to +2),
-#: padding the right border as well (+2.7: the WLS filter's right-view test
-#: then trusts replicated pixels), a larger search range than the scene
+#: padding the right border as well (+2.7 points; measured, cause not
+#: established), a larger search range than the scene
 #: needs (no gain, slower), a colour-guided weighted median over the filled
 #: pixels, fusing two block sizes or two modes by confidence (all within
 #: 0.1 point).
