@@ -427,13 +427,12 @@ def run_steps(ctx: Context, steps: list[Step]) -> int:
 
 
 def _frames_of(settings: dict, steps: list[Step]) -> list[int | None]:
-    words = [a for s in steps for a in ([s.token] if s.command is None else s.args)]
-    if not any(_frames.has_wildcard(w) for w in words):
-        if settings["frames"] is not None:
-            return _frames.parse_frame_range(settings["frames"])
-        return [None]
+    """--frames, else the frames on disk of the first input sequence, else [None]."""
     if settings["frames"] is not None:
         return _frames.parse_frame_range(settings["frames"])
+    words = [a for s in steps for a in ([s.token] if s.command is None else s.args)]
+    if not any(_frames.has_wildcard(w) for w in words):
+        return [None]
     for s in steps:
         path = s.input_path
         if path and _frames.has_wildcard(path):
