@@ -32,6 +32,12 @@ _LAZY = {
     "SceneError": "reshadow.scene",
     "DEFAULT_SCENE": "reshadow.scene",
     "default_scene": "reshadow.scene",
+    "import_stereo": "reshadow.stereo",
+    "read_middlebury_calib": "reshadow.stereo",
+    "read_q_matrix": "reshadow.stereo",
+    "StereoCalib": "reshadow.stereo",
+    "read_pfm": "reshadow.pfm",
+    "write_pfm": "reshadow.pfm",
 }
 
 __all__ = ["__version__", *_LAZY]
