@@ -56,15 +56,16 @@ __all__ = [
 #: Hysteresis thresholds of the Canny depth edges, as relative depth jumps
 #: across one pixel (0.02 = the far side is 2 % deeper than the near side),
 #: in excess of the slope on either side. Chosen by measurement
-#: (examples/segmentation_experiments.py --sweep): on the example scenes at
-#: 320x240 every threshold pair from 1 %/2 % to 4 %/8 % gives the same
-#: regions, because a real occlusion in those scenes is a jump of 10 % or
-#: more while the largest slope change of a continuous surface is far under
-#: 1 %; the pair sits low in that plateau so that shallow occlusions (a ball
-#: just above a plane) are still found, and high enough that 16-bit quantized
-#: depth (steps of 2e-4 relative) and float16 depth (5e-4) stay silent.
-DEFAULT_LOW = 0.01
-DEFAULT_HIGH = 0.02
+#: (``python examples/segmentation_experiments.py --sweep``, six scenes at
+#: 160x120, 320x240 and 640x480): every pair from 1 %/2 % to 4 %/8 % gives
+#: the same mean object IoU (0.926 at 320x240) and boundary F-score at 320
+#: and 640 pixels wide; 0.5 %/1 % over-segments at the two smaller sizes and
+#: 8 %/16 % misses occlusions (mean IoU 0.855). 2 %/4 % sits in the middle
+#: of that plateau, far above the steps of 16-bit quantized depth (about
+#: 2e-4 relative) and float16 depth (5e-4), and of 8-bit depth over a 1:2
+#: range (0.4 %).
+DEFAULT_LOW = 0.02
+DEFAULT_HIGH = 0.04
 
 #: Degrees the surface must turn at a pixel, in excess of its turn two pixels
 #: to either side (see _turn_excess), to be a crease (HIGH_CURVATURE). Smooth
@@ -119,15 +120,28 @@ def _log_depth(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ld, valid
 
 
-def _smooth(ld: np.ndarray, valid: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian blur of valid log depths only (normalized convolution)."""
+def _smooth(ld: np.ndarray, valid: np.ndarray, sigma: float, jump: float) -> np.ndarray:
+    """Edge-preserving (bilateral) smoothing of valid log depths.
+
+    Spatial sigma `sigma` pixels, range sigma `jump` (log units): noise
+    smaller than the jump threshold is averaged away, jumps well above it
+    keep their full height. A Gaussian blur would spread a jump over several
+    pixels, where the slope-excess test no longer sees it as a jump.
+    """
     import cv2
 
+    # Holes get the Gaussian-weighted mean of the valid depths around them
+    # (the global median far from any): they must not drag valid pixels
     w = valid.astype(np.float32)
-    num = cv2.GaussianBlur(np.where(valid, ld, 0).astype(np.float32), (0, 0), sigma)
+    src = np.where(valid, ld, 0).astype(np.float32)
+    num = cv2.GaussianBlur(src, (0, 0), sigma)
     den = cv2.GaussianBlur(w, (0, 0), sigma)
+    far = float(np.median(ld[valid])) if valid.any() else 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
-        out = num / den
+        fill = np.where(den > 1e-6, num / den, far)
+    src = np.where(valid, ld, fill).astype(np.float32)
+    d = 2 * int(np.ceil(2 * sigma)) + 1
+    out = cv2.bilateralFilter(src, d, float(jump), float(sigma))
     out[~valid] = np.nan
     return out
 
@@ -185,6 +199,7 @@ def jump_excess(
     depth,
     *,
     sigma: float | None = None,
+    high: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Relative depth jumps between 4-neighbours, in excess of the slopes.
 
@@ -193,9 +208,12 @@ def jump_excess(
     depth : array_like of shape (M, N)
         Depth; +inf, NaN (and 0) mean no depth.
     sigma : float, optional
-        Gaussian blur of log depth (pixels) before differencing, for noisy
-        depth (stereo). If None or 0, none: rendered depth is noise-free and
-        a blur would turn jumps into slopes.
+        Spatial sigma (pixels) of an edge-preserving bilateral smoothing of
+        log depth before differencing, for noisy depth (stereo); its range
+        sigma is ``log(1 + high)``. If None or 0, none: rendered depth is
+        noise-free.
+    high : float, optional
+        Range of the smoothing (see `sigma`); if None, :data:`DEFAULT_HIGH`.
 
     Returns
     -------
@@ -210,7 +228,8 @@ def jump_excess(
     z = check_depth(depth)
     ld, valid = _log_depth(z)
     if sigma:
-        ld = _smooth(ld, valid, float(sigma))
+        _, high = _check_thresholds(None, high)
+        ld = _smooth(ld, valid, float(sigma), np.log1p(high))
     dx = ld[:, 1:] - ld[:, :-1]
     dy = ld[1:, :] - ld[:-1, :]
     return dx, _pair_excess(dx, 1), dy, _pair_excess(dy, 0)
@@ -299,7 +318,9 @@ class _Jumps:
         self.shape = self.z.shape
         self.ld, self.valid = _log_depth(self.z)
         if sigma:
-            self.ld_s = _smooth(self.ld, self.valid, float(sigma))
+            if not (np.isfinite(sigma) and sigma > 0):
+                raise ValueError(f"`sigma` must be a positive number, got {sigma}")
+            self.ld_s = _smooth(self.ld, self.valid, float(sigma), np.log1p(self.high))
         else:
             self.ld_s = self.ld
         ld = self.ld_s
@@ -442,8 +463,8 @@ def depth_edges(
         pixel in excess of the neighbouring slopes (0.02 = 2 %). If None,
         :data:`DEFAULT_LOW` and :data:`DEFAULT_HIGH`.
     sigma : float, optional
-        Gaussian blur (pixels) of log depth before differencing; None or 0:
-        none (see :func:`jump_excess`).
+        Spatial sigma (pixels) of an edge-preserving smoothing of log depth
+        for noisy depth; None or 0: none (see :func:`jump_excess`).
     method : {'canny', 'ratio'}
         'canny': OpenCV's Canny on the jump excess (one pixel per jump,
         hysteresis links weak stretches). 'ratio': every pixel whose depth

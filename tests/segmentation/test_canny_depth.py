@@ -48,9 +48,9 @@ def test_same_absolute_step_farther_away_is_weaker():
     assert not depth_edges(_two_steps(10.0, 0.01), **kw).any()
 
 
-def test_default_thresholds_find_a_two_percent_jump_not_a_half_percent_one():
-    assert depth_edges(_two_steps(5.0, 0.1)).any()
-    assert not depth_edges(_two_steps(5.0, 0.025)).any()
+def test_default_thresholds_find_a_five_percent_jump_not_a_one_percent_one():
+    assert depth_edges(_two_steps(5.0, 0.25)).any()
+    assert not depth_edges(_two_steps(5.0, 0.05)).any()
 
 
 def test_slope_is_not_an_edge_even_when_steep():
@@ -235,11 +235,13 @@ def test_float16_depth_gives_the_same_edges():
 def test_sigma_smooths_noise_away():
     rng = np.random.RandomState(7)
     cam, z, _ = sphere_on_plane()
-    noisy = z * np.exp(rng.normal(0, 0.004, z.shape)).astype(np.float32)
+    noisy = z * np.exp(rng.normal(0, 0.015, z.shape)).astype(np.float32)
     raw = depth_edges(noisy)
     smooth = depth_edges(noisy, sigma=1.5)
     clean = depth_edges(z)
-    assert np.count_nonzero(raw & ~clean) > np.count_nonzero(smooth & ~clean)
+    assert np.count_nonzero(raw & ~clean) > 10 * np.count_nonzero(smooth & ~clean)
+    # ...and keeps the jumps where they are
+    assert np.count_nonzero(clean & ~smooth) <= 0.05 * np.count_nonzero(clean)
 
 
 # -- colour and validation -------------------------------------------------------
@@ -251,8 +253,8 @@ def test_color_edge_counts_only_with_a_weak_depth_jump():
     rgb[:, 8:] = 1.0
     # No depth jump: colour alone never makes an edge
     assert not np.isin(classify_edges(z, rgb=rgb), (OCC, OCD)).any()
-    # A 0.5 % jump (under `low`) is not an edge by itself, but is with colour
-    zw = _two_steps(4.0, 0.02)
+    # A 1 % jump (under `low`) is not an edge by itself, but is with colour
+    zw = _two_steps(4.0, 0.04)
     assert not depth_edges(zw).any()
     cls = classify_edges(zw, rgb=rgb)
     assert set(np.nonzero(cls == OCC)[1]) == {7}

@@ -58,11 +58,11 @@ def test_touching_objects_at_equal_depth_are_one_region():
 
 
 def test_nearly_equal_depth_objects_split_with_colour_only():
-    # The thesis' "slightly sloped ramp on a desk": a 0.5 % depth step, under
+    # The thesis' "slightly sloped ramp on a desk": a 1 % depth step, under
     # the jump thresholds, separates them only together with a colour edge
     cam = eye_camera(48, 32)
     z, ids = raycast(
-        cam, [("rect", (4.0, -3, 0, -3, 3)), ("rect", (4.02, 0, 3, -3, 3))]
+        cam, [("rect", (4.0, -3, 0, -3, 3)), ("rect", (4.04, 0, 3, -3, 3))]
     )
     rgb = np.where((ids == 1)[..., None], [0.9, 0.8, 0.7], [0.1, 0.2, 0.6])
     assert segment_depth(z).max() == 1
