@@ -1,0 +1,127 @@
+"""Segmentation by depth edges: --segment, --depthedges.
+
+``reshadow in.exr --segment -o seg.exr`` adds the channels ``segment.id``
+(region labels, float holding integers; 0 = no depth) and ``segment.edge``
+(edge classes: 0 none, 1 occluding, 2 occluded, 3 high curvature, 4 next to
+no depth) to the image, so that later commands (``--reshadow`` reads
+``segment.id``) and oiiotool (``--ch segment.id``) carry them.
+``--depthedges`` pushes the edge-class image itself (see
+:mod:`segmentation.canny_depth`).
+"""
+
+from __future__ import annotations
+
+from .._options import CommandError
+from .._registry import command
+from .._runtime import check_buf, oiio
+
+_SECTION = "Segmentation"
+
+_METHODS = ("canny", "ratio")
+
+#: Display colours of the edge classes for ``--depthedges:visual=1`` (linear
+#: RGB): none black, occluding red, occluded green, high curvature magenta,
+#: next to no depth cyan.
+_CLASS_RGB = (
+    (0.0, 0.0, 0.0),
+    (1.0, 0.0, 0.0),
+    (0.0, 1.0, 0.0),
+    (1.0, 0.0, 1.0),
+    (0.0, 1.0, 1.0),
+)
+
+
+def _kwargs(op) -> dict:
+    """Segmentation keywords from the command's modifiers (None: defaults)."""
+    opts = op.options
+    method = opts.get_str("method", "canny")
+    if method not in _METHODS:
+        raise CommandError(
+            f"Invalid value {method!r} for modifier 'method' "
+            f"(expected one of {', '.join(_METHODS)})"
+        )
+    kw = {
+        "low": opts.get_float("low", None),
+        "high": opts.get_float("high", None),
+        "sigma": opts.get_float("sigma", None),
+        "method": method,
+    }
+    crease = opts.get_float("crease", None)
+    if crease is not None:
+        kw["crease_angle"] = crease
+    return kw
+
+
+def _rgb(op, image):
+    """The image's own colour when ``rgb=1`` (colour-seeded edges), else None."""
+    if not op.options.get_bool("rgb", False):
+        return None
+    return image.rgba[..., :3]
+
+
+@command(
+    "--segment",
+    ninputs=1,
+    section=_SECTION,
+    help="Add region labels (channel segment.id) and edge classes (segment.edge) "
+    "from the depth's jumps "
+    "(options: method=canny, low=0.02, high=0.04, min_size=, sigma=, ratio=1.05, "
+    "rgb=0, crease=20) low/high: relative depth jumps per pixel; "
+    "method=canny|ratio; rgb=1 adds colour edges where the depth also jumps",
+)
+def _segment(op, img):
+    from segmentation import add_segment_channels
+
+    image = img.depth()
+    kw = _kwargs(op)
+    kw["min_size"] = op.options.get_int("min_size", None)
+    ratio = op.options.get_float("ratio", None)
+    if ratio is not None:
+        kw["ratio"] = ratio
+    rgb = _rgb(op, image)
+    if rgb is not None:
+        kw["rgb"] = rgb
+    return add_segment_channels(image, **kw)
+
+
+@command(
+    "--depthedges",
+    ninputs=1,
+    section=_SECTION,
+    help="Replace the top image by its depth-edge classes: one channel "
+    "segment.edge (0 none, 1 occluding, 2 occluded, 3 high curvature, 4 next to "
+    "no depth) "
+    "(options: method=canny, low=0.02, high=0.04, sigma=, rgb=0, crease=20, "
+    "visual=0) visual=1 gives RGBA colours instead "
+    "(red occluding, green occluded, magenta crease, cyan no-depth border)",
+)
+def _depthedges(op, img):
+    import numpy as np
+
+    from segmentation import classify_edges
+
+    image = img.depth()
+    kw = _kwargs(op)
+    rgb = _rgb(op, image)
+    classes = classify_edges(image.z, camera=image.camera, rgb=rgb, **kw)
+    o = oiio()
+    h, w = classes.shape
+    if op.options.get_bool("visual", False):
+        colours = np.asarray(_CLASS_RGB, np.float32)[classes]
+        alpha = (classes > 0).astype(np.float32)[..., None]
+        pixels = np.concatenate([colours, alpha], axis=-1)
+        spec = o.ImageSpec(w, h, 4, o.FLOAT)
+        spec.channelnames = ("R", "G", "B", "A")
+        spec.alpha_channel = 3
+    else:
+        pixels = classes.astype(np.float32)[..., None]
+        spec = o.ImageSpec(w, h, 1, o.FLOAT)
+        spec.channelnames = ("segment.edge",)
+    # Keep the input's metadata (camera matrices, lights): the classes belong
+    # to that view
+    for attr in img.header().extra_attribs:
+        spec.attribute(attr.name, attr.type, attr.value)
+    buf = o.ImageBuf(spec)
+    if not buf.set_pixels(o.ROI(0, w, 0, h, 0, 1, 0, spec.nchannels), pixels):
+        check_buf(buf, f"{img.name}: --depthedges")
+    return check_buf(buf, f"{img.name}: --depthedges")
