@@ -83,3 +83,97 @@ def compact(nv, faces):  # pragma: no cover - jit
     for i in range(f.size):
         fo[i] = remap[f[i]]
     return used, out
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def grid_normals(p, out):  # pragma: no cover - jit
+    """Unit normals of a point grid (h, w, 3) by central differences.
+
+    One-sided where a neighbour is NaN; NaN where a direction has no
+    neighbour at all. Turned to face the camera (negative z).
+    """
+    h, w = p.shape[:2]
+    for r in numba.prange(h):
+        for c in range(w):
+            du = np.empty(3)
+            dv = np.empty(3)
+            ok = np.isfinite(p[r, c, 0])
+            for axis in range(2):
+                d = du if axis == 0 else dv
+                dr = 0 if axis == 0 else 1
+                dc = 1 - dr
+                rb = r - dr
+                cb = c - dc
+                rf = r + dr
+                cf = c + dc
+                fb = rb >= 0 and cb >= 0 and np.isfinite(p[rb, cb, 0])
+                ff = rf < h and cf < w and np.isfinite(p[rf, cf, 0])
+                for k in range(3):
+                    if fb and ff:
+                        d[k] = 0.5 * (p[rf, cf, k] - p[rb, cb, k])
+                    elif ff:
+                        d[k] = p[rf, cf, k] - p[r, c, k]
+                    elif fb:
+                        d[k] = p[r, c, k] - p[rb, cb, k]
+                    else:
+                        d[k] = np.nan
+            nx = du[1] * dv[2] - du[2] * dv[1]
+            ny = du[2] * dv[0] - du[0] * dv[2]
+            nz = du[0] * dv[1] - du[1] * dv[0]
+            n = np.sqrt(nx * nx + ny * ny + nz * nz)
+            if not ok or not n > 0:
+                out[r, c, 0] = out[r, c, 1] = out[r, c, 2] = np.nan
+                continue
+            s = -1.0 / n if nz > 0 else 1.0 / n
+            out[r, c, 0] = nx * s
+            out[r, c, 1] = ny * s
+            out[r, c, 2] = nz * s
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def shadow_rays(
+    p, origin, target, direction, nrm, off, rel, absolute, o, d, t
+):  # pragma: no cover - jit
+    """float32 rays from points p (n, 3) towards one light sample.
+
+    `target` (3,) is a point light's position, or `direction` (3,) the way
+    to a directional light (target then NaN). Origins are taken relative to
+    `origin` (the caster's local frame) and pushed off the receiver by
+    ``rel * |p|_inf + absolute`` (or `off` where larger), along the normal
+    turned to the light when `nrm` is finite, else along the ray. t <= 0
+    marks a ray not to cast (the light at the point).
+    """
+    n = p.shape[0]
+    directional = not np.isfinite(target[0])
+    for i in numba.prange(n):
+        lx = p[i, 0] - origin[0]
+        ly = p[i, 1] - origin[1]
+        lz = p[i, 2] - origin[2]
+        eps = rel * max(abs(lx), abs(ly), abs(lz)) + absolute
+        if off.size and np.isfinite(off[i]) and off[i] > eps:
+            eps = off[i]
+        if directional:
+            dx, dy, dz = direction[0], direction[1], direction[2]
+            dist = np.inf
+        else:
+            dx = target[0] - p[i, 0]
+            dy = target[1] - p[i, 1]
+            dz = target[2] - p[i, 2]
+            dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if dist > 0:
+                dx /= dist
+                dy /= dist
+                dz /= dist
+        sx, sy, sz = dx, dy, dz
+        if nrm.size and np.isfinite(nrm[i, 0]):
+            side = nrm[i, 0] * dx + nrm[i, 1] * dy + nrm[i, 2] * dz
+            sg = -1.0 if side < 0 else 1.0
+            sx, sy, sz = sg * nrm[i, 0], sg * nrm[i, 1], sg * nrm[i, 2]
+        o[i, 0] = lx + eps * sx
+        o[i, 1] = ly + eps * sy
+        o[i, 2] = lz + eps * sz
+        d[i, 0] = dx
+        d[i, 1] = dy
+        d[i, 2] = dz
+        tm = dist - 2.0 * eps
+        t[i] = tm if (dist > 0 and tm > 0) else -1.0

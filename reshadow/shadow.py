@@ -66,6 +66,12 @@ class ShadowCaster:
         """True when the caster has no triangles (it shadows nothing)."""
         return self._scene is None
 
+    def scene_occluded(self, origins, directions, tmax) -> np.ndarray:
+        """Hit test of rays whose origins are already in the local frame."""
+        if self._scene is None or len(origins) == 0:
+            return np.zeros(len(origins), bool)
+        return self._scene.occluded(origins, directions, tmax)
+
     def occluded(self, origins, directions, tmax) -> np.ndarray:
         """Hit test of rays given in camera space (origins float64 (n, 3))."""
         n = len(origins)
@@ -80,26 +86,14 @@ def grid_normals(points) -> np.ndarray:
     One-sided differences where a neighbour has no point; NaN where neither
     side has one. Oriented towards the camera (negative z component).
     """
-    p = np.asarray(points, np.float64)
+    from ._surface_kernels import grid_normals as kernel
 
-    def diff(axis):
-        n = p.shape[axis]
-        fwd = np.full_like(p, np.nan)
-        bwd = np.full_like(p, np.nan)
-        sl = [slice(None)] * 3
-        a, b = list(sl), list(sl)
-        a[axis], b[axis] = slice(0, n - 1), slice(1, n)
-        fwd[tuple(a)] = p[tuple(b)] - p[tuple(a)]
-        bwd[tuple(b)] = p[tuple(b)] - p[tuple(a)]
-        cen = 0.5 * (fwd + bwd)
-        out = np.where(np.isnan(cen), np.where(np.isnan(fwd), bwd, fwd), cen)
-        return out
-
-    n = np.cross(diff(1), diff(0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        n /= np.linalg.norm(n, axis=-1, keepdims=True)
-        n *= np.where(n[..., 2:3] > 0, -1.0, 1.0)
-    return n
+    p = np.ascontiguousarray(points, np.float64)
+    if p.ndim != 3 or p.shape[-1] != 3:
+        raise ValueError(f"`points` must have shape (M, N, 3), got {p.shape}")
+    out = np.empty_like(p)
+    kernel(p, out)
+    return out
 
 
 def _check_points(points) -> np.ndarray:
@@ -234,44 +228,36 @@ def shadow_fraction(
 
 def _blocked(caster, p, targets, direction, nrm, off) -> np.ndarray:
     """Blocked fraction for points p (n, 3) from one light's samples."""
-    local = p - caster.origin
-    # Self-intersection-safe offset, scaled to the float32 grid at the point
-    eps = RAY_OFFSET_REL * np.abs(local).max(axis=1) + RAY_OFFSET_ABS
-    if off is not None:
-        # A given offset where it is usable (finite, larger than the floor)
-        eps = np.where(np.isfinite(off) & (off > eps), off, eps)
+    from ._surface_kernels import shadow_rays
+
+    n = len(p)
+    p = np.ascontiguousarray(p, np.float64)
+    nrm = np.zeros((0, 3)) if nrm is None else np.ascontiguousarray(nrm, np.float64)
+    off = np.zeros(0) if off is None else np.ascontiguousarray(off, np.float64)
+    o = np.empty((n, 3), np.float32)
+    d = np.empty((n, 3), np.float32)
+    t = np.empty(n, np.float32)
+    nan3 = np.full(3, np.nan)
     if direction is not None:
-        dirs = [np.broadcast_to(direction, p.shape)]
-        dists = [np.full(len(p), np.inf)]
+        rays = [(nan3, np.asarray(direction, np.float64))]
     else:
-        dirs, dists = [], []
-        for t in targets:
-            v = t - p
-            dist = np.linalg.norm(v, axis=1)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                dirs.append(v / dist[:, None])
-            dists.append(dist)
-    acc = np.zeros(len(p), np.float32)
-    for d, dist in zip(dirs, dists, strict=True):
-        if nrm is not None:
-            # Along the normal, turned to the light's side of the surface
-            side = np.sign((nrm * d).sum(1))
-            side[side == 0] = 1.0
-            shift = nrm * side[:, None]
-            shift[~np.isfinite(shift).all(1)] = d[~np.isfinite(shift).all(1)]
-        else:
-            shift = d
-        origin = p + eps[:, None] * shift
-        tmax = dist - 2.0 * eps
-        # A light at (or within the offset of) the point reaches it
-        ok = np.isfinite(d).all(1) & (tmax > 0)
-        hit = np.zeros(len(p), bool)
-        if ok.any():
-            hit[ok] = caster.occluded(
-                origin[ok], d[ok].astype(np.float32), tmax[ok].astype(np.float32)
-            )
-        acc += hit
-    return acc / len(dirs)
+        rays = [(np.asarray(x, np.float64), nan3) for x in targets]
+    acc = np.zeros(n, np.float32)
+    for target, dvec in rays:
+        # Ray set-up in one compiled pass: local frame, offset (why: module
+        # docstring), direction, extent; t <= 0: light at the point (lit)
+        shadow_rays(
+            p, caster.origin, target, dvec, nrm, off,
+            RAY_OFFSET_REL, RAY_OFFSET_ABS, o, d, t,
+        )  # fmt: skip
+        ok = t > 0
+        if ok.all():
+            acc += caster.scene_occluded(o, d, t)
+        elif ok.any():
+            hit = np.zeros(n, bool)
+            hit[ok] = caster.scene_occluded(o[ok], d[ok], t[ok])
+            acc += hit
+    return acc / len(rays)
 
 
 def shadow_map(points, caster, lights, **kwargs) -> np.ndarray:

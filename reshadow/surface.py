@@ -89,8 +89,10 @@ class Mesh:
         """(2, 3) array of the minimum and maximum corner; None when empty."""
         if self.is_empty:
             return None
-        used = self.vertices[np.unique(self.faces)]
-        return np.stack([used.min(axis=0), used.max(axis=0)])
+        used = np.zeros(len(self.vertices), bool)
+        used[self.faces.ravel()] = True
+        v = self.vertices[used]
+        return np.stack([v.min(axis=0), v.max(axis=0)])
 
     @property
     def face_normals(self) -> np.ndarray:
