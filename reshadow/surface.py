@@ -515,10 +515,32 @@ def _twins(depth_pts, valid, seg):
         )
     if not twin.any():
         return None
-    return twin, zs
+    # Silhouette surface: the least-squares plane through each segment's
+    # silhouette points (a flat object's twin then has no thickness)
+    planes = np.full((nseg + 1, 4), np.nan)
+    pts = depth_pts[sil]
+    sid = seg[sil]
+    order = np.argsort(sid, kind="stable")
+    pts, sid = pts[order], sid[order]
+    starts = np.searchsorted(sid, np.arange(nseg + 2))
+    for k in np.flatnonzero(twin):
+        q = pts[starts[k] : starts[k + 1]]
+        if len(q) < 3:
+            continue
+        c = q.mean(0)
+        _, sv, vt = np.linalg.svd(q - c, full_matrices=False)
+        if len(sv) < 2 or not sv[1] > 0:
+            continue
+        # Facing away from the camera, and moved back to the deepest
+        # silhouette point: a sphere's outline circle is tilted by
+        # perspective and this recovers its far half (a flat object's outline
+        # lies in its plane, so nothing moves)
+        n = vt[-1] if vt[-1][2] >= 0 else -vt[-1]
+        planes[k] = (*n, float((q @ n).max()))
+    return twin, zs, planes
 
 
-def _complete_back(vertices, tri, keep, cell_seg, twin, zs, camera):
+def _complete_back(vertices, tri, keep, cell_seg, twin, zs, planes, camera):
     """Append mirrored back faces and silhouette stitches for `twin` segments."""
     sel = keep & twin[cell_seg][..., None]
     if not sel.any():
@@ -530,9 +552,20 @@ def _complete_back(vertices, tri, keep, cell_seg, twin, zs, camera):
     segs = np.broadcast_to(cell_seg[..., None, None], tri.shape)[sel]
     vseg[front.ravel()] = segs.ravel()
     p = vertices[used]
-    zb = np.maximum(2.0 * zs[vseg[used]] - p[:, 2], p[:, 2])
-    # Move each vertex along its own pixel ray to the mirrored planar depth
     o, d = camera.ndc_rays(camera.project(p))
+    # Silhouette depth on each vertex's ray: where it meets the segment's
+    # silhouette plane; the deepest silhouette pixel where the ray runs
+    # (nearly) inside that plane or no plane was fitted
+    pl = planes[vseg[used]]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nd = (pl[:, :3] * d).sum(1)
+        ts = (pl[:, 3] - (pl[:, :3] * o).sum(1)) / nd
+        zsil = o[:, 2] + ts * d[:, 2]
+    fallback = zs[vseg[used]]
+    bad = ~np.isfinite(zsil) | (np.abs(nd) < 1e-3)
+    zsil = np.where(bad, fallback, zsil)
+    zb = np.maximum(2.0 * zsil - p[:, 2], p[:, 2])
+    # Move each vertex along its own pixel ray to the mirrored planar depth
     with np.errstate(invalid="ignore", divide="ignore"):
         q = p + d * ((zb - p[:, 2]) / d[:, 2])[:, None]
     bad = ~np.isfinite(q).all(1)
@@ -659,7 +692,7 @@ def reconstruct(
         seg = segments(valid, labels)
         res = _twins(points, valid, seg)
         if res is not None:
-            twin, zs = res
+            twin, zs, planes = res
             extra = []
             for (cid, mid, _), keep in zip(layers, keeps, strict=True):
                 tri = _tri(cid, mid)
@@ -676,7 +709,7 @@ def reconstruct(
                     )
                     cell_seg = cs.max(-1)
                 vertices, f = _complete_back(
-                    vertices, tri, keep, cell_seg, twin, zs, camera
+                    vertices, tri, keep, cell_seg, twin, zs, planes, camera
                 )
                 extra.append(f)
             faces = np.concatenate([faces] + extra)

@@ -1,0 +1,119 @@
+"""Accuracy of reshadowing against the full render, scene by scene.
+
+For every example scene with two (or more) layers: render each layer alone
+and the whole scene, reshadow the layers by each other, depth-composite them,
+and compare with the full render:
+
+* shadow IoU: pixels the reshadow darkened vs. pixels the full render's
+  ``shadow`` channel marks (threshold: half the smallest light share), over
+  opaque pixels;
+* PSNR of the composite vs. the full render, next to the PSNR of a plain
+  depth composite without reshadowing (``zover``).
+
+Each method: the thesis' (front surface only, weighted filter) and with the
+mirrored back surface, with and without the filter. Writes
+examples/out/reshadow_accuracy.md and .csv.
+
+    python examples/reshadow_accuracy.py [--width 320] [--supersample 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+OUT = HERE / "out"
+METHODS = {
+    "thesis (front, weighted)": dict(back="none", filter="weighted"),
+    "front, no filter": dict(back="none", filter="none"),
+    "mirror, weighted": dict(back="mirror", filter="weighted"),
+    "mirror, no filter": dict(back="mirror", filter="none"),
+}
+
+
+def psnr(a, b):
+    mse = float(np.mean((a[..., :3] - b[..., :3]) ** 2))
+    return float("inf") if mse == 0 else 10 * np.log10(1.0 / mse)
+
+
+def evaluate(path, width, supersample):
+    from reshadow.composite import zcomposite
+    from reshadow.lights import light_shares
+    from reshadow.render import render
+    from reshadow.reshade import reshadow_pair
+    from reshadow.scene import load_scene
+
+    scene = load_scene(path)
+    if len(scene.layers) != 2:
+        return []
+    h = round(width * scene.camera.height / scene.camera.width)
+    kw = dict(width=width, height=h, supersample=supersample)
+    full = render(scene, **kw)
+    la, lb = (render(scene, layers=[n], **kw) for n in scene.layers)
+    base, _ = zcomposite(la.rgba, la.z, lb.rgba, lb.z)
+    tau = 0.5 * light_shares(full.lights).min() if full.lights else 0.5
+    opaque = full.rgba[..., 3] > 0.99
+    truth = (full.channels.get("shadow", np.zeros(full.shape)) > tau) & opaque
+    rows = []
+    for name, kwm in METHODS.items():
+        a2, b2 = reshadow_pair(la, lb, **kwm)
+        out, _ = zcomposite(a2.rgba, a2.z, b2.rgba, b2.z)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dark = 1 - out[..., :3].sum(-1) / base[..., :3].sum(-1)
+        # Count only new shadows: pixels the layers alone left lit
+        lit = np.ones(full.shape, bool)
+        for im in (la, lb):
+            lit &= ~(im.channels.get("shadow", np.zeros(full.shape)) > tau)
+        ours = (np.nan_to_num(dark) > 0.5 * tau) & opaque
+        t = truth & lit
+        o = ours & lit
+        iou = (t & o).sum() / max((t | o).sum(), 1)
+        rows.append(
+            dict(
+                scene=Path(path).stem, method=name, iou=round(float(iou), 4),
+                psnr=round(psnr(out, full.rgba), 2),
+                psnr_zover=round(psnr(base, full.rgba), 2),
+                shadow_px=int(t.sum()),
+            )
+        )  # fmt: skip
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--width", type=int, default=320)
+    ap.add_argument("--supersample", type=int, default=2)
+    args = ap.parse_args(argv)
+    rows = []
+    for path in sorted((HERE / "scenes").glob("*.toml")):
+        rows += evaluate(path, args.width, args.supersample)
+    OUT.mkdir(exist_ok=True)
+    with open(OUT / "reshadow_accuracy.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    lines = [
+        f"Shadow IoU and PSNR vs. the full render ({args.width} px wide, "
+        f"{args.supersample}x{args.supersample} supersampling)",
+        "",
+        "| scene | method | shadow IoU | PSNR (dB) | PSNR zover (dB) | shadow px |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['scene']} | {r['method']} | {r['iou']:.3f} | {r['psnr']:.2f} "
+            f"| {r['psnr_zover']:.2f} | {r['shadow_px']} |"
+        )
+    text = "\n".join(lines) + "\n"
+    (OUT / "reshadow_accuracy.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
