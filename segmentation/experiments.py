@@ -407,9 +407,15 @@ def time_segmentation(
     Returns
     -------
     timing : dict
-        ``size``, ``segment_s`` (median of `repeat`), ``reshadow_s`` (median
-        of 3 runs of reshadow_pair without labels; NaN if not run) and
-        ``ratio`` (segmentation of both layers / reshadow).
+        ``size``, ``segment_s`` (segmentation of both layers, median of
+        `repeat`), ``reshadow_s`` (median of 3 runs of reshadow_pair without
+        labels; NaN if not run), ``ratio`` (segment_s / reshadow_s),
+        ``reshadow_labels_s`` (reshadow_pair with the labels, median of 3)
+        and ``overhead`` (``(segment_s + reshadow_labels_s) / reshadow_s -
+        1``: what segmenting adds to the whole reshadow; on a loaded machine
+        the reshadow times scatter by tens of percent, so ``triangles`` and
+        ``triangles_labels``, the work counters of the reshadow without and
+        with labels, say whether the labels change the work).
     """
     from reshadow.render import render
 
@@ -425,22 +431,41 @@ def time_segmentation(
         segment_for_reshadow(a, reuse=False)
         segment_for_reshadow(b, reuse=False)
         seg.append(time.perf_counter() - t0)
+    nan = float("nan")
     out = {
         "size": f"{width}x{height}",
         "segment_s": statistics.median(seg),
-        "reshadow_s": float("nan"),
-        "ratio": float("nan"),
+        "reshadow_s": nan,
+        "ratio": nan,
+        "reshadow_labels_s": nan,
+        "overhead": nan,
     }
     if reshadow and split:
         from reshadow.reshade import reshadow_pair
 
-        runs = []
+        la = segment_for_reshadow(a, reuse=False)
+        lb = segment_for_reshadow(b, reuse=False)
+        from reshadow._instrument import counting
+
+        plain, labelled = [], []
         for _ in range(3):
-            t0 = time.perf_counter()
-            reshadow_pair(a, b)
-            runs.append(time.perf_counter() - t0)
-        out["reshadow_s"] = statistics.median(runs)
+            # Interleaved, so that machine load affects both alike
+            with counting() as work:
+                t0 = time.perf_counter()
+                reshadow_pair(a, b)
+                plain.append(time.perf_counter() - t0)
+                out["triangles"] = work["triangles"]
+            with counting() as work:
+                t0 = time.perf_counter()
+                reshadow_pair(a, b, labels_a=la, labels_b=lb)
+                labelled.append(time.perf_counter() - t0)
+                out["triangles_labels"] = work["triangles"]
+        out["reshadow_s"] = statistics.median(plain)
         out["ratio"] = out["segment_s"] / out["reshadow_s"]
+        out["reshadow_labels_s"] = statistics.median(labelled)
+        out["overhead"] = (out["segment_s"] + out["reshadow_labels_s"]) / out[
+            "reshadow_s"
+        ] - 1
     return out
 
 
