@@ -256,10 +256,12 @@ def shadow_iou(scene_file, *, back="mirror", width=160):
     return (truth & ours).sum() / max((truth | ours).sum(), 1)
 
 
+@pytest.mark.slow  # the first render compiles the renderer's kernels
 @pytest.mark.parametrize("scene_file", ["ball_over_plane.toml", "two_lights.toml"])
 def test_matches_full_render(scene_file):
     assert shadow_iou(scene_file) >= 0.95
 
 
+@pytest.mark.slow
 def test_front_only_misses_the_back_shadow():
     assert shadow_iou("two_lights.toml", back="none") < 0.9
