@@ -45,10 +45,12 @@ SEGMENT_ID = "segment.id"
 SEGMENT_EDGE = "segment.edge"
 
 #: Default depth ratio of :func:`depth_ratio_labels`: 4-neighbours whose
-#: depths differ by more than 5 % are not joined (measured with
-#: examples/segmentation_experiments.py --sweep: lower ratios cut grazing
-#: parts of the ground plane into strips, higher ones let the ball of
-#: ball_over_plane leak into the plane where it is close to it).
+#: depths differ by more than 5 % are not joined. Measured with
+#: ``python examples/segmentation_experiments.py --sweep``: 1.05 has the best
+#: mean object IoU of the ratios tried at 160x120, 320x240 and 640x480
+#: (0.896, 0.918, 0.927); 1.01 and 1.02 cut surfaces seen at a slant into
+#: strips at the smaller sizes, 1.1 and above merge objects whose
+#: silhouettes meet at shallow jumps (0.855 at 320x240).
 DEFAULT_RATIO = 1.05
 
 #: Default smallest region, as a fraction of the image's pixels (with a floor
