@@ -23,7 +23,7 @@ sys.path.insert(0, str(HERE.parent))
 from segmentation.experiments import (  # noqa: E402
     EXTRA_SCENES,
     METHODS,
-    _markdown,
+    markdown_table,
     run_experiments,
     sweep_thresholds,
     time_segmentation,
@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     paths = write_report(tables, args.out, stem=stem)
     for title, rows in tables.items():
         print(f"\n## {title}\n")
-        print(_markdown(rows))
+        print(markdown_table(rows))
     print("wrote " + ", ".join(str(p) for p in paths))
     return 0
 

@@ -49,6 +49,7 @@ __all__ = [
     "sweep_thresholds",
     "time_segmentation",
     "write_report",
+    "markdown_table",
 ]
 
 log = logging.getLogger(__name__)
@@ -475,7 +476,8 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def _markdown(rows: list[dict]) -> str:
+def markdown_table(rows: list[dict]) -> str:
+    """Rows (dicts with the same keys) as a GitHub markdown table."""
     if not rows:
         return "(none)\n"
     keys = list(rows[0])
@@ -504,7 +506,7 @@ def write_report(tables: dict, out_dir, *, stem: str = "segmentation") -> list[P
     paths = []
     md = [f"# {stem.replace('_', ' ').capitalize()}\n"]
     for title, rows in tables.items():
-        md.append(f"\n## {title}\n\n" + _markdown(rows))
+        md.append(f"\n## {title}\n\n" + markdown_table(rows))
         slug = "".join(c if c.isalnum() else "_" for c in title.lower()).strip("_")
         path = out / f"{stem}_{slug}.csv"
         with open(path, "w", newline="") as fh:
