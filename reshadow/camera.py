@@ -138,6 +138,9 @@ class Camera:
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self):
+        # A fresh cache per instance: dataclasses.replace() must not share
+        # rays computed for other matrices or another size
+        object.__setattr__(self, "_cache", {})
         object.__setattr__(
             self, "world_to_camera", _as_matrix(self.world_to_camera, "worldToCamera")
         )
@@ -205,7 +208,7 @@ class Camera:
 
     def with_size(self, width: int, height: int) -> Camera:
         """The same projection over a display window of another pixel count."""
-        return replace(self, width=width, height=height, _cache={})
+        return replace(self, width=width, height=height)
 
     # matrices ---------------------------------------------------------------
     @property
@@ -288,8 +291,19 @@ class Camera:
         return origin, direction
 
     def rays(self, offsets=None) -> tuple[np.ndarray, np.ndarray]:
-        """Camera-space ray (origin, unit direction) of every pixel, (H, W, 3)."""
-        return self.ndc_rays(self.pixel_ndc(offsets))
+        """Camera-space ray (origin, unit direction) of every pixel, (H, W, 3).
+
+        The pixel-centre rays (no `offsets`) are computed once per camera and
+        returned read-only: every reconstruction and shadow pass needs them.
+        """
+        if offsets is not None:
+            return self.ndc_rays(self.pixel_ndc(offsets))
+        if "rays" not in self._cache:
+            o, d = self.ndc_rays(self.pixel_ndc())
+            o.flags.writeable = False
+            d.flags.writeable = False
+            self._cache["rays"] = (o, d)
+        return self._cache["rays"]
 
     @property
     def is_perspective(self) -> bool:

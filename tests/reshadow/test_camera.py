@@ -135,3 +135,15 @@ def test_bad_camera(kwargs, match):
 def test_points_shape_mismatch(camera):
     with pytest.raises(ValueError, match="expected"):
         camera.points(np.ones((3, 3)))
+
+
+def test_replaced_camera_does_not_reuse_cached_rays():
+    from dataclasses import replace
+
+    cam = Camera.look_at((0, 0, 5), (0, 0, 0), width=4, height=4)
+    before = cam.rays()[1].copy()
+    corner = replace(cam, sampling="corner")
+    assert not np.allclose(corner.rays()[1], before)
+    np.testing.assert_array_equal(cam.rays()[1], before)
+    with pytest.raises(ValueError):
+        cam.rays()[1][0, 0, 0] = 1.0  # shared, so read-only
