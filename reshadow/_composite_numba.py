@@ -1,9 +1,8 @@
 """Fused numba kernels of :mod:`reshadow.composite` (imported on first use).
 
-One pass per image: each thread takes a block of rows and keeps, for the rows
-above, at and below the current one, a buffer of what the filter needs from
-the neighbours (the depth where a layer is opaque, or the per-pixel depth
-test), so every input value is read and cleaned once. The numpy reference path
+One pass per image. For the neighbour-counting filters each thread takes a
+block of rows and keeps, for the rows above, at and below the current one, a
+buffer of the per-pixel depth test, so each test runs once. The numpy reference path
 in :mod:`reshadow.composite` computes the same numbers.
 """
 
@@ -96,22 +95,6 @@ def _area_below(c0, a, b):
 
 
 @njit(inline="always", fastmath=False, cache=True)
-def _fill_opaque(z, rgba, r, buf, zeroisinf):
-    # depth where the layer is opaque with depth, NaN elsewhere (1-pixel halo)
-    h, w = z.shape
-    buf[0] = np.nan
-    buf[w + 1] = np.nan
-    if r < 0 or r >= h:
-        buf[1 : w + 1] = np.nan
-        return
-    for c in range(w):
-        v = np.float64(z[r, c])
-        # non-short-circuit tests: a select, not branches (NaN < inf is False)
-        ok = (v < np.inf) & (rgba[r, c, 3] >= OPAQUE_ALPHA) & ~(zeroisinf & (v == 0.0))
-        buf[c + 1] = v if ok else np.nan
-
-
-@njit(inline="always", fastmath=False, cache=True)
 def _fill_front(za, zb, r, buf, has, rtol, atol, zeroisinf):
     # point depth test of row r (clamped: edge replication), halo replicated;
     # `has` marks samples where either layer has depth
@@ -152,85 +135,100 @@ def _store(A, B, out, zout, r, c, beta, a0, b0, zeroisinf):
     zout[r, c] = zo
 
 
+@njit(inline="always", fastmath=False, cache=True)
+def _opaque_at(z, rgba, r, c, zeroisinf):
+    # depth of pixel (r, c) where the layer is opaque with depth, else NaN
+    h, w = z.shape
+    if r < 0 or r >= h or c < 0 or c >= w:
+        return np.nan
+    v = _zval(z[r, c], zeroisinf)
+    if v < np.inf and rgba[r, c, 3] >= OPAQUE_ALPHA:
+        return v
+    return np.nan
+
+
 @njit(parallel=True, fastmath=False, cache=True)
 def zcomp_auto(
     A, za, B, zb, out, zout, beta_out, write_beta,
     rtol, atol, k, shift, zeroisinf, neg, nblk,
 ):  # fmt: skip
-    """The sub-pixel crossing estimate (mode 3 of :func:`zcomp`), specialised."""
+    """The sub-pixel crossing estimate (mode 3 of :func:`zcomp`), specialised.
+
+    Most pixels lie far from any crossing; a bound on the slopes from the raw
+    neighbour depths finds them without the validity tests, which run only
+    near a crossing.
+    """
     h, w = za.shape
     margin = k + abs(shift) + 0.5
-    for blk in prange(nblk):
-        r0 = blk * h // nblk
-        r1 = (blk + 1) * h // nblk
-        # rolling row buffers: previous, current, next row
-        pa = np.empty(w + 2)
-        ca = np.empty(w + 2)
-        na = np.empty(w + 2)
-        pb = np.empty(w + 2)
-        cb = np.empty(w + 2)
-        nb = np.empty(w + 2)
-        _fill_opaque(za, A, r0 - 1, pa, zeroisinf)
-        _fill_opaque(za, A, r0, ca, zeroisinf)
-        _fill_opaque(zb, B, r0 - 1, pb, zeroisinf)
-        _fill_opaque(zb, B, r0, cb, zeroisinf)
-        for r in range(r0, r1):
-            _fill_opaque(za, A, r + 1, na, zeroisinf)
-            _fill_opaque(zb, B, r + 1, nb, zeroisinf)
-            nega = 0
-            negb = 0
-            for c in range(w):
-                ra = np.float64(za[r, c])
-                rb = np.float64(zb[r, c])
-                nega += ra < 0
-                negb += rb < 0
-                a0 = _zval(ra, zeroisinf)
-                b0 = _zval(rb, zeroisinf)
-                beta = 1.0 if _front(a0, b0, rtol, atol) else 0.0
-                # s bounds the slopes' sizes (NaN if a neighbour is not
-                # usable): |f0 - d| <= (k + |shift|) s and |fx| + |fy| <= s,
-                # so beyond this margin the crossing misses the pixel and the
-                # estimate below is exactly the point test: skip it
-                s = abs(ca[c + 2] - a0) + abs(a0 - ca[c]) + abs(na[c + 1] - a0)
-                s += abs(a0 - pa[c + 1]) + abs(cb[c + 2] - b0) + abs(b0 - cb[c])
-                s += abs(nb[c + 1] - b0) + abs(b0 - pb[c + 1])
-                tol = max(atol, rtol * max(a0, b0))
-                if not (abs(a0 - b0) > tol + margin * s) and (
-                    ca[c + 1] == ca[c + 1] and cb[c + 1] == cb[c + 1]
-                ):
-                    # both layers opaque with depth: the crossing estimate
-                    gax = _slope(ca[c], a0, ca[c + 2])
-                    gay = _slope(pa[c + 1], a0, na[c + 1])
-                    gbx = _slope(cb[c], b0, cb[c + 2])
-                    gby = _slope(pb[c + 1], b0, nb[c + 1])
-                    fx = gax - gbx
-                    fy = gay - gby
-                    # centre depths from the footprint minima
-                    f0 = (a0 + k * (abs(gax) + abs(gay))) - (
-                        b0 + k * (abs(gbx) + abs(gby))
-                    )
-                    f0 += shift * (fx + fy)
-                    # the pixel ties where its depths and its neighbours' tie
-                    # (the slopes of f are then rounding noise): A wins
-                    whole = abs(a0 - b0) <= tol
-                    whole = whole and _tied(ca[c], cb[c], rtol, atol)
-                    whole = whole and _tied(ca[c + 2], cb[c + 2], rtol, atol)
-                    whole = whole and _tied(pa[c + 1], pb[c + 1], rtol, atol)
-                    whole = whole and _tied(na[c + 1], nb[c + 1], rtol, atol)
-                    if whole:
-                        beta = 1.0
-                    else:
-                        e = _area_below(f0, fx, fy)
-                        if e == e:  # overflowing slopes keep the point test
-                            beta = e
-                if write_beta:
-                    beta_out[r, c] = beta
-                _store(A, B, out, zout, r, c, beta, a0, b0, zeroisinf)
-            neg[r, 0] = nega
-            neg[r, 1] = negb
-            # roll the buffers down one row
-            pa, ca, na = ca, na, pa
-            pb, cb, nb = cb, nb, pb
+    for r in prange(h):
+        rm = max(r - 1, 0)
+        rp = min(r + 1, h - 1)
+        nega = 0
+        negb = 0
+        for c in range(w):
+            cm = max(c - 1, 0)
+            cp = min(c + 1, w - 1)
+            ra = np.float64(za[r, c])
+            rb = np.float64(zb[r, c])
+            nega += ra < 0
+            negb += rb < 0
+            a0 = _zval(ra, zeroisinf)
+            b0 = _zval(rb, zeroisinf)
+            beta = 1.0 if _front(a0, b0, rtol, atol) else 0.0
+            # s bounds the sizes of the slopes the estimate can use (raw
+            # neighbour depths: NaN or inf if one is missing, larger if one
+            # is not opaque): |f0 - d| <= (k + |shift|) s, |fx| + |fy| <= s,
+            # so beyond this margin the crossing misses the pixel and the
+            # estimate is exactly the point test: skip it
+            s = abs(za[r, cp] - ra) + abs(ra - za[r, cm])
+            s += abs(za[rp, c] - ra) + abs(ra - za[rm, c])
+            s += abs(zb[r, cp] - rb) + abs(rb - zb[r, cm])
+            s += abs(zb[rp, c] - rb) + abs(rb - zb[rm, c])
+            tol = max(atol, rtol * max(a0, b0))
+            near = not (abs(a0 - b0) > tol + margin * s)
+            if near and a0 < np.inf and b0 < np.inf:
+                near = A[r, c, 3] >= OPAQUE_ALPHA and B[r, c, 3] >= OPAQUE_ALPHA
+            else:
+                near = False
+            if near:
+                # both layers opaque with depth: the crossing estimate
+                al = _opaque_at(za, A, r, c - 1, zeroisinf)
+                ar = _opaque_at(za, A, r, c + 1, zeroisinf)
+                au = _opaque_at(za, A, r - 1, c, zeroisinf)
+                ad = _opaque_at(za, A, r + 1, c, zeroisinf)
+                bl = _opaque_at(zb, B, r, c - 1, zeroisinf)
+                br = _opaque_at(zb, B, r, c + 1, zeroisinf)
+                bu = _opaque_at(zb, B, r - 1, c, zeroisinf)
+                bd = _opaque_at(zb, B, r + 1, c, zeroisinf)
+                gax = _slope(al, a0, ar)
+                gay = _slope(au, a0, ad)
+                gbx = _slope(bl, b0, br)
+                gby = _slope(bu, b0, bd)
+                fx = gax - gbx
+                fy = gay - gby
+                # centre depths from the footprint minima
+                f0 = (a0 + k * (abs(gax) + abs(gay))) - (b0 + k * (abs(gbx) + abs(gby)))
+                f0 += shift * (fx + fy)
+                # the pixel ties where its depths and its neighbours' tie (the
+                # slopes of f are then rounding noise): A wins
+                whole = abs(a0 - b0) <= tol
+                whole = (
+                    whole and _tied(al, bl, rtol, atol) and _tied(ar, br, rtol, atol)
+                )
+                whole = (
+                    whole and _tied(au, bu, rtol, atol) and _tied(ad, bd, rtol, atol)
+                )
+                if whole:
+                    beta = 1.0
+                else:
+                    e = _area_below(f0, fx, fy)
+                    if e == e:  # overflowing slopes keep the point test
+                        beta = e
+            if write_beta:
+                beta_out[r, c] = beta
+            _store(A, B, out, zout, r, c, beta, a0, b0, zeroisinf)
+        neg[r, 0] = nega
+        neg[r, 1] = negb
 
 
 @njit(parallel=True, fastmath=False, cache=True)
