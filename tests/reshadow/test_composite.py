@@ -575,3 +575,37 @@ def test_import_is_light():
     code = "import sys, reshadow.composite; print('numba' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.stdout.strip() == "False", out.stderr
+
+
+# ---------------------------------------------------------------------------
+# reference image (OIIO layout: tests/ref/<test-name>/)
+
+
+def assert_images_close(
+    actual, ref_path, failthresh=0.004, failpercent=0.02, hardfail=0.012
+):
+    """OIIO-style image comparison: few pixels over `failthresh`, none over
+    `hardfail` (ImageBufAlgo.compare's nfail and maxerror)."""
+    oiio = pytest.importorskip("OpenImageIO")
+    ref = oiio.ImageBuf(str(ref_path))
+    assert not ref.has_error, ref.geterror()
+    h, w, nc = actual.shape
+    spec = oiio.ImageSpec(w, h, nc, oiio.FLOAT)
+    buf = oiio.ImageBuf(spec)
+    buf.set_pixels(
+        oiio.ROI(0, w, 0, h, 0, 1, 0, nc), np.ascontiguousarray(actual, np.float32)
+    )
+    cmp = oiio.ImageBufAlgo.compare(buf, ref, failthresh, failthresh)
+    assert cmp.maxerror <= hardfail, (
+        f"max error {cmp.maxerror} at {cmp.maxx},{cmp.maxy}"
+    )
+    assert cmp.nfail <= failpercent / 100 * w * h, (
+        f"{cmp.nfail} pixels over {failthresh}"
+    )
+
+
+def test_auto_reference_image(ref_dir, squares):
+    a, za, b, zb, _, _ = squares
+    rgba, z = C.zcomposite(a, za, b, zb)
+    out = np.dstack([rgba, np.where(np.isinf(z), 0, z)[..., None] / 20])
+    assert_images_close(out, ref_dir / "squares_auto.exr")
