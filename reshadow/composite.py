@@ -24,14 +24,21 @@ how they estimate ``beta``:
 ``'corner'``
     Duff's four triangles for corner-sampled images (thesis fig. 3.1): the
     pixel's own sample and the ones to its right, below and diagonally below
-    (edge-replicated at the border) each rule a quarter of the pixel.
+    (edge-replicated at the border; rows grow downwards here, so Duff's
+    "lower-left" corner is the upper-left one) each rule a quarter of the
+    pixel.
 ``'center'``
     The thesis' nine equal regions for centre-sampled images (section 3.1,
-    fig. 3.2): the pixel and its eight neighbours each rule a ninth.
+    fig. 3.2): the pixel and its eight neighbours each rule a ninth. (The
+    figure's caption says eight areas; the text, and this code, nine.)
 ``'auto'`` (the default)
     The exact area of the half-plane where A is nearer, from the linearised
     depth difference ``f = z_A - z_B`` inside the pixel, wherever both layers
     are opaque; the point test elsewhere (see below).
+
+In both thesis filters a sample where neither layer has depth is left out of
+the count (the thesis stores no depth as the largest value, so such samples
+tie and would count for A, making the result depend on the order).
 
 Why not the thesis' filters by default: both count whole neighbours, so they
 blur the coverage over three pixels across an interpenetration line (each
@@ -61,9 +68,18 @@ the coverage, and the minimum depth belongs to the covered part only.
 
 Ties (thesis section 3.3): two depths equal within ``max(TIE_ATOL, TIE_RTOL *
 max(zA, zB))`` are a tie, and the first image (A) wins, as in Duff and OIIO.
-For ``'auto'``, a pixel ties when ``f`` stays within the tolerance over the
-whole pixel (e.g. an image composited with itself). Apart from ties the result
-does not depend on the order of A and B, for every filter.
+For ``'auto'``, a pixel ties when its depths and those of its opaque
+neighbours tie (then the slopes of ``f`` are rounding noise): an image
+composited with itself, or with a copy of itself at slightly different
+precision, is A over A. A crossing that passes exactly through a pixel's
+sample still blends (its neighbours do not tie), as the thesis wants. Apart
+from ties the result does not depend on the order of A and B, for every filter
+(the thesis claims this for its filters; it holds only apart from ties).
+
+Known limits of ``'auto'``: where a crease of one layer (a box edge) or the
+limb of a curved surface lies in the crossing pixel, the linear model is
+wrong and the estimate is no better than the point test there; partly
+covered pixels get the point test.
 
 Differences from OIIO's ``zover``: NaN depth is "no depth" on either side
 (``zover`` compares NaN as false, so a NaN depth loses when it comes first and
