@@ -73,3 +73,11 @@ STEREO_CONFIDENCE_THRESHOLD = 0.5
 #: Confidence is scaled by ``min(1, std / this)``; on Motorcycle 0.15 % of
 #: the pixels fall below half of it.
 STEREO_TEXTURE_STD = 1.0
+
+#: Widening of the boxes in the plan's shadow-volume test (reshadow.plan),
+#: relative to the largest coordinate involved. It must cover the shadow-ray
+#: origin offset (RAY_OFFSET_REL ~ 7.6e-6 of |p|, plus the normal's tilt),
+#: float32 rounding of the BVH's vertices (~1.2e-7 relative) and the LP
+#: solver's feasibility tolerance (1e-7); 1e-4 is ten times the sum and
+#: costs nothing measurable in culling power (a box 10^4 times its margin).
+CULL_MARGIN_REL = 1e-4

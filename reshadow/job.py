@@ -1,0 +1,502 @@
+"""Composite jobs: a TOML file that says what a composite needs.
+
+The command-line chain (``reshadow a.exr b.exr --reshadow --zcomposite -o
+out.exr``) stays the low-level form; a job file states the whole request,
+and :func:`run_job` does the work it calls for and no more
+(:mod:`reshadow.plan`). Paths are relative to the job file::
+
+    description = "free text"             # optional
+    frames = "1-24"                       # optional; 1-24x2, 1,3,5 ...
+    framepadding = 4                      # digits of each '#'
+    plan = "auto"                         # "all" disables culling
+    output = "out/comp.#.exr"             # optional
+    preview = "out/comp.#.png"            # optional sRGB PNG
+    lights_mode = "add"                   # or "replace" the files' lights
+
+    [[layers]]                            # composite order; the first is A
+    name = "ball"
+    file = "render/ball.#.exr"            # '#', '@' or '%04d': the frame
+    cast = true                           # its reconstruction casts shadows
+    receive = true                        # it is darkened by the others
+    depth = "render/ball_z.#.exr"         # optional depth-only image
+    zeroisinf = false
+
+    [[lights]]                            # the contract's lights, in the
+    type = "point"                        # world space of the first layer
+    position = [2.5, 7, 5]
+
+    [shadows]                             # on unless enabled = false
+    mutual = true
+    strength = 0.5
+    filter = "weighted"
+    width = 1
+    samples = 1
+    double = "channel"                    # or "none"
+    back = "mirror"
+    extrapolate = false
+    segment = "auto"                      # "always", "never"
+    engine = "auto"
+
+    [composite]                           # reshadow.composite.zcomposite_many
+    filter = "auto"
+
+    [fog]                                 # asked for when present
+    color = [0.6, 0.65, 0.7]
+    density = 0.08                        # reshadow.effects.fog's keywords
+    [dof]
+    focal_length = 0.05
+    fstop = 2.8
+    focus = 9.0                           # reshadow.effects.depth_of_field's
+    [glow]
+    layer = "ball"                        # emitters: this layer's pixels
+    radius = 0.3                          # reshadow.effects.glow's keywords
+
+An effect table with ``enabled = false`` is kept but not asked for.
+"""
+
+from __future__ import annotations
+
+import glob
+import logging
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ._validation import validate_method
+from .plan import EFFECTS, PLAN_MODES, LayerInput, ShadowOptions
+
+__all__ = [
+    "Job",
+    "JobError",
+    "JobLayer",
+    "JobResult",
+    "expand_frame",
+    "load_job",
+    "parse_frames",
+    "run_job",
+]
+
+log = logging.getLogger(__name__)
+
+
+class JobError(ValueError):
+    """A job file that does not describe a valid job."""
+
+
+_WILDCARD = re.compile(r"#+|@+|%0?(\d*)d")
+
+_TOP = (
+    "description", "frames", "framepadding", "plan", "output", "preview",
+    "lights_mode", "layers", "lights", "shadows", "composite", *EFFECTS,
+)  # fmt: skip
+_LAYER = ("name", "file", "cast", "receive", "depth", "zeroisinf")
+_EFFECT_KEYS = {
+    "fog": ("color", "density", "near", "far", "mode", "background"),
+    "dof": ("focal_length", "fstop", "focus", "focal_px", "max_coc", "step"),
+    "glow": ("layer", "radius", "radius_px", "intensity", "threshold", "color",
+             "focal_px", "bins"),
+}  # fmt: skip
+_SHADOW_KEYS = ("enabled", "mutual", "strength", "filter", "width", "samples",
+                "double", "back", "extrapolate", "segment", "engine")  # fmt: skip
+
+
+def expand_frame(text: str, frame: int | None, padding: int = 4) -> str:
+    """`text` with each frame wildcard replaced by `frame` (oiiotool's rules).
+
+    ``#`` is `padding` digits per ``#``, ``@`` one digit each, ``%0Nd`` N digits.
+
+    >>> expand_frame("ball.#.exr", 7), expand_frame("ball.%03d.exr", 7)
+    ('ball.0007.exr', 'ball.007.exr')
+    """
+    if frame is None:
+        return text
+
+    def digits(m: re.Match) -> str:
+        s = m.group(0)
+        n = (
+            padding * len(s)
+            if s[0] == "#"
+            else len(s)
+            if s[0] == "@"
+            else int(m.group(1) or 0)
+        )
+        return f"{frame:0{n}d}"
+
+    return _WILDCARD.sub(digits, text)
+
+
+def parse_frames(text) -> list[int]:
+    """Frames of a range: ``"1-24"``, ``"1-24x2"``, ``"1,3,5"``, or an int list.
+
+    >>> parse_frames("1-3,10"), parse_frames("1-7x3")
+    ([1, 2, 3, 10], [1, 4, 7])
+    """
+    if isinstance(text, int):
+        return [text]
+    if isinstance(text, list):
+        return [int(x) for x in text]
+    frames: list[int] = []
+    for part in str(text).split(","):
+        m = re.fullmatch(r"\s*(-?\d+)(?:-(-?\d+)(?:x(\d+))?)?\s*", part)
+        if not m:
+            raise JobError(f"invalid frame range {text!r} (expected e.g. 1-24, 1,3,5)")
+        a = int(m.group(1))
+        b = int(m.group(2)) if m.group(2) is not None else a
+        step = int(m.group(3) or 1)
+        if step < 1:
+            raise JobError(f"invalid frame range {text!r}: step must be >= 1")
+        frames.extend(range(a, b + (1 if b >= a else -1), step if b >= a else -step))
+    return frames
+
+
+@dataclass
+class JobLayer:
+    """One ``[[layers]]`` entry: a file (or frame pattern) and its flags."""
+
+    name: str
+    file: str
+    cast: bool = True
+    receive: bool = True
+    depth: str | None = None
+    zeroisinf: bool = False
+
+
+@dataclass
+class Job:
+    """A parsed job file (see the module docstring for the format).
+
+    Attributes
+    ----------
+    layers : list of JobLayer
+    lights : list of Light
+        Job lights, in the world space of the first layer's file.
+    lights_mode : {'add', 'replace'}
+    shadows : ShadowOptions
+    effects : dict of str to dict
+        The effects asked for, with their keyword arguments.
+    composite : dict
+    frames : list of int or None
+    framepadding : int
+    plan : {'auto', 'all'}
+    output, preview : str or None
+        Output paths (frame patterns), resolved against `base_dir`.
+    base_dir : Path
+    source : str or None
+    """
+
+    layers: list[JobLayer]
+    lights: list = field(default_factory=list)
+    lights_mode: str = "add"
+    shadows: ShadowOptions = field(default_factory=ShadowOptions)
+    effects: dict = field(default_factory=dict)
+    composite: dict = field(default_factory=dict)
+    frames: list[int] | None = None
+    framepadding: int = 4
+    plan: str = "auto"
+    output: str | None = None
+    preview: str | None = None
+    base_dir: Path = field(default_factory=Path.cwd)
+    source: str | None = None
+    description: str = ""
+
+    @property
+    def name(self) -> str:
+        """The job file, or '<job>'."""
+        return self.source or "<job>"
+
+    def path(self, text: str) -> str:
+        """A path of the job, relative to its file's directory."""
+        p = Path(text)
+        return str(p if p.is_absolute() else self.base_dir / p)
+
+    @property
+    def has_wildcards(self) -> bool:
+        """True when some layer file is a frame pattern."""
+        return any(
+            _WILDCARD.search(x or "")
+            for lay in self.layers
+            for x in (lay.file, lay.depth)
+        )
+
+    def frame_list(self) -> list[int | None]:
+        """The frames to run: the job's range, the files found, or [None]."""
+        if self.frames is not None:
+            return list(self.frames)
+        if not self.has_wildcards:
+            return [None]
+        pattern = self.path(self.layers[0].file)
+        found = _find_frames(pattern, self.framepadding)
+        if not found:
+            raise JobError(
+                f"{self.name}: no files match {pattern} (give `frames` in the job)"
+            )
+        return found
+
+    def load_layers(self, frame: int | None = None) -> list[LayerInput]:
+        """Read the layers' files for `frame` (contract depth images)."""
+        from .io import read_depth_image
+
+        out = []
+        for lay in self.layers:
+            path = self.path(expand_frame(lay.file, frame, self.framepadding))
+            kw = {"zeroisinf": lay.zeroisinf}
+            if lay.depth:
+                kw["depth_path"] = self.path(
+                    expand_frame(lay.depth, frame, self.framepadding)
+                )
+            img = read_depth_image(path, **kw)
+            out.append(LayerInput(lay.name, img, cast=lay.cast, receive=lay.receive))
+        return out
+
+    def camera_lights(self, layers: list[LayerInput]) -> list:
+        """Camera-space lights: the files' (unless replaced) and the job's."""
+        from .reshade import union_lights
+
+        groups = []
+        if self.lights_mode == "add":
+            groups = [
+                lay.image.camera_lights()
+                for lay in layers
+                if lay.image.camera is not None
+            ]
+        if self.lights:
+            cam = layers[0].image.require_camera("placing the job's lights")
+            groups.append(
+                [light.transformed(cam.world_to_camera) for light in self.lights]
+            )
+        return union_lights(*groups)
+
+
+def _find_frames(pattern: str, padding: int) -> list[int]:
+    parts = _WILDCARD.split(pattern)[0::2]
+    regex, globpat = "", ""
+    for i in range(len(_WILDCARD.findall(pattern))):
+        regex += re.escape(parts[i]) + r"(-?\d+)"
+        globpat += glob.escape(parts[i]) + "*"
+    regex += re.escape(parts[-1])
+    globpat += glob.escape(parts[-1])
+    found = set()
+    for path in glob.glob(globpat):
+        m = re.fullmatch(regex, path)
+        if m and len({int(g) for g in m.groups()}) == 1:
+            found.add(int(m.group(1)))
+    return sorted(found)
+
+
+def _keys(d: dict, allowed, where: str, name: str) -> None:
+    bad = [k for k in d if k not in allowed]
+    if bad:
+        raise JobError(
+            f"{name}: unknown key {bad[0]!r} in {where} (expected one of "
+            f"{', '.join(allowed)})"
+        )
+
+
+def load_job(job, *, base_dir=None) -> Job:
+    """Read a job from a TOML file, TOML text or a dict.
+
+    Parameters
+    ----------
+    job : str, path or dict
+        A file name, TOML text (anything with a newline) or the parsed table.
+    base_dir : path, optional
+        Directory relative paths resolve against; default the file's
+        directory (the working directory for text and dicts).
+
+    Returns
+    -------
+    Job
+
+    Raises
+    ------
+    JobError
+        On a missing or unknown key, a bad value, or TOML that does not parse;
+        the message names the job and the key.
+    """
+    source = None
+    if isinstance(job, dict):
+        data = job
+    else:
+        text = str(job)
+        if "\n" not in text and Path(text).exists():
+            source = text
+            base_dir = Path(text).resolve().parent if base_dir is None else base_dir
+            text = Path(text).read_text()
+        elif "\n" not in text and text.endswith(".toml"):
+            raise JobError(f"{text}: no such job file")
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise JobError(f"{source or '<job>'}: {exc}") from None
+    name = source or "<job>"
+    _keys(data, _TOP, "the job", name)
+    raw_layers = data.get("layers")
+    if not isinstance(raw_layers, list) or not raw_layers:
+        raise JobError(f"{name}: needs at least one [[layers]] entry with a `file`")
+    layers = []
+    for i, d in enumerate(raw_layers):
+        where = f"layers[{i}]"
+        if not isinstance(d, dict) or "file" not in d:
+            raise JobError(f"{name}: {where} needs `file`")
+        _keys(d, _LAYER, where, name)
+        for flag in ("cast", "receive", "zeroisinf"):
+            if flag in d and not isinstance(d[flag], bool):
+                raise JobError(f"{name}: {where}.{flag} must be true or false")
+        layers.append(
+            JobLayer(
+                name=str(d.get("name", Path(str(d["file"])).stem.split(".")[0])),
+                file=str(d["file"]),
+                cast=d.get("cast", True),
+                receive=d.get("receive", True),
+                depth=d.get("depth"),
+                zeroisinf=d.get("zeroisinf", False),
+            )
+        )
+    names = [lay.name for lay in layers]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise JobError(f"{name}: two layers are named {dup[0]!r}")
+    from .lights import Light, LightError
+
+    try:
+        lights = [
+            Light.from_dict(d, f"lights[{i}]")
+            for i, d in enumerate(data.get("lights", []))
+        ]
+    except LightError as exc:
+        raise JobError(f"{name}: {exc}") from None
+    sh = dict(data.get("shadows", {}))
+    _keys(sh, _SHADOW_KEYS, "[shadows]", name)
+    try:
+        shadows = ShadowOptions(**sh)
+        mode = validate_method(str(data.get("plan", "auto")), PLAN_MODES, "plan")
+        lights_mode = validate_method(
+            str(data.get("lights_mode", "add")), ("add", "replace"), "lights_mode"
+        )
+    except (TypeError, ValueError) as exc:
+        raise JobError(f"{name}: {exc}") from None
+    effects = {}
+    for eff in EFFECTS:
+        if eff not in data:
+            continue
+        params = dict(data[eff])
+        enabled = params.pop("enabled", True)
+        _keys(params, _EFFECT_KEYS[eff], f"[{eff}]", name)
+        if eff == "dof":
+            missing = [k for k in ("focal_length", "fstop", "focus") if k not in params]
+            if missing:
+                raise JobError(f"{name}: [dof] needs `{missing[0]}`")
+        if eff == "glow" and "layer" in params and params["layer"] not in names:
+            raise JobError(
+                f"{name}: [glow] layer {params['layer']!r} is not one of the layers"
+            )
+        if enabled:
+            effects[eff] = params
+    frames = None
+    if "frames" in data:
+        frames = parse_frames(data["frames"])
+    padding = data.get("framepadding", 4)
+    if not isinstance(padding, int) or padding < 1:
+        raise JobError(f"{name}: `framepadding` must be a positive integer")
+    return Job(
+        layers=layers,
+        lights=lights,
+        lights_mode=lights_mode,
+        shadows=shadows,
+        effects=effects,
+        composite=dict(data.get("composite", {})),
+        frames=frames,
+        framepadding=padding,
+        plan=mode,
+        output=data.get("output"),
+        preview=data.get("preview"),
+        base_dir=Path(base_dir) if base_dir is not None else Path.cwd(),
+        source=source,
+        description=str(data.get("description", "")),
+    )
+
+
+@dataclass
+class JobResult:
+    """What :func:`run_job` did, frame by frame.
+
+    Attributes
+    ----------
+    frames : list of int or None
+    plans : list of Plan
+    outputs : list of str
+        Files written (outputs and previews).
+    image : DepthImage or None
+        The last frame's composite (None in a dry run).
+    """
+
+    frames: list = field(default_factory=list)
+    plans: list = field(default_factory=list)
+    outputs: list = field(default_factory=list)
+    image: object = None
+
+
+def run_job(
+    job,
+    *,
+    plan: str | None = None,
+    frames=None,
+    dry_run: bool = False,
+    write: bool = True,
+    on_plan=None,
+) -> JobResult:
+    """Run a job: for each frame, plan, then do what the plan says.
+
+    Parameters
+    ----------
+    job : Job, path, TOML text or dict
+        Anything :func:`load_job` reads.
+    plan : {'auto', 'all'}, optional
+        Overrides the job's ``plan``.
+    frames : str or list of int, optional
+        Overrides the job's frames.
+    dry_run : bool, optional
+        Build and return the plans; read the inputs but compute and write
+        nothing.
+    write : bool, optional
+        Write the job's output and preview files.
+    on_plan : callable, optional
+        Called as ``on_plan(frame, plan)`` before each frame runs (to print
+        the plan).
+
+    Returns
+    -------
+    JobResult
+    """
+    from .plan import build_plan, execute
+
+    if not isinstance(job, Job):
+        job = load_job(job)
+    frame_list = job.frame_list() if frames is None else parse_frames(frames)
+    if frames is not None and not job.has_wildcards:
+        frame_list = frame_list[:1]
+    result = JobResult()
+    for frame in frame_list:
+        p = build_plan(job, frame=frame, plan=plan)
+        if on_plan is not None:
+            on_plan(frame, p)
+        result.frames.append(frame)
+        result.plans.append(p)
+        if dry_run:
+            continue
+        image = execute(p).image
+        result.image = image
+        if write and job.output:
+            from .io import write_depth_image
+
+            out = job.path(expand_frame(job.output, frame, job.framepadding))
+            write_depth_image(image, out)
+            result.outputs.append(out)
+        if write and job.preview:
+            from .io import write_preview_png
+
+            out = job.path(expand_frame(job.preview, frame, job.framepadding))
+            write_preview_png(image, out)
+            result.outputs.append(out)
+    return result

@@ -1,0 +1,927 @@
+"""The plan of a composite: the steps its inputs and its request call for.
+
+Before any work, :func:`build_plan` lists every step a composite could take
+(segmentation, reconstruction, shadow rays for each caster and receiver,
+mutual shadowing, the depth composite, fog, depth of field, glow) and marks
+the ones that cannot change the output as skipped, each with its reason:
+
+* no lights: no shadow step at all;
+* a layer flagged ``cast = false`` casts nothing and one flagged
+  ``receive = false`` is never darkened (the request, as Unreal's
+  per-primitive "cast contact shadow");
+* a caster whose reconstruction cannot reach a receiver's shadow volume for
+  a light casts no rays for that light, and a caster that reaches no
+  receiver for any light is neither reconstructed nor put in a BVH
+  (:func:`can_shadow`, a bounding-volume test);
+* a pair where only one direction can cast is not mutual;
+* a caster with no depth jump is not segmented;
+* effects not asked for, or that cannot change a pixel (fog of density 0,
+  every circle of confusion under half a pixel, glow of intensity 0), are
+  not run.
+
+``plan='all'`` disables the culling (every step the request allows runs):
+the output is the same, bit for bit. That holds by construction: a culled
+shadow step is evaluated as a shadow map in which every light reaches every
+receiver point (the value its rays would have given, since no segment from
+a receiver point to the light meets the caster's bounds) and goes through
+the same filtering and application as a traced one.
+
+The bounding-volume test, conservatively: the caster's reconstruction lies
+inside the frustum piece spanned by its pixels' rectangle (one pixel wider
+on each side) between its nearest planar depth and its farthest (``2 zmax -
+zmin`` with ``back='mirror'``: a mirrored back surface lies no deeper). Its
+axis-aligned box ``C`` in camera space is tested against the shadow volume
+of the receiver's box ``R`` toward a light ``L``: the set of segments from
+``R`` to ``L`` is the convex hull of ``R`` and ``L`` (both convex), swept to
+infinity for a directional light. Whether that hull meets ``C`` is a linear
+feasibility problem (convex weights of the hull's vertices landing inside
+``C``), solved exactly by scipy's HiGHS; boxes are widened by
+``CULL_MARGIN_REL`` first, and a solver failure counts as "can reach".
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+from ._constants import CULL_MARGIN_REL
+from ._instrument import count
+from ._validation import validate_method
+
+__all__ = [
+    "EFFECTS",
+    "LayerInput",
+    "Plan",
+    "PlanResult",
+    "ShadowOptions",
+    "Step",
+    "build_plan",
+    "can_shadow",
+    "caster_bounds",
+    "execute",
+    "has_depth_jumps",
+    "receiver_bounds",
+]
+
+log = logging.getLogger(__name__)
+
+#: Effects in the order they are applied to the composite: emitted light,
+#: then the atmosphere it crosses, then the lens.
+EFFECTS = ("glow", "fog", "dof")
+
+PLAN_MODES = ("auto", "all")
+SEGMENT_MODES = ("auto", "always", "never")
+
+
+@dataclass(frozen=True)
+class Step:
+    """One step of a plan.
+
+    Attributes
+    ----------
+    name : str
+        What the step does (``"shadow ball -> plane"``).
+    reason : str
+        Why it runs or why it is skipped.
+    skipped : bool
+    """
+
+    name: str
+    reason: str
+    skipped: bool = False
+
+    def __str__(self) -> str:
+        return f"{'skip' if self.skipped else 'run '}  {self.name}: {self.reason}"
+
+
+@dataclass
+class LayerInput:
+    """A layer of the composite and what it may do.
+
+    Attributes
+    ----------
+    name : str
+    image : DepthImage
+    cast : bool
+        Its reconstruction shadows the other layers.
+    receive : bool
+        The other layers' shadows darken it.
+    """
+
+    name: str
+    image: object
+    cast: bool = True
+    receive: bool = True
+
+
+@dataclass
+class ShadowOptions:
+    """How shadows are cast (:func:`reshadow.reshade.reshadow_pair`'s knobs).
+
+    ``mutual = False`` lets a layer cast only on the layers after it (the
+    first layer is A, as in ``reshadow_pair(a, b, mutual=False)``).
+    ``segment``: 'auto' segments a caster only where it has depth jumps,
+    'always' segments every caster, 'never' none. ``double`` is 'channel' or
+    'none' ('selfmap' needs every receiver's own shadow rays, which culling
+    would change).
+    """
+
+    enabled: bool = True
+    mutual: bool = True
+    strength: float = 0.5
+    filter: str = "weighted"
+    width: int = 1
+    samples: int = 1
+    double: str = "channel"
+    back: str = "mirror"
+    extrapolate: bool = False
+    segment: str = "auto"
+    engine: str = "auto"
+
+    def __post_init__(self):
+        from .filtering import FILTERS
+
+        validate_method(self.filter, FILTERS, "filter")
+        validate_method(self.double, ("channel", "none"), "double")
+        validate_method(self.back, ("none", "mirror"), "back")
+        validate_method(self.segment, SEGMENT_MODES, "segment")
+        if not 0.0 <= float(self.strength) <= 1.0:
+            raise ValueError(f"`strength` must be in [0, 1], got {self.strength}")
+        for name in ("width", "samples"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise ValueError(f"`{name}` must be an integer >= 1, got {v}")
+
+
+@dataclass
+class Plan:
+    """The steps of a composite and the decisions behind them.
+
+    Attributes
+    ----------
+    steps : list of Step
+        In the order they run; skipped ones carry the reason.
+    mode : {'auto', 'all'}
+    layers : list of LayerInput
+    lights : list of Light
+        Camera space.
+    shadows : ShadowOptions
+    effects : dict of str to dict
+        Parameters of the effects asked for.
+    composite : dict
+        Keyword arguments of the depth composite.
+    traces : dict of (caster, receiver) to list of int
+        Light indices each pair traces rays for; an absent pair (or one with
+        an empty list) is shaded as fully lit without rays.
+    shades : list of (caster, receiver)
+        Every pair the request allows, in order of application.
+    build : list of str
+        Casters whose surface is reconstructed (and put in a BVH).
+    segment : dict of str to bool
+        Casters that are segmented.
+    run_effects : list of str
+        Effects that run, in order.
+    """
+
+    steps: list[Step] = field(default_factory=list)
+    mode: str = "auto"
+    layers: list[LayerInput] = field(default_factory=list)
+    lights: list = field(default_factory=list)
+    shadows: ShadowOptions = field(default_factory=ShadowOptions)
+    effects: dict = field(default_factory=dict)
+    composite: dict = field(default_factory=dict)
+    traces: dict = field(default_factory=dict)
+    shades: list = field(default_factory=list)
+    build: list = field(default_factory=list)
+    segment: dict = field(default_factory=dict)
+    run_effects: list = field(default_factory=list)
+
+    @property
+    def skipped(self) -> list[Step]:
+        """The steps that do not run."""
+        return [s for s in self.steps if s.skipped]
+
+    def lines(self) -> list[str]:
+        """One line per step (what ``-v`` and ``--dry-run`` print)."""
+        head = f"plan ({self.mode}): {len(self.steps) - len(self.skipped)} steps run"
+        head += f", {len(self.skipped)} skipped"
+        return [head] + [f"  {s}" for s in self.steps]
+
+    def __str__(self) -> str:
+        return "\n".join(self.lines())
+
+    def step(self, name: str) -> Step:
+        """The step called `name` (KeyError if there is none)."""
+        for s in self.steps:
+            if s.name == name:
+                return s
+        raise KeyError(name)
+
+
+# --------------------------------------------------------------------------
+# bounding volumes
+
+
+def _margin(*boxes) -> float:
+    scale = max(float(np.abs(b).max()) for b in boxes if b is not None)
+    return CULL_MARGIN_REL * max(scale, 1.0)
+
+
+_RAY_CACHE: dict = {}
+
+
+def _pixel_rays(cam):
+    """(o, q, c) with a pixel's point ``o + (depth - c) q`` (cached per view).
+
+    Planar depth: ``q = d / d_z`` and ``c = o_z``; ray depth: ``q = d``,
+    ``c = 0`` (the algebra of :meth:`Camera.points`, rounded differently:
+    the bounds are widened by ``CULL_MARGIN_REL`` anyway).
+    """
+    key = (cam.world_to_camera.tobytes(), cam.world_to_ndc.tobytes(),
+           cam.width, cam.height, cam.sampling, cam.depth)  # fmt: skip
+    hit = _RAY_CACHE.get(key)
+    if hit is None:
+        o, d = cam.rays()
+        if cam.depth == "planar":
+            with np.errstate(divide="ignore", invalid="ignore"):
+                hit = (o, d / d[..., 2:3], o[..., 2])
+        else:
+            hit = (o, d, np.zeros(o.shape[:2]))
+        if len(_RAY_CACHE) >= 4:
+            _RAY_CACHE.pop(next(iter(_RAY_CACHE)))
+        _RAY_CACHE[key] = hit
+    return hit
+
+
+def _points(image):
+    cam = image.require_camera("planning shadows")
+    if image.z.shape != cam.shape:
+        raise ValueError(
+            f"{image.name}: depth has shape {image.z.shape}, expected {cam.shape}"
+        )
+    o, q, c = _pixel_rays(cam)
+    good = np.isfinite(image.z)
+    z = np.where(good, image.z, 0.0)
+    p = o + (z - c)[..., None] * q
+    return p, good & np.isfinite(p).all(-1), cam
+
+
+def receiver_bounds(image) -> np.ndarray | None:
+    """Camera-space box (2, 3) of a depth image's points; None if it has none."""
+    p, good, _ = _points(image)
+    if not good.any():
+        return None
+    p = p[good]
+    return np.stack([p.min(0), p.max(0)])
+
+
+def caster_bounds(image, *, back: str = "mirror") -> np.ndarray | None:
+    """Camera-space box (2, 3) holding every reconstruction of a depth image.
+
+    The frustum piece over the caster's pixel rectangle (widened by a pixel)
+    between its nearest and farthest planar depth, the farthest being
+    ``2 zmax - zmin`` with a mirrored back (module docstring). None when the
+    image has no depth.
+    """
+    validate_method(back, ("none", "mirror"), "back")
+    p, good, cam = _points(image)
+    if not good.any():
+        return None
+    zs = p[..., 2][good]
+    zlo, zhi = float(zs.min()), float(zs.max())
+    if back == "mirror":
+        zhi = 2.0 * zhi - zlo
+    rows = np.flatnonzero(good.any(1))
+    cols = np.flatnonzero(good.any(0))
+    # Pixel rectangle in NDC, one pixel wider than the pixels' footprints
+    u = np.array([cols[0] - 1.0, cols[-1] + 2.0]) / cam.width
+    v = np.array([rows[0] - 1.0, rows[-1] + 2.0]) / cam.height
+    ndc = np.array([[a, b] for a in u for b in v])
+    o, d = cam.ndc_rays(ndc)
+    corners = []
+    for z in (zlo, zhi):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (z - o[:, 2]) / d[:, 2]
+        corners.append(o + t[:, None] * d)
+    c = np.concatenate(corners)
+    if not np.isfinite(c).all():
+        return np.array([[-np.inf] * 3, [np.inf] * 3])
+    return np.stack([c.min(0), c.max(0)])
+
+
+def _box_corners(box) -> np.ndarray:
+    lo, hi = box
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                     for z in (lo[2], hi[2])])  # fmt: skip
+
+
+def _light_geometry(light):
+    """(points (k, 3) of a convex set holding the light, sweep direction)."""
+    if light.type == "directional":
+        d = -np.asarray(light.direction, np.float64)
+        return None, d / np.linalg.norm(d)
+    pos = np.asarray(light.position, np.float64)
+    if light.type == "sphere":
+        r = float(light.radius)
+        return _box_corners(np.stack([pos - r, pos + r])), None
+    if light.type == "rect":
+        u, v = np.asarray(light.u, np.float64), np.asarray(light.v, np.float64)
+        return np.stack([pos, pos + u, pos + v, pos + u + v]), None
+    return pos[None], None
+
+
+def can_shadow(caster_box, receiver_box, light) -> bool:
+    """Whether any segment from the receiver's box to the light meets the caster.
+
+    Parameters
+    ----------
+    caster_box, receiver_box : ndarray of shape (2, 3)
+        Camera-space boxes (min corner, max corner).
+    light : Light
+        In the same camera space.
+
+    Returns
+    -------
+    bool
+        False only when no point of the receiver's box can be shadowed from
+        any point of the light by anything inside the caster's box.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from reshadow.lights import Light
+    >>> up = Light("point", position=(0.0, 10.0, 0.0))
+    >>> floor = np.array([[-1, 0, -1], [1, 0, 1]], float)
+    >>> can_shadow(np.array([[-.5, 2, -.5], [.5, 3, .5]]), floor, up)
+    True
+    >>> can_shadow(np.array([[5, 2, 5], [6, 3, 6]]), floor, up)
+    False
+    """
+    if caster_box is None or receiver_box is None:
+        return False
+    cb = np.asarray(caster_box, np.float64)
+    rb = np.asarray(receiver_box, np.float64)
+    if not np.isfinite(cb).all():
+        return True
+    pts, sweep = _light_geometry(light)
+    m = _margin(cb, rb, pts)
+    lo, hi = cb[0] - m, cb[1] + m
+    rb = np.stack([rb[0] - m, rb[1] + m])
+    verts = _box_corners(rb) if pts is None else np.concatenate([_box_corners(rb), pts])
+    # Quick reject: the hull's own box misses the caster's
+    vlo, vhi = verts.min(0), verts.max(0)
+    if sweep is not None:
+        vlo = np.where(sweep < 0, -np.inf, vlo)
+        vhi = np.where(sweep > 0, np.inf, vhi)
+    if np.any(vhi < lo) or np.any(vlo > hi):
+        return False
+    # Exact test: convex weights of the hull's vertices (plus a sweep along
+    # the light direction) that land inside the caster's box
+    from scipy.optimize import linprog
+
+    n = len(verts)
+    cols = verts.T  # (3, n)
+    if sweep is not None:
+        cols = np.concatenate([cols, sweep[:, None]], axis=1)
+    k = cols.shape[1]
+    a_ub = np.concatenate([cols, -cols])
+    b_ub = np.concatenate([hi, -lo])
+    a_eq = np.zeros((1, k))
+    a_eq[0, :n] = 1.0
+    res = linprog(
+        np.zeros(k), A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[1.0],
+        bounds=[(0, None)] * k, method="highs",
+    )  # fmt: skip
+    count("cull_tests")
+    if res.status == 2:  # infeasible: no segment meets the box
+        return False
+    return True
+
+
+def has_depth_jumps(image) -> bool:
+    """Whether segmentation could split a depth image into several regions.
+
+    False when its pixels with depth form one 4-connected region and no
+    neighbour pair's relative depth change exceeds its slopes by half of the
+    segmentation's low threshold (:data:`segmentation.DEFAULT_LOW`): Canny
+    then finds no edge, and segmentation would give every pixel one label.
+    """
+    import cv2
+
+    from segmentation import DEFAULT_LOW, jump_excess
+
+    z = np.asarray(image.z)
+    valid = np.isfinite(z) & (z > 0)
+    if not valid.any():
+        return False
+    n, _ = cv2.connectedComponents(valid.astype(np.uint8), connectivity=4)
+    if n - 1 > 1:
+        return True
+    _, ex, _, ey = jump_excess(z)
+    big = max(
+        float(np.nanmax(ex)) if ex.size else 0.0,
+        float(np.nanmax(ey)) if ey.size else 0.0,
+    )
+    # Canny's gradient is at most sqrt(2) times the largest pair excess; a
+    # factor 2 under the low threshold leaves room for that
+    return big * 2.0 >= float(np.log1p(DEFAULT_LOW))
+
+
+# --------------------------------------------------------------------------
+# building the plan
+
+
+def _as_layers(source) -> list[LayerInput]:
+    if isinstance(source, Mapping):
+        return [LayerInput(str(k), v) for k, v in source.items()]
+    out = []
+    for i, item in enumerate(source):
+        if isinstance(item, LayerInput):
+            out.append(item)
+        elif isinstance(item, tuple) and len(item) == 2:
+            out.append(LayerInput(str(item[0]), item[1]))
+        elif hasattr(item, "rgba"):
+            out.append(LayerInput(getattr(item, "source", None) or f"layer{i}", item))
+        else:
+            raise TypeError(
+                f"layer {i} must be a LayerInput, (name, DepthImage) or DepthImage, "
+                f"got {type(item).__name__}"
+            )
+    if not out:
+        raise ValueError("`layers` must hold at least one layer, got none")
+    names = [lay.name for lay in out]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"layer names must be unique, got {dup[0]!r} twice")
+    return out
+
+
+def _effect_step(name: str, params: dict, layers) -> Step:
+    """Whether an asked-for effect can change a pixel."""
+    if name == "fog" and params.get("density") is not None:
+        if float(params["density"]) == 0 and params.get("mode", "exp") != "linear":
+            return Step(name, "density 0: the fog is transparent", True)
+    if name == "glow" and float(params.get("intensity", 1.0)) == 0:
+        return Step(name, "intensity 0: nothing glows", True)
+    if name == "dof":
+        from .effects import circle_of_confusion
+
+        lens = {k: params[k] for k in ("focal_length", "fstop", "focus")}
+        # The composite's depth is one of the layers' depths (or none) at
+        # every pixel: the largest circle over all layers bounds its own
+        big = 0.0
+        for lay in layers:
+            coc = circle_of_confusion(
+                lay.image.z, camera=lay.image.camera,
+                focal_px=params.get("focal_px"), **lens,
+            )  # fmt: skip
+            big = max(big, float(np.abs(coc).max()))
+        big = min(big, float(params.get("max_coc", 32.0)))
+        if big / 2.0 < 0.5:
+            return Step(
+                name, "every circle of confusion is under half a pixel: in focus", True
+            )
+        return Step(name, f"circles of confusion up to {big:.1f} px")
+    return Step(name, "asked for")
+
+
+def build_plan(
+    source,
+    *,
+    lights=None,
+    shadows: ShadowOptions | dict | bool | None = None,
+    effects: dict | None = None,
+    composite: dict | None = None,
+    plan: Literal["auto", "all"] | None = None,
+    frame: int | None = None,
+) -> Plan:
+    """List the steps a composite needs and mark what cannot change the output.
+
+    Parameters
+    ----------
+    source : Job, sequence of LayerInput / (name, DepthImage), or dict
+        The layers in composite order (a :class:`reshadow.job.Job` reads its
+        files for `frame` and supplies every other argument's default).
+    lights : sequence of Light, optional
+        Camera-space lights. None: the union of the layers' own lights.
+    shadows : ShadowOptions, dict, bool, optional
+        Shadow settings; False turns shadows off; None: the defaults (on).
+    effects : dict of str to dict, optional
+        Effects asked for and their parameters (``{'fog': {'density': 0.1}}``);
+        names among :data:`EFFECTS`.
+    composite : dict, optional
+        Keyword arguments of :func:`reshadow.composite.zcomposite_many`.
+    plan : {'auto', 'all'}, optional
+        'all' disables culling. None: 'auto' (or the job's).
+    frame : int, optional
+        Frame of a job's file sequences.
+
+    Returns
+    -------
+    Plan
+
+    Raises
+    ------
+    ValueError
+        On an unknown effect or mode, layers that are not the same view, or
+        shadows asked for with layers that carry no camera.
+    """
+    if hasattr(source, "load_layers"):
+        job = source
+        layers = job.load_layers(frame)
+        lights = job.camera_lights(layers) if lights is None else lights
+        shadows = job.shadows if shadows is None else shadows
+        effects = job.effects if effects is None else effects
+        composite = job.composite if composite is None else composite
+        plan = job.plan if plan is None else plan
+    else:
+        layers = _as_layers(source)
+    mode = validate_method(plan or "auto", PLAN_MODES, "plan")
+    if shadows is None or shadows is True:
+        shadows = ShadowOptions()
+    elif shadows is False:
+        shadows = ShadowOptions(enabled=False)
+    elif isinstance(shadows, Mapping):
+        shadows = ShadowOptions(**shadows)
+    effects = dict(effects or {})
+    unknown = [k for k in effects if k not in EFFECTS]
+    if unknown:
+        raise ValueError(
+            f"unknown effect {unknown[0]!r} (expected one of {', '.join(EFFECTS)})"
+        )
+    from .camera import require_same_view
+
+    first = layers[0].image
+    for lay in layers[1:]:
+        if first.camera is not None and lay.image.camera is not None:
+            require_same_view(
+                first.camera, lay.image.camera, (layers[0].name, lay.name)
+            )
+    out = Plan(
+        mode=mode,
+        layers=layers,
+        shadows=shadows,
+        effects=effects,
+        composite=dict(composite or {}),
+    )
+    cull = mode == "auto"
+    steps = out.steps
+
+    # Lights and the shadow stage
+    if shadows.enabled:
+        if lights is None:
+            from .reshade import union_lights
+
+            groups = [
+                lay.image.camera_lights()
+                for lay in layers
+                if lay.image.camera is not None
+            ]
+            lights = union_lights(*groups)
+        out.lights = list(lights)
+        _plan_shadows(out, cull)
+    else:
+        steps.append(Step("shadows", "not asked for (shadows disabled)", True))
+
+    # Depth composite
+    if len(layers) > 1:
+        steps.append(Step("composite", f"{len(layers)} layers, nearest in front"))
+    else:
+        steps.append(Step("composite", "one layer: nothing to composite", True))
+
+    # Effects, in the order they apply
+    for name in EFFECTS:
+        if name not in effects:
+            steps.append(Step(name, "not asked for", True))
+            continue
+        st = _effect_step(name, effects[name], layers)
+        if st.skipped and not cull:
+            st = Step(name, f"{st.reason} (runs: plan=all)")
+        steps.append(st)
+        if not st.skipped:
+            out.run_effects.append(name)
+    return out
+
+
+def _plan_shadows(out: Plan, cull: bool) -> None:
+    layers, steps, opts = out.layers, out.steps, out.shadows
+    lights = out.lights
+    casters = [lay for lay in layers if lay.cast]
+    receivers = [lay for lay in layers if lay.receive]
+    if not lights:
+        steps.append(Step("shadows", "no lights in the files or the job", True))
+        if not cull:
+            # plan=all: the surfaces are still built (no rays: no lights)
+            out.build = [c.name for c in casters if len(receivers) > 1 or
+                         any(r.name != c.name for r in receivers)]  # fmt: skip
+            for name in out.build:
+                steps.append(Step(f"reconstruct {name}", "plan=all"))
+        return
+    steps.append(
+        Step("shadows", f"{len(lights)} light{'s' if len(lights) > 1 else ''}")
+    )
+    for lay in layers:
+        if not lay.cast:
+            steps.append(Step(f"cast {lay.name}", "cast = false", True))
+        if not lay.receive:
+            steps.append(Step(f"receive {lay.name}", "receive = false", True))
+    order = {lay.name: i for i, lay in enumerate(layers)}
+    boxes: dict = {}
+
+    def rbox(name):
+        if ("r", name) not in boxes:
+            boxes[("r", name)] = receiver_bounds(layers[order[name]].image)
+        return boxes[("r", name)]
+
+    def cbox(name):
+        if ("c", name) not in boxes:
+            boxes[("c", name)] = caster_bounds(
+                layers[order[name]].image, back=opts.back
+            )
+        return boxes[("c", name)]
+
+    pair_steps = []
+    reach: dict = {}
+    for r in receivers:
+        for c in casters:
+            if c.name == r.name:
+                continue
+            if not opts.mutual and order[c.name] > order[r.name]:
+                pair_steps.append(
+                    Step(f"shadow {c.name} -> {r.name}",
+                         "mutual = false: a layer casts only on later layers", True)
+                )  # fmt: skip
+                continue
+            out.shades.append((c.name, r.name))
+            name = f"shadow {c.name} -> {r.name}"
+            if cbox(c.name) is None:
+                reach[(c.name, r.name)] = []
+                why = f"{c.name} has no depth: nothing to cast"
+            elif rbox(r.name) is None:
+                reach[(c.name, r.name)] = []
+                why = f"{r.name} has no depth: nothing to receive"
+            else:
+                ok = [
+                    i
+                    for i, light in enumerate(lights)
+                    if can_shadow(cbox(c.name), rbox(r.name), light)
+                ]
+                reach[(c.name, r.name)] = ok
+                why = (
+                    f"{c.name}'s bounds miss {r.name}'s shadow volume for every light"
+                    if not ok
+                    else f"lights {', '.join(str(i) for i in ok)} of {len(lights)}"
+                    if len(ok) < len(lights)
+                    else "rays to every light"
+                )
+            ok = reach[(c.name, r.name)]
+            if cull:
+                if ok:
+                    out.traces[(c.name, r.name)] = ok
+                pair_steps.append(Step(name, why, not ok))
+            else:
+                full = list(range(len(lights))) if cbox(c.name) is not None else []
+                if full:
+                    out.traces[(c.name, r.name)] = full
+                pair_steps.append(
+                    Step(name, why + (" (rays anyway: plan=all)" if full else ""),
+                         not full)
+                )  # fmt: skip
+    need = {c for (c, _), ok in out.traces.items() if ok}
+    # Segmentation of the casters that are built
+    for c in casters:
+        if c.name not in need:
+            continue
+        if opts.segment == "never":
+            out.segment[c.name] = False
+            steps.append(Step(f"segment {c.name}", "segment = never", True))
+            continue
+        if opts.segment == "always" or not cull:
+            out.segment[c.name] = True
+            steps.append(Step(f"segment {c.name}", f"segment = {opts.segment}"
+                              + ("" if cull else " (plan=all)")))  # fmt: skip
+            continue
+        jumps = has_depth_jumps(c.image)
+        out.segment[c.name] = jumps
+        steps.append(
+            Step(f"segment {c.name}",
+                 "depth jumps split it" if jumps
+                 else "no depth jumps: one region", not jumps)
+        )  # fmt: skip
+    # Which casters need a surface and a BVH
+    for c in casters:
+        if c.name in need:
+            steps.append(Step(f"reconstruct {c.name}", "surface and BVH for its rays"))
+        else:
+            why = (
+                "no receiver in reach"
+                if any(p[0] == c.name for p in out.shades)
+                else "no receiver"
+            )
+            steps.append(Step(f"reconstruct {c.name}", why, True))
+    out.build = [c.name for c in casters if c.name in need]
+    steps.extend(pair_steps)
+    # Mutual pairs
+    for i, a in enumerate(layers):
+        for b in layers[i + 1 :]:
+            both = (a.name, b.name) in out.shades and (b.name, a.name) in out.shades
+            if not both:
+                continue
+            ab = bool(out.traces.get((a.name, b.name)))
+            ba = bool(out.traces.get((b.name, a.name)))
+            name = f"mutual {a.name} <-> {b.name}"
+            if ab and ba:
+                steps.append(Step(name, "both directions cast"))
+            elif ab or ba:
+                src, dst = (a.name, b.name) if ab else (b.name, a.name)
+                steps.append(Step(name, f"only {src} -> {dst} can cast", True))
+            else:
+                steps.append(Step(name, "neither direction can cast", True))
+
+
+# --------------------------------------------------------------------------
+# running the plan
+
+
+@dataclass
+class PlanResult:
+    """What :func:`execute` made.
+
+    Attributes
+    ----------
+    image : DepthImage
+        The composite, effects applied.
+    layers : dict of str to DepthImage
+        Each layer after shadowing, before compositing.
+    """
+
+    image: object
+    layers: dict
+
+
+def _labels(lay: LayerInput, plan: Plan):
+    opts = plan.shadows
+    if opts.segment == "never":
+        return None
+    if plan.segment.get(lay.name):
+        from segmentation import segment_for_reshadow
+
+        return segment_for_reshadow(lay.image)
+    # Not segmented because it has no jumps: the one label segmentation gives
+    z = lay.image.z
+    return (np.isfinite(z) & (z > 0)).astype(np.int32)
+
+
+def execute(plan: Plan) -> PlanResult:
+    """Run a plan: shadows, the depth composite, then the effects.
+
+    Parameters
+    ----------
+    plan : Plan
+        From :func:`build_plan`.
+
+    Returns
+    -------
+    PlanResult
+    """
+    from .filtering import filter_shadow_map
+    from .lights import light_shares
+    from .reshade import apply_shadow
+
+    opts = plan.shadows
+    layers = {lay.name: lay for lay in plan.layers}
+    images = {lay.name: lay.image for lay in plan.layers}
+    lights = plan.lights
+    if opts.enabled and plan.build:
+        from .shadow import ShadowCaster, shadow_fraction
+        from .surface import reconstruct
+
+        casters: dict = {}
+        for name in plan.build:
+            lay = layers[name]
+            cam = lay.image.require_camera("reshadowing")
+            mesh = reconstruct(
+                lay.image.z, cam, labels=_labels(lay, plan),
+                extrapolate=opts.extrapolate, back=opts.back,
+            )  # fmt: skip
+            casters[name] = ShadowCaster(mesh, engine=opts.engine)
+    if opts.enabled and lights and plan.shades:
+        shares = light_shares(lights)
+        points: dict = {}
+        for cname, rname in plan.shades:
+            recv = images[rname]
+            cam = recv.require_camera("reshadowing")
+            idx = plan.traces.get((cname, rname), [])
+            if not idx and opts.filter in _EXACT_FILTERS:
+                # Every light reaches every point: these filters keep a map
+                # of ones exactly, so the shading changes only the channel
+                images[rname] = _lit(recv)
+                continue
+            if rname not in points:
+                points[rname] = cam.points(recv.z)
+            pts = points[rname]
+            # Blocked fraction per light: traced where the plan says, else
+            # every light reaches every point (what the rays would give)
+            frac = np.zeros((len(lights),) + recv.z.shape, np.float32)
+            frac[:, ~np.isfinite(pts).all(-1)] = np.nan
+            if idx:
+                frac[idx] = shadow_fraction(
+                    pts, casters[cname], [lights[i] for i in idx],
+                    samples=opts.samples, per_light=True, engine=opts.engine,
+                )  # fmt: skip
+            maps = np.stack(
+                [
+                    filter_shadow_map(
+                        1.0 - f, kind=opts.filter, width=opts.width, depth=recv.z
+                    )
+                    for f in frac
+                ]
+            )
+            count("pixels_filtered", recv.z.size * len(lights))
+            rgba, shadow = apply_shadow(
+                recv.rgba, maps, strength=opts.strength, share=shares,
+                shadow=recv.channels.get("shadow"), double=opts.double,
+            )  # fmt: skip
+            channels = dict(recv.channels)
+            channels["shadow"] = shadow
+            images[rname] = replace(recv, rgba=rgba, channels=channels)
+    # Depth composite, layers in order (ties to the earlier)
+    order = [lay.name for lay in plan.layers]
+    first = images[order[0]]
+    if len(order) > 1:
+        from .composite import zcomposite_many
+
+        rgba, z = zcomposite_many([images[n] for n in order], **plan.composite)
+        image = replace(
+            first,
+            rgba=rgba,
+            z=z,
+            channels={},
+            lights=_world_lights(first, lights) if lights else list(first.lights),
+        )
+    else:
+        image = first
+    # Effects on the composite
+    for name in plan.run_effects:
+        image = _apply_effect(name, dict(plan.effects[name]), image, images, order)
+    return PlanResult(image=image, layers=images)
+
+
+#: Shadow-map filters that map a map of ones (with NaN where no depth) to
+#: exactly ones: neighbour counts of zero black pixels are exactly zero.
+_EXACT_FILTERS = ("weighted", "box", "none")
+
+
+def _lit(recv):
+    """`recv` shaded by a caster that blocks no light (apply_shadow's result).
+
+    :func:`reshadow.reshade.apply_shadow` with a map of ones darkens nothing
+    (its factor is exactly 1) and writes the old channel, cleaned, back.
+    """
+    channels = dict(recv.channels)
+    old = channels.get("shadow")
+    if old is None:
+        new = np.zeros(recv.z.shape, np.float32)
+    else:
+        old = np.asarray(old, np.float64)
+        new = np.clip(np.nan_to_num(old, nan=0.0, posinf=1.0, neginf=0.0), 0, 1)
+        new = new.astype(np.float32)
+    channels["shadow"] = new
+    return replace(recv, rgba=np.asarray(recv.rgba, np.float32), channels=channels)
+
+
+def _world_lights(first, lights):
+    """Camera-space lights carried into the first layer's world space."""
+    cam = first.camera
+    if cam is None:
+        return list(first.lights)
+    inv = np.linalg.inv(cam.world_to_camera)
+    return [light.transformed(inv) for light in lights]
+
+
+def _apply_effect(name, params, image, layers, order):
+    from . import effects as fx
+
+    cam = image.camera
+    if name == "fog":
+        rgba = fx.fog(image.rgba, image.z, camera=cam, **params)
+    elif name == "dof":
+        rgba = fx.depth_of_field(image.rgba, image.z, camera=cam, **params)
+    else:
+        layer = params.pop("layer", None)
+        if layer is not None:
+            if layer not in layers:
+                raise ValueError(
+                    f"glow: no layer {layer!r} (layers: {', '.join(order)})"
+                )
+            src = layers[layer]
+            # The layer's pixels where it is the visible surface
+            with np.errstate(invalid="ignore"):
+                vis = src.z <= image.z
+            params["mask"] = np.where(vis, np.clip(src.rgba[..., 3], 0, 1), 0.0)
+        rgba = fx.glow(image.rgba, image.z, camera=cam, **params)
+    return replace(image, rgba=rgba.astype(np.float32))
