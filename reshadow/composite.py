@@ -556,6 +556,7 @@ def _run(
     if engine == "auto":
         engine = "numba" if _have_numba() else "numpy"
     count("composite_pixels", shape[0] * shape[1])
+    log.debug("zcomposite: filter %s, engine %s, %dx%d", filter, engine, *shape[::-1])
 
     if engine == "numpy":
         for name, z in (("a_z", za), ("b_z", zb)):
