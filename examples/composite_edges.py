@@ -168,6 +168,10 @@ def main(argv=None):
         results = {"oiio zover": zover(a, b)}
         for filt in ZFILTERS:
             results[filt], _ = zcomposite(a.rgba, a.z, b.rgba, b.z, filter=filt)
+        # told the sub-sample grid, 'auto' places the minimum exactly
+        results[f"auto, supersample={args.supersample}"], _ = zcomposite(
+            a.rgba, a.z, b.rgba, b.z, supersample=args.supersample
+        )
         base_i = rmse(results["oiio zover"], truth, inter)
         base_s = rmse(results["oiio zover"], truth, sil)
         stem = re.sub(r"[^a-z0-9]+", "_", title.lower()).strip("_")
@@ -176,7 +180,8 @@ def main(argv=None):
             ri, rs = rmse(rgba, truth, inter), rmse(rgba, truth, sil)
             rows.append((title, method, int(inter.sum()), ri, ratio(ri, base_i),
                          int(sil.sum()), rs, ratio(rs, base_s)))  # fmt: skip
-            png = out / "composite_edges" / f"{stem}-{method.replace(' ', '_')}.png"
+            slug = re.sub(r"[^a-z0-9]+", "_", method)
+            png = out / "composite_edges" / f"{stem}-{slug}.png"
             write_preview_png(rgba, png)
             err = np.abs(rgba - truth).max(-1)
             write_preview_png(np.clip(4 * err, 0, 1), png.with_suffix(".err.png"))

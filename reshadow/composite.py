@@ -54,9 +54,11 @@ pixel's sub-samples (thesis section 3.2), which on a tilted surface lies at the
 footprint's nearest corner, half a pixel per axis from the centre. Each
 layer's slopes come from central differences of its depth (robust to the
 constant offset of the minimum); the centre depth is then
-``z_c = z_min + 0.5 * (|dz/dx| + |dz/dy|)``. Without this correction the two
-layers' different offsets shift the estimated crossing by up to a pixel and
-the estimate is only ~40% better than the point test; with it, crossings of
+``z_c = z_min + 0.5 * (|dz/dx| + |dz/dy|)`` (``(n - 1) / (2n)`` instead of
+0.5 when the caller gives the ``n x n`` stratified grid, `supersample`).
+Without this correction the two layers' different offsets shift the
+estimated crossing by up to a pixel and the estimate is only ~40% better than
+the point test; with it, crossings of
 flat surfaces come out nearly exact. With ``f0 = z_cA - z_cB`` and the slope
 ``(fx, fy)`` of ``f``, beta is the area of ``{f0 + fx x + fy y < 0}`` within
 the unit square, in closed form (the CDF of a sum of two uniform variables).
@@ -530,6 +532,7 @@ def _run(
     zeroisinf,
     sampling,
     depth_rule,
+    supersample,
     out,
     engine,
     want_beta,
@@ -547,7 +550,18 @@ def _run(
     # centre of the pixel's footprint relative to its depth: the minimum sits
     # half a pixel per axis towards the nearest corner; a point sample at the
     # pixel's corner (Duff) sits half a pixel before the centre on each axis
-    k = MIN_DEPTH_OFFSET if depth_rule == "min" else 0.0
+    if supersample is None:
+        k = MIN_DEPTH_OFFSET
+    elif (
+        isinstance(supersample, (int, np.integer))
+        and not isinstance(supersample, bool)
+        and supersample >= 1
+    ):
+        # an n x n stratified grid's outermost samples: (n - 1) / (2n)
+        k = (supersample - 1) / (2.0 * supersample)
+    else:
+        raise ValueError(f"`supersample` must be an integer >= 1, got {supersample!r}")
+    k = k if depth_rule == "min" else 0.0
     shift = 0.5 if (depth_rule == "point" and sampling == "corner") else 0.0
 
     out_rgba, out_z = (None, None) if out is None else out
@@ -621,6 +635,7 @@ def zcomposite(
     zeroisinf: bool = False,
     sampling: Literal["center", "corner"] | None = None,
     depth_rule: Literal["min", "point"] = "min",
+    supersample: int | None = None,
     out: tuple[np.ndarray | None, np.ndarray | None] | None = None,
     engine: Literal["auto", "numba", "numpy"] = "auto",
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -654,6 +669,12 @@ def zcomposite(
     depth_rule : {'min', 'point'}
         What the depths are: the minimum over the pixel's footprint (the
         contract) or the value at the sample point. Only 'auto' uses it.
+    supersample : int, optional
+        With ``depth_rule='min'``: the ``n`` of the ``n x n`` stratified
+        sub-sample grid the minimum was taken over (as
+        :func:`reshadow.render.render`'s `supersample`), which puts the
+        minimum ``(n - 1) / (2n)`` pixel from the centre per axis. If None,
+        half a pixel (fine or jittered sampling; ``MIN_DEPTH_OFFSET``).
     out : (ndarray or None, ndarray or None), optional
         Buffers for the colour (M, N, 4) and depth (M, N), of the result
         dtypes, C-contiguous (saves allocating a new image per call).
@@ -687,7 +708,8 @@ def zcomposite(
     """
     rgba, z, _ = _run(
         a_rgba, a_z, b_rgba, b_z, filter=filter, epsilon=epsilon,
-        zeroisinf=zeroisinf, sampling=sampling, depth_rule=depth_rule, out=out,
+        zeroisinf=zeroisinf, sampling=sampling, depth_rule=depth_rule,
+        supersample=supersample, out=out,
         engine=engine, want_beta=False,
     )  # fmt: skip
     return rgba, z
@@ -704,6 +726,7 @@ def zcoverage(
     zeroisinf: bool = False,
     sampling: Literal["center", "corner"] | None = None,
     depth_rule: Literal["min", "point"] = "min",
+    supersample: int | None = None,
     engine: Literal["auto", "numba", "numpy"] = "auto",
 ) -> np.ndarray:
     """Fraction of each pixel where A is in front, as :func:`zcomposite` uses it.
@@ -717,7 +740,8 @@ def zcoverage(
     """
     _, _, beta = _run(
         a_rgba, a_z, b_rgba, b_z, filter=filter, epsilon=epsilon,
-        zeroisinf=zeroisinf, sampling=sampling, depth_rule=depth_rule, out=None,
+        zeroisinf=zeroisinf, sampling=sampling, depth_rule=depth_rule,
+        supersample=supersample, out=None,
         engine=engine, want_beta=True,
     )  # fmt: skip
     return beta
@@ -731,6 +755,7 @@ def zcomposite_many(
     zeroisinf: bool = False,
     sampling: Literal["center", "corner"] | None = None,
     depth_rule: Literal["min", "point"] = "min",
+    supersample: int | None = None,
     out: tuple[np.ndarray | None, np.ndarray | None] | None = None,
     engine: Literal["auto", "numba", "numpy"] = "auto",
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -743,7 +768,7 @@ def zcomposite_many(
     ----------
     layers : sequence of (rgba, z) pairs or of objects with ``.rgba`` and ``.z``
         At least one layer, all of the same size.
-    filter, epsilon, zeroisinf, sampling, depth_rule, out, engine
+    filter, epsilon, zeroisinf, sampling, depth_rule, supersample, out, engine
         As for :func:`zcomposite`.
 
     Returns
@@ -763,7 +788,7 @@ def zcomposite_many(
         raise ValueError("`layers` must hold at least one (rgba, z) layer, got none")
     kw = dict(
         filter=filter, epsilon=epsilon, zeroisinf=zeroisinf, sampling=sampling,
-        depth_rule=depth_rule, engine=engine,
+        depth_rule=depth_rule, supersample=supersample, engine=engine,
     )  # fmt: skip
     if len(pairs) == 1:
         # one layer composited with nothing: itself, cleaned as a composite would

@@ -249,6 +249,20 @@ def test_min_depth_correction_matters(squares):
     assert np.abs(good - beta)[inter].mean() < 0.5 * np.abs(bad - beta)[inter].mean()
 
 
+def test_supersample_hint(squares):
+    # the layers hold minima over a 16 x 16 grid: 15/32 pixel from the centre
+    a, za, b, zb, truth, beta = squares
+    inter, _ = edge_masks(a, b, beta)
+    told = C.zcoverage(a, za, b, zb, supersample=SS)
+    plain = C.zcoverage(a, za, b, zb)
+    assert np.abs(told - beta)[inter].mean() < np.abs(plain - beta)[inter].mean()
+    one = C.zcoverage(a, za, b, zb, supersample=1)
+    np.testing.assert_array_equal(one, C.zcoverage(a, za, b, zb, depth_rule="point"))
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="`supersample` must be an integer >= 1"):
+            C.zcoverage(a, za, b, zb, supersample=bad)
+
+
 def test_auto_known_crossing():
     # zA - zB = x (per pixel column, centre-sampled point depths): the crossing
     # runs through the middle column's centre: half of it is A's
