@@ -58,10 +58,10 @@ constant offset of the minimum); the centre depth is then
 0.5 when the caller gives the ``n x n`` stratified grid, `supersample`).
 Without this correction the two layers' different offsets shift the
 estimated crossing by up to a pixel and the estimate is only ~40% better than
-the point test; with it, crossings of
-flat surfaces come out nearly exact. With ``f0 = z_cA - z_cB`` and the slope
-``(fx, fy)`` of ``f``, beta is the area of ``{f0 + fx x + fy y < 0}`` within
-the unit square, in closed form (the CDF of a sum of two uniform variables).
+the point test; with it, crossings of flat surfaces come out nearly exact.
+With ``f0 = z_cA - z_cB`` and the slope ``(fx, fy)`` of ``f``, beta is the
+area of ``{f0 + fx x + fy y < 0}`` within the unit square, in closed form
+(the CDF of a sum of two uniform variables).
 Neighbours that are not opaque or have no depth in a layer are left out of
 its slopes (one-sided differences, or zero), and where the two one-sided
 differences disagree (a crease or another object's edge) the gentler one is
