@@ -147,7 +147,7 @@ class ShadowOptions:
 
         validate_method(self.filter, FILTERS, "filter")
         validate_method(self.double, ("channel", "none"), "double")
-        validate_method(self.back, ("none", "mirror"), "back")
+        validate_method(self.back, _backs(), "back")
         validate_method(self.segment, SEGMENT_MODES, "segment")
         if not 0.0 <= float(self.strength) <= 1.0:
             raise ValueError(f"`strength` must be in [0, 1], got {self.strength}")
@@ -155,6 +155,13 @@ class ShadowOptions:
             v = getattr(self, name)
             if int(v) != v or v < 1:
                 raise ValueError(f"`{name}` must be an integer >= 1, got {v}")
+
+
+def _backs() -> tuple[str, ...]:
+    """The back completions :func:`reshadow.surface.reconstruct` knows."""
+    from . import surface
+
+    return tuple(getattr(surface, "BACKS", ("none", "mirror")))
 
 
 @dataclass
@@ -284,16 +291,19 @@ def caster_bounds(image, *, back: str = "mirror") -> np.ndarray | None:
 
     The frustum piece over the caster's pixel rectangle (widened by a pixel)
     between its nearest and farthest planar depth, the farthest being
-    ``2 zmax - zmin`` with a mirrored back (module docstring). None when the
-    image has no depth.
+    ``2 zmax - zmin`` with any back completion (module docstring: a mirrored
+    back lies no deeper, and the other completions of
+    :func:`reshadow.surface.reconstruct` clamp their back vertices to their
+    segment's ``2 zmax - zmin`` along the vertex's own pixel ray). None when
+    the image has no depth.
     """
-    validate_method(back, ("none", "mirror"), "back")
+    validate_method(back, _backs(), "back")
     p, good, cam = _points(image)
     if not good.any():
         return None
     zs = p[..., 2][good]
     zlo, zhi = float(zs.min()), float(zs.max())
-    if back == "mirror":
+    if back != "none":
         zhi = 2.0 * zhi - zlo
     rows = np.flatnonzero(good.any(1))
     cols = np.flatnonzero(good.any(0))
@@ -406,13 +416,16 @@ def has_depth_jumps(image) -> bool:
     """Whether segmentation could split a depth image into several regions.
 
     False when its pixels with depth form one 4-connected region and no
-    neighbour pair's relative depth change exceeds its slopes by half of the
-    segmentation's low threshold (:data:`segmentation.DEFAULT_LOW`): Canny
-    then finds no edge, and segmentation would give every pixel one label.
+    neighbour pair's relative depth change exceeds its slopes enough to seed
+    a Canny edge: Canny's gradient is at most sqrt(2) times the largest pair
+    excess (:func:`segmentation.jump_excess`), and an edge needs the high
+    threshold (:data:`segmentation.DEFAULT_HIGH`); a 10 % margin covers the
+    int16 rounding of the gradient. Segmentation then gives every pixel one
+    label.
     """
     import cv2
 
-    from segmentation import DEFAULT_LOW, jump_excess
+    from segmentation import DEFAULT_HIGH, jump_excess
 
     z = np.asarray(image.z)
     valid = np.isfinite(z) & (z > 0)
@@ -426,9 +439,7 @@ def has_depth_jumps(image) -> bool:
         float(np.nanmax(ex)) if ex.size else 0.0,
         float(np.nanmax(ey)) if ey.size else 0.0,
     )
-    # Canny's gradient is at most sqrt(2) times the largest pair excess; a
-    # factor 2 under the low threshold leaves room for that
-    return big * 2.0 >= float(np.log1p(DEFAULT_LOW))
+    return big * np.sqrt(2.0) >= 0.9 * float(np.log1p(DEFAULT_HIGH))
 
 
 # --------------------------------------------------------------------------
