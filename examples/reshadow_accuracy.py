@@ -10,9 +10,12 @@ and compare with the full render:
 * PSNR of the composite vs. the full render, next to the PSNR of a plain
   depth composite without reshadowing (``zover``).
 
-Each method: the thesis' (front surface only, weighted filter) and with the
-mirrored back surface, with and without the filter. Writes
-examples/out/reshadow_accuracy.md and .csv.
+Each method: the thesis' (front surface only, weighted filter), the
+mirrored back surface and the default 'auto' back (facet slabs for planar-
+faceted segments, mirror for curved ones), with and without the filter, and
+'auto' with the segmentation package's labels. Writes
+examples/out/reshadow_accuracy.md (a summary of shadow IoU without filter,
+then every row) and .csv.
 
     python examples/reshadow_accuracy.py [--width 320] [--supersample 2]
 """
@@ -33,6 +36,16 @@ METHODS = {
     "front, no filter": dict(back="none", filter="none"),
     "mirror, weighted": dict(back="mirror", filter="weighted"),
     "mirror, no filter": dict(back="mirror", filter="none"),
+    "auto, weighted": dict(back="auto", filter="weighted"),
+    "auto, no filter": dict(back="auto", filter="none"),
+    "auto, no filter, segmented": dict(back="auto", filter="none", segment=True),
+}
+#: Summary columns: the unfiltered maps (the filter only blurs edges).
+SUMMARY = {
+    "front": "front, no filter",
+    "mirror": "mirror, no filter",
+    "auto": "auto, no filter",
+    "auto + segmentation": "auto, no filter, segmented",
 }
 
 
@@ -60,7 +73,17 @@ def evaluate(path, width, supersample):
     opaque = full.rgba[..., 3] > 0.99
     truth = (full.channels.get("shadow", np.zeros(full.shape)) > tau) & opaque
     rows = []
+    labels = None
     for name, kwm in METHODS.items():
+        kwm = dict(kwm)
+        if kwm.pop("segment", False):
+            if labels is None:
+                from segmentation import segment_for_reshadow
+
+                labels = dict(
+                    labels_a=segment_for_reshadow(la), labels_b=segment_for_reshadow(lb)
+                )
+            kwm.update(labels)
         a2, b2 = reshadow_pair(la, lb, **kwm)
         out, _ = zcomposite(a2.rgba, a2.z, b2.rgba, b2.z)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -72,7 +95,9 @@ def evaluate(path, width, supersample):
         ours = (np.nan_to_num(dark) > 0.5 * tau) & opaque
         t = truth & lit
         o = ours & lit
-        iou = (t & o).sum() / max((t | o).sum(), 1)
+        # No shadow in either: nothing to score (NaN, shown as n/a)
+        union = (t | o).sum()
+        iou = (t & o).sum() / union if union else np.nan
         rows.append(
             dict(
                 scene=Path(path).stem, method=name, iou=round(float(iou), 4),
@@ -82,6 +107,10 @@ def evaluate(path, width, supersample):
             )
         )  # fmt: skip
     return rows
+
+
+def _fmt(iou):
+    return "n/a" if np.isnan(iou) else f"{iou:.3f}"
 
 
 def main(argv=None):
@@ -97,16 +126,31 @@ def main(argv=None):
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
+    head = (
+        f"({args.width} px wide, {args.supersample}x{args.supersample} "
+        "supersampling; python examples/reshadow_accuracy.py)"
+    )
+    iou = {(r["scene"], r["method"]): r["iou"] for r in rows}
+    scenes = list(dict.fromkeys(r["scene"] for r in rows))
     lines = [
-        f"Shadow IoU and PSNR vs. the full render ({args.width} px wide, "
-        f"{args.supersample}x{args.supersample} supersampling)",
+        f"Shadow IoU vs. the full render, no filter, by back completion {head}",
+        "",
+        "| scene | " + " | ".join(SUMMARY) + " |",
+        "|---|" + "---|" * len(SUMMARY),
+    ]
+    for sc in scenes:
+        vals = " | ".join(_fmt(iou[sc, m]) for m in SUMMARY.values())
+        lines.append(f"| {sc} | {vals} |")
+    lines += [
+        "",
+        f"Shadow IoU and PSNR vs. the full render {head}",
         "",
         "| scene | method | shadow IoU | PSNR (dB) | PSNR zover (dB) | shadow px |",
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['scene']} | {r['method']} | {r['iou']:.3f} | {r['psnr']:.2f} "
+            f"| {r['scene']} | {r['method']} | {_fmt(r['iou'])} | {r['psnr']:.2f} "
             f"| {r['psnr_zover']:.2f} | {r['shadow_px']} |"
         )
     text = "\n".join(lines) + "\n"

@@ -81,3 +81,32 @@ STEREO_TEXTURE_STD = 1.0
 #: solver's feasibility tolerance (1e-7); 1e-4 is ten times the sum and
 #: costs nothing measurable in culling power (a box 10^4 times its margin).
 CULL_MARGIN_REL = 1e-4
+
+#: Back completion by facet slabs (reshadow.surface, back='slab'/'auto'):
+#: normals within this angle belong to one planar facet. Grid normals of a
+#: rendered plane agree to ~1e-6 rad; on noisy depth (stereo, 8-bit) they
+#: scatter by degrees, and 5 degrees still separates a box's faces (90 apart)
+#: while a sphere's visible cap spreads over ~90 degrees of normals.
+FACET_ANGLE_DEG = 5.0
+
+#: 'auto' completes a segment by facet slabs when its facets (clusters of at
+#: least FACET_MIN_SHARE of its interior normals, at most FACET_MAX of them)
+#: hold at least this share of its interior pixels; else it mirrors. A box
+#: in the example scenes scores > 0.97, a sphere < 0.05 (5-degree caps of a
+#: hemisphere of normals hold ~0.4 % each).
+FACET_COVERAGE = 0.8
+
+#: A facet must gather this share of a segment's interior normals: fewer are
+#: edge pixels or curvature, not a face.
+FACET_MIN_SHARE = 0.02
+
+#: Most facets sought per segment (a box shows at most 3 faces; a faceted
+#: object seldom shows more than 8 that each hold 2 % of its pixels).
+FACET_MAX = 8
+
+#: A back-completion vertex that moves less than this times its coordinate
+#: magnitude stays where it is (reshadow.surface): the silhouette plane of a
+#: flat object is fitted in float64 to ~1e-15 relative, and a move at that
+#: scale would only add reversed copies of the front faces. 1e-9 is far
+#: below any thickness a depth image can resolve (float32: ~1e-7).
+BACK_MOVE_REL = 1e-9

@@ -209,7 +209,7 @@ def reshadow_pair(
     samples: int = 1,
     lights=None,
     double: Literal["channel", "selfmap", "none"] = "channel",
-    back: Literal["none", "mirror"] = "mirror",
+    back: Literal["none", "mirror", "slab", "auto"] = "auto",
     engine: str = "auto",
     extrapolate: bool = False,
     labels_a=None,
@@ -241,11 +241,15 @@ def reshadow_pair(
         ``worldToCamera``, every distinct light once.
     double : {'channel', 'selfmap', 'none'}, optional
         Double-shadow remedy (:func:`apply_shadow`).
-    back : {'none', 'mirror'}, optional
-        Close each caster segment with a mirrored back surface
+    back : {'auto', 'none', 'mirror', 'slab'}, optional
+        Close each caster segment with a back surface
         (:func:`reshadow.surface.reconstruct`): recovers the part of a
-        shadow cast by the caster's hidden back. The default 'mirror' was
-        chosen by measurement (``examples/reshadow_accuracy.py``).
+        shadow cast by the caster's hidden back. 'none' is the thesis'
+        front surface only. The default 'auto' (facet slabs for segments
+        made of planar facets, the mirror for curved ones) was chosen by
+        measurement: on every example scene its shadow IoU against the full
+        render is at least the front-only one, where 'mirror' alone makes
+        boxes too deep (``examples/reshadow_accuracy.py``).
     engine : str, optional
         Ray backend (:func:`reshadow.ray.get_backend`).
     extrapolate : bool, optional
@@ -271,7 +275,9 @@ def reshadow_pair(
 
     validate_method(filter, FILTERS, "filter")
     validate_method(double, DOUBLE_MODES, "double")
-    validate_method(back, ("none", "mirror"), "back")
+    from .surface import BACKS
+
+    validate_method(back, BACKS, "back")
     ca = a.require_camera("reshadowing")
     cb = b.require_camera("reshadowing")
     require_same_view(ca, cb, (a.name, b.name))

@@ -23,10 +23,27 @@ Where the thesis is vague this module decides, and says so:
 * With `labels`, no triangle crosses a label boundary: corners are averaged
   over same-label pixels only, and pixels of different labels never share a
   vertex (thesis section 4.2: objects are reconstructed separately).
-* `back='mirror'` (beyond the thesis) closes each connected segment with a
-  back surface: the front mirrored about the depth of the segment's
-  silhouette, stitched to the front along the silhouette. The front-only
+* `back` (beyond the thesis) closes each connected segment with a back
+  surface, stitched to the front along the silhouette: the front-only
   surface misses the part of a shadow that an object's hidden back casts.
+  Every front vertex moves back along its own pixel ray, so the back covers
+  exactly the segment's silhouette (a prism-like sweep of the outline), to
+  a depth that each completion estimates:
+
+  - 'mirror': the front mirrored about the segment's silhouette plane.
+    Right for objects symmetric about that plane (spheres, cylinders seen
+    side-on); a box comes out too deep (its top face mirrors far behind it).
+  - 'slab': the segment's planar facets (clusters of its pixel normals)
+    each span a slab, from the facet's own plane to the segment's deepest
+    point along that normal; a vertex moves to where its ray leaves the
+    intersection of the slabs. For a box whose visible faces are seen whole
+    that intersection *is* the box; a single flat facet gets no thickness.
+  - 'auto': 'slab' for segments whose facets cover ``FACET_COVERAGE`` of
+    their interior pixels, 'mirror' for the others (curved segments).
+
+  A back never reaches deeper than ``2 zmax - zmin`` of its segment (planar
+  depth), which bounds it for shadow-volume culling, and segments that are
+  background seen through the frame (``MIRROR_BORDER_FRACTION``) get none.
 """
 
 from __future__ import annotations
@@ -40,11 +57,23 @@ from typing import Literal
 
 import numpy as np
 
-from ._constants import DEGENERATE_AREA_REL, MIRROR_BORDER_FRACTION
+from ._constants import (
+    BACK_MOVE_REL,
+    DEGENERATE_AREA_REL,
+    FACET_ANGLE_DEG,
+    FACET_COVERAGE,
+    FACET_MAX,
+    FACET_MIN_SHARE,
+    MIRROR_BORDER_FRACTION,
+)
 from ._instrument import count
 from ._validation import check_depth, validate_method
 
-__all__ = ["Mesh", "reconstruct", "segments"]
+__all__ = ["Mesh", "reconstruct", "segments", "BACKS"]
+
+#: Back-surface completions of :func:`reconstruct`.
+BACKS = ("none", "mirror", "slab", "auto")
+_NONE, _MIRROR, _SLAB = 0, 1, 2
 
 log = logging.getLogger(__name__)
 
@@ -446,6 +475,18 @@ def _compact(vertices, faces):
 # back-surface completion
 
 
+@dataclass
+class _Back:
+    """Per-segment back completion (index = segment number)."""
+
+    twin: np.ndarray  # bool: the segment gets a back
+    zs: np.ndarray  # deepest silhouette depth (mirror fallback)
+    planes: np.ndarray  # silhouette plane (n, offset) for the mirror
+    zlim: np.ndarray  # deepest planar depth a back vertex may reach
+    mode: np.ndarray  # _NONE, _MIRROR or _SLAB
+    slabs: dict  # segment -> (normals, centre, lo, hi) for _SLAB
+
+
 def _boundary_edges(tri, keep):
     """Front-surface edges used by one kept triangle only: (n, 2) vertex ids.
 
@@ -479,8 +520,8 @@ def _boundary_edges(tri, keep):
     return np.concatenate(edges) if edges else np.zeros((0, 2), np.int64)
 
 
-def _twins(depth_pts, valid, seg):
-    """Which segments get a back surface, and each one's silhouette depth."""
+def _twins(depth_pts, valid, seg, back):
+    """Which segments get a back surface, and how (a :class:`_Back`)."""
     h, w = valid.shape
     nseg = int(seg.max())
     if nseg == 0:
@@ -508,8 +549,9 @@ def _twins(depth_pts, valid, seg):
     skipped = int(((frac > MIRROR_BORDER_FRACTION) & (nb > 0))[1:].sum())
     if skipped:
         log.info(
-            "back='mirror': %d segment(s) touch the image border on more than "
+            "back=%r: %d segment(s) touch the image border on more than "
             "%.0f%% of their outline (background): no back surface",
+            back,
             skipped,
             100 * MIRROR_BORDER_FRACTION,
         )
@@ -537,11 +579,121 @@ def _twins(depth_pts, valid, seg):
         # lies in its plane, so nothing moves)
         n = vt[-1] if vt[-1][2] >= 0 else -vt[-1]
         planes[k] = (*n, float((q @ n).max()))
-    return twin, zs, planes
+    # Depth limit of each back: 2 zmax - zmin of the segment's points (the
+    # bound that shadow-volume culling, reshadow.plan, relies on)
+    zall = z[valid]
+    sall = seg[valid]
+    zmax = np.full(nseg + 1, -np.inf)
+    zmin = np.full(nseg + 1, np.inf)
+    np.maximum.at(zmax, sall, zall)
+    np.minimum.at(zmin, sall, zall)
+    zlim = 2.0 * zmax - zmin
+    # Completion of each segment: mirror, or slabs of its planar facets
+    mode = np.where(twin, _MIRROR, _NONE)
+    slabs: dict = {}
+    if back in ("slab", "auto"):
+        from ._surface_kernels import grid_normals
+
+        nrm = np.empty_like(depth_pts)
+        grid_normals(np.where(valid[..., None], depth_pts, np.nan), nrm)
+        # Facet normals from interior pixels only: a boundary pixel's
+        # difference may reach into another segment
+        usable = (inner & valid & np.isfinite(nrm).all(-1))[valid]
+        pv, nv = depth_pts[valid], nrm[valid]
+        order = np.argsort(sall, kind="stable")
+        bounds = np.searchsorted(sall[order], np.arange(nseg + 2))
+        for k in np.flatnonzero(twin):
+            ix = order[bounds[k] : bounds[k + 1]]
+            fit = _slab_fit(pv[ix], nv[ix][usable[ix]])
+            if fit is None:
+                continue
+            normals, coverage, centre, lo, hi = fit
+            if back == "slab" or coverage >= FACET_COVERAGE:
+                mode[k] = _SLAB
+                slabs[k] = (normals, centre, lo, hi)
+        log.debug(
+            "back=%r: %d segment(s) mirrored, %d completed by facet slabs",
+            back,
+            int((mode == _MIRROR).sum()),
+            int((mode == _SLAB).sum()),
+        )
+    return _Back(twin, zs, planes, zlim, mode, slabs)
 
 
-def _complete_back(vertices, tri, keep, cell_seg, twin, zs, planes, camera):
-    """Append mirrored back faces and silhouette stitches for `twin` segments."""
+def _dominant_normals(nrm: np.ndarray):
+    """Greedy clusters of unit normals (n, 3): (centres (K, 3), covered share).
+
+    Each round takes the normal with the most others within
+    ``FACET_ANGLE_DEG`` (candidates and counts from an even subsample, so a
+    round costs O(n)), refines the centre to the mean of its members and
+    removes them; a round that gathers under ``FACET_MIN_SHARE`` of the
+    normals ends the search (what is left is edges and curvature).
+    """
+    cos_t = np.cos(np.radians(FACET_ANGLE_DEG))
+    total = len(nrm)
+    rest = nrm
+    centres = []
+    covered = 0
+    for _ in range(FACET_MAX):
+        if len(rest) < max(3, FACET_MIN_SHARE * total):
+            break
+        sub = rest[:: max(1, len(rest) // 4096)]
+        cand = sub[:: max(1, len(sub) // 64)]
+        c = cand[int(np.argmax((sub @ cand.T > cos_t).sum(0)))]
+        for _ in range(2):
+            near = rest @ c > cos_t
+            m = rest[near].mean(0)
+            c = m / np.linalg.norm(m)
+        near = rest @ c > cos_t
+        if near.sum() < FACET_MIN_SHARE * total:
+            break
+        centres.append(c)
+        covered += int(near.sum())
+        rest = rest[~near]
+    return np.asarray(centres).reshape(-1, 3), covered / max(total, 1)
+
+
+def _slab_fit(q: np.ndarray, nrm: np.ndarray):
+    """Facet slabs of one segment: points q (n, 3), interior normals (m, 3).
+
+    Returns (normals (K, 3), coverage, centre (3,), lo (K,), hi (K,)) with
+    ``lo <= n_k . (p - centre) <= hi`` holding for every point p; None when
+    no facet was found.
+    """
+    if len(nrm) < 3:
+        return None
+    normals, coverage = _dominant_normals(nrm)
+    if len(normals) == 0:
+        return None
+    centre = q.mean(0)
+    s = (q - centre) @ normals.T
+    return normals, coverage, centre, s.min(0), s.max(0)
+
+
+def _slab_depth(p, d, normals, centre, lo, hi):
+    """Planar depth where rays p + s d (s >= 0) leave the slabs' polytope.
+
+    p, d : (n, 3). Each slab ``lo_k <= n_k . (x - centre) <= hi_k`` is left
+    through the side the ray heads for; the polytope is left at the first.
+    A ray (nearly) parallel to every slab stays at its point.
+    """
+    x = p - centre
+    s_exit = np.full(len(p), np.inf)
+    for n, a, b in zip(normals, lo, hi, strict=True):
+        nd = d @ n
+        nx = x @ n
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(nd < 0, (a - nx) / nd, (b - nx) / nd)
+        # Parallel to this slab's planes: it never leaves through them
+        s = np.where(np.abs(nd) > 1e-9, np.maximum(s, 0.0), np.inf)
+        s_exit = np.minimum(s_exit, s)
+    s_exit = np.where(np.isfinite(s_exit), s_exit, 0.0)
+    return p[:, 2] + s_exit * d[:, 2]
+
+
+def _complete_back(vertices, tri, keep, cell_seg, bk, camera):
+    """Append back faces and silhouette stitches for the twin segments."""
+    twin, zs, planes = bk.twin, bk.zs, bk.planes
     sel = keep & twin[cell_seg][..., None]
     if not sel.any():
         return vertices, np.zeros((0, 3), np.int64)
@@ -564,7 +716,14 @@ def _complete_back(vertices, tri, keep, cell_seg, twin, zs, planes, camera):
     fallback = zs[vseg[used]]
     bad = ~np.isfinite(zsil) | (np.abs(nd) < 1e-3)
     zsil = np.where(bad, fallback, zsil)
-    zb = np.maximum(2.0 * zsil - p[:, 2], p[:, 2])
+    zb = 2.0 * zsil - p[:, 2]
+    # Facet segments: where each vertex's ray leaves its segment's slabs
+    vs = vseg[used]
+    for k, (normals, centre, lo, hi) in bk.slabs.items():
+        on = vs == k
+        if on.any():
+            zb[on] = _slab_depth(p[on], d[on], normals, centre, lo, hi)
+    zb = np.clip(zb, p[:, 2], np.maximum(bk.zlim[vs], p[:, 2]))
     # Move each vertex along its own pixel ray to the mirrored planar depth
     with np.errstate(invalid="ignore", divide="ignore"):
         q = p + d * ((zb - p[:, 2]) / d[:, 2])[:, None]
@@ -572,12 +731,16 @@ def _complete_back(vertices, tri, keep, cell_seg, twin, zs, planes, camera):
     q[bad] = p[bad]
     # A vertex the mirror leaves in place (on the silhouette) is its own twin:
     # front and back then share it and the closed mesh has no slit
-    moved = zb > p[:, 2]
+    # (moves within rounding of the plane fit are no move: a flat object)
+    moved = zb - p[:, 2] > BACK_MOVE_REL * np.abs(p).max(1)
     twin_id = np.full(len(vertices), -1, np.int64)
     twin_id[used] = used
     twin_id[used[moved]] = len(vertices) + np.arange(int(moved.sum()))
     q = q[moved]
     back = twin_id[front][:, ::-1]
+    # A back face on unmoved vertices only is its front face reversed: it
+    # blocks nothing the front does not, and would double the BVH's work
+    back = back[(back != front[:, ::-1]).any(1)]
     # Stitch: quad between each boundary edge (a, b) and its twin (a', b')
     e = _boundary_edges(tri, sel)
     a, b = e[:, 0], e[:, 1]
@@ -608,7 +771,7 @@ def reconstruct(
     extrapolate: bool = False,
     mask=None,
     labels=None,
-    back: Literal["none", "mirror"] = "none",
+    back: Literal["none", "mirror", "slab", "auto"] = "none",
 ) -> Mesh:
     """Triangulate the visible surface of a depth image (thesis section 4.1).
 
@@ -628,13 +791,16 @@ def reconstruct(
     labels : ndarray of int, shape (M, N), optional
         Region labels: no triangle crosses a label boundary and corners are
         averaged over same-label pixels only.
-    back : {'none', 'mirror'}, optional
-        'mirror' closes each connected segment (8-connected, within one
-        label) with its front mirrored about the depth of its silhouette
-        (the deepest boundary pixel not on the image border), stitched to
-        the front along the silhouette. Segments with more than
-        ``MIRROR_BORDER_FRACTION`` of their boundary on the image border
-        (a background such as a ground plane filling the frame) get none.
+    back : {'none', 'mirror', 'slab', 'auto'}, optional
+        Close each connected segment (8-connected, within one label) with a
+        back surface stitched to the front along its silhouette (module
+        docstring): 'mirror' mirrors the front about the segment's
+        silhouette plane; 'slab' moves it to where each pixel ray leaves the
+        slabs of the segment's planar facets; 'auto' takes 'slab' for
+        planar-faceted segments and 'mirror' for curved ones. Segments with
+        more than ``MIRROR_BORDER_FRACTION`` of their boundary on the image
+        border (a background such as a ground plane filling the frame) get
+        none. 'none' (default) is the thesis' front surface only.
 
     Returns
     -------
@@ -656,7 +822,7 @@ def reconstruct(
     >>> len(reconstruct(np.full((2, 3), 5.0), cam).faces)
     24
     """
-    back = validate_method(back, ("none", "mirror"), "back")
+    back = validate_method(back, BACKS, "back")
     z = check_depth(depth)
     if z.shape != camera.shape:
         raise ValueError(
@@ -688,11 +854,10 @@ def reconstruct(
     faces = np.concatenate(
         [_gather(c, m, k) for (c, m, _), k in zip(layers, keeps, strict=True)]
     )
-    if back == "mirror" and len(faces):
+    if back != "none" and len(faces):
         seg = segments(valid, labels)
-        res = _twins(points, valid, seg)
-        if res is not None:
-            twin, zs, planes = res
+        bk = _twins(points, valid, seg, back)
+        if bk is not None:
             extra = []
             for (cid, mid, _), keep in zip(layers, keeps, strict=True):
                 tri = _tri(cid, mid)
@@ -708,9 +873,7 @@ def reconstruct(
                         -1,
                     )
                     cell_seg = cs.max(-1)
-                vertices, f = _complete_back(
-                    vertices, tri, keep, cell_seg, twin, zs, planes, camera
-                )
+                vertices, f = _complete_back(vertices, tri, keep, cell_seg, bk, camera)
                 extra.append(f)
             faces = np.concatenate([faces] + extra)
     vertices, faces = _compact(vertices, faces)

@@ -214,3 +214,103 @@ def test_1080p_builds():
     c = cam(1920, 1080)
     m = reconstruct(np.full((1080, 1920), 5.0), c)
     assert len(m.faces) > 8_000_000
+
+
+def box_depths(c, centre=(0.0, 0.0, 6.0), half=(1.0, 0.7, 0.8), angles=(30, 35)):
+    """Planar depth of an oriented box's front and of its far side, per pixel."""
+    ax, ay = np.radians(angles)
+    rx = np.array(
+        [[1, 0, 0], [0, np.cos(ax), -np.sin(ax)], [0, np.sin(ax), np.cos(ax)]]
+    )
+    ry = np.array(
+        [[np.cos(ay), 0, np.sin(ay)], [0, 1, 0], [-np.sin(ay), 0, np.cos(ay)]]
+    )
+    axes = (ry @ rx).T  # rows: the box's unit axes
+    o, d = c.rays()
+    oc = (o - np.asarray(centre)) @ axes.T
+    dd = d @ axes.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (-np.asarray(half) - oc) / dd
+        t2 = (np.asarray(half) - oc) / dd
+    tn = np.minimum(t1, t2).max(-1)
+    tf = np.maximum(t1, t2).min(-1)
+    hit = tf > np.maximum(tn, 0)
+    zf = np.where(hit, tn * d[..., 2], np.inf)
+    zb = np.where(hit, tf * d[..., 2], np.inf)
+    return zf, zb
+
+
+def far_depth(mesh, c):
+    """Planar depth of the farthest surface of `mesh` on each pixel ray."""
+    pytest.importorskip("embreex")
+    from reshadow.ray import get_backend
+
+    s = get_backend("auto").build(mesh.vertices, mesh.faces)
+    o, d = c.rays()
+    far = (o + 100.0 * d).reshape(-1, 3)
+    t, _ = s.intersect(far, -d.reshape(-1, 3))
+    z = far[:, 2] - t * d.reshape(-1, 3)[:, 2]
+    return np.where(np.isfinite(t), z, np.nan).reshape(c.shape)
+
+
+def inner_pixels(z, margin=2):
+    """Pixels at least `margin` pixels inside the finite region of `z`."""
+    import cv2
+
+    ok = np.isfinite(z).astype(np.uint8)
+    return cv2.erode(ok, np.ones((2 * margin + 1,) * 2, np.uint8)).astype(bool)
+
+
+def test_slab_recovers_a_box():
+    c = cam(64, 48)
+    zf, zb = box_depths(c)
+    inside = inner_pixels(zf)
+    err = {}
+    for back in ("slab", "auto", "mirror"):
+        m = reconstruct(zf, c, back=back)
+        err[back] = np.nanmedian(np.abs(far_depth(m, c) - zb)[inside])
+    # The slabs of the three visible faces are the box itself
+    assert err["slab"] < 0.02 and err["auto"] == err["slab"]
+    # The mirror about the outline puts the back elsewhere (what 'auto' avoids)
+    assert err["mirror"] > 5 * err["slab"]
+
+
+def test_auto_mirrors_curved_segments():
+    c = cam(40, 40)
+    z = sphere_depth(c)
+    auto = reconstruct(z, c, back="auto")
+    mirror = reconstruct(z, c, back="mirror")
+    assert np.array_equal(auto.faces, mirror.faces)
+    assert np.allclose(auto.vertices, mirror.vertices)
+
+
+@pytest.mark.parametrize("back", ["mirror", "slab", "auto"])
+def test_flat_square_gets_no_back(back):
+    # A square facing the camera, well inside the frame: no thickness, and no
+    # reversed copy of its faces either
+    z = np.full((24, 24), np.inf)
+    z[6:18, 5:19] = 4.0
+    c = cam(24, 24)
+    front = reconstruct(z, c)
+    closed = reconstruct(z, c, back=back)
+    assert len(closed.faces) == len(front.faces)
+
+
+@pytest.mark.parametrize("back", ["mirror", "slab", "auto"])
+def test_back_depth_bounded(back):
+    # No back vertex deeper than 2 zmax - zmin of its segment (the bound that
+    # shadow-volume culling relies on), for a box, a ball and both at once
+    c = cam(64, 48)
+    zf, _ = box_depths(c, centre=(-1.2, 0.0, 7.0))
+    zs = sphere_depth(c, centre=(1.6, 0.3, 5.0), radius=1.0)
+    for z in (zf, zs, np.fmin(zf, zs)):
+        m = reconstruct(z, c, back=back)
+        zz = z[np.isfinite(z)]
+        assert m.vertices[:, 2].max() <= 2 * zz.max() - zz.min() + 1e-9
+
+
+@pytest.mark.parametrize("back", ["mirror", "slab", "auto"])
+def test_background_plane_gets_no_back(back, camera, plane_depth):
+    # The ground plane fills the bottom of the frame: background, no twin
+    front = reconstruct(plane_depth, camera)
+    assert len(reconstruct(plane_depth, camera, back=back).faces) == len(front.faces)
