@@ -588,6 +588,10 @@ def main(argv: list[str] | None = None) -> int:
         if not settings["skip_bad_frames"]:
             return rc
 
+    if settings.get("scheduler") is not None and not settings["dry_run"]:
+        from ._dask import run_frames  # --scheduler: one Dask task per frame
+
+        return run_frames(argv, good, settings, rc=rc)
     progress = _Progress(len(good), settings["progress"] or sys.stderr.isatty())
     try:
         if settings["parallel_frames"] and len(good) > 1 and not settings["dry_run"]:
