@@ -1,0 +1,91 @@
+"""Hard cases of shadow rays: far coordinates, grazing light and view, lights.
+
+Why hard: shadow-ray origins sit on the receiver surface, so a fixed epsilon
+is below one float32 ULP once |x| reaches 1e4..1e6, and grazing rays leave
+the surface so slowly that any error shows as acne or stripes.
+What is correct: a lone plane is never shadowed by itself, wherever it is; a
+shadow that must be there is there; the boundary moves continuously.
+"""
+
+import numpy as np
+import pytest
+from _scenes import ground_depth, layer, point_light, square_depth
+
+from reshadow.camera import Camera
+from reshadow.reshade import reshadow_pair
+from reshadow.shadow import shadow_fraction
+from reshadow.surface import reconstruct
+
+pytest.importorskip("embreex")
+
+
+@pytest.mark.parametrize("far", [1e4, 1e5, 1e6])
+def test_translated_pair_has_no_false_shadow(far):
+    """The whole scene, camera and lights moved by `far`: same result as at 0."""
+
+    def run(shift):
+        eye = np.array([0.0, 5.0, 6.0]) + shift
+        cam = Camera.look_at(
+            eye, np.array([0.0, 0, 0]) + shift, fov=40, width=40, height=30
+        )
+        light = point_light(np.array([1.5, 8.0, 1.0]) + shift)
+        plane = layer(cam, ground_depth(cam, shift), lights=[light])
+        sq = layer(cam, square_depth(cam, np.array([0, 1.0, 0]) + shift, 0.6))
+        _, recv = reshadow_pair(sq, plane, mutual=False, filter="none", back="none")
+        return recv.channels["shadow"]
+
+    base, moved = run(0.0), run(far)
+    assert np.nanmax(base) == 1.0  # the square's shadow is there
+    # Float32 ray origins at 1e6 are rounded to 0.06: a pixel of the shadow's
+    # outline may flip, nothing else
+    flips = np.count_nonzero((base > 0.5) != (moved > 0.5))
+    assert flips <= 0.05 * np.count_nonzero(base > 0.5)
+    # And no pixel outside the outline's neighbourhood is shadowed
+    from scipy.ndimage import binary_dilation
+
+    near = binary_dilation(base > 0.5, iterations=2)
+    assert not np.any((moved > 0.5) & ~near)
+
+
+@pytest.mark.parametrize("elevation", [0.2, 0.5, 0.9])
+def test_grazing_light_no_acne(elevation):
+    cam = Camera.look_at((0, 2.0, 8.0), (0, 0, 0), fov=40, width=48, height=36)
+    z = ground_depth(cam)
+    a = np.radians(elevation)
+    light = point_light((100 * np.cos(a), 100 * np.sin(a), -3.0))
+    light = light.transformed(cam.world_to_camera)
+    f = shadow_fraction(cam.points(z), reconstruct(z, cam), [light])
+    assert np.nanmax(f) == 0.0
+
+
+def test_grazing_view_no_stripes():
+    """A plane seen 1 degree above edge-on, lit from above: never self-shadowed."""
+    cam = Camera.look_at(
+        (0, 0.1, 6.0),
+        (0, 0.1 - 6 * np.tan(np.radians(1)), 0),
+        fov=30,
+        width=64,
+        height=48,
+    )
+    z = ground_depth(cam)
+    assert np.isfinite(z).sum() > 100
+    light = point_light((0.5, 5.0, 0.0)).transformed(cam.world_to_camera)
+    f = shadow_fraction(cam.points(z), reconstruct(z, cam), [light])
+    assert np.nanmax(f) == 0.0
+
+
+def test_shadow_boundary_moves_continuously():
+    """As the light moves by small steps, the shadow area changes by small steps."""
+    cam = Camera.look_at((0, 4.0, 8.0), (0, 0, 0), fov=45, width=64, height=48)
+    plane = ground_depth(cam)
+    sq = square_depth(cam, (0, 1.0, 0), 1.0)
+    mesh = reconstruct(sq, cam)
+    pts = cam.points(plane)
+    areas = []
+    for x in np.linspace(-1.0, 1.0, 21):
+        light = point_light((x, 5.0, 1.0)).transformed(cam.world_to_camera)
+        areas.append(np.nansum(shadow_fraction(pts, mesh, [light]) > 0.5))
+    areas = np.array(areas, float)
+    assert areas.min() > 80
+    steps = np.abs(np.diff(areas))
+    assert steps.max() <= 0.1 * areas.mean()  # no jump: no missing or extra band
