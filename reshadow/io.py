@@ -98,6 +98,10 @@ class DepthImage:
         Other header attributes, written back unchanged.
     source : str or None
         The file it came from, for messages.
+    zstep : float or None
+        Quantization step of the depth when it was read from the contract's
+        quantized storage (None for float depth); see
+        :func:`reshadow.quantized.deterrace`.
     """
 
     rgba: np.ndarray
@@ -107,6 +111,7 @@ class DepthImage:
     channels: dict[str, np.ndarray] = field(default_factory=dict)
     attributes: list = field(default_factory=list)
     source: str | None = None
+    zstep: float | None = None
 
     def __post_init__(self):
         self.z = np.asarray(self.z, np.float32)
@@ -506,8 +511,10 @@ def from_imagebuf(
                 f"{source}: quantized depth without reshadow:zmin/zmax"
             )
         z = dequantize_depth(zraw, zbytes, float(zmin), float(zmax))
+        zstep = (float(zmax) - float(zmin)) / (2 ** (8 * zbytes) - 2)
     else:
         z = np.array(zraw, np.float32)
+        zstep = None
     nan = np.isnan(z)
     if nan.all():
         raise DepthImageError(f"{source}: depth is NaN at every pixel")
@@ -545,7 +552,7 @@ def from_imagebuf(
         and not a.name.startswith("oiio:")
         and a.name.lower() not in {m.lower() for m in _MANAGED}
     ]
-    img = DepthImage(rgba, z, None, lights, channels, keep, source)
+    img = DepthImage(rgba, z, None, lights, channels, keep, source, zstep)
     if (dw, dh, dx, dy) != (w, h, spec.x, spec.y):
         img = _to_display_window(img, spec, dw, dh, dx, dy)
     img.camera = _camera_from(attrs, header, source, dw, dh)
