@@ -44,7 +44,13 @@ from ._validation import check_rgba, validate_method
 from .filtering import FILTERS, filter_shadow_map
 from .lights import Light, light_shares
 
-__all__ = ["apply_shadow", "reshadow_pair", "union_lights", "DOUBLE_MODES"]
+__all__ = [
+    "apply_shadow",
+    "cast_shadow_maps",
+    "reshadow_pair",
+    "union_lights",
+    "DOUBLE_MODES",
+]
 
 log = logging.getLogger(__name__)
 
@@ -352,6 +358,86 @@ def reshadow_pair(
     b2 = shade(b, "b", "a")
     a2 = shade(a, "a", "b") if mutual else a
     return a2, b2
+
+
+def cast_shadow_maps(
+    receiver,
+    caster,
+    *,
+    lights=None,
+    samples: int = 1,
+    filter: str = "none",
+    width: int = 1,
+    back: Literal["none", "mirror", "slab", "auto"] = "auto",
+    engine: str = "auto",
+    extrapolate: bool = False,
+    labels=None,
+):
+    """The shadow maps a caster image casts on a receiver image, per light.
+
+    The caster's visible surface is reconstructed
+    (:func:`reshadow.surface.reconstruct`, with its `back` completion) and a
+    shadow ray goes from every receiver pixel to every light (thesis 5.1);
+    each light's map is then filtered (thesis 5.2).
+
+    Parameters
+    ----------
+    receiver, caster : DepthImage
+        The same view (:func:`reshadow.camera.require_same_view`).
+    lights : sequence of Light, optional
+        Lights in the shared camera space; None: the union of both files'
+        lights (as :func:`reshadow_pair`).
+    samples, filter, width, back, engine, extrapolate
+        As for :func:`reshadow_pair`; the filter defaults to 'none' here.
+    labels : ndarray of int, shape (M, N), optional
+        Region labels of the caster.
+
+    Returns
+    -------
+    maps : ndarray of float32, shape (L, M, N)
+        1 lit .. 0 shadowed per light; NaN where the receiver has no depth.
+        L = 0 when there are no lights.
+    lights : list of Light
+        The lights of the maps, in camera space.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from reshadow.camera import Camera
+    >>> from reshadow.io import DepthImage
+    >>> from reshadow.lights import Light
+    >>> cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=4, height=3)
+    >>> wall = DepthImage(None, np.full((3, 4), 5.0), cam)
+    >>> nothing = DepthImage(None, np.full((3, 4), np.inf), cam)
+    >>> maps, _ = cast_shadow_maps(wall, nothing, lights=[Light("point", (0, 0, 1))])
+    >>> maps.shape, float(maps.min())
+    ((1, 3, 4), 1.0)
+    """
+    from .camera import require_same_view
+    from .shadow import ShadowCaster
+    from .surface import BACKS, reconstruct
+
+    validate_method(filter, FILTERS, "filter")
+    validate_method(back, BACKS, "back")
+    cr = receiver.require_camera("casting shadows")
+    cc = caster.require_camera("casting shadows")
+    require_same_view(cr, cc, (receiver.name, caster.name))
+    if lights is None:
+        lights = union_lights(receiver.camera_lights(), caster.camera_lights())
+    lights = list(lights)
+    h, w = receiver.shape
+    if not lights:
+        return np.zeros((0, h, w), np.float32), lights
+    mesh = reconstruct(caster.z, cc, extrapolate=extrapolate, labels=labels, back=back)
+    pts = cr.points(receiver.z)
+    frac = _fraction(pts, ShadowCaster(mesh, engine=engine), lights, samples, engine)
+    maps = np.stack(
+        [
+            filter_shadow_map(1.0 - f, kind=filter, width=width, depth=receiver.z)
+            for f in frac
+        ]
+    )
+    return maps.astype(np.float32), lights
 
 
 def _fraction(pts, caster, lights, samples, engine, **kw):

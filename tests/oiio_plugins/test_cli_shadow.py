@@ -1,0 +1,260 @@
+"""Shadow commands: --reshadow, --shadowmap, --reconstruct."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from oiio_plugins.cli import main
+from reshadow.camera import Camera
+from reshadow.io import DepthImage, read_depth_image, write_depth_image
+from reshadow.lights import Light, light_shares
+
+pytest.importorskip("embreex")
+
+SCENES = Path(__file__).resolve().parents[2] / "examples" / "scenes"
+W, H = 64, 48
+
+
+@pytest.fixture(scope="module")
+def scene_files(tmp_path_factory):
+    """ball_over_plane at 64x48: the ball layer, the plane layer, the whole."""
+    render = pytest.importorskip("reshadow.render")
+    d = tmp_path_factory.mktemp("ball_over_plane")
+    kw = dict(width=W, height=H, supersample=2)
+    path = SCENES / "ball_over_plane.toml"
+    files = {}
+    for name, layers in (("ball", ["ball"]), ("plane", ["plane"]), ("full", None)):
+        img = render.render(path, layers=layers, **kw)
+        files[name] = str(d / f"{name}.exr")
+        write_depth_image(img, files[name])
+    return files
+
+
+def composite_of(*args, tmp_path, name="c.exr"):
+    out = tmp_path / name
+    assert main([*args, "--zcomposite", "-o", str(out)]) == 0
+    return read_depth_image(out)
+
+
+def shadow_iou(out, base, full):
+    """IoU of the pixels `out` darkened against the full render's shadows.
+
+    Over opaque pixels that the layers alone leave lit (a shadow a layer
+    casts on itself is in its own file already).
+    """
+    tau = 0.5 * light_shares(full.lights).min()
+    opaque = full.rgba[..., 3] > 0.99
+    opaque &= ~(base.channels.get("shadow", np.zeros(base.shape)) > tau)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dark = 1 - out.rgba[..., :3].sum(-1) / base.rgba[..., :3].sum(-1)
+    truth = (full.channels["shadow"] > tau) & opaque
+    ours = (np.nan_to_num(dark) > 0.5 * tau) & opaque
+    return (truth & ours).sum() / max((truth | ours).sum(), 1)
+
+
+def test_reshadow_then_zcomposite_matches_full_render(scene_files, tmp_path):
+    f = scene_files
+    base = composite_of(f["ball"], f["plane"], tmp_path=tmp_path, name="base.exr")
+    full = read_depth_image(f["full"])
+    # The exact chain of the issue, defaults (weighted filter, auto back)
+    out = tmp_path / "out.exr"
+    argv = [f["ball"], f["plane"], "--reshadow", "--zcomposite", "-o", str(out)]
+    assert main(argv) == 0
+    got = read_depth_image(out)
+    # The thesis' weighted filter grows a shadow by about a pixel (it darkens
+    # lit pixels next to dark ones and never the reverse): at 64x48 that is
+    # a fifth of this one (measured 0.79)
+    assert shadow_iou(got, base, full) >= 0.75
+    assert (got.rgba[..., :3] <= base.rgba[..., :3] + 1e-6).all()
+    # The unfiltered map follows the render closely (measured 0.988)
+    raw = composite_of(
+        f["ball"], f["plane"], "--reshadow:filter=none", tmp_path=tmp_path
+    )
+    assert shadow_iou(raw, base, full) >= 0.95
+    assert "shadow" in got.channels and got.channels["shadow"].max() > 0.5
+
+
+def test_reshadow_options_reach_the_core(scene_files, tmp_path):
+    from reshadow.composite import zcomposite
+    from reshadow.reshade import reshadow_pair
+
+    f = scene_files
+    mods = "filter=box:width=2:strength=0.7:back=mirror:double=none:segment=0"
+    got = composite_of(f["ball"], f["plane"], f"--reshadow:{mods}", tmp_path=tmp_path)
+    a, b = read_depth_image(f["ball"]), read_depth_image(f["plane"])
+    a2, b2 = reshadow_pair(
+        a, b, filter="box", width=2, strength=0.7, back="mirror", double="none"
+    )
+    rgba, _ = zcomposite(a2.rgba, a2.z, b2.rgba, b2.z)
+    np.testing.assert_allclose(got.rgba, rgba, atol=1e-6)
+
+
+def test_mutual_off_leaves_a_unchanged(scene_files, tmp_path):
+    f = scene_files
+    a_out = tmp_path / "a.exr"
+    argv = [f["ball"], f["plane"], "--reshadow:mutual=0", "--pop", "-o", str(a_out)]
+    assert main(argv) == 0
+    assert np.array_equal(
+        read_depth_image(a_out).rgba, read_depth_image(f["ball"]).rgba
+    )
+
+
+@pytest.mark.parametrize(
+    "mod",
+    [
+        '--reshadow:light=\'{"type": "point", "position": [2, 7\'',
+        "--reshadow:light={not json}",
+        '--reshadow:light={"type":"point"}',  # no position
+        "--reshadow:lights=[1, 2]",
+    ],
+)
+def test_bad_light_json_is_an_error(scene_files, tmp_path, capsys, mod):
+    f = scene_files
+    out = tmp_path / "out.exr"
+    assert main([f["ball"], f["plane"], mod, "--zcomposite", "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("reshadow ERROR: -reshadow : ")
+    assert "light" in err.splitlines()[0]
+    assert not out.exists() and not list(tmp_path.iterdir())
+
+
+def test_not_the_same_view_is_an_error(tmp_path, capsys):
+    z = np.full((12, 16), 5.0, np.float32)
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=16, height=12)
+    other = Camera.look_at((0, 0, 0), (0, 0, 1), fov=45, width=16, height=12)
+    light = [Light("point", (0.0, 5.0, 2.0))]
+    a, b = str(tmp_path / "a.exr"), str(tmp_path / "b.exr")
+    write_depth_image(DepthImage(None, z, cam, light), a)
+    write_depth_image(DepthImage(None, z + 1, other, light), b)
+    out = tmp_path / "out.exr"
+    assert main([a, b, "--reshadow", "--zcomposite", "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("reshadow ERROR: -reshadow : ")
+    assert "not the same view" in err and "field of view" in err
+    assert not out.exists()
+
+
+def _unlit(src, dst):
+    img = read_depth_image(src)
+    img.lights = []
+    write_depth_image(img, dst)
+    return str(dst)
+
+
+def test_no_lights_passes_through(scene_files, tmp_path, capsys):
+    a = _unlit(scene_files["ball"], tmp_path / "a.exr")
+    b = _unlit(scene_files["plane"], tmp_path / "b.exr")
+    plain = composite_of(a, b, tmp_path=tmp_path, name="plain.exr")
+    capsys.readouterr()
+    out = tmp_path / "out.exr"
+    assert main(["-v", a, b, "--reshadow", "--zcomposite", "-o", str(out)]) == 0
+    stdout = capsys.readouterr().out
+    assert "-reshadow : no lights" in stdout and "unchanged" in stdout
+    assert np.array_equal(read_depth_image(out).rgba, plain.rgba)
+    # Quiet without -v
+    assert main([a, b, "--reshadow", "--zcomposite", "-o", str(out)]) == 0
+    assert "no lights" not in capsys.readouterr().out
+
+
+def test_light_modifier_adds_and_lights_replaces(scene_files, tmp_path):
+    a = _unlit(scene_files["ball"], tmp_path / "a.exr")
+    b = _unlit(scene_files["plane"], tmp_path / "b.exr")
+    plain = composite_of(a, b, tmp_path=tmp_path, name="plain.exr")
+    full = read_depth_image(scene_files["full"])
+    # The scene's own light, given on the command line (unquoted JSON)
+    pos = list(full.lights[0].position)
+    light = json.dumps({"type": "point", "position": pos}).replace(" ", "")
+    lit = composite_of(a, b, f"--reshadow:light={light}:filter=none", tmp_path=tmp_path)
+    assert shadow_iou(lit, plain, full) >= 0.9
+    assert len(lit.lights) == 1 and np.allclose(lit.lights[0].position, pos)
+    # lights= replaces the files' lights: an empty list leaves no light
+    f = scene_files
+    none = composite_of(
+        f["ball"], f["plane"], "--reshadow:lights=[]", tmp_path=tmp_path
+    )
+    base = composite_of(f["ball"], f["plane"], tmp_path=tmp_path, name="base.exr")
+    assert np.array_equal(none.rgba, base.rgba)
+
+
+def test_empty_caster_passes_through(scene_files, tmp_path, capsys):
+    src = read_depth_image(scene_files["ball"])
+    empty = str(tmp_path / "empty.exr")
+    write_depth_image(
+        DepthImage(None, np.full(src.shape, np.inf), src.camera, src.lights), empty
+    )
+    out = tmp_path / "out.exr"
+    plane = scene_files["plane"]
+    argv = ["-v", empty, plane, "--reshadow", "--swap", "--pop", "-o", str(out)]
+    assert main(argv) == 0
+    assert "empty.exr has no depth" in capsys.readouterr().out
+    assert np.array_equal(read_depth_image(out).rgba, read_depth_image(plane).rgba)
+
+
+def test_shadowmap(scene_files, tmp_path):
+    import OpenImageIO as oiio
+
+    f = scene_files
+    out = tmp_path / "map.exr"
+    assert main([f["plane"], f["ball"], "--shadowmap", "-o", str(out)]) == 0
+    buf = oiio.ImageBuf(str(out))
+    assert list(buf.spec().channelnames) == ["shadowmap"]
+    assert buf.spec().getattribute("worldToCamera") is not None
+    m = buf.get_pixels(oiio.FLOAT)[..., 0]
+    assert 0.0 <= m.min() and m.max() <= 1.0
+    # Dark exactly where the full render's plane is in the ball's shadow
+    full = read_depth_image(f["full"])
+    on_plane = read_depth_image(f["ball"]).rgba[..., 3] == 0
+    truth = (full.channels["shadow"] > 0.5) & on_plane
+    dark = (m < 0.5) & on_plane
+    assert (truth & dark).sum() / (truth | dark).sum() >= 0.8
+    out2 = tmp_path / "per.exr"
+    assert main([f["plane"], f["ball"], "--shadowmap:perlight=1", "-o", str(out2)]) == 0
+    names = list(oiio.ImageBuf(str(out2)).spec().channelnames)
+    assert names == [f"shadowmap.{i}" for i in range(len(full.lights))]
+
+
+def test_reconstruct_writes_a_mesh(scene_files, tmp_path, capsys):
+    import trimesh
+
+    from reshadow.surface import reconstruct
+
+    img = read_depth_image(scene_files["ball"])
+    expect = reconstruct(img.z, img.camera)
+    ply = tmp_path / "ball.ply"
+    assert main([scene_files["ball"], "--reconstruct", "-o", str(ply)]) == 0
+    mesh = trimesh.load(ply, process=False)
+    assert len(mesh.faces) == len(expect.faces)
+    assert np.allclose(mesh.vertices, expect.vertices, atol=1e-5)
+    # A closed back roughly doubles the triangles; world coordinates
+    closed = tmp_path / "closed.obj"
+    argv = [scene_files["ball"], "--reconstruct:back=auto:world=1", "-o", str(closed)]
+    assert main(argv) == 0
+    back = trimesh.load(closed, process=False)
+    assert len(back.faces) > 2 * len(expect.faces)
+    centre = np.asarray(back.vertices).mean(0)
+    assert np.linalg.norm(centre - [0.0, 1.2, 0.0]) < 0.5  # the ball, in world
+    # Not an image format, and not for image commands
+    capsys.readouterr()
+    bad = tmp_path / "ball.exr"
+    assert main([scene_files["ball"], "--reconstruct", "-o", str(bad)]) == 1
+    assert "written as .ply" in capsys.readouterr().err and not bad.exists()
+    argv = [scene_files["ball"], "--reconstruct", scene_files["plane"], "--zcomposite"]
+    assert main(argv) == 1
+    assert "is a mesh" in capsys.readouterr().err
+
+
+def test_help_and_unknown_modifier(scene_files, tmp_path, capsys):
+    from oiio_plugins.cli import help_text
+
+    text = help_text()
+    for name in ("--reshadow", "--shadowmap", "--reconstruct"):
+        assert name in text
+    assert "pushes both reshadowed" in text and "light=, lights=" in text
+    out = tmp_path / "o.exr"
+    f = scene_files
+    assert main([f["ball"], f["plane"], "--reshadow:biass=1", "-o", str(out)]) == 0
+    assert "unknown modifier 'biass'" in capsys.readouterr().err
