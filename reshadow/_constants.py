@@ -110,3 +110,12 @@ FACET_MAX = 8
 #: scale would only add reversed copies of the front faces. 1e-9 is far
 #: below any thickness a depth image can resolve (float32: ~1e-7).
 BACK_MOVE_REL = 1e-9
+
+#: A light whose direction makes a cosine below this with the receiver's
+#: normal lies in the receiver's plane as far as the ray offset can tell
+#: (reshadow.shadow): the origin is then pushed to the normal's side (the
+#: side the camera sees) instead of by the sign of rounding noise. Grid
+#: normals from float32 depth wobble by ~1e-5 rad; 1e-4 (0.006 degrees) is
+#: ten times that, and a light that close to the plane lights it by a
+#: Lambert factor under 1e-4 either way.
+GRAZING_SIDE_COS = 1e-4

@@ -132,7 +132,7 @@ def grid_normals(p, out):  # pragma: no cover - jit
 
 @numba.njit(cache=True, nogil=True, parallel=True)
 def shadow_rays(
-    p, origin, target, direction, nrm, off, rel, absolute, o, d, t
+    p, origin, target, direction, nrm, off, rel, absolute, graze, o, d, t
 ):  # pragma: no cover - jit
     """float32 rays from points p (n, 3) towards one light sample.
 
@@ -140,8 +140,11 @@ def shadow_rays(
     to a directional light (target then NaN). Origins are taken relative to
     `origin` (the caster's local frame) and pushed off the receiver by
     ``rel * |p|_inf + absolute`` (or `off` where larger), along the normal
-    turned to the light when `nrm` is finite, else along the ray. t <= 0
-    marks a ray not to cast (the light at the point).
+    turned to the light when `nrm` is finite, else along the ray; a light
+    within `graze` (cosine) of the receiver's plane counts as on the
+    normal's side (the side the camera sees). A ray to a point light aims
+    from the pushed origin at the light itself and stops short of it by
+    twice the push. t <= 0 marks a ray not to cast (the light at the point).
     """
     n = p.shape[0]
     directional = not np.isfinite(target[0])
@@ -152,9 +155,9 @@ def shadow_rays(
         eps = rel * max(abs(lx), abs(ly), abs(lz)) + absolute
         if off.size and np.isfinite(off[i]) and off[i] > eps:
             eps = off[i]
+        dist = np.inf
         if directional:
             dx, dy, dz = direction[0], direction[1], direction[2]
-            dist = np.inf
         else:
             dx = target[0] - p[i, 0]
             dy = target[1] - p[i, 1]
@@ -167,13 +170,34 @@ def shadow_rays(
         sx, sy, sz = dx, dy, dz
         if nrm.size and np.isfinite(nrm[i, 0]):
             side = nrm[i, 0] * dx + nrm[i, 1] * dy + nrm[i, 2] * dz
-            sg = -1.0 if side < 0 else 1.0
+            sg = -1.0 if side < -graze else 1.0
             sx, sy, sz = sg * nrm[i, 0], sg * nrm[i, 1], sg * nrm[i, 2]
-        o[i, 0] = lx + eps * sx
-        o[i, 1] = ly + eps * sy
-        o[i, 2] = lz + eps * sz
-        d[i, 0] = dx
-        d[i, 1] = dy
-        d[i, 2] = dz
-        tm = dist - 2.0 * eps
+        ox = lx + eps * sx
+        oy = ly + eps * sy
+        oz = lz + eps * sz
+        o[i, 0] = ox
+        o[i, 1] = oy
+        o[i, 2] = oz
+        if directional:
+            d[i, 0] = dx
+            d[i, 1] = dy
+            d[i, 2] = dz
+            t[i] = np.inf
+            continue
+        # Aim from the pushed origin: the ray then ends at the light, not
+        # beside it (a light at a caster vertex would otherwise be missed
+        # or hit by the push's sideways shift)
+        ex = target[0] - origin[0] - ox
+        ey = target[1] - origin[1] - oy
+        ez = target[2] - origin[2] - oz
+        de = np.sqrt(ex * ex + ey * ey + ez * ez)
+        if de > 0:
+            d[i, 0] = ex / de
+            d[i, 1] = ey / de
+            d[i, 2] = ez / de
+        else:
+            d[i, 0] = dx
+            d[i, 1] = dy
+            d[i, 2] = dz
+        tm = de - 2.0 * eps
         t[i] = tm if (dist > 0 and tm > 0) else -1.0

@@ -11,7 +11,13 @@ float32 conversion Embree needs). Far from the camera-space origin
 allows instead of as coarse as its distance from the origin. Ray origins are
 pushed off the receiver by ``RAY_OFFSET_REL`` times their magnitude in that
 frame plus ``RAY_OFFSET_ABS`` (see :mod:`reshadow._constants`), along the
-surface normal when one is given, else along the ray.
+surface normal when one is given (to the light's side; a light within
+``GRAZING_SIDE_COS`` of the receiver's plane counts as on the camera's side),
+else along the ray. A ray to a point light then aims from the pushed origin
+at the light and stops twice the push short of it, so that a light exactly
+at a caster vertex lights what it would light from just off the caster on
+its own side: aiming parallel to the unpushed ray would shift the ray's end
+sideways by the push, into the faces around that vertex.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from typing import Literal
 
 import numpy as np
 
-from ._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL
+from ._constants import GRAZING_SIDE_COS, RAY_OFFSET_ABS, RAY_OFFSET_REL
 from ._instrument import count
 from ._validation import validate_method
 from .lights import Light, light_shares
@@ -248,7 +254,7 @@ def _blocked(caster, p, targets, direction, nrm, off) -> np.ndarray:
         # docstring), direction, extent; t <= 0: light at the point (lit)
         shadow_rays(
             p, caster.origin, target, dvec, nrm, off,
-            RAY_OFFSET_REL, RAY_OFFSET_ABS, o, d, t,
+            RAY_OFFSET_REL, RAY_OFFSET_ABS, GRAZING_SIDE_COS, o, d, t,
         )  # fmt: skip
         ok = t > 0
         if ok.all():

@@ -137,3 +137,130 @@ def test_validation():
         shadow_fraction(np.zeros((2, 2, 3)), Mesh.empty(), [], samples=0)
     with pytest.raises(ValueError, match="`engine` must be one of"):
         shadow_fraction(np.zeros((2, 2, 3)), Mesh.empty(), [], engine="x")
+
+
+# --- awkward lights (thesis: results must stay finite and documented) -----------
+
+
+def ball_depth(camera, centre=(0.0, 1.0, 0.0), radius=0.6):
+    """Planar depth of a world-space ball seen by `camera` (inf: missed)."""
+    o, d = camera.rays()
+    eye = camera.to_world(np.zeros(3))
+    w = camera.to_world(o + d) - eye
+    oc = eye - np.asarray(centre)
+    b = w @ oc
+    disc = b * b - (oc @ oc - radius**2)
+    with np.errstate(invalid="ignore"):
+        t = -b - np.sqrt(disc)
+    return np.where(disc > 0, t * d[..., 2], np.inf)
+
+
+def test_light_inside_closed_caster_shadows_everything(camera, plane_depth):
+    # Documented in reshadow_pair: a light enclosed by a closed (mirrored)
+    # caster is blocked from every receiver point; inside the caster's
+    # bounding box but outside the ball it lights most of the plane
+    ball = reconstruct(ball_depth(camera), camera, back="mirror")
+    pts = camera.points(plane_depth)
+    inside = Light("point", position=(0.0, 1.0, 0.0)).transformed(
+        camera.world_to_camera
+    )
+    f = shadow_fraction(pts, ball, [inside])
+    ok = np.isfinite(plane_depth)
+    assert np.isfinite(f[ok]).all() and (f[ok] == 1).all()
+    lo, hi = ball.bounds
+    corner = lo + 0.02 * (hi - lo)  # in the box, outside the ball
+    f = shadow_fraction(pts, ball, [Light("point", position=tuple(corner))])
+    assert np.isfinite(f[ok]).all() and 0 < f[ok].mean() < 0.5
+
+
+def test_light_exactly_at_a_vertex(camera, plane_depth):
+    # A light at a caster vertex lights what it would light from just off
+    # the caster on its own side (shadow rays stop short of the light). At
+    # the lowest vertex of a closed ball, facing the plane: every plane point
+    # is lit; at the top vertex, every ray must first pass through the ball
+    ball = reconstruct(ball_depth(camera), camera, back="mirror")
+    wy = camera.to_world(ball.vertices)[:, 1]
+    pts = camera.points(plane_depth)
+    ok = np.isfinite(plane_depth)
+    world = camera.world_points(plane_depth)
+    near = ok & (np.hypot(world[..., 0], world[..., 2]) < 3.0)
+    bottom = Light("point", position=tuple(ball.vertices[np.argmin(wy)]))
+    top = Light("point", position=tuple(ball.vertices[np.argmax(wy)]))
+    f = shadow_fraction(pts, ball, [bottom, top], per_light=True)
+    assert np.isfinite(f[:, ok]).all()
+    assert (f[0][ok] == 0).all()
+    assert near.sum() > 50 and (f[1][near] == 1).all()
+    # At a vertex of a flat caster, in its plane: no ray crosses it
+    v, fc = square()
+    sq = Mesh(camera.to_camera(v), fc)
+    at = Light("point", position=tuple(sq.vertices[0]))
+    assert np.nanmax(shadow_fraction(pts, sq, [at])) == 0
+
+
+def test_light_behind_the_camera():
+    # Square (z = 5) in front of a wall (z = 10), light on the axis behind the
+    # eye (z = -2): the shadow is the square scaled by 12/7 about the axis
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=60, width=48, height=48)
+    z = np.full((48, 48), 10.0)
+    pts = cam.points(z)
+    half = 0.6
+    v = np.array(
+        [[-half, -half, 5], [half, -half, 5], [half, half, 5], [-half, half, 5]]
+    )
+    sq = Mesh(v, [[0, 1, 2], [0, 2, 3]])
+    light = Light("point", position=(0.0, 0.0, -2.0))
+    f = shadow_fraction(pts, sq, [light])
+    assert np.isfinite(f).all()
+    s = half * 12 / 7
+    ax, ay = np.abs(pts[..., 0]), np.abs(pts[..., 1])
+    assert (f[(ax < s - 0.05) & (ay < s - 0.05)] == 1).all()
+    assert (f[(ax > s + 0.05) | (ay > s + 0.05)] == 0).all()
+    # A directional light from behind the camera: the square's own outline
+    d = Light("directional", direction=(0.0, 0.0, 1.0))
+    f = shadow_fraction(pts, sq, [d])
+    assert (f[(ax < half - 0.05) & (ay < half - 0.05)] == 1).all()
+    assert (f[(ax > half + 0.05) | (ay > half + 0.05)] == 0).all()
+
+
+def test_directional_light_parallel_to_the_receiver(camera, plane_depth):
+    # Light travelling along the ground plane: the plane never shadows
+    # itself, and a wall standing on it casts an endless strip
+    graze = Light("directional", direction=(1.0, 0.0, 0.0)).transformed(
+        camera.world_to_camera
+    )
+    pts = camera.points(plane_depth)
+    ok = np.isfinite(plane_depth)
+    own = shadow_fraction(pts, reconstruct(plane_depth, camera), [graze])
+    assert np.isfinite(own[ok]).all() and np.nanmax(own) == 0
+    wall = np.array([[0, 0, -0.5], [0, 0, 0.5], [0, 1, 0.5], [0, 1, -0.5]], float)
+    wall = Mesh(camera.to_camera(wall), [[0, 1, 2], [0, 2, 3]])
+    f = shadow_fraction(pts, wall, [graze])
+    world = camera.world_points(plane_depth)
+    behind = ok & (world[..., 0] > 0.1) & (np.abs(world[..., 2]) < 0.45)
+    beside = ok & (np.abs(world[..., 2]) > 0.55)
+    assert behind.any() and (f[behind] == 1).all()
+    assert (f[beside] == 0).all() and (f[ok & (world[..., 0] < -0.1)] == 0).all()
+
+
+def test_eight_lights_at_once(camera, plane_depth):
+    v, fc = square()
+    caster = ShadowCaster(Mesh(camera.to_camera(v), fc))
+    rng = np.random.RandomState(8)
+    world = [
+        Light("point", position=(x, y, z), intensity=float(i + 1))
+        for i, (x, y, z) in enumerate(
+            np.c_[rng.uniform(-3, 3, 8), rng.uniform(3, 6, 8), rng.uniform(-3, 3, 8)]
+        )
+    ]
+    lights = [lt.transformed(camera.world_to_camera) for lt in world]
+    pts = camera.points(plane_depth)
+    per = shadow_fraction(pts, caster, lights, per_light=True)
+    assert per.shape == (8, *plane_depth.shape)
+    ok = np.isfinite(plane_depth)
+    for k, lt in enumerate(lights):
+        np.testing.assert_array_equal(per[k], shadow_fraction(pts, caster, [lt]))
+        assert per[k][ok].max() == 1  # each light has its own shadow
+    total = shadow_fraction(pts, caster, lights)
+    w = np.arange(1, 9) / 36.0
+    np.testing.assert_allclose(total[ok], np.tensordot(w, per, 1)[ok], atol=1e-6)
+    assert np.isfinite(total[ok]).all() and total[ok].max() <= 1
