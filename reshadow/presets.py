@@ -1,0 +1,112 @@
+"""Quality presets: knob values that trade shadow accuracy for time.
+
+Each preset is a plain dict of the knobs of
+:func:`reshadow.shadow_methods.reshadow_layers`; the values were read off
+the measured accuracy/time front of ``examples/accuracy_vs_time.py`` (its
+report, examples/out/accuracy_vs_time.md, gives the figures):
+
+* ``draft``: the cheapest setting on the front whose shadows still land
+  where they should (for previews and interactive work);
+* ``default``: the knee of the front, exact rays on a full-density caster;
+* ``final``: the accuracy end: exact rays, antialiased (supersampled)
+  receivers and well-sampled area lights.
+
+Backend-specific knobs (``resolution``, ``pcf`` ...) belong to the preset's
+``method``: when the caller picks another method, they are dropped.
+"""
+
+from __future__ import annotations
+
+__all__ = ["PRESETS", "BASE", "QUALITIES", "preset_options", "resolve"]
+
+#: The library defaults every preset starts from (quality=None).
+BASE = {
+    "method": "raycast",
+    "samples": 1,
+    "density": 1,
+    "decimate": None,
+    "supersample": 1,
+    "filter": "weighted",
+    "width": 1,
+    "back": "auto",
+    "segment": False,
+}
+
+#: Presets, cheapest first.
+PRESETS = {
+    "draft": {
+        "method": "shadowmap",
+        "resolution": 1024,
+        "pcf": 1,
+        "samples": 4,
+        "density": 2,
+        "supersample": 1,
+        "filter": "weighted",
+        "width": 1,
+        "back": "auto",
+    },
+    "default": {
+        "method": "raycast",
+        "samples": 16,
+        "density": 1,
+        "supersample": 1,
+        "filter": "weighted",
+        "width": 1,
+        "back": "auto",
+    },
+    "final": {
+        "method": "raycast",
+        "samples": 64,
+        "density": 1,
+        "supersample": 4,
+        "filter": "none",
+        "width": 1,
+        "back": "auto",
+    },
+}
+
+#: Preset names, cheapest first.
+QUALITIES = tuple(PRESETS)
+
+
+def preset_options(name: str) -> dict:
+    """The knobs of preset `name`: BASE updated by the preset (a new dict).
+
+    Raises
+    ------
+    ValueError
+        If `name` is not a preset.
+
+    Examples
+    --------
+    >>> preset_options("final")["method"]
+    'raycast'
+    """
+    if name not in PRESETS:
+        raise ValueError(
+            f"`quality` must be one of {', '.join(repr(q) for q in PRESETS)}, "
+            f"got {name!r}"
+        )
+    return {**BASE, **PRESETS[name]}
+
+
+def resolve(quality: str | None = None, **given) -> dict:
+    """Knob values for a call: `given` (None: unset) over the preset.
+
+    With `quality` None the base is :data:`BASE`. When `given` names a
+    method other than the preset's, the preset's backend-specific knobs
+    are dropped (they would not apply).
+
+    Examples
+    --------
+    >>> opts = resolve("draft", method="raycast")
+    >>> opts["method"], "resolution" in opts, opts["density"]
+    ('raycast', False, 2)
+    """
+    opts = dict(BASE) if quality is None else preset_options(quality)
+    set_ = {k: v for k, v in given.items() if v is not None}
+    method = set_.get("method", opts["method"])
+    if method != opts["method"]:
+        opts = {k: v for k, v in opts.items() if k in BASE}
+    opts.update(set_)
+    return opts

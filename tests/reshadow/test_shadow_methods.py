@@ -1,0 +1,334 @@
+"""Tests of reshadow.shadow_methods: the three shadow backends and the pipeline."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reshadow.camera import Camera
+from reshadow.lights import Light
+from reshadow.shadow_methods import (
+    METHODS,
+    build_caster,
+    downsample_depth,
+    fraction,
+    get_method,
+    layer_fraction,
+    method_knobs,
+)
+from reshadow.shadow_methods.screenspace import DepthCaster
+from reshadow.surface import Mesh, reconstruct
+
+pytest.importorskip("embreex")
+
+#: Least IoU of each backend's shadow with the exact one on the square over
+#: a plane at 96x72: the shadow map at the receiver's resolution matches to
+#: the pixel; screen-space marching (thin surfaces, bilinear depth) loses a
+#: pixel-wide rim.
+IOU_MIN = {"shadowmap": 0.97, "screenspace": 0.9}
+
+
+def plane_depth(cam, y):
+    """Planar depth of the world plane at height y seen by `cam` (inf: sky)."""
+    o, d = cam.rays()
+    w = cam.to_world(o + d) - cam.to_world(o)
+    eye = cam.to_world(np.zeros(3))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (y - eye[1]) / w[..., 1]
+    t[~(t > 0)] = np.inf
+    return t * d[..., 2]
+
+
+@pytest.fixture
+def square_scene():
+    """A 1.2-unit square at y = 1 over the plane y = 0, one point light."""
+    cam = Camera.look_at((0, 3, 6), (0, 0, 0), fov=50, width=96, height=72)
+    zr = plane_depth(cam, 0.0)
+    zs = plane_depth(cam, 1.0)
+    wp = cam.world_points(zs)
+    inside = (np.abs(wp[..., 0]) < 0.6) & (np.abs(wp[..., 2]) < 0.6)
+    zc = np.where(inside, zs, np.inf)
+    light = Light("point", position=(1.0, 5.0, 1.0)).transformed(cam.world_to_camera)
+    return cam, zr, zc, light
+
+
+def iou(a, b):
+    return (a & b).sum() / max((a | b).sum(), 1)
+
+
+def exact(cam, zr, zc, lights, **kw):
+    caster = build_caster("raycast", zc, cam, back="none")
+    return METHODS["raycast"].fraction(cam.points(zr), caster, lights, **kw)
+
+
+def test_registry_names_the_three_backends():
+    assert list(METHODS) == ["raycast", "shadowmap", "screenspace"]
+    assert {m: METHODS[m].CASTER for m in METHODS} == {
+        "raycast": "mesh",
+        "shadowmap": "mesh",
+        "screenspace": "depth",
+    }
+    assert "resolution" in method_knobs("shadowmap")
+    assert "steps" in method_knobs("screenspace")
+    with pytest.raises(ValueError, match="`method` must be one of"):
+        get_method("rasterize")
+
+
+def test_raycast_is_shadow_fraction(square_scene):
+    from reshadow.shadow import shadow_fraction
+
+    cam, zr, zc, light = square_scene
+    mesh = reconstruct(zc, cam)
+    pts = cam.points(zr)
+    np.testing.assert_array_equal(
+        fraction(pts, mesh, [light]), shadow_fraction(pts, mesh, [light])
+    )
+
+
+@pytest.mark.parametrize("method", ["shadowmap", "screenspace"])
+def test_backend_agrees_with_raycast(square_scene, method):
+    cam, zr, zc, light = square_scene
+    ref = exact(cam, zr, zc, [light]) > 0.5
+    assert ref.sum() > 100
+    caster = build_caster(method, zc, cam, back="none")
+    kw = {"thickness": 0.02} if method == "screenspace" else {}
+    got = METHODS[method].fraction(cam.points(zr), caster, [light], **kw) > 0.5
+    assert iou(ref, got) >= IOU_MIN[method]
+
+
+@pytest.mark.parametrize(
+    "light",
+    [
+        Light("directional", direction=(-0.2, -1.0, -0.1)),
+        # Over the square's middle, closer than its half-width: the square
+        # spans more than FRUSTUM_MAX_DEG from the light (cube map)
+        Light("point", position=(0.0, 1.3, 0.0)),
+    ],
+    ids=["directional", "cube-map"],
+)
+def test_shadowmap_light_views_agree_with_raycast(square_scene, light):
+    cam, zr, zc, _ = square_scene
+    lt = light.transformed(cam.world_to_camera)
+    ref = exact(cam, zr, zc, [lt]) > 0.5
+    mesh = build_caster("shadowmap", zc, cam, back="none")
+    got = fraction(cam.points(zr), mesh, [lt], method="shadowmap") > 0.5
+    assert ref.sum() > 100
+    assert iou(ref, got) >= IOU_MIN["shadowmap"]
+
+
+def test_shadowmap_area_light_matches_raycast_fractions(square_scene):
+    cam, zr, zc, _ = square_scene
+    lt = Light("sphere", position=(1.0, 5.0, 1.0), radius=0.6)
+    lt = lt.transformed(cam.world_to_camera)
+    ref = exact(cam, zr, zc, [lt], samples=16)
+    mesh = build_caster("shadowmap", zc, cam, back="none")
+    got = fraction(cam.points(zr), mesh, [lt], method="shadowmap", samples=16)
+    soft = (ref > 0) & (ref < 1)
+    assert soft.sum() > 50  # a penumbra to compare
+    # Same light samples: only texel-edge pixels may differ (one sample)
+    assert np.nanmean(np.abs(ref - got)) < 0.01
+
+
+def test_shadowmap_bias_removes_acne_on_a_lone_plane():
+    # The plane is its own caster, lit at 60 degrees from its normal: the
+    # raw map's texels disagree with the receiver by up to half a texel's
+    # slope, so about half of the plane self-shadows without bias
+    cam = Camera.look_at((0, 3, 6), (0, 0, 0), fov=50, width=64, height=48)
+    z = plane_depth(cam, 0.0)
+    mesh = reconstruct(z, cam)
+    light = Light("point", position=(8.0, 4.0, 0.0)).transformed(cam.world_to_camera)
+    pts = cam.points(z)
+    raw = fraction(pts, mesh, [light], method="shadowmap", bias=0.0)
+    fixed = fraction(pts, mesh, [light], method="shadowmap")
+    valid = np.isfinite(z)
+    assert np.mean(raw[valid] > 0) > 0.05
+    assert np.nanmax(fixed) == 0.0
+    fixed_pcf = fraction(pts, mesh, [light], method="shadowmap", pcf=2)
+    assert np.nanmax(fixed_pcf) == 0.0
+
+
+def test_screenspace_finds_a_contact_shadow():
+    # A box standing on the plane: receiver pixels beside its foot, on the
+    # side away from the light, are in its shadow
+    cam = Camera.look_at((0, 3, 6), (0, 0.5, 0), fov=50, width=96, height=72)
+    from reshadow.render import render
+    from reshadow.scene import load_scene
+
+    scene = load_scene(
+        {
+            "camera": dict(
+                eye=[0, 3, 6], target=[0, 0.5, 0], fov=50, width=96, height=72
+            ),  # fmt: skip
+            "lights": [dict(type="point", position=[-4.0, 5.0, 1.0])],
+            "objects": [
+                dict(name="box", type="box", center=[0, 0.5, 0], size=1.0),
+                dict(name="floor", type="plane", point=[0, 0, 0], normal=[0, 1, 0]),
+            ],
+        }
+    )
+    box = render(scene, layers=["box"], supersample=1)
+    floor = render(scene, layers=["floor"], supersample=1)
+    full = render(scene, supersample=1)
+    cam = box.camera
+    lights = box.camera_lights()
+    got = fraction(
+        cam.points(floor.z), DepthCaster(box.z, cam), lights, method="screenspace"
+    )
+    truth = (full.channels["shadow"] > 0.5) & (full.channels["id"] == 2)
+    found = (got > 0.5) & truth
+    assert truth.sum() > 50
+    assert found.sum() >= 0.8 * truth.sum()
+
+
+def test_screenspace_misses_an_offscreen_caster(square_scene):
+    # Documented failure: the caster is out of the frame, so its depth image
+    # is empty; the exact backend, given the caster's mesh, shadows the plane
+    cam, zr, _, _ = square_scene
+    v = np.array([[-3.0, 2.0, 4.0], [3.0, 2.0, 4.0], [3.0, 2.0, 9.0], [-3.0, 2.0, 9.0]])
+    mesh = Mesh(cam.to_camera(v), np.array([[0, 1, 2], [0, 2, 3]]))
+    uv = cam.project(mesh.vertices)
+    assert not ((uv >= 0) & (uv <= 1)).all(-1).any()  # truly off-screen
+    light = Light("point", position=(0.0, 3.0, 7.0)).transformed(cam.world_to_camera)
+    pts = cam.points(zr)
+    exact_f = fraction(pts, mesh, [light], method="raycast")
+    empty = DepthCaster(np.full(zr.shape, np.inf), cam)
+    ss = fraction(pts, empty, [light], method="screenspace")
+    assert np.nanmean(exact_f > 0.5) > 0.2
+    assert np.nanmax(ss) == 0.0
+
+
+def test_nan_points_stay_nan_and_no_lights_give_zeros(square_scene):
+    cam, zr, zc, light = square_scene
+    zr = zr.copy()
+    zr[:10] = np.inf  # sky: no receiver
+    pts = cam.points(zr)
+    for m in METHODS:
+        caster = build_caster(m, zc, cam)
+        got = METHODS[m].fraction(pts, caster, [light], per_light=True)
+        assert got.shape == (1, *zr.shape) and got.dtype == np.float32
+        assert np.array_equal(np.isnan(got[0]), np.isnan(pts).any(-1))
+        none = METHODS[m].fraction(pts, caster, [])
+        assert np.nanmax(none) == 0.0
+
+
+@pytest.mark.parametrize(
+    ("method", "kw", "match"),
+    [
+        ("shadowmap", dict(resolution=1), "`resolution` must be"),
+        ("shadowmap", dict(bias=-1.0), "`bias` must be"),
+        ("shadowmap", dict(pcf=-1), "`pcf` must be"),
+        ("shadowmap", dict(samples=0), "`samples` must be"),
+        ("screenspace", dict(steps=0), "`steps` must be"),
+        ("screenspace", dict(thickness=-1.0), "`thickness` must be"),
+        ("screenspace", dict(edge_threshold=-1.0), "`edge_threshold` must be"),
+    ],
+)
+def test_knob_validation(square_scene, method, kw, match):
+    cam, zr, zc, light = square_scene
+    caster = build_caster(method, zc, cam)
+    with pytest.raises(ValueError, match=match):
+        METHODS[method].fraction(cam.points(zr), caster, [light], **kw)
+
+
+def test_points_shape_is_checked(square_scene):
+    cam, _, zc, light = square_scene
+    for m in ("shadowmap", "screenspace"):
+        caster = build_caster(m, zc, cam)
+        with pytest.raises(ValueError, match="`points` must be a non-empty array"):
+            METHODS[m].fraction(np.zeros((4, 3)), caster, [light])
+    with pytest.raises(TypeError, match="`caster` must be a Mesh"):
+        METHODS["shadowmap"].fraction(np.zeros((2, 2, 3)), (zc, cam), [light])
+
+
+@pytest.mark.parametrize("factor", [2, 3, 4])
+def test_downsample_keeps_the_projection(factor):
+    # The block image's points of a plane lie on the same plane
+    cam = Camera.look_at((0, 3, 6), (0, 0, 0), fov=50, width=50, height=38)
+    z = plane_depth(cam, 0.0)
+    zs, cs, _ = downsample_depth(z, cam, factor)
+    assert cs.shape == (-(-38 // factor), -(-50 // factor))
+    wp = cs.world_points(zs)
+    # Blocks inside the image (those over its edge average the pixels they
+    # have, off their centre)
+    wp = wp[: 38 // factor, : 50 // factor]
+    ok = np.isfinite(wp).all(-1)
+    assert ok.sum() > 0.5 * ok.size
+    # The harmonic mean of a plane's planar depths is its depth at the block
+    # centre: on the plane to rounding
+    assert np.abs(wp[ok, 1]).max() < 1e-9
+    # The block centre is the original pixels' centre: same NDC
+    ndc_small = cs.pixel_ndc()[0, 0]
+    ndc_big = cam.pixel_ndc()[:factor, :factor].reshape(-1, 2).mean(0)
+    np.testing.assert_allclose(ndc_small, ndc_big, atol=1e-12)
+
+
+def test_downsample_majority_coverage_and_labels(step_depth):
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=16, height=16)
+    z = np.full((16, 16), np.inf, np.float32)
+    z[:, :5] = 3.0  # blocks of 2: columns 0-3 full, column block 2 (4, 5) half
+    labels = np.where(np.isfinite(z), 7, 0)
+    zs, _, ls = downsample_depth(z, cam, 2, labels=labels)
+    assert np.isfinite(zs[:, :3]).all() and not np.isfinite(zs[:, 3:]).any()
+    assert (ls[:, :3] == 7).all()
+    with pytest.raises(ValueError, match="`factor` must be"):
+        downsample_depth(z, cam, 0)
+
+
+def test_supersampled_receivers_soften_the_edge(square_scene):
+    cam, zr, zc, light = square_scene
+    caster = build_caster("raycast", zc, cam, back="none")
+    one = layer_fraction(zr, cam, caster, [light])[0]
+    four = layer_fraction(zr, cam, caster, [light], supersample=2)[0]
+    partial = (four > 0) & (four < 1)
+    assert partial.sum() > 20  # fractional coverage along the edge
+    # Same shadow inside: the 1-ray map agrees with the 4-ray one where the
+    # latter is whole
+    whole = np.isfinite(four) & ~partial
+    assert np.array_equal(one[whole] > 0.5, four[whole] > 0.5)
+
+
+def test_decimated_caster_keeps_the_shadow(square_scene):
+    pytest.importorskip("fast_simplification")
+    cam, zr, zc, light = square_scene
+    ref = exact(cam, zr, zc, [light]) > 0.5
+    dec = build_caster("raycast", zc, cam, back="none", decimate=0.9)
+    assert len(dec.mesh.faces) < 0.2 * len(reconstruct(zc, cam).faces)
+    got = fraction(cam.points(zr), dec, [light]) > 0.5
+    assert iou(ref, got) > 0.9
+
+
+@pytest.fixture
+def pair():
+    from reshadow.render import render
+    from reshadow.scene import EXAMPLE_SCENES, load_scene
+
+    scene = load_scene(EXAMPLE_SCENES / "ball_over_plane.toml")
+    kw = dict(width=48, height=36, supersample=1)
+    return tuple(render(scene, layers=[n], **kw) for n in ("ball", "plane"))
+
+
+def test_reshadow_layers_defaults_are_reshadow_pair(pair):
+    from reshadow.reshade import reshadow_pair
+    from reshadow.shadow_methods import reshadow_layers
+
+    a, b = pair
+    want = reshadow_pair(a, b)
+    stats = {}
+    got = reshadow_layers(a, b, stats=stats)
+    for w, g in zip(want, got, strict=True):
+        np.testing.assert_array_equal(w.rgba, g.rgba)
+        np.testing.assert_array_equal(w.channels["shadow"], g.channels["shadow"])
+    assert stats["shadow_s"] > 0 and stats["options"]["method"] == "raycast"
+
+
+@pytest.mark.parametrize("method", ["shadowmap", "screenspace"])
+def test_reshadow_layers_other_methods_shadow_the_plane(pair, method):
+    from reshadow.shadow_methods import reshadow_layers
+
+    a, b = pair
+    _, b_ref = reshadow_layers(a, b, filter="none")
+    _, b2 = reshadow_layers(a, b, method=method, filter="none")
+    ref = b_ref.channels["shadow"] > 0.5
+    got = b2.channels["shadow"] > 0.5
+    assert ref.sum() > 20
+    assert iou(ref, got) > 0.8
