@@ -254,8 +254,9 @@ def test_downsample_keeps_the_projection(factor):
     ok = np.isfinite(wp).all(-1)
     assert ok.sum() > 0.5 * ok.size
     # The harmonic mean of a plane's planar depths is its depth at the block
-    # centre: on the plane to rounding
-    assert np.abs(wp[ok, 1]).max() < 1e-9
+    # centre: on the plane to the float32 rounding of the stored depth
+    # (depths up to ~22 units: 22 * 2**-24 ~ 1.3e-6 per ULP)
+    assert np.abs(wp[ok, 1]).max() < 1e-5
     # The block centre is the original pixels' centre: same NDC
     ndc_small = cs.pixel_ndc()[0, 0]
     ndc_big = cam.pixel_ndc()[:factor, :factor].reshape(-1, 2).mean(0)
