@@ -257,10 +257,10 @@ def test_downsample_keeps_the_projection(factor):
     # centre: on the plane to the float32 rounding of the stored depth
     # (depths up to ~22 units: 22 * 2**-24 ~ 1.3e-6 per ULP)
     assert np.abs(wp[ok, 1]).max() < 1e-5
-    # The block centre is the original pixels' centre: same NDC
-    ndc_small = cs.pixel_ndc()[0, 0]
+    # A block pixel's ray passes through the centre of its original pixels
     ndc_big = cam.pixel_ndc()[:factor, :factor].reshape(-1, 2).mean(0)
-    np.testing.assert_allclose(ndc_small, ndc_big, atol=1e-12)
+    _, d_big = cam.ndc_rays(ndc_big)
+    np.testing.assert_allclose(cs.rays()[1][0, 0], d_big, atol=1e-12)
 
 
 def test_downsample_majority_coverage_and_labels(step_depth):
