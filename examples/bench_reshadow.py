@@ -98,7 +98,7 @@ def run_size(size, repeat, engine):
         dist = np.linalg.norm(dvec, axis=1)
         dvec /= dist[:, None]
         t0 = time.perf_counter()
-        scene_.occluded(p, dvec, dist)
+        scene_.occluded(p, dvec, dist, watertight=False)  # Embree alone
         tick("floor_occlusion", t0)
         del scene_, caster
     med = {k: float(np.median(v)) for k, v in times.items()}

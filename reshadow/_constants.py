@@ -119,3 +119,11 @@ BACK_MOVE_REL = 1e-9
 #: ten times that, and a light that close to the plane lights it by a
 #: Lambert factor under 1e-4 either way.
 GRAZING_SIDE_COS = 1e-4
+
+#: Sideways move of a ray cast a second time because Embree let it through a
+#: shared vertex (reshadow.ray), as a fraction of the shadow-ray origin
+#: offset (RAY_OFFSET_REL * |o| + RAY_OFFSET_ABS) at the ray's origin. An
+#: eighth keeps a ray that left a surface off it whichever way it moves, and
+#: is still 8 float32 ULPs of |o|, past the rounding that opens the gap (a
+#: 1080p flat fan: none of 2 M rays aimed at its vertices gets through).
+WATERTIGHT_SHIFT_FRACTION = 0.125

@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._constants import (
+    RAY_OFFSET_ABS,
+    RAY_OFFSET_REL,
+    WATERTIGHT_SHIFT_FRACTION,
+)
 from .._instrument import count
 
 __all__ = ["build", "EmbreeRayScene"]
@@ -27,11 +32,19 @@ class EmbreeRayScene:
             # between triangles (Embree is watertight only in this mode)
             self._scene = rtcore_scene.EmbreeScene(robust=True)
             self._mesh = mesh_construction.TriangleMesh(self._scene, vertices, faces)
+            used = vertices[np.unique(faces)]
+            self._box = (used.min(0).astype(np.float64), used.max(0).astype(np.float64))
             count("bvh_builds")
             count("bvh_triangles", self.n_triangles)
 
-    def occluded(self, origins, directions, tmax=None) -> np.ndarray:
-        """True where the segment origin + t * direction, 0 < t < tmax, hits."""
+    def occluded(
+        self, origins, directions, tmax=None, *, watertight: bool = True
+    ) -> np.ndarray:
+        """True where the segment origin + t * direction, 0 < t < tmax, hits.
+
+        `watertight`: rays that miss but cross the mesh's box are cast once
+        more, moved sideways (:mod:`reshadow.ray._embree_direct` says why).
+        """
         origins = np.asarray(origins, np.float32).reshape(-1, 3)
         directions = np.asarray(directions, np.float32).reshape(-1, 3)
         n = len(origins)
@@ -53,6 +66,43 @@ class EmbreeRayScene:
                 query="OCCLUDED",
             )
             out[s:e] = res != -1
+        if watertight:
+            out = self._retry(origins, directions, tmax, out)
+        return out
+
+    def _retry(self, o, d, tmax, out):
+        """Cast missed rays through the mesh's box again, moved sideways."""
+        lo, hi = self._box
+        miss = np.flatnonzero(~out)
+        if len(miss) == 0:
+            return out
+        om, dm = o[miss].astype(np.float64), d[miss].astype(np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a = (lo - om) / dm
+            b = (hi - om) / dm
+        a = np.where(dm == 0, np.where((om >= lo) & (om <= hi), -np.inf, np.inf), a)
+        b = np.where(dm == 0, np.where((om >= lo) & (om <= hi), np.inf, -np.inf), b)
+        t0 = np.maximum(np.minimum(a, b).max(1), 0.0)
+        t1 = np.minimum(np.maximum(a, b).min(1), tmax[miss])
+        near = t0 <= t1
+        miss, om, dm = miss[near], om[near], dm[near]
+        if len(miss) == 0:
+            return out
+        # Sideways: d x (the axis d is least along)
+        axis = np.eye(3)[np.argmin(np.abs(dm), axis=1)]
+        e = np.cross(dm, axis)
+        e /= np.linalg.norm(e, axis=1, keepdims=True)
+        shift = WATERTIGHT_SHIFT_FRACTION * (
+            RAY_OFFSET_REL * np.abs(om).max(1) + RAY_OFFSET_ABS
+        )
+        moved = om + shift[:, None] * e
+        res = self._scene.run(
+            np.ascontiguousarray(moved, np.float32),
+            np.ascontiguousarray(dm, np.float32),
+            dists=np.ascontiguousarray(tmax[miss], np.float32),
+            query="OCCLUDED",
+        )
+        out[miss] = res != -1
         return out
 
     def intersect(self, origins, directions) -> tuple[np.ndarray, np.ndarray]:

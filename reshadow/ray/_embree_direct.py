@@ -11,7 +11,17 @@ scene set-up and through numba-compiled loops for the queries. Compared with
   arrays.
 
 Scenes are built in robust mode (``RTC_SCENE_FLAG_ROBUST``: Embree's
-watertight triangle test), like the embreex backend.
+watertight triangle test), like the embreex backend. Robust mode closes the
+gaps along shared edges but not quite at shared vertices: of rays aimed
+exactly at the middle vertices of a flat reconstruction (a light at the eye
+makes every shadow ray do that), about 3 % slip through, and 0.04 % at the
+eight-triangle corner vertices; Embree's quad form misses the same rays.
+``occluded`` therefore casts a ray that misses, but crosses the mesh's
+bounding box, a second time, moved sideways by ``WATERTIGHT_SHIFT_FRACTION``
+of the shadow-ray origin offset at its origin (``RAY_OFFSET_REL * |o| +
+RAY_OFFSET_ABS``): 8 float32 ULPs, past the rounding that made the gap, far
+below a pixel, and too little to move a ray that left a surface back into
+it. Only missed rays near the caster pay for it.
 """
 
 from __future__ import annotations
@@ -23,6 +33,11 @@ import threading
 
 import numpy as np
 
+from .._constants import (
+    RAY_OFFSET_ABS,
+    RAY_OFFSET_REL,
+    WATERTIGHT_SHIFT_FRACTION,
+)
 from .._instrument import count
 
 __all__ = ["build", "EmbreeDirectScene", "library_path"]
@@ -120,6 +135,9 @@ class EmbreeDirectScene:
         # Buffers kept alive for the scene's lifetime (Embree does not copy)
         self._vb = np.zeros((len(vertices) + 1, 3), np.float32)
         self._vb[:-1] = vertices
+        # The vertices' box, for the vertex-gap retry of occluded()
+        used = self._vb[np.unique(np.asarray(faces).ravel())]
+        self._box = (used.min(0).astype(np.float64), used.max(0).astype(np.float64))
         self._ib = np.ascontiguousarray(faces, np.uint32)
         lib, dev = self._lib, api["device"]
         scene = lib.rtcNewScene(dev)
@@ -151,8 +169,16 @@ class EmbreeDirectScene:
             self._lib.rtcReleaseScene(self._scene)
             self._scene = 0
 
-    def occluded(self, origins, directions, tmax=None) -> np.ndarray:
-        """True where the segment origin + t * direction, 0 < t < tmax, hits."""
+    def occluded(
+        self, origins, directions, tmax=None, *, watertight: bool = True
+    ) -> np.ndarray:
+        """True where the segment origin + t * direction, 0 < t < tmax, hits.
+
+        `watertight` casts a ray that misses but crosses the mesh's box once
+        more, moved sideways by ``WATERTIGHT_SHIFT_FRACTION`` of the
+        shadow-ray offset at its origin (module docstring); False gives
+        Embree's answer alone.
+        """
         o = np.ascontiguousarray(np.asarray(origins, np.float32).reshape(-1, 3))
         d = np.ascontiguousarray(np.asarray(directions, np.float32).reshape(-1, 3))
         n = len(o)
@@ -163,7 +189,10 @@ class EmbreeDirectScene:
             tmax = np.inf
         t = np.ascontiguousarray(np.broadcast_to(np.asarray(tmax, np.float32), (n,)))
         count("rays", n)
-        self._k.occluded(self._scene, o, d, t, out)
+        lo, hi = self._box if watertight else (np.zeros(0), np.zeros(0))
+        f = WATERTIGHT_SHIFT_FRACTION
+        rel, absolute = f * RAY_OFFSET_REL, f * RAY_OFFSET_ABS
+        self._k.occluded(self._scene, o, d, t, out, lo, hi, rel, absolute)
         return out
 
     def intersect(self, origins, directions) -> tuple[np.ndarray, np.ndarray]:

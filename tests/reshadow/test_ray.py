@@ -96,3 +96,39 @@ def test_backends_agree(engine, rng):
 def test_unknown_engine():
     with pytest.raises(ValueError, match="`engine` must be one of"):
         get_backend("optix")
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+@pytest.mark.parametrize("offset", [None, (0.5, 0.5)], ids=["middle", "corner"])
+def test_no_gaps_at_shared_vertices_of_a_flat_fan(engine, offset):
+    # Rays aimed exactly at the vertices of a flat reconstruction (what a
+    # light at the eye does to every shadow ray): Embree's robust mode alone
+    # lets some of them through the four-triangle fans (76 of 2852 at the
+    # middle vertices here); the retry closes every gap
+    from reshadow.camera import Camera
+    from reshadow.shadow import ShadowCaster
+    from reshadow.surface import reconstruct
+
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50, width=64, height=48)
+    caster = ShadowCaster(reconstruct(np.full((48, 64), 5.0), cam), engine=engine)
+    o, d = cam.rays(offset)
+    p = (o + d * (10.0 / d[..., 2:3])).reshape(-1, 3)
+    hit = caster.occluded(p, -d.reshape(-1, 3), np.full(len(p), 9.0))
+    inner = np.zeros((48, 64), bool)
+    inner[1:-1, 1:-1] = True  # border rays run along the mesh's own edge
+    assert hit.reshape(48, 64)[inner].all()
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_retry_adds_no_false_hits(engine, rng):
+    # Rays that pass the caster's box but miss the caster stay misses
+    v, f = grid_mesh()
+    s = get_backend(engine).build(v, f)
+    o = rng.uniform(0, 6, (400, 3)) + [0, 0, 6.0]  # above the grid (z = 5)
+    d = rng.normal(size=(400, 3))
+    d[:, 2] = np.abs(d[:, 2])  # away from it
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    assert not s.occluded(o, d, 10.0).any()
+    # Just past the grid's outer edge (x = 6): still misses
+    o = np.tile([6.0 + 1e-3, 3.0, 8.0], (50, 1))
+    assert not s.occluded(o, np.tile([0, 0, -1.0], (50, 1)), 10.0).any()
