@@ -89,3 +89,41 @@ def test_shadow_boundary_moves_continuously():
     assert areas.min() > 80
     steps = np.abs(np.diff(areas))
     assert steps.max() <= 0.1 * areas.mean()  # no jump: no missing or extra band
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e5])
+def test_rays_through_grid_vertices_and_edges_find_the_caster(offset):
+    """Rays aimed exactly at the interior vertices and edges of the grid mesh."""
+    from reshadow.lights import Light
+
+    cam = Camera.look_at(
+        (offset, 4.0, offset + 3.0),
+        (offset, 1.0, offset),
+        fov=40,
+        width=32,
+        height=24,
+    )
+    mesh = reconstruct(square_depth(cam, (offset, 1.0, offset), 1.0), cam)
+    v, f = mesh.vertices, mesh.faces
+    # Interior edges are shared by two faces; boundary ones may graze past
+    edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), 1)
+    uniq, n = np.unique(edges, axis=0, return_counts=True)
+    inner = uniq[n == 2]
+    on_boundary = np.zeros(len(v), bool)
+    on_boundary[uniq[n == 1].ravel()] = True
+    inner = inner[~on_boundary[inner].any(1)]
+    verts = np.unique(inner.ravel())
+    targets = np.concatenate([v[verts], 0.5 * (v[inner[:, 0]] + v[inner[:, 1]])])
+    # Silhouette pixels have sliver triangles: keep targets a pixel inside
+    from scipy.spatial import cKDTree
+
+    edge_len = np.median(np.linalg.norm(v[inner[:, 0]] - v[inner[:, 1]], axis=1))
+    gap, _ = cKDTree(v[on_boundary]).query(targets)
+    targets = targets[gap > 2 * edge_len]
+    light = cam.to_camera(np.array([offset + 0.3, 6.0, offset + 0.2]))
+    # Receivers beyond each target on the line from the light through it
+    recv = targets + 0.5 * (targets - light)
+    blocked = shadow_fraction(
+        recv, mesh, [Light("point", position=tuple(light))], normals=None
+    )
+    assert blocked.size > 200 and np.all(blocked == 1.0)
