@@ -338,6 +338,8 @@ def run_frames(
     except (ValueError, ImportError) as exc:
         ctx.error("-scheduler", str(exc))
         return 1
+    if settings.get("parallel_frames"):
+        ctx.warning("-parallel-frames", "ignored: --scheduler runs the frames")
     if not frames:
         return rc
     show = settings.get("progress") or (err.isatty() and not settings.get("quiet"))

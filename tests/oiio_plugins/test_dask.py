@@ -241,6 +241,31 @@ def test_bad_frame_without_skip_stops(cluster, client, sequence, capsys):
     assert not (sequence / "dist.0001.exr").exists()
 
 
+def test_task_that_raises_is_reported_by_frame(
+    cluster, client, sequence, monkeypatch, capsys
+):
+    monkeypatch.setenv(SLOW_FRAME_ENV, "three:1:never")  # int('three') raises
+    rc = main(
+        [*_command("dist.#.exr"), "--skip-bad-frames"]
+        + ["--scheduler", cluster.scheduler_address]
+    )
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "6 of 6 frames failed, 0 done" in err
+    assert "reshadow ERROR: -scheduler : frame 5: ValueError: invalid literal" in err
+    assert not list(sequence.glob("dist.*"))
+
+
+def test_parallel_frames_gives_way(cluster, client, serial, sequence, capsys):
+    rc = main(
+        [*_command("dist.#.exr"), "--parallel-frames"]
+        + ["--scheduler", cluster.scheduler_address]
+    )
+    assert rc == 0
+    assert "-parallel-frames : ignored" in capsys.readouterr().err
+    assert _written(sequence, "dist") == serial
+
+
 def test_kill_worker_mid_frame(
     cluster, client, serial, sequence, tmp_path, monkeypatch, capsys
 ):
