@@ -369,6 +369,8 @@ def run_frames(
                 "-skip-bad-frames",
                 f"{len(failures)} of {len(frames)} frames failed, {done} done:{detail}",
             )
+    elif rc and settings.get("skip_bad_frames") and not settings.get("quiet"):
+        ctx.warning("-skip-bad-frames", "some frames failed (see the errors above)")
     return rc
 
 

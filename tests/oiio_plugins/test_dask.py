@@ -232,6 +232,20 @@ def test_bad_frame_is_reported_and_the_rest_written(
     assert _written(sequence, "dist") == expected
 
 
+def test_missing_frame_is_refused_before_the_cluster_runs(
+    cluster, client, serial, sequence, capsys
+):
+    (sequence / "b.0005.exr").unlink()
+    rc = main(
+        [*_command("dist.#.exr"), "--skip-bad-frames"]
+        + ["--scheduler", cluster.scheduler_address]
+    )
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "b.0005.exr: no such file" in err and "some frames failed" in err
+    assert _written(sequence, "dist") == {f: b for f, b in serial.items() if f != 5}
+
+
 def test_bad_frame_without_skip_stops(cluster, client, sequence, capsys):
     (sequence / "a.0001.exr").write_bytes(b"not an image")
     rc = main([*_command("dist.#.exr"), "--scheduler", cluster.scheduler_address])
