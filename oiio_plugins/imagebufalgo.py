@@ -165,6 +165,7 @@ def zcomposite_images(
     filter: str = "auto",
     epsilon: float | None = None,
     zeroisinf: bool = False,
+    supersample: int | None = None,
 ):
     """Depth-composite two DepthImages: A where it is nearer, antialiased.
 
@@ -179,6 +180,9 @@ def zcomposite_images(
         Tie tolerance (None: the core's default).
     zeroisinf : bool
         Depth 0 means no depth in the inputs (the result writes +inf).
+    supersample : int, optional
+        The n of the n x n sub-sample grid the inputs' minimum depths were
+        taken over (see :func:`reshadow.composite.zcomposite`).
 
     Returns
     -------
@@ -206,6 +210,7 @@ def zcomposite_images(
         filter=filter,
         epsilon=epsilon,
         sampling=camera.sampling if camera is not None else None,
+        supersample=supersample,
     )
     channels = {}
     if a.channels or b.channels:
@@ -221,11 +226,216 @@ def zcomposite_images(
     )
 
 
+# ---------------------------------------------------------------------------
+# zcomposite on ImageBufs without leaving OpenImageIO: zover in C++, then the
+# few pixels where it differs from the core (reshadow.composite.zover_fixes)
+
+#: Channels of the images the C++ path takes (the contract's plain layout).
+_PLAIN = ("R", "G", "B", "A", "Z")
+#: Tile edge of the rectangles the fixed pixels are read and written in.
+_RECT = 8
+
+
+def plain_depth_spec(spec) -> bool:
+    """True for a float RGBAZ image (no other channels) at the origin.
+
+    Such images composite on the C++ path of :func:`zcomposite_bufs`; others
+    (extra channels, half or integer pixels, data windows) take the numpy
+    path through :class:`reshadow.io.DepthImage`.
+    """
+    o = _oiio()
+    fmts = list(spec.channelformats) or [spec.format] * spec.nchannels
+    full = (spec.full_x, spec.full_y, spec.full_width, spec.full_height)
+    return (
+        tuple(spec.channelnames) == _PLAIN
+        and all(f.basetype == o.FLOAT for f in fmts)
+        and (spec.x, spec.y, spec.z, spec.depth) == (0, 0, 0, 1)
+        and full in ((0, 0, 0, 0), (0, 0, spec.width, spec.height))
+        and not spec.deep
+    )
+
+
+def _header(spec, source: str):
+    """Camera and lights of a depth image's header, as reshadow.io reads them."""
+    from types import SimpleNamespace
+
+    from reshadow import io as rio
+    from reshadow.lights import LightError, lights_from_json
+
+    attrs = rio._attr_dict(spec)
+    head = rio._header_json(attrs)
+    camera = rio._camera_from(attrs, head, source, spec.width, spec.height)
+    try:
+        lights = lights_from_json(
+            rio._get(attrs, head, "reshadow:lights"), source=source
+        )
+    except LightError as exc:
+        raise rio.DepthImageError(str(exc)) from None
+    h, w = spec.height, spec.width
+    return SimpleNamespace(
+        name=source, camera=camera, lights=lights, shape=(h, w), width=w, height=h
+    )
+
+
+def _rect_runs(idx, w, h):
+    """Rectangles (y0, y1, x0, x1) of runs of 8-pixel tiles holding `idx`,
+    and for each pixel of `idx` its rectangle's number."""
+    import numpy as np
+
+    t = _RECT
+    ntx = -(-w // t)
+    r, c = np.divmod(idx, w)
+    key = (r // t) * ntx + c // t
+    tiles, which = np.unique(key, return_inverse=True)
+    tb, tt = np.divmod(tiles, ntx)
+    # a new run where the band changes or a tile is skipped
+    start = np.r_[True, (np.diff(tb) != 0) | (np.diff(tt) != 1)]
+    run_of_tile = np.cumsum(start) - 1
+    first = np.flatnonzero(start)
+    last = np.r_[first[1:], tiles.size] - 1
+    y0 = tb[first] * t
+    rects = np.stack(
+        [y0, np.minimum(y0 + t, h), tt[first] * t, np.minimum((tt[last] + 1) * t, w)],
+        axis=1,
+    )
+    return rects, run_of_tile[which], r, c
+
+
+def _gather(buf, rects, rect_of, r, c, nch):
+    """Pixels (r, c) of `buf` (n, nch), read one rectangle at a time."""
+    import numpy as np
+
+    o = _oiio()
+    out = np.empty((r.size, nch), np.float32)
+    order = np.argsort(rect_of, kind="stable")
+    bounds = np.searchsorted(rect_of[order], np.arange(len(rects) + 1))
+    for k, (y0, y1, x0, x1) in enumerate(rects.tolist()):
+        sel = order[bounds[k] : bounds[k + 1]]
+        px = buf.get_pixels(o.FLOAT, o.ROI(x0, x1, y0, y1, 0, 1, 0, nch))
+        out[sel] = px.reshape(y1 - y0, x1 - x0, nch)[r[sel] - y0, c[sel] - x0]
+    return out
+
+
+def _scatter(buf, rects, rect_of, r, c, values):
+    """Write `values` (n, nch) at pixels (r, c) of `buf`, by rectangles."""
+    import numpy as np
+
+    o = _oiio()
+    nch = values.shape[1]
+    order = np.argsort(rect_of, kind="stable")
+    bounds = np.searchsorted(rect_of[order], np.arange(len(rects) + 1))
+    for k, (y0, y1, x0, x1) in enumerate(rects.tolist()):
+        sel = order[bounds[k] : bounds[k + 1]]
+        roi = o.ROI(x0, x1, y0, y1, 0, 1, 0, nch)
+        px = buf.get_pixels(o.FLOAT, roi).reshape(y1 - y0, x1 - x0, nch)
+        px[r[sel] - y0, c[sel] - x0] = values[sel]
+        if not buf.set_pixels(roi, px):
+            from reshadow.io import OIIOError
+
+            raise OIIOError(f"writing pixels: {buf.geterror()}")
+
+
+def zcomposite_bufs(
+    a,
+    b,
+    *,
+    filter: str = "auto",
+    epsilon: float | None = None,
+    supersample: int | None = None,
+    names: tuple[str, str] = ("A", "B"),
+):
+    """Depth composite of two plain float RGBAZ ImageBufs, mostly in C++.
+
+    ``ImageBufAlgo.zover`` composites every pixel by the point test; the
+    pixels where :func:`reshadow.composite.zcomposite` differs (crossings for
+    'auto', near-ties, NaN depth, partly covered pixels, pixels neither layer
+    covers) are found from the alpha and depth planes alone
+    (:func:`reshadow.composite.zover_fixes`) and rewritten. The result equals
+    :func:`zcomposite_images` on the same images bit for bit (the core's
+    default engine), and it never imports numba.
+
+    Parameters
+    ----------
+    a, b : ImageBuf
+        Images for which :func:`plain_depth_spec` holds, of the same size and
+        view (checked when both carry a camera).
+    filter : {'auto', 'none'}
+    epsilon : float, optional
+    supersample : int, optional
+        As for :func:`reshadow.composite.zcomposite`.
+    names : (str, str)
+        The inputs' names, for messages.
+
+    Returns
+    -------
+    ImageBuf
+        A's metadata (as ``zover`` copies it), with B's lights added.
+
+    Raises
+    ------
+    ValueError
+        Negative depth (``reshadow.io`` names the file instead: callers may
+        fall back to :func:`zcomposite_images` for its message), options.
+    DepthImageError, ViewMismatchError
+        Depth NaN at every pixel; different sizes or views.
+    """
+    import numpy as np
+
+    from reshadow.composite import zover_fixes
+    from reshadow.lights import lights_to_json
+
+    o = _oiio()
+    ha = _header(a.spec(), names[0])
+    hb = _header(b.spec(), names[1])
+    _check_pair(ha, hb)
+    camera = ha.camera if ha.camera is not None else hb.camera
+    h, w = ha.shape
+    planes = []
+    for buf, name in ((a, names[0]), (b, names[1])):
+        # alpha and depth only: the colour is read at the fixed pixels
+        p = buf.get_pixels(o.FLOAT, o.ROI(0, w, 0, h, 0, 1, 3, 5))
+        if p is None or buf.has_error:
+            from reshadow.io import OIIOError
+
+            raise OIIOError(f"{name}: could not read pixels: {buf.geterror()}")
+        p = p.reshape(h, w, 2)
+        if np.isnan(p[0, 0, 1]) and np.isnan(p[..., 1]).all():
+            from reshadow.io import DepthImageError
+
+            raise DepthImageError(f"{name}: depth is NaN at every pixel")
+        planes.append(p)
+    (pa, pb) = planes
+    result = o.ImageBufAlgo.zover(a, b)
+    if result.has_error:
+        from reshadow.io import OIIOError
+
+        raise OIIOError(f"zover of {names[0]}, {names[1]}: {result.geterror()}")
+    state = {}
+
+    def colours(idx):
+        state["rects"] = rects = _rect_runs(idx, w, h)
+        return _gather(a, *rects, 4), _gather(b, *rects, 4)
+
+    idx, rgba, z = zover_fixes(
+        pa[..., 0], pa[..., 1], pb[..., 0], pb[..., 1], colours,
+        filter=filter, epsilon=epsilon, supersample=supersample,
+        sampling=camera.sampling if camera is not None else None,
+    )  # fmt: skip
+    if idx.size:
+        _scatter(result, *state["rects"], np.concatenate([rgba, z[:, None]], 1))
+    if hb.lights:
+        lights = _merged_lights(ha, hb)
+        if len(lights) > len(ha.lights):
+            result.specmod().attribute("reshadow:lights", lights_to_json(lights))
+    return result
+
+
 def zcomposite(
     *args,
     filter: str = "auto",
     epsilon: float | None = None,
     zeroisinf: bool = False,
+    supersample: int | None = None,
     roi=None,
     nthreads: int = 0,
 ):
@@ -233,6 +443,9 @@ def zcomposite(
 
     ``zcomposite(A, B, ...) -> ImageBuf`` or ``zcomposite(dst, A, B, ...) -> bool``.
     See :func:`zcomposite_images` for the parameters; `roi` crops the result.
+    Plain float RGBAZ images take :func:`zcomposite_bufs` (OIIO's ``zover``
+    in C++ and a few fixed pixels), others the numpy core; the pixels are the
+    same.
 
     Raises
     ------
@@ -243,11 +456,54 @@ def zcomposite(
     def compute(A, B):
         from reshadow.io import to_imagebuf
 
+        fast = _fast_pair(A, B, filter, zeroisinf)
+        if fast is not None:
+            return fast(epsilon=epsilon, supersample=supersample)
         a = _as_depth(A, "A", zeroisinf)
         b = _as_depth(B, "B", zeroisinf)
-        return to_imagebuf(zcomposite_images(a, b, filter=filter, epsilon=epsilon))
+        return to_imagebuf(
+            zcomposite_images(
+                a, b, filter=filter, epsilon=epsilon, supersample=supersample
+            )
+        )
 
     return _dispatch(args, 2, compute, roi)
+
+
+def _fast_pair(A, B, filter, zeroisinf, names=("A", "B")):
+    """A call of :func:`zcomposite_bufs` for A and B, or None where it does not
+    apply (then the DepthImage path runs, and gives its own messages)."""
+    o = _oiio()
+    if zeroisinf or filter not in ("auto", "none"):
+        return None
+    for buf in (A, B):
+        if not isinstance(buf, o.ImageBuf) or not plain_depth_spec(buf.spec()):
+            return None
+    names = (_name(A, names[0]), _name(B, names[1]))
+
+    def run(**kw):
+        from reshadow.io import DepthImageError
+
+        try:
+            return zcomposite_bufs(A, B, filter=filter, names=names, **kw)
+        except DepthImageError:
+            raise
+        except ValueError as exc:
+            if "negative depth" not in str(exc):
+                raise
+            return None  # reshadow.io names the file: let it say so
+
+    def call(**kw):
+        result = run(**kw)
+        if result is None:
+            from reshadow.io import from_imagebuf, to_imagebuf
+
+            a = from_imagebuf(A, source=names[0])
+            b = from_imagebuf(B, source=names[1])
+            return to_imagebuf(zcomposite_images(a, b, filter=filter, **kw))
+        return result
+
+    return call
 
 
 def porter_duff_images(a, b, op: str = "over"):

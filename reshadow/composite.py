@@ -93,7 +93,9 @@ when `zeroisinf` (as ``zover`` leaves it).
 
 from __future__ import annotations
 
+import importlib.util
 import logging
+import sys
 from collections.abc import Sequence
 from typing import Literal
 
@@ -127,9 +129,12 @@ __all__ = [
     "under_atop",
     "xor",
     "ZFILTERS",
+    "ENGINES",
+    "AUTO_SPARSE_PIXELS",
     "zcomposite",
     "zcomposite_many",
     "zcoverage",
+    "zover_fixes",
 ]
 
 log = logging.getLogger(__name__)
@@ -509,16 +514,504 @@ def _kernels():
     return _composite_numba
 
 
+#: Engines of :func:`zcomposite`.
+ENGINES = ("auto", "numba", "sparse", "numpy")
+
+#: Pixels the 'auto' engine composites without numba in one process before it
+#: pays numba's start-up: importing numba and loading the cached kernels costs
+#: about as much as the sparse engine's extra time per pixel over the fused
+#: kernels on this many pixels (``examples/bench_composite.py`` measures both).
+#: Renting until the cost of renting equals the price of buying spends at
+#: most twice the better of the two choices, whatever the number of calls.
+AUTO_SPARSE_PIXELS = 40_000_000
+
+_state = {"uncompiled_pixels": 0}
+
+
+def _auto_engine(mode: int, npix: int) -> str:
+    """The engine 'auto' picks for one call of `npix` pixels (see zcomposite)."""
+    if "reshadow._composite_numba" in sys.modules:
+        return "numba"  # compiled and loaded already: the fastest
+    if not _have_numba():
+        return "sparse"
+    if mode in (1, 2):
+        return "numba"  # no sparse form: the numpy reference is far slower
+    if _state["uncompiled_pixels"] + npix > AUTO_SPARSE_PIXELS:
+        return "numba"
+    return "sparse"
+
+
 def _have_numba() -> bool:
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    # find_spec does not import: importing numba alone costs ~0.5 s
+    return importlib.util.find_spec("numba") is not None
+
+
+# ---------------------------------------------------------------------------
+# sparse engine: numpy, no numba; the 'auto' kernel's exact arithmetic only
+# at the few pixels where it can differ from a plain point-test composite
+
+#: Tile edge, in pixels, of the sparse engine's culling: smaller tiles cull
+#: more tightly, larger ones reduce faster (8 is the measured optimum at 1080p).
+_TILE = 8
+#: Relative slack of the culling bound over the kernel's own test: covers the
+#: float32 rounding of the tile reductions (a few ulp, ~1e-7), so that culled
+#: tiles never hold a pixel the float64 kernel would refine.
+_CULL_SLACK = 1e-6
+
+
+def _tile_reduce(x, op, t=_TILE):
+    """``op.reduce`` of a 2-D array over t x t tiles (edge tiles may be smaller)."""
+    h, w = x.shape
+    nh, rh = divmod(h, t)
+    parts = []
+    if nh:
+        parts.append(op.reduce(x[: nh * t].reshape(nh, t, w), axis=1))
+    if rh:
+        parts.append(op.reduce(x[nh * t :], axis=0, keepdims=True))
+    rows = parts[0] if len(parts) == 1 else np.concatenate(parts)
+    nw, rw = divmod(w, t)
+    parts = []
+    if nw:
+        parts.append(op.reduce(rows[:, : nw * t].reshape(len(rows), nw, t), axis=2))
+    if rw:
+        parts.append(op.reduce(rows[:, nw * t :], axis=1, keepdims=True))
+    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+
+
+def _dilate_tiles(x):
+    """Maximum over each tile and its 8 neighbours (NaN propagates)."""
+    p = np.pad(x, 1, mode="edge")
+    h, w = x.shape
+    out = p[1:-1, 1:-1].copy()
+    for i in range(3):
+        for j in range(3):
+            np.maximum(out, p[i : i + h, j : j + w], out=out)
+    return out
+
+
+def _candidates(aa, za, ab, zb, mode, rtol, atol, margin, zeroisinf,
+                zover_depth=False):  # fmt: skip
+    """Pixels (flat indices) where a point-test composite may differ from the kernel.
+
+    A superset of: the pixels the 'auto' kernel refines (its `near` test), the
+    near-ties and NaN or (with `zeroisinf`) zero depths, where the tie and
+    no-depth rules matter, and the pixels where either layer is partly
+    covered, where ``A + (1 - alpha) B`` in the image's precision is not the
+    kernel's float64 mix rounded once. With `zover_depth`, also the pixels
+    where neither layer covers (alpha <= 0) and the depths differ, where OIIO's
+    ``zover`` writes the farther depth. Also returns the negative-depth counts.
+    """
+    h, w = za.shape
+    # 1. Tiles: bounds from a few reductions (NaN propagates through maximum,
+    # fmin skips it)
+    a_max = _tile_reduce(za, np.maximum)
+    a_min = _tile_reduce(za, np.fmin)
+    b_max = _tile_reduce(zb, np.maximum)
+    b_min = _tile_reduce(zb, np.fmin)
+    with np.errstate(invalid="ignore", over="ignore"):
+        d = np.subtract(za, zb)
+        np.abs(d, out=d)
+        d_min = _tile_reduce(d, np.fmin)  # both-finite pixels only: inf - inf is NaN
+        # 0 < alpha < 1 (or NaN) in either layer: |alpha - 1/2| < 1/2
+        p = np.subtract(aa, 0.5, out=d if d.dtype == aa.dtype else None)
+        np.abs(p, out=p)
+        q = np.abs(np.subtract(ab, 0.5, dtype=p.dtype))
+        np.minimum(p, q, out=p)
+        del q
+        part = ~(_tile_reduce(p, np.minimum) >= 0.5)
+        del p, d
+        neg = (
+            int(np.count_nonzero(za < 0)) if np.fmin.reduce(a_min, None) < 0 else 0,
+            int(np.count_nonzero(zb < 0)) if np.fmin.reduce(b_min, None) < 0 else 0,
+        )
+        if zover_depth:
+            # neither layer covers somewhere, and not both without depth
+            bare = _tile_reduce(aa, np.fmin) <= 0
+            bare &= _tile_reduce(ab, np.fmin) <= 0
+            part |= bare & ~((a_min == np.inf) & (b_min == np.inf))
+        tol = np.maximum(atol, rtol * np.maximum(a_max, b_max))
+        if mode == 3:
+            # the kernel's skip test: |zA - zB| > tol + margin * s, with s the sum
+            # of the 8 raw neighbour differences, each at most the range of its
+            # layer over the tile and its neighbours
+            spread = _dilate_tiles(a_max - a_min) + _dilate_tiles(b_max - b_min)
+            bound = tol + (4.0 * margin) * spread
+        else:
+            bound = tol  # the point test: only ties matter
+        # a tile without a pixel where both layers have depth has no crossing
+        # and no tie; a NaN bound (a neighbour tile without depth) keeps it
+        close = np.isfinite(d_min)
+        close &= ~(d_min * (1 - _CULL_SLACK) > bound * (1 + _CULL_SLACK))
+        close |= np.isnan(a_max) | np.isnan(b_max)
+        if zeroisinf:
+            close |= (a_min == 0) | (b_min == 0)
+    ty, tx = np.nonzero(close | part)
+    if ty.size == 0:
+        return np.empty(0, np.intp), neg
+    # 2. Pixels of those tiles, with a one-pixel halo (clamped at the border,
+    # as the kernel clamps): the kernel's own tests, in float64
+    t = _TILE
+    k = np.arange(-1, t + 1)
+    rows = np.clip(ty[:, None] * t + k, 0, h - 1)[:, :, None]
+    cols = np.clip(tx[:, None] * t + k, 0, w - 1)[:, None, :]
+    zab = za[rows, cols].astype(np.float64)
+    zbb = zb[rows, cols].astype(np.float64)
+    ra = zab[:, 1:-1, 1:-1]
+    rb = zbb[:, 1:-1, 1:-1]
+    a0 = _zval_v(ra, zeroisinf)
+    b0 = _zval_v(rb, zeroisinf)
+    inner = rows[:, 1:-1], cols[:, :, 1:-1]
+    va = aa[inner]
+    vb = ab[inner]
+    with np.errstate(invalid="ignore", over="ignore"):
+        tol = _pymax(atol, rtol * _pymax(a0, b0))
+        gap = np.abs(a0 - b0)
+        keep = gap <= tol  # ties
+        if mode == 3:
+            s = np.abs(zab[:, 1:-1, 2:] - ra) + np.abs(ra - zab[:, 1:-1, :-2])
+            s += np.abs(zab[:, 2:, 1:-1] - ra) + np.abs(ra - zab[:, :-2, 1:-1])
+            s += np.abs(zbb[:, 1:-1, 2:] - rb) + np.abs(rb - zbb[:, 1:-1, :-2])
+            s += np.abs(zbb[:, 2:, 1:-1] - rb) + np.abs(rb - zbb[:, :-2, 1:-1])
+            near = ~(gap > tol + margin * s) & (a0 < np.inf) & (b0 < np.inf)
+            near &= (va >= OPAQUE_ALPHA) & (vb >= OPAQUE_ALPHA)
+            keep |= near
+        keep |= np.isnan(ra) | np.isnan(rb)
+        if zeroisinf:
+            keep |= (ra == 0) | (rb == 0)
+        keep |= ~(np.abs(va - 0.5) >= 0.5) | ~(np.abs(vb - 0.5) >= 0.5)
+        if zover_depth:
+            keep |= (va <= 0) & (vb <= 0) & (ra != rb)
+    # pixels of edge tiles beyond the image are clamped copies: not kept
+    keep &= (ty[:, None, None] * t + k[1:-1, None] < h) & (
+        tx[:, None, None] * t + k[None, 1:-1] < w
+    )
+    n, i, j = np.nonzero(keep)
+    return (ty[n] * t + i) * w + tx[n] * t + j, neg
+
+
+def _pymax(a, b):
+    # Python's (and numba's) max(a, b): b only if b > a, so NaN in b loses
+    return np.where(b > a, b, a)
+
+
+def _pymin(a, b):
+    # Python's (and numba's) min(a, b): b only if b < a
+    return np.where(b < a, b, a)
+
+
+def _zval_v(v, zeroisinf):
+    v = np.asarray(v, np.float64).copy()
+    bad = v != v
+    if zeroisinf:
+        bad |= v == 0
+    v[bad] = np.inf
+    return v
+
+
+def _front_v(a, b, rtol, atol):
+    # _composite_numba._front, elementwise
+    with np.errstate(invalid="ignore", over="ignore"):
+        close = (a < np.inf) & (a - b <= _pymax(atol, rtol * a))
+    return (a < b) | (a == b) | close
+
+
+def _slope_v(zm, z0, zp):
+    # _composite_numba._slope, elementwise (NaN: an invalid neighbour)
+    vm = zm == zm
+    vp = zp == zp
+    with np.errstate(invalid="ignore", over="ignore"):
+        dm = z0 - zm
+        dp = zp - z0
+        adm = np.abs(dm)
+        adp = np.abs(dp)
+        agree = (dm * dp > 0) & (adp <= SLOPE_AGREEMENT * adm)
+        agree &= adm <= SLOPE_AGREEMENT * adp
+        both = np.where(agree, 0.5 * (dm + dp), np.where(adp < adm, dp, dm))
+    return np.where(vm & vp, both, np.where(vp, dp, np.where(vm, dm, 0.0)))
+
+
+def _area_below_v(c0, a, b):
+    # _composite_numba._area_below, elementwise
+    a = np.abs(a)
+    b = np.abs(b)
+    hi = _pymax(a, b)
+    lo = _pymin(a, b)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        u = 0.5 * (hi + lo) - np.abs(c0)
+        corner = u * u / (2.0 * hi * lo)
+        band = (u - 0.5 * lo) / hi
+        h = np.where(u <= 0.0, 0.0, np.where(u <= lo, corner, band))
+    h = np.where((hi == 0.0) & (c0 == 0.0), 0.5, h)
+    h = np.where(0.5 < h, 0.5, h)  # numba's min(h, 0.5): NaN stays
+    return np.where(c0 < 0, 1.0 - h, h)
+
+
+def _tied_v(x, y, rtol, atol):
+    # _composite_numba._tied, elementwise
+    with np.errstate(invalid="ignore"):
+        tied = np.abs(x - y) <= _pymax(atol, rtol * _pymax(x, y))
+    return (x != x) | (y != y) | tied
+
+
+def _exact_at(alpha_a, za, alpha_b, zb, idx, col_a, col_b, mode, rtol, atol, k,
+              shift, zeroisinf):  # fmt: skip
+    """The fused kernels' beta, colour and depth at flat pixel indices `idx`.
+
+    `alpha_a`, `za`, `alpha_b`, `zb` are whole (M, N) planes (the estimate
+    reads neighbours); `col_a`, `col_b` the (n, 4) colours at `idx`. The same
+    float64 operations, in the same order, as
+    :func:`reshadow._composite_numba.zcomp_auto` (mode 3) or the point test of
+    :func:`reshadow._composite_numba.zcomp` (mode 0), vectorised over the
+    pixels: the results are bit-identical.
+    """
+    h, w = za.shape
+    r, c = np.divmod(idx, w)
+    ra = za[r, c].astype(np.float64)
+    rb = zb[r, c].astype(np.float64)
+    a0 = _zval_v(ra, zeroisinf)
+    b0 = _zval_v(rb, zeroisinf)
+    beta = _front_v(a0, b0, rtol, atol).astype(np.float64)
+    aa = alpha_a[r, c]
+    ab = alpha_b[r, c]
+    if mode == 3:
+        rm, rp = np.maximum(r - 1, 0), np.minimum(r + 1, h - 1)
+        cm, cp = np.maximum(c - 1, 0), np.minimum(c + 1, w - 1)
+        with np.errstate(invalid="ignore", over="ignore"):
+            s = np.abs(za[r, cp] - ra) + np.abs(ra - za[r, cm])
+            s += np.abs(za[rp, c] - ra) + np.abs(ra - za[rm, c])
+            s += np.abs(zb[r, cp] - rb) + np.abs(rb - zb[r, cm])
+            s += np.abs(zb[rp, c] - rb) + np.abs(rb - zb[rm, c])
+            tol = _pymax(atol, rtol * _pymax(a0, b0))
+            near = ~(np.abs(a0 - b0) > tol + (k + abs(shift) + 0.5) * s)
+        near &= (a0 < np.inf) & (b0 < np.inf)
+        near &= (aa >= OPAQUE_ALPHA) & (ab >= OPAQUE_ALPHA)
+        sel = np.flatnonzero(near)
+        if sel.size:
+            beta[sel] = _estimate_at(
+                alpha_a, za, alpha_b, zb, r[sel], c[sel], a0[sel], b0[sel], tol[sel],
+                beta[sel], rtol, atol, k, shift, zeroisinf,
+            )  # fmt: skip
+    # beta (A over B) + (1 - beta) (B over A), as _composite_numba._store
+    aa = aa.astype(np.float64)
+    ab = ab.astype(np.float64)
+    ka = 1.0 - (1.0 - beta) * _pymin(_pymax(ab, 0.0), 1.0)
+    kb = 1.0 - beta * _pymin(_pymax(aa, 0.0), 1.0)
+    rgba = ka[:, None] * np.asarray(col_a, np.float64)
+    rgba += kb[:, None] * np.asarray(col_b, np.float64)
+    ca = aa > 0
+    cb = ab > 0
+    zo = _pymin(np.where(ca | ~cb, a0, np.inf), np.where(cb | ~ca, b0, np.inf))
+    if zeroisinf:
+        zo[zo == np.inf] = 0.0
+    return beta, rgba, zo
+
+
+def _opaque_v(z, alpha, r, c, zeroisinf):
+    # _composite_numba._opaque_at, elementwise: NaN outside or not opaque
+    h, w = z.shape
+    inside = (r >= 0) & (r < h) & (c >= 0) & (c < w)
+    rr = np.clip(r, 0, h - 1)
+    cc = np.clip(c, 0, w - 1)
+    v = _zval_v(z[rr, cc], zeroisinf)
+    ok = inside & (v < np.inf) & (alpha[rr, cc] >= OPAQUE_ALPHA)
+    return np.where(ok, v, np.nan)
+
+
+def _estimate_at(aa, za, ab, zb, r, c, a0, b0, tol, point, rtol, atol, k, shift, zi):
+    """The crossing estimate of zcomp_auto at pixels (r, c) that pass `near`."""
+    al = _opaque_v(za, aa, r, c - 1, zi)
+    ar = _opaque_v(za, aa, r, c + 1, zi)
+    au = _opaque_v(za, aa, r - 1, c, zi)
+    ad = _opaque_v(za, aa, r + 1, c, zi)
+    bl = _opaque_v(zb, ab, r, c - 1, zi)
+    br = _opaque_v(zb, ab, r, c + 1, zi)
+    bu = _opaque_v(zb, ab, r - 1, c, zi)
+    bd = _opaque_v(zb, ab, r + 1, c, zi)
+    gax = _slope_v(al, a0, ar)
+    gay = _slope_v(au, a0, ad)
+    gbx = _slope_v(bl, b0, br)
+    gby = _slope_v(bu, b0, bd)
+    with np.errstate(invalid="ignore", over="ignore"):
+        fx = gax - gbx
+        fy = gay - gby
+        f0 = (a0 + k * (np.abs(gax) + np.abs(gay))) - (
+            b0 + k * (np.abs(gbx) + np.abs(gby))
+        )
+        f0 += shift * (fx + fy)
+        whole = np.abs(a0 - b0) <= tol
+    for x, y in ((al, bl), (ar, br), (au, bu), (ad, bd)):
+        whole &= _tied_v(x, y, rtol, atol)
+    e = _area_below_v(f0, fx, fy)
+    return np.where(whole, 1.0, np.where(e == e, e, point))
+
+
+def _sparse(A, za, B, zb, mode, rtol, atol, k, shift, zeroisinf, out_rgba, out_z,
+            want_beta, cdtype, zdtype):  # fmt: skip
+    """engine='sparse': a point-test composite, then the exact kernel where needed."""
+    aa = A[..., 3]
+    ab = B[..., 3]
+    margin = k + abs(shift) + 0.5
+    idx, neg = _candidates(aa, za, ab, zb, mode, rtol, atol, margin, zeroisinf)
+    for name, n in (("a_z", neg[0]), ("b_z", neg[1])):
+        if n:
+            raise ValueError(f"`{name}` has {n} pixel(s) with negative depth")
+    # exact values first: `out` may alias an input
+    h, w = za.shape
+    r, c = np.divmod(idx, w)
+    beta_i, rgba_i, z_i = _exact_at(
+        aa, za, ab, zb, idx, A[r, c], B[r, c], mode, rtol, atol, k, shift, zeroisinf
+    )
+    count("composite_exact_pixels", idx.size)
+    h, w = za.shape
+    with np.errstate(invalid="ignore"):
+        front = za <= zb  # exact away from ties, NaN and zeroisinf zeros
+    beta = front.astype(np.float64) if want_beta else None
+    # colour: A + (1 - alpha_A) B where A wins, (1 - alpha_B) A + B elsewhere;
+    # exact wherever the winner's alpha is 0 or 1 (one rounding, as the kernel)
+    one = cdtype.type(1)
+    fa = np.where(front, one, one - np.clip(ab, 0, 1).astype(cdtype))
+    fb = np.where(front, one - np.clip(aa, 0, 1).astype(cdtype), one)
+    ca = aa > 0
+    cb = ab > 0
+    # depth: the nearest of the layers that cover the pixel (alpha > 0), else
+    # the nearer of the two; NaN and zeroisinf zeros are refined above
+    zo = _pymin(
+        np.where(ca | ~cb, za, np.inf).astype(zdtype, copy=False),
+        np.where(cb | ~ca, zb, np.inf).astype(zdtype, copy=False),
+    )
+    if zeroisinf:
+        zo[zo == np.inf] = 0
+    if out_z is None:
+        out_z = zo
+    else:
+        out_z[...] = zo
+    if out_rgba is None:
+        out_rgba = np.empty(A.shape, cdtype)
+    tmp = np.multiply(B, fb[..., None], dtype=cdtype)
+    np.multiply(A, fa[..., None], out=out_rgba)
+    out_rgba += tmp
+    del tmp
+    # scatter the exact pixels back
+    out_rgba[r, c] = rgba_i
+    out_z[r, c] = z_i
+    if want_beta:
+        beta[r, c] = beta_i
+    return out_rgba, out_z, beta
 
 
 # ---------------------------------------------------------------------------
 # public depth composite
+
+
+def _settings(filter, epsilon, sampling, depth_rule, supersample):
+    """(mode, rtol, atol, k, shift) of the kernels from the public options."""
+    filter = validate_method(filter, ZFILTERS, "filter")
+    sampling = validate_method(
+        "center" if sampling is None else sampling, _SAMPLINGS, "sampling"
+    )
+    depth_rule = validate_method(depth_rule, _DEPTH_RULES, "depth_rule")
+    rtol, atol = _tolerances(epsilon)
+    # centre of the pixel's footprint relative to its depth: the minimum sits
+    # half a pixel per axis towards the nearest corner; a point sample at the
+    # pixel's corner (Duff) sits half a pixel before the centre on each axis
+    if supersample is None:
+        k = MIN_DEPTH_OFFSET
+    elif (
+        isinstance(supersample, (int, np.integer))
+        and not isinstance(supersample, bool)
+        and supersample >= 1
+    ):
+        # an n x n stratified grid's outermost samples: (n - 1) / (2n)
+        k = (supersample - 1) / (2.0 * supersample)
+    else:
+        raise ValueError(f"`supersample` must be an integer >= 1, got {supersample!r}")
+    k = k if depth_rule == "min" else 0.0
+    shift = 0.5 if (depth_rule == "point" and sampling == "corner") else 0.0
+    return _MODE[filter], rtol, atol, k, shift
+
+
+def zover_fixes(
+    alpha_a,
+    a_z,
+    alpha_b,
+    b_z,
+    colours,
+    *,
+    filter: Literal["auto", "none"] = "auto",
+    epsilon: float | tuple[float, float] | None = None,
+    sampling: Literal["center", "corner"] | None = None,
+    depth_rule: Literal["min", "point"] = "min",
+    supersample: int | None = None,
+):
+    """The pixels where OIIO's ``zover`` differs from :func:`zcomposite`, fixed.
+
+    ``ImageBufAlgo.zover`` is the point test in float32 (the first image wins
+    where its depth is smaller or equal): it equals ``zcomposite`` bit for bit
+    except near crossings ('auto' blends there), at near-ties, NaN depths,
+    partly covered pixels (its float32 mix rounds twice) and where neither
+    layer covers the pixel (it keeps the farther depth). This finds those
+    pixels from the alpha and depth planes alone and computes their values,
+    so that a caller holding the images in OpenImageIO can run ``zover`` in
+    C++ and patch a few pixels (``oiio_plugins.imagebufalgo`` does).
+
+    Parameters
+    ----------
+    alpha_a, alpha_b : array_like of shape (M, N)
+        The layers' alpha.
+    a_z, b_z : array_like of shape (M, N)
+        Their depths (+inf or NaN: no depth).
+    colours : callable
+        ``colours(idx) -> (rgba_a, rgba_b)``: the two layers' premultiplied
+        RGBA, shape (n, 4) each, at the flat pixel indices `idx` (row-major).
+    filter : {'auto', 'none'}
+    epsilon, sampling, depth_rule, supersample
+        As for :func:`zcomposite`.
+
+    Returns
+    -------
+    idx : ndarray of intp, shape (n,)
+        Sorted flat indices of the pixels to replace.
+    rgba : ndarray of float32, shape (n, 4)
+    z : ndarray of float32, shape (n,)
+
+    Raises
+    ------
+    ValueError
+        For an unknown option, mismatched shapes or negative depth.
+    """
+    mode, rtol, atol, k, shift = _settings(
+        filter, epsilon, sampling, depth_rule, supersample
+    )
+    if mode not in (0, 3):
+        raise ValueError(f"`filter` must be 'auto' or 'none', got {filter!r}")
+    arrays = []
+    for name, x in (("alpha_a", alpha_a), ("a_z", a_z), ("alpha_b", alpha_b),
+                    ("b_z", b_z)):  # fmt: skip
+        x = np.asarray(x)
+        if x.ndim != 2 or x.size == 0 or x.shape != np.shape(a_z):
+            raise ValueError(
+                f"`{name}` must be a non-empty 2-D array of shape "
+                f"{np.shape(a_z)}, got shape {x.shape}"
+            )
+        arrays.append(x.astype(float_type(x.dtype), copy=False))
+    aa, za, ab, zb = arrays
+    idx, neg = _candidates(
+        aa, za, ab, zb, mode, rtol, atol, k + abs(shift) + 0.5, False,
+        zover_depth=True,
+    )  # fmt: skip
+    for name, n in (("a_z", neg[0]), ("b_z", neg[1])):
+        if n:
+            raise ValueError(f"`{name}` has {n} pixel(s) with negative depth")
+    count("composite_pixels", za.size)
+    count("composite_exact_pixels", idx.size)
+    if idx.size == 0:
+        return idx, np.empty((0, 4), np.float32), np.empty(0, np.float32)
+    idx = np.sort(idx)
+    col_a, col_b = colours(idx)
+    _, rgba, z = _exact_at(
+        aa, za, ab, zb, idx, col_a, col_b, mode, rtol, atol, k, shift, False
+    )
+    return idx, rgba.astype(np.float32), z.astype(np.float32)
 
 
 def _run(
@@ -537,42 +1030,25 @@ def _run(
     engine,
     want_beta,
 ):
-    filter = validate_method(filter, ZFILTERS, "filter")
-    sampling = validate_method(
-        "center" if sampling is None else sampling, _SAMPLINGS, "sampling"
+    engine = validate_method(engine, ENGINES, "engine")
+    mode, rtol, atol, k, shift = _settings(
+        filter, epsilon, sampling, depth_rule, supersample
     )
-    depth_rule = validate_method(depth_rule, _DEPTH_RULES, "depth_rule")
-    engine = validate_method(engine, ("auto", "numba", "numpy"), "engine")
-    rtol, atol = _tolerances(epsilon)
     A, za, B, zb, cdtype, zdtype = _prepare(a_rgba, a_z, b_rgba, b_z)
     shape = A.shape[:2]
-    mode = _MODE[filter]
-    # centre of the pixel's footprint relative to its depth: the minimum sits
-    # half a pixel per axis towards the nearest corner; a point sample at the
-    # pixel's corner (Duff) sits half a pixel before the centre on each axis
-    if supersample is None:
-        k = MIN_DEPTH_OFFSET
-    elif (
-        isinstance(supersample, (int, np.integer))
-        and not isinstance(supersample, bool)
-        and supersample >= 1
-    ):
-        # an n x n stratified grid's outermost samples: (n - 1) / (2n)
-        k = (supersample - 1) / (2.0 * supersample)
-    else:
-        raise ValueError(f"`supersample` must be an integer >= 1, got {supersample!r}")
-    k = k if depth_rule == "min" else 0.0
-    shift = 0.5 if (depth_rule == "point" and sampling == "corner") else 0.0
 
     out_rgba, out_z = (None, None) if out is None else out
     out_rgba = _check_out(out_rgba, A.shape, cdtype, "out[0]")
     out_z = _check_out(out_z, shape, zdtype, "out[1]")
     if engine == "auto":
-        engine = "numba" if _have_numba() else "numpy"
+        engine = _auto_engine(mode, shape[0] * shape[1])
+    if engine == "sparse" and mode in (1, 2):
+        engine = "numpy"  # the neighbour-counting filters have no sparse form
     count("composite_pixels", shape[0] * shape[1])
     log.debug("zcomposite: filter %s, engine %s, %dx%d", filter, engine, *shape[::-1])
 
     if engine == "numpy":
+        _state["uncompiled_pixels"] += shape[0] * shape[1]
         for name, z in (("a_z", za), ("b_z", zb)):
             with np.errstate(invalid="ignore"):
                 neg = int(np.count_nonzero(np.asarray(z, np.float64) < 0))
@@ -590,6 +1066,24 @@ def _run(
             out_z[...] = z
             z = out_z
         return rgba, z, beta
+
+    if engine == "sparse":
+        _state["uncompiled_pixels"] += shape[0] * shape[1]
+        A = np.asarray(A, dtype=cdtype)
+        B = np.asarray(B, dtype=cdtype)
+        za = np.asarray(za, dtype=zdtype)
+        zb = np.asarray(zb, dtype=zdtype)
+        for arr_out in (out_rgba, out_z):
+            # the point-test pass writes `out` before the exact pass reads
+            # the inputs' neighbours: an aliased input must be copied first
+            if arr_out is not None and any(
+                np.shares_memory(arr_out, x) for x in (A, B, za, zb)
+            ):
+                A, B, za, zb = A.copy(), B.copy(), za.copy(), zb.copy()
+        return _sparse(
+            A, za, B, zb, mode, rtol, atol, k, shift, zeroisinf,
+            out_rgba, out_z, want_beta, np.dtype(cdtype), np.dtype(zdtype),
+        )  # fmt: skip
 
     kernels = _kernels()
     A = np.ascontiguousarray(A, dtype=cdtype)

@@ -37,24 +37,59 @@ _PD_OPS = (
     section=_SECTION,
     help="Antialiased depth composite of the top n images, A (first read) in "
     "front where nearer; like Nuke's ZMerge for n > 2 "
-    "(options: filter=auto, epsilon=, zeroisinf=0, n=2) "
-    "filter=auto|none|corner|center (none = --zover)",
+    "(options: filter=auto, epsilon=, zeroisinf=0, supersample=, n=2) "
+    "filter=auto|none|corner|center (none = --zover); supersample=N: the "
+    "inputs' depths are minima over N x N sub-samples",
 )
 def _zcomposite(op, *images):
-    from oiio_plugins.imagebufalgo import zcomposite_images
-
     filt = op.options.get_str("filter", "auto")
     epsilon = op.options.get_float("epsilon", None)
     zeroisinf = op.options.get_bool("zeroisinf", False)
+    supersample = op.options.get_int("supersample", None)
+    if len(images) > 1 and all(_plain(img) for img in images):
+        result = _zcomposite_bufs(images, filt, epsilon, zeroisinf, supersample)
+        if result is not None:
+            return result
+    from oiio_plugins.imagebufalgo import zcomposite_images
+
     layers = [img.depth() for img in images]
     result = layers[0]
     for layer in layers[1:]:
         # folds from the first: ties go to the earliest layer
         result = zcomposite_images(
-            result, layer, filter=filt, epsilon=epsilon, zeroisinf=zeroisinf
+            result,
+            layer,
+            filter=filt,
+            epsilon=epsilon,
+            zeroisinf=zeroisinf,
+            supersample=supersample,
         )
     if len(layers) == 1:
         result = result.copy()
+    return result
+
+
+def _plain(img) -> bool:
+    """True if `img` is (or will read as) a plain float RGBAZ ImageBuf."""
+    if img.primary != "buf" or img.zeroisinf or img.depth_path is not None:
+        return False
+    from oiio_plugins.imagebufalgo import plain_depth_spec
+
+    return plain_depth_spec(img.header())
+
+
+def _zcomposite_bufs(images, filt, epsilon, zeroisinf, supersample):
+    """The fold on ImageBufs (zover in C++ plus the fixed pixels), or None."""
+    from oiio_plugins.imagebufalgo import _fast_pair
+
+    result, name = images[0].buf, images[0].name
+    for img in images[1:]:
+        # folds from the first: ties go to the earliest layer
+        fast = _fast_pair(result, img.buf, filt, zeroisinf, names=(name, img.name))
+        if fast is None:
+            return None
+        result = fast(epsilon=epsilon, supersample=supersample)
+        name = f"zcomposite({name}, {img.name})"
     return result
 
 
