@@ -83,6 +83,28 @@ limb of a curved surface lies in the crossing pixel, the linear model is
 wrong and the estimate is no better than the point test there; partly
 covered pixels get the point test.
 
+Engines. ``'numba'`` runs fused kernels (one pass, all threads): the fastest
+once compiled, but importing numba and loading its cached kernels costs about
+a second per process. ``'sparse'`` needs only numpy and gives the same numbers
+bit for bit, for 'auto' and 'none': almost every pixel is a plain point-test
+composite, and the kernel's float64 arithmetic can differ from it only where
+the crossing estimate may blend, at near-ties, NaN or zero-as-none depths and
+where a winner is partly covered (``A + (1 - alpha) B`` then rounds
+differently). Those pixels are found by tiles (8 x 8): from each tile's depth
+range and its neighbours' the kernel's own skip test (``|zA - zB| > tol +
+margin * s``, with ``s`` the sum of eight neighbour differences, each at most
+a layer's range over the tile and its neighbours, plus a slack of
+``_CULL_SLACK`` for float32 rounding) rules whole tiles out; in the others the
+test runs per pixel, and the kernel's arithmetic, vectorised, at the few that
+pass. ``'numpy'`` is the plain reference of every filter (slow). ``'auto'``
+takes numba when its kernels are loaded in the process already, and 'sparse'
+otherwise, until the pixels composited without numba in the process reach
+:data:`AUTO_SPARSE_PIXELS` (numba's start-up then pays for itself: a ski
+rental, never more than twice the better choice); the neighbour-counting
+filters ('corner', 'center') have no sparse form and take numba.
+:func:`zover_fixes` is the same selection for a caller that runs OIIO's
+``zover`` in C++ and patches the few pixels.
+
 Differences from OIIO's ``zover``: NaN depth is "no depth" on either side
 (``zover`` compares NaN as false, so a NaN depth loses when it comes first and
 wins when it comes second); output depth is the nearest depth of the layers
@@ -560,22 +582,32 @@ _CULL_SLACK = 1e-6
 
 
 def _tile_reduce(x, op, t=_TILE):
-    """``op.reduce`` of a 2-D array over t x t tiles (edge tiles may be smaller)."""
+    """``op`` (a binary ufunc) over t x t tiles of a 2-D array (edge tiles may
+    be smaller). One row of each tile at a time, so that every call runs along
+    whole image rows: several times faster than ``op.reduce`` over a tile axis.
+    """
     h, w = x.shape
     nh, rh = divmod(h, t)
-    parts = []
     if nh:
-        parts.append(op.reduce(x[: nh * t].reshape(nh, t, w), axis=1))
-    if rh:
-        parts.append(op.reduce(x[nh * t :], axis=0, keepdims=True))
-    rows = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        rows = op(x[0 : nh * t : t], x[1 : nh * t : t]) if t > 1 else x[::t].copy()
+        for k in range(2, t):
+            op(rows, x[k : nh * t : t], out=rows)
+        if rh:
+            rest = op.reduce(x[nh * t :], axis=0, keepdims=True)
+            rows = np.concatenate([rows, rest])
+    else:
+        rows = op.reduce(x, axis=0, keepdims=True)
     nw, rw = divmod(w, t)
-    parts = []
     if nw:
-        parts.append(op.reduce(rows[:, : nw * t].reshape(len(rows), nw, t), axis=2))
-    if rw:
-        parts.append(op.reduce(rows[:, nw * t :], axis=1, keepdims=True))
-    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+        out = op(rows[:, 0 : nw * t : t], rows[:, 1 : nw * t : t]) if t > 1 else rows
+        for k in range(2, t):
+            op(out, rows[:, k : nw * t : t], out=out)
+        if rw:
+            rest = op.reduce(rows[:, nw * t :], axis=1, keepdims=True)
+            out = np.concatenate([out, rest], axis=1)
+    else:
+        out = op.reduce(rows, axis=1, keepdims=True)
+    return out
 
 
 def _dilate_tiles(x):
@@ -603,31 +635,47 @@ def _candidates(aa, za, ab, zb, mode, rtol, atol, margin, zeroisinf,
     """
     h, w = za.shape
     # 1. Tiles: bounds from a few reductions (NaN propagates through maximum,
-    # fmin skips it)
-    a_max = _tile_reduce(za, np.maximum)
-    a_min = _tile_reduce(za, np.fmin)
-    b_max = _tile_reduce(zb, np.maximum)
-    b_min = _tile_reduce(zb, np.fmin)
+    # fmin skips it). Reductions run several times faster on a contiguous
+    # plane than on a view into interleaved pixels: one scratch plane serves
+    # all four (a fresh one per plane would cost its page faults each time)
+    scratch = np.empty((h, w), np.result_type(aa, za, ab, zb))
+
+    def plane(x):
+        if x.flags.c_contiguous:
+            return x
+        np.copyto(scratch, x)
+        return scratch
+
+    z = plane(za)
+    a_max, a_min = _tile_reduce(z, np.maximum), _tile_reduce(z, np.fmin)
+    z = plane(zb)
+    b_max, b_min = _tile_reduce(z, np.maximum), _tile_reduce(z, np.fmin)
     with np.errstate(invalid="ignore", over="ignore"):
-        d = np.subtract(za, zb)
-        np.abs(d, out=d)
-        d_min = _tile_reduce(d, np.fmin)  # both-finite pixels only: inf - inf is NaN
-        # 0 < alpha < 1 (or NaN) in either layer: |alpha - 1/2| < 1/2
-        p = np.subtract(aa, 0.5, out=d if d.dtype == aa.dtype else None)
-        np.abs(p, out=p)
-        q = np.abs(np.subtract(ab, 0.5, dtype=p.dtype))
-        np.minimum(p, q, out=p)
-        del q
-        part = ~(_tile_reduce(p, np.minimum) >= 0.5)
-        del p, d
+        if mode == 3:
+            # |zA - zB| is at least the gap between the layers' depth ranges:
+            # no pass over the image (the bound below is as loose anyway)
+            d_min = np.maximum(np.maximum(a_min - b_max, b_min - a_max), 0)
+            d_min[(a_min == np.inf) | (b_min == np.inf)] = np.inf
+        else:
+            d = np.subtract(za, zb, out=scratch)
+            np.abs(d, out=d)
+            d_min = _tile_reduce(d, np.fmin)  # both finite only: inf - inf is NaN
+            del d
+        # tiles where a layer's alpha is not all 0 or all 1 (NaN propagates)
+        x = plane(aa)
+        lo_a = _tile_reduce(x, np.minimum)
+        part = ~((_tile_reduce(x, np.maximum) <= 0) | (lo_a >= 1))
+        x = plane(ab)
+        lo_b = _tile_reduce(x, np.minimum)
+        part |= ~((_tile_reduce(x, np.maximum) <= 0) | (lo_b >= 1))
+        del x, z
         neg = (
             int(np.count_nonzero(za < 0)) if np.fmin.reduce(a_min, None) < 0 else 0,
             int(np.count_nonzero(zb < 0)) if np.fmin.reduce(b_min, None) < 0 else 0,
         )
         if zover_depth:
             # neither layer covers somewhere, and not both without depth
-            bare = _tile_reduce(aa, np.fmin) <= 0
-            bare &= _tile_reduce(ab, np.fmin) <= 0
+            bare = (lo_a <= 0) & (lo_b <= 0)
             part |= bare & ~((a_min == np.inf) & (b_min == np.inf))
         tol = np.maximum(atol, rtol * np.maximum(a_max, b_max))
         if mode == 3:
@@ -1131,7 +1179,7 @@ def zcomposite(
     depth_rule: Literal["min", "point"] = "min",
     supersample: int | None = None,
     out: tuple[np.ndarray | None, np.ndarray | None] | None = None,
-    engine: Literal["auto", "numba", "numpy"] = "auto",
+    engine: Literal["auto", "numba", "sparse", "numpy"] = "auto",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Composite two depth images: the nearer layer in front, pixel by pixel.
 
@@ -1172,9 +1220,13 @@ def zcomposite(
     out : (ndarray or None, ndarray or None), optional
         Buffers for the colour (M, N, 4) and depth (M, N), of the result
         dtypes, C-contiguous (saves allocating a new image per call).
-    engine : {'auto', 'numba', 'numpy'}
-        'numpy' is the plain reference implementation; 'auto' uses the fused
-        numba kernel when numba is installed.
+    engine : {'auto', 'numba', 'sparse', 'numpy'}
+        'numba': the fused kernels; 'sparse': numpy only, the same numbers bit
+        for bit ('auto' and 'none'; other filters run 'numpy'); 'numpy': the
+        plain reference. 'auto': numba if its kernels are loaded already (or
+        the filter is 'corner' or 'center'), else 'sparse' until the process
+        has composited :data:`AUTO_SPARSE_PIXELS` pixels without numba (see
+        the module docstring).
 
     Returns
     -------
@@ -1221,7 +1273,7 @@ def zcoverage(
     sampling: Literal["center", "corner"] | None = None,
     depth_rule: Literal["min", "point"] = "min",
     supersample: int | None = None,
-    engine: Literal["auto", "numba", "numpy"] = "auto",
+    engine: Literal["auto", "numba", "sparse", "numpy"] = "auto",
 ) -> np.ndarray:
     """Fraction of each pixel where A is in front, as :func:`zcomposite` uses it.
 
@@ -1251,7 +1303,7 @@ def zcomposite_many(
     depth_rule: Literal["min", "point"] = "min",
     supersample: int | None = None,
     out: tuple[np.ndarray | None, np.ndarray | None] | None = None,
-    engine: Literal["auto", "numba", "numpy"] = "auto",
+    engine: Literal["auto", "numba", "sparse", "numpy"] = "auto",
 ) -> tuple[np.ndarray, np.ndarray]:
     """Depth-composite more than two layers (like Nuke's ZMerge).
 

@@ -214,3 +214,77 @@ def test_preview_png(pair, tmp_path):
     px = read_pixels(png)
     assert px.shape == (24, 32, 3)
     assert np.allclose(px[0, 0], [1, 0, 0]) and np.allclose(px[0, -1], [0, 0, 1])
+
+
+def _crossing(tmp_path, write_image, camera):
+    """Two planes crossing at a slant, and an antialiased silhouette of B."""
+    h, w = camera.height, camera.width
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    za = 3.0 + 0.11 * xx + 0.02 * yy
+    zb = np.full((h, w), 4.5, np.float32)
+    zb[:, -3:] = np.inf  # B stops before the right edge
+    a = write_image(tmp_path / "a.exr", za, (1, 0, 0))
+    b = write_image(tmp_path / "b.exr", zb, (0, 0, 1))
+    img = read_depth_image(b)
+    img.rgba[:, -4] *= 0.5  # a partly covered column
+    from reshadow.io import write_depth_image
+
+    write_depth_image(img, b)
+    return a, b
+
+
+def _bits(x):
+    return np.ascontiguousarray(x).view(np.uint32)
+
+
+@pytest.mark.parametrize("modifiers", ["", ":filter=none", ":supersample=4"])
+def test_zcomposite_is_the_kernel_bit_for_bit(modifiers, tmp_path, write_image, camera):
+    a, b = _crossing(tmp_path, write_image, camera)
+    out = tmp_path / "c.exr"
+    assert main([a, b, f"--zcomposite{modifiers}", "-o", str(out)]) == 0
+    A, B = read_depth_image(a), read_depth_image(b)
+    kw = {"filter": "none"} if "none" in modifiers else {}
+    if "supersample" in modifiers:
+        kw["supersample"] = 4
+    rgba, z = zcomposite(A.rgba, A.z, B.rgba, B.z, engine="numba", **kw)
+    got = read_depth_image(out)
+    np.testing.assert_array_equal(_bits(got.rgba), _bits(rgba))
+    np.testing.assert_array_equal(_bits(got.z), _bits(z))
+    if not kw:  # the crossing blends: not the point test
+        assert 0 < np.count_nonzero(got.rgba[..., 0] * got.rgba[..., 2])
+    assert oiio.ImageBuf(str(out)).spec().getattribute("compression") == "zip"
+
+
+def test_supersample_modifier_changes_the_crossing(tmp_path, write_image, camera):
+    a, b = _crossing(tmp_path, write_image, camera)
+    one, four = tmp_path / "1.exr", tmp_path / "4.exr"
+    assert main([a, b, "--zcomposite:supersample=1", "-o", str(one)]) == 0
+    assert main([a, b, "--zcomposite:supersample=4", "-o", str(four)]) == 0
+    assert not np.array_equal(read_pixels(one), read_pixels(four))
+
+
+def test_zcomposite_starts_without_numba(tmp_path, write_image, camera):
+    import os
+    import sys
+
+    a, b = _crossing(tmp_path, write_image, camera)
+    code = (
+        "import sys; from oiio_plugins.cli import main; "
+        f"rc = main([{a!r}, {b!r}, '--zcomposite', '-o', {str(tmp_path / 'c.exr')!r}]);"
+        " print(rc, 'numba' in sys.modules, 'scipy' in sys.modules)"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env
+    )
+    assert out.stdout.split() == ["0", "False", "False"], out.stderr
+
+
+def test_zcomposite_negative_depth_names_the_file(tmp_path, write_image, capsys):
+    z = np.full((24, 32), 2.0, np.float32)
+    z[3, 4] = -1.0
+    a = write_image(tmp_path / "a.exr", z)
+    b = write_image(tmp_path / "b.exr", np.full((24, 32), 3.0), (0, 0, 1))
+    assert main([a, b, "--zcomposite", "-o", str(tmp_path / "c.exr")]) == 1
+    err = capsys.readouterr().err
+    assert f"{a}: 1 pixel(s) have negative depth" in err

@@ -121,3 +121,34 @@ def test_zmerge(bufs, pair):
     R = iba.zmerge(rgba, depth)
     a = read_depth_image(pair[0])
     assert np.array_equal(from_imagebuf(R).z, a.z)
+
+
+def test_zcomposite_plain_bufs_take_the_cpp_path_and_equal_the_core(
+    tmp_path, write_image
+):
+    h, w = 24, 32
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    a = oiio.ImageBuf(write_image(tmp_path / "a.exr", 3 + 0.1 * xx + 0.03 * yy))
+    b = oiio.ImageBuf(write_image(tmp_path / "b.exr", np.full((h, w), 4.2), (0, 0, 1)))
+    assert iba.plain_depth_spec(a.spec()) and iba.plain_depth_spec(b.spec())
+    fast = iba.zcomposite(a, b)
+    slow = iba.zcomposite_images(from_imagebuf(a), from_imagebuf(b))
+    px = fast.get_pixels(oiio.FLOAT)
+    np.testing.assert_array_equal(
+        px[..., :4].view(np.uint32), slow.rgba.view(np.uint32)
+    )
+    np.testing.assert_array_equal(px[..., 4], slow.z)
+    # the C++ path keeps the first input's header, as zover does
+    assert fast.spec().getattribute("worldToCamera") is not None
+
+
+def test_plain_depth_spec_rejects_other_layouts(bufs):
+    A, _ = bufs
+    assert iba.plain_depth_spec(A.spec())
+    assert not iba.plain_depth_spec(oiio.ImageBufAlgo.channels(A, (0, 1, 2, 3)).spec())
+    half = oiio.ImageSpec(4, 4, 5, oiio.HALF)
+    half.channelnames = ("R", "G", "B", "A", "Z")
+    assert not iba.plain_depth_spec(half)
+    moved = oiio.ImageSpec(A.spec())
+    moved.x = 3
+    assert not iba.plain_depth_spec(moved)

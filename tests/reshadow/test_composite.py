@@ -13,7 +13,7 @@ from reshadow import composite as C
 from reshadow._constants import TIE_ATOL, TIE_RTOL
 
 FILTERS = C.ZFILTERS
-ENGINES = ["numpy", "numba"]
+ENGINES = ["numpy", "numba", "sparse"]
 
 # ---------------------------------------------------------------------------
 # analytic ground truth: layers and the full scene from 16 x 16 sub-samples
@@ -623,3 +623,194 @@ def test_auto_reference_image(ref_dir, squares):
     rgba, z = C.zcomposite(a, za, b, zb)
     out = np.dstack([rgba, np.where(np.isinf(z), 0, z)[..., None] / 20])
     assert_images_close(out, ref_dir / "squares_auto.exr")
+
+
+# ---------------------------------------------------------------------------
+# the sparse engine: the numba kernel's numbers, without numba
+
+
+def _bits(x):
+    """The array's bit patterns (NaN payloads and signed zeros included)."""
+    x = np.ascontiguousarray(x)
+    return x.view({4: np.uint32, 8: np.uint64}[x.dtype.itemsize])
+
+
+def assert_bit_identical(one, two):
+    for x, y in zip(one, two, strict=True):
+        assert x.dtype == y.dtype and x.shape == y.shape
+        np.testing.assert_array_equal(_bits(x), _bits(y))
+
+
+def rough_layer(rng, shape, kind):
+    """A layer with NaN, inf and 0 depths, ties, odd alphas (NaN, >1, <0)."""
+    h, w = shape
+    yy, xx = np.mgrid[0:h, 0:w]
+    if kind == "plane":
+        z = 5 + rng.uniform(-1, 1) * xx * rng.choice([1e-3, 0.1, 1, 10])
+        z = np.abs(z + rng.uniform(-1, 1) * yy * rng.choice([1e-3, 0.1, 1]))
+    elif kind == "steps":
+        z = np.round(rng.uniform(1, 4, shape) * 2) / 2  # many exact ties
+    else:
+        z = rng.uniform(0, 10, shape)
+    z = z.astype(np.float32)
+    m = rng.uniform(size=shape)
+    z[m < 0.1] = np.inf
+    z[(m > 0.1) & (m < 0.13)] = np.nan
+    z[(m > 0.13) & (m < 0.16)] = 0
+    rgba = rng.uniform(0, 1, (h, w, 4)).astype(np.float32)
+    odd = rng.choice(
+        np.array([0, 1, 0.5, 1 - 2**-11, 1.5, -0.2, np.nan], np.float32),
+        size=shape,
+        p=[0.2, 0.4, 0.1, 0.1, 0.05, 0.05, 0.1],
+    )
+    rgba[..., 3] = np.where(rng.uniform(size=shape) < 0.3, rgba[..., 3], odd)
+    rgba[..., :3] *= np.nan_to_num(rgba[..., 3:4], nan=1)
+    return rgba, z
+
+
+SPARSE_OPTIONS = [
+    {},
+    {"filter": "none"},
+    {"zeroisinf": True},
+    {"depth_rule": "point"},
+    {"depth_rule": "point", "sampling": "corner"},
+    {"supersample": 3},
+    {"epsilon": 0.01},
+    {"epsilon": 0.0, "filter": "none"},
+]
+
+
+@pytest.mark.parametrize("options", SPARSE_OPTIONS)
+def test_sparse_equals_numba_bit_for_bit(options, squares, rng):
+    a, za, b, zb, _, _ = squares
+    cases = [(a, za, b, zb), random_pair(rng, (13, 17), gap=1e-7)]
+    rng = np.random.default_rng(7)
+    for kind in ("plane", "steps", "noise"):
+        shape = tuple(rng.integers(20, 70, 2))
+        cases.append((*rough_layer(rng, shape, kind), *rough_layer(rng, shape, kind)))
+    for args in cases:
+        want = C.zcomposite(*args, engine="numba", **options)
+        assert_bit_identical(C.zcomposite(*args, engine="sparse", **options), want)
+        beta = C.zcoverage(*args, engine="sparse", **options)
+        assert_bit_identical([beta], [C.zcoverage(*args, engine="numba", **options)])
+
+
+@given(
+    layers((9, 11)), layers((9, 11)), st.sampled_from(["auto", "none"]),
+    st.booleans(), st.sampled_from([None, 1, 4]),
+)  # fmt: skip
+@settings(max_examples=80, deadline=None)
+def test_sparse_equals_numba_property(la, lb, filt, zeroisinf, supersample):
+    (a, za), (b, zb) = la, lb
+    kw = dict(filter=filt, zeroisinf=zeroisinf, supersample=supersample)
+    assert_bit_identical(
+        C.zcomposite(a, za, b, zb, engine="sparse", **kw),
+        C.zcomposite(a, za, b, zb, engine="numba", **kw),
+    )
+
+
+def test_sparse_views_float64_and_aliased_out():
+    rng = np.random.default_rng(8)
+    a, za = rough_layer(rng, (37, 53), "plane")
+    b, zb = rough_layer(rng, (37, 53), "plane")
+    big = np.dstack([b, zb[..., None]])  # views into interleaved pixels
+    for args in (
+        (a.astype(np.float64), za.astype(np.float64), b, zb),
+        (a, za, big[..., :4], big[..., 4]),
+    ):
+        assert_bit_identical(
+            C.zcomposite(*args, engine="sparse"), C.zcomposite(*args, engine="numba")
+        )
+    want = C.zcomposite(a, za, b, zb, engine="numba")
+    a2, za2 = a.copy(), za.copy()
+    got = C.zcomposite(a2, za2, b, zb, engine="sparse", out=(a2, za2))
+    assert got[0] is a2 and got[1] is za2
+    assert_bit_identical(got, want)
+
+
+def test_sparse_culls_most_pixels():
+    # two planes crossing along a line: only pixels near the line are refined
+    yy, xx = np.mgrid[0:96, 0:128].astype(np.float32)
+    a = np.ones((96, 128, 4), np.float32)
+    b = np.ones((96, 128, 4), np.float32)
+    za = 5 + 0.01 * xx
+    zb = 5.64 - 0.004 * yy + 0 * xx
+    from reshadow._instrument import counting
+
+    with counting() as c:
+        C.zcomposite(a, za, b, zb, engine="sparse")
+    assert 0 < c["composite_exact_pixels"] < 0.15 * za.size
+
+
+def test_sparse_negative_depth_message(rng):
+    a, za, b, zb = random_pair(rng)
+    za[0, 0] = -1
+    with pytest.raises(ValueError, match="`a_z` has 1 pixel"):
+        C.zcomposite(a, za, b, zb, engine="sparse")
+
+
+def _zover_plus_fixes(a, za, b, zb, **kw):
+    rgba, z = _zover_oiio(a, za, b, zb)
+    idx, fix_rgba, fix_z = C.zover_fixes(
+        a[..., 3], za, b[..., 3], zb,
+        lambda i: (a.reshape(-1, 4)[i], b.reshape(-1, 4)[i]), **kw,
+    )  # fmt: skip
+    rgba = rgba.reshape(-1, 4).copy()
+    z = z.reshape(-1).copy()
+    rgba[idx], z[idx] = fix_rgba, fix_z
+    return rgba.reshape(a.shape), z.reshape(za.shape)
+
+
+@pytest.mark.parametrize("options", [o for o in SPARSE_OPTIONS if "zeroisinf" not in o])
+def test_zover_fixes_make_zover_the_kernel(options, squares):
+    a, za, b, zb, _, _ = squares
+    cases = [(a, za, b, zb)]
+    rng = np.random.default_rng(9)
+    for kind in ("plane", "steps", "noise"):
+        shape = tuple(rng.integers(20, 70, 2))
+        cases.append((*rough_layer(rng, shape, kind), *rough_layer(rng, shape, kind)))
+    for args in cases:
+        want = C.zcomposite(*args, engine="numba", **options)
+        assert_bit_identical(_zover_plus_fixes(*args, **options), want)
+
+
+def test_zover_fixes_validation(rng):
+    a, za, b, zb = random_pair(rng)
+    get = lambda i: (a.reshape(-1, 4)[i], b.reshape(-1, 4)[i])  # noqa: E731
+    with pytest.raises(ValueError, match="'auto' or 'none'"):
+        C.zover_fixes(a[..., 3], za, b[..., 3], zb, get, filter="center")
+    with pytest.raises(ValueError, match="`b_z` must be a non-empty 2-D array"):
+        C.zover_fixes(a[..., 3], za, b[..., 3], zb[:3], get)
+    za[1, 1] = -2
+    with pytest.raises(ValueError, match="`a_z` has 1 pixel"):
+        C.zover_fixes(a[..., 3], za, b[..., 3], zb, get)
+
+
+def test_auto_engine_rule(monkeypatch):
+    import sys
+
+    monkeypatch.setattr(C, "_state", {"uncompiled_pixels": 0})
+    monkeypatch.delitem(sys.modules, "reshadow._composite_numba", raising=False)
+    assert C._auto_engine(3, 1000) == "sparse"
+    assert C._auto_engine(0, 1000) == "sparse"
+    assert C._auto_engine(2, 1000) == "numba"  # no sparse form of 'center'
+    # once the pixels composited without numba would pay its start-up
+    assert C._auto_engine(3, C.AUTO_SPARSE_PIXELS + 1) == "numba"
+    C._state["uncompiled_pixels"] = C.AUTO_SPARSE_PIXELS
+    assert C._auto_engine(3, 1) == "numba"
+    monkeypatch.setitem(sys.modules, "reshadow._composite_numba", object())
+    C._state["uncompiled_pixels"] = 0
+    assert C._auto_engine(3, 1) == "numba"  # compiled already
+
+
+def test_auto_does_not_import_numba_for_one_frame():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, numpy as np; from reshadow.composite import zcomposite\n"
+        "a = np.ones((64, 80, 4), np.float32); z = np.full((64, 80), 2.0)\n"
+        "zcomposite(a, z, a, z + 1); print('numba' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.stdout.strip() == "False", out.stderr
