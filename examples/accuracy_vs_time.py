@@ -12,7 +12,8 @@ compare with the full render:
   caster build and the blocked fractions, both directions) and of the whole
   path (reshadow + filter + apply + depth composite), measured in-process;
 * memory: peak of tracemalloc (numpy and Python allocations; Embree's BVH
-  and numba-internal buffers are not counted) over one extra, untimed run;
+  and numba-internal buffers are not counted) over one extra, untimed run
+  of the presets and of each method's base setting;
 * accuracy: shadow IoU of the new shadows (as examples/reshadow_accuracy.py
   scores it), PSNR of the composite vs. the full render, and the mean
   absolute error of the composite's ``shadow`` channel vs. the full
@@ -57,22 +58,28 @@ SMALL = [
 LARGE = "yard_1080p"
 
 
-def settings(soft: bool, large: bool):
-    """(name, knobs) of every setting: presets, then one knob at a time."""
+def settings(soft: bool, large: bool, render_ss: int = 2):
+    """(name, knobs) of every setting: presets, then one knob at a time.
+
+    ``raycast ss=<render_ss>`` antialiases the receivers as the renderer
+    does: the like-for-like row of the re-render comparison.
+    """
     out = [(f"preset:{q}", {"quality": q}) for q in ("draft", "default", "final")]
-    base = dict(method="raycast", samples=16 if soft else 1, filter="none")
+    base = dict(
+        method="raycast", samples=16 if soft else 1, filter="none", segment=True
+    )
     out.append(("raycast", base))
-    for ss in (2, 4):
+    for ss in sorted(({2} if large else {2, 4}) | {render_ss} - {1}):
         out.append((f"raycast ss={ss}", {**base, "supersample": ss}))
     for d in (2, 4):
         out.append((f"raycast density={d}", {**base, "density": d}))
     out.append(("raycast decimate=0.75", {**base, "decimate": 0.75}))
     out.append(("raycast back=none", {**base, "back": "none"}))
-    out.append(("raycast segment", {**base, "segment": True}))
+    out.append(("raycast no segment", {**base, "segment": False}))
     out.append(("raycast weighted w=1", {**base, "filter": "weighted", "width": 1}))
     out.append(("raycast gaussian w=2", {**base, "filter": "gaussian", "width": 2}))
     if soft:
-        for s in (1, 4, 64):
+        for s in (1, 4, 32, 64):
             out.append((f"raycast samples={s}", {**base, "samples": s}))
     sm = dict(base, method="shadowmap")
     for r in (256, 512, 1024, 2048) + ((4096,) if large else ()):
@@ -360,6 +367,14 @@ def report(rows, scenes, args, raster):
             f"{sc.render_s:.2f} s = {sc.render_s / f['total_s']:.1f}x final, "
             f"{sc.render_s / d['total_s']:.1f}x draft"
         )
+        same = by.get((sc.name, f"raycast ss={args.supersample}"))
+        if same is not None:
+            lines.append(
+                f"  * like for like (exact rays, {args.supersample}x"
+                f"{args.supersample} receivers as the render's supersampling): "
+                f"{same['total_s']:.2f} s, re-rendering is "
+                f"{sc.render_s / same['total_s']:.1f}x slower"
+            )
     lines += [
         "",
         "## Screen-space failures (measured)",
@@ -433,11 +448,17 @@ def main(argv=None):
         scenes.append(sc)
         large = name == LARGE
         rep = args.large_repeat if large else args.repeat
-        for setting, kn in settings(sc.soft, large):
+        for setting, kn in settings(sc.soft, large, args.supersample):
             # Presets on the large scenes carry the bars: as many repeats as
             # the small scenes get
             r_here = args.repeat if setting.startswith("preset:") else rep
-            row = run_setting(sc, kn, r_here, not args.no_memory)
+            # Memory: presets and the methods' base rows (an untimed run each)
+            mem = setting.startswith("preset:") or setting in (
+                "raycast",
+                "shadowmap res=1024",
+                "screenspace steps=64",
+            )
+            row = run_setting(sc, kn, r_here, mem and not args.no_memory)
             method = kn.get("method") or resolve(kn.get("quality"))["method"]
             rows.append(dict(scene=sc.name, size=sc.size, setting=setting,
                              method=method, soft=sc.soft, render_s=sc.render_s,

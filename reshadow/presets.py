@@ -11,6 +11,12 @@ report, examples/out/accuracy_vs_time.md, gives the figures):
 * ``final``: the accuracy end: exact rays, antialiased (supersampled)
   receivers and well-sampled area lights.
 
+Every preset segments the casters (:func:`segmentation.segment_for_reshadow`):
+without it, objects of one layer that touch in the image are joined by
+curtains of false surface (thesis fig. 4.1), which on the 1080p yard scene
+costs a fifth of the shadow IoU, and segmenting costs less than a
+tenth of the cheapest preset's time there.
+
 Backend-specific knobs (``resolution``, ``pcf`` ...) belong to the preset's
 ``method``: when the caller picks another method, they are dropped.
 """
@@ -36,32 +42,35 @@ BASE = {
 PRESETS = {
     "draft": {
         "method": "shadowmap",
-        "resolution": 1024,
+        "resolution": 512,
         "pcf": 1,
         "samples": 4,
         "density": 2,
         "supersample": 1,
-        "filter": "weighted",
+        "filter": "gaussian",
         "width": 1,
         "back": "auto",
+        "segment": True,
     },
     "default": {
         "method": "raycast",
         "samples": 16,
         "density": 1,
         "supersample": 1,
-        "filter": "weighted",
+        "filter": "gaussian",
         "width": 1,
         "back": "auto",
+        "segment": True,
     },
     "final": {
         "method": "raycast",
-        "samples": 64,
+        "samples": 32,
         "density": 1,
-        "supersample": 4,
+        "supersample": 2,
         "filter": "none",
         "width": 1,
         "back": "auto",
+        "segment": True,
     },
 }
 
