@@ -55,9 +55,11 @@ Glow (the thesis: "glows around objects calculated from the depths")
     colour in a Gaussian halo whose size is a world-space radius seen at the
     emitter's depth (``sigma = radius f_px / z``), and the halo lies at the
     emitter's depth: surfaces nearer than the emitter hide it, farther ones
-    and the empty background receive it. Emitters are binned by depth so
-    that each bin is one blur. The glow is added light: colour grows, alpha
-    is unchanged (premultiplied emission, as OpenEXR allows).
+    and the empty background receive it, and the emitters themselves glow
+    whole (their own depth spread does not hide their halo). Emitters are
+    binned by depth so that each bin is one blur. The glow is added light:
+    colour grows, alpha is unchanged (premultiplied emission, as OpenEXR
+    allows).
 """
 
 from __future__ import annotations
@@ -682,7 +684,9 @@ def glow(
             borderType=cv2.BORDER_CONSTANT,
         )
         count("pixels_filtered", z.size)
-        # Hidden where a surface is nearer than the bin's nearest emitter
-        seen = dz >= float(zb.min())
+        # Hidden where a surface other than an emitter is nearer than the
+        # bin's nearest emitter (the emitters themselves always glow: their
+        # own depth bins would otherwise leave rings on a curved emitter)
+        seen = (dz >= float(zb.min())) | (emit > 0)
         out[..., :3] += halo * seen[..., None]
     return out.astype(float_type(img.dtype))
