@@ -6,7 +6,9 @@ timed (median of --repeat runs): reconstruct, BVH build, occlusion (the
 shadow rays), filter, apply, composite. In the same process the *floor* is
 measured on the same mesh: Embree's own BVH build (the direct backend's
 commit, with zero-copy buffers) plus one occlusion query per pixel with the
-rays already in Embree's format. The report gives the whole reshadow's ratio
+rays already in Embree's format, without the vertex-gap retry of
+:mod:`reshadow.ray._embree_direct` (the occlusion stage includes it). The
+report gives the whole reshadow's ratio
 to the floor and the peak memory (resident set, which counts Embree's BVH),
 and how both grow from 540p to 4K (each size in its own process).
 

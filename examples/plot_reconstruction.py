@@ -5,7 +5,9 @@ standard way (jagged far edge: triangles with a null corner are dropped) and
 with extrapolation (the "flanged" look: null corners take the cell's depth),
 then rendered off-screen from a view rotated 70 degrees about the vertical.
 Writes examples/out/reconstruction_standard.png, _extrapolate.png and
-_mirror.png (the mirrored back surface).
+_mirror.png (the mirrored back surface); then a box seen from above a
+corner, closed by the mirror (too deep: its top face mirrors far behind it)
+and by facet slabs (the box itself): _box_mirror.png, _box_slab.png.
 
     python examples/plot_reconstruction.py
 """
@@ -30,6 +32,27 @@ def sphere_depth(camera, centre=(0.0, 0.0, 6.0), radius=1.5):
     return np.where(disc > 0, t * d[..., 2], np.inf)
 
 
+def box_depth(camera, centre=(0.0, 0.0, 6.0), half=(1.0, 0.7, 0.8), angles=(30, 35)):
+    """Planar depth of an oriented box (rotated about x, then y)."""
+    ax, ay = np.radians(angles)
+    rx = np.array(
+        [[1, 0, 0], [0, np.cos(ax), -np.sin(ax)], [0, np.sin(ax), np.cos(ax)]]
+    )
+    ry = np.array(
+        [[np.cos(ay), 0, np.sin(ay)], [0, 1, 0], [-np.sin(ay), 0, np.cos(ay)]]
+    )
+    axes = (ry @ rx).T
+    o, d = camera.rays()
+    oc = (o - np.asarray(centre)) @ axes.T
+    dd = d @ axes.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t1 = (-np.asarray(half) - oc) / dd
+        t2 = (np.asarray(half) - oc) / dd
+    tn = np.minimum(t1, t2).max(-1)
+    tf = np.maximum(t1, t2).min(-1)
+    return np.where(tf > np.maximum(tn, 0), tn * d[..., 2], np.inf)
+
+
 def main():
     import pyvista as pv
 
@@ -42,12 +65,19 @@ def main():
     )
     z = sphere_depth(cam)
     OUT.mkdir(exist_ok=True)
+    box_cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=48, height=36)
+    zb = box_depth(box_cam)
     for name, kw in (
         ("standard", {}),
         ("extrapolate", {"extrapolate": True}),
         ("mirror", {"back": "mirror"}),
+        ("box_mirror", {"back": "mirror"}),
+        ("box_slab", {"back": "slab"}),
     ):
-        mesh = reconstruct(z, cam, **kw)
+        if name.startswith("box"):
+            mesh = reconstruct(zb, box_cam, **kw)
+        else:
+            mesh = reconstruct(z, cam, **kw)
         faces = np.hstack([np.full((len(mesh.faces), 1), 3), mesh.faces]).ravel()
         # Camera space is left-handed (+y up, +z forward): flip z for VTK
         v = mesh.vertices * [1, 1, -1]

@@ -201,3 +201,130 @@ def shadow_rays(
             d[i, 2] = dz
         tm = de - 2.0 * eps
         t[i] = tm if (dist > 0 and tm > 0) else -1.0
+
+
+# Slot s of grid corner (i, j) is pixel (i - 1 + _SR[s], j - 1 + _SC[s]):
+# the corner order of reshadow.surface (top-left, top-right, bottom-right,
+# bottom-left)
+_SR = (0, 0, 1, 1)
+_SC = (0, 1, 1, 0)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def label_corners(points, valid, labels, corner_pts, counts, owner):  # pragma: no cover
+    """Per-label corner vertices of a centre-sampled grid.
+
+    For grid corner (i, j) and slot s: ``owner[i, j, s]`` is the first slot
+    holding slot s's label (-1: slot s has no valid pixel); the first slot
+    of each label gets the mean of that label's valid pixels around the
+    corner in ``corner_pts[i, j, s]`` and their number in ``counts``; other
+    slots get NaN and 0.
+    """
+    h, w = valid.shape
+    for i in numba.prange(h + 1):
+        lab = np.empty(4, np.int64)
+        for j in range(w + 1):
+            for s in range(4):
+                r = i - 1 + _SR[s]
+                c = j - 1 + _SC[s]
+                lab[s] = -1
+                if 0 <= r < h and 0 <= c < w and valid[r, c]:
+                    lab[s] = labels[r, c]
+            for s in range(4):
+                counts[i, j, s] = 0.0
+                for k in range(3):
+                    corner_pts[i, j, s, k] = np.nan
+                owner[i, j, s] = -1
+                if lab[s] < 0:
+                    continue
+                first = s
+                for t in range(s):
+                    if lab[t] == lab[s]:
+                        first = t
+                        break
+                owner[i, j, s] = first
+                if first != s:
+                    continue
+                n = 0
+                sx = sy = sz = 0.0
+                for t in range(s, 4):
+                    if lab[t] == lab[s]:
+                        r = i - 1 + _SR[t]
+                        c = j - 1 + _SC[t]
+                        sx += points[r, c, 0]
+                        sy += points[r, c, 1]
+                        sz += points[r, c, 2]
+                        n += 1
+                counts[i, j, s] = n
+                corner_pts[i, j, s, 0] = sx / n
+                corner_pts[i, j, s, 1] = sy / n
+                corner_pts[i, j, s, 2] = sz / n
+
+
+@numba.njit(cache=True, nogil=True)
+def _find(parent, i):  # pragma: no cover - jit
+    root = i
+    while parent[root] != root:
+        root = parent[root]
+    while parent[i] != root:  # path compression
+        parent[i], i = root, parent[i]
+    return root
+
+
+@numba.njit(cache=True, nogil=True)
+def label_segments(valid, labels, out):  # pragma: no cover - jit
+    """8-connected components of `valid` within equal `labels` (union-find).
+
+    ``out`` (int32, like `valid`): 0 where not valid, else 1, 2, ... in order
+    of first appearance (row-major).
+    """
+    h, w = valid.shape
+    parent = np.arange(h * w)
+    for r in range(h):
+        for c in range(w):
+            if not valid[r, c]:
+                continue
+            i = r * w + c
+            # Neighbours already visited: left, up-left, up, up-right
+            for dr, dc in ((0, -1), (-1, -1), (-1, 0), (-1, 1)):
+                rr = r + dr
+                cc = c + dc
+                if 0 <= rr and 0 <= cc < w and valid[rr, cc]:
+                    if labels[rr, cc] == labels[r, c]:
+                        a = _find(parent, i)
+                        b = _find(parent, rr * w + cc)
+                        if a != b:
+                            parent[max(a, b)] = min(a, b)
+    nxt = 0
+    ids = np.zeros(h * w, np.int32)
+    for r in range(h):
+        for c in range(w):
+            if not valid[r, c]:
+                out[r, c] = 0
+                continue
+            root = _find(parent, r * w + c)
+            if ids[root] == 0:
+                nxt += 1
+                ids[root] = nxt
+            out[r, c] = ids[root]
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def nondegenerate(vertices, faces, rel, out):  # pragma: no cover - jit
+    """out[f]: face f is finite and its doubled area exceeds rel * edge^2."""
+    for f in numba.prange(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        ux = vertices[b, 0] - vertices[a, 0]
+        uy = vertices[b, 1] - vertices[a, 1]
+        uz = vertices[b, 2] - vertices[a, 2]
+        vx = vertices[c, 0] - vertices[a, 0]
+        vy = vertices[c, 1] - vertices[a, 1]
+        vz = vertices[c, 2] - vertices[a, 2]
+        cx = uy * vz - uz * vy
+        cy = uz * vx - ux * vz
+        cz = ux * vy - uy * vx
+        area2 = np.sqrt(cx * cx + cy * cy + cz * cz)
+        e = max(ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz)
+        dx, dy, dz = ux - vx, uy - vy, uz - vz
+        e = max(e, dx * dx + dy * dy + dz * dz)
+        out[f] = area2 > rel * e and np.isfinite(area2 + e)

@@ -272,10 +272,23 @@ def reshadow_pair(
 
     Notes
     -----
-    A point light inside a caster's bounding box is handled like any other:
-    a receiver point is shadowed when the caster's surface lies between it
-    and the light. A light enclosed by a mirrored (closed) caster therefore
-    shadows every receiver point; results stay finite in every case.
+    Awkward lights give finite results, each tested in
+    ``tests/reshadow/test_shadow.py``:
+
+    * a point light inside a caster's bounding box is handled like any
+      other: a receiver point is shadowed when the caster's surface lies
+      between it and the light, so a light enclosed by a closed (completed)
+      caster shadows every receiver point;
+    * a light exactly at a caster vertex lights what it would light from
+      just off the caster on the receiver's side (shadow rays aim at the
+      light from their pushed origin and stop short of it);
+    * lights behind the camera (negative camera-space z) need nothing
+      special: shadow rays run from the receivers to the light wherever it
+      is;
+    * a directional light parallel to a receiving plane never shadows the
+      plane by itself, and a caster standing on the plane casts its endless
+      strip (the ray origin goes to the camera's side of the plane);
+    * any number of lights: each is its own map, weighted by its share.
     """
     from .camera import require_same_view
 

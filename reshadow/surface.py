@@ -230,28 +230,12 @@ def segments(valid: np.ndarray, labels: np.ndarray | None = None) -> np.ndarray:
     if labels is None:
         _, seg = cv2.connectedComponents(valid.astype(np.uint8), connectivity=8)
         return seg.astype(np.int32)
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    from ._surface_kernels import label_segments
 
-    # Union of same-label 8-neighbour links as a sparse graph
-    h, w = valid.shape
-    idx = np.arange(h * w).reshape(h, w)
-    rows, cols = [], []
-    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        ok = valid & _shift(valid, dr, dc, False)
-        ok &= labels == _shift(labels, dr, dc, -1)
-        r, c = np.nonzero(ok)
-        rows.append(idx[r, c])
-        cols.append(idx[r + dr, c + dc])
-    r = np.concatenate(rows)
-    c = np.concatenate(cols)
-    g = coo_matrix((np.ones(len(r), np.int8), (r, c)), shape=(h * w, h * w))
-    _, comp = connected_components(g, directed=False)
-    comp = comp.reshape(h, w)
-    # Renumber the valid components 1.. in order of first appearance
-    _, inv = np.unique(comp[valid], return_inverse=True)
-    seg = np.zeros((h, w), np.int32)
-    seg[valid] = inv + 1
+    # Union-find over same-label 8-neighbour links, numbered in order of
+    # first appearance
+    seg = np.empty(valid.shape, np.int32)
+    label_segments(valid, np.ascontiguousarray(labels, np.int64), seg)
     return seg
 
 
@@ -279,39 +263,23 @@ def _centre_grid(points, valid, labels, camera, extrapolate, depth):
         # Around grid corner (i, j) sit four pixels, slot s at (i-1+sr, j-1+sc).
         # A corner vertex is owned by the first slot holding its label; its
         # position is the mean over the valid pixels of that label.
-        slots = _CORNERS
-        lab_p = np.where(valid, labels, -1)
-        lab = np.full((h + 2, w + 2), -1, np.int64)
-        lab[1:-1, 1:-1] = lab_p
-        pts = np.zeros((h + 2, w + 2, 3))
-        pts[1:-1, 1:-1] = pz
-        sl = [lab[sr : sr + h + 1, sc : sc + w + 1] for sr, sc in slots]
-        sp = [pts[sr : sr + h + 1, sc : sc + w + 1] for sr, sc in slots]
-        corner_pts = np.full((h + 1, w + 1, 4, 3), np.nan)
-        counts = np.zeros((h + 1, w + 1, 4))
-        for s in range(4):
-            first = sl[s] >= 0
-            for t in range(s):
-                first &= sl[t] != sl[s]
-            acc = np.zeros((h + 1, w + 1, 3))
-            cnt = np.zeros((h + 1, w + 1))
-            for t in range(4):
-                same = (sl[t] == sl[s]) & first
-                acc += np.where(same[..., None], sp[t], 0.0)
-                cnt += same
-            counts[:, :, s] = cnt
-            with np.errstate(invalid="ignore", divide="ignore"):
-                corner_pts[:, :, s] = np.where(
-                    first[..., None], acc / cnt[..., None], np.nan
-                )
+        from ._surface_kernels import label_corners
+
+        # Around grid corner (i, j) sit four pixels, slot s at (i-1+sr,
+        # j-1+sc). A corner vertex is owned by the first slot holding its
+        # label; its position is the mean over the valid pixels of that label
+        corner_pts = np.empty((h + 1, w + 1, 4, 3))
+        counts = np.empty((h + 1, w + 1, 4))
+        owner = np.empty((h + 1, w + 1, 4), np.int64)
+        label_corners(
+            np.ascontiguousarray(pz, np.float64),
+            np.ascontiguousarray(valid),
+            np.ascontiguousarray(labels, np.int64),
+            corner_pts,
+            counts,
+            owner,
+        )
         corner_pts = corner_pts.reshape(-1, 3)
-        # Owner slot of each label at each corner, then per pixel and corner
-        owner = np.full((h + 1, w + 1, 4), -1, np.int64)
-        for s in range(4):
-            for t in range(3, -1, -1):
-                owner[:, :, s] = np.where(
-                    (sl[t] == sl[s]) & (sl[s] >= 0), t, owner[:, :, s]
-                )
         gid = np.arange((h + 1) * (w + 1)).reshape(h + 1, w + 1)
         cid = np.empty((h, w, 4), np.int64)
         for k, (dr, dc) in enumerate(_CORNERS):
@@ -341,6 +309,9 @@ def _centre_grid(points, valid, labels, camera, extrapolate, depth):
             part = (n > 0) & (n < 4)
             corner_pts[part.ravel()] = _ray_points(camera, ndc[part], zm[part])
         else:
+            lab = np.full((h + 2, w + 2), -1, np.int64)
+            lab[1:-1, 1:-1] = np.where(valid, labels, -1)
+            sl = [lab[sr : sr + hh, sc : sc + ww] for sr, sc in _CORNERS]
             zp = np.zeros((h + 2, w + 2))
             zp[1:-1, 1:-1] = zc
             sz = [zp[sr : sr + hh, sc : sc + ww] for sr, sc in _CORNERS]
@@ -698,11 +669,13 @@ def _complete_back(vertices, tri, keep, cell_seg, bk, camera):
     if not sel.any():
         return vertices, np.zeros((0, 3), np.int64)
     front = tri[sel]
-    used = np.unique(front)
+    mark = np.zeros(len(vertices), bool)
+    mark[front.ravel()] = True
+    used = np.flatnonzero(mark)
     # Segment of each used vertex (8-connected segments never share one)
     vseg = np.zeros(len(vertices), np.int64)
-    segs = np.broadcast_to(cell_seg[..., None, None], tri.shape)[sel]
-    vseg[front.ravel()] = segs.ravel()
+    segs = np.broadcast_to(cell_seg[..., None], sel.shape)[sel]
+    vseg[front] = segs[:, None]
     p = vertices[used]
     o, d = camera.ndc_rays(camera.project(p))
     # Silhouette depth on each vertex's ray: where it meets the segment's
@@ -746,18 +719,13 @@ def _complete_back(vertices, tri, keep, cell_seg, bk, camera):
     a, b = e[:, 0], e[:, 1]
     at, bt = twin_id[a], twin_id[b]
     stitch = np.concatenate([np.stack([b, a, at], 1), np.stack([b, at, bt], 1)])
-    faces = np.concatenate([back, stitch])
+    faces = np.ascontiguousarray(np.concatenate([back, stitch]))
     allv = np.concatenate([vertices, q])
     # Drop stitches that collapsed (front and back meet at the silhouette)
-    fv = allv[faces]
-    with np.errstate(invalid="ignore", over="ignore"):
-        u = fv[:, 1] - fv[:, 0]
-        v = fv[:, 2] - fv[:, 0]
-        area2 = np.linalg.norm(np.cross(u, v), axis=1)
-        edge2 = np.maximum(
-            np.maximum((u * u).sum(1), (v * v).sum(1)), ((u - v) ** 2).sum(1)
-        )
-    good = np.isfinite(area2) & (area2 > DEGENERATE_AREA_REL * edge2)
+    from ._surface_kernels import nondegenerate
+
+    good = np.empty(len(faces), bool)
+    nondegenerate(allv, faces, DEGENERATE_AREA_REL, good)
     return allv, faces[good]
 
 

@@ -32,8 +32,9 @@ class EmbreeRayScene:
             # between triangles (Embree is watertight only in this mode)
             self._scene = rtcore_scene.EmbreeScene(robust=True)
             self._mesh = mesh_construction.TriangleMesh(self._scene, vertices, faces)
-            used = vertices[np.unique(faces)]
-            self._box = (used.min(0).astype(np.float64), used.max(0).astype(np.float64))
+            # For the vertex-gap retry (unused vertices only widen it)
+            lo, hi = vertices.min(0), vertices.max(0)
+            self._box = (lo.astype(np.float64), hi.astype(np.float64))
             count("bvh_builds")
             count("bvh_triangles", self.n_triangles)
 

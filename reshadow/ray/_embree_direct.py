@@ -135,9 +135,10 @@ class EmbreeDirectScene:
         # Buffers kept alive for the scene's lifetime (Embree does not copy)
         self._vb = np.zeros((len(vertices) + 1, 3), np.float32)
         self._vb[:-1] = vertices
-        # The vertices' box, for the vertex-gap retry of occluded()
-        used = self._vb[np.unique(np.asarray(faces).ravel())]
-        self._box = (used.min(0).astype(np.float64), used.max(0).astype(np.float64))
+        # The vertices' box, for the vertex-gap retry of occluded() (unused
+        # vertices only widen it: more retries, same answers)
+        vb = self._vb[:-1]
+        self._box = (vb.min(0).astype(np.float64), vb.max(0).astype(np.float64))
         self._ib = np.ascontiguousarray(faces, np.uint32)
         lib, dev = self._lib, api["device"]
         scene = lib.rtcNewScene(dev)
