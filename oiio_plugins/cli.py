@@ -496,6 +496,12 @@ def run_frame(
     concrete = [s.expanded(frame, settings["framepadding"]) for s in steps]
     if settings["dry_run"]:
         ctx.out.write(f"{PROG} {' '.join(s.text() for s in concrete)}\n")
+        # Commands that can say what they would do (--job prints its plan)
+        for st in concrete:
+            hook = getattr(getattr(st.command, "impl", None), "dry_run", None)
+            if hook is not None:
+                opts = Options(st.options, st.command.options)
+                hook(Op(st.command, st.token, list(st.args), opts, ctx))
         return 0
     return run_steps(ctx, concrete)
 

@@ -307,9 +307,13 @@ class Camera:
 
     @property
     def is_perspective(self) -> bool:
-        """True when every pixel ray passes through the camera-space origin."""
-        o, _ = self.ndc_rays(np.array([[0.0, 0.0], [1.0, 1.0]]))
-        return bool(np.all(np.abs(o) < 1e-9))
+        """True for a pinhole (diverging pixel rays), False for orthographic.
+
+        Decided by the rays' directions, not by their origins: matrices read
+        back from float32 EXR headers leave the origins ~1e-7 off zero.
+        """
+        _, d = self.ndc_rays(np.array([[0.0, 0.0], [1.0, 1.0]]))
+        return bool(np.linalg.norm(d[0] - d[1]) > 1e-6)
 
     # depth <-> points ---------------------------------------------------------
     def points(self, depth, *, offsets=None) -> np.ndarray:

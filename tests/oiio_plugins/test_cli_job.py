@@ -162,3 +162,13 @@ def test_help_lists_every_option():
                 "radius=", "radius_px=", "intensity=1", "threshold=", "bins=8",
                 "plan=auto", "frames=", "dry_run=0"):  # fmt: skip
         assert opt in text, opt
+
+
+def test_dry_run_flag_prints_the_job_plan(job, capsys):
+    """-n with --job prints the plan of every frame and runs nothing."""
+    from oiio_plugins.cli import main
+
+    rc = main(["-n", "--job", str(job)])
+    out = capsys.readouterr().out
+    assert rc == 0 and "plan (" in out and "skip" in out
+    assert not list(job.parent.glob("comp.*"))
