@@ -9,7 +9,8 @@ included), on the same two 1080p RGBA+Z EXR files:
 * ``reshadow A.exr B.exr --zcomposite:filter=none -o C.exr`` (point test)
 * ``reshadow A.exr B.exr --zover -o C.exr`` (delegated to ImageBufAlgo.zover)
 * ``oiiotool A.exr B.exr --zover -o C.exr`` (the anchor)
-* ``reshadow --help`` (start-up alone)
+* ``reshadow --help`` (start-up alone) and ``python -c 'import numpy'``
+* ``reshadow A.exr B.exr --zcomposite -o C.exr`` with ``OPENBLAS_NUM_THREADS=1``
 
 The commands are interleaved round by round, so that a slower moment of the
 machine hits them all alike; medians are reported, with each as a ratio to
@@ -98,19 +99,32 @@ def main() -> None:
             ],  # fmt: skip
             "reshadow --zover": [*rs, a, b, "--zover", "-o", out],
             "reshadow --help": [*rs, "--help"],
+            "python -c 'import numpy'": [sys.executable, "-c", "import numpy"],
         }
-        for cmd in cases.values():  # warm caches (files, numba's kernel cache)
-            timed(cmd, env)
+        # numpy's OpenBLAS starts a thread per core at import (~60 ms on a
+        # busy machine): what the command line would gain by asking for one
+        quiet = {"OPENBLAS_NUM_THREADS": "1"}
+        cases["reshadow --zcomposite, 1 BLAS thread"] = (
+            cases["reshadow --zcomposite"],
+            quiet,
+        )
+
+        def run(case):
+            cmd, extra = case if isinstance(case, tuple) else (case, {})
+            return timed(cmd, {**env, **extra})
+
+        for case in cases.values():  # warm caches (files, numba's kernel cache)
+            run(case)
         times: dict[str, list[float]] = {k: [] for k in cases}
         for _ in range(args.repeat):
-            for name, cmd in cases.items():
-                times[name].append(timed(cmd, env))
+            for name, case in cases.items():
+                times[name].append(run(case))
     anchor = statistics.median(times["oiiotool --zover"])
     print(f"{width}x{height} RGBA+Z float EXR, median of {args.repeat} runs each")
-    print(f"{'command':<38} {'median s':>9} {'x oiiotool':>11}")
+    print(f"{'command':<40} {'median s':>9} {'x oiiotool':>11}")
     for name, values in times.items():
         med = statistics.median(values)
-        print(f"{name:<38} {med:9.3f} {med / anchor:11.2f}")
+        print(f"{name:<40} {med:9.3f} {med / anchor:11.2f}")
 
 
 if __name__ == "__main__":

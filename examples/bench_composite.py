@@ -3,7 +3,10 @@
 Two interpenetrating tilted planes, each inside an antialiased rounded
 rectangle, as float32 RGBA + Z at 1080p and 4K. Every filter of
 :func:`reshadow.composite.zcomposite` (into preallocated ``out`` buffers, and
-allocating) and ``zover`` run in the same process, on the same threads:
+allocating; 'auto' runs the numba kernels, loaded by then), the numpy-only
+'sparse' engine, the command line's C++ path
+(:func:`oiio_plugins.imagebufalgo.zcomposite_bufs`: ``zover`` plus the fixed
+pixels) and ``zover`` run in the same process, on the same threads:
 median of the repeats after a warm-up. The memory floor is the bytes one
 composite must touch (read A and B, write the result) over the bandwidth of
 ``np.copyto`` measured in the same run.
@@ -24,6 +27,7 @@ import numpy as np
 import OpenImageIO as oiio
 from OpenImageIO import ImageBufAlgo
 
+from oiio_plugins.imagebufalgo import zcomposite_bufs
 from reshadow.composite import ZFILTERS, zcomposite
 
 SIZES = {"1080p": (1080, 1920), "4k": (2160, 3840)}
@@ -104,6 +108,9 @@ def bench_size(size, repeats):
     touched = 3 * (ar.nbytes + az.nbytes)
     floor_ms = 1e3 * touched / bandwidth
     rows = [(size, "oiio zover", "new", zover_ms, 1.0, floor_ms)]
+    # load the numba kernels first: 'auto' then runs them, as in any process
+    # that has composited more than AUTO_SPARSE_PIXELS (before, it runs 'sparse')
+    zcomposite(ar, az, br, bz, engine="numba")
     for filt in ZFILTERS:
         for output in ("out=", "new"):
             kw = {"out": buf} if output == "out=" else {}
@@ -112,6 +119,16 @@ def bench_size(size, repeats):
                 repeats,
             )
             rows.append((size, filt, output, ms, ms / zover_ms, floor_ms))
+    # the numpy-only engine (what 'auto' runs before numba is loaded), and the
+    # C++ path of the command line: zover plus the pixels it gets wrong
+    for filt in ("auto", "none"):
+        ms = median_ms(
+            lambda f=filt: zcomposite(ar, az, br, bz, filter=f, engine="sparse"),
+            repeats,
+        )
+        rows.append((size, f"{filt} sparse", "new", ms, ms / zover_ms, floor_ms))
+        ms = median_ms(lambda f=filt: zcomposite_bufs(ba, bb, filter=f), repeats)
+        rows.append((size, f"{filt} zover+fixes", "new", ms, ms / zover_ms, floor_ms))
     return rows
 
 

@@ -540,12 +540,13 @@ def _kernels():
 ENGINES = ("auto", "numba", "sparse", "numpy")
 
 #: Pixels the 'auto' engine composites without numba in one process before it
-#: pays numba's start-up: importing numba and loading the cached kernels costs
-#: about as much as the sparse engine's extra time per pixel over the fused
-#: kernels on this many pixels (``examples/bench_composite.py`` measures both).
-#: Renting until the cost of renting equals the price of buying spends at
-#: most twice the better of the two choices, whatever the number of calls.
-AUTO_SPARSE_PIXELS = 40_000_000
+#: pays numba's start-up: importing numba and loading the cached kernels
+#: (~1.2 s) costs about as much as the sparse engine's extra time over the
+#: fused kernels (~45 ns a pixel) on this many pixels, about 12 frames of
+#: 1080p (``examples/bench_composite.py`` measures both per pixel). Renting
+#: until the rent paid equals the price of buying spends at most twice the
+#: better of the two choices, whatever the number of calls.
+AUTO_SPARSE_PIXELS = 25_000_000
 
 _state = {"uncompiled_pixels": 0}
 
@@ -935,9 +936,16 @@ def _sparse(A, za, B, zb, mode, rtol, atol, k, shift, zeroisinf, out_rgba, out_z
         out_z[...] = zo
     if out_rgba is None:
         out_rgba = np.empty(A.shape, cdtype)
-    tmp = np.multiply(B, fb[..., None], dtype=cdtype)
-    np.multiply(A, fa[..., None], out=out_rgba)
-    out_rgba += tmp
+    # in bands of rows: the product stays in cache, and no image-sized
+    # temporary is allocated (each costs its page faults)
+    band = max(1, (1 << 18) // (4 * w))
+    tmp = np.empty((band, w, 4), cdtype)
+    for r0 in range(0, h, band):
+        r1 = min(r0 + band, h)
+        t = tmp[: r1 - r0]
+        np.multiply(B[r0:r1], fb[r0:r1, :, None], out=t)
+        np.multiply(A[r0:r1], fa[r0:r1, :, None], out=out_rgba[r0:r1])
+        out_rgba[r0:r1] += t
     del tmp
     # scatter the exact pixels back
     out_rgba[r, c] = rgba_i
