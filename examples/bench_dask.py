@@ -1,30 +1,34 @@
 """A frame sequence on a Dask cluster against the serial run, same files, same run.
 
-    PYTHONPATH=. python examples/bench_dask.py [--frames 24] [--size 1920x1080]
-        [--workers 2] [--repeat 3] [--csv examples/out/bench_dask.csv]
+    PYTHONPATH=. python examples/bench_dask.py [--frames 24] [--reshadow-frames 8]
+        [--size 1920x1080] [--workers 2] [--repeat 3]
+        [--pipelines zcomposite,reshadow] [--csv examples/out/bench_dask.csv]
 
 The two layers of examples/scenes/ball_over_plane.toml ("ball" and "plane")
 are rendered once by the reference renderer at 1080p and linked as a
-``--frames``-long sequence (every frame the same files: the page cache
-serves all runs alike). Each command line then runs as a separate process
-(start-up, reading, compositing and writing included), per frame:
+sequence (every frame the same files: the page cache serves all runs
+alike). Each command line then runs as a separate process (start-up,
+reading, compositing and writing included), per frame ``--zcomposite``
+(`--frames` frames) and, when the command line has it, ``--reshadow
+--zcomposite`` (`--reshadow-frames` frames: it takes seconds a frame), as:
 
-* ``--zcomposite`` (and ``--reshadow --zcomposite`` when the command line
-  has ``--reshadow``):
+* serial (the anchor);
+* ``--scheduler local:N``: the command starts its own cluster of N worker
+  processes and closes it (cluster start-up included);
+* ``--scheduler tcp://...`` to a cluster of N workers that is already
+  running (started once by this script, as a farm would be);
+* (``--zcomposite`` only) the same with one worker: its seconds per frame
+  less the serial run's are what Dask adds per frame (scheduling, the
+  task's start, the text sent back).
 
-  - serial (the anchor);
-  - ``--scheduler local:N``: the command starts its own cluster of N
-    worker processes, and closes it (cluster start-up included);
-  - ``--scheduler tcp://...`` to a cluster of N workers that is already
-    running (started once by this script, as a farm would be): the steady
-    state;
-  - the same with one worker: against the serial run, what Dask adds per
-    frame (scheduling, the task's start, the text sent back).
-
-Rounds are interleaved, so that a slower moment of the shared machine hits
-every variant alike; medians are reported, with the speed-up over the
-serial run measured in the same round. Every variant's outputs are
-compared, byte for byte, with the serial run's.
+Each variant runs for all frames and for one frame; seconds per frame are
+the slope between the two, so start-up (Python, imports, a local cluster)
+cancels. Rounds are interleaved, so that a slower moment of the shared
+machine hits every variant alike, and each round also times N copies of a
+fixed CPU-bound process at once against in turn: the speed-up the machine
+itself allows at that moment (N on an idle machine with N free cores).
+Medians are reported; speed-ups are the serial median over the variant's.
+Every variant's outputs are compared, byte for byte, with the serial run's.
 """
 
 from __future__ import annotations
@@ -137,8 +141,8 @@ def bench(d, rs, env, pipeline, ops, variants, frames, repeat, workers):
     def run(name, count):
         return timed(command(rs, inputs, count, stems[name], variants[name]), env, d)
 
-    for name, count in runs:  # warm: page cache, numba's cache, the workers
-        run(name, count)
+    for name in variants:  # warm: page cache, numba's cache, the workers
+        run(name, 1)
     times = {key: [] for key in runs}
     anchor = []
     for _ in range(repeat):
@@ -161,18 +165,58 @@ def bench(d, rs, env, pipeline, ops, variants, frames, repeat, workers):
             "speedup_whole": round(whole["serial", frames] / whole[name, frames], 2),
             "speedup_per_frame": round(slope["serial"] / slope[name], 2),
             "same_bytes": same_bytes(d, stems[name], stems["serial"], frames),
+            "workers": workers,
             "machine_parallelism": round(statistics.median(anchor), 2),
         }
         for name in variants
     ]
 
 
+def print_table(rows: list[dict], width: int, height: int, repeat: int) -> None:
+    r0 = rows[0]
+    print(
+        f"\n{r0['pipeline']}: {r0['frames']} frames of {width}x{height}, medians of "
+        f"{repeat} runs; s/frame is the slope from 1 to N frames (start-up "
+        f"excluded); {r0['workers']} CPU-bound processes ran "
+        f"{r0['machine_parallelism']:.2f}x faster at once than in turn (the "
+        "ceiling of the speed-up on this machine at the time)\n"
+    )
+    print(
+        "| variant | whole s | 1 frame s | s/frame | speed-up whole"
+        " | speed-up s/frame | same bytes |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---|")
+    for r in rows:
+        print(
+            f"| {r['variant']} | {r['whole_s']:.2f} | {r['one_frame_s']:.2f} | "
+            f"{r['per_frame_s']:.3f} | {r['speedup_whole']:.2f}x | "
+            f"{r['speedup_per_frame']:.2f}x | {r['same_bytes']} |"
+        )
+    per_frame = {r["variant"]: r["per_frame_s"] for r in rows}
+    if "running cluster, 1 worker" in per_frame:
+        overhead = per_frame["running cluster, 1 worker"] - per_frame["serial"]
+        print(
+            f"\nDask adds {overhead * 1e3:+.0f} ms per frame (a running 1-worker "
+            "cluster's seconds per frame minus the serial run's)"
+        )
+    sys.stdout.flush()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=24)
+    parser.add_argument(
+        "--reshadow-frames",
+        type=int,
+        default=8,
+        help="frames of the --reshadow --zcomposite pipeline (seconds per frame)",
+    )
     parser.add_argument("--size", default="1920x1080")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument(
+        "--pipelines", default="zcomposite,reshadow", help="comma-separated"
+    )
     parser.add_argument("--csv", type=Path, default=None)
     args = parser.parse_args()
     try:
@@ -182,15 +226,23 @@ def main() -> None:
             "needs dask[distributed]: pip install 'reshadow[dask]'"
         ) from None
     width, height = (int(v) for v in args.size.split("x"))
-    n, frames = args.workers, args.frames
-    if frames < 2:
-        raise SystemExit("--frames must be at least 2 (the per-frame slope)")
+    n = args.workers
+    if min(args.frames, args.reshadow_frames) < 2:
+        raise SystemExit("frames must be at least 2 (the per-frame slope)")
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
     rs = reshadow_cmd()
-    pipelines = {"zcomposite": ["--zcomposite"]}
-    if has_command("--reshadow"):
-        pipelines["reshadow+zcomposite"] = ["--reshadow", "--zcomposite"]
+    wanted = args.pipelines.split(",")
+    # name: (operations, frames, with the 1-worker cluster for the overhead)
+    pipelines = {}
+    if "zcomposite" in wanted:
+        pipelines["zcomposite"] = (["--zcomposite"], args.frames, True)
+    if "reshadow" in wanted and has_command("--reshadow"):
+        pipelines["reshadow+zcomposite"] = (
+            ["--reshadow", "--zcomposite"],
+            args.reshadow_frames,
+            False,
+        )
 
     rows: list[dict] = []
     with (
@@ -200,49 +252,33 @@ def main() -> None:
     ):
         d = Path(tmp)
         t0 = time.perf_counter()
-        make_sequence(d, frames, width, height)
+        make_sequence(d, max(p[1] for p in pipelines.values()), width, height)
         print(
             f"rendered two {width}x{height} layers in {time.perf_counter() - t0:.1f} s"
         )
-        variants = {
-            "serial": [],
-            f"local:{n}": ["--scheduler", f"local:{n}"],
-            f"running cluster, {n} workers": ["--scheduler", farm.scheduler_address],
-            "running cluster, 1 worker": ["--scheduler", single.scheduler_address],
-        }
-        for pipeline, ops in pipelines.items():
+        for pipeline, (ops, frames, overhead) in pipelines.items():
+            variants = {
+                "serial": [],
+                f"local:{n}": ["--scheduler", f"local:{n}"],
+                f"running cluster, {n} workers": [
+                    "--scheduler",
+                    farm.scheduler_address,
+                ],
+            }
+            if overhead:
+                variants["running cluster, 1 worker"] = [
+                    "--scheduler",
+                    single.scheduler_address,
+                ]
             got = bench(d, rs, env, pipeline, ops, variants, frames, args.repeat, n)
+            print_table(got, width, height, args.repeat)
             rows.extend(got)
-            per_frame = {r["variant"]: r["per_frame_s"] for r in got}
-            overhead = per_frame["running cluster, 1 worker"] - per_frame["serial"]
-            print(
-                f"{pipeline}: Dask adds {overhead * 1e3:+.0f} ms per frame (a running "
-                "1-worker cluster's seconds per frame minus the serial run's); "
-                f"{n} CPU-bound processes ran {got[0]['machine_parallelism']:.2f}x "
-                "faster at once than in turn (the ceiling of the speed-up)"
-            )
-    print(
-        f"\n{frames} frames of {width}x{height}, medians of {args.repeat} runs; "
-        "s/frame is the slope from 1 to N frames (start-up excluded)\n"
-    )
-    print(
-        "| pipeline | variant | whole s | 1 frame s | s/frame | speed-up whole"
-        " | speed-up s/frame | same bytes |"
-    )
-    print("|---|---|---:|---:|---:|---:|---:|---|")
-    for r in rows:
-        print(
-            f"| {r['pipeline']} | {r['variant']} | {r['whole_s']:.2f} | "
-            f"{r['one_frame_s']:.2f} | {r['per_frame_s']:.3f} | "
-            f"{r['speedup_whole']:.2f}x | {r['speedup_per_frame']:.2f}x | "
-            f"{r['same_bytes']} |"
-        )
-    if args.csv is not None:
-        args.csv.parent.mkdir(parents=True, exist_ok=True)
-        with open(args.csv, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
+            if args.csv is not None:
+                args.csv.parent.mkdir(parents=True, exist_ok=True)
+                with open(args.csv, "w", newline="") as f:
+                    writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+                    writer.writeheader()
+                    writer.writerows(rows)
 
 
 if __name__ == "__main__":
