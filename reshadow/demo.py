@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["run_demo", "DemoResult", "format_result", "shadow_iou", "psnr"]
+__all__ = ["run_demo", "DemoResult", "format_result"]
 
 log = logging.getLogger(__name__)
 
@@ -35,21 +35,6 @@ class DemoResult:
     psnr_plain: float
     seconds_reshadow: float
     seconds_render_full: float
-
-
-def shadow_iou(darkened: np.ndarray, shadowed: np.ndarray) -> float:
-    """Intersection over union of two boolean masks (1.0 when both are empty)."""
-    darkened, shadowed = np.asarray(darkened, bool), np.asarray(shadowed, bool)
-    union = np.count_nonzero(darkened | shadowed)
-    if union == 0:
-        return 1.0
-    return float(np.count_nonzero(darkened & shadowed) / union)
-
-
-def psnr(a: np.ndarray, b: np.ndarray, peak: float = 1.0) -> float:
-    """Peak signal-to-noise ratio of two colour arrays, in dB."""
-    mse = float(np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2))
-    return float("inf") if mse == 0 else 10 * np.log10(peak * peak / mse)
 
 
 def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 4):
@@ -69,6 +54,7 @@ def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 
     """
     from .composite import zcomposite
     from .io import DepthImage, write_depth_image, write_preview_png
+    from .metrics import psnr, shadow_iou
     from .render import render
     from .reshade import reshadow_pair
     from .scene import default_scene

@@ -26,12 +26,12 @@ def _demo(op):
 
     try:
         res = run_demo(
-            op.arg(0),
+            op.args[0],
             width=op.options.get_int("width", 320),
             height=op.options.get_int("height", 240),
             supersample=op.options.get_int("supersample", 4),
         )
     except OSError as exc:
-        raise CommandError(f"{op.arg(0)}: {exc}") from None
+        raise CommandError(f"{op.args[0]}: {exc}") from None
     sys.stdout.write(format_result(res))
     return None

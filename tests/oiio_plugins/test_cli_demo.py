@@ -1,0 +1,23 @@
+"""The README's main job: reshadow --demo on the embedded default example."""
+
+import OpenImageIO as oiio
+import pytest
+
+from oiio_plugins.cli import main
+
+pytest.importorskip("embreex")
+
+
+def test_demo_writes_depth_images_and_the_side_by_side(tmp_path, capsys):
+    out = tmp_path / "demo"
+    rc = main(["--demo:width=96:height=72:supersample=2", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0
+    for name in ("ball.exr", "plane.exr", "full.exr", "composite.exr", "demo.png"):
+        assert (out / name).exists(), name
+    png = oiio.ImageBuf(str(out / "demo.png"))
+    assert png.spec().width == 3 * 96 + 2 * 4 and png.spec().height == 72
+    iou = float(text.split("shadow IoU vs full render:")[1].split()[0])
+    assert iou > 0.8
+    psnr = text.split("PSNR vs full render: reshadowed")[1].split()
+    assert float(psnr[0]) > float(psnr[4])  # reshadowed beats the plain composite
