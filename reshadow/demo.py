@@ -54,7 +54,7 @@ def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 
     """
     from .composite import zcomposite
     from .io import DepthImage, write_depth_image, write_preview_png
-    from .metrics import psnr, shadow_iou
+    from .metrics import new_shadow_masks, psnr, shadow_iou
     from .render import render
     from .reshade import reshadow_pair
     from .scene import default_scene
@@ -77,14 +77,10 @@ def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 
     plain_rgba, _ = zcomposite(ball.rgba, ball.z, plane.rgba, plane.z)
     comp = DepthImage(rgba, z, ball.camera, ball.lights, source="composite")
 
-    # Accuracy against the full render
-    darkened = np.any(rgba[..., :3] < plain_rgba[..., :3] - 1e-4, axis=-1)
-    truth = full.channels["shadow"] > 0.5
-    iou = shadow_iou(darkened, truth)
-    p_re, p_plain = (
-        psnr(rgba[..., :3], full.rgba[..., :3]),
-        psnr(plain_rgba[..., :3], full.rgba[..., :3]),
-    )
+    # Accuracy against the full render (reshadow.metrics: one definition)
+    ours, truth = new_shadow_masks(full, (ball, plane), rgba, plain_rgba)
+    iou = shadow_iou(ours, truth)
+    p_re, p_plain = psnr(rgba, full.rgba), psnr(plain_rgba, full.rgba)
 
     files = []
     for name, img in (("ball", ball), ("plane", plane), ("full", full)):
