@@ -28,11 +28,11 @@ and :func:`run_job` does the work it calls for and no more
     [shadows]                             # on unless enabled = false
     mutual = true
     strength = 0.5
-    filter = "weighted"
+    filter = "box"
     width = 1
     samples = 1
     double = "channel"                    # or "none"
-    back = "mirror"
+    back = "auto"
     extrapolate = false
     segment = "auto"                      # "always", "never"
     engine = "auto"

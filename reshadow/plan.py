@@ -133,11 +133,11 @@ class ShadowOptions:
     enabled: bool = True
     mutual: bool = True
     strength: float = 0.5
-    filter: str = "weighted"
+    filter: str = "box"
     width: int = 1
     samples: int = 1
     double: str = "channel"
-    back: str = "mirror"
+    back: str = "auto"
     extrapolate: bool = False
     segment: str = "auto"
     engine: str = "auto"

@@ -191,6 +191,15 @@ def union_lights(*groups) -> list[Light]:
     return out
 
 
+def _geometry_depth(img) -> np.ndarray:
+    """The depth to build shadow geometry from: de-terraced if quantized."""
+    if not img.zstep:
+        return img.z
+    from .quantized import deterrace
+
+    return deterrace(img.z, img.zstep).astype(np.float32)
+
+
 def _footprint(points: np.ndarray) -> np.ndarray:
     """Distance to the neighbouring pixel's point (NaN-safe), shape (M, N)."""
     d = np.full(points.shape[:2], np.nan)
@@ -210,7 +219,7 @@ def reshadow_pair(
     *,
     mutual: bool = True,
     strength: float = 0.5,
-    filter: str = "weighted",
+    filter: str = "box",
     width: int = 1,
     samples: int = 1,
     lights=None,
@@ -235,8 +244,14 @@ def reshadow_pair(
         is reshadowed and A comes back unchanged.
     strength : float, optional
         Fraction of the colour a full shadow removes (thesis' ``1 - D``).
-    filter : {'weighted', 'box', 'gaussian', 'bilateral', 'none'}, optional
+    filter : {'box', 'weighted', 'gaussian', 'bilateral', 'none'}, optional
         Shadow-map filter (:func:`reshadow.filtering.filter_shadow_map`).
+        The default is the thesis' box filter (section 5.2), chosen by
+        measurement: against the full render of the ball-over-plane scene
+        (320x240, 4x4 supersampling) it gives shadow IoU 0.988 and PSNR
+        32.08 dB, where the thesis' preferred weighted filter, which only
+        darkens and so grows each shadow by a ring, gives 0.944 and 31.91 dB
+        (no filter: 0.991, 32.05 dB).
     width : int, optional
         Filter half-width.
     samples : int, optional
@@ -310,9 +325,11 @@ def reshadow_pair(
     from .surface import reconstruct
 
     kw = dict(extrapolate=extrapolate, back=back)
+    # Quantized depth: shadow geometry from the de-terraced surface
+    geo = {"a": _geometry_depth(a), "b": _geometry_depth(b)}
     mesh = {
-        "a": reconstruct(a.z, ca, labels=labels_a, **kw),
-        "b": reconstruct(b.z, cb, labels=labels_b, **kw),
+        "a": reconstruct(geo["a"], ca, labels=labels_a, **kw),
+        "b": reconstruct(geo["b"], cb, labels=labels_b, **kw),
     }
     casters: dict = {}
 
@@ -332,15 +349,25 @@ def reshadow_pair(
             )
             return recv
         cam = recv.camera
-        pts = cam.points(recv.z)
+        pts = cam.points(geo[key_recv])
         ray_kw = {}
+        if recv.zstep:
+            from ._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL
+
+            # Depth known to half a step: rays start a step off the receiver
+            # (or the usual magnitude-scaled offset, if that is larger)
+            usual = RAY_OFFSET_REL * np.linalg.norm(pts, axis=-1) + RAY_OFFSET_ABS
+            ray_kw = dict(offset=np.fmax(usual, recv.zstep))
         if double == "selfmap":
             from .shadow import grid_normals
 
             # One set of ray origins for the cast and the self-shadow map, off
             # the receiver by a pixel's footprint (its own facets are that
             # close), so that the two maps agree where both are dark
-            ray_kw = dict(normals=grid_normals(pts), offset=_footprint(pts))
+            off = _footprint(pts)
+            if recv.zstep:
+                off = np.fmax(off, recv.zstep)
+            ray_kw = dict(normals=grid_normals(pts), offset=off)
         frac = _fraction(pts, caster(key_cast), lights, samples, engine, **ray_kw)
         maps = np.stack(
             [

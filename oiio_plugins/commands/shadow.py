@@ -207,7 +207,7 @@ def _require_view(a, b):
     section=_SECTION,
     help="Shadow A and B (the top two images, A first read) by each other; "
     "pops both and pushes both reshadowed, A then B "
-    "(options: mutual=1, strength=0.5, filter=weighted, width=1, samples=1, "
+    "(options: mutual=1, strength=0.5, filter=box, width=1, samples=1, "
     "light=, lights=, back=auto, double=channel, engine=auto, extrapolate=0, "
     "segment=1) mutual=0 shadows B only; strength: fraction of the colour a full "
     "shadow removes; double=channel|selfmap|none: the remedy against shadowing "
@@ -218,7 +218,7 @@ def _reshadow(op, a_img, b_img):
 
     a, b = a_img.depth(), b_img.depth()
     _require_view(a, b)
-    kw = _common(op, filter_default="weighted")
+    kw = _common(op, filter_default="box")
     strength = op.options.get_float("strength", 0.5)
     if not 0.0 <= strength <= 1.0:
         raise CommandError(
