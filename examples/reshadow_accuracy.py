@@ -13,7 +13,8 @@ and compare with the full render:
 Each method: the thesis' (front surface only, weighted filter), the
 mirrored back surface and the default 'auto' back (facet slabs for planar-
 faceted segments, mirror for curved ones), with and without the filter, and
-'auto' with the segmentation package's labels. Writes
+'auto' with the segmentation package's labels, and both with the hidden
+surfaces continued behind their occluders (``hidden='extend'``). Writes
 examples/out/reshadow_accuracy.md (a summary of shadow IoU without filter,
 then every row) and .csv.
 
@@ -39,6 +40,10 @@ METHODS = {
     "auto, weighted": dict(back="auto", filter="weighted"),
     "auto, no filter": dict(back="auto", filter="none"),
     "auto, no filter, segmented": dict(back="auto", filter="none", segment=True),
+    "auto, no filter, hidden": dict(back="auto", filter="none", hidden="extend"),
+    "auto, no filter, segmented, hidden": dict(
+        back="auto", filter="none", segment=True, hidden="extend"
+    ),
 }
 #: Summary columns: the unfiltered maps (the filter only blurs edges).
 SUMMARY = {
@@ -46,6 +51,8 @@ SUMMARY = {
     "mirror": "mirror, no filter",
     "auto": "auto, no filter",
     "auto + segmentation": "auto, no filter, segmented",
+    "auto + hidden": "auto, no filter, hidden",
+    "auto + segmentation + hidden": "auto, no filter, segmented, hidden",
 }
 
 

@@ -229,6 +229,7 @@ def reshadow_pair(
     extrapolate: bool = False,
     labels_a=None,
     labels_b=None,
+    hidden: Literal["none", "extend"] = "none",
 ):
     """Give two depth images of one view the shadows they cast on each other.
 
@@ -277,6 +278,11 @@ def reshadow_pair(
         Reconstruct with extrapolated silhouette corners.
     labels_a, labels_b : ndarray of int, shape (M, N), optional
         Region labels of each image: segments reconstructed separately.
+    hidden : {'none', 'extend'}, optional
+        'extend': each caster's regions are continued behind the nearer
+        regions of the same image that hide part of them, as extra caster
+        geometry only (:func:`reshadow.surface.reconstruct`); receivers and
+        colour are unchanged. 'none' (default): visible surfaces only.
 
     Returns
     -------
@@ -322,9 +328,10 @@ def reshadow_pair(
         log.info("reshadow: neither %s nor %s has lights: unchanged", a.name, b.name)
         return a, b
     from .shadow import ShadowCaster
-    from .surface import reconstruct
+    from .surface import HIDDEN, reconstruct
 
-    kw = dict(extrapolate=extrapolate, back=back)
+    validate_method(hidden, HIDDEN, "hidden")
+    kw = dict(extrapolate=extrapolate, back=back, hidden=hidden)
     # Quantized depth: shadow geometry from the de-terraced surface
     geo = {"a": _geometry_depth(a), "b": _geometry_depth(b)}
     mesh = {

@@ -69,10 +69,12 @@ from ._constants import (
 from ._instrument import count
 from ._validation import check_depth, validate_method
 
-__all__ = ["Mesh", "reconstruct", "segments", "BACKS"]
+__all__ = ["Mesh", "reconstruct", "segments", "BACKS", "HIDDEN"]
 
 #: Back-surface completions of :func:`reconstruct`.
 BACKS = ("none", "mirror", "slab", "auto")
+#: Hidden-surface completions of :func:`reconstruct`.
+HIDDEN = ("none", "extend")
 _NONE, _MIRROR, _SLAB = 0, 1, 2
 
 log = logging.getLogger(__name__)
@@ -740,6 +742,7 @@ def reconstruct(
     mask=None,
     labels=None,
     back: Literal["none", "mirror", "slab", "auto"] = "none",
+    hidden: Literal["none", "extend"] = "none",
 ) -> Mesh:
     """Triangulate the visible surface of a depth image (thesis section 4.1).
 
@@ -769,6 +772,17 @@ def reconstruct(
         more than ``MIRROR_BORDER_FRACTION`` of their boundary on the image
         border (a background such as a ground plane filling the frame) get
         none. 'none' (default) is the thesis' front surface only.
+    hidden : {'none', 'extend'}, optional
+        'extend': also reconstruct, as extra faces, each region continued
+        behind the nearer regions that hide part of it
+        (:func:`segmentation.completion.complete_hidden`, on `labels`, or on
+        :func:`segmentation.segment_depth` of `depth` if None): the region's
+        visible pixels plus its hidden continuation are triangulated (with
+        the same `back`) into a separate mesh appended to the visible one.
+        The continuation always lies behind its occluder; it duplicates the
+        region's visible faces, which costs triangles but lets the back
+        completion see the whole region. 'none' (default): visible surface
+        only.
 
     Returns
     -------
@@ -791,6 +805,7 @@ def reconstruct(
     24
     """
     back = validate_method(back, BACKS, "back")
+    hidden = validate_method(hidden, HIDDEN, "hidden")
     z = check_depth(depth)
     if z.shape != camera.shape:
         raise ValueError(
@@ -846,4 +861,48 @@ def reconstruct(
             faces = np.concatenate([faces] + extra)
     vertices, faces = _compact(vertices, faces)
     count("triangles", len(faces))
-    return Mesh(vertices, faces)
+    mesh = Mesh(vertices, faces)
+    if hidden == "extend":
+        extra = _hidden_meshes(z, camera, mask, labels, extrapolate, back)
+        if extra:
+            mesh = Mesh.concatenate([mesh, *extra])
+    return mesh
+
+
+def _hidden_meshes(z, camera, mask, labels, extrapolate, back) -> list:
+    """Meshes of the regions continued behind their occluders (see reconstruct)."""
+    from segmentation.completion import complete_hidden
+
+    zz = z if mask is None else np.where(mask, z, np.inf)
+    if labels is None:
+        from segmentation import segment_depth
+
+        labels = segment_depth(zz)
+    labels = np.where(np.isfinite(zz), labels, 0)
+    hz, hl = complete_hidden(zz, labels)
+    ids = np.unique(hl[hl > 0])
+    # Greedy layers of regions whose visible + hidden pixels do not overlap:
+    # one reconstruction per layer
+    meshes = []
+    todo = [int(i) for i in ids]
+    while todo:
+        taken = np.zeros(z.shape, bool)
+        dz = np.full(z.shape, np.inf, np.float32)
+        dl = np.zeros(z.shape, np.int64)
+        rest = []
+        for i in todo:
+            vis = labels == i
+            hid = hl == i
+            foot = vis | hid
+            if (foot & taken).any():
+                rest.append(i)
+                continue
+            taken |= foot
+            dz[vis] = zz[vis]
+            dz[hid] = hz[hid]
+            dl[foot] = i
+        meshes.append(
+            reconstruct(dz, camera, extrapolate=extrapolate, labels=dl, back=back)
+        )
+        todo = rest
+    return meshes

@@ -32,6 +32,7 @@ from .._runtime import Image, check_buf, oiio
 _SECTION = "Shadows"
 
 _BACKS = ("none", "mirror", "slab", "auto")
+_HIDDEN = ("none", "extend")
 _DOUBLES = ("channel", "selfmap", "none")
 _FILTERS = ("weighted", "box", "gaussian", "bilateral", "none")
 _MESH_FORMATS = ("ply", "obj", "glb", "gltf", "stl", "off")
@@ -209,9 +210,10 @@ def _require_view(a, b):
     "pops both and pushes both reshadowed, A then B "
     "(options: mutual=1, strength=0.5, filter=box, width=1, samples=1, "
     "light=, lights=, back=auto, double=channel, engine=auto, extrapolate=0, "
-    "segment=1) mutual=0 shadows B only; strength: fraction of the colour a full "
-    "shadow removes; double=channel|selfmap|none: the remedy against shadowing "
-    "twice; " + _COMMON_HELP,
+    "segment=1, hidden=extend) mutual=0 shadows B only; strength: fraction of "
+    "the colour a full shadow removes; double=channel|selfmap|none: the remedy "
+    "against shadowing twice; hidden=extend|none: continue each caster region "
+    "behind the nearer regions that hide part of it; " + _COMMON_HELP,
 )
 def _reshadow(op, a_img, b_img):
     from reshadow.reshade import reshadow_pair
@@ -226,6 +228,10 @@ def _reshadow(op, a_img, b_img):
         )
     mutual = op.options.get_bool("mutual", True)
     double = _choice(op, "double", "channel", _DOUBLES)
+    # hidden=extend by default: examples/reshadow_accuracy.py measures it at
+    # least as good as none on every example scene (occluding, segmented:
+    # shadow IoU 0.795 vs 0.790; all others equal)
+    hidden = _choice(op, "hidden", "extend", _HIDDEN)
     lights, replaced, added = _lights(op, (a, b))
     names = f"{a_img.name}, {b_img.name}"
     if not (lights if lights is not None else a.lights or b.lights):
@@ -244,6 +250,7 @@ def _reshadow(op, a_img, b_img):
         lights=lights,
         labels_a=_labels(op, a, True),
         labels_b=_labels(op, b, True) if mutual else None,
+        hidden=hidden,
         **kw,
     )
     out = []

@@ -1,0 +1,98 @@
+"""Tests for segmentation.completion: surfaces continued behind occluders."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from segmentation.completion import HIDDEN_MARGIN, complete_hidden
+
+H, W = 40, 30
+
+
+def _pillar_scene(hide_rows):
+    """A slanted pillar (inverse depth affine in the row) and a disc before it."""
+    r, c = np.mgrid[:H, :W]
+    w_true = 0.2 + 0.002 * r  # a plane seen with planar depth
+    z_true = 1.0 / w_true
+    pillar = (c >= 10) & (c < 18)
+    z = np.where(pillar, z_true, np.inf).astype(np.float32)
+    lab = np.where(pillar, 1, 0)
+    disc = (r - hide_rows[0]) ** 2 + (c - 14) ** 2 < hide_rows[1] ** 2
+    z[disc] = 1.0
+    lab[disc] = 2
+    return z, lab, z_true, pillar & disc
+
+
+def test_pillar_hidden_by_disc_is_bridged():
+    z, lab, z_true, hid = _pillar_scene((20, 8))
+    hz, hl = complete_hidden(z, lab)
+    assert (hl[hid] == 1).all()
+    np.testing.assert_allclose(hz[hid], z_true[hid], rtol=1e-3)
+    # nothing outside the disc's footprint
+    assert not np.isfinite(hz[~(lab == 2)]).any()
+
+
+def test_pillar_seen_on_one_side_is_extended_a_bounded_distance():
+    # Disc covers the pillar's lower part: only the part above is seen
+    z, lab, z_true, _ = _pillar_scene((36, 12))
+    seen = int((lab[:, 14] == 1).sum())
+    hz, hl = complete_hidden(z, lab)
+    col = hl[:, 14] == 1
+    assert 0 < col.sum() <= seen
+    np.testing.assert_allclose(hz[:, 14][col], z_true[:, 14][col], rtol=1e-3)
+    hz0, hl0 = complete_hidden(z, lab, reach=0)
+    assert not (hl0 > 0).any()
+
+
+def test_lone_sphere_gets_no_completion():
+    r, c = np.mgrid[:H, :W]
+    d2 = (r - 20.0) ** 2 + (c - 15.0) ** 2
+    z = np.where(d2 < 100, 5.0 - np.sqrt(np.clip(100 - d2, 0, None)) / 10, np.inf)
+    hz, hl = complete_hidden(z.astype(np.float32))
+    assert not np.isfinite(hz).any() and not hl.any()
+
+
+def test_extension_never_in_front_of_occluder(rng):
+    z, lab, _, _ = _pillar_scene((20, 8))
+    # A far wall seen around the pillar, and noise
+    z = np.where(np.isfinite(z), z, 12.0).astype(np.float32)
+    z *= 1 + 0.002 * rng.standard_normal(z.shape).astype(np.float32)
+    lab = np.where(lab == 0, 3, lab)
+    hz, hl = complete_hidden(z, lab)
+    found = hl > 0
+    assert found.any()
+    assert (hz[found] > z[found] * (1 + HIDDEN_MARGIN) * (1 - 1e-6)).all()
+
+
+def test_nan_and_no_depth_are_safe():
+    z, lab, z_true, hid = _pillar_scene((20, 8))
+    z[5, 12] = np.nan
+    z[0, :] = 0.0
+    z[25:27, 10:12] = np.inf
+    hz, hl = complete_hidden(z, lab)
+    assert np.isfinite(hz[hl > 0]).all()
+    assert not (hl[~np.isfinite(z) | (z == 0)] > 0).any()
+    assert np.isfinite(hz[hid]).sum() > 0
+
+
+def test_bad_arguments():
+    z = np.ones((4, 4), np.float32)
+    with pytest.raises(ValueError, match="labels"):
+        complete_hidden(z, np.ones((3, 4), int))
+    with pytest.raises(ValueError, match="reach"):
+        complete_hidden(z, np.ones((4, 4), int), reach=-1)
+
+
+def test_reconstruct_hidden_adds_geometry_behind():
+    from reshadow.camera import Camera
+    from reshadow.surface import reconstruct
+
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=W, height=H)
+    z, lab, _, hid = _pillar_scene((20, 8))
+    plain = reconstruct(z, cam, labels=lab)
+    ext = reconstruct(z, cam, labels=lab, hidden="extend")
+    assert len(ext.faces) > len(plain.faces)
+    # the extra vertices all lie behind the disc (depth 1)
+    extra = ext.vertices[len(plain.vertices) :]
+    assert (cam.depth_of(extra) > 1.0).all()
