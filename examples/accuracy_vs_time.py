@@ -399,8 +399,8 @@ def report(rows, scenes, args, raster):
         "|---|---|---|---|---|---|---|---|---|",
     ]
     fronts = {
-        sc.name: {id(r) for r in pareto([x for x in rows if x["scene"] == sc.name])}
-        for sc in scenes
+        name: {id(r) for r in pareto([x for x in rows if x["scene"] == name])}
+        for name in {r["scene"] for r in rows}
     }
     for r in rows:
         star = "*" if id(r) in fronts[r["scene"]] else ""
@@ -423,6 +423,12 @@ def main(argv=None):
     ap.add_argument("--raster", action="store_true", help="VTK vs compiled raster")
     ap.add_argument("--no-memory", action="store_true")
     ap.add_argument("--scenes", nargs="*", help="scene names (default: all)")
+    ap.add_argument(
+        "--update-presets",
+        action="store_true",
+        help="re-run only the presets (and the renders) and replace their rows "
+        "in the existing CSV",
+    )
     args = ap.parse_args(argv)
     from reshadow.presets import resolve
 
@@ -439,6 +445,15 @@ def main(argv=None):
         run_setting(warm, kn, 1, False)
     rows, scenes, raster = [], [], None
     OUT.mkdir(exist_ok=True)
+    old = []
+    if args.update_presets:
+        with open(OUT / "accuracy_vs_time.csv", newline="") as f:
+            for r in csv.DictReader(f):
+                for k in ("shadow_s", "total_s", "iou", "psnr", "mae", "mae_all",
+                          "peak_mb", "render_s"):  # fmt: skip
+                    r[k] = float(r[k])
+                r["soft"] = r["soft"] == "True"
+                old.append(r)
     for name, w, h in jobs:
         t0 = time.perf_counter()
         sc = Scene(name, w, h, args.supersample)
@@ -449,6 +464,8 @@ def main(argv=None):
         large = name == LARGE
         rep = args.large_repeat if large else args.repeat
         for setting, kn in settings(sc.soft, large, args.supersample):
+            if args.update_presets and not setting.startswith("preset:"):
+                continue
             # Presets on the large scenes carry the bars: as many repeats as
             # the small scenes get
             r_here = args.repeat if setting.startswith("preset:") else rep
@@ -473,13 +490,19 @@ def main(argv=None):
             raster = raster_comparison(sc)
             print("raster", raster, flush=True)
         print(f"{sc.name}: {time.perf_counter() - t0:.0f} s", flush=True)
-        # Partial outputs after each scene
+        # Partial outputs after each scene (--update-presets: the old rows,
+        # with the presets measured now in place of theirs)
+        out = rows
+        if args.update_presets:
+            new = {(r["scene"], r["setting"]): r for r in rows}
+            out = [new.pop((r["scene"], r["setting"]), r) for r in old]
+            out += list(new.values())
         with open(OUT / "accuracy_vs_time.csv", "w", newline="") as f:
-            wr = csv.DictWriter(f, fieldnames=list(rows[0]))
+            wr = csv.DictWriter(f, fieldnames=list(out[0]))
             wr.writeheader()
-            wr.writerows(rows)
-        plot(rows, OUT / "accuracy_vs_time.png")
-        (OUT / "accuracy_vs_time.md").write_text(report(rows, scenes, args, raster))
+            wr.writerows(out)
+        plot(out, OUT / "accuracy_vs_time.png")
+        (OUT / "accuracy_vs_time.md").write_text(report(out, scenes, args, raster))
     print((OUT / "accuracy_vs_time.md").read_text())
     return 0
 

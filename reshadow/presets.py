@@ -6,8 +6,12 @@ the measured accuracy/time front of ``examples/accuracy_vs_time.py`` (its
 report, examples/out/accuracy_vs_time.md, gives the figures):
 
 * ``draft``: the cheapest setting on the front whose shadows still land
-  where they should (for previews and interactive work);
-* ``default``: the knee of the front, exact rays on a full-density caster;
+  where they should (for previews and interactive work): exact rays on a
+  caster reconstructed from every 4th pixel. On the measured scenes this
+  beat the shadow map at every resolution (its cube maps for wide
+  casters and one map per light sample cost more than the rays saved) and
+  the screen-space march (whose thickness guess misses or invents shadow);
+* ``default``: exact rays on a full-density caster;
 * ``final``: the accuracy end: exact rays, antialiased (supersampled)
   receivers and well-sampled area lights.
 
@@ -41,13 +45,11 @@ BASE = {
 #: Presets, cheapest first.
 PRESETS = {
     "draft": {
-        "method": "shadowmap",
-        "resolution": 512,
-        "pcf": 1,
+        "method": "raycast",
         "samples": 4,
-        "density": 2,
+        "density": 4,
         "supersample": 1,
-        "filter": "gaussian",
+        "filter": "none",
         "width": 1,
         "back": "auto",
         "segment": True,
@@ -57,7 +59,7 @@ PRESETS = {
         "samples": 16,
         "density": 1,
         "supersample": 1,
-        "filter": "gaussian",
+        "filter": "none",
         "width": 1,
         "back": "auto",
         "segment": True,
