@@ -110,9 +110,9 @@ def resolve(quality: str | None = None, **given) -> dict:
 
     Examples
     --------
-    >>> opts = resolve("draft", method="raycast")
-    >>> opts["method"], "resolution" in opts, opts["density"]
-    ('raycast', False, 2)
+    >>> opts = resolve("draft", method="shadowmap", resolution=256)
+    >>> opts["method"], opts["resolution"], opts["density"]
+    ('shadowmap', 256, 4)
     """
     opts = dict(BASE) if quality is None else preset_options(quality)
     set_ = {k: v for k, v in given.items() if v is not None}

@@ -46,15 +46,16 @@ def test_knobs_grow_with_quality():
     assert o[-1]["method"] == "raycast"  # the exact backend at the top
 
 
-def test_resolve_explicit_over_preset_and_foreign_knobs_dropped():
+def test_resolve_explicit_over_preset_and_foreign_knobs_dropped(monkeypatch):
     assert resolve(None) == BASE
     assert resolve("final", samples=3)["samples"] == 3
     assert resolve("final", samples=None)["samples"] == PRESETS["final"]["samples"]
-    draft = PRESETS["draft"]
-    own = set(draft) - set(BASE)
-    if own:  # backend knobs of the draft's method go with a method change
-        other = "raycast" if draft["method"] != "raycast" else "shadowmap"
-        assert not own & set(resolve("draft", method=other))
+    # A preset's backend knobs go with a change of method, its others stay
+    sm = {"method": "shadowmap", "resolution": 512, "density": 2}
+    monkeypatch.setitem(PRESETS, "draft", sm)
+    assert resolve("draft")["resolution"] == 512
+    got = resolve("draft", method="screenspace")
+    assert "resolution" not in got and got["density"] == 2
 
 
 def test_unknown_preset_is_an_error():
