@@ -39,7 +39,7 @@ def test_presets_are_ordered_by_cost_in_shadow_queries():
 
 def test_knobs_grow_with_quality():
     o = [preset_options(q) for q in QUALITIES]
-    for lo, hi in zip(o, o[1:]):
+    for lo, hi in zip(o[:-1], o[1:], strict=True):
         assert lo["samples"] <= hi["samples"]
         assert lo["supersample"] <= hi["supersample"]
         assert lo["density"] >= hi["density"]
