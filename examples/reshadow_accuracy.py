@@ -33,13 +33,15 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "out"
 METHODS = {
-    "thesis (front, weighted)": dict(back="none", filter="weighted"),
-    "front, no filter": dict(back="none", filter="none"),
-    "mirror, weighted": dict(back="mirror", filter="weighted"),
-    "mirror, no filter": dict(back="mirror", filter="none"),
-    "auto, weighted": dict(back="auto", filter="weighted"),
-    "auto, no filter": dict(back="auto", filter="none"),
-    "auto, no filter, segmented": dict(back="auto", filter="none", segment=True),
+    "thesis (front, weighted)": dict(back="none", filter="weighted", hidden="none"),
+    "front, no filter": dict(back="none", filter="none", hidden="none"),
+    "mirror, weighted": dict(back="mirror", filter="weighted", hidden="none"),
+    "mirror, no filter": dict(back="mirror", filter="none", hidden="none"),
+    "auto, weighted": dict(back="auto", filter="weighted", hidden="none"),
+    "auto, no filter": dict(back="auto", filter="none", hidden="none"),
+    "auto, no filter, segmented": dict(
+        back="auto", filter="none", segment=True, hidden="none"
+    ),
     "auto, no filter, hidden": dict(back="auto", filter="none", hidden="extend"),
     "auto, no filter, segmented, hidden": dict(
         back="auto", filter="none", segment=True, hidden="extend"

@@ -283,6 +283,12 @@ def reshadow_pair(
         regions of the same image that hide part of them, as extra caster
         geometry only (:func:`reshadow.surface.reconstruct`); receivers and
         colour are unchanged. 'none' (default): visible surfaces only.
+        Measured by ``examples/reshadow_accuracy.py`` (320 px wide): with
+        segmentation labels 'extend' is at least as good as 'none' on every
+        example scene (occluding: shadow IoU 0.795 vs 0.790, the others
+        equal); without labels it gains nothing on any scene and costs a
+        segmentation of each caster, hence 'none' here and 'extend' in the
+        CLI's ``--reshadow`` (which segments by default).
 
     Returns
     -------

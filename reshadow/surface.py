@@ -901,8 +901,33 @@ def _hidden_meshes(z, camera, mask, labels, extrapolate, back) -> list:
             dz[vis] = zz[vis]
             dz[hid] = hz[hid]
             dl[foot] = i
+        # Reconstructed in the footprint's bounding box (2 pixels of margin,
+        # so that only the image's own border counts as border for `back`):
+        # a full-frame reconstruction costs as much for a few regions as for
+        # the whole image
+        rows, cols = np.nonzero(taken)
+        r0, r1 = max(rows.min() - 2, 0), min(rows.max() + 3, z.shape[0])
+        c0, c1 = max(cols.min() - 2, 0), min(cols.max() + 3, z.shape[1])
         meshes.append(
-            reconstruct(dz, camera, extrapolate=extrapolate, labels=dl, back=back)
+            reconstruct(
+                dz[r0:r1, c0:c1],
+                _crop_camera(camera, r0, r1, c0, c1),
+                extrapolate=extrapolate,
+                labels=dl[r0:r1, c0:c1],
+                back=back,
+            )
         )
         todo = rest
     return meshes
+
+
+def _crop_camera(camera, r0: int, r1: int, c0: int, c1: int):
+    """The camera of the window rows [r0, r1), columns [c0, c1) of its image."""
+    from dataclasses import replace
+
+    h, w = r1 - r0, c1 - c0
+    # NDC of the window: u' = (u W - c0) / w (row-vector homogeneous form)
+    a = np.eye(4)
+    a[0, 0], a[3, 0] = camera.width / w, -c0 / w
+    a[1, 1], a[3, 1] = camera.height / h, -r0 / h
+    return replace(camera, world_to_ndc=camera.world_to_ndc @ a, width=w, height=h)

@@ -96,3 +96,18 @@ def test_reconstruct_hidden_adds_geometry_behind():
     # the extra vertices all lie behind the disc (depth 1)
     extra = ext.vertices[len(plain.vertices) :]
     assert (cam.depth_of(extra) > 1.0).all()
+
+
+@pytest.mark.parametrize("sampling", ["center", "corner"])
+def test_crop_camera_keeps_the_rays(sampling):
+    from reshadow.camera import Camera
+    from reshadow.surface import _crop_camera
+
+    cam = Camera.look_at(
+        (0, 1, -3), (0.2, 0, 1), fov=50, width=W, height=H, sampling=sampling
+    )
+    z = np.linspace(2.0, 5.0, H * W).reshape(H, W)
+    sub = _crop_camera(cam, 5, 23, 7, 19)
+    np.testing.assert_allclose(
+        sub.points(z[5:23, 7:19]), cam.points(z)[5:23, 7:19], rtol=1e-9, atol=1e-12
+    )
