@@ -236,6 +236,10 @@ def atomic_write(buf, path, *, fileformat: str = "") -> None:
     directory = path.parent if str(path.parent) else Path(".")
     if not directory.is_dir():
         raise OIIOError(f"{path}: directory {directory} does not exist")
+    if buf.spec().getattribute("DateTime") is None:
+        # OIIO stamps the wall-clock time on a header without one: an empty
+        # stamp keeps outputs bit-identical between runs and machines
+        buf.specmod().attribute("DateTime", "")
     fd, tmp = tempfile.mkstemp(
         prefix=f".{path.stem}.", suffix=path.suffix or ".exr", dir=directory
     )

@@ -312,3 +312,12 @@ def test_missing_camera_says_so(tmp_path):
     img = DepthImage(None, np.ones((2, 2)), source="x.png")
     with pytest.raises(DepthImageError, match="drop the camera matrices"):
         img.require_camera("reshadowing")
+
+
+def test_writes_are_bit_identical_between_runs(image, tmp_path):
+    import time
+
+    write_depth_image(image, tmp_path / "a.exr")
+    time.sleep(1.1)  # OIIO's time stamp has a resolution of one second
+    write_depth_image(image, tmp_path / "b.exr")
+    assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()

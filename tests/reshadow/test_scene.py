@@ -77,7 +77,9 @@ def test_examples_load(path):
     assert scene.source == str(path)
     assert len(scene.objects) >= 2
     assert len(scene.layers) >= 2
-    assert scene.camera.width * scene.camera.height <= 320 * 240
+    # Example scenes stay small, except those named for a large size
+    limit = 1920 * 1080 if "1080p" in path.stem else 320 * 240
+    assert scene.camera.width * scene.camera.height <= limit
 
 
 def test_example_layers():
