@@ -209,6 +209,7 @@ def plot(rows, path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
 
     scenes = list(dict.fromkeys(r["scene"] for r in rows))
     n = len(scenes)
@@ -247,6 +248,12 @@ def plot(rows, path):
                            facecolors="none", edgecolors="k")  # fmt: skip
         ax.set_xscale("log")
         ax.set_yscale("log")
+        # Plain numbers on the major ticks, none on the minor ones (they
+        # overlap on axes that span less than a decade)
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            axis.set_major_formatter(FormatStrFormatter("%g"))
+            axis.set_minor_formatter(NullFormatter())
         soft = rs and rs[0]["soft"]
         ax.set_title(f"{sc} ({rs[0]['size'] if rs else ''})", fontsize=9)
         ax.set_xlabel("reshadow + composite time (s)", fontsize=8)
@@ -412,6 +419,19 @@ def report(rows, scenes, args, raster):
     return "\n".join(lines) + "\n"
 
 
+def _read_rows():
+    """The rows of the existing CSV, numbers as numbers."""
+    rows = []
+    with open(OUT / "accuracy_vs_time.csv", newline="") as f:
+        for r in csv.DictReader(f):
+            for k in ("shadow_s", "total_s", "iou", "psnr", "mae", "mae_all",
+                      "peak_mb", "render_s"):  # fmt: skip
+                r[k] = float(r[k])
+            r["soft"] = r["soft"] == "True"
+            rows.append(r)
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--width", type=int, default=320)
@@ -423,6 +443,7 @@ def main(argv=None):
     ap.add_argument("--raster", action="store_true", help="VTK vs compiled raster")
     ap.add_argument("--no-memory", action="store_true")
     ap.add_argument("--scenes", nargs="*", help="scene names (default: all)")
+    ap.add_argument("--replot", action="store_true", help="redraw the PNG from the CSV")
     ap.add_argument(
         "--update-presets",
         action="store_true",
@@ -439,21 +460,16 @@ def main(argv=None):
             jobs.append((LARGE, 3840, 2160))
     if args.scenes:
         jobs = [j for j in jobs if j[0] in args.scenes]
+    if args.replot:
+        plot(_read_rows(), OUT / "accuracy_vs_time.png")
+        return 0
     # Warm-up: compile every kernel once, outside the timings
     warm = Scene("ball_over_plane", 32, None, 1)
     for _, kn in settings(True, False):
         run_setting(warm, kn, 1, False)
     rows, scenes, raster = [], [], None
     OUT.mkdir(exist_ok=True)
-    old = []
-    if args.update_presets:
-        with open(OUT / "accuracy_vs_time.csv", newline="") as f:
-            for r in csv.DictReader(f):
-                for k in ("shadow_s", "total_s", "iou", "psnr", "mae", "mae_all",
-                          "peak_mb", "render_s"):  # fmt: skip
-                    r[k] = float(r[k])
-                r["soft"] = r["soft"] == "True"
-                old.append(r)
+    old = _read_rows() if args.update_presets else []
     for name, w, h in jobs:
         t0 = time.perf_counter()
         sc = Scene(name, w, h, args.supersample)
