@@ -29,14 +29,15 @@ from __future__ import annotations
 
 __all__ = ["PRESETS", "BASE", "QUALITIES", "preset_options", "resolve"]
 
-#: The library defaults every preset starts from (quality=None).
+#: The library defaults every preset starts from (quality=None): those of
+#: :func:`reshadow.reshade.reshadow_pair`, so that no preset means no change.
 BASE = {
     "method": "raycast",
     "samples": 1,
     "density": 1,
     "decimate": None,
     "supersample": 1,
-    "filter": "weighted",
+    "filter": "box",
     "width": 1,
     "back": "auto",
     "segment": False,

@@ -312,8 +312,10 @@ def test_reshadow_layers_defaults_are_reshadow_pair(pair):
     from reshadow.reshade import reshadow_pair
     from reshadow.shadow_methods import reshadow_layers
 
+    from reshadow.presets import BASE
+
     a, b = pair
-    want = reshadow_pair(a, b)
+    want = reshadow_pair(a, b, filter=BASE["filter"], back=BASE["back"])
     stats = {}
     got = reshadow_layers(a, b, stats=stats)
     for w, g in zip(want, got, strict=True):
