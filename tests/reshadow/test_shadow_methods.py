@@ -309,10 +309,9 @@ def pair():
 
 
 def test_reshadow_layers_defaults_are_reshadow_pair(pair):
+    from reshadow.presets import BASE
     from reshadow.reshade import reshadow_pair
     from reshadow.shadow_methods import reshadow_layers
-
-    from reshadow.presets import BASE
 
     a, b = pair
     want = reshadow_pair(a, b, filter=BASE["filter"], back=BASE["back"])
