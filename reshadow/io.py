@@ -236,7 +236,8 @@ def atomic_write(buf, path, *, fileformat: str = "") -> None:
     directory = path.parent if str(path.parent) else Path(".")
     if not directory.is_dir():
         raise OIIOError(f"{path}: directory {directory} does not exist")
-    if buf.spec().getattribute("DateTime") is None:
+    spec = buf.spec()
+    if hasattr(spec, "getattribute") and spec.getattribute("DateTime") is None:
         # OIIO stamps the wall-clock time on a header without one: an empty
         # stamp keeps outputs bit-identical between runs and machines
         buf.specmod().attribute("DateTime", "")

@@ -230,6 +230,9 @@ def reshadow_pair(
     labels_a=None,
     labels_b=None,
     hidden: Literal["none", "extend"] = "none",
+    method: str | None = None,
+    quality: str | None = None,
+    **method_options,
 ):
     """Give two depth images of one view the shadows they cast on each other.
 
@@ -290,6 +293,19 @@ def reshadow_pair(
         segmentation of each caster, hence 'none' here and 'extend' in the
         CLI's ``--reshadow`` (which segments by default).
 
+    method : {'raycast', 'shadowmap', 'screenspace'}, optional
+        Shadow backend (:mod:`reshadow.shadow_methods`); None is the exact
+        ray cast of this function.
+    quality : {'draft', 'default', 'final'}, optional
+        A preset of cost knobs read off the measured accuracy/time front
+        (:mod:`reshadow.presets`, ``examples/accuracy_vs_time.py``).
+    **method_options
+        Backend and cost knobs (``density``, ``supersample``, ``resolution``,
+        ``bias``, ``pcf``, ``steps``, ``thickness`` ...). Any of `method`,
+        `quality` or these hands the work to
+        :func:`reshadow.shadow_methods.reshadow_layers` (which does not
+        complete hidden surfaces).
+
     Returns
     -------
     a2, b2 : DepthImage
@@ -317,6 +333,17 @@ def reshadow_pair(
       strip (the ray origin goes to the camera's side of the plane);
     * any number of lights: each is its own map, weighted by its share.
     """
+    if quality is not None or method not in (None, "raycast") or method_options:
+        from .shadow_methods import reshadow_layers
+
+        given = dict(filter=filter, width=width, samples=samples, back=back)
+        dflt = dict(filter="box", width=1, samples=1, back="auto")
+        return reshadow_layers(
+            a, b, quality=quality, method=method, mutual=mutual,
+            strength=strength, lights=lights, double=double, engine=engine,
+            extrapolate=extrapolate, labels_a=labels_a, labels_b=labels_b,
+            **{k: v for k, v in given.items() if v != dflt[k]}, **method_options,
+        )  # fmt: skip
     from .camera import require_same_view
 
     validate_method(filter, FILTERS, "filter")

@@ -182,6 +182,33 @@ def _common(op, *, filter_default: str) -> dict:
     )
 
 
+#: Backend and cost knobs of --reshadow, by type (reshadow.shadow_methods).
+_INT_KNOBS = ("density", "supersample", "resolution", "pcf", "steps")
+_FLOAT_KNOBS = ("decimate", "bias", "thickness", "edge_threshold")
+
+
+def _method_options(op) -> dict:
+    """quality=, method= and the knobs actually given (none: exact rays)."""
+    from reshadow.presets import QUALITIES
+
+    opts, out = op.options, {}
+    if "quality" in opts:
+        out["quality"] = _choice(op, "quality", "default", tuple(QUALITIES))
+    if "method" in opts:
+        method = _choice(
+            op, "method", "raycast", ("raycast", "shadowmap", "screenspace")
+        )
+        if method != "raycast":
+            out["method"] = method
+    for name in _INT_KNOBS:
+        if name in opts:
+            out[name] = opts.get_int(name, 0)
+    for name in _FLOAT_KNOBS:
+        if name in opts:
+            out[name] = opts.get_float(name, 0.0)
+    return out
+
+
 def _say(op, message: str) -> None:
     """A -v message: what the command did not do, and why."""
     if op.ctx.verbose:
@@ -210,7 +237,11 @@ def _require_view(a, b):
     "pops both and pushes both reshadowed, A then B "
     "(options: mutual=1, strength=0.5, filter=box, width=1, samples=1, "
     "light=, lights=, back=auto, double=channel, engine=auto, extrapolate=0, "
-    "segment=1, hidden=extend) mutual=0 shadows B only; strength: fraction of "
+    "segment=1, hidden=extend, quality=, method=raycast, density=, "
+    "supersample=, resolution=, bias=, pcf=, steps=, thickness=) "
+    "quality=draft|default|final: a measured preset; method=raycast|shadowmap|"
+    "screenspace: the shadow backend, with its knobs; "
+    "mutual=0 shadows B only; strength: fraction of "
     "the colour a full shadow removes; double=channel|selfmap|none: the remedy "
     "against shadowing twice; hidden=extend|none: continue each caster region "
     "behind the nearer regions that hide part of it; " + _COMMON_HELP,
@@ -241,6 +272,7 @@ def _reshadow(op, a_img, b_img):
         _say(op, f"{a_img.name} has no depth: it casts no shadow on {b_img.name}")
     if mutual and not b.has_depth.any():
         _say(op, f"{b_img.name} has no depth: it casts no shadow on {a_img.name}")
+    extra = _method_options(op)
     a2, b2 = reshadow_pair(
         a,
         b,
@@ -250,8 +282,9 @@ def _reshadow(op, a_img, b_img):
         lights=lights,
         labels_a=_labels(op, a, True),
         labels_b=_labels(op, b, True) if mutual else None,
-        hidden=hidden,
+        **({} if extra else {"hidden": hidden}),
         **kw,
+        **extra,
     )
     out = []
     for img, res in ((a_img, a2), (b_img, b2)):

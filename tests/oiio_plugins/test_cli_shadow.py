@@ -258,3 +258,28 @@ def test_help_and_unknown_modifier(scene_files, tmp_path, capsys):
     f = scene_files
     assert main([f["ball"], f["plane"], "--reshadow:biass=1", "-o", str(out)]) == 0
     assert "unknown modifier 'biass'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "mods", [":quality=draft", ":method=shadowmap:resolution=256", ":quality=final"]
+)
+def test_quality_and_method_modifiers(scene_files, tmp_path, mods):
+    from reshadow.io import read_depth_image
+
+    ball, plane = scene_files["ball"], scene_files["plane"]
+    out = tmp_path / "q.exr"
+    plain = tmp_path / "p.exr"
+    assert main([ball, plane, f"--reshadow{mods}", "--zcomposite", "-o", str(out)]) == 0
+    assert main([ball, plane, "--zcomposite", "-o", str(plain)]) == 0
+    got, base = read_depth_image(out), read_depth_image(plain)
+    # The ball's shadow darkens the plane whatever the backend or preset
+    darker = got.rgba[..., :3].sum(-1) < base.rgba[..., :3].sum(-1) - 1e-3
+    assert darker.sum() > 20
+
+
+def test_bad_quality_is_an_error(scene_files, tmp_path, capsys):
+    ball, plane = scene_files["ball"], scene_files["plane"]
+    out = tmp_path / "q.exr"
+    assert main([ball, plane, "--reshadow:quality=ultra", "-o", str(out)]) == 1
+    assert capsys.readouterr().err.startswith("reshadow ERROR: -reshadow : ")
+    assert not out.exists()
