@@ -19,6 +19,10 @@ number and gets back the exit status and the text the frame printed. Pixels
 never pass through the client, which is why the files must be on storage
 every worker sees at the same path; relative paths of the command line are
 made absolute to the client's working directory before they are sent.
+Every worker needs reshadow installed, the same version as the client: a
+worker keeps the code it imported until it restarts, so restart a running
+cluster's workers after updating reshadow (``client.restart()``), or the
+frames it writes can differ from a serial run's.
 
 Faults
 ------

@@ -317,16 +317,6 @@ def test_local_cluster_of_the_command_line(serial, sequence):
     assert _written(sequence, "loc") == serial
 
 
-def _header(path) -> dict:
-    import OpenImageIO as oiio
-
-    spec = oiio.ImageBuf(str(path)).spec()
-    # oiio:* (SourcePath...) are set by the reader, not stored in the file
-    return {
-        a.name: a.value for a in spec.extra_attribs if not a.name.startswith("oiio:")
-    }
-
-
 def test_inputs_without_datetime_give_the_same_bytes(cluster, client, tmp_path):
     import OpenImageIO as oiio
 
@@ -342,12 +332,6 @@ def test_inputs_without_datetime_give_the_same_bytes(cluster, client, tmp_path):
     for f in (1, 2):
         s, d = tmp_path / f"s.{f:04d}.exr", tmp_path / f"d.{f:04d}.exr"
         assert np.array_equal(read_pixels(s), read_pixels(d))
-        if s.read_bytes() == d.read_bytes():
-            continue
-        hs, hd = _header(s), _header(d)
-        assert hs.pop("DateTime", None) != hd.pop("DateTime", None)
-        assert hs == hd  # nothing but the time stamp differs
-        pytest.xfail(
-            "OIIO's EXR writer stamps the wall-clock DateTime on a header without "
-            "one: reshadow.io.atomic_write must write an empty DateTime instead"
-        )
+        # OIIO stamps the wall clock on a header without DateTime unless the
+        # writer leaves it empty (reshadow.io.atomic_write)
+        assert s.read_bytes() == d.read_bytes()
