@@ -133,8 +133,8 @@ def connect(kind: str, target, *, timeout: float | None = None):
     """A ``distributed.Client`` for :func:`parse_scheduler`'s answer.
 
     ``local`` starts a ``LocalCluster`` on the loopback interface, one
-    single-threaded process per worker (frames are CPU-bound, and OIIO and
-    numba thread inside each), without a dashboard, and closes it on exit.
+    single-threaded process per worker, OIIO's threads limited to the
+    worker's share of the cores, without a dashboard, and closes it on exit.
 
     Raises
     ------
@@ -146,12 +146,21 @@ def connect(kind: str, target, *, timeout: float | None = None):
     distributed = _require_distributed()
     timeout = CONNECT_TIMEOUT if timeout is None else timeout
     if kind == "local":
+        # One frame per worker process already fills the cores: OIIO's own
+        # pools (pixels, EXR blocks) would only oversubscribe them, as Dask
+        # itself sets OMP_NUM_THREADS=1 in its workers (a setting of the
+        # caller's own wins)
+        share = max(1, (os.cpu_count() or 1) // target)
+        env = {"OPENIMAGEIO_OPTIONS": f"threads={share},exr_threads={share}"}
+        if "OPENIMAGEIO_OPTIONS" in os.environ:
+            env = {}
         with (
             distributed.LocalCluster(
                 n_workers=target,
                 threads_per_worker=1,
                 processes=True,
                 host="127.0.0.1",
+                env=env,
                 dashboard_address=None,
                 # no dashboard, and its HTTP server (health, metrics) on a free port
                 scheduler_kwargs={"dashboard_address": ":0"},

@@ -317,6 +317,21 @@ def test_local_cluster_of_the_command_line(serial, sequence):
     assert _written(sequence, "loc") == serial
 
 
+def _oiio_threads():
+    import OpenImageIO
+
+    return OpenImageIO.get_int_attribute("threads")
+
+
+@pytest.mark.slow
+def test_local_workers_share_the_cores(monkeypatch):
+    _need_distributed()
+    monkeypatch.delenv("OPENIMAGEIO_OPTIONS", raising=False)
+    share = max(1, (os.cpu_count() or 1) // 2)
+    with _dask.connect("local", 2) as c:
+        assert sorted(c.run(_oiio_threads).values()) == [share, share]
+
+
 def test_inputs_without_datetime_give_the_same_bytes(cluster, client, tmp_path):
     import OpenImageIO as oiio
 
