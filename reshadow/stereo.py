@@ -102,37 +102,20 @@ _MM_PER_UNIT = {"m": 1000.0, "mm": 1.0}
 #:
 #: ``P1``/``P2`` are given per channel and block pixel, as OpenCV's docs
 #: write them (``P1 = 8 * cn * blockSize**2``): the factors here are the 8.
+_PRESET_BASE = dict(
+    mode="hh4",
+    block_size=3,
+    p1=4,
+    p2=32,
+    uniqueness=10,
+    wls_lambda=4000.0,
+    wls_sigma=1.0,
+    upsample=1,
+)
 PRESETS: dict[str, dict] = {
-    "draft": dict(
-        mode="sgbm3way",
-        block_size=3,
-        p1=4,
-        p2=32,
-        uniqueness=10,
-        wls_lambda=4000.0,
-        wls_sigma=1.0,
-        upsample=1,
-    ),
-    "default": dict(
-        mode="hh4",
-        block_size=3,
-        p1=4,
-        p2=32,
-        uniqueness=10,
-        wls_lambda=4000.0,
-        wls_sigma=1.0,
-        upsample=1,
-    ),
-    "final": dict(
-        mode="hh4",
-        block_size=3,
-        p1=4,
-        p2=32,
-        uniqueness=10,
-        wls_lambda=4000.0,
-        wls_sigma=1.0,
-        upsample=2,
-    ),
+    "draft": {**_PRESET_BASE, "mode": "sgbm3way"},
+    "default": dict(_PRESET_BASE),
+    "final": {**_PRESET_BASE, "upsample": 2},
 }
 
 _MODES = {"sgbm": "MODE_SGBM", "hh": "MODE_HH", "sgbm3way": "MODE_SGBM_3WAY"}
