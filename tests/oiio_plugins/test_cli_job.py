@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from _helpers import read_pixels
+from _job_scenes import moving_ball
 
 from oiio_plugins.cli import help_text, main
 from reshadow._instrument import counting
@@ -14,18 +15,7 @@ from reshadow.scene import load_scene
 
 pytest.importorskip("embreex")
 
-SCENE = {
-    "ambient": 0.2,
-    "camera": {"eye": [2.5, 5, 11], "target": [2.5, 0.5, 0], "fov": 55,
-               "width": 40, "height": 30},
-    "lights": [{"type": "point", "position": [-4, 6, 1], "intensity": 0.8}],
-    "objects": [
-        {"name": "ball", "type": "sphere", "center": [-0.8, 1, 0], "radius": 0.7,
-         "move_per_frame": [5.0, 0, 0]},
-        {"name": "floor", "type": "plane", "point": [0, 0, 0], "normal": [0, 1, 0],
-         "size": [5, 5]},
-    ],
-}  # fmt: skip
+SCENE = moving_ball(40, 30)
 
 JOB = """
 frames = "0-1"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _job_scenes import moving_ball
 
 from reshadow._instrument import counting
 from reshadow.io import read_depth_image, write_depth_image
@@ -13,19 +14,7 @@ from reshadow.scene import load_scene
 
 pytest.importorskip("embreex")
 
-SCENE = {
-    "ambient": 0.2,
-    "camera": {"eye": [2.5, 5, 11], "target": [2.5, 0.5, 0], "fov": 55,
-               "width": 48, "height": 36},
-    "lights": [{"type": "point", "position": [-4, 6, 1], "intensity": 0.8}],
-    "objects": [
-        {"name": "ball", "type": "sphere", "center": [-0.8, 1, 0], "radius": 0.7,
-         "move_per_frame": [5.0, 0, 0]},
-        {"name": "floor", "type": "plane", "point": [0, 0, 0], "normal": [0, 1, 0],
-         "size": [5, 5]},
-    ],
-    "animation": {"frames": 3},
-}  # fmt: skip
+SCENE = moving_ball(48, 36, frames=3)
 
 JOB = """
 frames = "0-1"
