@@ -111,3 +111,31 @@ def test_crop_camera_keeps_the_rays(sampling):
     np.testing.assert_allclose(
         sub.points(z[5:23, 7:19]), cam.points(z)[5:23, 7:19], rtol=1e-9, atol=1e-12
     )
+
+
+@pytest.mark.slow
+def test_scanner_is_loaded_from_numba_cache_in_a_new_process(tmp_path):
+    # Regression: the scanner used to be built inside a function, so every
+    # process compiled it again (about 4 s of each reshadow command)
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np\n"
+        "from segmentation.completion import complete_hidden\n"
+        "from segmentation import _completion_kernels as k\n"
+        "z = np.full((1, 9), 4.0, np.float32); z[0, 3:6] = 1.0\n"
+        "complete_hidden(z, np.array([[1, 1, 1, 2, 2, 2, 1, 1, 1]]))\n"
+        "print(sum(k.scan_all.stats.cache_hits.values()))\n"
+    )
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    runs = [
+        subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True
+        )
+        for _ in range(2)
+    ]
+    for run in runs:
+        assert run.returncode == 0, run.stderr
+    assert int(runs[1].stdout.split()[-1]) >= 1
