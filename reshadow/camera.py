@@ -271,23 +271,26 @@ class Camera:
         direction = np.empty((*u.shape, 3))
         for i in range(3):
             direction[..., i] = k0[i] + u * ku[i] + v * kv[i]
-        # Orient towards increasing W: the side in front of the camera
+        # Orient towards increasing W (the side in front of the camera) and
+        # normalize in one pass: divide by +-|d| (a masked flip of every
+        # pixel costs more than the whole division)
         front = direction[..., 0] * wc[0] + direction[..., 1] * wc[1]
         front += direction[..., 2] * wc[2]
-        direction[front < 0] *= -1.0
-        norm = np.sqrt(np.einsum("...i,...i->...", direction, direction))
-        direction /= norm[..., None]
+        scale = np.sqrt(np.einsum("...i,...i->...", direction, direction))
+        np.copysign(scale, front, out=scale)
+        direction /= scale[..., None]
         origin = np.zeros_like(direction)
         d1, d2 = c[3, 0] - u * c[3, 3], c[3, 1] - v * c[3, 3]
         if np.any(d1 != 0) or np.any(d2 != 0):
-            # Not a pinhole at the origin: the ray's point with z = 0 (Cramer)
-            n1 = a[:2] - u[..., None] * wc[:2]
-            n2 = b[:2] - v[..., None] * wc[:2]
-            det = n1[..., 0] * n2[..., 1] - n1[..., 1] * n2[..., 0]
+            # Not a pinhole at the origin: the ray's point with z = 0 (Cramer
+            # on the two planes' x, y coefficients)
+            n1x, n1y = a[0] - u * wc[0], a[1] - u * wc[1]
+            n2x, n2y = b[0] - v * wc[0], b[1] - v * wc[1]
+            det = n1x * n2y - n1y * n2x
             with np.errstate(divide="ignore", invalid="ignore"):
-                origin[..., 0] = (-d1 * n2[..., 1] + d2 * n1[..., 1]) / det
-                origin[..., 1] = (-d2 * n1[..., 0] + d1 * n2[..., 0]) / det
-            origin[~np.isfinite(origin)] = 0.0
+                origin[..., 0] = (-d1 * n2y + d2 * n1y) / det
+                origin[..., 1] = (-d2 * n1x + d1 * n2x) / det
+            origin[det == 0] = 0.0
         return origin, direction
 
     def rays(self, offsets=None) -> tuple[np.ndarray, np.ndarray]:
