@@ -276,9 +276,8 @@ class Camera:
         # pixel costs more than the whole division)
         front = direction[..., 0] * wc[0] + direction[..., 1] * wc[1]
         front += direction[..., 2] * wc[2]
-        scale = np.sqrt(np.einsum("...i,...i->...", direction, direction))
-        np.copysign(scale, front, out=scale)
-        direction /= scale[..., None]
+        norm = np.sqrt(np.einsum("...i,...i->...", direction, direction))
+        direction /= np.copysign(norm, front)[..., None]
         origin = np.zeros_like(direction)
         d1, d2 = c[3, 0] - u * c[3, 3], c[3, 1] - v * c[3, 3]
         if np.any(d1 != 0) or np.any(d2 != 0):
