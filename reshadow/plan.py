@@ -28,8 +28,10 @@ the same filtering and application as a traced one.
 
 The bounding-volume test, conservatively: the caster's reconstruction lies
 inside the frustum piece spanned by its pixels' rectangle (one pixel wider
-on each side) between its nearest planar depth and its farthest (``2 zmax -
-zmin`` with ``back='mirror'``: a mirrored back surface lies no deeper). Its
+on each side) between its nearest planar depth and its farthest (``4 zmax -
+3 zmin`` with a back completion: a mirrored back surface lies no deeper, and
+under ``back='auto'`` at least ``zmax + min(xr, yr) / FLAT_FACET_COS``, the
+deepest a face-on flat facet's depth prior reaches). Its
 axis-aligned box ``C`` in camera space is tested against the shadow volume
 of the receiver's box ``R`` toward a light ``L``: the set of segments from
 ``R`` to ``L`` is the convex hull of ``R`` and ``L`` (both convex), swept to
@@ -48,7 +50,7 @@ from typing import Literal
 
 import numpy as np
 
-from ._constants import CULL_MARGIN_REL
+from ._constants import CULL_MARGIN_REL, FLAT_FACET_COS
 from ._instrument import count
 from ._validation import validate_method
 
@@ -291,11 +293,12 @@ def caster_bounds(image, *, back: str = "mirror") -> np.ndarray | None:
 
     The frustum piece over the caster's pixel rectangle (widened by a pixel)
     between its nearest and farthest planar depth, the farthest being
-    ``2 zmax - zmin`` with any back completion (module docstring: a mirrored
-    back lies no deeper, and the other completions of
-    :func:`reshadow.surface.reconstruct` clamp their back vertices to their
-    segment's ``2 zmax - zmin`` along the vertex's own pixel ray). None when
-    the image has no depth.
+    ``4 zmax - 3 zmin`` with any back completion (module docstring:
+    :func:`reshadow.surface.reconstruct` clamps its back vertices to their
+    segment's ``2 (zmax + shift) - zmin`` along the vertex's own pixel ray,
+    the shift at most the segment's depth range), and under 'auto' at least
+    ``zmax + min(xr, yr) / FLAT_FACET_COS`` (its flat-facet depth prior).
+    None when the image has no depth.
     """
     validate_method(back, _backs(), "back")
     p, good, cam = _points(image)
@@ -304,7 +307,14 @@ def caster_bounds(image, *, back: str = "mirror") -> np.ndarray | None:
     zs = p[..., 2][good]
     zlo, zhi = float(zs.min()), float(zs.max())
     if back != "none":
-        zhi = 2.0 * zhi - zlo
+        # A mirror about a plane moved back by at most the segment's depth
+        # range (reshadow.surface: the pinhole's outline correction), and
+        # under 'auto' a face-on flat facet as deep as its narrower side
+        deep = 4.0 * zhi - 3.0 * zlo
+        if back == "auto":
+            xr, yr = np.ptp(p[..., 0][good]), np.ptp(p[..., 1][good])
+            deep = max(deep, zhi + float(min(xr, yr)) / FLAT_FACET_COS)
+        zhi = deep
     rows = np.flatnonzero(good.any(1))
     cols = np.flatnonzero(good.any(0))
     # Pixel rectangle in NDC, one pixel wider than the pixels' footprints

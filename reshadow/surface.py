@@ -39,10 +39,19 @@ Where the thesis is vague this module decides, and says so:
     intersection of the slabs. For a box whose visible faces are seen whole
     that intersection *is* the box; a single flat facet gets no thickness.
   - 'auto': 'slab' for segments whose facets cover ``FACET_COVERAGE`` of
-    their interior pixels, 'mirror' for the others (curved segments).
+    their interior pixels, 'mirror' for the others (curved segments). A
+    segment that is a single flat facet seen face-on (within the angle of
+    ``FLAT_FACET_COS``: a pillar or a box seen from the front) is given a
+    depth behind that facet equal to its narrower side on screen, the
+    camera-space x or y extent of its points: the image cannot show that
+    depth, and "as deep as it is wide" is the guess the mirror makes for a
+    sphere. A thin card seen face-on comes out too deep: use 'slab' or
+    'mirror' for such scenes.
 
   A back never reaches deeper than ``2 zmax - zmin`` of its segment (planar
-  depth), which bounds it for shadow-volume culling, and segments that are
+  depth), or for a face-on flat facet under 'auto' ``zmax + min(xr, yr) /
+  FLAT_FACET_COS`` (xr, yr: its camera-space extents), which bounds it for
+  shadow-volume culling (:func:`reshadow.plan.caster_bounds`), and segments that are
   background seen through the frame (``MIRROR_BORDER_FRACTION``) get none.
 """
 
@@ -64,6 +73,7 @@ from ._constants import (
     FACET_COVERAGE,
     FACET_MAX,
     FACET_MIN_SHARE,
+    FLAT_FACET_COS,
     MIRROR_BORDER_FRACTION,
 )
 from ._instrument import count
@@ -458,6 +468,7 @@ class _Back:
     zlim: np.ndarray  # deepest planar depth a back vertex may reach
     mode: np.ndarray  # _NONE, _MIRROR or _SLAB
     slabs: dict  # segment -> (normals, centre, lo, hi) for _SLAB
+    centres: np.ndarray  # mirror centre (pinhole cameras), NaN: the plane
 
 
 def _boundary_edges(tri, keep):
@@ -493,7 +504,7 @@ def _boundary_edges(tri, keep):
     return np.concatenate(edges) if edges else np.zeros((0, 2), np.int64)
 
 
-def _twins(depth_pts, valid, seg, back):
+def _twins(depth_pts, valid, seg, back, camera, seen=None):
     """Which segments get a back surface, and how (a :class:`_Back`)."""
     h, w = valid.shape
     nseg = int(seg.max())
@@ -530,9 +541,19 @@ def _twins(depth_pts, valid, seg, back):
         )
     if not twin.any():
         return None
+    # Depth range of each segment's points
+    zall = z[valid]
+    sall = seg[valid]
+    zmax = np.full(nseg + 1, -np.inf)
+    zmin = np.full(nseg + 1, np.inf)
+    np.maximum.at(zmax, sall, zall)
+    np.minimum.at(zmin, sall, zall)
     # Silhouette surface: the least-squares plane through each segment's
     # silhouette points (a flat object's twin then has no thickness)
     planes = np.full((nseg + 1, 4), np.nan)
+    zshift = np.zeros(nseg + 1)
+    centres = np.full((nseg + 1, 3), np.nan)
+    perspective = camera.is_perspective
     pts = depth_pts[sil]
     sid = seg[sil]
     order = np.argsort(sid, kind="stable")
@@ -551,16 +572,26 @@ def _twins(depth_pts, valid, seg, back):
         # perspective and this recovers its far half (a flat object's outline
         # lies in its plane, so nothing moves)
         n = vt[-1] if vt[-1][2] >= 0 else -vt[-1]
-        planes[k] = (*n, float((q @ n).max()))
-    # Depth limit of each back: 2 zmax - zmin of the segment's points (the
-    # bound that shadow-volume culling, reshadow.plan, relies on)
-    zall = z[valid]
-    sall = seg[valid]
-    zmax = np.full(nseg + 1, -np.inf)
-    zmin = np.full(nseg + 1, np.inf)
-    np.maximum.at(zmax, sall, zall)
-    np.minimum.at(zmin, sall, zall)
-    zlim = 2.0 * zmax - zmin
+        offset = float((q @ n).max())
+        planes[k] = (*n, offset)
+        if perspective and offset > 0:
+            # Seen from a pinhole, a sphere's outline is a circle (radius a,
+            # at distance s along its axis) a^2 / s in front of the centre
+            # (the tangent cone), and every chord's midpoint is the centre's
+            # projection on the ray: mirror about that point, not the
+            # outline's plane (too shallow by 2 a^2 / s in the middle). `a`
+            # from the outline's narrower principal axis (a circle's
+            # variance is a^2 / 2 along each), so that a cylinder seen
+            # side-on takes its radius, not its length; the shift at most
+            # the segment's depth range, the bound reshadow.plan assumes
+            a2 = 2.0 * float(sv[1]) ** 2 / len(q)
+            shift = min(a2 / offset, float(zmax[k] - zmin[k]))
+            centres[k] = c + n * (offset - float(c @ n) + shift)
+            zshift[k] = shift
+    # Depth limit of each back: 2 (zmax + shift) - zmin of the segment's
+    # points, at most 4 zmax - 3 zmin (the bound that shadow-volume culling,
+    # reshadow.plan, relies on)
+    zlim = 2.0 * (zmax + zshift) - zmin
     # Completion of each segment: mirror, or slabs of its planar facets
     mode = np.where(twin, _MIRROR, _NONE)
     slabs: dict = {}
@@ -573,6 +604,7 @@ def _twins(depth_pts, valid, seg, back):
         # difference may reach into another segment
         usable = (inner & valid & np.isfinite(nrm).all(-1))[valid]
         pv, nv = depth_pts[valid], nrm[valid]
+        sv = np.ones(len(pv), bool) if seen is None else seen[valid]
         order = np.argsort(sall, kind="stable")
         bounds = np.searchsorted(sall[order], np.arange(nseg + 2))
         for k in np.flatnonzero(twin):
@@ -583,6 +615,10 @@ def _twins(depth_pts, valid, seg, back):
             normals, coverage, centre, lo, hi = fit
             if back == "slab" or coverage >= FACET_COVERAGE:
                 mode[k] = _SLAB
+                if back == "auto" and len(normals) == 1:
+                    lo, hi, depth = _flat_depth(pv[ix][sv[ix]], normals[0], centre,
+                                                lo, hi, camera)  # fmt: skip
+                    zlim[k] = max(zlim[k], zmax[k] + depth / FLAT_FACET_COS)
                 slabs[k] = (normals, centre, lo, hi)
         log.debug(
             "back=%r: %d segment(s) mirrored, %d completed by facet slabs",
@@ -590,7 +626,7 @@ def _twins(depth_pts, valid, seg, back):
             int((mode == _MIRROR).sum()),
             int((mode == _SLAB).sum()),
         )
-    return _Back(twin, zs, planes, zlim, mode, slabs)
+    return _Back(twin, zs, planes, zlim, mode, slabs, centres)
 
 
 def _dominant_normals(nrm: np.ndarray):
@@ -643,6 +679,29 @@ def _slab_fit(q: np.ndarray, nrm: np.ndarray):
     return normals, coverage, centre, s.min(0), s.max(0)
 
 
+def _flat_depth(q, n, centre, lo, hi, camera):
+    """The depth prior of a lone flat facet: (lo, hi, depth) of its one slab.
+
+    q (m, 3) are the segment's points, n its facet normal. Seen face-on (the
+    view ray at `centre` within ``FLAT_FACET_COS`` of `n`), the slab is
+    widened away from the camera by the narrower camera-space x or y extent
+    of q; otherwise it is returned as it is, with depth 0.
+    """
+    _, d = camera.ndc_rays(camera.project(centre[None]))
+    facing = float(d[0] @ n)
+    if len(q) < 2 or not abs(facing) >= FLAT_FACET_COS:
+        return lo, hi, 0.0
+    depth = float(min(np.ptp(q[:, 0]), np.ptp(q[:, 1])))
+    lo, hi = lo.copy(), hi.copy()
+    # The slab coordinate n . (x - centre) grows away from the camera when n
+    # points along the ray
+    if facing > 0:
+        hi[0] += depth
+    else:
+        lo[0] -= depth
+    return lo, hi, depth
+
+
 def _slab_depth(p, d, normals, centre, lo, hi):
     """Planar depth where rays p + s d (s >= 0) leave the slabs' polytope.
 
@@ -691,6 +750,12 @@ def _complete_back(vertices, tri, keep, cell_seg, bk, camera):
     fallback = zs[vseg[used]]
     bad = ~np.isfinite(zsil) | (np.abs(nd) < 1e-3)
     zsil = np.where(bad, fallback, zsil)
+    # Pinhole: the mirror point on each ray is the mirror centre's
+    # projection on it (_twins)
+    cen = bk.centres[vseg[used]]
+    at_centre = np.isfinite(cen).all(1)
+    zmid = o[:, 2] + ((cen - o) * d).sum(1) * d[:, 2]
+    zsil = np.where(at_centre, zmid, zsil)
     zb = 2.0 * zsil - p[:, 2]
     # Facet segments: where each vertex's ray leaves its segment's slabs
     vs = vseg[used]
@@ -743,6 +808,7 @@ def reconstruct(
     labels=None,
     back: Literal["none", "mirror", "slab", "auto"] = "none",
     hidden: Literal["none", "extend"] = "none",
+    seen=None,
 ) -> Mesh:
     """Triangulate the visible surface of a depth image (thesis section 4.1).
 
@@ -783,6 +849,12 @@ def reconstruct(
         region's visible faces, which costs triangles but lets the back
         completion see the whole region. 'none' (default): visible surface
         only.
+    seen : ndarray of bool, shape (M, N), optional
+        The pixels that the image itself shows, when `depth` also holds
+        completed (hidden) surface: the depth that 'auto' gives a flat
+        facet is measured on the seen pixels only (a continuation guessed
+        behind an occluder says nothing about an object's width). None:
+        every pixel is seen.
 
     Returns
     -------
@@ -813,6 +885,7 @@ def reconstruct(
         )
     mask = _check_grid(mask, z.shape, "mask", "bool")
     labels = _check_grid(labels, z.shape, "labels", "int")
+    seen = _check_grid(seen, z.shape, "seen", "bool")
     # World coordinate retrieval (thesis 4.1.1), in camera space
     points = camera.points(z.astype(np.float64))
     valid = np.isfinite(z) & np.isfinite(points).all(-1)
@@ -839,7 +912,7 @@ def reconstruct(
     )
     if back != "none" and len(faces):
         seg = segments(valid, labels)
-        bk = _twins(points, valid, seg, back)
+        bk = _twins(points, valid, seg, back, camera, seen)
         if bk is not None:
             extra = []
             for (cid, mid, _), keep in zip(layers, keeps, strict=True):
@@ -908,6 +981,7 @@ def _hidden_meshes(z, camera, mask, labels, extrapolate, back) -> list:
         rows, cols = np.nonzero(taken)
         r0, r1 = max(rows.min() - 2, 0), min(rows.max() + 3, z.shape[0])
         c0, c1 = max(cols.min() - 2, 0), min(cols.max() + 3, z.shape[1])
+        seen = np.isfinite(zz) & (labels == dl)
         meshes.append(
             reconstruct(
                 dz[r0:r1, c0:c1],
@@ -915,6 +989,7 @@ def _hidden_meshes(z, camera, mask, labels, extrapolate, back) -> list:
                 extrapolate=extrapolate,
                 labels=dl[r0:r1, c0:c1],
                 back=back,
+                seen=seen[r0:r1, c0:c1],
             )
         )
         todo = rest

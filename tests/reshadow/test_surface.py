@@ -178,6 +178,20 @@ def sphere_depth(c, centre=(0.0, 0.0, 6.0), radius=1.5):
     return np.where(disc > 0, t * d[..., 2], np.inf)
 
 
+@pytest.mark.parametrize("back", ["mirror", "auto"])
+def test_pinhole_mirror_reaches_the_sphere_back(back):
+    # Seen from 6 units, a radius-1.5 sphere's outline lies 0.375 in front of
+    # its centre: a mirror about the outline's plane would end at 6.75; the
+    # chords' midpoints (the centre's projection on each ray) give the back,
+    # less the bias of the outline's pixel centres (0.16 at 80 px)
+    c = cam(80, 80)
+    m = reconstruct(sphere_depth(c), c, back=back)
+    assert abs(m.vertices[:, 2].max() - 7.5) < 0.2
+    # and no back vertex leaves the sphere
+    r = np.linalg.norm(m.vertices - np.array([0.0, 0.0, 6.0]), axis=1)
+    assert np.all(r < 1.5 * 1.01)
+
+
 def test_mirror_closes_ball_not_background():
     c = cam(40, 40)
     z = sphere_depth(c)
@@ -284,7 +298,7 @@ def test_auto_mirrors_curved_segments():
     assert np.allclose(auto.vertices, mirror.vertices)
 
 
-@pytest.mark.parametrize("back", ["mirror", "slab", "auto"])
+@pytest.mark.parametrize("back", ["mirror", "slab"])
 def test_flat_square_gets_no_back(back):
     # A square facing the camera, well inside the frame: no thickness, and no
     # reversed copy of its faces either
@@ -293,6 +307,50 @@ def test_flat_square_gets_no_back(back):
     c = cam(24, 24)
     front = reconstruct(z, c)
     closed = reconstruct(z, c, back=back)
+    assert len(closed.faces) == len(front.faces)
+
+
+def test_auto_gives_face_on_flat_facet_its_narrower_side():
+    # 12 x 14 pixels facing the camera: 'auto' takes it for the front of a
+    # box as deep as its narrower side on screen
+    z = np.full((24, 24), np.inf)
+    z[6:18, 5:19] = 4.0
+    c = cam(24, 24)
+    p = c.points(z)[6:18, 5:19].reshape(-1, 3)
+    depth = min(np.ptp(p[:, 0]), np.ptp(p[:, 1]))
+    closed = reconstruct(z, c, back="auto")
+    assert np.isclose(closed.vertices[:, 2].max(), 4.0 + depth, rtol=1e-9)
+    assert np.isclose(closed.vertices[:, 2].min(), 4.0, rtol=1e-9)
+
+
+def test_auto_depth_prior_measures_only_seen_pixels():
+    # The same square, of which the right half is a completion behind an
+    # occluder: its depth comes from the seen half (narrower on screen)
+    z = np.full((24, 24), np.inf)
+    z[4:20, 5:19] = 4.0
+    seen = np.zeros(z.shape, bool)
+    seen[4:20, 5:10] = True
+    c = cam(24, 24)
+    p = c.points(z)[4:20, 5:10].reshape(-1, 3)
+    depth = min(np.ptp(p[:, 0]), np.ptp(p[:, 1]))
+    closed = reconstruct(z, c, back="auto", seen=seen)
+    assert np.isclose(closed.vertices[:, 2].max(), 4.0 + depth, rtol=1e-9)
+    full = reconstruct(z, c, back="auto")
+    assert full.vertices[:, 2].max() > 4.0 + 1.5 * depth
+
+
+def test_auto_leaves_oblique_flat_facet_flat():
+    # A wall x - 0.5 z = -1 seen obliquely (normal 63 degrees off the view
+    # axis), off the frame's border: no depth prior, no back
+    c = cam(32, 32)
+    o, d = c.rays()
+    t = -1.0 / (d[..., 0] - 0.5 * d[..., 2])
+    z = np.where(t > 0, t * d[..., 2], np.inf)
+    z[:3] = z[-3:] = z[:, :3] = z[:, -3:] = np.inf
+    z[z > 20] = np.inf
+    assert np.isfinite(z).sum() > 100
+    front = reconstruct(z, c)
+    closed = reconstruct(z, c, back="auto")
     assert len(closed.faces) == len(front.faces)
 
 
