@@ -287,11 +287,12 @@ def reshadow_pair(
         geometry only (:func:`reshadow.surface.reconstruct`); receivers and
         colour are unchanged. 'none' (default): visible surfaces only.
         Measured by ``examples/reshadow_accuracy.py`` (320 px wide): with
-        segmentation labels 'extend' is at least as good as 'none' on every
-        example scene (occluding: shadow IoU 0.795 vs 0.790, the others
-        equal); without labels it gains nothing on any scene and costs a
-        segmentation of each caster, hence 'none' here and 'extend' in the
-        CLI's ``--reshadow`` (which segments by default).
+        segmentation labels 'extend' is within 0.001 of 'none' on every
+        example scene (occluding: shadow IoU 0.988 both); without labels it
+        lifts occluding from 0.735 to 0.795 and costs a segmentation of
+        each caster, hence 'none' here and 'extend' in the CLI's
+        ``--reshadow``, which guards against occlusions its segmentation
+        misses.
 
     method : {'raycast', 'shadowmap', 'screenspace'}, optional
         Shadow backend (:mod:`reshadow.shadow_methods`); None is the exact

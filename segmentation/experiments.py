@@ -56,6 +56,10 @@ log = logging.getLogger(__name__)
 
 METHODS = ("none", "ratio", "canny", "oracle")
 
+#: Back-surface modes of the downstream reshadow: the default first, then
+#: the thesis-like ones for comparison.
+BACKS = ("auto", "mirror", "none")
+
 #: Scenes defined here (``load_scene`` dicts), beside the example files.
 #: ``two_spheres``: two spheres at different depths that overlap in the view,
 #: in one layer, over a plane lit from the side, so that a curtain joining
@@ -238,13 +242,13 @@ def _composite_shadow(a, b) -> np.ndarray:
     return np.where(front_a, sa, sb) > 0.5
 
 
-def shadow_rows(
-    name, a, b, full, methods=METHODS, *, backs=("mirror", "none"), **kw
-) -> list[dict]:
+def shadow_rows(name, a, b, full, methods=METHODS, *, backs=BACKS, **kw) -> list[dict]:
     """Downstream: reshadowed composite's shadows against the full render.
 
     One row with no reshadowing, then one per method and back-surface mode
-    of :func:`reshadow.reshade.reshadow_pair` (its default first).
+    of :func:`reshadow.reshade.reshadow_pair` (its default first), and for
+    'auto' one more with the hidden surfaces continued behind their
+    occluders (``hidden='extend'``, the CLI's default; back "auto+hidden").
     """
     from reshadow.reshade import reshadow_pair
 
@@ -252,6 +256,7 @@ def shadow_rows(
     rows = []
 
     def row(method, back, mask, seconds):
+        # false: shadowed here, lit in the full render; missed: the reverse
         union = np.count_nonzero(mask | truth)
         rows.append(
             {
@@ -269,7 +274,10 @@ def shadow_rows(
         )
 
     row("no reshadow", "-", _composite_shadow(a, b), 0.0)
-    for back in backs:
+    runs = [(back, "none") for back in backs]
+    if "auto" in backs:
+        runs.insert(backs.index("auto") + 1, ("auto", "extend"))
+    for back, hidden in runs:
         for method in methods:
             if method == "none":
                 la = lb = None
@@ -277,8 +285,11 @@ def shadow_rows(
                 la = method_labels(method, a, **kw.get(method, {}))
                 lb = method_labels(method, b, **kw.get(method, {}))
             t0 = time.perf_counter()
-            a2, b2 = reshadow_pair(a, b, labels_a=la, labels_b=lb, back=back)
-            row(method, back, _composite_shadow(a2, b2), time.perf_counter() - t0)
+            a2, b2 = reshadow_pair(
+                a, b, labels_a=la, labels_b=lb, back=back, hidden=hidden
+            )
+            label = back if hidden == "none" else f"{back}+hidden"
+            row(method, label, _composite_shadow(a2, b2), time.perf_counter() - t0)
     return rows
 
 
@@ -290,7 +301,7 @@ def run_experiments(
     height: int | None = None,
     supersample: int = 2,
     downstream: bool = True,
-    backs: Sequence[str] = ("mirror", "none"),
+    backs: Sequence[str] = BACKS,
     method_kw: dict | None = None,
 ) -> tuple[list[dict], list[dict]]:
     """Region and downstream rows for every scene.
@@ -305,8 +316,9 @@ def run_experiments(
         Render size (None: the scene's) and N x N supersampling.
     downstream : bool
         Also reshadow and composite the layers (needs reshadow.reshade).
-    backs : sequence of {'mirror', 'none'}
-        Back-surface modes of the reshadow to run.
+    backs : sequence of {'auto', 'mirror', 'slab', 'none'}
+        Back-surface modes of the reshadow to run ('auto' also with hidden
+        completion).
     method_kw : dict of str to dict, optional
         Keyword arguments per method (``{"canny": {"low": 0.02}}``).
 

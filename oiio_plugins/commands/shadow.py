@@ -259,9 +259,10 @@ def _reshadow(op, a_img, b_img):
         )
     mutual = op.options.get_bool("mutual", True)
     double = _choice(op, "double", "channel", _DOUBLES)
-    # hidden=extend by default: examples/reshadow_accuracy.py measures it at
-    # least as good as none on every example scene (occluding, segmented:
-    # shadow IoU 0.795 vs 0.790; all others equal)
+    # hidden=extend by default: examples/reshadow_accuracy.py measures it
+    # within 0.001 of none on every example scene with segmentation
+    # (occluding 0.988 both, yard_1080p 0.955 vs 0.956) and better where the
+    # segmentation misses an occlusion (occluding unsegmented: 0.795 vs 0.735)
     hidden = _choice(op, "hidden", "extend", _HIDDEN)
     lights, replaced, added = _lights(op, (a, b))
     names = f"{a_img.name}, {b_img.name}"
