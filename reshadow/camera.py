@@ -29,6 +29,11 @@ import numpy as np
 from ._constants import SAME_VIEW_RTOL
 from ._validation import validate_method
 
+#: Rays from which :meth:`Camera.ndc_rays` runs compiled (numba): below, the
+#: numpy passes cost less than importing numba and loading the kernel in a
+#: fresh process (~0.3 s); 2^16 is a 256 x 256 image.
+COMPILED_RAYS_MIN = 1 << 16
+
 __all__ = [
     "Camera",
     "ViewMismatchError",
@@ -268,6 +273,17 @@ class Camera:
         # cross products.
         a, b, wc = c[:3, 0], c[:3, 1], c[:3, 3]
         k0, ku, kv = np.cross(a, b), np.cross(b, wc), -np.cross(a, wc)
+        if u.size >= COMPILED_RAYS_MIN:
+            # Many rays: the same arithmetic compiled, one pass per ray
+            from ._camera_kernels import ndc_rays
+
+            offset = bool(c[3, 0] != 0 or c[3, 1] != 0 or c[3, 3] != 0)
+            origin = np.empty((u.size, 3))
+            direction = np.empty((u.size, 3))
+            ndc_rays(np.ascontiguousarray(u).ravel(), np.ascontiguousarray(v).ravel(),
+                     k0, ku, kv, np.ascontiguousarray(wc), np.ascontiguousarray(c),
+                     offset, origin, direction)  # fmt: skip
+            return origin.reshape(*u.shape, 3), direction.reshape(*u.shape, 3)
         direction = np.empty((*u.shape, 3))
         for i in range(3):
             direction[..., i] = k0[i] + u * ku[i] + v * kv[i]

@@ -147,3 +147,36 @@ def test_replaced_camera_does_not_reuse_cached_rays():
     np.testing.assert_array_equal(cam.rays()[1], before)
     with pytest.raises(ValueError):
         cam.rays()[1][0, 0, 0] = 1.0  # shared, so read-only
+
+
+def _ortho(w, h):
+    w2n = np.zeros((4, 4))
+    w2n[0, 0], w2n[1, 1], w2n[3, 0], w2n[3, 1], w2n[3, 3] = 0.1, -0.1, 0.5, 0.5, 1
+    w2n[2, 2] = 1
+    return Camera(np.eye(4), w2n, w, h)
+
+
+@pytest.mark.parametrize("kind", ["pinhole", "shifted", "orthographic"])
+def test_compiled_rays_match_numpy(kind, monkeypatch):
+    # Above COMPILED_RAYS_MIN rays ndc_rays runs a numba kernel: same rays
+    # as the numpy passes, to a rounding
+    import reshadow.camera as camera_mod
+
+    w, h = 320, 240
+    if kind == "orthographic":
+        cam = _ortho(w, h)
+    else:
+        cam = Camera.look_at((1, 2, 5), (0, 0, 0), fov=50, width=w, height=h)
+        if kind == "shifted":
+            # float32 round-off of a header: the eye a hair off the origin
+            c2n = cam.camera_to_ndc.astype(np.float32).astype(np.float64)
+            cam = Camera(np.eye(4), c2n, w, h)
+    ndc = cam.pixel_ndc((0.25, -0.25))
+    assert ndc[..., 0].size >= camera_mod.COMPILED_RAYS_MIN
+    o, d = cam.ndc_rays(ndc)
+    monkeypatch.setattr(camera_mod, "COMPILED_RAYS_MIN", 10**12)
+    o_np, d_np = cam.ndc_rays(ndc)
+    np.testing.assert_allclose(d, d_np, rtol=0, atol=4e-16)
+    np.testing.assert_allclose(o, o_np, rtol=1e-12, atol=1e-15)
+    if kind != "pinhole":
+        assert np.abs(o).max() > 0
