@@ -48,6 +48,23 @@ def ndc_rays(u, v, k0, ku, kv, wc, c, offset, origin, direction):
         origin[i, 2] = 0.0
 
 
+@numba.njit(cache=True, parallel=True)
+def points(depth, origin, direction, planar, out):
+    """out[i] = the point at depth[i] on ray i; NaN where it is not finite.
+
+    depth (n,), origin and direction (n, 3), out (n, 3); `planar`: depth is
+    the camera-space z (else the distance along the unit ray).
+    """
+    for i in numba.prange(depth.size):
+        z = depth[i]
+        if not math.isfinite(z):
+            out[i, 0] = out[i, 1] = out[i, 2] = np.nan
+            continue
+        t = (z - origin[i, 2]) / direction[i, 2] if planar else z
+        for k in range(3):
+            out[i, k] = origin[i, k] + t * direction[i, k]
+
+
 def warm():
     """Compile (or load from the cache) the kernel's one signature."""
     o, d = np.zeros((1, 3)), np.zeros((1, 3))

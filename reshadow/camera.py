@@ -354,6 +354,15 @@ class Camera:
                 "for this camera"
             )
         origin, direction = self.rays(offsets)
+        if depth.size >= COMPILED_RAYS_MIN:
+            from ._camera_kernels import points
+
+            out = np.empty((depth.size, 3))
+            points(np.ascontiguousarray(depth).ravel(),
+                   np.ascontiguousarray(origin).reshape(-1, 3),
+                   np.ascontiguousarray(direction).reshape(-1, 3),
+                   self.depth == "planar", out)  # fmt: skip
+            return out.reshape(*depth.shape, 3)
         if self.depth == "ray":
             t = depth
         else:

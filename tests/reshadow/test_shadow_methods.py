@@ -334,3 +334,34 @@ def test_reshadow_layers_other_methods_shadow_the_plane(pair, method):
     got = b2.channels["shadow"] > 0.5
     assert ref.sum() > 20
     assert iou(ref, got) > 0.8
+
+
+def test_compiled_jitter_matches_numpy(monkeypatch):
+    # Receiver sub-samples on each pixel's tangent plane: the compiled pass
+    # (from COMPILED_RAYS_MIN pixels) and the numpy form agree, NaN included
+    import reshadow.camera as camera_mod
+    from reshadow.shadow import grid_normals
+    from reshadow.shadow_methods import pipeline
+
+    w, h = 320, 240
+    cam = Camera.look_at((0, 3, 8), (0, 0, 0), fov=45, width=w, height=h)
+    o, d = cam.rays()
+    # a tilted plane n0 . p = 5 filling the view, with a hole
+    n0 = np.array([0.0, 0.8, 0.6])
+    z = o[..., 2] + (5.0 - o @ n0) / (d @ n0) * d[..., 2]
+    z[100:120, 150:170] = np.nan
+    centre = cam.points(z)
+    nrm = grid_normals(centre)
+    assert z.size >= camera_mod.COMPILED_RAYS_MIN
+    fast = pipeline._jittered(cam, z, centre, nrm, (0.25, -0.25))
+    monkeypatch.setattr(pipeline, "COMPILED_RAYS_MIN", 10**12)
+    monkeypatch.setattr(camera_mod, "COMPILED_RAYS_MIN", 10**12)
+    slow = pipeline._jittered(cam, z, centre, nrm, (0.25, -0.25))
+    np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(np.isnan(fast), np.isnan(slow))
+    # the jitter moved the points along the plane (but where the normals
+    # are undefined, next to the hole)
+    ok = np.isfinite(fast).all(-1)
+    on = np.abs(fast[ok] @ n0 - 5.0) < 1e-6 * np.linalg.norm(fast[ok], axis=-1)
+    assert on.mean() > 0.95
+    assert np.abs(fast[ok] - centre[ok]).max() > 1e-3
