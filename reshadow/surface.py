@@ -444,6 +444,25 @@ def _gather(cid, mid, keep):
     )
 
 
+def _compact_grid(vertices, faces, layers):
+    """:func:`_compact` that also renumbers the grid's (cid, mid) id arrays.
+
+    The centre grid holds up to four vertices per corner, most of them
+    unused: the back completion, which copies and indexes the vertex array,
+    then works on the used ones only. Ids of unused vertices become -1.
+    """
+    from ._surface_kernels import compact
+
+    used, faces = compact(len(vertices), np.ascontiguousarray(faces, np.int64))
+    remap = np.where(used, np.cumsum(used) - 1, -1)
+
+    def renumber(ids):
+        return np.where(ids >= 0, remap[np.maximum(ids, 0)], -1)
+
+    layers = [(renumber(c), renumber(m), ok) for c, m, ok in layers]
+    return vertices[used], faces.astype(np.int64), layers
+
+
 def _compact(vertices, faces):
     """Drop unreferenced vertices; renumber faces."""
     if len(faces) == 0:
@@ -914,6 +933,7 @@ def reconstruct(
         seg = segments(valid, labels)
         bk = _twins(points, valid, seg, back, camera, seen)
         if bk is not None:
+            vertices, faces, layers = _compact_grid(vertices, faces, layers)
             extra = []
             for (cid, mid, _), keep in zip(layers, keeps, strict=True):
                 tri = _tri(cid, mid)
