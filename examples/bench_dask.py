@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import resource
 import shutil
 import statistics
 import subprocess
@@ -75,13 +76,17 @@ def has_command(name: str) -> bool:
     return lookup(name) is not None
 
 
-def timed(cmd: list[str], env: dict, cwd: Path) -> float:
+def timed(cmd: list[str], env: dict, cwd: Path) -> tuple[float, float]:
+    """(wall seconds, CPU seconds of the process and its children)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env, cwd=cwd, capture_output=True, text=True)
     dt = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise SystemExit(f"failed: {' '.join(cmd)}\n{proc.stderr}")
-    return dt
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return dt, cpu
 
 
 def same_bytes(directory: Path, stem: str, anchor: str, frames: int) -> bool:
@@ -144,16 +149,26 @@ def bench(d, rs, env, pipeline, ops, variants, frames, repeat, workers):
     for name in variants:  # warm: page cache, numba's cache, the workers
         run(name, 1)
     times = {key: [] for key in runs}
+    cpus = {key: [] for key in runs}
     anchor = []
     for _ in range(repeat):
         anchor.append(parallelism(workers))
         for key in runs:
-            times[key].append(run(*key))
+            wall, cpu = run(*key)
+            times[key].append(wall)
+            cpus[key].append(cpu)
     whole = {key: statistics.median(v) for key, v in times.items()}
     # Per frame: the slope from 1 to N frames, where start-up costs cancel
     slope = {
         name: (whole[name, frames] - whole[name, 1]) / (frames - 1) for name in variants
     }
+    # Cores a serial frame keeps busy (its CPU seconds per wall second, both
+    # per-frame slopes): N workers on N cores can be at most N / that faster
+    # (CPU of the workers of a running cluster is not the client's: serial
+    # only)
+    cpu = {key: statistics.median(v) for key, v in cpus.items()}
+    serial_cpu = (cpu["serial", frames] - cpu["serial", 1]) / (frames - 1)
+    busy = serial_cpu / slope["serial"]
     return [
         {
             "pipeline": pipeline,
@@ -167,6 +182,8 @@ def bench(d, rs, env, pipeline, ops, variants, frames, repeat, workers):
             "same_bytes": same_bytes(d, stems[name], stems["serial"], frames),
             "workers": workers,
             "machine_parallelism": round(statistics.median(anchor), 2),
+            "serial_cores_busy": round(busy, 2),
+            "speedup_bound": round(workers / busy, 2),
         }
         for name in variants
     ]
@@ -179,7 +196,10 @@ def print_table(rows: list[dict], width: int, height: int, repeat: int) -> None:
         f"{repeat} runs; s/frame is the slope from 1 to N frames (start-up "
         f"excluded); {r0['workers']} CPU-bound processes ran "
         f"{r0['machine_parallelism']:.2f}x faster at once than in turn (the "
-        "ceiling of the speed-up on this machine at the time)\n"
+        "ceiling of the speed-up on this machine at the time); a serial frame "
+        f"keeps {r0['serial_cores_busy']:.2f} cores busy, so {r0['workers']} "
+        f"workers on {r0['workers']} cores can be at most "
+        f"{r0['speedup_bound']:.2f}x faster\n"
     )
     print(
         "| variant | whole s | 1 frame s | s/frame | speed-up whole"
