@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import threading
 from dataclasses import dataclass, field
 
 from reshadow._constants import MAX_PIXELS_DEFAULT
@@ -84,19 +85,25 @@ class Image:
         #: The representation that is authoritative ('buf' or 'depth').
         self.primary = "depth" if depth is not None and buf is None else "buf"
         self._header = None
+        self._reader = None
 
     # construction ---------------------------------------------------------
     @classmethod
     def from_file(cls, path: str, **kw) -> Image:
         """Push a file: check it exists and its header reads; pixels later."""
-        from reshadow.io import DepthImageError
-
+        problem = None
         if not os.path.exists(path):
-            raise DepthImageError(f"{path}: no such file")
-        if os.path.isdir(path):
-            raise DepthImageError(f"{path}: is a directory, not an image")
-        if os.path.getsize(path) == 0:
-            raise DepthImageError(f"{path}: empty file")
+            problem = "no such file"
+        elif os.path.isdir(path):
+            problem = "is a directory, not an image"
+        elif os.path.getsize(path) == 0:
+            problem = "empty file"
+        if problem is not None:
+            # imported here: reshadow.io loads numpy, which a valid file's
+            # header does not need (start_read overlaps it with the pixels)
+            from reshadow.io import DepthImageError
+
+            raise DepthImageError(f"{path}: {problem}")
         img = cls(path=path, **kw)
         img.header()  # unknown formats and bad headers fail here, naming the file
         return img
@@ -106,21 +113,24 @@ class Image:
         if self._buf is not None:
             return self._buf.spec()
         if self._header is None and self.path is not None:
-            from reshadow.io import DepthImageError, OIIOError
-
             o = oiio()
             buf = o.ImageBuf(self.path)
             if not buf.init_spec(self.path, 0, 0) or buf.has_error:
+                from reshadow.io import OIIOError
+
                 msg = buf.geterror() or o.geterror() or "unknown format"
                 raise OIIOError(f"{self.path}: cannot read: {msg}")
             spec = buf.spec()
             w, h = spec.width, spec.height
-            if w <= 0 or h <= 0 or spec.nchannels <= 0:
-                raise DepthImageError(
-                    f"{self.path}: zero-size image ({w}x{h}, {spec.nchannels} channels)"
-                )
             limit = MAX_PIXELS_DEFAULT if self.max_pixels is None else self.max_pixels
-            if w * h > limit:
+            if w <= 0 or h <= 0 or spec.nchannels <= 0 or w * h > limit:
+                from reshadow.io import DepthImageError
+
+                if w <= 0 or h <= 0 or spec.nchannels <= 0:
+                    raise DepthImageError(
+                        f"{self.path}: zero-size image "
+                        f"({w}x{h}, {spec.nchannels} channels)"
+                    )
                 raise DepthImageError(
                     f"{self.path}: header claims {w}x{h} = {w * h} pixels, over the "
                     f"limit of {limit} (raise it with --maxpixels)"
@@ -143,13 +153,30 @@ class Image:
                 self._buf = self._read_buf()
         return self._buf
 
-    def _read_buf(self):
-        from reshadow.io import OIIOError
+    def start_read(self) -> None:
+        """Start reading the pixels as an ImageBuf in a background thread.
 
-        self.header()
-        buf = oiio().ImageBuf(self.path)
-        if not buf.read(0, 0, force=True) or buf.has_error:
-            raise OIIOError(f"{self.path}: cannot read: {buf.geterror()}")
+        OpenImageIO releases the GIL while it reads, so the caller can import
+        or compute meanwhile; :attr:`buf` waits for the read and raises its
+        error, if any. Nothing happens unless the pixels are still unread.
+        """
+        if self._buf is not None or self._depth is not None or self.path is None:
+            return
+        if self._reader is None:
+            self.header()  # a bad header fails here, in the caller's thread
+            self._reader = _Reader(self.path)
+
+    def _read_buf(self):
+        reader = self._reader
+        if reader is None:
+            self.header()
+            reader = _Reader(self.path, background=False)
+        self._reader = None
+        buf, message = reader.result()
+        if buf is None:
+            from reshadow.io import OIIOError
+
+            raise OIIOError(f"{self.path}: cannot read: {message}")
         return buf
 
     def depth(self):
@@ -192,6 +219,38 @@ class Image:
 
     def __repr__(self) -> str:
         return f"Image({self.name!r})"
+
+
+class _Reader:
+    """One file read into an ImageBuf, in a background thread or at once."""
+
+    def __init__(self, path: str, background: bool = True):
+        self.path = path
+        self.buf = None
+        self.message = None
+        self._thread = None
+        if background:
+            self._thread = threading.Thread(target=self._run, name=f"read {path}")
+            self._thread.start()
+        else:
+            self._run()
+
+    def _run(self) -> None:
+        try:
+            buf = oiio().ImageBuf(self.path)
+            if not buf.read(0, 0, force=True) or buf.has_error:
+                self.message = buf.geterror()
+            else:
+                self.buf = buf
+        except Exception as exc:  # reported by result(), in the caller's thread
+            self.message = str(exc)
+
+    def result(self):
+        """``(buf, None)``, or ``(None, OpenImageIO's message)`` if it failed."""
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        return self.buf, self.message
 
 
 @dataclass

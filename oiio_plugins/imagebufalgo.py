@@ -301,6 +301,35 @@ def _rect_runs(idx, w, h):
     return rects, run_of_tile[which], r, c
 
 
+#: Rows of each band in which the alpha and depth planes are read.
+_BAND_ROWS = 64
+
+
+def _alpha_depth(buf, name, w, h):
+    """The alpha and depth planes of a plain RGBAZ `buf`, (h, w) float32 each.
+
+    Read in bands of rows: OIIO's array for each band is small enough to be
+    reused from one band to the next, where one for the whole image would be
+    fresh memory, each page of it faulted in on first touch.
+    """
+    import numpy as np
+
+    o = _oiio()
+    alpha = np.empty((h, w), np.float32)
+    z = np.empty((h, w), np.float32)
+    for y0 in range(0, h, _BAND_ROWS):
+        y1 = min(y0 + _BAND_ROWS, h)
+        p = buf.get_pixels(o.FLOAT, o.ROI(0, w, y0, y1, 0, 1, 3, 5))
+        if p is None or buf.has_error:
+            from reshadow.io import OIIOError
+
+            raise OIIOError(f"{name}: could not read pixels: {buf.geterror()}")
+        p = p.reshape(y1 - y0, w, 2)
+        alpha[y0:y1] = p[..., 0]
+        z[y0:y1] = p[..., 1]
+    return alpha, z
+
+
 def _gather(buf, rects, rect_of, r, c, nch):
     """Pixels (r, c) of `buf` (n, nch), read one rectangle at a time."""
     import numpy as np
@@ -333,6 +362,16 @@ def _scatter(buf, rects, rect_of, r, c, values):
             from reshadow.io import OIIOError
 
             raise OIIOError(f"writing pixels: {buf.geterror()}")
+
+
+def load_zcomposite() -> None:
+    """Import what :func:`zcomposite_bufs` needs (numpy, the core), ahead of time.
+
+    For callers that can overlap it with something else (reading the inputs).
+    """
+    import reshadow.composite  # noqa: F401
+    import reshadow.io  # noqa: F401
+    import reshadow.lights  # noqa: F401
 
 
 def zcomposite_bufs(
@@ -392,35 +431,41 @@ def zcomposite_bufs(
     h, w = ha.shape
     planes = []
     for buf, name in ((a, names[0]), (b, names[1])):
-        # alpha and depth only: the colour is read at the fixed pixels
-        p = buf.get_pixels(o.FLOAT, o.ROI(0, w, 0, h, 0, 1, 3, 5))
-        if p is None or buf.has_error:
-            from reshadow.io import OIIOError
-
-            raise OIIOError(f"{name}: could not read pixels: {buf.geterror()}")
-        p = p.reshape(h, w, 2)
-        if np.isnan(p[0, 0, 1]) and np.isnan(p[..., 1]).all():
+        # alpha and depth only (the colour is read at the fixed pixels), as
+        # contiguous planes, the layout the candidate search reduces fastest
+        alpha, z = _alpha_depth(buf, name, w, h)
+        if np.isnan(z[0, 0]) and np.isnan(z).all():
             from reshadow.io import DepthImageError
 
             raise DepthImageError(f"{name}: depth is NaN at every pixel")
-        planes.append(p)
+        planes.append((alpha, z))
     (pa, pb) = planes
-    result = o.ImageBufAlgo.zover(a, b)
-    if result.has_error:
-        from reshadow.io import OIIOError
-
-        raise OIIOError(f"zover of {names[0]}, {names[1]}: {result.geterror()}")
+    # zover in C++ (it releases the GIL) while numpy finds the pixels to fix
     state = {}
+    zover = threading.Thread(
+        target=lambda: state.update(result=o.ImageBufAlgo.zover(a, b)),
+        name="zover",
+    )
+    zover.start()
 
     def colours(idx):
         state["rects"] = rects = _rect_runs(idx, w, h)
         return _gather(a, *rects, 4), _gather(b, *rects, 4)
 
-    idx, rgba, z = zover_fixes(
-        pa[..., 0], pa[..., 1], pb[..., 0], pb[..., 1], colours,
-        filter=filter, epsilon=epsilon, supersample=supersample,
-        sampling=camera.sampling if camera is not None else None,
-    )  # fmt: skip
+    try:
+        idx, rgba, z = zover_fixes(
+            *pa, *pb, colours,
+            filter=filter, epsilon=epsilon, supersample=supersample,
+            sampling=camera.sampling if camera is not None else None,
+        )  # fmt: skip
+    finally:
+        zover.join()
+    result = state.get("result")
+    if result is None or result.has_error:
+        from reshadow.io import OIIOError
+
+        msg = "no result" if result is None else result.geterror()
+        raise OIIOError(f"zover of {names[0]}, {names[1]}: {msg}")
     if idx.size:
         _scatter(result, *state["rects"], np.concatenate([rgba, z[:, None]], 1))
     if hb.lights:

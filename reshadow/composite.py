@@ -662,19 +662,26 @@ def _candidates(aa, za, ab, zb, mode, rtol, atol, margin, zeroisinf,
             np.abs(d, out=d)
             d_min = _tile_reduce(d, np.fmin)  # both finite only: inf - inf is NaN
             del d
-        # tiles where a layer's alpha is not all 0 or all 1 (NaN propagates)
-        x = plane(aa)
-        lo_a = _tile_reduce(x, np.minimum)
-        part = ~((_tile_reduce(x, np.maximum) <= 0) | (lo_a >= 1))
-        x = plane(ab)
-        lo_b = _tile_reduce(x, np.minimum)
-        part |= ~((_tile_reduce(x, np.maximum) <= 0) | (lo_b >= 1))
+        # tiles where a layer's alpha is not all 0 or all 1 (NaN propagates);
+        # a layer opaque everywhere (the common case) needs no tiles: one
+        # minimum over the plane says so (NaN fails the test)
+        part = np.zeros(a_max.shape, bool)
+        lows = []
+        for alpha in (aa, ab):
+            x = plane(alpha)
+            if np.min(x) >= 1:
+                lows.append(None)
+                continue
+            lo = _tile_reduce(x, np.minimum)
+            part |= ~((_tile_reduce(x, np.maximum) <= 0) | (lo >= 1))
+            lows.append(lo)
+        lo_a, lo_b = lows
         del x, z
         neg = (
             int(np.count_nonzero(za < 0)) if np.fmin.reduce(a_min, None) < 0 else 0,
             int(np.count_nonzero(zb < 0)) if np.fmin.reduce(b_min, None) < 0 else 0,
         )
-        if zover_depth:
+        if zover_depth and lo_a is not None and lo_b is not None:
             # neither layer covers somewhere, and not both without depth
             bare = (lo_a <= 0) & (lo_b <= 0)
             part |= bare & ~((a_min == np.inf) & (b_min == np.inf))
@@ -710,8 +717,9 @@ def _candidates(aa, za, ab, zb, mode, rtol, atol, margin, zeroisinf,
     a0 = _zval_v(ra, zeroisinf)
     b0 = _zval_v(rb, zeroisinf)
     inner = rows[:, 1:-1], cols[:, :, 1:-1]
-    va = aa[inner]
-    vb = ab[inner]
+    # an opaque layer (alpha >= 1 everywhere) passes every alpha test below
+    va = None if lo_a is None else aa[inner]
+    vb = None if lo_b is None else ab[inner]
     with np.errstate(invalid="ignore", over="ignore"):
         tol = _pymax(atol, rtol * _pymax(a0, b0))
         gap = np.abs(a0 - b0)
@@ -722,13 +730,17 @@ def _candidates(aa, za, ab, zb, mode, rtol, atol, margin, zeroisinf,
             s += np.abs(zbb[:, 1:-1, 2:] - rb) + np.abs(rb - zbb[:, 1:-1, :-2])
             s += np.abs(zbb[:, 2:, 1:-1] - rb) + np.abs(rb - zbb[:, :-2, 1:-1])
             near = ~(gap > tol + margin * s) & (a0 < np.inf) & (b0 < np.inf)
-            near &= (va >= OPAQUE_ALPHA) & (vb >= OPAQUE_ALPHA)
+            for v in (va, vb):
+                if v is not None:
+                    near &= v >= OPAQUE_ALPHA
             keep |= near
         keep |= np.isnan(ra) | np.isnan(rb)
         if zeroisinf:
             keep |= (ra == 0) | (rb == 0)
-        keep |= ~(np.abs(va - 0.5) >= 0.5) | ~(np.abs(vb - 0.5) >= 0.5)
-        if zover_depth:
+        for v in (va, vb):
+            if v is not None:
+                keep |= ~(np.abs(v - 0.5) >= 0.5)
+        if zover_depth and va is not None and vb is not None:
             keep |= (va <= 0) & (vb <= 0) & (ra != rb)
     # pixels of edge tiles beyond the image are clamped copies: not kept
     keep &= (ty[:, None, None] * t + k[1:-1, None] < h) & (

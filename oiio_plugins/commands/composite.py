@@ -47,6 +47,12 @@ def _zcomposite(op, *images):
     zeroisinf = op.options.get_bool("zeroisinf", False)
     supersample = op.options.get_int("supersample", None)
     if len(images) > 1 and all(_plain(img) for img in images):
+        from oiio_plugins.imagebufalgo import load_zcomposite
+
+        # the files are read in the background while numpy and the core load
+        for img in images:
+            img.start_read()
+        load_zcomposite()
         result = _zcomposite_bufs(images, filt, epsilon, zeroisinf, supersample)
         if result is not None:
             return result

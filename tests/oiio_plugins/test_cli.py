@@ -356,6 +356,33 @@ def test_module_help_runs_as_a_subprocess():
     assert "--zcomposite" in proc.stdout and "Depth compositing:" in proc.stdout
 
 
+@pytest.mark.parametrize(
+    "given, want",
+    [({}, "1"), ({"OPENBLAS_NUM_THREADS": "3"}, "3"), ({"OMP_NUM_THREADS": "2"}, "")],
+)
+def test_blas_threads_default_to_one_and_the_users_setting_wins(given, want):
+    import sys
+
+    code = (
+        "import os; from oiio_plugins.cli import main; main(['--version']); "
+        "print('BLAS=' + os.environ.get('OPENBLAS_NUM_THREADS', ''))"
+    )
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+    }
+    env["PYTHONPATH"] = os.pathsep.join(sys.path)
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**env, **given},
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[-1] == f"BLAS={want}"
+
+
 def test_version(capsys):
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.startswith("reshadow ")

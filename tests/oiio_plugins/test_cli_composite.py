@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import OpenImageIO as oiio
@@ -288,3 +289,16 @@ def test_zcomposite_negative_depth_names_the_file(tmp_path, write_image, capsys)
     assert main([a, b, "--zcomposite", "-o", str(tmp_path / "c.exr")]) == 1
     err = capsys.readouterr().err
     assert f"{a}: 1 pixel(s) have negative depth" in err
+
+
+def test_zcomposite_truncated_input_is_a_clear_error(pair, tmp_path, capsys):
+    # the inputs are read in the background: the error is the same
+    a, b = pair
+    data = Path(b).read_bytes()
+    bad = tmp_path / "bad.exr"
+    bad.write_bytes(data[: len(data) * 3 // 4])
+    out = tmp_path / "c.exr"
+    assert main([a, str(bad), "--zcomposite", "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"reshadow ERROR: -zcomposite : {bad}: cannot read: "), err
+    assert not out.exists()

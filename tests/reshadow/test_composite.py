@@ -774,6 +774,25 @@ def test_zover_fixes_make_zover_the_kernel(options, squares):
         assert_bit_identical(_zover_plus_fixes(*args, **options), want)
 
 
+@pytest.mark.parametrize("opaque", ["a", "b", "both"])
+@pytest.mark.parametrize("options", [{}, {"filter": "none"}])
+def test_opaque_layers_skip_the_alpha_tests_bit_for_bit(opaque, options):
+    # a layer with alpha >= 1 everywhere takes the candidate search's short
+    # cut (no alpha tiles); NaN, inf and tied depths still count
+    rng = np.random.default_rng(10)
+    for kind in ("plane", "steps", "noise"):
+        shape = tuple(rng.integers(20, 70, 2))
+        (a, za), (b, zb) = rough_layer(rng, shape, kind), rough_layer(rng, shape, kind)
+        for key, rgba in (("a", a), ("b", b)):
+            if opaque in (key, "both"):
+                rgba[..., 3] = rng.choice(np.array([1, 1.5], np.float32), shape)
+        want = C.zcomposite(a, za, b, zb, engine="numba", **options)
+        assert_bit_identical(
+            C.zcomposite(a, za, b, zb, engine="sparse", **options), want
+        )
+        assert_bit_identical(_zover_plus_fixes(a, za, b, zb, **options), want)
+
+
 def test_zover_fixes_validation(rng):
     a, za, b, zb = random_pair(rng)
     get = lambda i: (a.reshape(-1, 4)[i], b.reshape(-1, 4)[i])  # noqa: E731
