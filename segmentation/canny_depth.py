@@ -81,6 +81,11 @@ DEFAULT_CREASE_ANGLE = 20.0
 #: cannot overflow: 2 * 32767^2 < 2^31.
 GRADIENT_SCALE = 2048.0
 
+#: Pairs from which the jump fields run compiled (numba): below, importing
+#: numba and loading the kernels in a fresh process (~0.3 s) costs more than
+#: the numpy passes; 2^16 is a 256 x 256 image.
+COMPILED_MIN = 1 << 16
+
 #: Luminance step (linear [0, 1] units, across one pixel) of a colour edge:
 #: Canny hysteresis thresholds for the optional colour-seeded edges.
 COLOR_LOW, COLOR_HIGH = 0.05, 0.10
@@ -188,6 +193,13 @@ def _pair_excess(d: np.ndarray, axis: int) -> np.ndarray:
     give <= 0; a jump gives the jump less the steeper same-direction slope
     beside it, and a one-pixel pole in front of a wall gives both its jumps.
     """
+    if d.size >= COMPILED_MIN and d.dtype == np.float32:
+        from ._canny_kernels import pair_excess
+
+        out = np.empty(d.shape, np.float32)
+        # Lines along `axis`: rows as they are, columns through the transpose
+        pair_excess(d if axis == 1 else d.T, out if axis == 1 else out.T)
+        return out
     before, after = _shifted(d, axis, 1)
     with np.errstate(invalid="ignore"):
         before = np.where(before * d < 0, 0, np.abs(before))
@@ -242,6 +254,17 @@ def _pixel_field(d: np.ndarray, ex: np.ndarray, axis: int) -> np.ndarray:
     whichever is larger, so both pixels of a jump carry it (as a central
     difference would) and Canny's non-maximum suppression keeps one of them.
     """
+    if ex.size >= COMPILED_MIN and d.dtype == np.float32 and ex.dtype == np.float32:
+        from ._canny_kernels import pixel_field
+
+        shape = list(ex.shape)
+        shape[axis] += 1
+        out = np.empty(shape, np.float32)
+        if axis == 1:
+            pixel_field(d, ex, out)
+        else:
+            pixel_field(d.T, ex.T, out.T)
+        return out
     signed = np.where(ex > 0, np.copysign(ex, np.nan_to_num(d)), 0).astype(np.float32)
     shape = list(ex.shape)
     shape[axis] += 1

@@ -295,3 +295,28 @@ def test_bad_crease_angle_and_rgb_raise():
         classify_edges(z, crease_angle=0)
     with pytest.raises(ValueError, match="`rgb` must be an array of shape"):
         classify_edges(z, rgb=np.ones((4, 5, 3)))
+
+
+@pytest.mark.parametrize("axis", [0, 1])
+def test_compiled_jump_fields_match_numpy(axis, monkeypatch):
+    # From COMPILED_MIN pairs the jump fields run compiled: bit for bit the
+    # numpy forms, NaN pairs, signed zeros and opposite-sign flanks included
+    import segmentation.canny_depth as cd
+
+    rng = np.random.default_rng(7)
+    d = rng.normal(0, 0.01, (300, 301)).astype(np.float32)
+    d[rng.random(d.shape) < 0.05] = np.nan
+    d[rng.random(d.shape) < 0.02] = 0.0
+    d[rng.random(d.shape) < 0.02] = -0.0
+    d[::17, ::13] = 0.5  # jumps
+    d[5::19, 3::11] = -0.4
+    assert d.size >= cd.COMPILED_MIN
+    fast = cd._pair_excess(d, axis)
+    fast_field = cd._pixel_field(d, fast, axis)
+    monkeypatch.setattr(cd, "COMPILED_MIN", 10**12)
+    slow = cd._pair_excess(d, axis)
+    slow_field = cd._pixel_field(d, slow, axis)
+    assert fast.dtype == slow.dtype == np.float32
+    np.testing.assert_array_equal(fast, slow)
+    np.testing.assert_array_equal(fast_field, slow_field)
+    assert (fast > 0.1).sum() > 100
