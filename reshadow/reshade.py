@@ -41,6 +41,7 @@ from typing import Literal
 import numpy as np
 
 from ._validation import check_rgba, validate_method
+from .camera import COMPILED_RAYS_MIN as COMPILED_PIXELS_MIN
 from .filtering import FILTERS, filter_shadow_map
 from .lights import Light, light_shares
 
@@ -113,7 +114,7 @@ def apply_shadow(
     h, w = img.shape[:2]
     if not 0.0 <= float(strength) <= 1.0:
         raise ValueError(f"`strength` must be in [0, 1], got {strength}")
-    maps = _as_maps(shadow_map, (h, w), "shadow_map")
+    maps = _as_maps(shadow_map, (h, w), "shadow_map", keep_float=True)
     n = maps.shape[0]
     if share is None:
         wts = np.full(n, 1.0 / n)
@@ -121,6 +122,9 @@ def apply_shadow(
         wts = np.asarray(share, np.float64).reshape(-1)
         if wts.shape != (n,):
             raise ValueError(f"`share` must have {n} values, got {wts.size}")
+    if double != "selfmap" and h * w >= COMPILED_PIXELS_MIN:
+        return _apply_compiled(img, maps, wts, shadow, strength, double)
+    maps = maps.astype(np.float64, copy=False)
     # Blackness per light: 1 - S, no depth = lit
     black = np.where(np.isfinite(maps), 1.0 - np.clip(maps, 0.0, 1.0), 0.0)
     if double == "selfmap":
@@ -154,8 +158,30 @@ def apply_shadow(
     return out, new.astype(np.float32)
 
 
-def _as_maps(m, shape, name) -> np.ndarray:
-    a = np.asarray(m, np.float64)
+def _apply_compiled(img, maps, wts, shadow, strength, double):
+    """apply_shadow's numpy arithmetic in one compiled pass per pixel."""
+    from ._shade_kernels import darken
+
+    h, w = img.shape[:2]
+    if shadow is None:
+        old = np.zeros(0)
+    else:
+        old = np.asarray(shadow)
+        if old.shape != (h, w):
+            raise ValueError(f"`shadow` must have shape {(h, w)}, got {old.shape}")
+        old = np.ascontiguousarray(old).reshape(-1)
+    out = np.empty((h * w, 4), np.float32)
+    new = np.empty(h * w, np.float32)
+    darken(np.ascontiguousarray(img).reshape(-1, 4),
+           np.ascontiguousarray(maps).reshape(len(maps), -1), wts, old,
+           float(strength), double == "channel", out, new)  # fmt: skip
+    return out.reshape(h, w, 4), new.reshape(h, w)
+
+
+def _as_maps(m, shape, name, keep_float=False) -> np.ndarray:
+    a = np.asarray(m)
+    if not (keep_float and a.dtype in (np.float32, np.float64)):
+        a = a.astype(np.float64)
     if a.ndim == 2:
         a = a[None]
     if a.ndim != 3 or a.shape[1:] != tuple(shape) or a.shape[0] == 0:

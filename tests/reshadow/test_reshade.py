@@ -265,3 +265,33 @@ def test_matches_full_render(scene_file):
 @pytest.mark.slow
 def test_front_only_misses_the_back_shadow():
     assert shadow_iou("two_lights.toml", back="none") < 0.9
+
+
+@pytest.mark.parametrize("double", ["channel", "none"])
+@pytest.mark.parametrize("lights", [1, 3])
+def test_compiled_apply_matches_numpy(double, lights, monkeypatch):
+    # From COMPILED_PIXELS_MIN pixels apply_shadow runs compiled: the same
+    # image and shadow channel as the numpy form (NaN maps and channels,
+    # out-of-range values included)
+    import reshadow.reshade as rs
+
+    rng = np.random.default_rng(3)
+    h, w = 260, 260
+    rgba = rng.random((h, w, 4)).astype(np.float32)
+    maps = rng.uniform(-0.2, 1.2, (lights, h, w)).astype(np.float32)
+    maps[:, :10] = np.nan
+    old = rng.uniform(-0.5, 1.5, (h, w)).astype(np.float32)
+    old[5, :] = np.nan
+    old[6, :] = np.inf
+    old[7, :] = -np.inf
+    share = rng.random(lights)
+    share /= share.sum()
+    assert h * w >= rs.COMPILED_PIXELS_MIN
+    kw = dict(strength=0.6, share=share, shadow=old, double=double)
+    fast = rs.apply_shadow(rgba, maps, **kw)
+    monkeypatch.setattr(rs, "COMPILED_PIXELS_MIN", 10**12)
+    slow = rs.apply_shadow(rgba, maps, **kw)
+    for f, s in zip(fast, slow, strict=True):
+        assert f.dtype == s.dtype == np.float32
+        np.testing.assert_allclose(f, s, rtol=2e-7, atol=0)
+    assert not np.allclose(fast[0], rgba)
