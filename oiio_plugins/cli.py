@@ -591,10 +591,22 @@ def main(argv: list[str] | None = None) -> int:
     Parameters
     ----------
     argv : list of str, optional
-        The arguments (without the program name); default ``sys.argv[1:]``.
+        The arguments (without the program name); default ``sys.argv[1:]``,
+        as the ``reshadow`` program. The program's objects are then frozen
+        for the garbage collector before returning (:func:`gc.freeze`): the
+        interpreter exits next, and its last collections would otherwise
+        traverse every object of numpy and OpenImageIO (~20 ms).
     """
     _tune_process()
-    argv = list(sys.argv[1:] if argv is None else argv)
+    rc = _main(list(sys.argv[1:] if argv is None else argv))
+    if argv is None:
+        import gc
+
+        gc.freeze()
+    return rc
+
+
+def _main(argv: list[str]) -> int:
     boot = Context(f"{PROG} {' '.join(argv)}", dict(_SETTINGS_DEFAULTS))
     try:
         settings, steps, warnings = parse(argv)

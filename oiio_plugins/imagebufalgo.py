@@ -301,24 +301,24 @@ def _rect_runs(idx, w, h):
     return rects, run_of_tile[which], r, c
 
 
-#: Rows of each band in which the alpha and depth planes are read.
-_BAND_ROWS = 64
+#: Below this many pixels OIIO copies pixels on the calling thread, without
+#: its thread pool (``parallel_image``'s default ``minitems``).
+_OIIO_SERIAL_PIXELS = 16384
 
 
-def _alpha_depth(buf, name, w, h):
-    """The alpha and depth planes of a plain RGBAZ `buf`, (h, w) float32 each.
+def _alpha_depth(buf, name, alpha, z):
+    """Read the alpha and depth planes of a plain RGBAZ `buf` into `alpha`, `z`.
 
-    Read in bands of rows: OIIO's array for each band is small enough to be
-    reused from one band to the next, where one for the whole image would be
-    fresh memory, each page of it faulted in on first touch.
+    In bands of rows small enough for OIIO to copy them on this thread: in
+    its thread pool they would queue behind a concurrent ``zover``. Each
+    band's array is reused memory (one for the whole image would be fresh,
+    each page of it faulted in on first touch) and stays in cache.
     """
-    import numpy as np
-
     o = _oiio()
-    alpha = np.empty((h, w), np.float32)
-    z = np.empty((h, w), np.float32)
-    for y0 in range(0, h, _BAND_ROWS):
-        y1 = min(y0 + _BAND_ROWS, h)
+    h, w = z.shape
+    rows = max(1, (_OIIO_SERIAL_PIXELS - 1) // w)
+    for y0 in range(0, h, rows):
+        y1 = min(y0 + rows, h)
         p = buf.get_pixels(o.FLOAT, o.ROI(0, w, y0, y1, 0, 1, 3, 5))
         if p is None or buf.has_error:
             from reshadow.io import OIIOError
@@ -429,17 +429,10 @@ def zcomposite_bufs(
     _check_pair(ha, hb)
     camera = ha.camera if ha.camera is not None else hb.camera
     h, w = ha.shape
-    planes = []
-    for buf, name in ((a, names[0]), (b, names[1])):
-        # alpha and depth only (the colour is read at the fixed pixels), as
-        # contiguous planes, the layout the candidate search reduces fastest
-        alpha, z = _alpha_depth(buf, name, w, h)
-        if np.isnan(z[0, 0]) and np.isnan(z).all():
-            from reshadow.io import DepthImageError
-
-            raise DepthImageError(f"{name}: depth is NaN at every pixel")
-        planes.append((alpha, z))
-    (pa, pb) = planes
+    # the planes' pages are faulted in before zover starts faulting in its
+    # result's: page faults of two threads of a process contend
+    planes = np.empty((2, 2, h, w), np.float32)
+    planes.fill(0)
     # zover in C++ (it releases the GIL) while numpy finds the pixels to fix
     state = {}
     zover = threading.Thread(
@@ -453,8 +446,16 @@ def zcomposite_bufs(
         return _gather(a, *rects, 4), _gather(b, *rects, 4)
 
     try:
+        for buf, name, (alpha, z) in zip((a, b), names, planes, strict=True):
+            # alpha and depth only (the colour is read at the fixed pixels), as
+            # contiguous planes, the layout the candidate search reduces fastest
+            _alpha_depth(buf, name, alpha, z)
+            if np.isnan(z[0, 0]) and np.isnan(z).all():
+                from reshadow.io import DepthImageError
+
+                raise DepthImageError(f"{name}: depth is NaN at every pixel")
         idx, rgba, z = zover_fixes(
-            *pa, *pb, colours,
+            *planes[0], *planes[1], colours,
             filter=filter, epsilon=epsilon, supersample=supersample,
             sampling=camera.sampling if camera is not None else None,
         )  # fmt: skip
