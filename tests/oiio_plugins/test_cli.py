@@ -383,6 +383,16 @@ def test_blas_threads_default_to_one_and_the_users_setting_wins(given, want):
     assert proc.stdout.splitlines()[-1] == f"BLAS={want}"
 
 
+def test_only_the_program_freezes_its_objects_for_the_collector(capsys):
+    import gc
+
+    before = gc.get_freeze_count()
+    assert main(["--version"]) == 0  # a library call: nothing frozen
+    assert gc.get_freeze_count() == before
+    proc = run_module("--version")  # the program: frozen before it exits
+    assert proc.returncode == 0 and proc.stdout.startswith("reshadow "), proc.stderr
+
+
 def test_version(capsys):
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.startswith("reshadow ")
