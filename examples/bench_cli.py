@@ -10,7 +10,6 @@ included), on the same two 1080p RGBA+Z EXR files:
 * ``reshadow A.exr B.exr --zover -o C.exr`` (delegated to ImageBufAlgo.zover)
 * ``oiiotool A.exr B.exr --zover -o C.exr`` (the anchor)
 * ``reshadow --help`` (start-up alone) and ``python -c 'import numpy'``
-* ``reshadow A.exr B.exr --zcomposite -o C.exr`` with ``OPENBLAS_NUM_THREADS=1``
 
 The commands are interleaved round by round, so that a slower moment of the
 machine hits them all alike; medians are reported, with each as a ratio to
@@ -101,17 +100,9 @@ def main() -> None:
             "reshadow --help": [*rs, "--help"],
             "python -c 'import numpy'": [sys.executable, "-c", "import numpy"],
         }
-        # numpy's OpenBLAS starts a thread per core at import (~60 ms on a
-        # busy machine): what the command line would gain by asking for one
-        quiet = {"OPENBLAS_NUM_THREADS": "1"}
-        cases["reshadow --zcomposite, 1 BLAS thread"] = (
-            cases["reshadow --zcomposite"],
-            quiet,
-        )
 
-        def run(case):
-            cmd, extra = case if isinstance(case, tuple) else (case, {})
-            return timed(cmd, {**env, **extra})
+        def run(cmd):
+            return timed(cmd, env)
 
         for case in cases.values():  # warm caches (files, numba's kernel cache)
             run(case)
