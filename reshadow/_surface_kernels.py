@@ -328,3 +328,25 @@ def nondegenerate(vertices, faces, rel, out):  # pragma: no cover - jit
         dx, dy, dz = ux - vx, uy - vy, uz - vz
         e = max(e, dx * dx + dy * dy + dz * dz)
         out[f] = area2 > rel * e and np.isfinite(area2 + e)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def corner_ids(valid, owner, remap, cid):  # pragma: no cover - jit
+    """Vertex id of corner k of every valid pixel (centre grid, labels).
+
+    Corner k of pixel (r, c) is grid corner (r + _SR[k], c + _SC[k]), where
+    the pixel sits in slot (k + 2) % 4; its vertex is that slot's owner's,
+    ``remap[4 * corner + owner]`` (remap: slot -> vertex number). -1 for
+    pixels without depth.
+    """
+    h, w = valid.shape
+    for r in numba.prange(h):
+        for c in range(w):
+            for k in range(4):
+                if not valid[r, c]:
+                    cid[r, c, k] = -1
+                    continue
+                i = r + _SR[k]
+                j = c + _SC[k]
+                slot = (i * (w + 1) + j) * 4 + owner[i, j, (k + 2) % 4]
+                cid[r, c, k] = remap[slot]

@@ -275,7 +275,7 @@ def _centre_grid(points, valid, labels, camera, extrapolate, depth):
         # Around grid corner (i, j) sit four pixels, slot s at (i-1+sr, j-1+sc).
         # A corner vertex is owned by the first slot holding its label; its
         # position is the mean over the valid pixels of that label.
-        from ._surface_kernels import label_corners
+        from ._surface_kernels import corner_ids, label_corners
 
         # Around grid corner (i, j) sit four pixels, slot s at (i-1+sr,
         # j-1+sc). A corner vertex is owned by the first slot holding its
@@ -292,17 +292,6 @@ def _centre_grid(points, valid, labels, camera, extrapolate, depth):
             owner,
         )
         corner_pts = corner_pts.reshape(-1, 3)
-        gid = np.arange((h + 1) * (w + 1)).reshape(h + 1, w + 1)
-        cid = np.empty((h, w, 4), np.int64)
-        for k, (dr, dc) in enumerate(_CORNERS):
-            # The pixel sits in the slot opposite its corner k
-            s = (k + 2) % 4
-            own = owner[dr : dr + h, dc : dc + w, s]
-            cid[..., k] = gid[dr : dr + h, dc : dc + w] * 4 + own
-        cid = np.where(valid[..., None], cid, -1)
-    nc = len(corner_pts)
-    mid = np.where(valid, nc + np.arange(h * w).reshape(h, w), -1)
-    parts = [corner_pts, points.reshape(-1, 3)]
     if extrapolate:
         # Silhouette corners (a pixel around them null or of another label)
         # move onto their own ray at the mean depth of their pixels: the
@@ -335,7 +324,18 @@ def _centre_grid(points, valid, labels, camera, extrapolate, depth):
                 part = (counts[:, :, s] > 0) & (counts[:, :, s] < 4)
                 zm = zsum[part] / counts[:, :, s][part]
                 cp[:, :, s][part] = _ray_points(camera, ndc[part], zm)
-    vertices = np.concatenate(parts)
+    if labels is not None:
+        # Only the owned slots become vertices (about one in four: copying
+        # all four slots per corner costs more than this gather), and each
+        # pixel's corner k is the owner of the slot opposite k (one pass)
+        owned = counts.reshape(-1) > 0
+        remap = np.cumsum(owned) - 1
+        corner_pts = corner_pts[owned]
+        cid = np.empty((h, w, 4), np.int64)
+        corner_ids(np.ascontiguousarray(valid), owner, remap, cid)
+    nc = len(corner_pts)
+    mid = np.where(valid, nc + np.arange(h * w).reshape(h, w), -1)
+    vertices = np.concatenate([corner_pts, points.reshape(-1, 3)])
     return vertices, cid, mid, valid
 
 
