@@ -61,7 +61,10 @@ def fraction(
         points, caster, lights, samples=samples, per_light=per_light,
         engine=engine, offset=offset, normals=normals,
     )  # fmt: skip
-    # Work: one query per receiver point and light sample
-    n = int(np.isfinite(np.asarray(points, np.float64)).all(-1).sum())
+    # Work: one query per receiver point and light sample (the points with
+    # depth are where the result is not NaN: one float32 pass, not three
+    # float64 ones)
+    first = out[0] if (per_light and len(out)) else out
+    n = int(np.isfinite(first).sum()) if lights else 0
     count("shadow_queries", n * sum(samples if lt.is_area else 1 for lt in lights))
     return out
