@@ -6,6 +6,8 @@ One pass per cell instead of numpy temporaries of shape (M, N, 4, 3): at
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
@@ -350,3 +352,12 @@ def corner_ids(valid, owner, remap, cid):  # pragma: no cover - jit
                 j = c + _SC[k]
                 slot = (i * (w + 1) + j) * 4 + owner[i, j, (k + 2) % 4]
                 cid[r, c, k] = remap[slot]
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def finite_rows(p, out):  # pragma: no cover - jit
+    """out[i] = all three coordinates of point p[i] are finite."""
+    for i in numba.prange(p.shape[0]):
+        out[i] = (
+            math.isfinite(p[i, 0]) and math.isfinite(p[i, 1]) and math.isfinite(p[i, 2])
+        )

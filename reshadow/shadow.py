@@ -30,6 +30,7 @@ import numpy as np
 from ._constants import GRAZING_SIDE_COS, RAY_OFFSET_ABS, RAY_OFFSET_REL
 from ._instrument import count
 from ._validation import validate_method
+from .camera import COMPILED_RAYS_MIN
 from .lights import Light, light_shares
 
 __all__ = ["ShadowCaster", "shadow_fraction", "shadow_map", "grid_normals"]
@@ -192,7 +193,13 @@ def shadow_fraction(
         caster = ShadowCaster(caster, engine=engine)
     shape = pts.shape[:-1]
     flat = pts.reshape(-1, 3)
-    good = np.isfinite(flat).all(1)
+    if flat.shape[0] >= COMPILED_RAYS_MIN:
+        from ._surface_kernels import finite_rows
+
+        good = np.empty(flat.shape[0], bool)
+        finite_rows(np.ascontiguousarray(flat), good)
+    else:
+        good = np.isfinite(flat).all(1)
     out = np.zeros((len(lights), flat.shape[0]), np.float32)
     nrm = None
     if isinstance(normals, str):
@@ -208,13 +215,17 @@ def shadow_fraction(
     off = None
     if offset is not None:
         off = np.broadcast_to(np.asarray(offset, np.float64), shape).reshape(-1)
-    idx = np.flatnonzero(good)
-    count("shadow_points", len(idx) * len(lights))
-    if not caster.is_empty and len(idx):
+    every = bool(good.all())
+    # Every point has depth (a receiver filling the frame): chunks are
+    # slices, no gathered copies
+    idx = None if every else np.flatnonzero(good)
+    n = len(good) if every else len(idx)
+    count("shadow_points", n * len(lights))
+    if not caster.is_empty and n:
         for li, light in enumerate(lights):
             targets, direction = _light_rays(light, int(samples))
-            for s in range(0, len(idx), CHUNK):
-                sel = idx[s : s + CHUNK]
+            for s in range(0, n, CHUNK):
+                sel = slice(s, s + CHUNK) if every else idx[s : s + CHUNK]
                 out[li, sel] = _blocked(
                     caster, flat[sel], targets, direction,
                     None if nrm is None else nrm[sel],

@@ -264,3 +264,30 @@ def test_eight_lights_at_once(camera, plane_depth):
     w = np.arange(1, 9) / 36.0
     np.testing.assert_allclose(total[ok], np.tensordot(w, per, 1)[ok], atol=1e-6)
     assert np.isfinite(total[ok]).all() and total[ok].max() <= 1
+
+
+@pytest.mark.parametrize("holes", [False, True])
+def test_large_receivers_match_the_small_path(holes, monkeypatch):
+    # From COMPILED_RAYS_MIN points the finite test is compiled and a
+    # receiver without holes is cast in slices: same fractions as the
+    # gathered numpy path, NaN exactly where a coordinate is not finite
+    import reshadow.shadow as sh
+
+    h, w = 260, 260
+    yy, xx = np.mgrid[0:h, 0:w]
+    pts = np.stack([(xx - w / 2) / 40.0, (yy - h / 2) / 40.0, np.full((h, w), 6.0)], -1)
+    if holes:
+        pts[10:20, 30:40] = np.nan
+        pts[50, :, 1] = np.inf
+    square = Mesh(
+        np.array([[-1, -1, 4], [1, -1, 4], [1, 1, 4], [-1, 1, 4]], float),
+        np.array([[0, 1, 2], [0, 2, 3]], np.int32),
+    )
+    light = [Light("point", position=(0.5, 0.0, 0.0))]
+    assert h * w >= sh.COMPILED_RAYS_MIN
+    fast = shadow_fraction(pts, square, light, normals=None)
+    monkeypatch.setattr(sh, "COMPILED_RAYS_MIN", 10**12)
+    slow = shadow_fraction(pts, square, light, normals=None)
+    np.testing.assert_array_equal(fast, slow)
+    assert np.isnan(fast).sum() == (10 * 10 + w if holes else 0)
+    assert 0.1 < np.nanmean(fast) < 0.9
