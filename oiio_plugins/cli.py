@@ -592,18 +592,12 @@ def main(argv: list[str] | None = None) -> int:
     ----------
     argv : list of str, optional
         The arguments (without the program name); default ``sys.argv[1:]``,
-        as the ``reshadow`` program. The program's objects are then frozen
-        for the garbage collector before returning (:func:`gc.freeze`): the
-        interpreter exits next, and its last collections would otherwise
-        traverse every object of numpy and OpenImageIO (~20 ms).
+        as the ``reshadow`` program.
     """
     _tune_process()
-    rc = _main(list(sys.argv[1:] if argv is None else argv))
-    if argv is None:
-        import gc
-
-        gc.freeze()
-    return rc
+    # No gc.freeze() before exit (it saved ~20 ms): OpenImageIO's bindings
+    # then report every frozen object as leaked on stderr
+    return _main(list(sys.argv[1:] if argv is None else argv))
 
 
 def _main(argv: list[str]) -> int:

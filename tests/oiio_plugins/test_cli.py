@@ -383,14 +383,26 @@ def test_blas_threads_default_to_one_and_the_users_setting_wins(given, want):
     assert proc.stdout.splitlines()[-1] == f"BLAS={want}"
 
 
-def test_only_the_program_freezes_its_objects_for_the_collector(capsys):
-    import gc
+def test_program_exits_quietly_after_a_composite(tmp_path):
+    # Regression: objects frozen for the collector before exit made
+    # OpenImageIO's bindings print hundreds of "leaked instance" lines
+    from reshadow.camera import Camera
+    from reshadow.io import DepthImage, write_depth_image
 
-    before = gc.get_freeze_count()
-    assert main(["--version"]) == 0  # a library call: nothing frozen
-    assert gc.get_freeze_count() == before
-    proc = run_module("--version")  # the program: frozen before it exits
-    assert proc.returncode == 0 and proc.stdout.startswith("reshadow "), proc.stderr
+    cam = Camera.look_at((0, 0, 5), (0, 0, 0), fov=40, width=8, height=6)
+    for name, depth in (("a", 2.0), ("b", 3.0)):
+        rgba = np.ones((6, 8, 4), np.float32)
+        write_depth_image(
+            DepthImage(rgba, np.full((6, 8), depth, np.float32), cam),
+            tmp_path / f"{name}.exr",
+        )
+    proc = run_module(
+        str(tmp_path / "a.exr"), str(tmp_path / "b.exr"), "--zcomposite",
+        "-o", str(tmp_path / "c.exr"),
+    )  # fmt: skip
+    assert proc.returncode == 0
+    assert proc.stderr == ""
+    assert (tmp_path / "c.exr").exists()
 
 
 def test_version(capsys):
