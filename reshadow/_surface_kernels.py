@@ -14,6 +14,29 @@ import numpy as np
 __all__ = ["keep_triangles", "gather_faces", "compact"]
 
 
+@numba.njit(inline="always")
+def _proper(vertices, o, a, b, rel):  # pragma: no cover - jit
+    """Triangle (o, a, b) is finite and its doubled area exceeds rel * edge^2.
+
+    Edges are taken relative to vertex o.
+    """
+    ux = vertices[a, 0] - vertices[o, 0]
+    uy = vertices[a, 1] - vertices[o, 1]
+    uz = vertices[a, 2] - vertices[o, 2]
+    vx = vertices[b, 0] - vertices[o, 0]
+    vy = vertices[b, 1] - vertices[o, 1]
+    vz = vertices[b, 2] - vertices[o, 2]
+    cx = uy * vz - uz * vy
+    cy = uz * vx - ux * vz
+    cz = ux * vy - uy * vx
+    area2 = np.sqrt(cx * cx + cy * cy + cz * cz)
+    e = max(ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz)
+    dx, dy, dz = ux - vx, uy - vy, uz - vz
+    e = max(e, dx * dx + dy * dy + dz * dz)
+    # NaN/inf compare False: non-finite triangles are dropped too
+    return area2 > rel * e and np.isfinite(area2 + e)
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
 def keep_triangles(vertices, cid, mid, ok, rel, keep):  # pragma: no cover - jit
     """keep[r, c, k]: triangle k of cell (r, c) exists and is not degenerate."""
@@ -29,21 +52,7 @@ def keep_triangles(vertices, cid, mid, ok, rel, keep):  # pragma: no cover - jit
                     continue
                 # Edges relative to the middle vertex: exact differences even
                 # far from the origin
-                ux = vertices[a, 0] - vertices[m, 0]
-                uy = vertices[a, 1] - vertices[m, 1]
-                uz = vertices[a, 2] - vertices[m, 2]
-                vx = vertices[b, 0] - vertices[m, 0]
-                vy = vertices[b, 1] - vertices[m, 1]
-                vz = vertices[b, 2] - vertices[m, 2]
-                cx = uy * vz - uz * vy
-                cy = uz * vx - ux * vz
-                cz = ux * vy - uy * vx
-                area2 = np.sqrt(cx * cx + cy * cy + cz * cz)
-                e = max(ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz)
-                dx, dy, dz = ux - vx, uy - vy, uz - vz
-                e = max(e, dx * dx + dy * dy + dz * dz)
-                # NaN/inf compare False: non-finite triangles are dropped too
-                keep[r, c, k] = area2 > rel * e and np.isfinite(area2 + e)
+                keep[r, c, k] = _proper(vertices, m, a, b, rel)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -315,21 +324,7 @@ def label_segments(valid, labels, out):  # pragma: no cover - jit
 def nondegenerate(vertices, faces, rel, out):  # pragma: no cover - jit
     """out[f]: face f is finite and its doubled area exceeds rel * edge^2."""
     for f in numba.prange(faces.shape[0]):
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        ux = vertices[b, 0] - vertices[a, 0]
-        uy = vertices[b, 1] - vertices[a, 1]
-        uz = vertices[b, 2] - vertices[a, 2]
-        vx = vertices[c, 0] - vertices[a, 0]
-        vy = vertices[c, 1] - vertices[a, 1]
-        vz = vertices[c, 2] - vertices[a, 2]
-        cx = uy * vz - uz * vy
-        cy = uz * vx - ux * vz
-        cz = ux * vy - uy * vx
-        area2 = np.sqrt(cx * cx + cy * cy + cz * cz)
-        e = max(ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz)
-        dx, dy, dz = ux - vx, uy - vy, uz - vz
-        e = max(e, dx * dx + dy * dy + dz * dz)
-        out[f] = area2 > rel * e and np.isfinite(area2 + e)
+        out[f] = _proper(vertices, faces[f, 0], faces[f, 1], faces[f, 2], rel)
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
