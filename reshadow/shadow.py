@@ -30,7 +30,6 @@ import numpy as np
 from ._constants import GRAZING_SIDE_COS, RAY_OFFSET_ABS, RAY_OFFSET_REL
 from ._instrument import count
 from ._validation import validate_method
-from .camera import COMPILED_RAYS_MIN
 from .lights import Light, light_shares
 
 __all__ = ["ShadowCaster", "shadow_fraction", "shadow_map", "grid_normals"]
@@ -193,13 +192,11 @@ def shadow_fraction(
         caster = ShadowCaster(caster, engine=engine)
     shape = pts.shape[:-1]
     flat = pts.reshape(-1, 3)
-    if flat.shape[0] >= COMPILED_RAYS_MIN:
-        from ._surface_kernels import finite_rows
+    # Points with depth, in one compiled pass (the rays below load numba)
+    from ._surface_kernels import finite_rows
 
-        good = np.empty(flat.shape[0], bool)
-        finite_rows(np.ascontiguousarray(flat), good)
-    else:
-        good = np.isfinite(flat).all(1)
+    good = np.empty(flat.shape[0], bool)
+    finite_rows(np.ascontiguousarray(flat), good)
     out = np.zeros((len(lights), flat.shape[0]), np.float32)
     nrm = None
     if isinstance(normals, str):

@@ -27,7 +27,6 @@ from dataclasses import replace
 import numpy as np
 
 from .._validation import check_depth, validate_method
-from ..camera import COMPILED_RAYS_MIN
 
 __all__ = [
     "downsample_depth",
@@ -253,30 +252,20 @@ def _jittered(camera, z, centre, nrm, off):
     ground plane's points would move off it, vertically, and never cross a
     shadow edge parallel to the image rows.
     """
-    o, d = camera.rays(offsets=tuple(off))
-    if z.size >= COMPILED_RAYS_MIN:
-        # One pass per point (the numpy form below makes a dozen over the
-        # frame); the sub-sample at the pixel's depth from the same rays
-        from .._camera_kernels import points
-        from ._kernels import jitter_points
+    # One compiled pass per point (every backend loads numba anyway); the
+    # sub-sample at the pixel's depth from the same rays
+    from .._camera_kernels import points
+    from ._kernels import jitter_points
 
-        o, d, centre, nrm = (np.ascontiguousarray(x, np.float64).reshape(-1, 3)
-                             for x in (o, d, centre, nrm))  # fmt: skip
-        flat = np.empty(o.shape)
-        points(np.ascontiguousarray(z, np.float64).ravel(), o, d,
-               camera.depth == "planar", flat)  # fmt: skip
-        out = np.empty(o.shape)
-        jitter_points(flat, o, d, centre, nrm, JITTER_MAX_FOOTPRINT, out)
-        return out.reshape(*z.shape, 3)
-    flat = camera.points(z, offsets=tuple(off))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.einsum("...i,...i->...", nrm, centre - o) / np.einsum(
-            "...i,...i->...", nrm, d
-        )
-        q = o + t[..., None] * d
-        reach = JITTER_MAX_FOOTPRINT * np.linalg.norm(flat - centre, axis=-1)
-        ok = np.linalg.norm(q - centre, axis=-1) <= reach
-    return np.where(ok[..., None], q, flat)
+    o, d = camera.rays(offsets=tuple(off))
+    o, d, centre, nrm = (np.ascontiguousarray(x, np.float64).reshape(-1, 3)
+                         for x in (o, d, centre, nrm))  # fmt: skip
+    flat = np.empty(o.shape)
+    points(np.ascontiguousarray(z, np.float64).ravel(), o, d,
+           camera.depth == "planar", flat)  # fmt: skip
+    out = np.empty(o.shape)
+    jitter_points(flat, o, d, centre, nrm, JITTER_MAX_FOOTPRINT, out)
+    return out.reshape(*z.shape, 3)
 
 
 def reshadow_layers(

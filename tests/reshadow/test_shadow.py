@@ -267,12 +267,10 @@ def test_eight_lights_at_once(camera, plane_depth):
 
 
 @pytest.mark.parametrize("holes", [False, True])
-def test_large_receivers_match_the_small_path(holes, monkeypatch):
-    # From COMPILED_RAYS_MIN points the finite test is compiled and a
-    # receiver without holes is cast in slices: same fractions as the
-    # gathered numpy path, NaN exactly where a coordinate is not finite
-    import reshadow.shadow as sh
-
+def test_receivers_cast_in_slices_match_the_gathered_path(holes):
+    # A receiver without holes is cast in slices, one with holes through
+    # gathered copies: the same fractions, NaN exactly where a coordinate
+    # is not finite (one more point without depth forces the gathered path)
     h, w = 260, 260
     yy, xx = np.mgrid[0:h, 0:w]
     pts = np.stack([(xx - w / 2) / 40.0, (yy - h / 2) / 40.0, np.full((h, w), 6.0)], -1)
@@ -284,10 +282,10 @@ def test_large_receivers_match_the_small_path(holes, monkeypatch):
         np.array([[0, 1, 2], [0, 2, 3]], np.int32),
     )
     light = [Light("point", position=(0.5, 0.0, 0.0))]
-    assert h * w >= sh.COMPILED_RAYS_MIN
-    fast = shadow_fraction(pts, square, light, normals=None)
-    monkeypatch.setattr(sh, "COMPILED_RAYS_MIN", 10**12)
-    slow = shadow_fraction(pts, square, light, normals=None)
-    np.testing.assert_array_equal(fast, slow)
-    assert np.isnan(fast).sum() == (10 * 10 + w if holes else 0)
-    assert 0.1 < np.nanmean(fast) < 0.9
+    got = shadow_fraction(pts, square, light, normals=None)
+    extra = np.concatenate([pts.reshape(-1, 3), [[np.nan, 0.0, 6.0]]])
+    gathered = shadow_fraction(extra, square, light, normals=None)
+    np.testing.assert_array_equal(got.ravel(), gathered[:-1])
+    assert np.isnan(gathered[-1])
+    assert np.isnan(got).sum() == (10 * 10 + w if holes else 0)
+    assert 0.1 < np.nanmean(got) < 0.9

@@ -336,10 +336,9 @@ def test_reshadow_layers_other_methods_shadow_the_plane(pair, method):
     assert iou(ref, got) > 0.8
 
 
-def test_compiled_jitter_matches_numpy(monkeypatch):
-    # Receiver sub-samples on each pixel's tangent plane: the compiled pass
-    # (from COMPILED_RAYS_MIN pixels) and the numpy form agree, NaN included
-    import reshadow.camera as camera_mod
+def test_jitter_lands_on_the_tangent_plane():
+    # Receiver sub-samples on each pixel's tangent plane, checked against
+    # the plane itself and a direct numpy evaluation of the same rule
     from reshadow.shadow import grid_normals
     from reshadow.shadow_methods import pipeline
 
@@ -352,16 +351,23 @@ def test_compiled_jitter_matches_numpy(monkeypatch):
     z[100:120, 150:170] = np.nan
     centre = cam.points(z)
     nrm = grid_normals(centre)
-    assert z.size >= camera_mod.COMPILED_RAYS_MIN
-    fast = pipeline._jittered(cam, z, centre, nrm, (0.25, -0.25))
-    monkeypatch.setattr(pipeline, "COMPILED_RAYS_MIN", 10**12)
-    monkeypatch.setattr(camera_mod, "COMPILED_RAYS_MIN", 10**12)
-    slow = pipeline._jittered(cam, z, centre, nrm, (0.25, -0.25))
-    np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)
-    assert np.array_equal(np.isnan(fast), np.isnan(slow))
+    off = (0.25, -0.25)
+    got = pipeline._jittered(cam, z, centre, nrm, off)
+    # the rule in numpy: the sub-sample ray meets the tangent plane at q,
+    # kept within JITTER_MAX_FOOTPRINT of the pixel's own footprint
+    oj, dj = cam.rays(offsets=off)
+    flat = cam.points(z, offsets=off)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = (nrm * (centre - oj)).sum(-1) / (nrm * dj).sum(-1)
+        q = oj + t[..., None] * dj
+        reach = pipeline.JITTER_MAX_FOOTPRINT * np.linalg.norm(flat - centre, axis=-1)
+        ok = np.linalg.norm(q - centre, axis=-1) <= reach
+    want = np.where(ok[..., None], q, flat)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(np.isnan(got), np.isnan(want))
     # the jitter moved the points along the plane (but where the normals
     # are undefined, next to the hole)
-    ok = np.isfinite(fast).all(-1)
-    on = np.abs(fast[ok] @ n0 - 5.0) < 1e-6 * np.linalg.norm(fast[ok], axis=-1)
+    good = np.isfinite(got).all(-1)
+    on = np.abs(got[good] @ n0 - 5.0) < 1e-6 * np.linalg.norm(got[good], axis=-1)
     assert on.mean() > 0.95
-    assert np.abs(fast[ok] - centre[ok]).max() > 1e-3
+    assert np.abs(got[good] - centre[good]).max() > 1e-3
