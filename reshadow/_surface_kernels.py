@@ -96,49 +96,69 @@ def compact(nv, faces):  # pragma: no cover - jit
     return used, out
 
 
+@numba.njit(inline="always")
+def _grid_diff(p, r, c, dr, dc, k):  # pragma: no cover - jit
+    """Coordinate k of the grid's difference at (r, c) along (dr, dc).
+
+    Central where both neighbours have a point, one-sided where one has,
+    NaN where neither has.
+    """
+    h, w = p.shape[:2]
+    rb, cb, rf, cf = r - dr, c - dc, r + dr, c + dc
+    fb = rb >= 0 and cb >= 0 and np.isfinite(p[rb, cb, 0])
+    ff = rf < h and cf < w and np.isfinite(p[rf, cf, 0])
+    if fb and ff:
+        return 0.5 * (p[rf, cf, k] - p[rb, cb, k])
+    if ff:
+        return p[rf, cf, k] - p[r, c, k]
+    if fb:
+        return p[r, c, k] - p[rb, cb, k]
+    return np.nan
+
+
+@numba.njit(inline="always")
+def _grid_normal(p, r, c, out, i):  # pragma: no cover - jit
+    """Unit normal of the grid at (r, c) into out[i] (camera-facing or NaN)."""
+    # scalars, not per-pixel arrays: an allocation per pixel cost more than
+    # the arithmetic
+    ux = _grid_diff(p, r, c, 0, 1, 0)
+    uy = _grid_diff(p, r, c, 0, 1, 1)
+    uz = _grid_diff(p, r, c, 0, 1, 2)
+    vx = _grid_diff(p, r, c, 1, 0, 0)
+    vy = _grid_diff(p, r, c, 1, 0, 1)
+    vz = _grid_diff(p, r, c, 1, 0, 2)
+    nx = uy * vz - uz * vy
+    ny = uz * vx - ux * vz
+    nz = ux * vy - uy * vx
+    n = np.sqrt(nx * nx + ny * ny + nz * nz)
+    if not np.isfinite(p[r, c, 0]) or not n > 0:
+        out[i, 0] = out[i, 1] = out[i, 2] = np.nan
+        return
+    s = -1.0 / n if nz > 0 else 1.0 / n
+    out[i, 0] = nx * s
+    out[i, 1] = ny * s
+    out[i, 2] = nz * s
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
 def grid_normals(p, out):  # pragma: no cover - jit
     """Unit normals of a point grid (h, w, 3) by central differences.
 
     One-sided where a neighbour is NaN; NaN where a direction has no
-    neighbour at all. Turned to face the camera (negative z).
+    neighbour at all. Turned to face the camera (negative z). `out` is
+    (h * w, 3), row-major.
     """
     h, w = p.shape[:2]
     for r in numba.prange(h):
         for c in range(w):
-            du = np.empty(3)
-            dv = np.empty(3)
-            ok = np.isfinite(p[r, c, 0])
-            for axis in range(2):
-                d = du if axis == 0 else dv
-                dr = 0 if axis == 0 else 1
-                dc = 1 - dr
-                rb = r - dr
-                cb = c - dc
-                rf = r + dr
-                cf = c + dc
-                fb = rb >= 0 and cb >= 0 and np.isfinite(p[rb, cb, 0])
-                ff = rf < h and cf < w and np.isfinite(p[rf, cf, 0])
-                for k in range(3):
-                    if fb and ff:
-                        d[k] = 0.5 * (p[rf, cf, k] - p[rb, cb, k])
-                    elif ff:
-                        d[k] = p[rf, cf, k] - p[r, c, k]
-                    elif fb:
-                        d[k] = p[r, c, k] - p[rb, cb, k]
-                    else:
-                        d[k] = np.nan
-            nx = du[1] * dv[2] - du[2] * dv[1]
-            ny = du[2] * dv[0] - du[0] * dv[2]
-            nz = du[0] * dv[1] - du[1] * dv[0]
-            n = np.sqrt(nx * nx + ny * ny + nz * nz)
-            if not ok or not n > 0:
-                out[r, c, 0] = out[r, c, 1] = out[r, c, 2] = np.nan
-                continue
-            s = -1.0 / n if nz > 0 else 1.0 / n
-            out[r, c, 0] = nx * s
-            out[r, c, 1] = ny * s
-            out[r, c, 2] = nz * s
+            _grid_normal(p, r, c, out, r * w + c)
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def grid_normals_at(p, rows, cols, out):  # pragma: no cover - jit
+    """:func:`grid_normals` at pixels (rows[i], cols[i]) only, into out (n, 3)."""
+    for i in numba.prange(rows.size):
+        _grid_normal(p, rows[i], cols[i], out, i)
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)

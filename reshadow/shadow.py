@@ -98,7 +98,7 @@ def grid_normals(points) -> np.ndarray:
     if p.ndim != 3 or p.shape[-1] != 3:
         raise ValueError(f"`points` must have shape (M, N, 3), got {p.shape}")
     out = np.empty_like(p)
-    kernel(p, out)
+    kernel(p, out.reshape(-1, 3))
     return out
 
 

@@ -618,7 +618,7 @@ def _twins(depth_pts, valid, seg, back, camera, seen=None):
         from ._surface_kernels import grid_normals
 
         nrm = np.empty_like(depth_pts)
-        grid_normals(np.where(valid[..., None], depth_pts, np.nan), nrm)
+        grid_normals(np.where(valid[..., None], depth_pts, np.nan), nrm.reshape(-1, 3))
         # Facet normals from interior pixels only: a boundary pixel's
         # difference may reach into another segment
         usable = (inner & valid & np.isfinite(nrm).all(-1))[valid]
