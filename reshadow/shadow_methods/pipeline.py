@@ -95,29 +95,19 @@ def downsample_depth(depth, camera, factor: int, *, labels=None):
     z = check_depth(depth).astype(np.float32)
     if f == 1:
         return z, camera, labels
+    from ._kernels import block_depth
+
     h, w = z.shape
     hh, ww = -(-h // f), -(-w // f)
-    pad = np.full((hh * f, ww * f), np.inf, np.float32)
-    pad[:h, :w] = z
-    blocks = pad.reshape(hh, f, ww, f).transpose(0, 2, 1, 3).reshape(hh, ww, f * f)
-    fin = np.isfinite(blocks)
-    n = fin.sum(-1)
-    arg = np.argmin(blocks, axis=-1)
-    same = fin
-    lab = None
-    if labels is not None:
-        lp = np.zeros((hh * f, ww * f), np.int64)
-        lp[:h, :w] = labels
-        lb = lp.reshape(hh, f, ww, f).transpose(0, 2, 1, 3).reshape(hh, ww, f * f)
-        lab = np.take_along_axis(lb, arg[..., None], -1)[..., 0]
-        same = fin & (lb == lab[..., None])
-    # Harmonic mean: 1/z is affine in screen space on a plane, so the mean
-    # of 1/z is the plane's depth at the block centre exactly (planar depth)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        inv = np.where(same, 1.0 / np.where(same, blocks, 1.0), 0.0).sum(-1)
-        out = (same.sum(-1) / inv).astype(np.float32)
-    # Majority coverage: silhouettes stay where they were on average
-    out[~(2 * n >= f * f)] = np.inf
+    # One compiled pass per block (the numpy form's block copies and
+    # temporaries cost 40 ms a 1080p layer). Harmonic mean: 1/z is affine in
+    # screen space on a plane, so the mean of 1/z is the plane's depth at the
+    # block centre exactly (planar depth). Majority coverage: silhouettes
+    # stay where they were on average
+    out = np.empty((hh, ww), np.float32)
+    lab = np.empty((hh, ww), np.int64)
+    lbl = np.zeros((0, 0), np.int64) if labels is None else labels
+    block_depth(z, f, np.ascontiguousarray(lbl, np.int64), out, lab)
     # Same projection over a window of f x f times fewer pixels: the padded
     # window spans (ww f / w) of the original NDC, so NDC scales by w / (ww f)
     s = np.diag([w / (ww * f), h / (hh * f), 1.0, 1.0])
@@ -125,7 +115,7 @@ def downsample_depth(depth, camera, factor: int, *, labels=None):
         camera.world_to_camera, camera.world_to_ndc @ s, ww, hh,
         camera.sampling, camera.depth,
     )  # fmt: skip
-    return out, cam, lab
+    return out, cam, (None if labels is None else lab)
 
 
 def _decimate(mesh, fraction):

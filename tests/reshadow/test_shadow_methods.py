@@ -275,6 +275,122 @@ def test_downsample_majority_coverage_and_labels(step_depth):
         downsample_depth(z, cam, 0)
 
 
+def _downsample_numpy(z, f, labels):
+    """downsample_depth's rule in numpy: block copies, argmin, masked sums."""
+    z = np.where(np.isnan(z), np.inf, z).astype(np.float32)
+    h, w = z.shape
+    hh, ww = -(-h // f), -(-w // f)
+    pad = np.full((hh * f, ww * f), np.inf, np.float32)
+    pad[:h, :w] = z
+    blocks = pad.reshape(hh, f, ww, f).transpose(0, 2, 1, 3).reshape(hh, ww, f * f)
+    fin = np.isfinite(blocks)
+    arg = np.argmin(blocks, axis=-1)
+    lp = np.zeros((hh * f, ww * f), np.int64)
+    lp[:h, :w] = labels
+    lb = lp.reshape(hh, f, ww, f).transpose(0, 2, 1, 3).reshape(hh, ww, f * f)
+    lab = np.take_along_axis(lb, arg[..., None], -1)[..., 0]
+    same = fin & (lb == lab[..., None])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inv = np.where(same, 1.0 / np.where(same, blocks, 1.0), 0.0).sum(-1)
+        out = (same.sum(-1) / inv).astype(np.float32)
+    out[~(2 * fin.sum(-1) >= f * f)] = np.inf
+    return out, lab
+
+
+@pytest.mark.parametrize("factor", [2, 3, 4])
+def test_compiled_downsample_matches_numpy(factor):
+    # Random depths with holes, NaN, ties and labels, on a size that leaves
+    # partial blocks at the right and bottom edges
+    rng = np.random.default_rng(factor)
+    z = np.round(rng.uniform(1, 5, (37, 53)), 1).astype(np.float32)
+    z[rng.random(z.shape) < 0.3] = np.inf
+    z[rng.random(z.shape) < 0.05] = np.nan
+    labels = rng.integers(0, 3, z.shape)
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=53, height=37)
+    want, want_lab = _downsample_numpy(z, factor, labels)
+    got, _, lab = downsample_depth(z, cam, factor, labels=labels)
+    np.testing.assert_array_equal(lab, want_lab)
+    np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
+    fin = np.isfinite(want)
+    assert fin.sum() > 0.3 * fin.size
+    # the same sums in another order: float32 rounding apart (2 ULP)
+    ulp = np.abs(got[fin].view(np.int32) - want[fin].view(np.int32))
+    assert ulp.max() <= 2
+    no_lab, _, none = downsample_depth(z, cam, factor)
+    assert none is None
+    want0, _ = _downsample_numpy(z, factor, np.zeros(z.shape, np.int64))
+    np.testing.assert_array_equal(np.isinf(no_lab), np.isinf(want0))
+
+
+def _two_spheres_scene(width=80, height=60):
+    """A plane receiving the shadows of two balls, point light (the grid)."""
+    cam = Camera.look_at((0, 3, 6), (0, 0, 0), fov=50, width=width, height=height)
+    zr = plane_depth(cam, 0.0)
+    zs = plane_depth(cam, 1.0)
+    wp = cam.world_points(zs)
+    inside = (np.hypot(wp[..., 0] + 0.8, wp[..., 2]) < 0.8) | (
+        np.hypot(wp[..., 0] - 1.0, wp[..., 2] - 0.3) < 0.5
+    )
+    zc = np.where(inside, zs, np.inf)
+    return cam, zr, zc
+
+
+@pytest.mark.parametrize("step", [2, 3, 5])
+def test_receiver_density_matches_every_pixel(step):
+    # Hard shadows: every pixel gets the value of the full ray cast (the
+    # sampled and the re-cast ones exactly, the mixed ones because their
+    # samples all agree), with a depth edge in the receiver grid too
+    cam, zr, zc = _two_spheres_scene()
+    light = Light("point", position=(1.0, 5.0, 1.0)).transformed(cam.world_to_camera)
+    caster = build_caster("raycast", zc, cam, back="none")
+    z = zr.copy()
+    z[20:30, 30:50] = 0.8 * z[20:30, 30:50]  # a nearer card in the receiver
+    z[40:44, 5:15] = np.inf  # and a hole
+    pts = cam.points(z)
+    raycast = METHODS["raycast"]
+    full = raycast.fraction(pts, caster, [light], per_light=True)
+    sparse = raycast.fraction(
+        pts, caster, [light], per_light=True, receiver_density=step
+    )
+    assert 0.05 < np.nanmean(full) < 0.5
+    np.testing.assert_array_equal(sparse, full)
+
+
+def test_receiver_density_casts_fewer_rays_and_interpolates_penumbrae():
+    from reshadow._instrument import counting
+
+    cam, zr, zc = _two_spheres_scene(120, 90)
+    light = Light("sphere", position=(1.0, 5.0, 1.0), radius=0.6).transformed(
+        cam.world_to_camera
+    )
+    caster = build_caster("raycast", zc, cam, back="none")
+    pts = cam.points(zr)
+    raycast = METHODS["raycast"]
+    with counting() as c:
+        full = raycast.fraction(pts, caster, [light], samples=16)
+    n_full = c["shadow_queries"]
+    with counting() as c:
+        sparse = raycast.fraction(pts, caster, [light], samples=16, receiver_density=3)
+    assert 0 < c["shadow_queries"] < 0.5 * n_full
+    # penumbra mixes: within a sample step of the exact fraction
+    assert np.abs(sparse - full).max() <= 0.25
+    assert np.abs(sparse - full).mean() < 0.01
+    # sample pixels are exact
+    np.testing.assert_array_equal(sparse[::3, ::3], full[::3, ::3])
+
+
+def test_receiver_density_checks_its_input(square_scene):
+    cam, zr, zc, light = square_scene
+    caster = build_caster("raycast", zc, cam, back="none")
+    raycast = METHODS["raycast"]
+    with pytest.raises(ValueError, match="`receiver_density` must be an integer"):
+        raycast.fraction(cam.points(zr), caster, [light], receiver_density=0)
+    with pytest.raises(ValueError, match="needs a non-empty grid"):
+        raycast.fraction(
+            cam.points(zr).reshape(-1, 3), caster, [light], receiver_density=2
+        )
+
+
 def test_supersampled_receivers_soften_the_edge(square_scene):
     cam, zr, zc, light = square_scene
     caster = build_caster("raycast", zc, cam, back="none")
