@@ -73,6 +73,14 @@ def settings(soft: bool, large: bool, render_ss: int = 2):
         out.append((f"raycast ss={ss}", {**base, "supersample": ss}))
     for d in (2, 4):
         out.append((f"raycast density={d}", {**base, "density": d}))
+    for r in (2, 4):
+        out.append((f"raycast receivers={r}", {**base, "receiver_density": r}))
+        out.append(
+            (
+                f"raycast density=4 receivers={r}",
+                {**base, "density": 4, "receiver_density": r},
+            )
+        )
     out.append(("raycast decimate=0.75", {**base, "decimate": 0.75}))
     out.append(("raycast back=none", {**base, "back": "none"}))
     out.append(("raycast no segment", {**base, "segment": False}))

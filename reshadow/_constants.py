@@ -135,3 +135,17 @@ GRAZING_SIDE_COS = 1e-4
 #: is still 8 float32 ULPs of |o|, past the rounding that opens the gap (a
 #: 1080p flat fan: none of 2 M rays aimed at its vertices gets through).
 WATERTIGHT_SHIFT_FRACTION = 0.125
+
+#: Receivers shaded at every n-th pixel (reshadow.shadow_methods.raycast,
+#: ``receiver_density``): a pixel takes the mix of the samples around it
+#: only where each lies on its surface, its distance from the camera within
+#: this fraction of the pixel's own per pixel of separation. A ground plane
+#: seen at 10 degrees changes distance by ~0.5 % a pixel at 1080p and 55
+#: degrees of view; separate objects differ by far more than 2 %.
+RECEIVER_DEPTH_REL = 0.02
+
+#: ... and only where the samples' blocked fractions differ by at most this
+#: for every light: a hard shadow's edge (0 next to 1) is always cast
+#: exactly, a penumbra (a quarter of the light's samples per pixel or less)
+#: is interpolated.
+RECEIVER_SPREAD = 0.25

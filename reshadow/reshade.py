@@ -327,7 +327,8 @@ def reshadow_pair(
         A preset of cost knobs read off the measured accuracy/time front
         (:mod:`reshadow.presets`, ``examples/accuracy_vs_time.py``).
     **method_options
-        Backend and cost knobs (``density``, ``supersample``, ``resolution``,
+        Backend and cost knobs (``density``, ``receiver_density``,
+        ``supersample``, ``resolution``,
         ``bias``, ``pcf``, ``steps``, ``thickness`` ...). Any of `method`,
         `quality` or these hands the work to
         :func:`reshadow.shadow_methods.reshadow_layers` (which does not

@@ -183,7 +183,14 @@ def _common(op, *, filter_default: str) -> dict:
 
 
 #: Backend and cost knobs of --reshadow, by type (reshadow.shadow_methods).
-_INT_KNOBS = ("density", "supersample", "resolution", "pcf", "steps")
+_INT_KNOBS = (
+    "density",
+    "receiver_density",
+    "supersample",
+    "resolution",
+    "pcf",
+    "steps",
+)
 _FLOAT_KNOBS = ("decimate", "bias", "thickness", "edge_threshold")
 
 
@@ -238,7 +245,8 @@ def _require_view(a, b):
     "(options: mutual=1, strength=0.5, filter=box, width=1, samples=1, "
     "light=, lights=, back=auto, double=channel, engine=auto, extrapolate=0, "
     "segment=1, hidden=extend, quality=, method=raycast, density=, "
-    "supersample=, resolution=, bias=, pcf=, steps=, thickness=) "
+    "receiver_density=, supersample=, resolution=, bias=, pcf=, steps=, "
+    "thickness=) "
     "quality=draft|default|final: a measured preset; method=raycast|shadowmap|"
     "screenspace: the shadow backend, with its knobs; "
     "mutual=0 shadows B only; strength: fraction of "

@@ -372,3 +372,127 @@ def jitter_points(flat, o, d, centre, nrm, kmax, out):  # pragma: no cover - jit
         keep = math.sqrt(r2) <= kmax * math.sqrt(f2)
         for k in range(3):
             out[i, k] = o[i, k] + t * d[i, k] if keep else flat[i, k]
+
+
+@numba.njit(inline="always")
+def _cell(samples, step, i):  # pragma: no cover - jit
+    """(k0, k1, t): the samples around pixel i and i's weight towards k1."""
+    n = samples.size
+    k0 = min(i // step, n - 2) if n > 1 else 0
+    k1 = k0 + 1 if n > 1 else 0
+    span = samples[k1] - samples[k0]
+    t = (i - samples[k0]) / span if span > 0 else 0.0
+    return k0, k1, t
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def upsample_fraction(
+    p, ys, xs, step, coarse, depth_rel, spread, out, need
+):  # pragma: no cover - jit
+    """Blocked fractions of a receiver grid from a subsampled grid's.
+
+    `p` (h, w, 3) are the receiver points (NaN: no depth), `coarse`
+    (L, ys.size, xs.size) the fractions at pixels (ys[i], xs[j]) (every
+    `step`-th row and column, and the last). Each pixel takes the bilinear
+    mix of the samples around it where every sample of nonzero weight lies
+    on its surface (distance from the camera within ``depth_rel`` per pixel
+    of separation of the pixel's own) and their fractions differ by at most
+    `spread` for every light. Elsewhere (a depth edge, a shadow edge)
+    ``need`` is set and `out` left for the caller to compute exactly.
+    Samples' own pixels take their values unchanged.
+    """
+    h, w = p.shape[:2]
+    nl = coarse.shape[0]
+    for r in numba.prange(h):
+        i0, i1, ty = _cell(ys, step, r)
+        for c in range(w):
+            need[r, c] = False
+            x, y, z = p[r, c, 0], p[r, c, 1], p[r, c, 2]
+            if not np.isfinite(x):
+                for li in range(nl):
+                    out[li, r, c] = np.nan
+                continue
+            d = math.sqrt(x * x + y * y + z * z)
+            j0, j1, tx = _cell(xs, step, c)
+            ok = True
+            for a in range(2):
+                wy = 1.0 - ty if a == 0 else ty
+                ia = i0 if a == 0 else i1
+                for b in range(2):
+                    wx = 1.0 - tx if b == 0 else tx
+                    jb = j0 if b == 0 else j1
+                    if wy * wx == 0.0:
+                        continue
+                    q = p[ys[ia], xs[jb]]
+                    dq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
+                    sep = max(abs(ys[ia] - r), abs(xs[jb] - c))
+                    # NaN (a sample without depth) fails the test
+                    if not abs(dq - d) <= depth_rel * sep * d:
+                        ok = False
+            if ok:
+                for li in range(nl):
+                    lo, hi, acc = np.inf, -np.inf, 0.0
+                    for a in range(2):
+                        wy = 1.0 - ty if a == 0 else ty
+                        ia = i0 if a == 0 else i1
+                        for b in range(2):
+                            wx = 1.0 - tx if b == 0 else tx
+                            jb = j0 if b == 0 else j1
+                            wgt = wy * wx
+                            if wgt == 0.0:
+                                continue
+                            f = coarse[li, ia, jb]
+                            lo = min(lo, f)
+                            hi = max(hi, f)
+                            acc += wgt * f
+                    if not hi - lo <= spread:
+                        ok = False
+                        break
+                    out[li, r, c] = acc
+            need[r, c] = not ok
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def block_depth(z, f, labels, out, lab):  # pragma: no cover - jit
+    """Depth of each f x f block of `z` (:func:`..pipeline.downsample_depth`).
+
+    The harmonic mean of the block's finite depths (over the pixels of the
+    label of its nearest pixel when `labels` is not empty), +inf unless at
+    least half the block has depth. Pixels beyond the image count as no
+    depth (label 0). `lab` gets each block's label.
+    """
+    h, w = z.shape
+    hh, ww = out.shape
+    use_labels = labels.size > 0
+    for bi in numba.prange(hh):
+        for bj in range(ww):
+            # nearest pixel: the first minimum in the block's row-major order
+            n, best, by, bx = 0, np.inf, -1, -1
+            for dy in range(f):
+                y = bi * f + dy
+                for dx in range(f):
+                    x = bj * f + dx
+                    if y < h and x < w and z[y, x] < np.inf:
+                        n += 1
+                        if z[y, x] < best:
+                            best, by, bx = z[y, x], y, x
+            if by < 0:  # no depth: the block's first pixel's label
+                by, bx = bi * f, bj * f
+            lb = 0
+            if use_labels and by < h and bx < w:
+                lb = labels[by, bx]
+            lab[bi, bj] = lb
+            cnt, inv = 0, 0.0
+            for dy in range(f):
+                y = bi * f + dy
+                for dx in range(f):
+                    x = bj * f + dx
+                    if y < h and x < w and z[y, x] < np.inf:
+                        if not use_labels or labels[y, x] == lb:
+                            cnt += 1
+                            # float32 reciprocals as the numpy form takes
+                            inv += np.float32(1.0) / z[y, x]
+            if 2 * n >= f * f and cnt > 0:
+                out[bi, bj] = np.float32(cnt / inv)
+            else:
+                out[bi, bj] = np.inf

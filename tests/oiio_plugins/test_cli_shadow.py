@@ -261,7 +261,13 @@ def test_help_and_unknown_modifier(scene_files, tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
-    "mods", [":quality=draft", ":method=shadowmap:resolution=256", ":quality=final"]
+    "mods",
+    [
+        ":quality=draft",
+        ":method=shadowmap:resolution=256",
+        ":quality=final",
+        ":receiver_density=3",
+    ],
 )
 def test_quality_and_method_modifiers(scene_files, tmp_path, mods):
     from reshadow.io import read_depth_image
@@ -283,3 +289,17 @@ def test_bad_quality_is_an_error(scene_files, tmp_path, capsys):
     assert main([ball, plane, "--reshadow:quality=ultra", "-o", str(out)]) == 1
     assert capsys.readouterr().err.startswith("reshadow ERROR: -reshadow : ")
     assert not out.exists()
+
+
+def test_receiver_density_modifier_casts_fewer_rays(scene_files, tmp_path):
+    from reshadow import _instrument
+
+    ball, plane = scene_files["ball"], scene_files["plane"]
+    work = []
+    for mods in ("", ":receiver_density=3"):
+        out = tmp_path / f"r{len(work)}.exr"
+        with _instrument.counting() as c:
+            assert main([ball, plane, f"--reshadow{mods}", "-o", str(out)]) == 0
+            work.append(c["shadow_points"])
+    # a small image: its edges are a large share of its pixels
+    assert 0 < work[1] < 0.8 * work[0]

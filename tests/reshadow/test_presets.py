@@ -43,6 +43,7 @@ def test_knobs_grow_with_quality():
         assert lo["samples"] <= hi["samples"]
         assert lo["supersample"] <= hi["supersample"]
         assert lo["density"] >= hi["density"]
+        assert lo.get("receiver_density", 1) >= hi.get("receiver_density", 1)
     assert o[-1]["method"] == "raycast"  # the exact backend at the top
 
 
@@ -63,3 +64,9 @@ def test_unknown_preset_is_an_error():
         preset_options("ultra")
     with pytest.raises(ValueError, match="`quality` must be one of"):
         resolve("ultra")
+
+
+def test_draft_receiver_density_is_dropped_with_another_method():
+    # receiver_density is the ray-cast backend's own knob
+    assert resolve("draft")["receiver_density"] == 2
+    assert "receiver_density" not in resolve("draft", method="shadowmap")
