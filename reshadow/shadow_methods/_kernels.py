@@ -387,13 +387,14 @@ def _cell(samples, step, i):  # pragma: no cover - jit
 
 @numba.njit(cache=True, nogil=True, parallel=True)
 def upsample_fraction(
-    p, ys, xs, step, coarse, depth_rel, spread, out, need
+    p, ys, xs, step, dist, coarse, depth_rel, spread, out, need
 ):  # pragma: no cover - jit
     """Blocked fractions of a receiver grid from a subsampled grid's.
 
     `p` (h, w, 3) are the receiver points (NaN: no depth), `coarse`
     (L, ys.size, xs.size) the fractions at pixels (ys[i], xs[j]) (every
-    `step`-th row and column, and the last). Each pixel takes the bilinear
+    `step`-th row and column, and the last), `dist` (ys.size, xs.size)
+    their points' distances from the camera. Each pixel takes the bilinear
     mix of the samples around it where every sample of nonzero weight lies
     on its surface (distance from the camera within ``depth_rel`` per pixel
     of separation of the pixel's own) and their fractions differ by at most
@@ -423,8 +424,7 @@ def upsample_fraction(
                     jb = j0 if b == 0 else j1
                     if wy * wx == 0.0:
                         continue
-                    q = p[ys[ia], xs[jb]]
-                    dq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
+                    dq = dist[ia, jb]
                     sep = max(abs(ys[ia] - r), abs(xs[jb] - c))
                     # NaN (a sample without depth) fails the test
                     if not abs(dq - d) <= depth_rel * sep * d:

@@ -145,8 +145,10 @@ def _sparse_fraction(points, caster, lights, step, *, samples, per_light, engine
     # 2. Mixes between samples that agree; the rest marked
     out = np.empty((len(lights), h, w), np.float32)
     need = np.empty((h, w), bool)
+    q = p[np.ix_(ys, xs)]
+    dist = np.sqrt(np.einsum("ijk,ijk->ij", q, q))
     upsample_fraction(
-        p, ys, xs, step, coarse, RECEIVER_DEPTH_REL, RECEIVER_SPREAD, out, need
+        p, ys, xs, step, dist, coarse, RECEIVER_DEPTH_REL, RECEIVER_SPREAD, out, need
     )
     # 3. Rays from the marked pixels
     rows, cols = np.nonzero(need)
