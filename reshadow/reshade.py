@@ -480,6 +480,9 @@ def cast_shadow_maps(
     engine: str = "auto",
     extrapolate: bool = False,
     labels=None,
+    method: str | None = None,
+    quality: str | None = None,
+    **method_options,
 ):
     """The shadow maps a caster image casts on a receiver image, per light.
 
@@ -499,6 +502,10 @@ def cast_shadow_maps(
         As for :func:`reshadow_pair`; the filter defaults to 'none' here.
     labels : ndarray of int, shape (M, N), optional
         Region labels of the caster.
+    method, quality, **method_options
+        As for :func:`reshadow_pair`: any of them hands the work to
+        :func:`reshadow.shadow_methods.shadow_maps` (another backend, a
+        preset, the cost knobs).
 
     Returns
     -------
@@ -521,6 +528,16 @@ def cast_shadow_maps(
     >>> maps.shape, float(maps.min())
     ((1, 3, 4), 1.0)
     """
+    if quality is not None or method not in (None, "raycast") or method_options:
+        from .shadow_methods import shadow_maps
+
+        given = dict(filter=filter, width=width, samples=samples, back=back)
+        dflt = dict(filter="none", width=1, samples=1, back="auto")
+        return shadow_maps(
+            receiver, caster, quality=quality, method=method, lights=lights,
+            engine=engine, extrapolate=extrapolate, labels=labels,
+            **{k: v for k, v in given.items() if v != dflt[k]}, **method_options,
+        )  # fmt: skip
     from .camera import require_same_view
     from .shadow import ShadowCaster
     from .surface import BACKS, reconstruct

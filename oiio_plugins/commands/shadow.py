@@ -320,7 +320,9 @@ def _reshadow(op, a_img, b_img):
     "'shadowmap', 1 lit .. 0 shadowed (1 where the receiver has no depth), "
     "lights weighted by their share; perlight=1: one channel shadowmap.<i> per "
     "light (options: filter=none, width=1, samples=1, light=, lights=, back=auto, "
-    "engine=auto, extrapolate=0, segment=1, perlight=0) " + _COMMON_HELP,
+    "engine=auto, extrapolate=0, segment=1, perlight=0, quality=, method=raycast, "
+    "density=, receiver_density=, supersample=, resolution=, bias=, pcf=, "
+    "steps=, thickness=) quality= and method= as for --reshadow; " + _COMMON_HELP,
 )
 def _shadowmap(op, recv_img, cast_img):
     import numpy as np
@@ -337,7 +339,12 @@ def _shadowmap(op, recv_img, cast_img):
     if not caster.has_depth.any():
         _say(op, f"{cast_img.name} has no depth: it casts no shadow")
     maps, used = cast_shadow_maps(
-        recv, caster, lights=lights, labels=_labels(op, caster, True), **kw
+        recv,
+        caster,
+        lights=lights,
+        labels=_labels(op, caster, True),
+        **kw,
+        **_method_options(op),
     )
     maps = np.where(np.isfinite(maps), maps, 1.0).astype(np.float32)
     if op.options.get_bool("perlight", False):

@@ -28,6 +28,7 @@ __all__ = [
     "fraction",
     "get_method",
     "reshadow_layers",
+    "shadow_maps",
     "layer_fraction",
     "build_caster",
     "downsample_depth",
@@ -81,8 +82,8 @@ def fraction(points, caster, lights, *, method: str = "raycast", **kwargs):
 
 
 def __getattr__(name: str):
-    if name in ("reshadow_layers", "layer_fraction", "build_caster",
-                "downsample_depth", "method_knobs"):  # fmt: skip
+    if name in ("reshadow_layers", "shadow_maps", "layer_fraction",
+                "build_caster", "downsample_depth", "method_knobs"):  # fmt: skip
         from . import pipeline
 
         return getattr(pipeline, name)

@@ -2,12 +2,16 @@
 
 :func:`reshadow_layers` is :func:`reshadow.reshade.reshadow_pair` with the
 knobs that trade accuracy for time (``examples/accuracy_vs_time.py``
-measures them) and the quality presets of :mod:`reshadow.presets`:
+measures them) and the quality presets of :mod:`reshadow.presets`;
+:func:`shadow_maps` is :func:`reshadow.reshade.cast_shadow_maps` with the
+same knobs:
 
 * ``method``: the shadow backend (:data:`reshadow.shadow_methods.METHODS`);
 * ``density``: reconstruct the caster from every ``density``-th pixel
   (:func:`downsample_depth`), ``decimate``: then remove that fraction of
   its triangles (fast-simplification, an optional dependency);
+* ``receiver_density`` (ray casting): rays from every n-th receiver pixel
+  and the edges between (:func:`reshadow.shadow_methods.raycast.fraction`);
 * ``samples``: rays (or maps) per area light;
 * ``supersample``: n x n receiver points per pixel, jittered over the
   pixel's footprint, averaged (antialiased shadow edges);
@@ -33,16 +37,11 @@ __all__ = [
     "build_caster",
     "layer_fraction",
     "reshadow_layers",
+    "shadow_maps",
     "method_knobs",
 ]
 
 log = logging.getLogger(__name__)
-
-#: Relative depth spread below which a block of pixels is one smooth surface
-#: and its mean depth is used; above it (a silhouette or a crease) the block
-#: keeps its nearest depth, as the contract's antialiased depth does. 1 %
-#: of the depth is over 10 pixels of a plane at 80 degrees to the view.
-BLOCK_SPREAD_REL = 0.01
 
 
 def method_knobs(method: str) -> tuple[str, ...]:
@@ -395,3 +394,94 @@ def reshadow_layers(
     if stats is not None:
         stats["shadow_s"] = spent
     return a2, b2
+
+
+def shadow_maps(
+    receiver,
+    caster,
+    *,
+    quality: str | None = None,
+    method: str | None = None,
+    filter: str | None = None,
+    width: int | None = None,
+    samples: int | None = None,
+    back: str | None = None,
+    density: int | None = None,
+    decimate: float | None = None,
+    supersample: int | None = None,
+    segment: bool | None = None,
+    lights=None,
+    engine: str = "auto",
+    extrapolate: bool = False,
+    labels=None,
+    **knobs,
+):
+    """The shadow maps a caster casts on a receiver, per light, with any backend.
+
+    :func:`reshadow.reshade.cast_shadow_maps` with the knobs and presets of
+    :func:`reshadow_layers` (None: the preset's, or the library default; the
+    filter's default is 'none', as there).
+
+    Parameters
+    ----------
+    receiver, caster : DepthImage
+        The same view.
+    quality, method, filter, width, samples, back, density, decimate,
+    supersample, segment, lights, engine, extrapolate, **knobs
+        As :func:`reshadow_layers`.
+    labels : ndarray of int, shape (M, N), optional
+        Region labels of the caster (else segmented when `segment`).
+
+    Returns
+    -------
+    maps : ndarray of float32, shape (L, M, N)
+        1 lit .. 0 shadowed per light; NaN where the receiver has no depth.
+    lights : list of Light
+        The lights of the maps, in camera space.
+    """
+    from ..camera import require_same_view
+    from ..filtering import FILTERS, filter_shadow_map
+    from ..presets import resolve
+    from ..reshade import union_lights
+
+    opts = resolve(
+        quality, method=method, filter=filter, width=width, samples=samples,
+        back=back, density=density, decimate=decimate, supersample=supersample,
+        segment=segment, **knobs,
+    )  # fmt: skip
+    if filter is None and quality is None:
+        opts["filter"] = "none"
+    validate_method(opts["filter"], FILTERS, "filter")
+    method = opts["method"]
+    own = {k: opts[k] for k in method_knobs(method) if k in opts}
+    if method == "raycast":
+        own.setdefault("engine", engine)
+    cr = receiver.require_camera("casting shadows")
+    cc = caster.require_camera("casting shadows")
+    require_same_view(cr, cc, (receiver.name, caster.name))
+    if lights is None:
+        lights = union_lights(receiver.camera_lights(), caster.camera_lights())
+    lights = list(lights)
+    h, w = receiver.shape
+    if not lights:
+        return np.zeros((0, h, w), np.float32), lights
+    if opts["segment"] and labels is None:
+        from segmentation import segment_for_reshadow
+
+        labels = segment_for_reshadow(caster)
+    built = build_caster(
+        method, caster.z, cc, labels=labels, density=opts["density"],
+        decimate=opts["decimate"], back=opts["back"], extrapolate=extrapolate,
+        engine=engine,
+    )  # fmt: skip
+    frac = layer_fraction(
+        receiver.z, cr, built, lights, method=method, samples=opts["samples"],
+        supersample=opts["supersample"], **own,
+    )  # fmt: skip
+    maps = [
+        filter_shadow_map(
+            1.0 - f, kind=opts["filter"], width=opts["width"], depth=receiver.z
+        )
+        for f in frac
+    ]
+    return np.stack(maps).astype(np.float32), lights

@@ -217,6 +217,39 @@ def test_shadowmap(scene_files, tmp_path):
     assert names == [f"shadowmap.{i}" for i in range(len(full.lights))]
 
 
+@pytest.mark.parametrize(
+    "mods",
+    [
+        ":method=shadowmap:resolution=512",
+        ":method=screenspace",
+        ":quality=draft",
+        ":quality=final:perlight=1",
+    ],
+)
+def test_shadowmap_method_and_quality(scene_files, tmp_path, mods):
+    import OpenImageIO as oiio
+
+    f = scene_files
+    out = tmp_path / "m.exr"
+    assert main([f["plane"], f["ball"], f"--shadowmap{mods}", "-o", str(out)]) == 0
+    m = oiio.ImageBuf(str(out)).get_pixels(oiio.FLOAT)[..., 0]
+    full = read_depth_image(f["full"])
+    on_plane = read_depth_image(f["ball"]).rgba[..., 3] == 0
+    truth = (full.channels["shadow"] > 0.5) & on_plane
+    dark = (m < 0.5) & on_plane
+    # every backend and preset finds the ball's shadow on the plane
+    assert (truth & dark).sum() / (truth | dark).sum() >= 0.6
+
+
+def test_shadowmap_bad_method_is_an_error(scene_files, tmp_path, capsys):
+    f = scene_files
+    out = tmp_path / "m.exr"
+    argv = [f["plane"], f["ball"], "--shadowmap:method=magic", "-o", str(out)]
+    assert main(argv) == 1
+    assert capsys.readouterr().err.startswith("reshadow ERROR: -shadowmap : ")
+    assert not out.exists()
+
+
 def test_reconstruct_writes_a_mesh(scene_files, tmp_path, capsys):
     import trimesh
 
