@@ -487,3 +487,18 @@ def test_jitter_lands_on_the_tangent_plane():
     on = np.abs(got[good] @ n0 - 5.0) < 1e-6 * np.linalg.norm(got[good], axis=-1)
     assert on.mean() > 0.95
     assert np.abs(got[good] - centre[good]).max() > 1e-3
+
+
+def test_shadow_maps_defaults_are_cast_shadow_maps(pair):
+    from reshadow.reshade import cast_shadow_maps
+    from reshadow.shadow_methods import shadow_maps
+
+    ball, plane = pair
+    want, lights = cast_shadow_maps(plane, ball)
+    got, got_lights = shadow_maps(plane, ball, method="raycast")
+    assert got_lights == lights
+    assert np.nanmin(want) < 0.5  # the ball shadows the plane
+    np.testing.assert_array_equal(got, want)
+    # a preset goes through the same path, with its own knobs
+    draft, _ = cast_shadow_maps(plane, ball, quality="draft")
+    assert draft.shape == want.shape and np.nanmin(draft) < 0.5
