@@ -21,7 +21,7 @@ from reshadow._constants import MAX_PIXELS_DEFAULT
 
 from ._options import Options
 
-__all__ = ["Context", "Image", "Op", "check_buf", "oiio"]
+__all__ = ["Context", "Image", "Op", "check_buf", "oiio", "start_zover"]
 
 #: Depth channel names (the contract's, as OIIO's ``spec.z_channel``).
 Z_NAMES = ("Z", "depth.Z", "depth")
@@ -251,6 +251,24 @@ class _Reader:
             self._thread.join()
             self._thread = None
         return self.buf, self.message
+
+    def wait(self):
+        """The ImageBuf once read, or None if it failed (from any thread)."""
+        thread = self._thread
+        if thread is not None:
+            thread.join()
+        return self.buf
+
+
+def start_zover(a: Image, b: Image):
+    """``ImageBufAlgo.zover`` of two images being read, started as soon as
+    both are read (an :class:`oiio_plugins.imagebufalgo.ZoverJob`); None if
+    either is not being read."""
+    if a._reader is None or b._reader is None:
+        return None
+    from .imagebufalgo import ZoverJob
+
+    return ZoverJob(a._reader.wait, b._reader.wait)
 
 
 @dataclass

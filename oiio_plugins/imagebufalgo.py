@@ -307,16 +307,23 @@ _OIIO_SERIAL_PIXELS = 16384
 
 
 def _alpha_depth(buf, name, alpha, z):
-    """Read the alpha and depth planes of a plain RGBAZ `buf` into `alpha`, `z`.
+    """Read the depth plane of a plain RGBAZ `buf` into `z`, its alpha into `alpha`.
+
+    Returns True, with `alpha` left unwritten (its pages never touched), when
+    every alpha is exactly 1: the common opaque layer.
 
     In bands of rows small enough for OIIO to copy them on this thread: in
     its thread pool they would queue behind a concurrent ``zover``. Each
     band's array is reused memory (one for the whole image would be fresh,
     each page of it faulted in on first touch) and stays in cache.
     """
+    import numpy as np
+
     o = _oiio()
     h, w = z.shape
     rows = max(1, (_OIIO_SERIAL_PIXELS - 1) // w)
+    band = np.empty((rows, w), np.float32)
+    opaque = True
     for y0 in range(0, h, rows):
         y1 = min(y0 + rows, h)
         # all five channels: OIIO copies whole pixels as one block per row,
@@ -327,9 +334,16 @@ def _alpha_depth(buf, name, alpha, z):
 
             raise OIIOError(f"{name}: could not read pixels: {buf.geterror()}")
         p = p.reshape(y1 - y0, w, 5)
-        alpha[y0:y1] = p[..., 3]
         z[y0:y1] = p[..., 4]
-    return alpha, z
+        if opaque:
+            a = band[: y1 - y0]
+            np.copyto(a, p[..., 3])
+            if a.min() == 1 == a.max():  # NaN fails both
+                continue
+            opaque = False
+            alpha[:y0] = 1  # every alpha above was exactly 1
+        alpha[y0:y1] = p[..., 3]
+    return opaque
 
 
 def _gather(buf, rects, rect_of, r, c, nch):
@@ -366,6 +380,66 @@ def _scatter(buf, rects, rect_of, r, c, values):
             raise OIIOError(f"writing pixels: {buf.geterror()}")
 
 
+#: Row bands of :class:`ZoverJob` (each one call of ``zover``).
+_ZOVER_BANDS = 16
+
+
+class ZoverJob:
+    """``ImageBufAlgo.zover(A, B)`` in a thread of its own (OIIO releases the GIL).
+
+    Row band by row band: on one thread while the caller computes on the
+    other cores (the pixels to fix), on OIIO's whole pool once the caller
+    waits for it. The result is ``zover(A, B)``'s: the same pixels, A's
+    metadata.
+
+    Parameters
+    ----------
+    a, b : ImageBuf or callable
+        The inputs, or functions returning them (None: not read), called in
+        the job's thread (to wait for reads under way).
+    """
+
+    def __init__(self, a, b):
+        self._sources = (a, b)
+        self._alone = threading.Event()
+        self.inputs = None
+        self.buf = None
+        self._thread = threading.Thread(target=self._run, name="zover")
+        self._thread.start()
+
+    def _run(self) -> None:
+        o = _oiio()
+        bufs = tuple(x() if callable(x) else x for x in self._sources)
+        if None in bufs:  # a failed read is reported by its reader
+            return
+        a, b = bufs
+        self.inputs = bufs
+        spec = a.spec()
+        w, h = spec.width, spec.height
+        # every pixel is written below: no zeroing pass
+        dst = o.ImageBuf(spec, False)
+        for k in range(_ZOVER_BANDS):
+            y0, y1 = h * k // _ZOVER_BANDS, h * (k + 1) // _ZOVER_BANDS
+            if y0 == y1:
+                continue
+            roi = o.ROI(
+                spec.x, spec.x + w, spec.y + y0, spec.y + y1, 0, 1, 0, spec.nchannels
+            )
+            n = 0 if self._alone.is_set() else 1
+            if not o.ImageBufAlgo.zover(dst, a, b, roi=roi, nthreads=n):
+                return  # result() gives None: the caller's own zover says why
+        self.buf = dst
+
+    def result(self, a, b):
+        """Wait for the composite; None if it failed or is not of `a` and `b`."""
+        self._alone.set()
+        self._thread.join()
+        inputs = self.inputs
+        if inputs is None or inputs[0] is not a or inputs[1] is not b:
+            return None
+        return self.buf
+
+
 def load_zcomposite() -> None:
     """Import what :func:`zcomposite_bufs` needs (numpy, the core), ahead of time.
 
@@ -384,6 +458,7 @@ def zcomposite_bufs(
     epsilon: float | None = None,
     supersample: int | None = None,
     names: tuple[str, str] = ("A", "B"),
+    zover=None,
 ):
     """Depth composite of two plain float RGBAZ ImageBufs, mostly in C++.
 
@@ -406,6 +481,9 @@ def zcomposite_bufs(
         As for :func:`reshadow.composite.zcomposite`.
     names : (str, str)
         The inputs' names, for messages.
+    zover : ZoverJob, optional
+        ``zover`` of `a` and `b` already under way (started as soon as
+        they were read); by default it starts here.
 
     Returns
     -------
@@ -431,44 +509,45 @@ def zcomposite_bufs(
     _check_pair(ha, hb)
     camera = ha.camera if ha.camera is not None else hb.camera
     h, w = ha.shape
-    # the planes' pages are faulted in before zover starts faulting in its
-    # result's: page faults of two threads of a process contend
+    # the depth planes' pages are faulted in at once (page faults of two
+    # threads of a process contend); an alpha plane is touched only for a
+    # layer not opaque everywhere
     planes = np.empty((2, 2, h, w), np.float32)
-    planes.fill(0)
+    planes[:, 1].fill(0)
     # zover in C++ (it releases the GIL) while numpy finds the pixels to fix
+    if zover is None:
+        zover = ZoverJob(a, b)
     state = {}
-    zover = threading.Thread(
-        target=lambda: state.update(result=o.ImageBufAlgo.zover(a, b)),
-        name="zover",
-    )
-    zover.start()
 
     def colours(idx):
         state["rects"] = rects = _rect_runs(idx, w, h)
         return _gather(a, *rects, 4), _gather(b, *rects, 4)
 
     try:
+        layers = []
         for buf, name, (alpha, z) in zip((a, b), names, planes, strict=True):
             # alpha and depth only (the colour is read at the fixed pixels), as
             # contiguous planes, the layout the candidate search reduces fastest
-            _alpha_depth(buf, name, alpha, z)
+            if _alpha_depth(buf, name, alpha, z):
+                alpha = np.broadcast_to(np.float32(1), (h, w))  # no memory
             if np.isnan(z[0, 0]) and np.isnan(z).all():
                 from reshadow.io import DepthImageError
 
                 raise DepthImageError(f"{name}: depth is NaN at every pixel")
+            layers += [alpha, z]
         idx, rgba, z = zover_fixes(
-            *planes[0], *planes[1], colours,
+            *layers, colours,
             filter=filter, epsilon=epsilon, supersample=supersample,
             sampling=camera.sampling if camera is not None else None,
         )  # fmt: skip
     finally:
-        zover.join()
-    result = state.get("result")
-    if result is None or result.has_error:
+        result = zover.result(a, b)
+    if result is None:  # not these inputs', or it failed: OIIO says why
+        result = o.ImageBufAlgo.zover(a, b)
+    if result.has_error:
         from reshadow.io import OIIOError
 
-        msg = "no result" if result is None else result.geterror()
-        raise OIIOError(f"zover of {names[0]}, {names[1]}: {msg}")
+        raise OIIOError(f"zover of {names[0]}, {names[1]}: {result.geterror()}")
     if idx.size:
         _scatter(result, *state["rects"], np.concatenate([rgba, z[:, None]], 1))
     if hb.lights:
@@ -529,11 +608,11 @@ def _fast_pair(A, B, filter, zeroisinf, names=("A", "B")):
             return None
     names = (_name(A, names[0]), _name(B, names[1]))
 
-    def run(**kw):
+    def run(zover=None, **kw):
         from reshadow.io import DepthImageError
 
         try:
-            return zcomposite_bufs(A, B, filter=filter, names=names, **kw)
+            return zcomposite_bufs(A, B, filter=filter, names=names, zover=zover, **kw)
         except DepthImageError:
             raise
         except ValueError as exc:
@@ -541,8 +620,8 @@ def _fast_pair(A, B, filter, zeroisinf, names=("A", "B")):
                 raise
             return None  # reshadow.io names the file: let it say so
 
-    def call(**kw):
-        result = run(**kw)
+    def call(zover=None, **kw):
+        result = run(zover, **kw)
         if result is None:
             from reshadow.io import from_imagebuf, to_imagebuf
 

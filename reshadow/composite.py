@@ -622,6 +622,13 @@ def _dilate_tiles(x):
     return out
 
 
+def _min(x):
+    """``np.min(x)``; at once for a plane broadcast from one value."""
+    if x.size and not any(x.strides):
+        return x.flat[0]
+    return np.min(x)
+
+
 def _candidates(aa, za, ab, zb, mode, rtol, atol, margin, zeroisinf,
                 zover_depth=False):  # fmt: skip
     """Pixels (flat indices) where a point-test composite may differ from the kernel.
@@ -668,15 +675,15 @@ def _candidates(aa, za, ab, zb, mode, rtol, atol, margin, zeroisinf,
         part = np.zeros(a_max.shape, bool)
         lows = []
         for alpha in (aa, ab):
-            x = plane(alpha)
-            if np.min(x) >= 1:
+            if _min(alpha) >= 1:
                 lows.append(None)
                 continue
+            x = plane(alpha)
             lo = _tile_reduce(x, np.minimum)
             part |= ~((_tile_reduce(x, np.maximum) <= 0) | (lo >= 1))
             lows.append(lo)
         lo_a, lo_b = lows
-        del x, z
+        del z
         neg = (
             int(np.count_nonzero(za < 0)) if np.fmin.reduce(a_min, None) < 0 else 0,
             int(np.count_nonzero(zb < 0)) if np.fmin.reduce(b_min, None) < 0 else 0,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from .._options import CommandError
 from .._registry import command
+from .._runtime import start_zover
 
 _SECTION = "Depth compositing"
 
@@ -52,8 +53,11 @@ def _zcomposite(op, *images):
         # the files are read in the background while numpy and the core load
         for img in images:
             img.start_read()
+        # zover of the first two starts as soon as both are read
+        early = filt in ("auto", "none") and not zeroisinf
+        zover = start_zover(images[0], images[1]) if early else None
         load_zcomposite()
-        result = _zcomposite_bufs(images, filt, epsilon, zeroisinf, supersample)
+        result = _zcomposite_bufs(images, filt, epsilon, zeroisinf, supersample, zover)
         if result is not None:
             return result
     from oiio_plugins.imagebufalgo import zcomposite_images
@@ -84,8 +88,11 @@ def _plain(img) -> bool:
     return plain_depth_spec(img.header())
 
 
-def _zcomposite_bufs(images, filt, epsilon, zeroisinf, supersample):
-    """The fold on ImageBufs (zover in C++ plus the fixed pixels), or None."""
+def _zcomposite_bufs(images, filt, epsilon, zeroisinf, supersample, zover=None):
+    """The fold on ImageBufs (zover in C++ plus the fixed pixels), or None.
+
+    `zover`: a ``ZoverJob`` of the first two images, started early.
+    """
     from oiio_plugins.imagebufalgo import _fast_pair
 
     result, name = images[0].buf, images[0].name
@@ -94,7 +101,8 @@ def _zcomposite_bufs(images, filt, epsilon, zeroisinf, supersample):
         fast = _fast_pair(result, img.buf, filt, zeroisinf, names=(name, img.name))
         if fast is None:
             return None
-        result = fast(epsilon=epsilon, supersample=supersample)
+        result = fast(epsilon=epsilon, supersample=supersample, zover=zover)
+        zover = None
         name = f"zcomposite({name}, {img.name})"
     return result
 

@@ -152,3 +152,70 @@ def test_plain_depth_spec_rejects_other_layouts(bufs):
     moved = oiio.ImageSpec(A.spec())
     moved.x = 3
     assert not iba.plain_depth_spec(moved)
+
+
+def _layer(path, camera, z, alpha, colour):
+    from reshadow.io import DepthImage, write_depth_image
+
+    z = np.asarray(z, np.float32)
+    rgba = np.empty(z.shape + (4,), np.float32)
+    rgba[..., :3] = np.asarray(colour, np.float32) * alpha[..., None]
+    rgba[..., 3] = alpha
+    write_depth_image(DepthImage(rgba, z, camera), path)
+    buf = oiio.ImageBuf(str(path))
+    assert buf.read(0, 0, force=True)
+    return buf
+
+
+@pytest.mark.parametrize("h", [5, 37])
+def test_zover_job_is_zover(tmp_path, h):
+    w = 9
+    rng = np.random.default_rng(h)
+    cam = Camera.look_at((0, 0, 5), (0, 0, 0), fov=40, width=w, height=h)
+    za = rng.choice([1.0, 2.0, 3.0, np.inf, np.nan], (h, w))
+    zb = rng.choice([1.0, 2.0, 2.5, np.inf], (h, w))
+    alpha = rng.choice([0.0, 0.25, 1.0], (h, w)).astype(np.float32)
+    a = _layer(tmp_path / "a.exr", cam, za, alpha, (1, 0.5, 0))
+    b = _layer(tmp_path / "b.exr", cam, zb, alpha[::-1], (0, 0.2, 1))
+    job = iba.ZoverJob(a, b)
+    got = job.result(a, b)
+    want = oiio.ImageBufAlgo.zover(a, b)
+    assert not got.has_error
+    assert got.spec().serialize() == want.spec().serialize()  # A's header
+    np.testing.assert_array_equal(
+        got.get_pixels(oiio.FLOAT).view(np.uint32),
+        want.get_pixels(oiio.FLOAT).view(np.uint32),
+    )
+    assert job.result(b, a) is None  # another pair's: the caller computes its own
+
+
+@pytest.mark.parametrize(
+    "kind", ["opaque", "above_one", "partial_late", "nan_late", "clear"]
+)
+def test_zcomposite_bufs_alpha_layouts_equal_the_core(tmp_path, monkeypatch, kind):
+    # alpha planes are read only for layers not exactly opaque: every layout
+    # gives the core's pixels bit for bit (bands of 2 rows: several per image)
+    monkeypatch.setattr(iba, "_OIIO_SERIAL_PIXELS", 2 * 16 + 1)
+    h, w = 23, 16
+    cam = Camera.look_at((0, 0, 5), (0, 0, 0), fov=40, width=w, height=h)
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    alpha = np.ones((h, w), np.float32)
+    if kind == "above_one":
+        alpha[3, 4] = 1.5
+    elif kind == "partial_late":
+        alpha[19:, 5:9] = 0.5
+    elif kind == "nan_late":
+        alpha[21, 2] = np.nan
+    elif kind == "clear":
+        alpha[:] = 0
+    a = _layer(tmp_path / "a.exr", cam, 3 + 0.1 * xx + 0.03 * yy, alpha, (1, 0, 0))
+    b = _layer(
+        tmp_path / "b.exr", cam, np.full((h, w), 4.2), np.ones((h, w)), (0, 0, 1)
+    )
+    fast = iba.zcomposite(a, b)
+    slow = iba.zcomposite_images(from_imagebuf(a), from_imagebuf(b))
+    px = fast.get_pixels(oiio.FLOAT)
+    np.testing.assert_array_equal(
+        px[..., :4].view(np.uint32), slow.rgba.view(np.uint32)
+    )
+    np.testing.assert_array_equal(px[..., 4].view(np.uint32), slow.z.view(np.uint32))
