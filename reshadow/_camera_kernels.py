@@ -65,6 +65,29 @@ def points(depth, origin, direction, planar, out):
             out[i, k] = origin[i, k] + t * direction[i, k]
 
 
+@numba.njit(inline="always")
+def point_at(depth, origin, direction, planar, r, c, out, m):  # pragma: no cover
+    """out[m] = the point of pixel (r, c), as :func:`points` computes it.
+
+    `depth` (h, w); `origin`, `direction` (h * w, 3), row-major.
+    """
+    i = r * depth.shape[1] + c
+    z = depth[r, c]
+    if not math.isfinite(z):
+        out[m, 0] = out[m, 1] = out[m, 2] = np.nan
+        return
+    t = (z - origin[i, 2]) / direction[i, 2] if planar else z
+    for k in range(3):
+        out[m, k] = origin[i, k] + t * direction[i, k]
+
+
+@numba.njit(cache=True, parallel=True)
+def points_at(depth, origin, direction, planar, rows, cols, out):
+    """:func:`points` at pixels (rows[m], cols[m]) only, into out (n, 3)."""
+    for m in numba.prange(rows.size):
+        point_at(depth, origin, direction, planar, rows[m], cols[m], out, m)
+
+
 def warm():
     """Compile (or load from the cache) the kernel's one signature."""
     o, d = np.zeros((1, 3)), np.zeros((1, 3))

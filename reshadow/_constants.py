@@ -138,10 +138,10 @@ WATERTIGHT_SHIFT_FRACTION = 0.125
 
 #: Receivers shaded at every n-th pixel (reshadow.shadow_methods.raycast,
 #: ``receiver_density``): a pixel takes the mix of the samples around it
-#: only where each lies on its surface, its distance from the camera within
-#: this fraction of the pixel's own per pixel of separation. A ground plane
-#: seen at 10 degrees changes distance by ~0.5 % a pixel at 1080p and 55
-#: degrees of view; separate objects differ by far more than 2 %.
+#: only where each lies on its surface, its depth within this fraction of
+#: the pixel's own per pixel of separation. A ground plane seen at 10
+#: degrees changes depth by ~0.5 % a pixel at 1080p and 55 degrees of view;
+#: separate objects differ by far more than 2 %.
 RECEIVER_DEPTH_REL = 0.02
 
 #: ... and only where the samples' blocked fractions differ by at most this

@@ -11,6 +11,8 @@ import math
 import numba
 import numpy as np
 
+from ._camera_kernels import point_at
+
 __all__ = ["keep_triangles", "gather_faces", "compact"]
 
 
@@ -159,6 +161,40 @@ def grid_normals_at(p, rows, cols, out):  # pragma: no cover - jit
     """:func:`grid_normals` at pixels (rows[i], cols[i]) only, into out (n, 3)."""
     for i in numba.prange(rows.size):
         _grid_normal(p, rows[i], cols[i], out, i)
+
+
+#: Pixels per task of :func:`grid_normals_of_depth` (one scratch patch each).
+_NORMALS_CHUNK = 512
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def grid_normals_of_depth(
+    depth, origin, direction, planar, rows, cols, out
+):  # pragma: no cover - jit
+    """:func:`grid_normals_at` of the camera's point grid of `depth`, whose
+    points are computed for each pixel's 3 x 3 neighbourhood only.
+
+    `origin`, `direction` (h * w, 3): the camera's pixel rays. A neighbour
+    outside the image counts as one without depth, as at the full grid's
+    border: the same normals.
+    """
+    h, w = depth.shape
+    n = rows.size
+    for ch in numba.prange((n + _NORMALS_CHUNK - 1) // _NORMALS_CHUNK):
+        patch = np.empty((3, 3, 3))
+        flat = patch.reshape(9, 3)
+        for m in range(ch * _NORMALS_CHUNK, min(n, (ch + 1) * _NORMALS_CHUNK)):
+            r, c = rows[m], cols[m]
+            for a in range(3):
+                for b in range(3):
+                    rr, cc = r + a - 1, c + b - 1
+                    if 0 <= rr < h and 0 <= cc < w:
+                        point_at(
+                            depth, origin, direction, planar, rr, cc, flat, 3 * a + b
+                        )
+                    else:
+                        flat[3 * a + b, 0] = np.nan
+            _grid_normal(patch, 1, 1, out, m)
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)

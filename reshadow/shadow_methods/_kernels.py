@@ -387,33 +387,31 @@ def _cell(samples, step, i):  # pragma: no cover - jit
 
 @numba.njit(cache=True, nogil=True, parallel=True)
 def upsample_fraction(
-    p, ys, xs, step, dist, coarse, depth_rel, spread, out, need
+    depth, ys, xs, step, coarse, depth_rel, spread, out, need
 ):  # pragma: no cover - jit
     """Blocked fractions of a receiver grid from a subsampled grid's.
 
-    `p` (h, w, 3) are the receiver points (NaN: no depth), `coarse`
-    (L, ys.size, xs.size) the fractions at pixels (ys[i], xs[j]) (every
-    `step`-th row and column, and the last), `dist` (ys.size, xs.size)
-    their points' distances from the camera. Each pixel takes the bilinear
-    mix of the samples around it where every sample of nonzero weight lies
-    on its surface (distance from the camera within ``depth_rel`` per pixel
-    of separation of the pixel's own) and their fractions differ by at most
+    `depth` (h, w) is the receivers' depth (not finite: no receiver),
+    `coarse` (L, ys.size, xs.size) the fractions at pixels (ys[i], xs[j])
+    (every `step`-th row and column, and the last). Each pixel takes the
+    bilinear mix of the samples around it where every sample of nonzero
+    weight lies on its surface (depth within ``depth_rel`` per pixel of
+    separation of the pixel's own) and their fractions differ by at most
     `spread` for every light. Elsewhere (a depth edge, a shadow edge)
     ``need`` is set and `out` left for the caller to compute exactly.
     Samples' own pixels take their values unchanged.
     """
-    h, w = p.shape[:2]
+    h, w = depth.shape
     nl = coarse.shape[0]
     for r in numba.prange(h):
         i0, i1, ty = _cell(ys, step, r)
         for c in range(w):
             need[r, c] = False
-            x, y, z = p[r, c, 0], p[r, c, 1], p[r, c, 2]
-            if not np.isfinite(x):
+            d = depth[r, c]
+            if not np.isfinite(d):
                 for li in range(nl):
                     out[li, r, c] = np.nan
                 continue
-            d = math.sqrt(x * x + y * y + z * z)
             j0, j1, tx = _cell(xs, step, c)
             ok = True
             for a in range(2):
@@ -424,9 +422,9 @@ def upsample_fraction(
                     jb = j0 if b == 0 else j1
                     if wy * wx == 0.0:
                         continue
-                    dq = dist[ia, jb]
+                    dq = depth[ys[ia], xs[jb]]
                     sep = max(abs(ys[ia] - r), abs(xs[jb] - c))
-                    # NaN (a sample without depth) fails the test
+                    # a sample without depth (inf - d) fails the test
                     if not abs(dq - d) <= depth_rel * sep * d:
                         ok = False
             if ok:

@@ -210,6 +210,17 @@ def layer_fraction(
 
     backend = METHODS[validate_method(method, tuple(METHODS), "method")]
     z = check_depth(receiver_depth)
+    of_depth = getattr(backend, "fraction_of_depth", None)
+    if (
+        supersample == 1
+        and of_depth is not None
+        and set(knobs) <= set(inspect.signature(of_depth).parameters)
+    ):
+        # the backend makes the receivers' points itself (only those it needs)
+        f = of_depth(
+            z, camera, caster, lights, samples=samples, per_light=True, **knobs
+        )
+        return f.astype(np.float32)
     offsets = subsample_offsets(supersample)
     centre = camera.points(z)
     if supersample > 1:

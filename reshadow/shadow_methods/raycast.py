@@ -13,9 +13,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from .._instrument import count
+from .._validation import check_depth
 from ..lights import Light
 
-__all__ = ["fraction", "CASTER"]
+__all__ = ["fraction", "fraction_of_depth", "CASTER"]
 
 #: What the backend takes as its caster: a reconstructed mesh.
 CASTER = "mesh"
@@ -71,8 +72,9 @@ def fraction(
         )
     if receiver_density > 1:
         return _sparse_fraction(
-            points, caster, lights, int(receiver_density), samples=samples,
-            per_light=per_light, engine=engine, offset=offset, normals=normals,
+            _PointGrid(points, normals, offset), caster, lights,
+            int(receiver_density), samples=samples, per_light=per_light,
+            engine=engine,
         )  # fmt: skip
     from ..shadow import shadow_fraction
 
@@ -95,41 +97,137 @@ def _samples(n: int, step: int) -> np.ndarray:
     return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
 
 
-def _sparse_fraction(points, caster, lights, step, *, samples, per_light, engine,
-                     offset, normals):  # fmt: skip
+class _PointGrid:
+    """Receivers given as a grid of points (M, N, 3)."""
+
+    def __init__(self, points, normals, offset):
+        from .._surface_kernels import grid_normals_at
+
+        p = np.ascontiguousarray(points, np.float64)
+        if p.ndim != 3 or p.shape[-1] != 3 or p.size == 0:
+            raise ValueError(
+                "`receiver_density` > 1 needs a non-empty grid of points "
+                f"(M, N, 3), got shape {p.shape}"
+            )
+        self._p = p
+        self.shape = p.shape[:2]
+        # camera-space z: one surface's is smooth, a depth edge's jumps
+        self.depth = p[..., 2]
+        self._nrm = normals
+        if not isinstance(normals, str) and normals is not None:
+            self._nrm = np.broadcast_to(np.asarray(normals, np.float64), p.shape)
+        self._off = None if offset is None else np.broadcast_to(
+            np.asarray(offset, np.float64), self.shape)  # fmt: skip
+        self._kernel = grid_normals_at
+
+    def points_at(self, rows, cols):
+        return self._p[rows, cols]
+
+    def normals_at(self, rows, cols):
+        if isinstance(self._nrm, str):
+            out = np.empty((rows.size, 3))
+            self._kernel(self._p, rows, cols, out)  # the full grid's normals
+            return out
+        return None if self._nrm is None else self._nrm[rows, cols]
+
+    def offset_at(self, rows, cols):
+        return None if self._off is None else self._off[rows, cols]
+
+
+class _DepthGrid:
+    """Receivers given as a depth image and its camera: points and grid
+    normals are computed at the pixels asked for only (the points of the
+    whole grid, 48 MB at 1080p, are never made)."""
+
+    def __init__(self, depth, camera):
+        self.depth = check_depth(depth)
+        self.shape = self.depth.shape
+        o, d = camera.rays()
+        self._o, self._d = o.reshape(-1, 3), d.reshape(-1, 3)
+        self._planar = camera.depth == "planar"
+
+    def points_at(self, rows, cols):
+        from .._camera_kernels import points_at
+
+        out = np.empty((rows.size, 3))
+        points_at(self.depth, self._o, self._d, self._planar, rows, cols, out)
+        return out
+
+    def normals_at(self, rows, cols):
+        from .._surface_kernels import grid_normals_of_depth
+
+        out = np.empty((rows.size, 3))
+        grid_normals_of_depth(
+            self.depth, self._o, self._d, self._planar, rows, cols, out
+        )
+        return out
+
+    def offset_at(self, rows, cols):
+        return None
+
+
+def fraction_of_depth(
+    depth,
+    camera,
+    caster,
+    lights: Sequence[Light],
+    *,
+    samples: int = 1,
+    per_light: bool = False,
+    engine: str = "auto",
+    receiver_density: int = 1,
+) -> np.ndarray:
+    """:func:`fraction` of the receivers of a depth image.
+
+    The same values as ``fraction(camera.points(depth), ...)`` (grid
+    normals, default offsets); with `receiver_density` > 1 the points are
+    made only where rays start.
+
+    Parameters
+    ----------
+    depth : ndarray of shape (M, N)
+        The receivers' depth in `camera`'s convention; +inf or NaN: none.
+    camera : Camera
+    caster, lights, samples, per_light, engine, receiver_density
+        As :func:`fraction`.
+
+    Returns
+    -------
+    blocked : ndarray of float32, shape (M, N) or (L, M, N)
+    """
+    if int(receiver_density) != receiver_density or receiver_density < 1:
+        raise ValueError(
+            f"`receiver_density` must be an integer >= 1, got {receiver_density}"
+        )
+    if receiver_density == 1:
+        return fraction(
+            camera.points(depth), caster, lights, samples=samples,
+            per_light=per_light, engine=engine,
+        )  # fmt: skip
+    return _sparse_fraction(
+        _DepthGrid(depth, camera), caster, lights, int(receiver_density),
+        samples=samples, per_light=per_light, engine=engine,
+    )  # fmt: skip
+
+
+def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine):
     """:func:`fraction` from every `step`-th receiver and the edges between."""
     from .._constants import RECEIVER_DEPTH_REL, RECEIVER_SPREAD
-    from .._surface_kernels import grid_normals_at
     from ..lights import light_shares
     from ..shadow import ShadowCaster, shadow_fraction
     from ._kernels import upsample_fraction
 
-    p = np.ascontiguousarray(points, np.float64)
-    if p.ndim != 3 or p.shape[-1] != 3 or p.size == 0:
-        raise ValueError(
-            "`receiver_density` > 1 needs a non-empty grid of points (M, N, 3), "
-            f"got shape {p.shape}"
-        )
     lights = list(lights)
-    h, w = p.shape[:2]
+    h, w = grid.shape
     if not isinstance(caster, ShadowCaster):
         caster = ShadowCaster(caster, engine=engine)
-    nrm = normals
-    if not isinstance(normals, str) and normals is not None:
-        nrm = np.broadcast_to(np.asarray(normals, np.float64), p.shape)
-    off = None if offset is None else np.broadcast_to(
-        np.asarray(offset, np.float64), (h, w))  # fmt: skip
 
     def exact(rows, cols):
         """Per-light fractions (L, n) at pixels (rows, cols), as n = 1 gives."""
-        if isinstance(nrm, str):
-            at = np.empty((rows.size, 3))
-            grid_normals_at(p, rows, cols, at)  # the full grid's normals
-        else:
-            at = None if nrm is None else nrm[rows, cols]
         f = shadow_fraction(
-            p[rows, cols], caster, lights, samples=samples, per_light=True,
-            offset=None if off is None else off[rows, cols], normals=at,
+            grid.points_at(rows, cols), caster, lights, samples=samples,
+            per_light=True, offset=grid.offset_at(rows, cols),
+            normals=grid.normals_at(rows, cols),
         )  # fmt: skip
         if lights:
             n = int(np.isfinite(f[0]).sum())
@@ -145,11 +243,10 @@ def _sparse_fraction(points, caster, lights, step, *, samples, per_light, engine
     # 2. Mixes between samples that agree; the rest marked
     out = np.empty((len(lights), h, w), np.float32)
     need = np.empty((h, w), bool)
-    q = p[np.ix_(ys, xs)]
-    dist = np.sqrt(np.einsum("ijk,ijk->ij", q, q))
     upsample_fraction(
-        p, ys, xs, step, dist, coarse, RECEIVER_DEPTH_REL, RECEIVER_SPREAD, out, need
-    )
+        grid.depth, ys, xs, step, coarse, RECEIVER_DEPTH_REL, RECEIVER_SPREAD,
+        out, need,
+    )  # fmt: skip
     # 3. Rays from the marked pixels
     rows, cols = np.nonzero(need)
     if rows.size:
@@ -157,7 +254,7 @@ def _sparse_fraction(points, caster, lights, step, *, samples, per_light, engine
     if per_light:
         return out
     if not lights:
-        return np.where(np.isfinite(p[..., 0]), 0.0, np.nan).astype(np.float32)
+        return np.where(np.isfinite(grid.depth), 0.0, np.nan).astype(np.float32)
     # weighted as shadow_fraction weights its per-light maps
     wts = light_shares(lights).astype(np.float32)
     return np.tensordot(wts, out, axes=1).astype(np.float32)

@@ -356,6 +356,40 @@ def test_receiver_density_matches_every_pixel(step):
     np.testing.assert_array_equal(sparse, full)
 
 
+@pytest.mark.parametrize("step", [1, 2, 4])
+def test_fraction_of_depth_matches_the_point_grid(step):
+    # From the depth image, points and normals are made only where rays
+    # start: the same fractions as from the whole grid of points
+    cam, zr, zc = _two_spheres_scene()
+    light = Light("point", position=(1.0, 5.0, 1.0)).transformed(cam.world_to_camera)
+    caster = build_caster("raycast", zc, cam, back="none")
+    z = zr.copy()
+    z[20:30, 30:50] = 0.8 * z[20:30, 30:50]
+    z[40:44, 5:15] = np.nan
+    raycast = METHODS["raycast"]
+    want = raycast.fraction(cam.points(z), caster, [light], per_light=True)
+    got = raycast.fraction_of_depth(
+        z, cam, caster, [light], per_light=True, receiver_density=step
+    )
+    np.testing.assert_array_equal(got, want)
+
+
+def test_normals_of_depth_are_the_grid_normals():
+    from reshadow._surface_kernels import grid_normals_of_depth
+    from reshadow.shadow import grid_normals
+
+    cam, zr, zc = _two_spheres_scene(37, 29)
+    z = np.where(np.isfinite(zc), zc, zr)  # depth edges around the balls
+    z[3:6, 0:4] = np.inf  # a hole at the image's border
+    want = grid_normals(cam.points(z)).reshape(-1, 3)
+    rows, cols = (g.ravel() for g in np.indices(z.shape))
+    o, d = cam.rays()
+    got = np.empty((rows.size, 3))
+    grid_normals_of_depth(z, o.reshape(-1, 3), d.reshape(-1, 3), True, rows, cols, got)
+    assert np.isfinite(want).all(-1).mean() > 0.8
+    np.testing.assert_array_equal(got, want)
+
+
 def test_receiver_density_casts_fewer_rays_and_interpolates_penumbrae():
     from reshadow._instrument import counting
 
