@@ -8,9 +8,13 @@ the layers by each other with every setting
 (:func:`reshadow.shadow_methods.reshadow_layers`), depth-composite, and
 compare with the full render:
 
-* time: median of --repeat runs, of the shadow stage (reconstruction,
-  caster build and the blocked fractions, both directions) and of the whole
-  path (reshadow + filter + apply + depth composite), measured in-process;
+* time: median of --repeat runs (--large-repeat for the large scenes, but
+  at least 5 of their presets, which carry the bars), of the shadow stage
+  (reconstruction, caster build and the blocked fractions, both
+  directions) and of the whole path (reshadow + filter + apply + depth
+  composite), measured in-process after two untimed warm-up runs per
+  scene, with the allocator settings of the ``reshadow`` command
+  (:func:`oiio_plugins.cli.tune_process`);
 * memory: peak of tracemalloc (numpy and Python allocations; Embree's BVH
   and numba-internal buffers are not counted) over one extra, untimed run
   of the presets and of each method's base setting;
@@ -340,8 +344,10 @@ def report(rows, scenes, args, raster):
         f"`python examples/accuracy_vs_time.py{' --large' if args.large else ''}`"
         f" (small scenes at {args.width} px wide; render supersampling "
         f"{args.supersample}x{args.supersample}; times: median of {args.repeat}"
-        f" runs ({args.large_repeat} for the large scenes), in-process,"
-        " on this machine's shared CPUs). Error: 1 - shadow IoU of the new"
+        f" runs ({args.large_repeat} for the large scenes, the presets there"
+        f" {max(args.repeat, 5)}), in-process after two untimed runs per"
+        " scene, with the reshadow command's allocator settings, on this"
+        " machine's shared CPUs). Error: 1 - shadow IoU of the new"
         " shadows; soft scenes: mean |shadow fraction - full render's|"
         " over the pixels either shadows. Memory: tracemalloc peak (numpy"
         " and Python allocations; Embree's BVH and numba buffers not counted).",
@@ -459,7 +465,12 @@ def main(argv=None):
         "in the existing CSV",
     )
     args = ap.parse_args(argv)
+    from oiio_plugins.cli import tune_process
     from reshadow.presets import resolve
+
+    # The allocator settings of the reshadow command: freed blocks up to
+    # 32 MiB are reused instead of each run faulting in fresh pages
+    tune_process()
 
     jobs = [(n, args.width, None) for n in SMALL]
     if not args.quick:
@@ -487,12 +498,17 @@ def main(argv=None):
         scenes.append(sc)
         large = name == LARGE
         rep = args.large_repeat if large else args.repeat
+        # Warm-up on this scene's sizes (the allocator's heap grows to them
+        # over the first runs), untimed: the first setting timed is not the
+        # one that pays for it
+        run_setting(sc, {"quality": "draft"}, 2, False)
         for setting, kn in settings(sc.soft, large, args.supersample):
             if args.update_presets and not setting.startswith("preset:"):
                 continue
-            # Presets on the large scenes carry the bars: as many repeats as
-            # the small scenes get
-            r_here = args.repeat if setting.startswith("preset:") else rep
+            # Presets on the large scenes carry the bars: at least 5 repeats
+            r_here = rep
+            if setting.startswith("preset:"):
+                r_here = max(args.repeat, 5) if large else args.repeat
             # Memory: presets and the methods' base rows (an untimed run each)
             mem = setting.startswith("preset:") or setting in (
                 "raycast",

@@ -556,10 +556,12 @@ _MMAP_THRESHOLD = 32 << 20
 _TRIM_THRESHOLD = 256 << 20
 
 
-def _tune_process() -> None:
+def tune_process() -> None:
     """Process-wide settings of the command line, before anything is read.
 
-    The user's own settings (environment variables) win.
+    The user's own settings (environment variables) win. Programs that run
+    the library in-process the way the command line does (the benchmarks of
+    ``examples/``) call it first too.
     """
     # numpy's OpenBLAS starts one spinning thread per core at import; nothing
     # here multiplies matrices larger than 4 x 4, and those threads would
@@ -594,7 +596,7 @@ def main(argv: list[str] | None = None) -> int:
         The arguments (without the program name); default ``sys.argv[1:]``,
         as the ``reshadow`` program.
     """
-    _tune_process()
+    tune_process()
     # No gc.freeze() before exit (it saved ~20 ms): OpenImageIO's bindings
     # then report every frozen object as leaked on stderr
     return _main(list(sys.argv[1:] if argv is None else argv))
