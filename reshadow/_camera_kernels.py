@@ -48,23 +48,6 @@ def ndc_rays(u, v, k0, ku, kv, wc, c, offset, origin, direction):
         origin[i, 2] = 0.0
 
 
-@numba.njit(cache=True, parallel=True)
-def points(depth, origin, direction, planar, out):
-    """out[i] = the point at depth[i] on ray i; NaN where it is not finite.
-
-    depth (n,), origin and direction (n, 3), out (n, 3); `planar`: depth is
-    the camera-space z (else the distance along the unit ray).
-    """
-    for i in numba.prange(depth.size):
-        z = depth[i]
-        if not math.isfinite(z):
-            out[i, 0] = out[i, 1] = out[i, 2] = np.nan
-            continue
-        t = (z - origin[i, 2]) / direction[i, 2] if planar else z
-        for k in range(3):
-            out[i, k] = origin[i, k] + t * direction[i, k]
-
-
 @numba.njit(inline="always")
 def point_at(depth, origin, direction, planar, r, c, out, m):  # pragma: no cover
     """out[m] = the point of pixel (r, c), as :func:`points` computes it.
@@ -79,6 +62,18 @@ def point_at(depth, origin, direction, planar, r, c, out, m):  # pragma: no cove
     t = (z - origin[i, 2]) / direction[i, 2] if planar else z
     for k in range(3):
         out[m, k] = origin[i, k] + t * direction[i, k]
+
+
+@numba.njit(cache=True, parallel=True)
+def points(depth, origin, direction, planar, out):
+    """out[i] = the point at depth[i] on ray i; NaN where it is not finite.
+
+    depth (n,), origin and direction (n, 3), out (n, 3); `planar`: depth is
+    the camera-space z (else the distance along the unit ray).
+    """
+    row = depth.reshape(1, depth.size)  # one image row: pixel i is ray i
+    for i in numba.prange(depth.size):
+        point_at(row, origin, direction, planar, 0, i, out, i)
 
 
 @numba.njit(cache=True, parallel=True)

@@ -9,10 +9,10 @@ report, examples/out/accuracy_vs_time.md, gives the figures):
   where they should (for previews and interactive work): exact rays on a
   caster reconstructed from every 4th pixel, cast from every 2nd receiver
   pixel and from the pixels between them at depth and shadow edges
-  (``receiver_density``: on the 1080p yard the same shadows as every
-  pixel's rays, 2 of 2 million pixels apart, in 4x fewer rays; shadows
-  under 2 pixels wide can fall between the samples, as on the 320-pixel
-  thin pole, IoU 0.38 -> 0.27). On the measured scenes this
+  (``receiver_density``: on the 1080p yard the shadow IoU and MAE of
+  every receiver's rays, from 4x fewer rays; shadows under 2 pixels wide
+  can fall between the samples, as on the 320-pixel thin pole, IoU 0.38
+  -> 0.27). On the measured scenes this
   beat the shadow map at every resolution (its cube maps for wide
   casters and one map per light sample cost more than the rays saved) and
   the screen-space march (whose thickness guess misses or invents shadow);

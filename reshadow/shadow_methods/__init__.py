@@ -5,7 +5,10 @@ per_light=False, **knobs)`` returning the blocked fraction (0 lit .. 1
 blocked) of receiver points (M, N, 3) in camera space, (M, N) or (L, M, N)
 float32, NaN where a point is NaN; and ``CASTER``, what it takes as the
 caster: ``'mesh'`` (a :class:`reshadow.surface.Mesh`) or ``'depth'`` (the
-caster's depth image of the same view).
+caster's depth image of the same view). A backend may also have
+``fraction_of_depth(depth, camera, caster, lights, ...)``, the same from a
+receiver's depth image, making only the points it needs
+(:func:`layer_fraction` prefers it).
 
 * ``raycast``: exact rays against the reconstruction (Embree), the default
   (:mod:`.raycast`, wrapping :func:`reshadow.shadow.shadow_fraction`);

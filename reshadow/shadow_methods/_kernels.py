@@ -385,6 +385,15 @@ def _cell(samples, step, i):  # pragma: no cover - jit
     return k0, k1, t
 
 
+@numba.njit(inline="always")
+def _corner(k, i0, i1, j0, j1, ty, tx):  # pragma: no cover - jit
+    """(sample row, sample column, bilinear weight) of corner k of a cell."""
+    a, b = k // 2, k % 2
+    wy = 1.0 - ty if a == 0 else ty
+    wx = 1.0 - tx if b == 0 else tx
+    return (i0 if a == 0 else i1), (j0 if b == 0 else j1), wy * wx
+
+
 @numba.njit(cache=True, nogil=True, parallel=True)
 def upsample_fraction(
     depth, ys, xs, step, coarse, depth_rel, spread, out, need
@@ -414,31 +423,21 @@ def upsample_fraction(
                 continue
             j0, j1, tx = _cell(xs, step, c)
             ok = True
-            for a in range(2):
-                wy = 1.0 - ty if a == 0 else ty
-                ia = i0 if a == 0 else i1
-                for b in range(2):
-                    wx = 1.0 - tx if b == 0 else tx
-                    jb = j0 if b == 0 else j1
-                    if wy * wx == 0.0:
-                        continue
-                    dq = depth[ys[ia], xs[jb]]
-                    sep = max(abs(ys[ia] - r), abs(xs[jb] - c))
-                    # a sample without depth (inf - d) fails the test
-                    if not abs(dq - d) <= depth_rel * sep * d:
-                        ok = False
+            for k in range(4):
+                ia, jb, wgt = _corner(k, i0, i1, j0, j1, ty, tx)
+                if wgt == 0.0:
+                    continue
+                dq = depth[ys[ia], xs[jb]]
+                sep = max(abs(ys[ia] - r), abs(xs[jb] - c))
+                # a sample without depth (inf - d) fails the test
+                if not abs(dq - d) <= depth_rel * sep * d:
+                    ok = False
             if ok:
                 for li in range(nl):
                     lo, hi, acc = np.inf, -np.inf, 0.0
-                    for a in range(2):
-                        wy = 1.0 - ty if a == 0 else ty
-                        ia = i0 if a == 0 else i1
-                        for b in range(2):
-                            wx = 1.0 - tx if b == 0 else tx
-                            jb = j0 if b == 0 else j1
-                            wgt = wy * wx
-                            if wgt == 0.0:
-                                continue
+                    for k in range(4):
+                        ia, jb, wgt = _corner(k, i0, i1, j0, j1, ty, tx)
+                        if wgt != 0.0:
                             f = coarse[li, ia, jb]
                             lo = min(lo, f)
                             hi = max(hi, f)

@@ -330,29 +330,17 @@ def reshadow_layers(
         Copies with darkened colour and updated ``shadow`` channel (A is
         returned unchanged when not `mutual`).
     """
-    from ..camera import require_same_view
-    from ..filtering import FILTERS, filter_shadow_map
     from ..lights import light_shares
-    from ..presets import resolve
-    from ..reshade import apply_shadow, union_lights
+    from ..reshade import apply_shadow
 
-    opts = resolve(
-        quality, method=method, filter=filter, width=width, samples=samples,
-        back=back, density=density, decimate=decimate, supersample=supersample,
-        segment=segment, **knobs,
+    opts, own = _options(
+        quality, engine, method=method, filter=filter, width=width,
+        samples=samples, back=back, density=density, decimate=decimate,
+        supersample=supersample, segment=segment, **knobs,
     )  # fmt: skip
-    validate_method(opts["filter"], FILTERS, "filter")
     validate_method(double, ("channel", "none"), "double")
     method = opts["method"]
-    own = {k: opts[k] for k in method_knobs(method) if k in opts}
-    if method == "raycast":
-        own.setdefault("engine", engine)
-    ca = a.require_camera("reshadowing")
-    cb = b.require_camera("reshadowing")
-    require_same_view(ca, cb, (a.name, b.name))
-    if lights is None:
-        lights = union_lights(a.camera_lights(), b.camera_lights())
-    lights = list(lights)
+    ca, cb, lights = _view_and_lights(a, b, lights, "reshadowing")
     if stats is not None:
         stats["options"] = dict(opts)
         stats["shadow_s"] = 0.0
@@ -384,14 +372,7 @@ def reshadow_layers(
             supersample=opts["supersample"], **own,
         )  # fmt: skip
         spent += time.perf_counter() - t
-        maps = np.stack(
-            [
-                filter_shadow_map(
-                    1.0 - f, kind=opts["filter"], width=opts["width"], depth=recv.z
-                )
-                for f in frac
-            ]
-        )
+        maps = _filtered(frac, opts, recv.z)
         rgba, shadow = apply_shadow(
             recv.rgba, maps, strength=strength, share=shares,
             shadow=recv.channels.get("shadow"), double=double,
@@ -450,29 +431,14 @@ def shadow_maps(
     lights : list of Light
         The lights of the maps, in camera space.
     """
-    from ..camera import require_same_view
-    from ..filtering import FILTERS, filter_shadow_map
-    from ..presets import resolve
-    from ..reshade import union_lights
-
-    opts = resolve(
-        quality, method=method, filter=filter, width=width, samples=samples,
-        back=back, density=density, decimate=decimate, supersample=supersample,
-        segment=segment, **knobs,
+    opts, own = _options(
+        quality, engine, method=method,
+        filter="none" if filter is None and quality is None else filter,
+        width=width, samples=samples, back=back, density=density,
+        decimate=decimate, supersample=supersample, segment=segment, **knobs,
     )  # fmt: skip
-    if filter is None and quality is None:
-        opts["filter"] = "none"
-    validate_method(opts["filter"], FILTERS, "filter")
     method = opts["method"]
-    own = {k: opts[k] for k in method_knobs(method) if k in opts}
-    if method == "raycast":
-        own.setdefault("engine", engine)
-    cr = receiver.require_camera("casting shadows")
-    cc = caster.require_camera("casting shadows")
-    require_same_view(cr, cc, (receiver.name, caster.name))
-    if lights is None:
-        lights = union_lights(receiver.camera_lights(), caster.camera_lights())
-    lights = list(lights)
+    cr, cc, lights = _view_and_lights(receiver, caster, lights, "casting shadows")
     h, w = receiver.shape
     if not lights:
         return np.zeros((0, h, w), np.float32), lights
@@ -489,10 +455,44 @@ def shadow_maps(
         receiver.z, cr, built, lights, method=method, samples=opts["samples"],
         supersample=opts["supersample"], **own,
     )  # fmt: skip
-    maps = [
-        filter_shadow_map(
-            1.0 - f, kind=opts["filter"], width=opts["width"], depth=receiver.z
-        )
-        for f in frac
-    ]
-    return np.stack(maps).astype(np.float32), lights
+    return _filtered(frac, opts, receiver.z).astype(np.float32), lights
+
+
+def _options(quality, engine, **given):
+    """(options, the backend's own knobs) of a call: `given` over the preset."""
+    from ..filtering import FILTERS
+    from ..presets import resolve
+
+    opts = resolve(quality, **given)
+    validate_method(opts["filter"], FILTERS, "filter")
+    own = {k: opts[k] for k in method_knobs(opts["method"]) if k in opts}
+    if opts["method"] == "raycast":
+        own.setdefault("engine", engine)
+    return opts, own
+
+
+def _view_and_lights(x, y, lights, what):
+    """The two images' cameras (one view) and the lights: given, or both's."""
+    from ..camera import require_same_view
+    from ..reshade import union_lights
+
+    cx = x.require_camera(what)
+    cy = y.require_camera(what)
+    require_same_view(cx, cy, (x.name, y.name))
+    if lights is None:
+        lights = union_lights(x.camera_lights(), y.camera_lights())
+    return cx, cy, list(lights)
+
+
+def _filtered(frac, opts, depth):
+    """Shadow maps (L, M, N), 1 lit: each light's ``1 - frac``, filtered."""
+    from ..filtering import filter_shadow_map
+
+    return np.stack(
+        [
+            filter_shadow_map(
+                1.0 - f, kind=opts["filter"], width=opts["width"], depth=depth
+            )  # fmt: skip
+            for f in frac
+        ]
+    )
