@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .._instrument import count
-from .._validation import check_depth
+from .._validation import check_depth, validate_method
 from ..lights import Light
 
 __all__ = ["fraction", "fraction_of_depth", "CASTER"]
@@ -114,7 +114,9 @@ class _PointGrid:
         # camera-space z: one surface's is smooth, a depth edge's jumps
         self.depth = p[..., 2]
         self._nrm = normals
-        if not isinstance(normals, str) and normals is not None:
+        if isinstance(normals, str):
+            validate_method(normals, ("auto",), "normals")
+        elif normals is not None:
             self._nrm = np.broadcast_to(np.asarray(normals, np.float64), p.shape)
         self._off = None if offset is None else np.broadcast_to(
             np.asarray(offset, np.float64), self.shape)  # fmt: skip

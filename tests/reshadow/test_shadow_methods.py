@@ -419,6 +419,10 @@ def test_receiver_density_checks_its_input(square_scene):
     raycast = METHODS["raycast"]
     with pytest.raises(ValueError, match="`receiver_density` must be an integer"):
         raycast.fraction(cam.points(zr), caster, [light], receiver_density=0)
+    with pytest.raises(ValueError, match="`normals` must be one of"):
+        raycast.fraction(
+            cam.points(zr), caster, [light], receiver_density=2, normals="grid"
+        )
     with pytest.raises(ValueError, match="needs a non-empty grid"):
         raycast.fraction(
             cam.points(zr).reshape(-1, 3), caster, [light], receiver_density=2
