@@ -85,10 +85,14 @@ def fraction(
     # Work: one query per receiver point and light sample (the points with
     # depth are where the result is not NaN: one float32 pass, not three
     # float64 ones)
-    first = out[0] if (per_light and len(out)) else out
+    _count_queries(out[0] if (per_light and len(out)) else out, lights, samples)
+    return out
+
+
+def _count_queries(first, lights, samples) -> None:
+    """Count one query per receiver point with depth and light sample."""
     n = int(np.isfinite(first).sum()) if lights else 0
     count("shadow_queries", n * sum(samples if lt.is_area else 1 for lt in lights))
-    return out
 
 
 def _samples(n: int, step: int) -> np.ndarray:
@@ -101,8 +105,6 @@ class _PointGrid:
     """Receivers given as a grid of points (M, N, 3)."""
 
     def __init__(self, points, normals, offset):
-        from .._surface_kernels import grid_normals_at
-
         p = np.ascontiguousarray(points, np.float64)
         if p.ndim != 3 or p.shape[-1] != 3 or p.size == 0:
             raise ValueError(
@@ -120,15 +122,16 @@ class _PointGrid:
             self._nrm = np.broadcast_to(np.asarray(normals, np.float64), p.shape)
         self._off = None if offset is None else np.broadcast_to(
             np.asarray(offset, np.float64), self.shape)  # fmt: skip
-        self._kernel = grid_normals_at
 
     def points_at(self, rows, cols):
         return self._p[rows, cols]
 
     def normals_at(self, rows, cols):
         if isinstance(self._nrm, str):
+            from .._surface_kernels import grid_normals_at
+
             out = np.empty((rows.size, 3))
-            self._kernel(self._p, rows, cols, out)  # the full grid's normals
+            grid_normals_at(self._p, rows, cols, out)  # the full grid's normals
             return out
         return None if self._nrm is None else self._nrm[rows, cols]
 
@@ -232,10 +235,7 @@ def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine):
             normals=grid.normals_at(rows, cols),
         )  # fmt: skip
         if lights:
-            n = int(np.isfinite(f[0]).sum())
-            count(
-                "shadow_queries", n * sum(samples if lt.is_area else 1 for lt in lights)
-            )
+            _count_queries(f[0], lights, samples)
         return f
 
     # 1. Rays from the sample pixels
