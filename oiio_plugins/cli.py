@@ -28,7 +28,7 @@ from ._options import CommandError, Options, extract_options
 from ._registry import COMMANDS, command, display_name, load_commands, lookup
 from ._runtime import Context, Image, Op
 
-__all__ = ["main", "run_frame"]
+__all__ = ["console_main", "main", "run_frame"]
 
 PROG = "reshadow"
 
@@ -602,6 +602,45 @@ def main(argv: list[str] | None = None) -> int:
     return _main(list(sys.argv[1:] if argv is None else argv))
 
 
+def console_main() -> None:
+    """The ``reshadow`` program: :func:`main` on ``sys.argv``, then a quick exit.
+
+    Once the run is over the process has nothing left to do: every output
+    is written, closed and renamed into place, and the command's threads
+    are joined. The interpreter's own shutdown would still tear down every
+    module (numpy's and OpenImageIO's among them), ~25 ms after a 1080p
+    composite, a tenth of the whole command. So the exit handlers that
+    libraries registered (logging's, coverage's, tempfile's finalizers)
+    run, the standard streams are flushed, and the process ends without
+    that teardown. A non-daemon thread still running, or a stream that
+    cannot be flushed (a closed pipe), takes the interpreter's normal exit
+    instead, with its usual waiting and messages.
+    """
+    rc = main()
+    _quick_exit(rc)
+
+
+def _quick_exit(rc: int) -> None:
+    import atexit
+    import threading
+
+    others = [t for t in threading.enumerate() if t is not threading.main_thread()]
+    if any(not t.daemon for t in others):
+        sys.exit(rc)
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        sys.exit(rc)
+    atexit._run_exitfuncs()  # clears them: a fallback exit would not rerun any
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        sys.exit(rc)
+    os._exit(rc)
+
+
 def _main(argv: list[str]) -> int:
     boot = Context(f"{PROG} {' '.join(argv)}", dict(_SETTINGS_DEFAULTS))
     try:
@@ -679,4 +718,4 @@ def _main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

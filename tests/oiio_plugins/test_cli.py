@@ -405,6 +405,65 @@ def test_program_exits_quietly_after_a_composite(tmp_path):
     assert (tmp_path / "c.exr").exists()
 
 
+def _program(code: str, *args: str, tmp_path: Path):
+    """Run `code` then the console entry point on `args`, in a fresh process."""
+    import sys
+
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(sys.path)
+    script = (
+        "import sys\n"
+        f"{code}\n"
+        f"sys.argv = ['reshadow', *{list(args)!r}]\n"
+        "from oiio_plugins.cli import console_main\n"
+        "console_main()\n"
+        "print('not reached')\n"
+    )
+    return subprocess.run(
+        [sys.executable, "-c", script],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_program_runs_exit_handlers_and_flushes_its_output(pair, tmp_path):
+    # the program skips the interpreter's teardown: what libraries registered
+    # to run at exit still runs, after the command's own output
+    a, _ = pair
+    code = "import atexit; atexit.register(lambda: print('handler ran'))"
+    proc = _program(code, "--info", a, tmp_path=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith(a) and lines[-1] == "handler ran"
+    assert "not reached" not in proc.stdout and proc.stderr == ""
+
+
+def test_program_exit_status_is_the_commands(pair, tmp_path):
+    a, _ = pair
+    proc = _program("", a, "--nosuchcommand", tmp_path=tmp_path)
+    assert proc.returncode == 1
+    assert "reshadow ERROR" in proc.stderr and "not reached" not in proc.stdout
+
+
+def test_program_waits_for_a_thread_still_running(tmp_path):
+    # a non-daemon thread started by a library takes the normal exit, which
+    # waits for it
+    code = (
+        "import threading, time\n"
+        "def work():\n"
+        "    time.sleep(0.3)\n"
+        "    open('done.txt', 'w').write('yes')\n"
+        "threading.Thread(target=work).start()"
+    )
+    proc = _program(code, "--version", tmp_path=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("reshadow ")
+    assert (tmp_path / "done.txt").read_text() == "yes"
+
+
 def test_version(capsys):
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.startswith("reshadow ")
