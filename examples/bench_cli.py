@@ -12,8 +12,10 @@ included), on the same two 1080p RGBA+Z EXR files:
 * ``reshadow --help`` (start-up alone) and ``python -c 'import numpy'``
 
 The commands are interleaved round by round, so that a slower moment of the
-machine hits them all alike; medians are reported, with each as a ratio to
-the oiiotool anchor measured in the same run.
+machine hits them all alike. Reported: each command's median time, and the
+median (with the quartiles) of its time over the oiiotool anchor's *in the
+same round*: a paired ratio, steadier on a shared machine than the ratio of
+two medians.
 """
 
 from __future__ import annotations
@@ -110,12 +112,24 @@ def main() -> None:
         for _ in range(args.repeat):
             for name, case in cases.items():
                 times[name].append(run(case))
-    anchor = statistics.median(times["oiiotool --zover"])
-    print(f"{width}x{height} RGBA+Z float EXR, median of {args.repeat} runs each")
-    print(f"{'command':<40} {'median s':>9} {'x oiiotool':>11}")
+    anchor = times["oiiotool --zover"]
+    print(f"{width}x{height} RGBA+Z float EXR, {args.repeat} rounds")
+    print(f"{'command':<40} {'median s':>9} {'x oiiotool':>11} {'quartiles':>12}")
     for name, values in times.items():
-        med = statistics.median(values)
-        print(f"{name:<40} {med:9.3f} {med / anchor:11.2f}")
+        ratios = [v / a for v, a in zip(values, anchor, strict=True)]
+        q1, q2, q3 = _quartiles(ratios)
+        print(
+            f"{name:<40} {statistics.median(values):9.3f} {q2:11.2f} {q1:6.2f}-{q3:.2f}"
+        )
+
+
+def _quartiles(values: list[float]) -> tuple[float, float, float]:
+    """First quartile, median and third quartile (the median for one value)."""
+    if len(values) < 2:
+        m = statistics.median(values)
+        return m, m, m
+    q1, q2, q3 = statistics.quantiles(values, n=4)
+    return q1, statistics.median(values), q3
 
 
 if __name__ == "__main__":
