@@ -13,7 +13,6 @@ that has a wildcard.
 
 from __future__ import annotations
 
-import glob
 import re
 
 __all__ = [
@@ -79,6 +78,8 @@ def parse_frame_range(text: str) -> list[int]:
 
 def find_frames(pattern: str, padding: int = 4) -> list[int]:
     """Frame numbers of the existing files that match a wildcard name."""
+    import glob  # here: only runs without --frames need it
+
     parts = _WILDCARD.split(pattern)
     # _WILDCARD has one group: split yields text, group, text, ... keep text
     texts = parts[0::2]

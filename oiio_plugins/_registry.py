@@ -15,9 +15,8 @@ all and must start fast.
 from __future__ import annotations
 
 import importlib
-import pkgutil
+import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 from ._options import parse_option_defaults
 
@@ -31,7 +30,6 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
 class Command:
     """One command of the ``reshadow`` command line.
 
@@ -64,18 +62,44 @@ class Command:
         (``-o``): checked before anything runs.
     """
 
-    name: str
-    ninputs: int
-    metavars: tuple[str, ...]
-    help: str
-    impl: Callable | None
-    section: str
-    options: dict = field(default_factory=dict)
-    kind: str = "op"
-    ninputs_from: str | None = None
-    aliases: tuple[str, ...] = ()
-    reads: bool = False
-    writes: bool = False
+    # A plain class, not a dataclass: importing dataclasses (and the inspect
+    # module it loads) would add ~10 ms to every command's start-up, before
+    # any file is read
+    __slots__ = (
+        "name", "ninputs", "metavars", "help", "impl", "section", "options",
+        "kind", "ninputs_from", "aliases", "reads", "writes",
+    )  # fmt: skip
+
+    def __init__(
+        self,
+        name: str,
+        ninputs: int,
+        metavars: tuple[str, ...],
+        help: str,
+        impl: Callable | None,
+        section: str,
+        options: dict | None = None,
+        kind: str = "op",
+        ninputs_from: str | None = None,
+        aliases: tuple[str, ...] = (),
+        reads: bool = False,
+        writes: bool = False,
+    ):
+        self.name = name
+        self.ninputs = ninputs
+        self.metavars = metavars
+        self.help = help
+        self.impl = impl
+        self.section = section
+        self.options = {} if options is None else options
+        self.kind = kind
+        self.ninputs_from = ninputs_from
+        self.aliases = aliases
+        self.reads = reads
+        self.writes = writes
+
+    def __repr__(self) -> str:
+        return f"Command({self.name!r}, ninputs={self.ninputs}, kind={self.kind!r})"
 
     @property
     def display(self) -> str:
@@ -171,13 +195,34 @@ def load_commands() -> dict[str, Command]:
     global _LOADED
     if not _LOADED:
         package = importlib.import_module("oiio_plugins.commands")
-        for info in sorted(
-            pkgutil.iter_modules(package.__path__), key=lambda m: m.name
-        ):
-            if not info.name.startswith("_"):
-                importlib.import_module(f"{package.__name__}.{info.name}")
+        for name in _module_names(package):
+            if not name.startswith("_"):
+                importlib.import_module(f"{package.__name__}.{name}")
         _LOADED = True
     return COMMANDS
+
+
+def _module_names(package) -> list[str]:
+    """Sorted names of the modules of `package`.
+
+    A directory is listed directly: ``pkgutil.iter_modules`` imports the
+    inspect module (~6 ms of every command's start-up); other importers (a
+    zip file) go through pkgutil.
+    """
+    names = set()
+    for path in package.__path__:
+        if not os.path.isdir(path):
+            import pkgutil
+
+            names.update(m.name for m in pkgutil.iter_modules([path]))
+            continue
+        for entry in os.listdir(path):
+            stem, ext = os.path.splitext(entry)
+            if ext == ".py" and stem.isidentifier() and stem != "__init__":
+                names.add(stem)
+            elif os.path.isfile(os.path.join(path, entry, "__init__.py")):
+                names.add(entry)
+    return sorted(names)
 
 
 def lookup(token: str) -> Command | None:

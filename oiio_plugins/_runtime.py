@@ -15,7 +15,6 @@ import math
 import os
 import sys
 import threading
-from dataclasses import dataclass, field
 
 from reshadow._constants import MAX_PIXELS_DEFAULT
 
@@ -271,21 +270,43 @@ def start_zover(a: Image, b: Image):
     return ZoverJob(a._reader.wait, b._reader.wait)
 
 
-@dataclass
 class Context:
-    """The state of one run of the command line (one frame)."""
+    """The state of one run of the command line (one frame).
 
-    command_line: str
-    settings: dict
-    stack: list = field(default_factory=list)
-    out: object = None
-    err: object = None
-    frame: int | None = None
-    #: -d: 'half', 'float' or another OIIO type name; None = as read.
-    output_format: str | None = None
-    #: Thresholds of --diff (oiiotool's defaults).
-    diff: dict = field(
-        default_factory=lambda: {
+    Parameters
+    ----------
+    command_line : str
+        For error messages.
+    settings : dict
+        Run-wide flags (``-v``, ``--frames`` ...).
+    stack : list, optional
+        The image stack (empty).
+    out, err : file, optional
+        Standard output and error (``sys.stdout``, ``sys.stderr``).
+    frame : int, optional
+        The frame number of a sequence.
+    """
+
+    # a plain class, like Command: no dataclasses import at start-up
+    def __init__(
+        self,
+        command_line: str,
+        settings: dict,
+        stack: list | None = None,
+        out=None,
+        err=None,
+        frame: int | None = None,
+    ):
+        self.command_line = command_line
+        self.settings = settings
+        self.stack = [] if stack is None else stack
+        self.out = sys.stdout if out is None else out
+        self.err = sys.stderr if err is None else err
+        self.frame = frame
+        #: -d: 'half', 'float' or another OIIO type name; None = as read.
+        self.output_format: str | None = None
+        #: Thresholds of --diff (oiiotool's defaults).
+        self.diff = {
             "fail": 1e-6,
             "failpercent": 0.0,
             "hardfail": math.inf,
@@ -293,16 +314,9 @@ class Context:
             "warnpercent": 0.0,
             "hardwarn": math.inf,
         }
-    )
-    #: The first image read: its per-channel formats are the default output.
-    first_input: Image | None = None
-    rc: int = 0
-
-    def __post_init__(self):
-        if self.out is None:
-            self.out = sys.stdout
-        if self.err is None:
-            self.err = sys.stderr
+        #: The first image read: its per-channel formats are the default output.
+        self.first_input: Image | None = None
+        self.rc = 0
 
     @property
     def verbose(self) -> bool:
@@ -325,15 +339,17 @@ class Context:
         )
 
 
-@dataclass
 class Op:
     """One command as invoked: its arguments, modifiers and the run context."""
 
-    command: object
-    token: str
-    args: list
-    options: Options
-    ctx: Context
+    __slots__ = ("command", "token", "args", "options", "ctx")
+
+    def __init__(self, command, token: str, args: list, options: Options, ctx):
+        self.command = command
+        self.token = token
+        self.args = args
+        self.options = options
+        self.ctx = ctx
 
     @property
     def name(self) -> str:

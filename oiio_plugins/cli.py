@@ -21,7 +21,6 @@ from __future__ import annotations
 import io
 import os
 import sys
-from dataclasses import dataclass, field
 
 from . import _frames
 from ._options import CommandError, Options, extract_options
@@ -158,14 +157,19 @@ class _ParseError(Exception):
         self.command = command
 
 
-@dataclass
 class Step:
     """One element of the command line: a file to read or a command."""
 
-    command: object  # Command, or None for a file name
-    token: str
-    args: list = field(default_factory=list)
-    options: dict = field(default_factory=dict)
+    __slots__ = ("command", "token", "args", "options")
+
+    def __init__(self, command, token: str, args=None, options=None):
+        self.command = command  # Command, or None for a file name
+        self.token = token
+        self.args = [] if args is None else args
+        self.options = {} if options is None else options
+
+    def __repr__(self) -> str:
+        return f"Step({self.text()!r})"
 
     @property
     def display(self) -> str:

@@ -23,8 +23,6 @@ extension), through trimesh::
 
 from __future__ import annotations
 
-import json
-
 from .._options import CommandError
 from .._registry import command
 from .._runtime import Image, check_buf, oiio
@@ -97,6 +95,8 @@ def _raw_json(token: str, name: str) -> str | None:
 
 def _json_lights(op, name: str, camera):
     """Lights of modifier `name` in camera space; None when not given."""
+    import json
+
     from reshadow.lights import lights_from_json
 
     text = _raw_json(op.token, name)
