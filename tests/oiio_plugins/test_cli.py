@@ -464,6 +464,28 @@ def test_program_waits_for_a_thread_still_running(tmp_path):
     assert (tmp_path / "done.txt").read_text() == "yes"
 
 
+def test_start_up_loads_no_heavy_module():
+    # every command pays for what the command line imports before the first
+    # file is read: none of these (all were once imported there)
+    import sys
+
+    heavy = ("numpy", "OpenImageIO", "dataclasses", "inspect", "json", "pkgutil")
+    code = (
+        "import sys\n"
+        "before = set(sys.modules)\n"
+        "import oiio_plugins.cli\n"
+        "from oiio_plugins._registry import load_commands\n"
+        "load_commands()\n"
+        f"print(sorted(m for m in {heavy!r} if m in set(sys.modules) - before))\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
+
+
 def test_version(capsys):
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.startswith("reshadow ")
