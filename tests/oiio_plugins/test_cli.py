@@ -411,6 +411,7 @@ def _program(code: str, *args: str, tmp_path: Path):
 
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(sys.path)
+    env.pop("PYTHONUNBUFFERED", None)  # block-buffered: the flush is tested
     script = (
         "import sys\n"
         f"{code}\n"
