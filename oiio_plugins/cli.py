@@ -612,8 +612,8 @@ def console_main() -> None:
     Once the run is over the process has nothing left to do: every output
     is written, closed and renamed into place, and the command's threads
     are joined. The interpreter's own shutdown would still tear down every
-    module (numpy's and OpenImageIO's among them), ~25 ms after a 1080p
-    composite, a tenth of the whole command. So the exit handlers that
+    module (numpy's and OpenImageIO's among them): ~25 ms after a 1080p
+    composite that takes ~0.33 s in all. So the exit handlers that
     libraries registered (logging's, coverage's, tempfile's finalizers)
     run, the standard streams are flushed, and the process ends without
     that teardown. A non-daemon thread still running, or a stream that
@@ -629,19 +629,15 @@ def _quick_exit(rc: int) -> None:
     import threading
 
     others = [t for t in threading.enumerate() if t is not threading.main_thread()]
-    if any(not t.daemon for t in others):
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)  # CPython's
+    if run_exit_handlers is None or any(not t.daemon for t in others):
         sys.exit(rc)
+    run_exit_handlers()  # and forgets them: the normal exit would not rerun any
     try:
         sys.stdout.flush()
         sys.stderr.flush()
     except (OSError, ValueError):
-        sys.exit(rc)
-    atexit._run_exitfuncs()  # clears them: a fallback exit would not rerun any
-    try:
-        sys.stdout.flush()
-        sys.stderr.flush()
-    except (OSError, ValueError):
-        sys.exit(rc)
+        sys.exit(rc)  # the interpreter's exit reports the broken stream
     os._exit(rc)
 
 
