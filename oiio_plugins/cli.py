@@ -601,8 +601,9 @@ def main(argv: list[str] | None = None) -> int:
         as the ``reshadow`` program.
     """
     tune_process()
-    # No gc.freeze() before exit (it saved ~20 ms): OpenImageIO's bindings
-    # then report every frozen object as leaked on stderr
+    # No gc.freeze() to speed up the exit: OpenImageIO's bindings then report
+    # every frozen object as leaked on stderr (console_main skips the
+    # teardown instead)
     return _main(list(sys.argv[1:] if argv is None else argv))
 
 
