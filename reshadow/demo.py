@@ -35,6 +35,9 @@ class DemoResult:
     psnr_plain: float
     seconds_reshadow: float
     seconds_render_full: float
+    #: The same work's first call in the process: it also loads (or, on a
+    #: fresh install, compiles) the compiled kernels.
+    seconds_first_call: float = 0.0
 
 
 def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 4):
@@ -69,10 +72,19 @@ def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 
     full = render(scene, **kw)
     t_full = time.perf_counter() - t0
 
-    # Reshadow both layers by each other, then the depth composite
+    # Reshadow both layers by each other, then the depth composite. Twice:
+    # the first call loads the compiled kernels (compiles them on a fresh
+    # install, ~10 s), which the layers' renders above did for the renderer,
+    # so that the two times reported compare the work alone
+    def reshadow_and_composite():
+        ball2, plane2 = reshadow_pair(ball, plane, mutual=True)
+        return zcomposite(ball2.rgba, ball2.z, plane2.rgba, plane2.z)
+
     t0 = time.perf_counter()
-    ball2, plane2 = reshadow_pair(ball, plane, mutual=True)
-    rgba, z = zcomposite(ball2.rgba, ball2.z, plane2.rgba, plane2.z)
+    reshadow_and_composite()
+    t_first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    rgba, z = reshadow_and_composite()
     t_reshadow = time.perf_counter() - t0
     plain_rgba, _ = zcomposite(ball.rgba, ball.z, plane.rgba, plane.z)
     comp = DepthImage(rgba, z, ball.camera, ball.lights, source="composite")
@@ -93,7 +105,7 @@ def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 
     strip = np.concatenate([plain_rgba, gap, rgba, gap, full.rgba], axis=1)
     files.append(out / "demo.png")
     write_preview_png(strip, files[-1], background=(1, 1, 1))
-    return DemoResult(files, iou, p_re, p_plain, t_reshadow, t_full)
+    return DemoResult(files, iou, p_re, p_plain, t_reshadow, t_full, t_first)
 
 
 def main(argv=None) -> int:
@@ -121,6 +133,8 @@ def format_result(res: DemoResult) -> str:
         f"plain composite {res.psnr_plain:.2f} dB",
         f"  reshadow + composite {res.seconds_reshadow:.2f} s; "
         f"full re-render {res.seconds_render_full:.2f} s",
+        f"  (first reshadow in this run {res.seconds_first_call:.2f} s: it loads "
+        "the compiled kernels, or compiles them on a fresh install)",
     ]
     return "\n".join(lines) + "\n"
 

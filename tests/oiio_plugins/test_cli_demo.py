@@ -21,3 +21,26 @@ def test_demo_writes_depth_images_and_the_side_by_side(tmp_path, capsys):
     assert iou > 0.8
     psnr = text.split("PSNR vs full render: reshadowed")[1].split()
     assert float(psnr[0]) > float(psnr[4])  # reshadowed beats the plain composite
+
+
+def test_demo_times_the_work_apart_from_loading_the_kernels(tmp_path, monkeypatch):
+    # the reported reshadow time is the second call's: the first one loads
+    # (on a fresh install compiles) the kernels, as the untimed layer renders
+    # do for the renderer; both are reported
+    import reshadow.demo as demo
+    import reshadow.reshade
+
+    calls = []
+    real = reshadow.reshade.reshadow_pair
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(reshadow.reshade, "reshadow_pair", counted)
+    res = demo.run_demo(tmp_path / "d", width=48, height=36, supersample=1)
+    assert len(calls) == 2
+    assert res.seconds_first_call > 0 and res.seconds_reshadow > 0
+    assert f"first reshadow in this run {res.seconds_first_call:.2f} s" in (
+        demo.format_result(res)
+    )
