@@ -335,17 +335,24 @@ def _two_spheres_scene(width=80, height=60):
     return cam, zr, zc
 
 
+def _card_and_hole_receiver(hole):
+    """The two spheres' caster and light over a receiver with a nearer card
+    (depth edges) and a hole of depth `hole`."""
+    cam, zr, zc = _two_spheres_scene()
+    light = Light("point", position=(1.0, 5.0, 1.0)).transformed(cam.world_to_camera)
+    caster = build_caster("raycast", zc, cam, back="none")
+    z = zr.copy()
+    z[20:30, 30:50] = 0.8 * z[20:30, 30:50]
+    z[40:44, 5:15] = hole
+    return cam, z, caster, light
+
+
 @pytest.mark.parametrize("step", [2, 3, 5])
 def test_receiver_density_matches_every_pixel(step):
     # Hard shadows: every pixel gets the value of the full ray cast (the
     # sampled and the re-cast ones exactly, the mixed ones because their
     # samples all agree), with a depth edge in the receiver grid too
-    cam, zr, zc = _two_spheres_scene()
-    light = Light("point", position=(1.0, 5.0, 1.0)).transformed(cam.world_to_camera)
-    caster = build_caster("raycast", zc, cam, back="none")
-    z = zr.copy()
-    z[20:30, 30:50] = 0.8 * z[20:30, 30:50]  # a nearer card in the receiver
-    z[40:44, 5:15] = np.inf  # and a hole
+    cam, z, caster, light = _card_and_hole_receiver(np.inf)
     pts = cam.points(z)
     raycast = METHODS["raycast"]
     full = raycast.fraction(pts, caster, [light], per_light=True)
@@ -360,12 +367,7 @@ def test_receiver_density_matches_every_pixel(step):
 def test_fraction_of_depth_matches_the_point_grid(step):
     # From the depth image, points and normals are made only where rays
     # start: the same fractions as from the whole grid of points
-    cam, zr, zc = _two_spheres_scene()
-    light = Light("point", position=(1.0, 5.0, 1.0)).transformed(cam.world_to_camera)
-    caster = build_caster("raycast", zc, cam, back="none")
-    z = zr.copy()
-    z[20:30, 30:50] = 0.8 * z[20:30, 30:50]
-    z[40:44, 5:15] = np.nan
+    cam, z, caster, light = _card_and_hole_receiver(np.nan)
     raycast = METHODS["raycast"]
     want = raycast.fraction(cam.points(z), caster, [light], per_light=True)
     got = raycast.fraction_of_depth(
