@@ -279,8 +279,6 @@ class Context:
         For error messages.
     settings : dict
         Run-wide flags (``-v``, ``--frames`` ...).
-    stack : list, optional
-        The image stack (empty).
     out, err : file, optional
         Standard output and error (``sys.stdout``, ``sys.stderr``).
     frame : int, optional
@@ -292,14 +290,14 @@ class Context:
         self,
         command_line: str,
         settings: dict,
-        stack: list | None = None,
         out=None,
         err=None,
         frame: int | None = None,
     ):
         self.command_line = command_line
         self.settings = settings
-        self.stack = [] if stack is None else stack
+        #: The image stack (the top is the last item).
+        self.stack: list = []
         self.out = sys.stdout if out is None else out
         self.err = sys.stderr if err is None else err
         self.frame = frame
