@@ -4,9 +4,10 @@ Two interpenetrating tilted planes, each inside an antialiased rounded
 rectangle, as float32 RGBA + Z at 1080p and 4K. Every filter of
 :func:`reshadow.composite.zcomposite` (into preallocated ``out`` buffers, and
 allocating; 'auto' runs the numba kernels, loaded by then), the numpy-only
-'sparse' engine, the command line's C++ path
-(:func:`oiio_plugins.imagebufalgo.zcomposite_bufs`: ``zover`` plus the fixed
-pixels) and ``zover`` run in the same process, on the same threads:
+'sparse' engine, the command line's ImageBuf path
+(:func:`oiio_plugins.imagebufalgo.zcomposite_bufs`: the point test's winner
+copied and the few pixels where the core differs computed, strip by strip)
+and ``zover`` run in the same process, on the same threads:
 median of the repeats after a warm-up. The memory floor is the bytes one
 composite must touch (read A and B, write the result) over the bandwidth of
 ``np.copyto`` measured in the same run.
@@ -120,7 +121,8 @@ def bench_size(size, repeats):
             )
             rows.append((size, filt, output, ms, ms / zover_ms, floor_ms))
     # the numpy-only engine (what 'auto' runs before numba is loaded), and the
-    # C++ path of the command line: zover plus the pixels it gets wrong
+    # ImageBuf path of the command line: the winner copied, strip by strip,
+    # and the pixels where the point test is not the core's computed
     for filt in ("auto", "none"):
         ms = median_ms(
             lambda f=filt: zcomposite(ar, az, br, bz, filter=f, engine="sparse"),
@@ -128,7 +130,7 @@ def bench_size(size, repeats):
         )
         rows.append((size, f"{filt} sparse", "new", ms, ms / zover_ms, floor_ms))
         ms = median_ms(lambda f=filt: zcomposite_bufs(ba, bb, filter=f), repeats)
-        rows.append((size, f"{filt} zover+fixes", "new", ms, ms / zover_ms, floor_ms))
+        rows.append((size, f"{filt} strips", "new", ms, ms / zover_ms, floor_ms))
     return rows
 
 

@@ -20,7 +20,7 @@ from reshadow._constants import MAX_PIXELS_DEFAULT
 
 from ._options import Options
 
-__all__ = ["Context", "Image", "Op", "check_buf", "oiio", "start_zover"]
+__all__ = ["Context", "Image", "Op", "check_buf", "oiio"]
 
 #: Depth channel names (the contract's, as OIIO's ``spec.z_channel``).
 Z_NAMES = ("Z", "depth.Z", "depth")
@@ -61,6 +61,10 @@ class Image:
         A depth-only image to pair with an RGBA file (``-i:depth=FILE``).
     max_pixels : int, optional
         Largest accepted image (``--maxpixels``).
+    source : object, optional
+        A result still to be computed: its ``spec`` (the header), ``strips()``
+        (the pixels, strip by strip, for a writer that takes them as they
+        come) and ``to_buf()`` (all of them, when a command needs the pixels).
     """
 
     def __init__(
@@ -73,8 +77,10 @@ class Image:
         zeroisinf: bool = False,
         depth_path: str | None = None,
         max_pixels: int | None = None,
+        source=None,
     ):
         self._buf = buf
+        self._source = source
         self._depth = depth
         self.path = path
         self.name = name or path or getattr(depth, "source", None) or "<image>"
@@ -111,6 +117,8 @@ class Image:
         """The ImageSpec (from the file header when not yet read)."""
         if self._buf is not None:
             return self._buf.spec()
+        if self._source is not None:
+            return self._source.spec
         if self._header is None and self.path is not None:
             o = oiio()
             buf = o.ImageBuf(self.path)
@@ -144,13 +152,21 @@ class Image:
     def buf(self):
         """The image as an ImageBuf (read or converted on first use)."""
         if self._buf is None:
-            if self._depth is not None:
+            if self._source is not None:
+                self._buf = self._source.to_buf()
+                self._source = None
+            elif self._depth is not None:
                 from reshadow.io import to_imagebuf
 
                 self._buf = to_imagebuf(self._depth)
             else:
                 self._buf = self._read_buf()
         return self._buf
+
+    @property
+    def pending(self):
+        """The result still to be computed (see `source`), or None."""
+        return self._source if self._buf is None else None
 
     def start_read(self) -> None:
         """Start reading the pixels as an ImageBuf in a background thread.
@@ -250,24 +266,6 @@ class _Reader:
             self._thread.join()
             self._thread = None
         return self.buf, self.message
-
-    def wait(self):
-        """The ImageBuf once read, or None if it failed (from any thread)."""
-        thread = self._thread
-        if thread is not None:
-            thread.join()
-        return self.buf
-
-
-def start_zover(a: Image, b: Image):
-    """``ImageBufAlgo.zover`` of two images being read, started as soon as
-    both are read (an :class:`oiio_plugins.imagebufalgo.ZoverJob`); None if
-    either is not being read."""
-    if a._reader is None or b._reader is None:
-        return None
-    from .imagebufalgo import ZoverJob
-
-    return ZoverJob(a._reader.wait, b._reader.wait)
 
 
 class Context:

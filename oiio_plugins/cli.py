@@ -419,7 +419,8 @@ def run_steps(ctx: Context, steps: list[Step]) -> int:
             message = _user_error(exc)
             if message is None:
                 raise
-            ctx.error(current.display, message)
+            # a result computed when written (-o) reports the command it is of
+            ctx.error(getattr(exc, "reshadow_command", current.display), message)
             ctx.rc = 1
             pending = None
             if not ctx.settings["no_error_exit"]:

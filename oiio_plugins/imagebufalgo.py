@@ -227,19 +227,18 @@ def zcomposite_images(
 
 
 # ---------------------------------------------------------------------------
-# zcomposite on ImageBufs without leaving OpenImageIO: zover in C++, then the
-# few pixels where it differs from the core (reshadow.composite.zover_fixes)
+# zcomposite on plain ImageBufs without numba: the point test's winner,
+# copied, and the few pixels where the core differs from it
+# (reshadow.composite.zover_fixes)
 
-#: Channels of the images the C++ path takes (the contract's plain layout).
+#: Channels of the images the plain path takes (the contract's plain layout).
 _PLAIN = ("R", "G", "B", "A", "Z")
-#: Tile edge of the rectangles the fixed pixels are read and written in.
-_RECT = 8
 
 
 def plain_depth_spec(spec) -> bool:
     """True for a float RGBAZ image (no other channels) at the origin.
 
-    Such images composite on the C++ path of :func:`zcomposite_bufs`; others
+    Such images composite on the plain path of :func:`zcomposite_bufs`; others
     (extra channels, half or integer pixels, data windows) take the numpy
     path through :class:`reshadow.io.DepthImage`.
     """
@@ -277,171 +276,313 @@ def _header(spec, source: str):
     )
 
 
-def _rect_runs(idx, w, h):
-    """Rectangles (y0, y1, x0, x1) of runs of 8-pixel tiles holding `idx`,
-    and for each pixel of `idx` its rectangle's number."""
-    import numpy as np
-
-    t = _RECT
-    ntx = -(-w // t)
-    r, c = np.divmod(idx, w)
-    key = (r // t) * ntx + c // t
-    tiles, which = np.unique(key, return_inverse=True)
-    tb, tt = np.divmod(tiles, ntx)
-    # a new run where the band changes or a tile is skipped
-    start = np.r_[True, (np.diff(tb) != 0) | (np.diff(tt) != 1)]
-    run_of_tile = np.cumsum(start) - 1
-    first = np.flatnonzero(start)
-    last = np.r_[first[1:], tiles.size] - 1
-    y0 = tb[first] * t
-    rects = np.stack(
-        [y0, np.minimum(y0 + t, h), tt[first] * t, np.minimum((tt[last] + 1) * t, w)],
-        axis=1,
-    )
-    return rects, run_of_tile[which], r, c
+#: Rows of one strip of :class:`ZcompositeStrips` (a multiple of the
+#: candidate search's tile and of the 16-row chunks of zip-compressed EXR).
+_STRIP_ROWS = 128
 
 
-#: Below this many pixels OIIO copies pixels on the calling thread, without
-#: its thread pool (``parallel_image``'s default ``minitems``).
-_OIIO_SERIAL_PIXELS = 16384
+class ZcompositeStrips:
+    """The depth composite of two plain float RGBAZ ImageBufs, strip by strip.
 
+    ``ImageBufAlgo.zover``'s point test and the depth composite agree away
+    from the pixels that :func:`reshadow.composite.zover_fixes` finds (near
+    crossings for 'auto', near-ties, NaN depth, partly covered pixels, pixels
+    neither layer covers). So each strip of rows is the winning layer's
+    pixels, copied (the hidden layer is not read, as in the core), with those
+    pixels computed exactly. The pixels equal :func:`zcomposite_images`'s bit
+    for bit (the core's default engine), and no numba is imported.
 
-def _alpha_depth(buf, name, alpha, z):
-    """Read the depth plane of a plain RGBAZ `buf` into `z`, its alpha into `alpha`.
-
-    Returns True, with `alpha` left unwritten (its pages never touched), when
-    every alpha is exactly 1: the common opaque layer.
-
-    In bands of rows small enough for OIIO to copy them on this thread: in
-    its thread pool they would queue behind a concurrent ``zover``. Each
-    band's array is reused memory (one for the whole image would be fresh,
-    each page of it faulted in on first touch) and stays in cache.
-    """
-    import numpy as np
-
-    o = _oiio()
-    h, w = z.shape
-    rows = max(1, (_OIIO_SERIAL_PIXELS - 1) // w)
-    band = np.empty((rows, w), np.float32)
-    opaque = True
-    for y0 in range(0, h, rows):
-        y1 = min(y0 + rows, h)
-        # all five channels: OIIO copies whole pixels as one block per row,
-        # twice as fast as picking out two channels
-        p = buf.get_pixels(o.FLOAT, o.ROI(0, w, y0, y1, 0, 1, 0, 5))
-        if p is None or buf.has_error:
-            from reshadow.io import OIIOError
-
-            raise OIIOError(f"{name}: could not read pixels: {buf.geterror()}")
-        p = p.reshape(y1 - y0, w, 5)
-        z[y0:y1] = p[..., 4]
-        if opaque:
-            a = band[: y1 - y0]
-            np.copyto(a, p[..., 3])
-            if a.min() == 1 == a.max():  # NaN fails both
-                continue
-            opaque = False
-            alpha[:y0] = 1  # every alpha above was exactly 1
-        alpha[y0:y1] = p[..., 3]
-    return opaque
-
-
-def _gather(buf, rects, rect_of, r, c, nch):
-    """Pixels (r, c) of `buf` (n, nch), read one rectangle at a time."""
-    import numpy as np
-
-    o = _oiio()
-    out = np.empty((r.size, nch), np.float32)
-    order = np.argsort(rect_of, kind="stable")
-    bounds = np.searchsorted(rect_of[order], np.arange(len(rects) + 1))
-    for k, (y0, y1, x0, x1) in enumerate(rects.tolist()):
-        sel = order[bounds[k] : bounds[k + 1]]
-        px = buf.get_pixels(o.FLOAT, o.ROI(x0, x1, y0, y1, 0, 1, 0, nch))
-        out[sel] = px.reshape(y1 - y0, x1 - x0, nch)[r[sel] - y0, c[sel] - x0]
-    return out
-
-
-def _scatter(buf, rects, rect_of, r, c, values):
-    """Write `values` (n, nch) at pixels (r, c) of `buf`, by rectangles."""
-    import numpy as np
-
-    o = _oiio()
-    nch = values.shape[1]
-    order = np.argsort(rect_of, kind="stable")
-    bounds = np.searchsorted(rect_of[order], np.arange(len(rects) + 1))
-    for k, (y0, y1, x0, x1) in enumerate(rects.tolist()):
-        sel = order[bounds[k] : bounds[k + 1]]
-        roi = o.ROI(x0, x1, y0, y1, 0, 1, 0, nch)
-        px = buf.get_pixels(o.FLOAT, roi).reshape(y1 - y0, x1 - x0, nch)
-        px[r[sel] - y0, c[sel] - x0] = values[sel]
-        if not buf.set_pixels(roi, px):
-            from reshadow.io import OIIOError
-
-            raise OIIOError(f"writing pixels: {buf.geterror()}")
-
-
-#: Row bands of :class:`ZoverJob` (each one call of ``zover``).
-_ZOVER_BANDS = 16
-
-
-class ZoverJob:
-    """``ImageBufAlgo.zover(A, B)`` in a thread of its own (OIIO releases the GIL).
-
-    Row band by row band: on one thread while the caller computes on the
-    other cores (the pixels to fix), on OIIO's whole pool once the caller
-    waits for it. The result is ``zover(A, B)``'s: the same pixels, A's
-    metadata.
+    A strip is read, searched and assembled while its rows are in cache (8
+    rows at a time from OpenImageIO), with one tile row of halo above and
+    below: the search's tile bounds and the estimate's neighbours are then
+    those of the whole image. A writer can take each strip while the next
+    one is computed (:func:`reshadow.io.atomic_write_strips`).
 
     Parameters
     ----------
     a, b : ImageBuf or callable
-        The inputs, or functions returning them (None: not read), called in
-        the job's thread (to wait for reads under way).
+        Images for which :func:`plain_depth_spec` holds, of the same size and
+        view (checked when both carry a camera), or functions returning them
+        (images still being read).
+    spec_a, spec_b : ImageSpec
+        Their headers (checked here, before any pixel is read).
+    filter, epsilon, supersample
+        As for :func:`reshadow.composite.zcomposite` ('auto' or 'none').
+    names : (str, str)
+        The inputs' names, for messages.
+    rows : int, optional
+        Rows per strip (a multiple of 16); by default ``_STRIP_ROWS``.
+
+    Attributes
+    ----------
+    spec : ImageSpec
+        The result's header: A's (as ``zover`` keeps it), with B's lights added.
+
+    Raises
+    ------
+    ValueError
+        Options (here); negative depth (from :meth:`strips`; ``reshadow.io``
+        names the file instead: callers may fall back to
+        :func:`zcomposite_images` for its message).
+    DepthImageError, ViewMismatchError
+        Different sizes or views (here); depth NaN at every pixel (from
+        :meth:`strips`, after the last strip).
     """
 
-    def __init__(self, a, b):
+    def __init__(self, a, b, spec_a, spec_b, *, filter="auto", epsilon=None,
+                 supersample=None, names=("A", "B"), rows=None):  # fmt: skip
+        from reshadow.composite import _settings
+        from reshadow.lights import lights_to_json
+
+        if filter not in ("auto", "none"):
+            raise ValueError(f"`filter` must be 'auto' or 'none', got {filter!r}")
+        ha = _header(spec_a, names[0])
+        hb = _header(spec_b, names[1])
+        _check_pair(ha, hb)
+        camera = ha.camera if ha.camera is not None else hb.camera
+        self.sampling = camera.sampling if camera is not None else None
+        _settings(filter, epsilon, self.sampling, "min", supersample)  # options
+        rows = _STRIP_ROWS if rows is None else int(rows)
+        if rows < 16 or rows % 16:
+            raise ValueError(f"`rows` must be a multiple of 16, got {rows}")
         self._sources = (a, b)
-        self._alone = threading.Event()
-        self.inputs = None
-        self.buf = None
-        self._thread = threading.Thread(target=self._run, name="zover")
-        self._thread.start()
+        self.names = names
+        self.options = dict(filter=filter, epsilon=epsilon, supersample=supersample)
+        self.rows = rows
+        self.height, self.width = ha.shape
+        spec = _oiio().ImageSpec(spec_a)
+        if hb.lights:
+            lights = _merged_lights(ha, hb)
+            if len(lights) > len(ha.lights):
+                spec.attribute("reshadow:lights", lights_to_json(lights))
+        self.spec = spec
 
-    def _run(self) -> None:
-        o = _oiio()
-        bufs = tuple(x() if callable(x) else x for x in self._sources)
-        if None in bufs:  # a failed read is reported by its reader
-            return
-        a, b = bufs
-        self.inputs = bufs
-        spec = a.spec()
-        w, h = spec.width, spec.height
-        # every pixel is written below: no zeroing pass
-        dst = o.ImageBuf(spec, False)
-        for k in range(_ZOVER_BANDS):
-            y0, y1 = h * k // _ZOVER_BANDS, h * (k + 1) // _ZOVER_BANDS
-            if y0 == y1:
-                continue
-            roi = o.ROI(
-                spec.x, spec.x + w, spec.y + y0, spec.y + y1, 0, 1, 0, spec.nchannels
+    def inputs(self):
+        """The two ImageBufs (waiting for reads under way)."""
+        return tuple(x() if callable(x) else x for x in self._sources)
+
+    def strips(self):
+        """Yield ``(y0, y1, pixels)``: rows y0..y1 of the result, top to bottom,
+        as float32 arrays of shape (y1 - y0, W, 5) (fresh for each strip)."""
+        import numpy as np
+
+        from reshadow.composite import _TILE, zover_fixes
+
+        a, b = self.inputs()
+        h, w = self.height, self.width
+        t = _TILE
+        ntiles = -(-h // t)
+        per = self.rows // t
+        bands = _Bands((a, b), self.names, h, w, t)
+        # the planes of one strip and its halo, reused from strip to strip
+        most = min(h, (per + 2) * t)
+        planes = np.empty((4, most, w), np.float32)
+        seen = [False, False]  # a depth that is not NaN, per layer
+        for k0 in range(0, ntiles, per):
+            k1 = min(k0 + per, ntiles)
+            w0, w1 = max(0, k0 - 1), min(ntiles, k1 + 1)  # one tile row of halo
+            y0, y1 = k0 * t, min(k1 * t, h)
+            wy0, wy1 = w0 * t, min(w1 * t, h)
+            n = wy1 - wy0
+            aa, za, ab, zb = planes[:, :n]
+            for k in range(w0, w1):
+                bands.get(k)
+            opaque = [all(bands.opaque(k, i) for k in range(w0, w1)) for i in (0, 1)]
+            for k in range(w0, w1):
+                r0, r1 = k * t - wy0, min((k + 1) * t, h) - wy0
+                band_za, band_zb, band_aa, band_ab = bands.planes(k)
+                za[r0:r1] = band_za
+                zb[r0:r1] = band_zb
+                if not opaque[0]:  # else alpha is not read: see `layers`
+                    aa[r0:r1] = band_aa
+                if not opaque[1]:
+                    ab[r0:r1] = band_ab
+            for i in (0, 1):
+                if not seen[i]:
+                    z = (za, zb)[i][y0 - wy0 : y1 - wy0]
+                    seen[i] = not np.isnan(z).all()
+            # an opaque layer's alpha is a constant: the search skips its tests
+            one = np.broadcast_to(np.float32(1), (n, w))
+            layers = (one if opaque[0] else aa, za, one if opaque[1] else ab, zb)
+
+            def colours(idx, w0=w0, wy0=wy0):
+                return bands.colours(idx, w0, wy0)
+
+            idx, rgba, z = zover_fixes(
+                *layers, colours, **self.options, sampling=self.sampling
             )
-            n = 0 if self._alone.is_set() else 1
-            if not o.ImageBufAlgo.zover(dst, a, b, roi=roi, nthreads=n):
-                return  # result() gives None: the caller's own zover says why
-        self.buf = dst
+            out = np.empty((y1 - y0, w, 5), np.float32)
+            for k in range(k0, k1):
+                r0, r1 = k * t - y0, min((k + 1) * t, h) - y0
+                s0, s1 = r0 + y0 - wy0, r1 + y0 - wy0
+                pa, pb = bands.get(k)
+                _winner(out[r0:r1], pa, pb, za[s0:s1], zb[s0:s1],
+                        bands.opaque(k, 0) and bands.opaque(k, 1))  # fmt: skip
+            if idx.size:
+                r, c = np.divmod(idx, w)
+                r = r + (wy0 - y0)
+                keep = (r >= 0) & (r < y1 - y0)
+                out[r[keep], c[keep], :4] = rgba[keep]
+                out[r[keep], c[keep], 4] = z[keep]
+            bands.drop_below(k1 - 1)
+            yield y0, y1, out
+        for i in (0, 1):
+            if not seen[i]:
+                from reshadow.io import DepthImageError
 
-    def result(self, a, b):
-        """Wait for the composite; None if it failed or is not of `a` and `b`."""
-        self._alone.set()
-        self._thread.join()
-        inputs = self.inputs
-        if inputs is None or inputs[0] is not a or inputs[1] is not b:
-            return None
-        return self.buf
+                raise DepthImageError(f"{self.names[i]}: depth is NaN at every pixel")
+
+    def to_buf(self):
+        """The whole result as an ImageBuf (A's metadata, B's lights added)."""
+        return strips_to_buf(self.spec, self.strips())
+
+
+def strips_to_buf(spec, strips):
+    """An ImageBuf of header `spec` from ``(y0, y1, pixels)`` strips of all rows."""
+    o = _oiio()
+    result = o.ImageBuf(spec, False)  # every pixel is written below
+    for y0, y1, px in strips:
+        roi = o.ROI(0, spec.width, y0, y1, 0, 1, 0, spec.nchannels)
+        if not result.set_pixels(roi, px):
+            from reshadow.io import OIIOError
+
+            raise OIIOError(f"writing pixels: {result.geterror()}")
+    return result
+
+
+def _winner(out, pa, pb, za, zb, opaque):
+    """The point test's result where it is the core's: the nearer layer's
+    pixel (A on ties), plus the farther one's where the nearer covers nothing.
+
+    `out`, `pa`, `pb`: (r, W, 5) result and layers; `za`, `zb`: (r, W) depths.
+    Partly covered pixels, ties and NaN are the search's; here every alpha is
+    <= 0 (uncovered) or >= 1 (opaque, the hidden layer not read).
+    """
+    import numpy as np
+
+    with np.errstate(invalid="ignore"):
+        b_front = ~(za <= zb)
+    _select(out, pa, pb, b_front)
+    if opaque:
+        return
+    alpha_a, alpha_b = pa[..., 3], pb[..., 3]
+    with np.errstate(invalid="ignore"):
+        a_bare = ~(alpha_a > 0)
+        b_bare = ~(alpha_b > 0)
+    # a nearer layer that covers nothing lets the farther one through whole:
+    # colour A + B (one rounding, as the core's), depth the covering layer's
+    for bare, back, back_bare, z in (
+        (a_bare & ~b_front, pb, b_bare, zb),
+        (b_bare & b_front, pa, a_bare, za),
+    ):
+        if bare.any():
+            np.add(out[..., :4], back[..., :4], out=out[..., :4], where=bare[..., None])
+            np.copyto(out[..., 4], z, where=bare & ~back_bare)
+
+
+#: Most runs of B's pixels in a band copied run by run; past it one masked
+#: copy is faster (a mask that changes at every few pixels).
+_MAX_RUNS = 256
+
+
+def _select(out, pa, pb, take_b):
+    """``out = where(take_b, pb, pa)`` over whole pixels: (r, W, C) arrays,
+    (r, W) mask. Runs of pixels in row-major order are copied as slices:
+    several times faster than a masked copy, whose mask broadcasts over C."""
+    import numpy as np
+
+    if not take_b.any():
+        np.copyto(out, pa)
+        return
+    if take_b.all():
+        np.copyto(out, pb)
+        return
+    flat = take_b.reshape(-1)
+    edges = np.flatnonzero(flat[1:] != flat[:-1]) + 1
+    if edges.size > 2 * _MAX_RUNS:
+        np.copyto(out, pa)
+        np.copyto(out, pb, where=take_b[..., None])
+        return
+    n = out.shape[-1]
+    o, b = out.reshape(-1, n), pb.reshape(-1, n)
+    np.copyto(out, pa)
+    bounds = np.r_[0, edges, flat.size].tolist()
+    for i in range(0 if flat[0] else 1, len(bounds) - 1, 2):
+        o[bounds[i] : bounds[i + 1]] = b[bounds[i] : bounds[i + 1]]
+
+
+class _Bands:
+    """Tile rows (8 rows of whole pixels) of two ImageBufs, read once each,
+    with their depth and alpha as contiguous planes."""
+
+    def __init__(self, bufs, names, h, w, t):
+        self.bufs, self.names, self.h, self.w, self.t = bufs, names, h, w, t
+        self._rows = {}
+
+    def _fetch(self, k):
+        import numpy as np
+
+        o = _oiio()
+        y0, y1 = k * self.t, min((k + 1) * self.t, self.h)
+        roi = o.ROI(0, self.w, y0, y1, 0, 1, 0, 5)
+        pixels, planes, opaque = [], [], []
+        for buf, name in zip(self.bufs, self.names, strict=True):
+            # all five channels: OIIO copies whole pixels as one block per
+            # row, twice as fast as picking out two channels
+            p = buf.get_pixels(o.FLOAT, roi)
+            if p is None or buf.has_error:
+                from reshadow.io import OIIOError
+
+                raise OIIOError(f"{name}: could not read pixels: {buf.geterror()}")
+            p = p.reshape(y1 - y0, self.w, 5)
+            # contiguous copies: reductions over them run several times faster
+            # than over a channel of interleaved pixels
+            z, alpha = np.ascontiguousarray(p[..., 4]), np.ascontiguousarray(p[..., 3])
+            pixels.append(p)
+            planes += [z, alpha]
+            opaque.append(bool(alpha.min() == 1 == alpha.max()))  # NaN fails both
+        # (pa, pb), (za, zb, alpha_a, alpha_b), (opaque_a, opaque_b)
+        return pixels, [planes[0], planes[2], planes[1], planes[3]], opaque
+
+    def get(self, k):
+        """Tile row k of both images: two (rows, W, 5) float32 arrays."""
+        got = self._rows.get(k)
+        if got is None:
+            got = self._rows[k] = self._fetch(k)
+        return got[0]
+
+    def planes(self, k):
+        """Depth and alpha of tile row k: ``(za, zb, alpha_a, alpha_b)``."""
+        self.get(k)
+        return self._rows[k][1]
+
+    def opaque(self, k, i):
+        """True if every alpha of tile row k of image i is exactly 1."""
+        self.get(k)
+        return self._rows[k][2][i]
+
+    def drop_below(self, k):
+        for key in [key for key in self._rows if key < k]:
+            del self._rows[key]
+
+    def colours(self, idx, w0, wy0):
+        """RGBA of both images at flat indices `idx` of rows from ``wy0``."""
+        import numpy as np
+
+        r, c = np.divmod(idx, self.w)
+        r = r + wy0
+        k = r // self.t
+        out = np.empty((2, idx.size, 4), np.float32)
+        for kk in np.unique(k).tolist():
+            sel = np.flatnonzero(k == kk)
+            rr = r[sel] - kk * self.t
+            for i, band in enumerate(self.get(kk)):
+                out[i, sel] = band[rr, c[sel], :4]
+        return out[0], out[1]
 
 
 def load_zcomposite() -> None:
-    """Import what :func:`zcomposite_bufs` needs (numpy, the core), ahead of time.
+    """Import what :class:`ZcompositeStrips` needs (numpy, the core), ahead of time.
 
     For callers that can overlap it with something else (reading the inputs).
     """
@@ -458,17 +599,12 @@ def zcomposite_bufs(
     epsilon: float | None = None,
     supersample: int | None = None,
     names: tuple[str, str] = ("A", "B"),
-    zover=None,
 ):
-    """Depth composite of two plain float RGBAZ ImageBufs, mostly in C++.
+    """Depth composite of two plain float RGBAZ ImageBufs, without numba.
 
-    ``ImageBufAlgo.zover`` composites every pixel by the point test; the
-    pixels where :func:`reshadow.composite.zcomposite` differs (crossings for
-    'auto', near-ties, NaN depth, partly covered pixels, pixels neither layer
-    covers) are found from the alpha and depth planes alone
-    (:func:`reshadow.composite.zover_fixes`) and rewritten. The result equals
+    :class:`ZcompositeStrips` computed whole: the result equals
     :func:`zcomposite_images` on the same images bit for bit (the core's
-    default engine), and it never imports numba.
+    default engine).
 
     Parameters
     ----------
@@ -481,14 +617,11 @@ def zcomposite_bufs(
         As for :func:`reshadow.composite.zcomposite`.
     names : (str, str)
         The inputs' names, for messages.
-    zover : ZoverJob, optional
-        ``zover`` of `a` and `b` already under way (started as soon as
-        they were read); by default it starts here.
 
     Returns
     -------
     ImageBuf
-        A's metadata (as ``zover`` copies it), with B's lights added.
+        A's metadata (as ``zover`` keeps it), with B's lights added.
 
     Raises
     ------
@@ -498,63 +631,11 @@ def zcomposite_bufs(
     DepthImageError, ViewMismatchError
         Depth NaN at every pixel; different sizes or views.
     """
-    import numpy as np
-
-    from reshadow.composite import zover_fixes
-    from reshadow.lights import lights_to_json
-
-    o = _oiio()
-    ha = _header(a.spec(), names[0])
-    hb = _header(b.spec(), names[1])
-    _check_pair(ha, hb)
-    camera = ha.camera if ha.camera is not None else hb.camera
-    h, w = ha.shape
-    # the depth planes' pages are faulted in at once (page faults of two
-    # threads of a process contend); an alpha plane is touched only for a
-    # layer not opaque everywhere
-    planes = np.empty((2, 2, h, w), np.float32)
-    planes[:, 1].fill(0)
-    # zover in C++ (it releases the GIL) while numpy finds the pixels to fix
-    if zover is None:
-        zover = ZoverJob(a, b)
-    state = {}
-
-    def colours(idx):
-        state["rects"] = rects = _rect_runs(idx, w, h)
-        return _gather(a, *rects, 4), _gather(b, *rects, 4)
-
-    try:
-        layers = []
-        for buf, name, (alpha, z) in zip((a, b), names, planes, strict=True):
-            # alpha and depth only (the colour is read at the fixed pixels), as
-            # contiguous planes, the layout the candidate search reduces fastest
-            if _alpha_depth(buf, name, alpha, z):
-                alpha = np.broadcast_to(np.float32(1), (h, w))  # no memory
-            if np.isnan(z[0, 0]) and np.isnan(z).all():
-                from reshadow.io import DepthImageError
-
-                raise DepthImageError(f"{name}: depth is NaN at every pixel")
-            layers += [alpha, z]
-        idx, rgba, z = zover_fixes(
-            *layers, colours,
-            filter=filter, epsilon=epsilon, supersample=supersample,
-            sampling=camera.sampling if camera is not None else None,
-        )  # fmt: skip
-    finally:
-        result = zover.result(a, b)
-    if result is None:  # not these inputs', or it failed: OIIO says why
-        result = o.ImageBufAlgo.zover(a, b)
-    if result.has_error:
-        from reshadow.io import OIIOError
-
-        raise OIIOError(f"zover of {names[0]}, {names[1]}: {result.geterror()}")
-    if idx.size:
-        _scatter(result, *state["rects"], np.concatenate([rgba, z[:, None]], 1))
-    if hb.lights:
-        lights = _merged_lights(ha, hb)
-        if len(lights) > len(ha.lights):
-            result.specmod().attribute("reshadow:lights", lights_to_json(lights))
-    return result
+    strips = ZcompositeStrips(
+        a, b, a.spec(), b.spec(), filter=filter, epsilon=epsilon,
+        supersample=supersample, names=names,
+    )  # fmt: skip
+    return strips.to_buf()
 
 
 def zcomposite(
@@ -570,9 +651,9 @@ def zcomposite(
 
     ``zcomposite(A, B, ...) -> ImageBuf`` or ``zcomposite(dst, A, B, ...) -> bool``.
     See :func:`zcomposite_images` for the parameters; `roi` crops the result.
-    Plain float RGBAZ images take :func:`zcomposite_bufs` (OIIO's ``zover``
-    in C++ and a few fixed pixels), others the numpy core; the pixels are the
-    same.
+    Plain float RGBAZ images take :func:`zcomposite_bufs` (the point test's
+    winner and a few pixels computed exactly, strip by strip), others the
+    numpy core; the pixels are the same.
 
     Raises
     ------
@@ -608,11 +689,11 @@ def _fast_pair(A, B, filter, zeroisinf, names=("A", "B")):
             return None
     names = (_name(A, names[0]), _name(B, names[1]))
 
-    def run(zover=None, **kw):
+    def run(**kw):
         from reshadow.io import DepthImageError
 
         try:
-            return zcomposite_bufs(A, B, filter=filter, names=names, zover=zover, **kw)
+            return zcomposite_bufs(A, B, filter=filter, names=names, **kw)
         except DepthImageError:
             raise
         except ValueError as exc:
@@ -620,8 +701,8 @@ def _fast_pair(A, B, filter, zeroisinf, names=("A", "B")):
                 raise
             return None  # reshadow.io names the file: let it say so
 
-    def call(zover=None, **kw):
-        result = run(zover, **kw)
+    def call(**kw):
+        result = run(**kw)
         if result is None:
             from reshadow.io import from_imagebuf, to_imagebuf
 

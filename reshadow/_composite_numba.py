@@ -119,8 +119,15 @@ def _store(A, B, out, zout, r, c, beta, a0, b0, zeroisinf):
     # beta (A over B) + (1 - beta) (B over A), collected per input
     ka = 1.0 - (1.0 - beta) * min(max(ab, 0.0), 1.0)
     kb = 1.0 - beta * min(max(aa, 0.0), 1.0)
+    # a layer with weight 0 is hidden and not read: a NaN or inf colour behind
+    # an opaque pixel stays out (0 * inf is NaN), and -0.0 stays -0.0
     for ch in range(4):
-        out[r, c, ch] = ka * np.float64(A[r, c, ch]) + kb * np.float64(B[r, c, ch])
+        if kb == 0.0:
+            out[r, c, ch] = ka * np.float64(A[r, c, ch])
+        elif ka == 0.0:
+            out[r, c, ch] = kb * np.float64(B[r, c, ch])
+        else:
+            out[r, c, ch] = ka * np.float64(A[r, c, ch]) + kb * np.float64(B[r, c, ch])
     # nearest depth among the layers that cover the pixel
     if aa > 0 and ab > 0:
         zo = min(a0, b0)

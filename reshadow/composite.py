@@ -512,7 +512,19 @@ def _mix_np(A, B, beta, dtype):
     # beta (A over B) + (1 - beta) (B over A), collected per input
     ka = 1.0 - (1.0 - b) * ab
     kb = 1.0 - b * aa
-    return (ka * A + kb * B).astype(dtype)
+    return _weighted_sum(ka, A, kb, B).astype(dtype)
+
+
+def _weighted_sum(ka, A, kb, B):
+    """``ka A + kb B`` in float64, a term of weight 0 left out (the hidden
+    layer is not read: 0 * inf would be NaN, and -0.0 + 0 turns into +0.0)."""
+    A = np.asarray(A, np.float64)
+    B = np.asarray(B, np.float64)
+    with np.errstate(invalid="ignore", over="ignore"):
+        out = ka * A + kb * B
+        np.copyto(out, ka * A, where=kb == 0)
+        np.copyto(out, kb * B, where=ka == 0)
+    return out
 
 
 def _zout_np(A, za, B, zb, zeroisinf, dtype):
@@ -864,8 +876,7 @@ def _exact_at(alpha_a, za, alpha_b, zb, idx, col_a, col_b, mode, rtol, atol, k,
     ab = ab.astype(np.float64)
     ka = 1.0 - (1.0 - beta) * _pymin(_pymax(ab, 0.0), 1.0)
     kb = 1.0 - beta * _pymin(_pymax(aa, 0.0), 1.0)
-    rgba = ka[:, None] * np.asarray(col_a, np.float64)
-    rgba += kb[:, None] * np.asarray(col_b, np.float64)
+    rgba = _weighted_sum(ka[:, None], col_a, kb[:, None], col_b)
     ca = aa > 0
     cb = ab > 0
     zo = _pymin(np.where(ca | ~cb, a0, np.inf), np.where(cb | ~ca, b0, np.inf))
@@ -962,9 +973,13 @@ def _sparse(A, za, B, zb, mode, rtol, atol, k, shift, zeroisinf, out_rgba, out_z
     for r0 in range(0, h, band):
         r1 = min(r0 + band, h)
         t = tmp[: r1 - r0]
-        np.multiply(B[r0:r1], fb[r0:r1, :, None], out=t)
-        np.multiply(A[r0:r1], fa[r0:r1, :, None], out=out_rgba[r0:r1])
-        out_rgba[r0:r1] += t
+        with np.errstate(invalid="ignore"):  # 0 * inf: replaced just below
+            np.multiply(B[r0:r1], fb[r0:r1, :, None], out=t)
+            np.multiply(A[r0:r1], fa[r0:r1, :, None], out=out_rgba[r0:r1])
+            out_rgba[r0:r1] += t
+        # a hidden layer (weight 0) is not read, as in the kernel
+        np.copyto(out_rgba[r0:r1], A[r0:r1], where=fb[r0:r1, :, None] == 0)
+        np.copyto(out_rgba[r0:r1], B[r0:r1], where=fa[r0:r1, :, None] == 0)
     del tmp
     # scatter the exact pixels back
     out_rgba[r, c] = rgba_i

@@ -46,6 +46,7 @@ __all__ = [
     "from_imagebuf",
     "to_imagebuf",
     "atomic_write",
+    "atomic_write_strips",
     "depth_sidecar",
     "quantize_depth",
     "dequantize_depth",
@@ -252,6 +253,92 @@ def atomic_write(buf, path, *, fileformat: str = "") -> None:
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_strips(spec, strips, path) -> None:
+    """Write an image strip by strip as it is computed, atomically.
+
+    Each strip is compressed and written in a thread of its own while the
+    next one is computed (OpenImageIO releases the GIL while it writes), so
+    that the two overlap on separate cores. As :func:`atomic_write`, through
+    a temporary file and a rename: an error, in a strip or in the writing,
+    leaves no partial output and never touches an existing file.
+
+    Parameters
+    ----------
+    spec : ImageSpec
+        The file's header (``DateTime`` is left empty unless it is set).
+    strips : iterable of (int, int, ndarray)
+        ``(y0, y1, pixels)``, top to bottom, covering every row once: rows
+        y0..y1 as float32 arrays of shape (y1 - y0, W, nchannels).
+    path : str or Path
+    """
+    import queue
+    import threading
+
+    oiio = _oiio()
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise OIIOError(f"{path}: directory {directory} does not exist")
+    spec = oiio.ImageSpec(spec)
+    if spec.getattribute("DateTime") is None:
+        spec.attribute("DateTime", "")  # as atomic_write: reproducible files
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{path.stem}.", suffix=path.suffix or ".exr", dir=directory
+    )
+    os.close(fd)
+    out = oiio.ImageOutput.create(tmp)
+    if out is None:
+        os.unlink(tmp)
+        raise OIIOError(f"{path}: could not write: {oiio.geterror()}")
+    # two strips in flight at most: the one being written, the next one ready
+    todo: queue.Queue = queue.Queue(maxsize=1)
+    failed: list[str] = []
+
+    def writer():
+        while (item := todo.get()) is not None:
+            if not failed and not out.write_scanlines(item[0], item[1], 0, item[2]):
+                failed.append(out.geterror() or "write failed")
+
+    thread = None
+    opened = False
+    try:
+        if not out.open(tmp, spec):
+            raise OIIOError(f"{path}: could not write: {out.geterror()}")
+        opened = True
+        thread = threading.Thread(target=writer, name=f"write {path}")
+        thread.start()
+        rows = 0
+        for y0, y1, pixels in strips:
+            if failed:
+                break
+            if y0 != rows:
+                raise ValueError(f"strips must cover rows in order: {y0} after {rows}")
+            todo.put((y0, y1, pixels))
+            rows = y1
+        todo.put(None)
+        thread.join()
+        thread = None
+        if not failed and rows != spec.height:
+            failed.append(f"{rows} of {spec.height} rows computed")
+        closed = out.close()
+        opened = False
+        if failed or not closed:
+            why = failed[0] if failed else out.geterror()
+            raise OIIOError(f"{path}: could not write: {why}")
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        if thread is not None:
+            failed.append("stopped")
+            todo.put(None)
+            thread.join()
+        if opened:
+            out.close()
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise

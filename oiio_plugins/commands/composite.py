@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from .._options import CommandError
 from .._registry import command
-from .._runtime import start_zover
+from .._runtime import Image
 
 _SECTION = "Depth compositing"
 
@@ -47,19 +47,22 @@ def _zcomposite(op, *images):
     epsilon = op.options.get_float("epsilon", None)
     zeroisinf = op.options.get_bool("zeroisinf", False)
     supersample = op.options.get_int("supersample", None)
-    if len(images) > 1 and all(_plain(img) for img in images):
+    plain = filt in ("auto", "none") and not zeroisinf
+    if plain and len(images) > 1 and all(_plain(img) for img in images):
         from oiio_plugins.imagebufalgo import load_zcomposite
 
         # the files are read in the background while numpy and the core load
         for img in images:
             img.start_read()
-        # zover of the first two starts as soon as both are read
-        early = filt in ("auto", "none") and not zeroisinf
-        zover = start_zover(images[0], images[1]) if early else None
         load_zcomposite()
-        result = _zcomposite_bufs(images, filt, epsilon, zeroisinf, supersample, zover)
-        if result is not None:
-            return result
+        try:
+            source = _Strips(op, images, filt, epsilon, supersample)
+        except Exception:
+            for img in images:
+                img.buf  # noqa: B018 - a file that does not read says so first
+            raise
+        name = f"{op.name.lstrip('-')}({', '.join(i.name for i in images)})"
+        return Image(name=name, source=source, max_pixels=op.ctx.settings["maxpixels"])
     from oiio_plugins.imagebufalgo import zcomposite_images
 
     layers = [img.depth() for img in images]
@@ -88,23 +91,84 @@ def _plain(img) -> bool:
     return plain_depth_spec(img.header())
 
 
-def _zcomposite_bufs(images, filt, epsilon, zeroisinf, supersample, zover=None):
-    """The fold on ImageBufs (zover in C++ plus the fixed pixels), or None.
+class _Strips:
+    """The composite of plain images, computed when its pixels are wanted.
 
-    `zover`: a ``ZoverJob`` of the first two images, started early.
+    Written by ``-o`` strip by strip, each strip compressed while the next is
+    computed; computed whole for any other command. An error found in the
+    pixels (negative or all-NaN depth, a file that does not read) is this
+    command's, wherever it shows.
     """
-    from oiio_plugins.imagebufalgo import _fast_pair
 
-    result, name = images[0].buf, images[0].name
-    for img in images[1:]:
-        # folds from the first: ties go to the earliest layer
-        fast = _fast_pair(result, img.buf, filt, zeroisinf, names=(name, img.name))
-        if fast is None:
-            return None
-        result = fast(epsilon=epsilon, supersample=supersample, zover=zover)
-        zover = None
-        name = f"zcomposite({name}, {img.name})"
-    return result
+    def __init__(self, op, images, filt, epsilon, supersample):
+        from oiio_plugins.imagebufalgo import ZcompositeStrips
+
+        self.command = op.name
+        self.images = images
+        self.options = dict(filter=filt, epsilon=epsilon, supersample=supersample)
+        self._last = ZcompositeStrips(
+            self._fold,
+            lambda: images[-1].buf,
+            self._spec_of_fold(),
+            images[-1].header(),
+            **self.options,
+            names=(self._name(len(images) - 1), images[-1].name),
+        )
+        self.spec = self._last.spec
+
+    def _name(self, n):
+        name = self.images[0].name
+        for img in self.images[1:n]:
+            name = f"zcomposite({name}, {img.name})"
+        return name
+
+    def _spec_of_fold(self):
+        if len(self.images) == 2:
+            return self.images[0].header()
+        # the fold's header: the first image's, with the lights of the others
+        from oiio_plugins.imagebufalgo import ZcompositeStrips
+
+        spec = self.images[0].header()
+        for n, img in enumerate(self.images[1:-1], 1):
+            spec = ZcompositeStrips(
+                None, None, spec, img.header(), **self.options,
+                names=(self._name(n), img.name),
+            ).spec  # fmt: skip
+        return spec
+
+    def _fold(self):
+        """All images but the last, composited (folds from the first: ties go
+        to the earliest layer)."""
+        from oiio_plugins.imagebufalgo import zcomposite_bufs
+
+        result = self.images[0].buf
+        for n, img in enumerate(self.images[1:-1], 1):
+            result = zcomposite_bufs(
+                result, img.buf, **self.options, names=(self._name(n), img.name)
+            )
+        return result
+
+    def strips(self):
+        try:
+            yield from self._last.strips()
+        except Exception as exc:
+            error = exc
+            if isinstance(exc, ValueError) and "negative depth" in str(exc):
+                # reshadow.io names the file and the pixels: its message
+                try:
+                    for img in self.images:
+                        img.depth()
+                except Exception as named:
+                    error = named
+            error.reshadow_command = self.command
+            if error is exc:
+                raise
+            raise error from None
+
+    def to_buf(self):
+        from oiio_plugins.imagebufalgo import strips_to_buf
+
+        return strips_to_buf(self.spec, self.strips())
 
 
 @command(

@@ -48,7 +48,7 @@ def _write_formats(ctx, img: Image, requested: str | None):
     would quantize computed depth without the contract's zmin/zmax.
     """
     o = oiio()
-    names = list(img.buf.spec().channelnames)
+    names = list(img.header().channelnames)
     if requested:
         if requested not in _TYPES:
             raise CommandError(
@@ -92,11 +92,29 @@ def write_image(op, img: Image, path: str) -> None:
             zmax=opts.get_float("zmax", None),
         )
         return
-    buf = img.buf
     formats = _write_formats(op.ctx, img, requested)
+    source = img.pending
+    if source is not None and ext == ".exr" and _as_computed(formats, source.spec):
+        # a result still to be computed: each strip is compressed and written
+        # while the next one is computed
+        from reshadow.io import atomic_write_strips
+
+        atomic_write_strips(source.spec, source.strips(), path)
+        return
+    buf = img.buf
     if formats is not None:
         buf.set_write_format(formats)
     atomic_write(buf, path)
+
+
+def _as_computed(formats, spec) -> bool:
+    """True if writing with `formats` keeps every channel in the format of `spec`."""
+    if formats is None:
+        return True
+    have = list(spec.channelformats) or [spec.format] * spec.nchannels
+    return len(have) == len(formats) and all(
+        f.basetype == g.basetype for f, g in zip(formats, have, strict=True)
+    )
 
 
 @command(

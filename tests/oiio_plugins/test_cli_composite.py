@@ -302,3 +302,70 @@ def test_zcomposite_truncated_input_is_a_clear_error(pair, tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith(f"reshadow ERROR: -zcomposite : {bad}: cannot read: "), err
     assert not out.exists()
+
+
+def test_output_streams_the_composite_and_other_commands_compute_it(
+    tmp_path, write_image, camera, monkeypatch
+):
+    # -o writes the composite strip by strip as it is computed; a command
+    # that needs the pixels (here another composite) computes it whole: the
+    # files hold the same pixels as the core's fold
+    import reshadow.io as rio
+
+    streamed = []
+    real = rio.atomic_write_strips
+
+    def spy(spec, strips, path):
+        streamed.append(Path(path).name)
+        return real(spec, strips, path)
+
+    monkeypatch.setattr(rio, "atomic_write_strips", spy)
+    a, b = _crossing(tmp_path, write_image, camera)
+    near = np.full((camera.height, camera.width), 9.0, np.float32)
+    near[5:9] = 3.5  # crosses both layers
+    c = write_image(tmp_path / "g.exr", near, (0, 1, 0))
+    one, two, fold, three = (tmp_path / f"{n}.exr" for n in ("1", "2", "f", "3"))
+    assert main([a, b, "--zcomposite", "-o", str(one), "-o", str(two)]) == 0
+    assert main([a, b, "--zcomposite", c, "--zcomposite", "-o", str(fold)]) == 0
+    assert main([a, b, c, "--zcomposite:n=3", "-o", str(three)]) == 0
+    assert streamed == ["1.exr", "2.exr", "f.exr", "3.exr"]
+    A, B, C = (read_depth_image(p) for p in (a, b, c))
+    rgba, z = zcomposite(A.rgba, A.z, B.rgba, B.z, engine="numba")
+    np.testing.assert_array_equal(_bits(read_depth_image(one).rgba), _bits(rgba))
+    assert Path(one).read_bytes() == Path(two).read_bytes()
+    rgba, z = zcomposite(rgba, z, C.rgba, C.z, engine="numba")
+    for path in (fold, three):
+        got = read_depth_image(path)
+        np.testing.assert_array_equal(_bits(got.rgba), _bits(rgba))
+        np.testing.assert_array_equal(_bits(got.z), _bits(z))
+
+
+def test_output_of_another_type_computes_the_composite_whole(pair, tmp_path):
+    a, b = pair
+    full, half = tmp_path / "f.exr", tmp_path / "h.exr"
+    assert main([a, b, "--zcomposite", "-o", str(full)]) == 0
+    assert main([a, b, "--zcomposite", "-o:type=half", str(half)]) == 0
+    spec = oiio.ImageBuf(str(half)).spec()
+    assert [f.basetype for f in spec.channelformats][:4] == [oiio.HALF] * 4
+    np.testing.assert_allclose(
+        read_depth_image(half).rgba, read_depth_image(full).rgba, atol=1e-3
+    )
+    np.testing.assert_array_equal(read_depth_image(half).z, read_depth_image(full).z)
+
+
+def test_an_error_found_while_writing_is_the_composites(tmp_path, write_image, capsys):
+    # the all-NaN depth shows once every strip is computed: reported as the
+    # composite's, and the output is not written
+    a = write_image(tmp_path / "a.exr", np.full((24, 32), 2.0))
+    b = write_image(tmp_path / "b.exr", np.full((24, 32), 3.0), (0, 0, 1))
+    img = read_depth_image(b)
+    img.z[:] = np.nan
+    import reshadow.io as rio
+
+    rio.write_depth_image(img, b)
+    out = tmp_path / "c.exr"
+    assert main([a, b, "--zcomposite", "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"reshadow ERROR: -zcomposite : {b}"), err
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.exr", "b.exr"]

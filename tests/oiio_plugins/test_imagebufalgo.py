@@ -167,35 +167,13 @@ def _layer(path, camera, z, alpha, colour):
     return buf
 
 
-@pytest.mark.parametrize("h", [5, 37])
-def test_zover_job_is_zover(tmp_path, h):
-    w = 9
-    rng = np.random.default_rng(h)
-    cam = Camera.look_at((0, 0, 5), (0, 0, 0), fov=40, width=w, height=h)
-    za = rng.choice([1.0, 2.0, 3.0, np.inf, np.nan], (h, w))
-    zb = rng.choice([1.0, 2.0, 2.5, np.inf], (h, w))
-    alpha = rng.choice([0.0, 0.25, 1.0], (h, w)).astype(np.float32)
-    a = _layer(tmp_path / "a.exr", cam, za, alpha, (1, 0.5, 0))
-    b = _layer(tmp_path / "b.exr", cam, zb, alpha[::-1], (0, 0.2, 1))
-    job = iba.ZoverJob(a, b)
-    got = job.result(a, b)
-    want = oiio.ImageBufAlgo.zover(a, b)
-    assert not got.has_error
-    assert got.spec().serialize() == want.spec().serialize()  # A's header
-    np.testing.assert_array_equal(
-        got.get_pixels(oiio.FLOAT).view(np.uint32),
-        want.get_pixels(oiio.FLOAT).view(np.uint32),
-    )
-    assert job.result(b, a) is None  # another pair's: the caller computes its own
-
-
 @pytest.mark.parametrize(
     "kind", ["opaque", "above_one", "partial_late", "nan_late", "clear"]
 )
 def test_zcomposite_bufs_alpha_layouts_equal_the_core(tmp_path, monkeypatch, kind):
     # alpha planes are read only for layers not exactly opaque: every layout
-    # gives the core's pixels bit for bit (bands of 2 rows: several per image)
-    monkeypatch.setattr(iba, "_OIIO_SERIAL_PIXELS", 2 * 16 + 1)
+    # gives the core's pixels bit for bit (strips of 16 rows: two per image)
+    monkeypatch.setattr(iba, "_STRIP_ROWS", 16)
     h, w = 23, 16
     cam = Camera.look_at((0, 0, 5), (0, 0, 0), fov=40, width=w, height=h)
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
@@ -219,3 +197,64 @@ def test_zcomposite_bufs_alpha_layouts_equal_the_core(tmp_path, monkeypatch, kin
         px[..., :4].view(np.uint32), slow.rgba.view(np.uint32)
     )
     np.testing.assert_array_equal(px[..., 4].view(np.uint32), slow.z.view(np.uint32))
+
+
+def _raw_buf(px):
+    """A plain float RGBAZ ImageBuf holding `px` (H, W, 5) as it is."""
+    h, w = px.shape[:2]
+    spec = oiio.ImageSpec(w, h, 5, oiio.FLOAT)
+    spec.channelnames = ("R", "G", "B", "A", "Z")
+    spec.alpha_channel, spec.z_channel = 3, 4
+    buf = oiio.ImageBuf(spec)
+    assert buf.set_pixels(oiio.ROI.All, np.ascontiguousarray(px, np.float32))
+    return buf
+
+
+def _hard_layer(rng, h, w, depths):
+    """Random premultiplied RGBAZ with the cases the strips must get right:
+    ties, NaN and infinite depth, alpha 0, partial, 1, above 1, below 0 and
+    NaN, -0.0 and infinite colours."""
+    z = rng.choice(depths, (h, w))
+    smooth = 2.0 + 0.05 * np.add.outer(np.arange(h), 0.7 * np.arange(w))
+    z = np.where(rng.random((h, w)) < 0.5, smooth, z)  # crossings between layers
+    alpha = rng.choice([0.0, 0.0, 1.0, 1.0, 1.0, 0.3, 1.5, -0.5, np.nan], (h, w))
+    rgb = rng.random((h, w, 3)) * np.clip(np.nan_to_num(alpha), 0, 1)[..., None]
+    rgb[rng.random((h, w)) < 0.05] = -0.0
+    rgb[rng.random((h, w)) < 0.03] = np.inf
+    return np.dstack([rgb, alpha, z]).astype(np.float32)
+
+
+@pytest.mark.parametrize("filt", ["auto", "none"])
+@pytest.mark.parametrize("seed", range(6))
+def test_strips_equal_the_core_bit_for_bit_on_hard_layers(monkeypatch, filt, seed):
+    # strips of 16 rows on 7 to 61 rows: halos, short last strips, one strip
+    monkeypatch.setattr(iba, "_STRIP_ROWS", 16)
+    rng = np.random.default_rng(seed)
+    h, w = (7, 23, 40, 61, 16, 33)[seed], int(rng.integers(5, 30))
+    pa = _hard_layer(rng, h, w, [1.0, 2.0, 3.0, np.inf, np.nan])
+    pb = _hard_layer(rng, h, w, [1.0, 2.0, 2.5, np.inf])
+    a, b = _raw_buf(pa), _raw_buf(pb)
+    got = iba.zcomposite_bufs(a, b, filter=filt).get_pixels(oiio.FLOAT)
+    want = zcomposite(pa[..., :4], pa[..., 4], pb[..., :4], pb[..., 4], filter=filt)
+    np.testing.assert_array_equal(got[..., :4].view(np.uint32), want[0].view(np.uint32))
+    np.testing.assert_array_equal(got[..., 4].view(np.uint32), want[1].view(np.uint32))
+
+
+@pytest.mark.parametrize("engine", ["numba", "numpy", "sparse"])
+def test_a_hidden_layer_is_not_read(engine):
+    # behind an opaque pixel, a NaN or inf colour does not leak (0 * inf is
+    # NaN) and the front's -0.0 stays -0.0; OIIO's zover gives NaN and +0.0
+    a = np.array([[[-0.0, 0.5, 0.25, 1.0], [0.1, 0.2, 0.3, 1.0]]], np.float32)
+    b = np.array([[[np.inf, np.nan, 1.0, 1.0], [np.nan, np.inf, -np.inf, 1.0]]])
+    b = b.astype(np.float32)
+    za = np.array([[1.0, 5.0]], np.float32)
+    zb = np.array([[2.0, 3.0]], np.float32)
+    rgba, z = zcomposite(a, za, b, zb, filter="none", engine=engine)
+    np.testing.assert_array_equal(rgba[0, 0].view(np.uint32), a[0, 0].view(np.uint32))
+    np.testing.assert_array_equal(rgba[0, 1].view(np.uint32), b[0, 1].view(np.uint32))
+    np.testing.assert_array_equal(z, [[1.0, 3.0]])
+    buf = iba.zcomposite_bufs(
+        _raw_buf(np.dstack([a, za])), _raw_buf(np.dstack([b, zb])), filter="none"
+    )
+    px = buf.get_pixels(oiio.FLOAT)
+    np.testing.assert_array_equal(px[..., :4].view(np.uint32), rgba.view(np.uint32))
