@@ -409,8 +409,9 @@ class ZcompositeStrips:
                 return bands.colours(idx, w0, wy0)
 
             idx, rgba, z = zover_fixes(
-                *layers, colours, **self.options, sampling=self.sampling
-            )
+                *layers, colours, **self.options, sampling=self.sampling,
+                rows=(y0 - wy0, y1 - wy0),
+            )  # fmt: skip
             out = np.empty((y1 - y0, w, 5), np.float32)
             for k in range(k0, k1):
                 r0, r1 = k * t - y0, min((k + 1) * t, h) - y0
@@ -418,12 +419,10 @@ class ZcompositeStrips:
                 pa, pb = bands.get(k)
                 _winner(out[r0:r1], pa, pb, za[s0:s1], zb[s0:s1],
                         bands.opaque(k, 0) and bands.opaque(k, 1))  # fmt: skip
-            if idx.size:
-                r, c = np.divmod(idx, w)
-                r = r + (wy0 - y0)
-                keep = (r >= 0) & (r < y1 - y0)
-                out[r[keep], c[keep], :4] = rgba[keep]
-                out[r[keep], c[keep], 4] = z[keep]
+            if idx.size:  # the strip's own pixels: `rows` keeps the search to them
+                flat = idx - (y0 - wy0) * w
+                out.reshape(-1, 5)[flat, :4] = rgba
+                out.reshape(-1, 5)[flat, 4] = z
             bands.drop_below(k1 - 1)
             yield y0, y1, out
         for i in (0, 1):

@@ -1032,6 +1032,7 @@ def zover_fixes(
     sampling: Literal["center", "corner"] | None = None,
     depth_rule: Literal["min", "point"] = "min",
     supersample: int | None = None,
+    rows: tuple[int, int] | None = None,
 ):
     """The pixels where OIIO's ``zover`` differs from :func:`zcomposite`, fixed.
 
@@ -1056,6 +1057,9 @@ def zover_fixes(
     filter : {'auto', 'none'}
     epsilon, sampling, depth_rule, supersample
         As for :func:`zcomposite`.
+    rows : (int, int), optional
+        Only the pixels of rows ``rows[0]:rows[1]`` (the others are their
+        neighbours: a strip of a larger image with its halo); default all.
 
     Returns
     -------
@@ -1092,6 +1096,9 @@ def zover_fixes(
     for name, n in (("a_z", neg[0]), ("b_z", neg[1])):
         if n:
             raise ValueError(f"`{name}` has {n} pixel(s) with negative depth")
+    if rows is not None:
+        w = za.shape[1]
+        idx = idx[(idx >= rows[0] * w) & (idx < rows[1] * w)]
     count("composite_pixels", za.size)
     count("composite_exact_pixels", idx.size)
     if idx.size == 0:
