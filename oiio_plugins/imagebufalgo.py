@@ -565,18 +565,22 @@ class _Bands:
             del self._rows[key]
 
     def colours(self, idx, w0, wy0):
-        """RGBA of both images at flat indices `idx` of rows from ``wy0``."""
+        """RGBA of both images at sorted flat indices `idx` of rows from ``wy0``."""
         import numpy as np
 
         r, c = np.divmod(idx, self.w)
         r = r + wy0
         k = r // self.t
         out = np.empty((2, idx.size, 4), np.float32)
-        for kk in np.unique(k).tolist():
-            sel = np.flatnonzero(k == kk)
-            rr = r[sel] - kk * self.t
+        # `idx` is sorted: each tile row's pixels are one run (np.unique would
+        # import numpy.ma, ~10 ms of a command's start-up)
+        starts = np.flatnonzero(np.diff(k)) + 1
+        bounds = [0, *starts.tolist(), idx.size]
+        for i0, i1 in zip(bounds[:-1], bounds[1:], strict=True):
+            kk = int(k[i0])
+            rr, cc = r[i0:i1] - kk * self.t, c[i0:i1]
             for i, band in enumerate(self.get(kk)):
-                out[i, sel] = band[rr, c[sel], :4]
+                out[i, i0:i1] = band[rr, cc, :4]
         return out[0], out[1]
 
 

@@ -102,21 +102,23 @@ otherwise, until the pixels composited without numba in the process reach
 :data:`AUTO_SPARSE_PIXELS` (numba's start-up then pays for itself: a ski
 rental, never more than twice the better choice); the neighbour-counting
 filters ('corner', 'center') have no sparse form and take numba.
-:func:`zover_fixes` is the same selection for a caller that runs OIIO's
-``zover`` in C++ and patches the few pixels.
+:func:`zover_fixes` is the same selection for a caller that assembles the
+point test's result itself (the nearer layer's pixel, copied) and patches the
+few pixels.
 
 Differences from OIIO's ``zover``: NaN depth is "no depth" on either side
 (``zover`` compares NaN as false, so a NaN depth loses when it comes first and
 wins when it comes second); output depth is the nearest depth of the layers
 that cover the pixel (alpha > 0), or the nearer of the two when neither does
 (``zover`` then returns the second image's); no-depth output is +inf, or 0
-when `zeroisinf` (as ``zover`` leaves it).
+when `zeroisinf` (as ``zover`` leaves it); a layer of weight 0 (behind an
+opaque pixel) is not read, so a NaN or inf colour there does not leak and a
+-0.0 of the front stays -0.0 (``zover`` computes ``front + 0 * back``).
 """
 
 from __future__ import annotations
 
 import importlib.util
-import logging
 import sys
 from collections.abc import Sequence
 from typing import Literal
@@ -131,6 +133,7 @@ from ._constants import (
     TIE_RTOL,
 )
 from ._instrument import count
+from ._log import debug
 from ._validation import float_type, validate_method
 
 __all__ = [
@@ -159,7 +162,6 @@ __all__ = [
     "zover_fixes",
 ]
 
-log = logging.getLogger(__name__)
 
 # ---------------------------------------------------------------------------
 # Porter–Duff
@@ -1036,14 +1038,18 @@ def zover_fixes(
 ):
     """The pixels where OIIO's ``zover`` differs from :func:`zcomposite`, fixed.
 
-    ``ImageBufAlgo.zover`` is the point test in float32 (the first image wins
-    where its depth is smaller or equal): it equals ``zcomposite`` bit for bit
-    except near crossings ('auto' blends there), at near-ties, NaN depths,
-    partly covered pixels (its float32 mix rounds twice) and where neither
-    layer covers the pixel (it keeps the farther depth). This finds those
-    pixels from the alpha and depth planes alone and computes their values,
-    so that a caller holding the images in OpenImageIO can run ``zover`` in
-    C++ and patch a few pixels (``oiio_plugins.imagebufalgo`` does).
+    The point test (the first image wins where its depth is smaller or
+    equal; the winner's pixel, plus the other's where the winner covers
+    nothing) equals ``zcomposite`` bit for bit except near crossings ('auto'
+    blends there), at near-ties, NaN depths, partly covered pixels (a float32
+    mix rounds twice) and where neither layer covers the pixel (``zover``
+    keeps the farther depth). This finds those pixels from the alpha and
+    depth planes alone and computes their values, so that a caller holding
+    the images in OpenImageIO can copy the winners and patch a few pixels
+    (``oiio_plugins.imagebufalgo`` does, strip by strip). ``ImageBufAlgo.zover``
+    is that point test too, except that it reads the hidden layer behind an
+    opaque pixel (``front + 0 * back``: a NaN or inf there comes out NaN, a
+    -0.0 of the front as +0.0), which ``zcomposite`` leaves out.
 
     Parameters
     ----------
@@ -1142,7 +1148,13 @@ def _run(
     if engine == "sparse" and mode in (1, 2):
         engine = "numpy"  # the neighbour-counting filters have no sparse form
     count("composite_pixels", shape[0] * shape[1])
-    log.debug("zcomposite: filter %s, engine %s, %dx%d", filter, engine, *shape[::-1])
+    debug(
+        __name__,
+        "zcomposite: filter %s, engine %s, %dx%d",
+        filter,
+        engine,
+        *shape[::-1],
+    )
 
     if engine == "numpy":
         _state["uncompiled_pixels"] += shape[0] * shape[1]

@@ -23,9 +23,7 @@ from __future__ import annotations
 
 import copy as _copy
 import json
-import logging
 import os
-import tempfile
 import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -33,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ._constants import MAX_PIXELS_DEFAULT
+from ._log import debug
 from .camera import Camera
 from .lights import Light, LightError, lights_from_json, lights_to_json
 
@@ -52,7 +51,6 @@ __all__ = [
     "dequantize_depth",
 ]
 
-log = logging.getLogger(__name__)
 
 #: Channel names accepted as depth, in order of preference (OIIO's z_channel).
 Z_NAMES = ("Z", "depth.Z", "depth")
@@ -242,10 +240,7 @@ def atomic_write(buf, path, *, fileformat: str = "") -> None:
         # OIIO stamps the wall-clock time on a header without one: an empty
         # stamp keeps outputs bit-identical between runs and machines
         buf.specmod().attribute("DateTime", "")
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.stem}.", suffix=path.suffix or ".exr", dir=directory
-    )
-    os.close(fd)
+    tmp = _temporary_file(directory, path)
     try:
         ok = buf.write(tmp, fileformat=fileformat or path.suffix.lstrip("."))
         if not ok or buf.has_error:
@@ -287,10 +282,7 @@ def atomic_write_strips(spec, strips, path) -> None:
     spec = oiio.ImageSpec(spec)
     if spec.getattribute("DateTime") is None:
         spec.attribute("DateTime", "")  # as atomic_write: reproducible files
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.stem}.", suffix=path.suffix or ".exr", dir=directory
-    )
-    os.close(fd)
+    tmp = _temporary_file(directory, path)
     out = oiio.ImageOutput.create(tmp)
     if out is None:
         os.unlink(tmp)
@@ -342,6 +334,24 @@ def atomic_write_strips(spec, strips, path) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def _temporary_file(directory: Path, path: Path) -> str:
+    """A new empty file beside `path`, as ``tempfile.mkstemp`` makes one (a
+    random name, created exclusively, mode 0o600), without importing
+    tempfile: a few milliseconds of every command's start-up."""
+    flags = os.O_RDWR | os.O_CREAT | os.O_EXCL
+    flags |= getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    suffix = path.suffix or ".exr"
+    for _ in range(100):
+        name = os.path.join(directory, f".{path.stem}.{os.urandom(6).hex()}{suffix}")
+        try:
+            fd = os.open(name, flags, 0o600)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return name
+    raise FileExistsError(f"{directory}: no free temporary file name")
 
 
 def _umask() -> int:
@@ -754,7 +764,7 @@ def _set_attr(spec, name, type_str, value):
     try:
         spec.attribute(name, oiio.TypeDesc(type_str), value)
     except (TypeError, ValueError, RuntimeError):
-        log.debug("attribute %s (%s) not carried", name, type_str)
+        debug(__name__, "attribute %s (%s) not carried", name, type_str)
 
 
 def _contract_attrs(img: DepthImage, extra: dict) -> dict:

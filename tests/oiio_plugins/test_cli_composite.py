@@ -265,20 +265,24 @@ def test_supersample_modifier_changes_the_crossing(tmp_path, write_image, camera
 
 
 def test_zcomposite_starts_without_numba(tmp_path, write_image, camera):
+    # a single command pays for every module it imports: none of these, which
+    # it does not need (numpy.ma came with np.unique, ~10 ms; logging and
+    # tempfile a few ms each), unless the interpreter's start-up loaded them
     import os
     import sys
 
     a, b = _crossing(tmp_path, write_image, camera)
+    unneeded = ("numba", "scipy", "numpy.ma", "logging", "tempfile")
     code = (
-        "import sys; from oiio_plugins.cli import main; "
+        "import sys; before = set(sys.modules); from oiio_plugins.cli import main; "
         f"rc = main([{a!r}, {b!r}, '--zcomposite', '-o', {str(tmp_path / 'c.exr')!r}]);"
-        " print(rc, 'numba' in sys.modules, 'scipy' in sys.modules)"
+        f" print(rc, sorted(m for m in {unneeded!r} if m in set(sys.modules) - before))"
     )
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, env=env
     )
-    assert out.stdout.split() == ["0", "False", "False"], out.stderr
+    assert out.stdout.strip() == "0 []", out.stderr
 
 
 def test_zcomposite_negative_depth_names_the_file(tmp_path, write_image, capsys):
