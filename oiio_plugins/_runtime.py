@@ -312,6 +312,9 @@ class Context:
         }
         #: The first image read: its per-channel formats are the default output.
         self.first_input: Image | None = None
+        #: The steps after the one running (a command may defer its work to
+        #: an output that follows it).
+        self.later_steps: list = []
         self.rc = 0
 
     @property

@@ -411,6 +411,7 @@ def run_steps(ctx: Context, steps: list[Step]) -> int:
             ):
                 pending = step  # postponed until its inputs are read
                 continue
+            ctx.later_steps = steps[index + 1 :]
             run(step)
             if pending is not None and len(ctx.stack) >= _ninputs(pending):
                 current, pending = pending, None

@@ -475,7 +475,10 @@ def _winner(out, pa, pb, za, zb, opaque):
         (b_bare & b_front, pa, a_bare, za),
     ):
         if bare.any():
-            np.add(out[..., :4], back[..., :4], out=out[..., :4], where=bare[..., None])
+            with np.errstate(invalid="ignore", over="ignore"):  # as the kernel
+                np.add(
+                    out[..., :4], back[..., :4], out=out[..., :4], where=bare[..., None]
+                )
             np.copyto(out[..., 4], z, where=bare & ~back_bare)
 
 

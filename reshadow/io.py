@@ -290,14 +290,24 @@ def atomic_write_strips(spec, strips, path) -> None:
     # two strips in flight at most: the one being written, the next one ready
     todo: queue.Queue = queue.Queue(maxsize=1)
     failed: list[str] = []
+    written = [0]  # rows in the file
 
     def writer():
+        # takes every item to the end (None), so that a put never blocks
         while (item := todo.get()) is not None:
-            if not failed and not out.write_scanlines(item[0], item[1], 0, item[2]):
-                failed.append(out.geterror() or "write failed")
+            if failed:
+                continue
+            try:
+                if out.write_scanlines(item[0], item[1], 0, item[2]):
+                    written[0] = item[1]
+                else:
+                    failed.append(out.geterror() or "write failed")
+            except BaseException as exc:  # noqa: BLE001 - reported by the caller
+                failed.append(f"{type(exc).__name__}: {exc}")
 
     thread = None
     opened = False
+    it = iter(strips)
     try:
         if not out.open(tmp, spec):
             raise OIIOError(f"{path}: could not write: {out.geterror()}")
@@ -305,7 +315,7 @@ def atomic_write_strips(spec, strips, path) -> None:
         thread = threading.Thread(target=writer, name=f"write {path}")
         thread.start()
         rows = 0
-        for y0, y1, pixels in strips:
+        for y0, y1, pixels in it:
             if failed:
                 break
             if y0 != rows:
@@ -315,8 +325,8 @@ def atomic_write_strips(spec, strips, path) -> None:
         todo.put(None)
         thread.join()
         thread = None
-        if not failed and rows != spec.height:
-            failed.append(f"{rows} of {spec.height} rows computed")
+        if not failed and written[0] != spec.height:
+            failed.append(f"{written[0]} of {spec.height} rows written")
         closed = out.close()
         opened = False
         if failed or not closed:
@@ -334,6 +344,10 @@ def atomic_write_strips(spec, strips, path) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+    finally:
+        close = getattr(it, "close", None)
+        if close is not None:
+            close()  # a generator stopped early frees what it holds now
 
 
 def _temporary_file(directory: Path, path: Path) -> str:

@@ -61,6 +61,10 @@ def _zcomposite(op, *images):
             for img in images:
                 img.buf  # noqa: B018 - a file that does not read says so first
             raise
+        if not _written_next(op.ctx):
+            # computed now: its errors are this command's, here, and the stack
+            # keeps its inputs on an error as for any other command
+            return source.to_buf()
         name = f"{op.name.lstrip('-')}({', '.join(i.name for i in images)})"
         return Image(name=name, source=source, max_pixels=op.ctx.settings["maxpixels"])
     from oiio_plugins.imagebufalgo import zcomposite_images
@@ -80,6 +84,22 @@ def _zcomposite(op, *images):
     if len(layers) == 1:
         result = result.copy()
     return result
+
+
+def _written_next(ctx) -> bool:
+    """True if the one step left is an output of the top image (``-o``).
+
+    Only then is the composite left to be computed as it is written, strip
+    by strip: nothing else can see it first, and an error found in its pixels
+    still fails the run (reported as this command's) with no file written.
+    """
+    later = ctx.later_steps
+    return (
+        not ctx.settings["no_error_exit"]  # which goes on with the inputs
+        and len(later) == 1
+        and later[0].command is not None
+        and later[0].command.display == "-o"
+    )
 
 
 def _plain(img) -> bool:

@@ -311,9 +311,9 @@ def test_zcomposite_truncated_input_is_a_clear_error(pair, tmp_path, capsys):
 def test_output_streams_the_composite_and_other_commands_compute_it(
     tmp_path, write_image, camera, monkeypatch
 ):
-    # -o writes the composite strip by strip as it is computed; a command
-    # that needs the pixels (here another composite) computes it whole: the
-    # files hold the same pixels as the core's fold
+    # the last -o writes the composite strip by strip as it is computed;
+    # anywhere else it is computed whole: the files hold the same pixels as
+    # the core's fold, and the streamed file is the same file
     import reshadow.io as rio
 
     streamed = []
@@ -329,10 +329,13 @@ def test_output_streams_the_composite_and_other_commands_compute_it(
     near[5:9] = 3.5  # crosses both layers
     c = write_image(tmp_path / "g.exr", near, (0, 1, 0))
     one, two, fold, three = (tmp_path / f"{n}.exr" for n in ("1", "2", "f", "3"))
-    assert main([a, b, "--zcomposite", "-o", str(one), "-o", str(two)]) == 0
+    assert main([a, b, "--zcomposite", "-o", str(one)]) == 0
+    assert (
+        main([a, b, "--zcomposite", "-o", str(tmp_path / "x.exr"), "-o", str(two)]) == 0
+    )
     assert main([a, b, "--zcomposite", c, "--zcomposite", "-o", str(fold)]) == 0
     assert main([a, b, c, "--zcomposite:n=3", "-o", str(three)]) == 0
-    assert streamed == ["1.exr", "2.exr", "f.exr", "3.exr"]
+    assert streamed == ["1.exr", "f.exr", "3.exr"]
     A, B, C = (read_depth_image(p) for p in (a, b, c))
     rgba, z = zcomposite(A.rgba, A.z, B.rgba, B.z, engine="numba")
     np.testing.assert_array_equal(_bits(read_depth_image(one).rgba), _bits(rgba))
@@ -373,3 +376,38 @@ def test_an_error_found_while_writing_is_the_composites(tmp_path, write_image, c
     assert err.startswith(f"reshadow ERROR: -zcomposite : {b}"), err
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.exr", "b.exr"]
+
+
+@pytest.mark.parametrize(
+    "after", [[], ["--pop"], ["--info"], ["-o", "x.exr", "-o", "y.exr"]]
+)
+def test_an_error_in_the_pixels_fails_whatever_follows(
+    tmp_path, write_image, after, capsys
+):
+    # negative depth is found in the pixels: computed at once unless only an
+    # output follows, so the run fails and nothing is written in every case
+    z = np.full((24, 32), 2.0, np.float32)
+    z[3, 4] = -1.0
+    a = write_image(tmp_path / "a.exr", np.full((24, 32), 3.0))
+    neg = write_image(tmp_path / "neg.exr", z, (0, 0, 1))
+    args = [a, neg, "--zcomposite"] + [
+        str(tmp_path / x) if x.endswith(".exr") else x for x in after
+    ]
+    assert main(args) == 1
+    err = capsys.readouterr().err
+    assert f"reshadow ERROR: -zcomposite : {neg}: 1 pixel(s) have negative depth" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.exr", "neg.exr"]
+
+
+def test_no_error_exit_goes_on_with_the_composites_inputs(
+    tmp_path, write_image, capsys
+):
+    # as for any command: the failed composite's inputs stay on the stack
+    z = np.full((24, 32), 2.0, np.float32)
+    z[3, 4] = -1.0
+    a = write_image(tmp_path / "a.exr", np.full((24, 32), 3.0))
+    neg = write_image(tmp_path / "neg.exr", z, (0, 0, 1))
+    out = tmp_path / "top.exr"
+    assert main(["--no-error-exit", a, neg, "--zcomposite", "-o", str(out)]) == 1
+    assert capsys.readouterr().err.count("reshadow ERROR:") == 1
+    np.testing.assert_array_equal(read_pixels(out), read_pixels(neg))

@@ -213,7 +213,7 @@ def _raw_buf(px):
 def _hard_layer(rng, h, w, depths):
     """Random premultiplied RGBAZ with the cases the strips must get right:
     ties, NaN and infinite depth, alpha 0, partial, 1, above 1, below 0 and
-    NaN, -0.0 and infinite colours."""
+    NaN, -0.0 and +-inf colours."""
     z = rng.choice(depths, (h, w))
     smooth = 2.0 + 0.05 * np.add.outer(np.arange(h), 0.7 * np.arange(w))
     z = np.where(rng.random((h, w)) < 0.5, smooth, z)  # crossings between layers
@@ -221,6 +221,7 @@ def _hard_layer(rng, h, w, depths):
     rgb = rng.random((h, w, 3)) * np.clip(np.nan_to_num(alpha), 0, 1)[..., None]
     rgb[rng.random((h, w)) < 0.05] = -0.0
     rgb[rng.random((h, w)) < 0.03] = np.inf
+    rgb[rng.random((h, w)) < 0.03] = -np.inf  # inf + -inf: NaN, with no warning
     return np.dstack([rgb, alpha, z]).astype(np.float32)
 
 
