@@ -625,15 +625,34 @@ def _tile_reduce(x, op, t=_TILE):
     return out
 
 
-def _dilate_tiles(x):
-    """Maximum over each tile and its 8 neighbours (NaN propagates)."""
-    p = np.pad(x, 1, mode="edge")
-    h, w = x.shape
-    out = p[1:-1, 1:-1].copy()
-    for i in range(3):
-        for j in range(3):
-            np.maximum(out, p[i : i + h, j : j + w], out=out)
-    return out
+def _slope_bound(z, span, t=_TILE):
+    """Per t x t tile of the plane `z`: ``max(span, H) + max(span, V)``, a bound
+    on the larger horizontal plus the larger vertical neighbour difference
+    of any of its pixels. `span` is the tile's range (a difference within the
+    tile); H and V are the largest steps across its left or right, top or
+    bottom edge (0 at the image's border, as the kernel clamps there). NaN
+    propagates."""
+    h, w = z.shape
+    ny, nx = span.shape
+    steps = []
+    for axis, n, m in ((1, w, nx), (0, h, ny)):
+        edge = np.zeros((ny, nx + 1) if axis == 1 else (ny + 1, nx), span.dtype)
+        at = np.arange(t, n, t)  # the first row (column) of each tile but the first
+        if at.size:
+            with np.errstate(invalid="ignore", over="ignore"):
+                d = np.abs(np.take(z, at, axis=axis) - np.take(z, at - 1, axis=axis))
+            # the largest step along each edge: over the tile's rows (columns)
+            d = np.maximum.reduceat(
+                d, np.arange(0, d.shape[1 - axis], t), axis=1 - axis
+            )
+            if axis == 1:
+                edge[:, 1:m] = d
+            else:
+                edge[1:m] = d
+        # a tile's two edges across this axis
+        lo, hi = (edge[:, :-1], edge[:, 1:]) if axis == 1 else (edge[:-1], edge[1:])
+        steps.append(np.maximum(np.maximum(lo, hi), span))
+    return steps[0] + steps[1]
 
 
 def _min(x):
@@ -709,10 +728,13 @@ def _candidates(aa, za, ab, zb, mode, rtol, atol, margin, zeroisinf,
         tol = np.maximum(atol, rtol * np.maximum(a_max, b_max))
         if mode == 3:
             # the kernel's skip test: |zA - zB| > tol + margin * s, with s the sum
-            # of the 8 raw neighbour differences, each at most the range of its
-            # layer over the tile and its neighbours
-            spread = _dilate_tiles(a_max - a_min) + _dilate_tiles(b_max - b_min)
-            bound = tol + (4.0 * margin) * spread
+            # of the 8 raw neighbour differences, 2 horizontal and 2 vertical per
+            # layer: each at most the layer's range over the tile, or across
+            # the tile's edge its largest step there (a step between two tiles
+            # that are flat each is in neither range)
+            bound = tol + (2.0 * margin) * (
+                _slope_bound(za, a_max - a_min) + _slope_bound(zb, b_max - b_min)
+            )
         else:
             bound = tol  # the point test: only ties matter
         # a tile without a pixel where both layers have depth has no crossing

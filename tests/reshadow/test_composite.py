@@ -833,3 +833,45 @@ def test_auto_does_not_import_numba_for_one_frame():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.stdout.strip() == "False", out.stderr
+
+
+def _kernel_refines(za, zb, margin, rtol=TIE_RTOL, atol=TIE_ATOL):
+    """Pixels the 'auto' kernel refines (its `near` test), by brute force:
+    opaque layers, neighbours clamped at the border, in float64."""
+    a = za.astype(np.float64)
+    b = zb.astype(np.float64)
+
+    def s(z):
+        p = np.pad(z, 1, mode="edge")
+        c = p[1:-1, 1:-1]
+        return (
+            np.abs(p[1:-1, 2:] - c) + np.abs(c - p[1:-1, :-2])
+            + np.abs(p[2:, 1:-1] - c) + np.abs(c - p[:-2, 1:-1])
+        )  # fmt: skip
+
+    tol = np.maximum(atol, rtol * np.maximum(a, b))
+    near = ~(np.abs(a - b) > tol + margin * (s(a) + s(b)))
+    return near & np.isfinite(a) & np.isfinite(b)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_candidates_keep_every_pixel_the_kernel_refines_at_steps_on_tile_edges(seed):
+    # a depth step between two tiles that are flat each lies in neither
+    # tile's range: the culling must still keep the pixels beside it, whose
+    # neighbour difference across the edge makes the kernel refine them
+    rng = np.random.default_rng(seed)
+    h, w = 40, 48
+    t = C._TILE
+    zb = np.full((h, w), 5.5, np.float32)
+    zb[: t * int(rng.integers(1, 4))] = 4.0  # a step on a tile row edge
+    zb[:, : t * int(rng.integers(1, 5))] += 0.7  # and one on a tile column edge
+    yy, xx = np.mgrid[0:h, 0:w]
+    za = (6.4 + 0.001 * rng.standard_normal() * xx + 0.0005 * yy).astype(np.float32)
+    one = np.ones((h, w), np.float32)
+    margin = C.MIN_DEPTH_OFFSET + 0.5
+    idx, _ = C._candidates(one, za, one, zb, 3, TIE_RTOL, TIE_ATOL, margin, False)
+    kept = np.zeros(h * w, bool)
+    kept[idx] = True
+    want = _kernel_refines(za, zb, margin).ravel()
+    assert want.any()
+    assert not (want & ~kept).any(), np.flatnonzero(want & ~kept)[:10]
