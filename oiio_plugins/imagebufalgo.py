@@ -464,27 +464,40 @@ def _winner(out, pa, pb, za, zb, opaque):
     _select(out, pa, pb, b_front)
     if opaque:
         return
-    alpha_a, alpha_b = pa[..., 3], pb[..., 3]
     with np.errstate(invalid="ignore"):
-        a_bare = ~(alpha_a > 0)
-        b_bare = ~(alpha_b > 0)
+        a_bare = ~(pa[..., 3] > 0)
+        b_bare = ~(pb[..., 3] > 0)
     # a nearer layer that covers nothing lets the farther one through whole:
     # colour A + B (one rounding, as the core's), depth the covering layer's
-    for bare, back, back_bare, z in (
-        (a_bare & ~b_front, pb, b_bare, zb),
-        (b_bare & b_front, pa, a_bare, za),
+    for bare, front_z, back, back_bare, back_z in (
+        (a_bare & ~b_front, za, pb, b_bare, zb),
+        (b_bare & b_front, zb, pa, a_bare, za),
     ):
-        if bare.any():
-            with np.errstate(invalid="ignore", over="ignore"):  # as the kernel
-                np.add(
-                    out[..., :4], back[..., :4], out=out[..., :4], where=bare[..., None]
-                )
-            np.copyto(out[..., 4], z, where=bare & ~back_bare)
+        if not bare.any():
+            continue
+        with np.errstate(invalid="ignore", over="ignore"):  # as the kernel
+            _add(out, back, bare)  # whole pixels: the depth is set below
+        np.copyto(out[..., 4], front_z, where=bare)
+        np.copyto(out[..., 4], back_z, where=bare & ~back_bare)
 
 
-#: Most runs of B's pixels in a band copied run by run; past it one masked
-#: copy is faster (a mask that changes at every few pixels).
+#: Most runs of pixels in a band copied (added) run by run; past it a masked
+#: operation is faster (a mask that changes at every few pixels).
 _MAX_RUNS = 256
+
+
+def _runs(mask):
+    """(start, stop) of the runs of True in `mask` (row-major), or None when
+    there are more than ``_MAX_RUNS``."""
+    import numpy as np
+
+    flat = mask.reshape(-1)
+    edges = np.flatnonzero(flat[1:] != flat[:-1]) + 1
+    if edges.size > 2 * _MAX_RUNS:
+        return None
+    bounds = [0, *edges.tolist(), flat.size]
+    first = 0 if flat[0] else 1
+    return list(zip(bounds[first:-1:2], bounds[first + 1 :: 2], strict=True))
 
 
 def _select(out, pa, pb, take_b):
@@ -493,24 +506,33 @@ def _select(out, pa, pb, take_b):
     several times faster than a masked copy, whose mask broadcasts over C."""
     import numpy as np
 
-    if not take_b.any():
-        np.copyto(out, pa)
+    np.copyto(out, pb if take_b.all() else pa)
+    if not take_b.any() or take_b.all():
         return
-    if take_b.all():
-        np.copyto(out, pb)
-        return
-    flat = take_b.reshape(-1)
-    edges = np.flatnonzero(flat[1:] != flat[:-1]) + 1
-    if edges.size > 2 * _MAX_RUNS:
-        np.copyto(out, pa)
+    runs = _runs(take_b)
+    if runs is None:
         np.copyto(out, pb, where=take_b[..., None])
         return
     n = out.shape[-1]
     o, b = out.reshape(-1, n), pb.reshape(-1, n)
-    np.copyto(out, pa)
-    bounds = np.r_[0, edges, flat.size].tolist()
-    for i in range(0 if flat[0] else 1, len(bounds) - 1, 2):
-        o[bounds[i] : bounds[i + 1]] = b[bounds[i] : bounds[i + 1]]
+    for i, j in runs:
+        o[i:j] = b[i:j]
+
+
+def _add(out, other, mask):
+    """``out[mask] += other[mask]`` over whole pixels, run by run (as
+    :func:`_select`)."""
+    import numpy as np
+
+    n = out.shape[-1]
+    o, b = out.reshape(-1, n), other.reshape(-1, n)
+    runs = _runs(mask)
+    if runs is None:
+        idx = np.flatnonzero(mask)
+        o[idx] += b[idx]
+        return
+    for i, j in runs:
+        o[i:j] += b[i:j]
 
 
 class _Bands:

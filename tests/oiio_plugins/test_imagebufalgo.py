@@ -226,12 +226,14 @@ def _hard_layer(rng, h, w, depths):
 
 
 @pytest.mark.parametrize("filt", ["auto", "none"])
-@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("seed", range(8))
 def test_strips_equal_the_core_bit_for_bit_on_hard_layers(monkeypatch, filt, seed):
-    # strips of 16 rows on 7 to 61 rows: halos, short last strips, one strip
+    # strips of 16 rows on 7 to 61 rows: halos, short last strips, one strip;
+    # 300 columns: masks with more runs than are copied run by run
     monkeypatch.setattr(iba, "_STRIP_ROWS", 16)
     rng = np.random.default_rng(seed)
-    h, w = (7, 23, 40, 61, 16, 33)[seed], int(rng.integers(5, 30))
+    h = (7, 23, 40, 61, 16, 33, 24, 9)[seed]
+    w = 300 if seed >= 6 else int(rng.integers(5, 30))
     pa = _hard_layer(rng, h, w, [1.0, 2.0, 3.0, np.inf, np.nan])
     pb = _hard_layer(rng, h, w, [1.0, 2.0, 2.5, np.inf])
     a, b = _raw_buf(pa), _raw_buf(pb)
