@@ -625,6 +625,28 @@ def _tile_reduce(x, op, t=_TILE):
     return out
 
 
+def _block_max(x, t, axis):
+    """Maximum over consecutive blocks of `t` along `axis` of a 2-D array (the
+    last block may be shorter; NaN propagates). One maximum per offset within
+    the block, over strided views: several times faster than ``reduceat``."""
+    n = x.shape[axis]
+    nb = -(-n // t)
+    if nb * t != n:
+        pad = [(0, 0), (0, 0)]
+        pad[axis] = (0, nb * t - n)
+        x = np.pad(x, pad, constant_values=-np.inf)
+
+    def part(k):
+        index = [slice(None), slice(None)]
+        index[axis] = slice(k, None, t)
+        return x[tuple(index)]
+
+    out = part(0).copy()
+    for k in range(1, t):
+        np.maximum(out, part(k), out=out)
+    return out
+
+
 def _slope_bound(z, span, t=_TILE):
     """Per t x t tile of the plane `z`: ``max(span, H) + max(span, V)``, a bound
     on the larger horizontal plus the larger vertical neighbour difference
@@ -642,9 +664,7 @@ def _slope_bound(z, span, t=_TILE):
             with np.errstate(invalid="ignore", over="ignore"):
                 d = np.abs(np.take(z, at, axis=axis) - np.take(z, at - 1, axis=axis))
             # the largest step along each edge: over the tile's rows (columns)
-            d = np.maximum.reduceat(
-                d, np.arange(0, d.shape[1 - axis], t), axis=1 - axis
-            )
+            d = _block_max(d, t, 1 - axis)
             if axis == 1:
                 edge[:, 1:m] = d
             else:
