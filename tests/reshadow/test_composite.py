@@ -875,3 +875,12 @@ def test_candidates_keep_every_pixel_the_kernel_refines_at_steps_on_tile_edges(s
     want = _kernel_refines(za, zb, margin).ravel()
     assert want.any()
     assert not (want & ~kept).any(), np.flatnonzero(want & ~kept)[:10]
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (5, 17), (16, 8), (3, 1), (9, 23)])
+@pytest.mark.parametrize("axis", [0, 1])
+def test_block_max_is_reduceat(shape, axis):
+    x = np.random.default_rng(sum(shape)).random(shape).astype(np.float32)
+    x[0, -1] = np.nan  # propagates
+    want = np.maximum.reduceat(x, np.arange(0, shape[axis], C._TILE), axis=axis)
+    np.testing.assert_array_equal(C._block_max(x, C._TILE, axis), want)
