@@ -1,9 +1,13 @@
 """Whole-command timings of the reshadow CLI against oiiotool, same files, same run.
 
     PYTHONPATH=. python examples/bench_cli.py [--size 1920x1080] [--repeat 5]
+        [--scene bump|boxes]
 
 Times, as separate processes (start-up, reading, compositing and writing
-included), on the same two 1080p RGBA+Z EXR files:
+included), on the same two 1080p RGBA+Z EXR files (``bump``: two opaque
+layers, a tilted plane and a plane with a bump; ``boxes``: the two
+antialiased rounded boxes of ``bench_composite.py``, tilted planes that
+cross, each covering part of the image):
 
 * ``reshadow A.exr B.exr --zcomposite -o C.exr`` (antialiased, filter=auto)
 * ``reshadow A.exr B.exr --zcomposite:filter=none -o C.exr`` (point test)
@@ -38,9 +42,21 @@ from reshadow.io import DepthImage, write_depth_image
 REPO = Path(__file__).resolve().parents[1]
 
 
-def make_inputs(directory: Path, width: int, height: int) -> tuple[str, str]:
-    """Two views of the same camera: a tilted plane and a sphere-ish bump."""
+def make_inputs(
+    directory: Path, width: int, height: int, scene: str = "bump"
+) -> tuple[str, str]:
+    """Two views of the same camera: a tilted plane and a sphere-ish bump, or
+    bench_composite's two boxes."""
     cam = Camera.look_at((0, 2, 8), (0, 0, 0), fov=40, width=width, height=height)
+    if scene == "boxes":
+        sys.path.insert(0, str(Path(__file__).parent))
+        from bench_composite import scene as boxes
+
+        (ca, za), (cb, zb) = boxes(height, width)
+        a, b = directory / "A.exr", directory / "B.exr"
+        write_depth_image(DepthImage(ca, za, cam), a)
+        write_depth_image(DepthImage(cb, zb, cam), b)
+        return str(a), str(b)
     yy, xx = np.mgrid[0:height, 0:width].astype(np.float32)
     za = 4.0 + 3.0 * yy / height  # a ramp: crosses B along a line
     zb = np.full((height, width), 5.5, np.float32)
@@ -75,6 +91,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", default="1920x1080")
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--scene", choices=("bump", "boxes"), default="bump")
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split("x"))
     tool = shutil.which("oiiotool")
@@ -85,7 +102,7 @@ def main() -> None:
     rs = reshadow_cmd()
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        a, b = make_inputs(d, width, height)
+        a, b = make_inputs(d, width, height, args.scene)
         out = str(d / "C.exr")
         cases = {
             "oiiotool --zover": [tool, a, b, "--zover", "-o", out],
@@ -113,7 +130,7 @@ def main() -> None:
             for name, case in cases.items():
                 times[name].append(run(case))
     anchor = times["oiiotool --zover"]
-    print(f"{width}x{height} RGBA+Z float EXR, {args.repeat} rounds")
+    print(f"{width}x{height} RGBA+Z float EXR ({args.scene}), {args.repeat} rounds")
     print(f"{'command':<40} {'median s':>9} {'x oiiotool':>11} {'quartiles':>12}")
     for name, values in times.items():
         ratios = [v / a for v, a in zip(values, anchor, strict=True)]
