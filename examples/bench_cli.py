@@ -1,7 +1,7 @@
 """Whole-command timings of the reshadow CLI against oiiotool, same files, same run.
 
     PYTHONPATH=. python examples/bench_cli.py [--size 1920x1080] [--repeat 5]
-        [--scene bump|boxes]
+        [--scene bump|boxes] [--frames N]
 
 Times, as separate processes (start-up, reading, compositing and writing
 included), on the same two 1080p RGBA+Z EXR files (``bump``: two opaque
@@ -14,6 +14,10 @@ cross, each covering part of the image):
 * ``reshadow A.exr B.exr --zover -o C.exr`` (delegated to ImageBufAlgo.zover)
 * ``oiiotool A.exr B.exr --zover -o C.exr`` (the anchor)
 * ``reshadow --help`` (start-up alone) and ``python -c 'import numpy'``
+
+With ``--frames N`` the same commands run over a sequence of N frames (the
+inputs copied as ``A.0001.exr`` ...; ``--frames 1-N A.#.exr B.#.exr ... -o
+C.#.exr``): one start-up, N reads, composites and writes.
 
 The commands are interleaved round by round, so that a slower moment of the
 machine hits them all alike. Reported: each command's median time, and the
@@ -92,6 +96,7 @@ def main() -> None:
     parser.add_argument("--size", default="1920x1080")
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--scene", choices=("bump", "boxes"), default="bump")
+    parser.add_argument("--frames", type=int, default=None)
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split("x"))
     tool = shutil.which("oiiotool")
@@ -104,18 +109,26 @@ def main() -> None:
         d = Path(tmp)
         a, b = make_inputs(d, width, height, args.scene)
         out = str(d / "C.exr")
+        seq = []
+        if args.frames:
+            for path in (a, b):
+                for f in range(1, args.frames + 1):
+                    shutil.copyfile(path, path.replace(".exr", f".{f:04d}.exr"))
+            a, b, out = (str(d / f"{n}.#.exr") for n in "ABC")
+            seq = ["--frames", f"1-{args.frames}"]
         cases = {
-            "oiiotool --zover": [tool, a, b, "--zover", "-o", out],
-            "reshadow --zcomposite": [*rs, a, b, "--zcomposite", "-o", out],
+            "oiiotool --zover": [tool, *seq, a, b, "--zover", "-o", out],
+            "reshadow --zcomposite": [*rs, *seq, a, b, "--zcomposite", "-o", out],
             "reshadow --zcomposite:filter=none": [
                 *rs,
+                *seq,
                 a,
                 b,
                 "--zcomposite:filter=none",
                 "-o",
                 out,
             ],  # fmt: skip
-            "reshadow --zover": [*rs, a, b, "--zover", "-o", out],
+            "reshadow --zover": [*rs, *seq, a, b, "--zover", "-o", out],
             "reshadow --help": [*rs, "--help"],
             "python -c 'import numpy'": [sys.executable, "-c", "import numpy"],
         }
@@ -130,7 +143,11 @@ def main() -> None:
             for name, case in cases.items():
                 times[name].append(run(case))
     anchor = times["oiiotool --zover"]
-    print(f"{width}x{height} RGBA+Z float EXR ({args.scene}), {args.repeat} rounds")
+    frames = f", {args.frames} frames a command" if args.frames else ""
+    print(
+        f"{width}x{height} RGBA+Z float EXR ({args.scene}{frames}), "
+        f"{args.repeat} rounds"
+    )
     print(f"{'command':<40} {'median s':>9} {'x oiiotool':>11} {'quartiles':>12}")
     for name, values in times.items():
         ratios = [v / a for v, a in zip(values, anchor, strict=True)]
