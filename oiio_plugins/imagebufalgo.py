@@ -284,8 +284,8 @@ _STRIP_ROWS = 128
 class ZcompositeStrips:
     """The depth composite of two plain float RGBAZ ImageBufs, strip by strip.
 
-    ``ImageBufAlgo.zover``'s point test and the depth composite agree away
-    from the pixels that :func:`reshadow.composite.zover_fixes` finds (near
+    The point test (the nearer layer's pixel) and the depth composite agree
+    away from the pixels that :func:`reshadow.composite.zover_fixes` finds (near
     crossings for 'auto', near-ties, NaN depth, partly covered pixels, pixels
     neither layer covers). So each strip of rows is the winning layer's
     pixels, copied (the hidden layer is not read, as in the core), with those
@@ -385,8 +385,6 @@ class ZcompositeStrips:
             wy0, wy1 = w0 * t, min(w1 * t, h)
             n = wy1 - wy0
             aa, za, ab, zb = planes[:, :n]
-            for k in range(w0, w1):
-                bands.get(k)
             opaque = [all(bands.opaque(k, i) for k in range(w0, w1)) for i in (0, 1)]
             for k in range(w0, w1):
                 r0, r1 = k * t - wy0, min((k + 1) * t, h) - wy0
@@ -405,8 +403,8 @@ class ZcompositeStrips:
             one = np.broadcast_to(np.float32(1), (n, w))
             layers = (one if opaque[0] else aa, za, one if opaque[1] else ab, zb)
 
-            def colours(idx, w0=w0, wy0=wy0):
-                return bands.colours(idx, w0, wy0)
+            def colours(idx, wy0=wy0):
+                return bands.colours(idx, wy0)
 
             idx, rgba, z = zover_fixes(
                 *layers, colours, **self.options, sampling=self.sampling,
@@ -415,9 +413,7 @@ class ZcompositeStrips:
             out = np.empty((y1 - y0, w, 5), np.float32)
             for k in range(k0, k1):
                 r0, r1 = k * t - y0, min((k + 1) * t, h) - y0
-                s0, s1 = r0 + y0 - wy0, r1 + y0 - wy0
-                pa, pb = bands.get(k)
-                _winner(out[r0:r1], pa, pb, za[s0:s1], zb[s0:s1],
+                _winner(out[r0:r1], *bands.get(k), *bands.planes(k),
                         bands.opaque(k, 0) and bands.opaque(k, 1))  # fmt: skip
             if idx.size:  # the strip's own pixels: `rows` keeps the search to them
                 flat = idx - (y0 - wy0) * w
@@ -449,11 +445,12 @@ def strips_to_buf(spec, strips):
     return result
 
 
-def _winner(out, pa, pb, za, zb, opaque):
+def _winner(out, pa, pb, za, zb, alpha_a, alpha_b, opaque):
     """The point test's result where it is the core's: the nearer layer's
     pixel (A on ties), plus the farther one's where the nearer covers nothing.
 
-    `out`, `pa`, `pb`: (r, W, 5) result and layers; `za`, `zb`: (r, W) depths.
+    `out`, `pa`, `pb`: (r, W, 5) result and layers; `za`, `zb`, `alpha_a`,
+    `alpha_b`: (r, W) their depths and alphas, as contiguous planes.
     Partly covered pixels, ties and NaN are the search's; here every alpha is
     <= 0 (uncovered) or >= 1 (opaque, the hidden layer not read).
     """
@@ -465,8 +462,8 @@ def _winner(out, pa, pb, za, zb, opaque):
     if opaque:
         return
     with np.errstate(invalid="ignore"):
-        a_bare = ~(pa[..., 3] > 0)
-        b_bare = ~(pb[..., 3] > 0)
+        a_bare = ~(alpha_a > 0)
+        b_bare = ~(alpha_b > 0)
     # a nearer layer that covers nothing lets the farther one through whole:
     # colour A + B (one rounding, as the core's), depth the covering layer's
     for bare, front_z, back, back_bare, back_z in (
@@ -589,7 +586,7 @@ class _Bands:
         for key in [key for key in self._rows if key < k]:
             del self._rows[key]
 
-    def colours(self, idx, w0, wy0):
+    def colours(self, idx, wy0):
         """RGBA of both images at sorted flat indices `idx` of rows from ``wy0``."""
         import numpy as np
 
