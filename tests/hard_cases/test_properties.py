@@ -10,6 +10,7 @@ never put NaN or inf into any output, and shadows never brighten a pixel.
 import numpy as np
 import pytest
 from _scenes import ground_depth, layer, point_light, square_depth
+from _strategies import depths_with_sentinels
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -56,10 +57,7 @@ def test_translation_and_scale_invariance(shift, scale, height, lx):
 _depths = arrays(
     np.float32,
     (6, 7),
-    elements=st.one_of(
-        st.floats(0.0, 1e4, width=32, allow_subnormal=True),
-        st.sampled_from([np.nan, np.inf, 0.0, 1e-40, 3e38]),
-    ),
+    elements=depths_with_sentinels(1e4),
 )
 
 

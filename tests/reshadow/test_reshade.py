@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _strategies import float32_values
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -197,10 +198,10 @@ def test_pair_needs_same_view(pair):
 @given(
     hnp.arrays(
         np.float32, (6, 7),
-        elements=st.sampled_from([np.inf, np.nan, 0.0, 1e-30, 1.0, 3.0, 7.5, 1e30]),
+        elements=float32_values(np.inf, np.nan, 0.0, 1e-30, 1.0, 3.0, 7.5, 1e30),
     ),
     hnp.arrays(
-        np.float32, (6, 7), elements=st.sampled_from([np.inf, np.nan, 2.0, 5.0])
+        np.float32, (6, 7), elements=float32_values(np.inf, np.nan, 2.0, 5.0)
     ),
 )  # fmt: skip
 def test_pair_nan_inf_depths_give_finite_output(za, zb):

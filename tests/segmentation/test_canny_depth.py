@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from _seg_scenes import eye_camera, raycast, sphere_on_plane
+from _strategies import depths_with_sentinels
 from hypothesis import given, settings
-from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from reshadow.camera import Camera
@@ -166,10 +166,7 @@ def test_image_border_is_not_a_nan_boundary():
     hnp.arrays(
         np.float32,
         hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=12),
-        elements=st.one_of(
-            st.floats(0.0, 1e6, width=32),
-            st.sampled_from([np.inf, np.nan, 0.0, 1e-30, 3e38]),
-        ),
+        elements=depths_with_sentinels(1e6),
     )
 )
 def test_any_depth_with_nan_inf_never_raises(z):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from _seg_scenes import eye_camera, raycast, sphere_on_plane
+from _strategies import depths_with_sentinels
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -114,10 +115,7 @@ def test_no_depth_is_label_zero_and_everything_else_is_labelled():
     hnp.arrays(
         np.float32,
         hnp.array_shapes(min_dims=2, max_dims=2, min_side=1, max_side=12),
-        elements=st.one_of(
-            st.floats(0.0, 1e6, width=32),
-            st.sampled_from([np.inf, np.nan, 0.0, 1e-30, 3e38]),
-        ),
+        elements=depths_with_sentinels(1e6),
     ),
     st.sampled_from([None, 0, 3]),
 )
