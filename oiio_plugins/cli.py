@@ -300,14 +300,14 @@ def help_text() -> str:
 
 def _user_error(exc: BaseException) -> str | None:
     """The message to print for an error the user can act on, else None."""
-    if isinstance(exc, CommandError | ValueError | ImportError):
+    from reshadow.errors import ReshadowError
+
+    # ReshadowError: bad input, or an OpenImageIO call that failed (OIIOError)
+    if isinstance(exc, CommandError | ValueError | ImportError | ReshadowError):
         return str(exc)
     if isinstance(exc, OSError):
         if exc.filename:
             return f"{exc.filename}: {exc.strerror or exc}"
-        return str(exc)
-    io_mod = sys.modules.get("reshadow.io")
-    if io_mod is not None and isinstance(exc, io_mod.OIIOError):
         return str(exc)
     return None
 

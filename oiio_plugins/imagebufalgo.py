@@ -321,9 +321,12 @@ class ZcompositeStrips:
     Raises
     ------
     ValueError
-        Options (here); negative depth (from :meth:`strips`; ``reshadow.io``
-        names the file instead: callers may fall back to
-        :func:`zcomposite_images` for its message).
+        Options (here).
+    NegativeDepthError
+        Negative depth (from :meth:`strips`), counted in a strip and named
+        by the core's argument (``a_z``, ``b_z``): ``reshadow.io`` names the
+        file and counts its pixels, so callers may fall back to
+        :func:`zcomposite_images` for its message.
     DepthImageError, ViewMismatchError
         Different sizes or views (here); depth NaN at every pixel (from
         :meth:`strips`, after the last strip).
@@ -651,8 +654,10 @@ def zcomposite_bufs(
     Raises
     ------
     ValueError
-        Negative depth (``reshadow.io`` names the file instead: callers may
-        fall back to :func:`zcomposite_images` for its message), options.
+        Options.
+    NegativeDepthError
+        Negative depth, as :class:`ZcompositeStrips` raises it (callers may
+        fall back to :func:`zcomposite_images` for the file's message).
     DepthImageError, ViewMismatchError
         Depth NaN at every pixel; different sizes or views.
     """
@@ -715,15 +720,11 @@ def _fast_pair(A, B, filter, zeroisinf, names=("A", "B")):
     names = (_name(A, names[0]), _name(B, names[1]))
 
     def run(**kw):
-        from reshadow.io import DepthImageError
+        from reshadow.errors import NegativeDepthError
 
         try:
             return zcomposite_bufs(A, B, filter=filter, names=names, **kw)
-        except DepthImageError:
-            raise
-        except ValueError as exc:
-            if "negative depth" not in str(exc):
-                raise
+        except NegativeDepthError:
             return None  # reshadow.io names the file: let it say so
 
     def call(**kw):

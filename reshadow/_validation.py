@@ -6,6 +6,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from .errors import NegativeDepthError
+
 __all__ = ["check_depth", "check_rgba", "float_type", "validate_method"]
 
 
@@ -50,7 +52,9 @@ def check_depth(depth, *, name: str = "depth", zeroisinf: bool = False) -> np.nd
     Raises
     ------
     ValueError
-        If `depth` is not a non-empty 2-D array or holds negative values.
+        If `depth` is not a non-empty 2-D array.
+    NegativeDepthError
+        If it holds negative values (a ValueError naming `name` and the count).
     """
     arr = np.asarray(depth)
     if arr.ndim == 3 and arr.shape[2] == 1:
@@ -68,7 +72,7 @@ def check_depth(depth, *, name: str = "depth", zeroisinf: bool = False) -> np.nd
         out[out == 0] = np.inf
     neg = int(np.count_nonzero(out < 0))
     if neg:
-        raise ValueError(f"`{name}` has {neg} pixel(s) with negative depth")
+        raise NegativeDepthError(name, neg, argument=True)
     return out
 
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from ._constants import SAME_VIEW_RTOL
 from ._validation import validate_method
+from .errors import ViewMismatchError
 
 #: Rays from which :meth:`Camera.ndc_rays` runs compiled (numba): below, the
 #: numpy passes cost less than importing numba and loading the kernel in a
@@ -44,10 +45,6 @@ __all__ = [
 
 Sampling = Literal["center", "corner"]
 DepthMode = Literal["planar", "ray"]
-
-
-class ViewMismatchError(ValueError):
-    """Two depth images that must share a view do not."""
 
 
 def _as_matrix(m, name: str) -> np.ndarray:

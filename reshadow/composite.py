@@ -135,6 +135,7 @@ from ._constants import (
 from ._instrument import count
 from ._log import debug
 from ._validation import float_type, validate_method
+from .errors import NegativeDepthError
 
 __all__ = [
     "PORTER_DUFF",
@@ -977,7 +978,7 @@ def _sparse(A, za, B, zb, mode, rtol, atol, k, shift, zeroisinf, out_rgba, out_z
     idx, neg = _candidates(aa, za, ab, zb, mode, rtol, atol, margin, zeroisinf)
     for name, n in (("a_z", neg[0]), ("b_z", neg[1])):
         if n:
-            raise ValueError(f"`{name}` has {n} pixel(s) with negative depth")
+            raise NegativeDepthError(name, n, argument=True)
     # exact values first: `out` may alias an input
     h, w = za.shape
     r, c = np.divmod(idx, w)
@@ -1119,7 +1120,10 @@ def zover_fixes(
     Raises
     ------
     ValueError
-        For an unknown option, mismatched shapes or negative depth.
+        For an unknown option or mismatched shapes.
+    NegativeDepthError
+        For negative depth (a ValueError naming the input and the count of
+        its pixels with negative depth, halo rows included).
     """
     mode, rtol, atol, k, shift = _settings(
         filter, epsilon, sampling, depth_rule, supersample
@@ -1143,7 +1147,7 @@ def zover_fixes(
     )  # fmt: skip
     for name, n in (("a_z", neg[0]), ("b_z", neg[1])):
         if n:
-            raise ValueError(f"`{name}` has {n} pixel(s) with negative depth")
+            raise NegativeDepthError(name, n, argument=True)
     if rows is not None:
         w = za.shape[1]
         idx = idx[(idx >= rows[0] * w) & (idx < rows[1] * w)]
@@ -1204,7 +1208,7 @@ def _run(
             with np.errstate(invalid="ignore"):
                 neg = int(np.count_nonzero(np.asarray(z, np.float64) < 0))
             if neg:
-                raise ValueError(f"`{name}` has {neg} pixel(s) with negative depth")
+                raise NegativeDepthError(name, neg, argument=True)
         za64 = _clean_z_np(za, zeroisinf)
         zb64 = _clean_z_np(zb, zeroisinf)
         beta = _beta_np(A, za64, B, zb64, mode, rtol, atol, k, shift)
@@ -1265,7 +1269,7 @@ def _run(
         kernels.zcomp(mode, *args, bool(zeroisinf), neg, nblk)
     for name, n in (("a_z", int(neg[:, 0].sum())), ("b_z", int(neg[:, 1].sum()))):
         if n:
-            raise ValueError(f"`{name}` has {n} pixel(s) with negative depth")
+            raise NegativeDepthError(name, n, argument=True)
     return out_rgba, out_z, (beta if want_beta else None)
 
 
@@ -1343,8 +1347,10 @@ def zcomposite(
     Raises
     ------
     ValueError
-        For mismatched shapes, unknown options, a wrong `out`, or negative
-        depth (the message names the input and the pixel count).
+        For mismatched shapes, unknown options or a wrong `out`.
+    NegativeDepthError
+        For negative depth (a ValueError naming the input and the pixel
+        count; :mod:`reshadow.errors`).
 
     Examples
     --------

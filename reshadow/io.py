@@ -33,11 +33,13 @@ import numpy as np
 from ._constants import MAX_PIXELS_DEFAULT
 from ._log import debug
 from .camera import Camera
-from .lights import Light, LightError, lights_from_json, lights_to_json
+from .errors import DepthImageError, LightError, NegativeDepthError, OIIOError
+from .lights import Light, lights_from_json, lights_to_json
 
 __all__ = [
     "DepthImage",
     "DepthImageError",
+    "NegativeDepthError",
     "OIIOError",
     "read_depth_image",
     "write_depth_image",
@@ -69,24 +71,22 @@ _MANAGED = {
 _QUANTIZED_EXT = {".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp", ".ppm"}
 
 
-class OIIOError(RuntimeError):
-    """An OpenImageIO call failed (the message carries OIIO's own error)."""
-
-
-class DepthImageError(ValueError):
-    """A file or array that is not a valid depth image by the contract."""
-
-
 @dataclass
 class DepthImage:
     """A depth image: premultiplied colour, depth, camera, lights, extras.
+
+    The depth is validated here, once, so that code given a DepthImage
+    trusts its `z`: it becomes float32, NaN becomes +inf (no depth), and
+    negative depth raises :class:`NegativeDepthError` naming the image and
+    the number of pixels.
 
     Attributes
     ----------
     rgba : ndarray of float32, shape (H, W, 4)
         Premultiplied colour and alpha (the covered fraction).
     z : ndarray of float32, shape (H, W)
-        Depth in the camera's convention; +inf where there is no depth.
+        Depth in the camera's convention; +inf where there is no depth, never
+        NaN or negative.
     camera : Camera or None
         None when the file carried no camera matrices.
     lights : list of Light
@@ -113,12 +113,7 @@ class DepthImage:
     zstep: float | None = None
 
     def __post_init__(self):
-        self.z = np.asarray(self.z, np.float32)
-        if self.z.ndim != 2 or self.z.size == 0:
-            raise DepthImageError(
-                f"{self.name}: depth must be a non-empty 2-D array, "
-                f"got shape {self.z.shape}"
-            )
+        self.z = _valid_depth(self.z, self.name)
         if self.rgba is None:
             self.rgba = np.zeros((*self.z.shape, 4), np.float32)
             self.rgba[..., 3] = np.isfinite(self.z)
@@ -203,6 +198,23 @@ class DepthImage:
     def points(self) -> np.ndarray:
         """Camera-space point of every pixel, (H, W, 3); NaN where no depth."""
         return self.require_camera("computing positions").points(self.z)
+
+
+def _valid_depth(z, name: str) -> np.ndarray:
+    """`z` as float32 with NaN -> +inf; DepthImageError for a bad shape or
+    negative depth. A clean float32 array is returned as it is (no copy)."""
+    z = np.asarray(z, np.float32)
+    if z.ndim != 2 or z.size == 0:
+        raise DepthImageError(
+            f"{name}: depth must be a non-empty 2-D array, got shape {z.shape}"
+        )
+    low = z.min()  # one pass: NaN if any pixel is NaN
+    if np.isnan(low):
+        z = np.where(np.isnan(z), np.float32(np.inf), z)
+        low = z.min()
+    if low < 0:
+        raise NegativeDepthError(name, np.count_nonzero(z < 0))
+    return z
 
 
 # --------------------------------------------------------------------------
@@ -631,15 +643,11 @@ def from_imagebuf(
     else:
         z = np.array(zraw, np.float32)
         zstep = None
-    nan = np.isnan(z)
-    if nan.all():
+    # (NaN -> +inf and the negative-depth check are DepthImage's own)
+    if np.isnan(z).all():
         raise DepthImageError(f"{source}: depth is NaN at every pixel")
-    z[nan] = np.inf
     if zeroisinf:
         z[z == 0] = np.inf
-    neg = int(np.count_nonzero(z < 0))
-    if neg:
-        raise DepthImageError(f"{source}: {neg} pixel(s) have negative depth")
 
     # Colour: RGBA where present; a missing alpha means opaque where depth is
     idx = {n: i for i, n in enumerate(names)}

@@ -13,6 +13,8 @@ from typing import Literal
 
 import numpy as np
 
+from .errors import LightError
+
 __all__ = [
     "Light",
     "LightError",
@@ -23,10 +25,6 @@ __all__ = [
 
 LightType = Literal["point", "directional", "sphere", "rect"]
 _TYPES = ("point", "directional", "sphere", "rect")
-
-
-class LightError(ValueError):
-    """A ``reshadow:lights`` value that does not describe valid lights."""
 
 
 def _vec(value, what: str) -> tuple[float, float, float]:

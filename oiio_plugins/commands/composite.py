@@ -169,12 +169,15 @@ class _Strips:
         return result
 
     def strips(self):
+        from reshadow.errors import NegativeDepthError
+
         try:
             yield from self._last.strips()
         except Exception as exc:
             error = exc
-            if isinstance(exc, ValueError) and "negative depth" in str(exc):
-                # reshadow.io names the file and the pixels: its message
+            if isinstance(exc, NegativeDepthError):
+                # a strip's count, under the core's argument name: reshadow.io
+                # names the file and counts its pixels
                 try:
                     for img in self.images:
                         img.depth()

@@ -3,22 +3,33 @@
 from __future__ import annotations
 
 import numpy as np
+import OpenImageIO as oiio
 import pytest
 from _helpers import solid
 
-from reshadow.io import DepthImage, write_depth_image
+from reshadow.io import DepthImage, atomic_write, to_imagebuf, write_depth_image
 from reshadow.lights import Light
 
 
 @pytest.fixture
 def write_image(camera):
-    """write(path, z, color=..., camera=..., lights=..., channels=...) -> str."""
+    """write(path, z, color=..., camera=..., lights=..., channels=...) -> str.
+
+    Negative depth is written as given (bad input, which a DepthImage refuses).
+    """
 
     def write(path, z, color=(1.0, 0.0, 0.0), *, cam=camera, lights=(), channels=None):
         z = np.asarray(z, np.float32)
         rgba = solid(z.shape, color) * np.isfinite(z)[..., None]  # clear: no depth
-        img = DepthImage(rgba, z, cam, list(lights), channels or {})
-        write_depth_image(img, path)
+        neg = z < 0
+        img = DepthImage(rgba, np.where(neg, 1, z), cam, list(lights), channels or {})
+        if not neg.any():
+            write_depth_image(img, path)
+            return str(path)
+        buf = to_imagebuf(img)
+        h, w = z.shape
+        assert buf.set_pixels(oiio.ROI(0, w, 0, h, 0, 1, 4, 5), z[..., None])
+        atomic_write(buf, path)
         return str(path)
 
     return write

@@ -295,6 +295,38 @@ def test_zcomposite_negative_depth_names_the_file(tmp_path, write_image, capsys)
     assert f"{a}: 1 pixel(s) have negative depth" in err
 
 
+@pytest.mark.parametrize(
+    "command, after",
+    [
+        ("--zcomposite", ["-o", "c.exr"]),  # the strips, computed as written
+        ("--zcomposite", ["--pop"]),  # the strips, computed at once
+        ("--zcomposite:filter=center", ["-o", "c.exr"]),  # through DepthImage
+        ("--zcomposite:n=3", ["-o", "c.exr"]),  # a fold of strips
+        ("--pd", ["over", "-o", "c.exr"]),
+    ],
+)
+def test_negative_depth_is_one_error_line(
+    tmp_path, write_image, capsys, command, after
+):
+    z = np.full((24, 32), 2.0, np.float32)
+    z[3, 4:7] = -1.0
+    a = write_image(tmp_path / "a.exr", np.full((24, 32), 3.0))
+    b = write_image(tmp_path / "b.exr", np.full((24, 32), 4.0))
+    neg = write_image(tmp_path / "neg.exr", z, (0, 0, 1))
+    inputs = [a, b, neg] if command.endswith("n=3") else [a, neg]
+    after = [str(tmp_path / x) if x.endswith(".exr") else x for x in after]
+    argv = [*inputs, command, *after]
+    assert main(argv) == 1
+    captured = capsys.readouterr()
+    name = command.split(":")[0].lstrip("-")
+    assert captured.err.splitlines() == [
+        f"reshadow ERROR: -{name} : {neg}: 3 pixel(s) have negative depth",
+        "Full command line was:",
+        f"> reshadow {' '.join(argv)}",
+    ]
+    assert not (tmp_path / "c.exr").exists()
+
+
 def test_zcomposite_truncated_input_is_a_clear_error(pair, tmp_path, capsys):
     # the inputs are read in the background: the error is the same
     a, b = pair

@@ -1,0 +1,87 @@
+"""The errors reshadow raises, in one place, told apart by type.
+
+Every error of bad input derives from :class:`ReshadowError` and from the
+built-in type it is a case of (``ValueError``, or ``RuntimeError`` for a
+failed OpenImageIO call), so ``except ValueError`` keeps catching them::
+
+    ReshadowError
+    ├── DepthImageError (ValueError)   a file or array that is not a depth image
+    │   └── NegativeDepthError         depth < 0, with the image and pixel count
+    ├── ViewMismatchError (ValueError) images that must share a view do not
+    ├── LightError (ValueError)        a ``reshadow:lights`` value that is not lights
+    └── OIIOError (RuntimeError)       an OpenImageIO call failed
+
+Callers tell errors apart with ``except`` or ``isinstance``, never by their
+message text. The modules that raise them re-export them
+(``reshadow.io.DepthImageError``, ``reshadow.camera.ViewMismatchError``,
+``reshadow.lights.LightError``).
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "DepthImageError",
+    "LightError",
+    "NegativeDepthError",
+    "OIIOError",
+    "ReshadowError",
+    "ViewMismatchError",
+]
+
+
+class ReshadowError(Exception):
+    """Base of the errors reshadow raises for input it cannot use."""
+
+
+class DepthImageError(ReshadowError, ValueError):
+    """A file or array that is not a valid depth image by the contract."""
+
+
+class NegativeDepthError(DepthImageError):
+    """Depth below zero, which the contract calls bad input.
+
+    Parameters
+    ----------
+    name : str
+        The image (a file name, as ``reshadow.io`` gives it) or, with
+        `argument`, the name of the array argument that holds the depth.
+    count : int
+        Pixels with negative depth.
+    argument : bool
+        True when `name` is an argument of an array-level function (the
+        message then quotes it, as in the second example).
+
+    Examples
+    --------
+    >>> str(NegativeDepthError("shot.exr", 2))
+    'shot.exr: 2 pixel(s) have negative depth'
+    >>> str(NegativeDepthError("a_z", 3, argument=True))
+    '`a_z` has 3 pixel(s) with negative depth'
+    """
+
+    def __init__(self, name: str, count: int, argument: bool = False):
+        self.name = str(name)
+        self.count = int(count)
+        self.argument = bool(argument)
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        if self.argument:
+            return f"`{self.name}` has {self.count} pixel(s) with negative depth"
+        return f"{self.name}: {self.count} pixel(s) have negative depth"
+
+    def __reduce__(self):
+        # rebuilt from its fields (a process pool or cluster sends it back)
+        return type(self), (self.name, self.count, self.argument)
+
+
+class ViewMismatchError(ReshadowError, ValueError):
+    """Two depth images that must share a view do not."""
+
+
+class LightError(ReshadowError, ValueError):
+    """A ``reshadow:lights`` value that does not describe valid lights."""
+
+
+class OIIOError(ReshadowError, RuntimeError):
+    """An OpenImageIO call failed (the message carries OIIO's own error)."""
