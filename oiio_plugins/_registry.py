@@ -1,9 +1,15 @@
 """The command registry: one decorated function per command.
 
+>>> from oiio_plugins._options import Option
 >>> from oiio_plugins._registry import command
->>> @command("--mycmd", ninputs=1, help="Do something (options: strength=1)")
+>>> @command("--mycmd", ninputs=1, help="Do something", options=(
+...     Option("strength", float, 1.0, "how much", min=0),
+... ))
 ... def _mycmd(op, a):
-...     ...
+...     return op.options.get_float("strength")  # the declared default if not given
+>>> COMMANDS["--mycmd"].help
+'Do something (options: strength=1) strength: how much (>= 0)'
+>>> _ = COMMANDS.pop("--mycmd")
 
 Every module in :mod:`oiio_plugins.commands` is imported by
 :func:`load_commands`, so adding a command is adding one function to one of
@@ -18,7 +24,7 @@ import importlib
 import os
 from collections.abc import Callable
 
-from ._options import parse_option_defaults
+from ._options import Option, Options, format_help, parse_option_defaults
 
 __all__ = [
     "COMMANDS",
@@ -42,14 +48,20 @@ class Command:
     metavars : tuple of str
         Names of the arguments that follow the command (``("GEOM",)``).
     help : str
-        One line; lists every modifier as ``(options: name=default, ...)``.
+        One line; lists every modifier as ``(options: name=default, ...)``
+        (generated from `declared`).
     impl : callable or None
         ``impl(op, *images)``; returns an image, a tuple of images (all
         pushed, in order), or None (nothing pushed). None for flags.
     section : str
         Heading under which ``--help`` lists the command.
     options : dict of str to str
-        Known modifiers and their defaults (from the help when not given).
+        Known modifiers and their defaults, as the help writes them.
+    declared : tuple of Option or None
+        The declared modifiers; None for a command declared the legacy way,
+        by its help text (:func:`~oiio_plugins._options.parse_option_defaults`).
+    brackets : tuple of str
+        Its 'json' options, whose unquoted values run to the matching bracket.
     kind : {'op', 'flag'}
         'flag' commands set a run-wide setting when the command line is
         parsed (``-v``, ``--frames``); 'op' commands run in order.
@@ -67,7 +79,8 @@ class Command:
     # any file is read
     __slots__ = (
         "name", "ninputs", "metavars", "help", "impl", "section", "options",
-        "kind", "ninputs_from", "aliases", "reads", "writes",
+        "kind", "ninputs_from", "aliases", "reads", "writes", "declared",
+        "brackets",
     )  # fmt: skip
 
     def __init__(
@@ -84,6 +97,7 @@ class Command:
         aliases: tuple[str, ...] = (),
         reads: bool = False,
         writes: bool = False,
+        declared: tuple[Option, ...] | None = None,
     ):
         self.name = name
         self.ninputs = ninputs
@@ -97,6 +111,14 @@ class Command:
         self.aliases = aliases
         self.reads = reads
         self.writes = writes
+        self.declared = declared
+        self.brackets = tuple(o.name for o in declared or () if o.kind == "json")
+
+    def modifiers(self, values: dict[str, str]) -> Options:
+        """The modifiers `values` (from :func:`extract_options`) as Options."""
+        if self.declared is None:
+            return Options(values, self.options)
+        return Options(values, declared=self.declared)
 
     def __repr__(self) -> str:
         return f"Command({self.name!r}, ninputs={self.ninputs}, kind={self.kind!r})"
@@ -129,7 +151,7 @@ def command(
     metavars: tuple[str, ...] | list[str] = (),
     help: str = "",
     section: str = "Other commands",
-    options: dict | None = None,
+    options=None,
     kind: str = "op",
     ninputs_from: str | None = None,
     aliases: tuple[str, ...] = (),
@@ -148,21 +170,54 @@ def command(
     metavars : sequence of str
         Names of the arguments it reads after itself.
     help : str
-        One line; must list every modifier as ``(options: name=default, ...)``.
+        One line: what the command does. The options and what each does
+        are appended from `options`.
     section : str
         ``--help`` heading.
-    options : dict, optional
-        Known modifiers and their defaults; derived from `help` when None.
+    options : sequence of Option, optional
+        Every modifier the command reads, declared once. Left out, a help
+        that lists ``(options: name=default, ...)`` itself declares them the
+        legacy way; any other command takes no modifier.
+    ninputs_from : str, optional
+        A declared int option (with ``min >= 1`` and `ninputs` as its
+        default) that overrides `ninputs`.
+
+    Raises
+    ------
+    ValueError, TypeError
+        For an inconsistent declaration (an option declared twice, a help
+        that lists options as well as `options`, ...).
     """
-    if options is None:
-        options = parse_option_defaults(help)
+    if options is None and "(options:" in help:
+        declared = None
+        defaults = parse_option_defaults(help)
     else:
-        options = {k: str(v) for k, v in options.items()}
-        missing = [k for k in options if f"{k}=" not in help and k not in help]
-        if missing:
+        declared = tuple(() if options is None else options)
+        if not all(isinstance(o, Option) for o in declared):
+            raise TypeError(f"options of {name} must be Option declarations")
+        names = [o.name for o in declared]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ValueError(f"{name} declares options {twice} twice")
+        if "(options:" in help:
             raise ValueError(
-                f"help of {name} must list its options {missing} "
-                "as (options: name=default, ...)"
+                f"help of {name} lists its options: they are generated from options="
+            )
+        defaults = {o.name: o.default_text for o in declared}
+        help = format_help(help, declared)
+    if ninputs_from is not None:
+        by_name = {o.name: o for o in declared or ()}
+        opt = by_name.get(ninputs_from)
+        if (
+            opt is None
+            or opt.kind != "int"
+            or opt.default != ninputs
+            or opt.min is None
+            or opt.min < 1
+        ):
+            raise ValueError(
+                f"ninputs_from of {name} must name a declared int option with "
+                f"default {ninputs} and min >= 1"
             )
 
     def register(impl):
@@ -176,12 +231,13 @@ def command(
             help,
             impl,
             section,
-            dict(options),
+            dict(defaults),
             kind,
             ninputs_from,
             tuple(aliases),
             reads,
             writes,
+            declared,
         )
         for alias in aliases:
             _ALIASES[_canonical(alias)] = key

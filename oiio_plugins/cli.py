@@ -23,7 +23,7 @@ import os
 import sys
 
 from . import _frames
-from ._options import CommandError, Options, extract_options
+from ._options import CommandError, extract_options
 from ._registry import COMMANDS, command, display_name, load_commands, lookup
 from ._runtime import Context, Image, Op
 
@@ -250,8 +250,8 @@ def parse(argv: list[str]) -> tuple[dict, list[Step], list[tuple[str, str]]]:
             )
         args = argv[i : i + nargs]
         i += nargs
-        _, options = extract_options(tok)
-        for name in Options(options, cmd.options).unknown():
+        _, options = extract_options(tok, cmd.brackets)
+        for name in cmd.modifiers(options).unknown():
             known = ", ".join(cmd.options) or "none"
             warnings.append(
                 (cmd.display, f"unknown modifier {name!r} (known: {known})")
@@ -315,12 +315,8 @@ def _user_error(exc: BaseException) -> str | None:
 def _ninputs(step: Step) -> int:
     cmd = step.command
     n = cmd.ninputs
-    if cmd.ninputs_from:
-        n = Options(step.options).get_int(cmd.ninputs_from, n)
-        if n < 1:
-            raise CommandError(
-                f"Invalid value {n} for modifier {cmd.ninputs_from!r} (expected >= 1)"
-            )
+    if cmd.ninputs_from:  # a declared int option, >= 1
+        n = cmd.modifiers(step.options).get_int(cmd.ninputs_from)
     return n
 
 
@@ -348,10 +344,10 @@ def _push_result(ctx: Context, result, step: Step, inputs: list) -> None:
 
 
 def _read(ctx: Context, path: str, options: dict) -> None:
-    opts = Options(options)
+    opts = lookup("-i").modifiers(options)
     img = Image.from_file(
         path,
-        zeroisinf=opts.get_bool("zeroisinf", False),
+        zeroisinf=opts.get_bool("zeroisinf"),
         depth_path=opts.get_str("depth"),
         max_pixels=ctx.settings["maxpixels"],
     )
@@ -371,7 +367,7 @@ def _run_op(ctx: Context, step: Step) -> None:
         raise _too_few(need, ctx.stack)
     inputs = ctx.stack[len(ctx.stack) - need :] if need else []
     del ctx.stack[len(ctx.stack) - need :]
-    op = Op(cmd, step.token, list(step.args), Options(step.options, cmd.options), ctx)
+    op = Op(cmd, step.token, list(step.args), cmd.modifiers(step.options), ctx)
     if ctx.verbose:
         ctx.print(f"{PROG}: {step.text()}")
     try:
@@ -506,7 +502,7 @@ def run_frame(
         for st in concrete:
             hook = getattr(getattr(st.command, "impl", None), "dry_run", None)
             if hook is not None:
-                opts = Options(st.options, st.command.options)
+                opts = st.command.modifiers(st.options)
                 hook(Op(st.command, st.token, list(st.args), opts, ctx))
         return 0
     return run_steps(ctx, concrete)

@@ -7,7 +7,7 @@ which this command line keeps with oiiotool's meaning.
 
 from __future__ import annotations
 
-from .._options import CommandError
+from .._options import CommandError, Option
 from .._registry import command
 from .._runtime import Image
 
@@ -31,22 +31,50 @@ _PD_OPS = (
 )
 
 
+#: Modifiers of --zcomposite; the edge filters are reshadow.composite.ZFILTERS
+#: (listed here so that --help does not import numpy).
+_ZCOMPOSITE_OPTIONS = (
+    Option(
+        "filter",
+        str,
+        "auto",
+        "edge filter (none = --zover)",
+        choices=("auto", "none", "corner", "center"),
+    ),
+    Option(
+        "epsilon",
+        float,
+        None,
+        "depths within it tie and A wins (default: reshadow.composite's "
+        "relative and absolute tolerance)",
+        min=0,
+    ),
+    Option("zeroisinf", bool, False, "read Z = 0 as no depth"),
+    Option(
+        "supersample",
+        int,
+        None,
+        "the inputs' depths are minima over N x N sub-samples",
+        min=1,
+    ),
+    Option("n", int, 2, "images composited, like Nuke's ZMerge for n > 2", min=1),
+)
+
+
 @command(
     "--zcomposite",
     ninputs=2,
     ninputs_from="n",
     section=_SECTION,
     help="Antialiased depth composite of the top n images, A (first read) in "
-    "front where nearer; like Nuke's ZMerge for n > 2 "
-    "(options: filter=auto, epsilon=, zeroisinf=0, supersample=, n=2) "
-    "filter=auto|none|corner|center (none = --zover); supersample=N: the "
-    "inputs' depths are minima over N x N sub-samples",
+    "front where nearer",
+    options=_ZCOMPOSITE_OPTIONS,
 )
 def _zcomposite(op, *images):
-    filt = op.options.get_str("filter", "auto")
-    epsilon = op.options.get_float("epsilon", None)
-    zeroisinf = op.options.get_bool("zeroisinf", False)
-    supersample = op.options.get_int("supersample", None)
+    filt = op.options.get_str("filter")
+    epsilon = op.options.get_float("epsilon")
+    zeroisinf = op.options.get_bool("zeroisinf")
+    supersample = op.options.get_int("supersample")
     plain = filt in ("auto", "none") and not zeroisinf
     if plain and len(images) > 1 and all(_plain(img) for img in images):
         from oiio_plugins.imagebufalgo import load_zcomposite
@@ -221,13 +249,20 @@ def _pd(op, a, b):
     ninputs=1,
     section=_SECTION,
     help="World-space position pass P.X, P.Y, P.Z of the top image (NaN where "
-    "no depth; needs the camera) (options: append=0) append=1 adds the "
-    "channels to the image instead of replacing it",
+    "no depth; needs the camera)",
+    options=(
+        Option(
+            "append",
+            bool,
+            False,
+            "add the channels to the image instead of replacing it",
+        ),
+    ),
 )
 def _position(op, a):
     from oiio_plugins.imagebufalgo import position, position_channels
 
-    if not op.options.get_bool("append", False):
+    if not op.options.get_bool("append"):
         return position(a.buf)
     out = a.depth().copy()
     p = position_channels(out)
@@ -240,8 +275,8 @@ def _position(op, a):
     "--zmerge",
     ninputs=2,
     section=_SECTION,
-    help="Attach a depth-only image (the top) to an RGBA image (below it) "
-    "(options: zeroisinf=0)",
+    help="Attach a depth-only image (the top) to an RGBA image (below it)",
+    options=(Option("zeroisinf", bool, False, "read Z = 0 as no depth"),),
 )
 def _zmerge(op, rgba, depth):
     from reshadow.io import from_imagebuf
@@ -250,6 +285,6 @@ def _zmerge(op, rgba, depth):
         rgba.buf,
         source=rgba.name,
         depth_buf=depth.buf,
-        zeroisinf=op.options.get_bool("zeroisinf", False),
+        zeroisinf=op.options.get_bool("zeroisinf"),
         max_pixels=rgba.max_pixels,
     )

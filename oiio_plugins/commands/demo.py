@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .._options import CommandError
+from .._options import CommandError, Option
 from .._registry import command
 
 
@@ -15,8 +15,12 @@ from .._registry import command
         "Render the embedded ball-over-plane example (layers and full scene), "
         "reshadow and depth-composite the layers, write the depth images and "
         "a side-by-side PNG (plain composite | reshadowed | full render) to "
-        "OUTDIR, and print the shadow IoU and PSNR against the full render "
-        "(options: width=320, height=240, supersample=4)"
+        "OUTDIR, and print the shadow IoU and PSNR against the full render"
+    ),
+    options=(
+        Option("width", int, 320, "image width in pixels", min=1),
+        Option("height", int, 240, "image height in pixels", min=1),
+        Option("supersample", int, 4, "N x N samples per pixel of the renders", min=1),
     ),
 )
 def _demo(op):
@@ -27,9 +31,9 @@ def _demo(op):
     try:
         res = run_demo(
             op.args[0],
-            width=op.options.get_int("width", 320),
-            height=op.options.get_int("height", 240),
-            supersample=op.options.get_int("supersample", 4),
+            width=op.options.get_int("width"),
+            height=op.options.get_int("height"),
+            supersample=op.options.get_int("supersample"),
         )
     except OSError as exc:
         raise CommandError(f"{op.args[0]}: {exc}") from None

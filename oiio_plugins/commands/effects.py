@@ -7,28 +7,15 @@ image's camera (``worldToNDC``) for the pixel scale, or ``focal_px``.
 
 from __future__ import annotations
 
-from .._options import CommandError
+from .._options import CommandError, Option
 from .._registry import command
 
 _SECTION = "Depth effects"
 
-
-def _vec3(op, name: str, default):
-    text = op.options.get_str(name)
-    if text is None:
-        return default
-    try:
-        v = [float(x) for x in text.replace(" ", "").split(",")]
-    except ValueError:
-        v = []
-    if len(v) == 1:
-        v = v * 3
-    if len(v) != 3:
-        raise CommandError(
-            f"Invalid value {text!r} for modifier {name!r} (expected r,g,b or one "
-            "number)"
-        )
-    return tuple(v)
+#: Fog laws and backgrounds of reshadow.effects.fog (listed here so that
+#: --help does not import numpy).
+_FOG_MODES = ("exp", "exp2", "linear")
+_FOG_BACKGROUNDS = ("none", "fog")
 
 
 def _result(img, rgba):
@@ -51,25 +38,50 @@ def _run(op, fn, img, **kw):
     help="Fog from depth (Duff 1985): fog colour over each surface, "
     "opacity 1-exp(-density*(d-near)) (exp), its square (exp2) or "
     "(d-near)/(far-near) (linear); d is the eye-ray distance when the image "
-    "has a camera (options: color=0.5, density=, near=0, far=, mode=exp, "
-    "background=none) density= empty: half fog at the median distance; "
-    "far= empty: the largest distance; background=fog fills pixels without "
-    "depth (and uncovered parts) with the fog seen to infinity",
+    "has a camera",
+    options=(
+        Option(
+            "color", "color", (0.5, 0.5, 0.5), "fog colour r,g,b (one number: grey)"
+        ),
+        Option(
+            "density",
+            float,
+            None,
+            "fog density (default: half fog at the median distance)",
+        ),
+        Option("near", float, 0.0, "distance where the fog starts"),
+        Option(
+            "far",
+            float,
+            None,
+            "distance of full fog, linear (default: the largest distance)",
+        ),
+        Option("mode", str, "exp", "fog law", choices=_FOG_MODES),
+        Option(
+            "background",
+            str,
+            "none",
+            "fog fills pixels without depth (and "
+            "uncovered parts) with the fog seen to infinity",
+            choices=_FOG_BACKGROUNDS,
+        ),
+    ),
 )
 def _fog(op, a):
     from reshadow.effects import fog
 
     img = a.depth()
+    opts = op.options
     return _run(
         op,
         fog,
         img,
-        color=_vec3(op, "color", (0.5, 0.5, 0.5)),
-        density=op.options.get_float("density", None),
-        near=op.options.get_float("near", 0.0),
-        far=op.options.get_float("far", None),
-        mode=op.options.get_str("mode", "exp"),
-        background=op.options.get_str("background", "none"),
+        color=opts.value("color"),
+        density=opts.get_float("density"),
+        near=opts.get_float("near"),
+        far=opts.get_float("far"),
+        mode=opts.get_str("mode"),
+        background=opts.get_str("background"),
         camera=img.camera,
     )
 
@@ -82,10 +94,20 @@ def _fog(op, a):
     "confusion (focal/fstop)*|1/focus - 1/z|*focal_px from the focal length "
     "and focus distance in scene units, the pixel scale from the camera; "
     "depth-ordered layered gather, no sharp foreground bleeds into a "
-    "blurred background (options: focal=0.05, fstop=2.8, focus=, "
-    "maxcoc=32, step=1, focal_px=, scatter=0) focus= empty: the median "
-    "depth; maxcoc: largest diameter in pixels; step: radius step between "
-    "layers in pixels; scatter=1: the slow per-pixel splat reference",
+    "blurred background",
+    options=(
+        Option("focal", float, 0.05, "focal length in scene units"),
+        Option("fstop", float, 2.8, "f-number of the lens"),
+        Option("focus", float, None, "focus distance (default: the median depth)"),
+        Option(
+            "maxcoc", float, 32.0, "largest circle of confusion (diameter in pixels)"
+        ),
+        Option("step", float, 1.0, "radius step between layers in pixels"),
+        Option(
+            "focal_px", float, None, "focal length in pixels (default: from the camera)"
+        ),
+        Option("scatter", bool, False, "the slow per-pixel splat reference"),
+    ),
 )
 def _dof(op, a):
     import numpy as np
@@ -93,27 +115,28 @@ def _dof(op, a):
     from reshadow.effects import depth_of_field, depth_of_field_scatter
 
     img = a.depth()
-    focus = op.options.get_float("focus", None)
+    opts = op.options
+    focus = opts.get_float("focus")
     if focus is None:
         z = img.z[np.isfinite(img.z)]
         if not z.size:
             raise CommandError(f"{a.name} has no depth to focus on (give focus=)")
         focus = float(np.median(z))
     kw = dict(
-        focal_length=op.options.get_float("focal", 0.05),
-        fstop=op.options.get_float("fstop", 2.8),
+        focal_length=opts.get_float("focal"),
+        fstop=opts.get_float("fstop"),
         focus=focus,
         camera=img.camera,
-        focal_px=op.options.get_float("focal_px", None),
-        max_coc=op.options.get_float("maxcoc", 32.0),
+        focal_px=opts.get_float("focal_px"),
+        max_coc=opts.get_float("maxcoc"),
     )
     if img.camera is None and kw["focal_px"] is None:
         raise CommandError(
             f"{a.name} has no camera: give the focal length in pixels (focal_px=)"
         )
-    if op.options.get_bool("scatter", False):
+    if opts.get_bool("scatter"):
         return _run(op, depth_of_field_scatter, img, **kw)
-    return _run(op, depth_of_field, img, step=op.options.get_float("step", 1.0), **kw)
+    return _run(op, depth_of_field, img, step=opts.get_float("step"), **kw)
 
 
 @command(
@@ -122,11 +145,24 @@ def _dof(op, a):
     section=_SECTION,
     help="Glow around objects from their depths: emitters' colour spread in "
     "a Gaussian halo at their depth, hidden by nearer surfaces, added to the "
-    "colour (alpha unchanged) (options: radius=, radius_px=, intensity=1, "
-    "threshold=, id=, color=, bins=8, focal_px=) radius: halo sigma in scene "
-    "units (needs the camera); radius_px: in pixels (default 1% of the "
-    "diagonal); threshold: emit where luminance reaches it; id: emit from "
-    "the pixels of this object id (id channel); color: tint r,g,b",
+    "colour (alpha unchanged)",
+    options=(
+        Option("radius", float, None, "halo sigma in scene units (needs the camera)"),
+        Option(
+            "radius_px",
+            float,
+            None,
+            "halo sigma in pixels (default: 1% of the diagonal)",
+        ),
+        Option("intensity", float, 1.0, "gain of the halo"),
+        Option("threshold", float, None, "emit where luminance reaches it"),
+        Option("id", int, None, "emit from the pixels of this object id (id channel)"),
+        Option("color", "color", None, "tint r,g,b"),
+        Option("bins", int, 8, "emitter depth bins (one blur each)"),
+        Option(
+            "focal_px", float, None, "focal length in pixels (default: from the camera)"
+        ),
+    ),
 )
 def _glow(op, a):
     import numpy as np
@@ -134,8 +170,9 @@ def _glow(op, a):
     from reshadow.effects import glow
 
     img = a.depth()
+    opts = op.options
     mask = None
-    oid = op.options.get_int("id", None)
+    oid = opts.get_int("id")
     if oid is not None:
         if "id" not in img.channels:
             raise CommandError(f"{a.name} has no 'id' channel for id={oid}")
@@ -144,13 +181,13 @@ def _glow(op, a):
         op,
         glow,
         img,
-        radius=op.options.get_float("radius", None),
-        radius_px=op.options.get_float("radius_px", None),
-        intensity=op.options.get_float("intensity", 1.0),
-        threshold=op.options.get_float("threshold", None),
+        radius=opts.get_float("radius"),
+        radius_px=opts.get_float("radius_px"),
+        intensity=opts.get_float("intensity"),
+        threshold=opts.get_float("threshold"),
         mask=mask,
-        color=_vec3(op, "color", None),
+        color=opts.value("color"),
         camera=img.camera,
-        focal_px=op.options.get_float("focal_px", None),
-        bins=op.options.get_int("bins", 8),
+        focal_px=opts.get_float("focal_px"),
+        bins=opts.get_int("bins"),
     )

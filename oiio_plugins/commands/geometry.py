@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import re
 
-from .._options import CommandError
+from .._options import CommandError, Option
 from .._registry import command
 from .._runtime import check_buf, oiio
 from .standard import iba
@@ -59,8 +59,16 @@ def parse_geom(text: str, width: int, height: int) -> tuple[int, int, int, int]:
     ninputs=1,
     metavars=("GEOM",),
     section=_GEOM,
-    help="Resize (640x480, 50%, 1920x0) (options: filter=) "
-    "filter=box|triangle|gaussian|lanczos3|...; OIIO's default if absent",
+    help="Resize (640x480, 50%, 1920x0)",
+    options=(
+        Option(
+            "filter",
+            str,
+            None,
+            "OIIO filter name: box, triangle, gaussian, lanczos3 ... "
+            "(default: OIIO's for the size)",
+        ),
+    ),
 )
 def _resize(op, a):
     o = oiio()
@@ -70,7 +78,7 @@ def _resize(op, a):
     return iba(
         "resize",
         a.buf,
-        op.options.get_str("filter", ""),
+        op.options.get_str("filter") or "",
         roi=roi,
         what=f"{op.args[0]} {a.name}",
     )

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from .._options import CommandError
+from .._options import CommandError, Option
 from .._registry import command
 from .._runtime import Z_NAMES, Image, check_buf, oiio
 
@@ -31,8 +31,11 @@ _QUANTIZED = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp", ".ppm")
     metavars=("FILENAME",),
     reads=True,
     section=_READ,
-    help="Read a file (same as naming it) "
-    "(options: zeroisinf=0, depth=) depth= names a depth-only image to pair with it",
+    help="Read a file (same as naming it)",
+    options=(
+        Option("zeroisinf", bool, False, "read Z = 0 as no depth"),
+        Option("depth", str, None, "a depth-only image to pair with it"),
+    ),
 )
 def _input(op):  # pragma: no cover - reads are run by the CLI itself
     raise CommandError("-i is handled by the command line")
@@ -77,9 +80,9 @@ def write_image(op, img: Image, path: str) -> None:
     from reshadow.io import atomic_write, write_depth_image
 
     opts = op.options
-    zbytes = opts.get_int("zbytes", None)
+    zbytes = opts.get_int("zbytes")
     requested = opts.get_str("type") or op.ctx.output_format
-    if opts.get_bool("half", False):
+    if opts.get_bool("half"):
         requested = "half"
     ext = os.path.splitext(path)[1].lower()
     if zbytes is not None or (ext in _QUANTIZED and img.has_z):
@@ -88,8 +91,8 @@ def write_image(op, img: Image, path: str) -> None:
             img.depth(),
             path,
             zbytes=zbytes,
-            zmin=opts.get_float("zmin", None),
-            zmax=opts.get_float("zmax", None),
+            zmin=opts.get_float("zmin"),
+            zmax=opts.get_float("zmax"),
         )
         return
     formats = _write_formats(op.ctx, img, requested)
@@ -123,9 +126,29 @@ def _as_computed(formats, spec) -> bool:
     metavars=("FILENAME",),
     writes=True,
     section=_READ,
-    help="Write the top image (atomically; never over an input) "
-    "(options: type=, half=0, zbytes=, zmin=, zmax=) "
-    "zbytes=1..4 quantizes depth as the contract says",
+    help="Write the top image (atomically; never over an input)",
+    options=(
+        Option(
+            "type",
+            str,
+            None,
+            "data type of the channels, depth stays float under half (default: "
+            "-d, or the inputs')",
+            choices=_TYPES,
+        ),
+        Option("half", bool, False, "the same as type=half"),
+        Option(
+            "zbytes",
+            int,
+            None,
+            "bytes of quantized depth, as the contract "
+            "says (integer formats quantize anyway)",
+            min=1,
+            max=4,
+        ),
+        Option("zmin", float, None, "nearest quantized depth (default: the image's)"),
+        Option("zmax", float, None, "farthest quantized depth (default: the image's)"),
+    ),
 )
 def _output(op, img):
     write_image(op, img, op.args[0])
@@ -158,25 +181,22 @@ def _datatype(op):
     metavars=("FILENAME",),
     writes=True,
     section=_READ,
-    help="Write the top image as an sRGB PNG a person can look at "
-    "(options: background=) background=R,G,B is composited under it",
+    help="Write the top image as an sRGB PNG a person can look at",
+    options=(
+        Option(
+            "background",
+            "color",
+            None,
+            "colour r,g,b (one number: grey) composited under it",
+        ),
+    ),
 )
 def _preview(op, img):
     from reshadow.io import write_preview_png
 
-    background = op.options.get_str("background")
+    background = op.options.value("background")
     if background is not None:
-        try:
-            background = [float(x) for x in background.split(",")]
-        except ValueError:
-            raise CommandError(
-                f"Invalid value {op.options['background']!r} for modifier "
-                "'background' (expected R,G,B)"
-            ) from None
-        if len(background) == 1:
-            background *= 3
-        if len(background) != 3:
-            raise CommandError("modifier 'background' needs 1 or 3 numbers")
+        background = list(background)
     if img.has_z:
         source = img.depth()
     else:
@@ -234,8 +254,9 @@ def print_info(ctx, img: Image, *, verbose: bool = False) -> None:
     "--printinfo",
     ninputs=1,
     section=_READ,
-    help="Print the size, channels and metadata of the top image (options: verbose=1)",
+    help="Print the size, channels and metadata of the top image",
+    options=(Option("verbose", bool, True, "metadata too"),),
 )
 def _printinfo(op, img):
-    print_info(op.ctx, img, verbose=op.options.get_bool("verbose", True))
+    print_info(op.ctx, img, verbose=op.options.get_bool("verbose"))
     return img

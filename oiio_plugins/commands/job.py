@@ -12,19 +12,15 @@ may follow.
 
 from __future__ import annotations
 
-from .._options import CommandError
+from .._options import Option
 from .._registry import command
 
 _SECTION = "Jobs"
 
 
 def _settings(op):
-    plan = op.options.get_str("plan", "") or None
-    if plan not in (None, "auto", "all"):
-        raise CommandError(
-            f"Invalid value {plan!r} for modifier 'plan' (expected auto or all)"
-        )
-    frames = op.options.get_str("frames", "") or None
+    plan = op.options.get_str("plan")
+    frames = op.options.get_str("frames")
     if op.ctx.frame is not None:
         frames = [op.ctx.frame]  # --frames on the command line: one at a time
     return plan, frames
@@ -60,16 +56,25 @@ def _job_dry_run(op) -> None:
     metavars=("JOB",),
     section=_SECTION,
     help="Run a composite job file (TOML: layers with cast/receive flags, "
-    "lights, shadows, fog, dof, glow, outputs, frames); -v prints the plan "
-    "(options: plan=auto, frames=, dry_run=0) plan=all disables culling; "
-    "frames overrides the job's range; dry_run=1 prints the plan and runs "
-    "nothing",
+    "lights, shadows, fog, dof, glow, outputs, frames); -v prints the plan",
+    options=(
+        Option(
+            "plan",
+            str,
+            None,
+            "all disables culling (default: the job file's plan, itself "
+            "plan=auto unless the file says)",
+            choices=("auto", "all"),
+        ),
+        Option("frames", str, None, "frame range (default: the job file's)"),
+        Option("dry_run", bool, False, "print the plan and run nothing"),
+    ),
 )
 def _job(op):
     from reshadow.job import run_job
 
     job = _load(op)
-    if op.options.get_bool("dry_run", False) or op.ctx.settings.get("dry_run"):
+    if op.options.get_bool("dry_run") or op.ctx.settings.get("dry_run"):
         _job_dry_run(op)
         return None
     plan, frames = _settings(op)

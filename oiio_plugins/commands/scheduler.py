@@ -12,7 +12,7 @@ command(
     "--scheduler",
     metavars=("ADDRESS",),
     kind="flag",
-    options={},
+    options=(),
     section="Frame sequences",
     help="Run the frames on a dask.distributed cluster, one task per frame: "
     "tcp://HOST:8786 (a running scheduler), a scheduler file (.json), or "

@@ -11,7 +11,7 @@ no depth) to the image, so that later commands (``--reshadow`` reads
 
 from __future__ import annotations
 
-from .._options import CommandError
+from .._options import Option
 from .._registry import command
 from .._runtime import check_buf, oiio
 
@@ -31,22 +31,53 @@ _CLASS_RGB = (
 )
 
 
+#: The modifiers of both commands: the edge detection.
+_EDGE_OPTIONS = (
+    Option(
+        "method",
+        str,
+        "canny",
+        "Canny on the relative depth jumps, or every depth ratio over 1 + high",
+        choices=_METHODS,
+    ),
+    Option(
+        "low",
+        float,
+        None,
+        "weak relative depth jump per pixel, 0.02 = 2% (default: segmentation's)",
+    ),
+    Option(
+        "high",
+        float,
+        None,
+        "strong relative depth jump per pixel (default: segmentation's)",
+    ),
+    Option(
+        "sigma",
+        float,
+        None,
+        "sigma in pixels of an edge-preserving smoothing of the depth (default: none)",
+    ),
+    Option("rgb", bool, False, "add colour edges where the depth also jumps"),
+    Option(
+        "crease",
+        float,
+        None,
+        "turn in degrees that makes a high-curvature edge (default: segmentation's)",
+    ),
+)
+
+
 def _kwargs(op) -> dict:
     """Segmentation keywords from the command's modifiers (None: defaults)."""
     opts = op.options
-    method = opts.get_str("method", "canny")
-    if method not in _METHODS:
-        raise CommandError(
-            f"Invalid value {method!r} for modifier 'method' "
-            f"(expected one of {', '.join(_METHODS)})"
-        )
     kw = {
-        "low": opts.get_float("low", None),
-        "high": opts.get_float("high", None),
-        "sigma": opts.get_float("sigma", None),
-        "method": method,
+        "low": opts.get_float("low"),
+        "high": opts.get_float("high"),
+        "sigma": opts.get_float("sigma"),
+        "method": opts.get_str("method"),
     }
-    crease = opts.get_float("crease", None)
+    crease = opts.get_float("crease")
     if crease is not None:
         kw["crease_angle"] = crease
     return kw
@@ -54,7 +85,7 @@ def _kwargs(op) -> dict:
 
 def _rgb(op, image):
     """The image's own colour when ``rgb=1`` (colour-seeded edges), else None."""
-    if not op.options.get_bool("rgb", False):
+    if not op.options.get_bool("rgb"):
         return None
     return image.rgba[..., :3]
 
@@ -64,18 +95,32 @@ def _rgb(op, image):
     ninputs=1,
     section=_SECTION,
     help="Add region labels (channel segment.id) and edge classes (segment.edge) "
-    "from the depth's jumps "
-    "(options: method=canny, low=0.02, high=0.04, min_size=, sigma=, ratio=1.05, "
-    "rgb=0, crease=20) low/high: relative depth jumps per pixel; "
-    "method=canny|ratio; rgb=1 adds colour edges where the depth also jumps",
+    "from the depth's jumps",
+    options=(
+        *_EDGE_OPTIONS,
+        Option(
+            "min_size",
+            int,
+            None,
+            "regions of fewer pixels merge into a neighbour (default: "
+            "segmentation's, by the image size)",
+        ),
+        Option(
+            "ratio",
+            float,
+            None,
+            "depth ratio of method=ratio (default: 1 + high if high= is "
+            "given, else segmentation's)",
+        ),
+    ),
 )
 def _segment(op, img):
     from segmentation import add_segment_channels
 
     image = img.depth()
     kw = _kwargs(op)
-    kw["min_size"] = op.options.get_int("min_size", None)
-    ratio = op.options.get_float("ratio", None)
+    kw["min_size"] = op.options.get_int("min_size")
+    ratio = op.options.get_float("ratio")
     if ratio is not None:
         kw["ratio"] = ratio
     rgb = _rgb(op, image)
@@ -90,10 +135,17 @@ def _segment(op, img):
     section=_SECTION,
     help="Replace the top image by its depth-edge classes: one channel "
     "segment.edge (0 none, 1 occluding, 2 occluded, 3 high curvature, 4 next to "
-    "no depth) "
-    "(options: method=canny, low=0.02, high=0.04, sigma=, rgb=0, crease=20, "
-    "visual=0) visual=1 gives RGBA colours instead "
-    "(red occluding, green occluded, magenta crease, cyan no-depth border)",
+    "no depth)",
+    options=(
+        *_EDGE_OPTIONS,
+        Option(
+            "visual",
+            bool,
+            False,
+            "RGBA colours instead (red occluding, "
+            "green occluded, magenta crease, cyan no-depth border)",
+        ),
+    ),
 )
 def _depthedges(op, img):
     import numpy as np
@@ -106,7 +158,7 @@ def _depthedges(op, img):
     classes = classify_edges(image.z, camera=image.camera, rgb=rgb, **kw)
     o = oiio()
     h, w = classes.shape
-    if op.options.get_bool("visual", False):
+    if op.options.get_bool("visual"):
         colours = np.asarray(_CLASS_RGB, np.float32)[classes]
         alpha = (classes > 0).astype(np.float32)[..., None]
         pixels = np.concatenate([colours, alpha], axis=-1)

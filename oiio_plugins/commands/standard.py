@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import re
 
-from .._options import CommandError
+from .._options import CommandError, Option
 from .._registry import command
 from .._runtime import Z_NAMES, Image, check_buf, oiio
 
@@ -106,8 +106,16 @@ def attribute_value(name: str, value: str, type_name: str | None):
     ninputs=1,
     metavars=("NAME", "VALUE"),
     section=_META,
-    help="Set a metadata attribute of the top image "
-    "(options: type=) type=int|float|string|matrix|float[N]...; inferred if absent",
+    help="Set a metadata attribute of the top image",
+    options=(
+        Option(
+            "type",
+            str,
+            None,
+            "int, float, string, matrix, float[N] ... (default: inferred from "
+            "the value)",
+        ),
+    ),
 )
 def _attrib(op, a):
     name, value = op.args
@@ -219,10 +227,11 @@ _binary("mul", "Multiply two images")
     ninputs=2,
     section=_OPS,
     help="oiiotool's point-sampled depth composite: the nearer pixel over the "
-    "other (options: zeroisinf=0); --zcomposite antialiases the edges",
+    "other; --zcomposite antialiases the edges",
+    options=(Option("zeroisinf", bool, False, "read Z = 0 as no depth"),),
 )
 def _zover(op, a, b):
-    zeroisinf = op.options.get_bool("zeroisinf", False)
+    zeroisinf = op.options.get_bool("zeroisinf")
     return iba("zover", a.buf, b.buf, zeroisinf, what=f"{a.name}, {b.name}")
 
 
@@ -243,13 +252,18 @@ def parse_size(text: str) -> tuple[int, int]:
     ninputs=1,
     metavars=("WxH",),
     section=_OPS,
-    help="Blur every channel with a WxH kernel (options: kernel=gaussian)",
+    help="Blur every channel with a WxH kernel",
+    options=(
+        Option(
+            "kernel", str, "gaussian", "OIIO kernel name (gaussian, box, triangle ...)"
+        ),
+    ),
 )
 def _blur(op, a):
     w, h = parse_size(op.args[0])
     kernel = iba(
         "make_kernel",
-        op.options.get_str("kernel", "gaussian"),
+        op.options.get_str("kernel"),
         w,
         h,
         what="kernel",
@@ -262,8 +276,12 @@ def _blur(op, a):
     ninputs=1,
     metavars=("FROM", "TO"),
     section=_OPS,
-    help="Convert the colour channels between colour spaces (OCIO names) "
-    "(options: unpremult=1)",
+    help="Convert the colour channels between colour spaces (OCIO names)",
+    options=(
+        Option(
+            "unpremult", bool, True, "divide by alpha before converting, multiply after"
+        ),
+    ),
 )
 def _colorconvert(op, a):
     src, dst = op.args
@@ -272,7 +290,7 @@ def _colorconvert(op, a):
         a.buf,
         src,
         dst,
-        op.options.get_bool("unpremult", True),
+        op.options.get_bool("unpremult"),
         what=f"{src} {dst} {a.name}",
     )
 

@@ -10,11 +10,18 @@ from __future__ import annotations
 
 import warnings
 
-from .._options import CommandError
+from reshadow._constants import STEREO_CONFIDENCE_THRESHOLD
+
+from .._options import CommandError, Option
 from .._registry import command
 from .._runtime import check_buf, oiio
 
 _SECTION = "Real photographs"
+
+#: Matcher presets of reshadow.stereo.PRESETS (listed here so that --help
+#: does not import numpy).
+_PRESETS = ("draft", "default", "final")
+_UNITS = ("m", "mm")
 
 
 def _photo(img):
@@ -47,11 +54,38 @@ def _photo(img):
     ninputs=2,
     section=_SECTION,
     help="Depth image of the left photograph of a rectified pair (pops left, "
-    "right; pushes the depth image) "
-    "(options: calib=, q=, preset=default, scale=1, offset=0, units=m, "
-    "alpha=trusted, threshold=0.5, disparity=0, ndisp=, qunits=mm) "
-    "calib= a Middlebury calib.txt, q= an OpenCV YAML/XML file with Q; "
-    "preset=draft|default|final; depth * scale + offset; alpha=trusted|opaque",
+    "right; pushes the depth image); depth * scale + offset",
+    options=(
+        Option("calib", str, None, "a Middlebury calib.txt"),
+        Option("q", str, None, "an OpenCV YAML/XML file with the Q matrix"),
+        Option("preset", str, "default", "matcher settings", choices=_PRESETS),
+        Option("scale", float, 1.0, "depth scale"),
+        Option("offset", float, 0.0, "depth offset (in units=)"),
+        Option("units", str, "m", "world unit of the depth", choices=_UNITS),
+        Option(
+            "alpha",
+            str,
+            "trusted",
+            "alpha 1 where the depth is trusted, or wherever there is depth",
+            choices=("trusted", "opaque"),
+        ),
+        Option(
+            "threshold",
+            float,
+            STEREO_CONFIDENCE_THRESHOLD,
+            "confidence above which a depth is trusted",
+        ),
+        Option("disparity", bool, False, "also store the disparity channel (pixels)"),
+        Option(
+            "ndisp",
+            int,
+            None,
+            "disparity search range in pixels, rounded up to 16 (default: from "
+            "the calibration, or a quarter of the width)",
+            min=1,
+        ),
+        Option("qunits", str, "mm", "unit of the Q matrix", choices=_UNITS),
+    ),
 )
 def _stereo(op, left, right):
     with warnings.catch_warnings(record=True) as caught:
@@ -80,9 +114,7 @@ def _run(op, left, right):
     if calib_path:
         calib = read_calib(calib_path)
     elif q_path:
-        calib = read_calib(
-            q_path, width=w, height=h, units=opts.get_str("qunits", "mm")
-        )
+        calib = read_calib(q_path, width=w, height=h, units=opts.get_str("qunits"))
     else:
         op.warn("no calib= or q=: depth is right only up to scale= and offset=")
         calib = StereoCalib.uncalibrated(w, h)
@@ -94,14 +126,14 @@ def _run(op, left, right):
         a,
         b,
         calib,
-        preset=opts.get_str("preset", "default"),
-        units=opts.get_str("units", "m"),
-        scale=opts.get_float("scale", 1.0),
-        offset=opts.get_float("offset", 0.0),
-        confidence_threshold=opts.get_float("threshold", None),
-        alpha=opts.get_str("alpha", "trusted"),
-        disparity_channel=opts.get_bool("disparity", False),
-        num_disparities=opts.get_int("ndisp", None),
+        preset=opts.get_str("preset"),
+        units=opts.get_str("units"),
+        scale=opts.get_float("scale"),
+        offset=opts.get_float("offset"),
+        confidence_threshold=opts.get_float("threshold"),
+        alpha=opts.get_str("alpha"),
+        disparity_channel=opts.get_bool("disparity"),
+        num_disparities=opts.get_int("ndisp"),
         names=(left.name, right.name),
     )
     return image
