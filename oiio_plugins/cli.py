@@ -22,7 +22,8 @@ import io
 import os
 import sys
 
-from . import _frames
+from reshadow import frames as _frames
+
 from ._options import CommandError, extract_options
 from ._registry import COMMANDS, command, display_name, load_commands, lookup
 from ._runtime import Context, Image, Op
@@ -179,8 +180,8 @@ class Step:
         if frame is None:
             return self
         if self.command is None:
-            return Step(None, _frames.expand(self.token, frame, padding))
-        args = [_frames.expand(a, frame, padding) for a in self.args]
+            return Step(None, _frames.expand_frame(self.token, frame, padding))
+        args = [_frames.expand_frame(a, frame, padding) for a in self.args]
         return Step(self.command, self.token, args, self.options)
 
     def text(self) -> str:
@@ -431,7 +432,7 @@ def run_steps(ctx: Context, steps: list[Step]) -> int:
 def _frames_of(settings: dict, steps: list[Step]) -> list[int | None]:
     """--frames, else the frames on disk of the first input sequence, else [None]."""
     if settings["frames"] is not None:
-        return _frames.parse_frame_range(settings["frames"])
+        return _frames.parse_frames(settings["frames"])
     words = [a for s in steps for a in ([s.token] if s.command is None else s.args)]
     if not any(_frames.has_wildcard(w) for w in words):
         return [None]

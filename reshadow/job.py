@@ -56,14 +56,14 @@ An effect table with ``enabled = false`` is kept but not asked for.
 
 from __future__ import annotations
 
-import glob
 import logging
-import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from ._validation import validate_method
+from .frames import expand_frame, find_frames, has_wildcard
+from .frames import parse_frames as _parse_frames
 from .plan import EFFECTS, PLAN_MODES, LayerInput, ShadowOptions
 
 __all__ = [
@@ -84,8 +84,6 @@ class JobError(ValueError):
     """A job file that does not describe a valid job."""
 
 
-_WILDCARD = re.compile(r"#+|@+|%0?(\d*)d")
-
 _TOP = (
     "description", "frames", "framepadding", "plan", "output", "preview",
     "lights_mode", "layers", "lights", "shadows", "composite", *EFFECTS,
@@ -101,53 +99,23 @@ _SHADOW_KEYS = ("enabled", "mutual", "strength", "filter", "width", "samples",
                 "double", "back", "extrapolate", "segment", "engine")  # fmt: skip
 
 
-def expand_frame(text: str, frame: int | None, padding: int = 4) -> str:
-    """`text` with each frame wildcard replaced by `frame` (oiiotool's rules).
-
-    ``#`` is `padding` digits per ``#``, ``@`` one digit each, ``%0Nd`` N digits.
-
-    >>> expand_frame("ball.#.exr", 7), expand_frame("ball.%03d.exr", 7)
-    ('ball.0007.exr', 'ball.007.exr')
-    """
-    if frame is None:
-        return text
-
-    def digits(m: re.Match) -> str:
-        s = m.group(0)
-        n = (
-            padding * len(s)
-            if s[0] == "#"
-            else len(s)
-            if s[0] == "@"
-            else int(m.group(1) or 0)
-        )
-        return f"{frame:0{n}d}"
-
-    return _WILDCARD.sub(digits, text)
-
-
 def parse_frames(text) -> list[int]:
-    """Frames of a range: ``"1-24"``, ``"1-24x2"``, ``"1,3,5"``, or an int list.
+    """Frames of a job's range (:func:`reshadow.frames.parse_frames`).
 
-    >>> parse_frames("1-3,10"), parse_frames("1-7x3")
-    ([1, 2, 3, 10], [1, 4, 7])
+    Raises
+    ------
+    JobError
+        If `text` is not a frame range.
+
+    Examples
+    --------
+    >>> parse_frames("1-3,10"), parse_frames("1-7x3"), parse_frames([4, 2])
+    ([1, 2, 3, 10], [1, 4, 7], [4, 2])
     """
-    if isinstance(text, int):
-        return [text]
-    if isinstance(text, list):
-        return [int(x) for x in text]
-    frames: list[int] = []
-    for part in str(text).split(","):
-        m = re.fullmatch(r"\s*(-?\d+)(?:-(-?\d+)(?:x(\d+))?)?\s*", part)
-        if not m:
-            raise JobError(f"invalid frame range {text!r} (expected e.g. 1-24, 1,3,5)")
-        a = int(m.group(1))
-        b = int(m.group(2)) if m.group(2) is not None else a
-        step = int(m.group(3) or 1)
-        if step < 1:
-            raise JobError(f"invalid frame range {text!r}: step must be >= 1")
-        frames.extend(range(a, b + (1 if b >= a else -1), step if b >= a else -step))
-    return frames
+    try:
+        return _parse_frames(text)
+    except ValueError as exc:
+        raise JobError(str(exc)) from None
 
 
 @dataclass
@@ -214,9 +182,7 @@ class Job:
     def has_wildcards(self) -> bool:
         """True when some layer file is a frame pattern."""
         return any(
-            _WILDCARD.search(x or "")
-            for lay in self.layers
-            for x in (lay.file, lay.depth)
+            has_wildcard(x or "") for lay in self.layers for x in (lay.file, lay.depth)
         )
 
     def frame_list(self) -> list[int | None]:
@@ -226,7 +192,7 @@ class Job:
         if not self.has_wildcards:
             return [None]
         pattern = self.path(self.layers[0].file)
-        found = _find_frames(pattern, self.framepadding)
+        found = find_frames(pattern, self.framepadding)
         if not found:
             raise JobError(
                 f"{self.name}: no files match {pattern} (give `frames` in the job)"
@@ -266,22 +232,6 @@ class Job:
                 [light.transformed(cam.world_to_camera) for light in self.lights]
             )
         return union_lights(*groups)
-
-
-def _find_frames(pattern: str, padding: int) -> list[int]:
-    parts = _WILDCARD.split(pattern)[0::2]
-    regex, globpat = "", ""
-    for i in range(len(_WILDCARD.findall(pattern))):
-        regex += re.escape(parts[i]) + r"(-?\d+)"
-        globpat += glob.escape(parts[i]) + "*"
-    regex += re.escape(parts[-1])
-    globpat += glob.escape(parts[-1])
-    found = set()
-    for path in glob.glob(globpat):
-        m = re.fullmatch(regex, path)
-        if m and len({int(g) for g in m.groups()}) == 1:
-            found.add(int(m.group(1)))
-    return sorted(found)
 
 
 def _keys(d: dict, allowed, where: str, name: str) -> None:

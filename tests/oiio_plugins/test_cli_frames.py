@@ -7,58 +7,29 @@ import OpenImageIO as oiio
 import pytest
 from _helpers import read_pixels, run_module
 
-from oiio_plugins._frames import expand, find_frames, parse_frame_range
 from oiio_plugins.cli import main
+from reshadow.job import load_job
 
 
-@pytest.mark.parametrize(
-    "pattern, frame, padding, expected",
-    [
-        ("img.#.exr", 7, 4, "img.0007.exr"),
-        ("img.##.exr", 7, 4, "img.00000007.exr"),
-        ("img.#.exr", 7, 2, "img.07.exr"),
-        ("img.@@@.exr", 7, 4, "img.007.exr"),
-        ("img.%04d.exr", 7, 2, "img.0007.exr"),  # printf ignores --framepadding
-        ("img.%d.exr", 7, 4, "img.7.exr"),
-        ("img.#.exr", -1, 4, "img.-001.exr"),
-        ("a.#/b.#.exr", 12, 4, "a.0012/b.0012.exr"),
-        ("plain.exr", 3, 4, "plain.exr"),
-    ],
-)
-def test_expand(pattern, frame, padding, expected):
-    assert expand(pattern, frame, padding) == expected
-
-
-@pytest.mark.parametrize(
-    "text, frames",
-    [
-        ("1-3", [1, 2, 3]),
-        ("1-9x3", [1, 4, 7]),
-        ("1,3,5", [1, 3, 5]),
-        ("1-3,10", [1, 2, 3, 10]),
-        ("3-1", [3, 2, 1]),
-        ("-2-1", [-2, -1, 0, 1]),
-        ("5", [5]),
-    ],
-)
-def test_parse_frame_range(text, frames):
-    assert parse_frame_range(text) == frames
-
-
-@pytest.mark.parametrize("text", ["", "1-", "a-b", "1-5x0", "1..5"])
-def test_bad_frame_range(text):
-    with pytest.raises(ValueError, match="frame range"):
-        parse_frame_range(text)
-
-
-def test_find_frames(tmp_path, monkeypatch):
-    for f in (1, 2, 10):
-        (tmp_path / f"s.{f:04d}.exr").write_bytes(b"x")
-    (tmp_path / "s.12.exr").write_bytes(b"x")  # too few digits for '#'
+def test_command_line_and_job_find_the_same_frames(tmp_path, monkeypatch, capsys):
+    # Regression: a job matched any number of digits for '#' (b.7.exr as frame
+    # 7, then read b.0007.exr) and the command line at least four, which
+    # missed frame -1 (b.-001.exr); both now find the frames whose expanded
+    # names exist, through reshadow.frames
+    for name in ("b.0003.exr", "b.-001.exr", "b.12345.exr", "b.7.exr", "b.00005.exr"):
+        (tmp_path / name).write_bytes(b"x")
     monkeypatch.chdir(tmp_path)
-    assert find_frames("s.#.exr") == [1, 2, 10]
-    assert find_frames(str(tmp_path / "s.%04d.exr")) == [1, 2, 10]
-    assert find_frames("none.#.exr") == []
+    for padding in (4, 1):
+        job = load_job(
+            {"layers": [{"name": "b", "file": "b.#.exr"}], "framepadding": padding},
+            base_dir=tmp_path,
+        )
+        from_job = job.frame_list()
+        argv = ["-n", "--framepadding", str(padding), "b.#.exr", "-o", "out.#.exr"]
+        assert main(argv) == 0
+        lines = capsys.readouterr().out.splitlines()
+        from_cli = [int(line.split()[1].split(".")[1]) for line in lines]
+        assert from_cli == from_job == ([-1, 3, 12345] if padding == 4 else [7, 12345])
 
 
 @pytest.fixture
