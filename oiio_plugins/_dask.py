@@ -13,8 +13,9 @@ takes it), a scheduler file (``*.json``, as ``dask scheduler
 started for the run and closed after it (``local`` alone: one per CPU).
 
 A task runs its frame's command line through the code the serial run uses
-(:func:`oiio_plugins.cli.run_frame`), so it reads its inputs and writes its
-outputs itself, on the worker: the client sends a command line and a frame
+(the command line hands :func:`run_frames` its
+:func:`oiio_plugins.cli.run_frame_captured`), so it reads its inputs and
+writes its outputs itself, on the worker: the client sends a command line and a frame
 number and gets back the exit status and the text the frame printed. Pixels
 never pass through the client, which is why the files must be on storage
 every worker sees at the same path; relative paths of the command line are
@@ -50,7 +51,6 @@ frame's text together, as soon as the frames before it are done.
 
 from __future__ import annotations
 
-import io
 import os
 import re
 import sys
@@ -185,13 +185,14 @@ def absolute_paths(argv: list[str], cwd: str | None = None) -> list[str]:
 
     File names and the file argument of reading and writing commands (``-i``,
     ``-o``, ``--preview``) are rewritten; wildcards stay wildcards. Paths
-    inside modifiers (``-i:depth=FILE``) are left as they are.
+    inside modifiers (``-i:depth=FILE``) are left as they are. `argv` is a
+    command line that parses: a token that names no command is a file name
+    (as ``-1`` is on the command line).
 
     >>> absolute_paths(["a.#.exr", "--zcomposite", "-o", "c.#.exr"], "/s")
     ['/s/a.#.exr', '--zcomposite', '-o', '/s/c.#.exr']
     """
     from ._registry import lookup
-    from .cli import _is_command_token
 
     cwd = os.getcwd() if cwd is None else cwd
 
@@ -203,11 +204,12 @@ def absolute_paths(argv: list[str], cwd: str | None = None) -> list[str]:
     while i < len(argv):
         tok = argv[i]
         i += 1
-        if not _is_command_token(tok):
+        # a bare word that spells a command ("o") is a file name all the same
+        cmd = lookup(tok) if tok.startswith("-") else None
+        if cmd is None:
             result.append(absolute(tok))
             continue
-        cmd = lookup(tok)
-        nargs = len(cmd.metavars) if cmd is not None else 0
+        nargs = len(cmd.metavars)
         args = argv[i : i + nargs]
         i += nargs
         if args and (cmd.reads or cmd.writes):
@@ -231,12 +233,16 @@ def _slow_frame(hook: str, frame: int | None) -> None:
 
 
 def run_frame_task(
-    argv: list[str], display: list[str], frame: int | None, hook: str | None = None
+    run, argv: list[str], display: list[str], frame: int | None, hook: str | None = None
 ) -> tuple[int, str, str]:
     """One frame on a worker: ``(exit status, stdout text, stderr text)``.
 
     Parameters
     ----------
+    run : callable
+        ``run(argv, frame, display) -> (rc, stdout, stderr)``: how the
+        command line runs a frame (:func:`oiio_plugins.cli.run_frame_captured`;
+        sent by name, imported on the worker).
     argv : list of str
         The command line to run (paths absolute).
     display : list of str
@@ -248,12 +254,7 @@ def run_frame_task(
     """
     if hook:
         _slow_frame(hook, frame)
-    from .cli import parse, run_frame
-
-    settings, steps, _ = parse(argv)
-    out, err = io.StringIO(), io.StringIO()
-    rc = run_frame(display, frame, settings, steps, out, err)
-    return rc, out.getvalue(), err.getvalue()
+    return run(argv, frame, display)
 
 
 class _Progress:
@@ -315,6 +316,7 @@ def run_frames(
     frames: list[int | None],
     settings: dict,
     *,
+    run,
     rc: int = 0,
     out=None,
     err=None,
@@ -330,6 +332,9 @@ def run_frames(
     settings : dict
         The parsed run-wide settings (``scheduler``, ``skip_bad_frames``,
         ``progress``, ``quiet``).
+    run : callable
+        Runs one frame on a worker, as :func:`run_frame_task` calls it (the
+        command line passes :func:`oiio_plugins.cli.run_frame_captured`).
     rc : int, optional
         The exit status so far (1 if some frames were already refused).
     out, err : file, optional
@@ -360,7 +365,7 @@ def run_frames(
     try:
         with connect(kind, target) as client:
             failures, done, stopped = _run_on(
-                client, distributed, argv, frames, settings, progress, out, err
+                client, distributed, run, argv, frames, settings, progress, out, err
             )
     except ConnectionError as exc:
         ctx.error("-scheduler", str(exc))
@@ -387,7 +392,7 @@ def run_frames(
     return rc
 
 
-def _run_on(client, distributed, argv, frames, settings, progress, out, err):
+def _run_on(client, distributed, run, argv, frames, settings, progress, out, err):
     """Submit one task per frame and collect them: (failures, done, stopped)."""
     command = absolute_paths(argv)
     hook = os.environ.get(SLOW_FRAME_ENV) or None
@@ -396,6 +401,7 @@ def _run_on(client, distributed, argv, frames, settings, progress, out, err):
     n = len(frames)
     futures = client.map(
         run_frame_task,
+        [run] * n,
         [command] * n,
         [argv] * n,
         frames,

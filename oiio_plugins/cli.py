@@ -28,7 +28,7 @@ from ._options import CommandError, extract_options
 from ._registry import COMMANDS, command, display_name, load_commands, lookup
 from ._runtime import Context, Image, Op
 
-__all__ = ["console_main", "main", "run_frame"]
+__all__ = ["console_main", "main", "run_frame", "run_frame_captured"]
 
 PROG = "reshadow"
 
@@ -509,13 +509,26 @@ def run_frame(
     return run_steps(ctx, concrete)
 
 
+def run_frame_captured(
+    argv: list[str], frame: int | None, display: list[str] | None = None
+) -> tuple[int, str, str]:
+    """Parse and run the command line for one frame: (rc, stdout, stderr).
+
+    How a frame runs in another process (``--parallel-frames``' pool,
+    ``--scheduler``'s workers): what it prints comes back as text. `display`
+    is the command line as typed, for messages (default: `argv`).
+    """
+    settings, steps, _ = parse(argv)
+    out, err = io.StringIO(), io.StringIO()
+    shown = argv if display is None else display
+    rc = run_frame(shown, frame, settings, steps, out, err)
+    return rc, out.getvalue(), err.getvalue()
+
+
 def _frame_worker(job) -> tuple[int, str, str]:
     """Process-pool entry: run one frame, return (rc, stdout, stderr)."""
     argv, frame = job
-    settings, steps, _ = parse(argv)
-    out, err = io.StringIO(), io.StringIO()
-    rc = run_frame(argv, frame, settings, steps, out, err)
-    return rc, out.getvalue(), err.getvalue()
+    return run_frame_captured(argv, frame)
 
 
 class _Progress:
@@ -682,7 +695,7 @@ def _main(argv: list[str]) -> int:
     if settings.get("scheduler") is not None and not settings["dry_run"]:
         from ._dask import run_frames  # --scheduler: one Dask task per frame
 
-        return run_frames(argv, good, settings, rc=rc)
+        return run_frames(argv, good, settings, run=run_frame_captured, rc=rc)
     progress = _Progress(len(good), settings["progress"] or sys.stderr.isatty())
     try:
         if settings["parallel_frames"] and len(good) > 1 and not settings["dry_run"]:

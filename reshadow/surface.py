@@ -860,14 +860,15 @@ def reconstruct(
     hidden : {'none', 'extend'}, optional
         'extend': also reconstruct, as extra faces, each region continued
         behind the nearer regions that hide part of it
-        (:func:`segmentation.completion.complete_hidden`, on `labels`, or on
-        :func:`segmentation.segment_depth` of `depth` if None): the region's
+        (:func:`reshadow.hidden.complete_hidden` on `labels`): the region's
         visible pixels plus its hidden continuation are triangulated (with
         the same `back`) into a separate mesh appended to the visible one.
         The continuation always lies behind its occluder; it duplicates the
         region's visible faces, which costs triangles but lets the back
-        completion see the whole region. 'none' (default): visible surface
-        only.
+        completion see the whole region. Without `labels` nothing is added:
+        one surface hides no part of itself (the regions come from a
+        segmentation, e.g. :func:`segmentation.segment_depth` of `depth`).
+        'none' (default): visible surface only.
     seen : ndarray of bool, shape (M, N), optional
         The pixels that the image itself shows, when `depth` also holds
         completed (hidden) surface: the depth that 'auto' gives a flat
@@ -964,13 +965,11 @@ def reconstruct(
 
 def _hidden_meshes(z, camera, mask, labels, extrapolate, back) -> list:
     """Meshes of the regions continued behind their occluders (see reconstruct)."""
-    from segmentation.completion import complete_hidden
+    from .hidden import complete_hidden
 
-    zz = z if mask is None else np.where(mask, z, np.inf)
     if labels is None:
-        from segmentation import segment_depth
-
-        labels = segment_depth(zz)
+        return []  # one region: nothing hides a part of it
+    zz = z if mask is None else np.where(mask, z, np.inf)
     labels = np.where(np.isfinite(zz), labels, 0)
     hz, hl = complete_hidden(zz, labels)
     ids = np.unique(hl[hl > 0])

@@ -39,8 +39,8 @@ from typing import Literal
 
 import numpy as np
 
-from reshadow._instrument import count
-from reshadow._validation import check_depth, validate_method
+from reshadow.instrument import count
+from reshadow.validation import check_depth, validate_method
 
 __all__ = [
     "EdgeClass",

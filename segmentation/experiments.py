@@ -160,7 +160,7 @@ def method_labels(method: str, image, **kw) -> np.ndarray:
     """
     import cv2
 
-    from reshadow._validation import validate_method
+    from reshadow.validation import validate_method
 
     validate_method(method, METHODS)
     if method == "none":
@@ -458,7 +458,7 @@ def time_segmentation(
 
         la = segment_for_reshadow(a, reuse=False)
         lb = segment_for_reshadow(b, reuse=False)
-        from reshadow._instrument import counting
+        from reshadow.instrument import counting
 
         plain, labelled = [], []
         for _ in range(3):

@@ -24,7 +24,7 @@ from typing import Literal
 
 import numpy as np
 
-from reshadow._validation import check_depth, validate_method
+from reshadow.validation import check_depth, validate_method
 
 from .canny_depth import _Jumps
 
