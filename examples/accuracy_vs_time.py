@@ -5,7 +5,7 @@ two_lights, soft_light, offscreen_caster, thin_pole at --width, and
 yard_1080p at 1920x1080; with --large also yard at 3840x2160): render the
 layers alone and the whole scene with the reference renderer, then reshadow
 the layers by each other with every setting
-(:func:`reshadow.shadow_methods.reshadow_layers`), depth-composite, and
+(:func:`reshadow.shadows.reshadow_pair`), depth-composite, and
 compare with the full render:
 
 * time: median of --repeat runs (--large-repeat for the large scenes, but
@@ -170,13 +170,13 @@ class Scene:
 
 def run_setting(sc: Scene, knobs: dict, repeat: int, memory: bool):
     from reshadow.composite import zcomposite
-    from reshadow.shadow_methods import reshadow_layers
+    from reshadow.shadows import reshadow_pair
 
     shadow_t, total_t = [], []
     for _ in range(repeat):
         stats: dict = {}
         t0 = time.perf_counter()
-        a2, b2 = reshadow_layers(sc.a, sc.b, stats=stats, **knobs)
+        a2, b2 = reshadow_pair(sc.a, sc.b, stats=stats, **knobs)
         out, _ = zcomposite(a2.rgba, a2.z, b2.rgba, b2.z)
         total_t.append(time.perf_counter() - t0)
         shadow_t.append(stats["shadow_s"])
@@ -186,11 +186,11 @@ def run_setting(sc: Scene, knobs: dict, repeat: int, memory: bool):
         **sc.score(a2, b2, out),
     )
     row["options"] = " ".join(
-        f"{k}={v}" for k, v in stats["options"].items() if v is not None
+        f"{k}={v}" for k, v in stats["settings"].to_dict().items() if v is not None
     )
     if memory:
         tracemalloc.start()
-        a2, b2 = reshadow_layers(sc.a, sc.b, **knobs)
+        a2, b2 = reshadow_pair(sc.a, sc.b, **knobs)
         zcomposite(a2.rgba, a2.z, b2.rgba, b2.z)
         row["peak_mb"] = tracemalloc.get_traced_memory()[1] / 2**20
         tracemalloc.stop()
@@ -335,7 +335,7 @@ def fmt(x, nd=3):
 
 
 def report(rows, scenes, args, raster):
-    from reshadow.presets import PRESETS
+    from reshadow.shadows.knobs import PRESETS
 
     by = {(r["scene"], r["setting"]): r for r in rows}
     lines = [
@@ -466,7 +466,7 @@ def main(argv=None):
     )
     args = ap.parse_args(argv)
     from oiio_plugins.cli import tune_process
-    from reshadow.presets import resolve
+    from reshadow.shadows.settings import resolve
 
     # The allocator settings of the reshadow command: freed blocks up to
     # 32 MiB are reused instead of each run faulting in fresh pages
@@ -516,7 +516,7 @@ def main(argv=None):
                 "screenspace steps=64",
             )
             row = run_setting(sc, kn, r_here, mem and not args.no_memory)
-            method = kn.get("method") or resolve(kn.get("quality"))["method"]
+            method = kn.get("method") or resolve(kn.get("quality")).method
             rows.append(dict(scene=sc.name, size=sc.size, setting=setting,
                              method=method, soft=sc.soft, render_s=sc.render_s,
                              **row))  # fmt: skip

@@ -26,7 +26,7 @@ def run(width, height, density):
     from reshadow.metrics import new_shadow_masks, shadow_iou
     from reshadow.render import render
     from reshadow.scene import default_scene
-    from reshadow.shadow_methods import reshadow_layers
+    from reshadow.shadows import reshadow_pair
 
     scene = default_scene()
     kw = dict(width=width, height=height, supersample=1)
@@ -34,7 +34,7 @@ def run(width, height, density):
     plane = render(scene, layers=["plane"], **kw)
     full = render(scene, **kw)
     t0 = time.perf_counter()
-    b2, p2 = reshadow_layers(ball, plane, density=density, filter="box")
+    b2, p2 = reshadow_pair(ball, plane, density=density, filter="box")
     rgba, _ = zcomposite(b2.rgba, b2.z, p2.rgba, p2.z)
     seconds = time.perf_counter() - t0
     plain, _ = zcomposite(ball.rgba, ball.z, plane.rgba, plane.z)

@@ -50,8 +50,8 @@ def run_size(size, repeat, engine):
     from reshadow.composite import zcomposite
     from reshadow.filtering import filter_shadow_map
     from reshadow.ray import get_backend
-    from reshadow.reshade import apply_shadow
     from reshadow.shadow import ShadowCaster, shadow_fraction
+    from reshadow.shadows import apply_shadow
     from reshadow.surface import reconstruct
 
     w, h = SIZES[size]

@@ -99,7 +99,7 @@ def photo_depth_from_ground_truth(left, gt, calib):
 
 def reshadow_photo(photo, cg, **kw):
     """The photograph shadowed by the CG layer (only the photograph receives)."""
-    from reshadow.reshade import reshadow_pair
+    from reshadow.shadows import reshadow_pair
 
     _, shadowed = reshadow_pair(cg, photo, mutual=False, **kw)
     return shadowed

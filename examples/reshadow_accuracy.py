@@ -32,19 +32,35 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "out"
+#: Each from the thesis preset (one ray per light, no segmentation) plus the
+#: knobs that name it.
 METHODS = {
-    "thesis (front, weighted)": dict(back="none", filter="weighted", hidden="none"),
-    "front, no filter": dict(back="none", filter="none", hidden="none"),
-    "mirror, weighted": dict(back="mirror", filter="weighted", hidden="none"),
-    "mirror, no filter": dict(back="mirror", filter="none", hidden="none"),
-    "auto, weighted": dict(back="auto", filter="weighted", hidden="none"),
-    "auto, no filter": dict(back="auto", filter="none", hidden="none"),
-    "auto, no filter, segmented": dict(
-        back="auto", filter="none", segment=True, hidden="none"
+    "thesis (front, weighted)": dict(
+        quality="thesis", back="none", filter="weighted", hidden="none"
     ),
-    "auto, no filter, hidden": dict(back="auto", filter="none", hidden="extend"),
+    "front, no filter": dict(
+        quality="thesis", back="none", filter="none", hidden="none"
+    ),
+    "mirror, weighted": dict(
+        quality="thesis", back="mirror", filter="weighted", hidden="none"
+    ),
+    "mirror, no filter": dict(
+        quality="thesis", back="mirror", filter="none", hidden="none"
+    ),
+    "auto, weighted": dict(
+        quality="thesis", back="auto", filter="weighted", hidden="none"
+    ),
+    "auto, no filter": dict(
+        quality="thesis", back="auto", filter="none", hidden="none"
+    ),
+    "auto, no filter, segmented": dict(
+        quality="thesis", back="auto", filter="none", segment=True, hidden="none"
+    ),
+    "auto, no filter, hidden": dict(
+        quality="thesis", back="auto", filter="none", hidden="extend"
+    ),
     "auto, no filter, segmented, hidden": dict(
-        back="auto", filter="none", segment=True, hidden="extend"
+        quality="thesis", back="auto", filter="none", segment=True, hidden="extend"
     ),
 }
 #: Summary columns: the unfiltered maps (the filter only blurs edges).
@@ -67,8 +83,8 @@ def evaluate(path, width, supersample):
     from reshadow.composite import zcomposite
     from reshadow.lights import light_shares
     from reshadow.render import render
-    from reshadow.reshade import reshadow_pair
     from reshadow.scene import load_scene
+    from reshadow.shadows import reshadow_pair
 
     scene = load_scene(path)
     if len(scene.layers) != 2:
@@ -82,17 +98,7 @@ def evaluate(path, width, supersample):
     opaque = full.rgba[..., 3] > 0.99
     truth = (full.channels.get("shadow", np.zeros(full.shape)) > tau) & opaque
     rows = []
-    labels = None
     for name, kwm in METHODS.items():
-        kwm = dict(kwm)
-        if kwm.pop("segment", False):
-            if labels is None:
-                from segmentation import segment_for_reshadow
-
-                labels = dict(
-                    labels_a=segment_for_reshadow(la), labels_b=segment_for_reshadow(lb)
-                )
-            kwm.update(labels)
         a2, b2 = reshadow_pair(la, lb, **kwm)
         out, _ = zcomposite(a2.rgba, a2.z, b2.rgba, b2.z)
         with np.errstate(invalid="ignore", divide="ignore"):

@@ -96,12 +96,11 @@ FACET_ANGLE_DEG = 5.0
 #: hemisphere of normals hold ~0.4 % each).
 FACET_COVERAGE = 0.8
 
-#: back='auto' gives a segment that is one flat facet seen within this angle
-#: of face-on (|cos| between its normal and the view ray at its centre) a
-#: depth equal to its narrower side on screen (camera-space x or y extent):
-#: a pillar or box seen from the front is as deep as it is wide, as the
-#: mirror makes a sphere. 45 degrees keeps oblique planes (a floor seen from
-#: a standing eye, ~75 degrees off in the example scenes) flat.
+#: A flat facet given a thickness t (reshadow.surface, the contract's
+#: ``reshadow:thickness``) reaches at most ``t / FLAT_FACET_COS`` deeper in
+#: planar depth than its deepest point: the depth bound of its back for
+#: shadow-volume culling (reshadow.plan), exact for facets within 45 degrees
+#: of face-on and a cap on more oblique ones.
 FLAT_FACET_COS = 0.7071
 
 #: A facet must gather this share of a segment's interior normals: fewer are

@@ -1,4 +1,4 @@
-"""Compiled darkening of :func:`reshadow.reshade.apply_shadow` (numba).
+"""Compiled darkening of :func:`reshadow.shadows.apply_shadow` (numba).
 
 The same arithmetic as its numpy form (double='channel' and 'none'), one
 pass per pixel instead of a dozen passes over the image.

@@ -59,8 +59,8 @@ def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 
     from .io import DepthImage, write_depth_image, write_preview_png
     from .metrics import new_shadow_masks, psnr, shadow_iou
     from .render import render
-    from .reshade import reshadow_pair
     from .scene import default_scene
+    from .shadows import reshadow_pair
 
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)

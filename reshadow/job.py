@@ -26,16 +26,10 @@ and :func:`run_job` does the work it calls for and no more
     position = [2.5, 7, 5]
 
     [shadows]                             # on unless enabled = false
-    mutual = true
-    strength = 0.5
-    filter = "box"
-    width = 1
-    samples = 1
-    double = "channel"                    # or "none"
-    back = "auto"
-    extrapolate = false
-    segment = "auto"                      # "always", "never"
-    engine = "auto"
+    quality = "default"                   # a preset: thesis, draft, final
+    samples = 32                          # any knob of reshadow.shadows.KNOBS,
+    double = "channel"                    # over the preset's ("selfmap" is
+    segment = true                        # not for plans)
 
     [composite]                           # reshadow.composite.zcomposite_many
     filter = "auto"
@@ -64,7 +58,8 @@ from pathlib import Path
 from ._validation import validate_method
 from .frames import expand_frame, find_frames, has_wildcard
 from .frames import parse_frames as _parse_frames
-from .plan import EFFECTS, PLAN_MODES, LayerInput, ShadowOptions
+from .plan import EFFECTS, PLAN_MODES, LayerInput
+from .shadows.settings import KNOBS, ShadowSettings, resolve
 
 __all__ = [
     "Job",
@@ -95,8 +90,6 @@ _EFFECT_KEYS = {
     "glow": ("layer", "radius", "radius_px", "intensity", "threshold", "color",
              "focal_px", "bins"),
 }  # fmt: skip
-_SHADOW_KEYS = ("enabled", "mutual", "strength", "filter", "width", "samples",
-                "double", "back", "extrapolate", "segment", "engine")  # fmt: skip
 
 
 def parse_frames(text) -> list[int]:
@@ -140,7 +133,8 @@ class Job:
     lights : list of Light
         Job lights, in the world space of the first layer's file.
     lights_mode : {'add', 'replace'}
-    shadows : ShadowOptions
+    shadows : ShadowSettings or None
+        None: shadows off (``enabled = false``).
     effects : dict of str to dict
         The effects asked for, with their keyword arguments.
     composite : dict
@@ -156,7 +150,7 @@ class Job:
     layers: list[JobLayer]
     lights: list = field(default_factory=list)
     lights_mode: str = "add"
-    shadows: ShadowOptions = field(default_factory=ShadowOptions)
+    shadows: ShadowSettings | None = field(default_factory=resolve)
     effects: dict = field(default_factory=dict)
     composite: dict = field(default_factory=dict)
     frames: list[int] | None = None
@@ -217,7 +211,7 @@ class Job:
 
     def camera_lights(self, layers: list[LayerInput]) -> list:
         """Camera-space lights: the files' (unless replaced) and the job's."""
-        from .reshade import union_lights
+        from .lights import union_lights
 
         groups = []
         if self.lights_mode == "add":
@@ -241,6 +235,25 @@ def _keys(d: dict, allowed, where: str, name: str) -> None:
             f"{name}: unknown key {bad[0]!r} in {where} (expected one of "
             f"{', '.join(allowed)})"
         )
+
+
+def _shadow_settings(table: dict) -> ShadowSettings | None:
+    """The settings of a ``[shadows]`` table; None when ``enabled = false``."""
+    table = dict(table)
+    if not table.pop("enabled", True):
+        return None
+    # Older jobs spell segmentation as a mode: 'auto' and 'always' both
+    # segment (a caster without depth jumps is one region either way)
+    seg = table.get("segment")
+    if isinstance(seg, str):
+        modes = {"auto": True, "always": True, "never": False}
+        if seg not in modes:
+            raise ValueError(
+                f"`segment` must be true, false, 'auto', 'always' or 'never', "
+                f"got {seg!r}"
+            )
+        table["segment"] = modes[seg]
+    return resolve(**table)
 
 
 def load_job(job, *, base_dir=None) -> Job:
@@ -317,9 +330,9 @@ def load_job(job, *, base_dir=None) -> Job:
     except LightError as exc:
         raise JobError(f"{name}: {exc}") from None
     sh = dict(data.get("shadows", {}))
-    _keys(sh, _SHADOW_KEYS, "[shadows]", name)
+    _keys(sh, ("enabled", "quality", *(k.name for k in KNOBS)), "[shadows]", name)
     try:
-        shadows = ShadowOptions(**sh)
+        shadows = _shadow_settings(sh)
         mode = validate_method(str(data.get("plan", "auto")), PLAN_MODES, "plan")
         lights_mode = validate_method(
             str(data.get("lights_mode", "add")), ("add", "replace"), "lights_mode"

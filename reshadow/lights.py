@@ -21,6 +21,7 @@ __all__ = [
     "lights_from_json",
     "lights_to_json",
     "light_shares",
+    "union_lights",
 ]
 
 LightType = Literal["point", "directional", "sphere", "rect"]
@@ -235,3 +236,28 @@ def light_shares(lights) -> np.ndarray:
         return p
     total = p.sum()
     return p / total if total > 0 else np.full(p.size, 1.0 / p.size)
+
+
+def _same_light(a: Light, b: Light) -> bool:
+    da, db = a.to_dict(), b.to_dict()
+    if da.keys() != db.keys():
+        return False
+    for k, va in da.items():
+        vb = db[k]
+        if isinstance(va, (list, tuple, float, int)) and not isinstance(va, bool):
+            x, y = np.asarray(va, float), np.asarray(vb, float)
+            if x.shape != y.shape or not np.allclose(x, y, rtol=1e-6, atol=1e-9):
+                return False
+        elif va != vb:
+            return False
+    return True
+
+
+def union_lights(*groups) -> list[Light]:
+    """The lights of all `groups` (camera space), each distinct light once."""
+    out: list[Light] = []
+    for group in groups:
+        for light in group:
+            if not any(_same_light(light, o) for o in out):
+                out.append(light)
+    return out

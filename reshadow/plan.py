@@ -30,8 +30,8 @@ The bounding-volume test, conservatively: the caster's reconstruction lies
 inside the frustum piece spanned by its pixels' rectangle (one pixel wider
 on each side) between its nearest planar depth and its farthest (``4 zmax -
 3 zmin`` with a back completion: a mirrored back surface lies no deeper, and
-under ``back='auto'`` at least ``zmax + min(xr, yr) / FLAT_FACET_COS``, the
-deepest a face-on flat facet's depth prior reaches). Its
+at least ``zmax + t / FLAT_FACET_COS`` for a ``reshadow:thickness`` t, and
+the deepest ``Zback`` the file gives). Its
 axis-aligned box ``C`` in camera space is tested against the shadow volume
 of the receiver's box ``R`` toward a light ``L``: the set of segments from
 ``R`` to ``L`` is the convex hull of ``R`` and ``L`` (both convex), swept to
@@ -53,19 +53,18 @@ import numpy as np
 from ._constants import CULL_MARGIN_REL, FLAT_FACET_COS
 from ._instrument import count
 from ._validation import validate_method
+from .shadows.settings import ShadowSettings, resolve
 
 __all__ = [
     "EFFECTS",
     "LayerInput",
     "Plan",
     "PlanResult",
-    "ShadowOptions",
     "Step",
     "build_plan",
     "can_shadow",
     "caster_bounds",
     "execute",
-    "has_depth_jumps",
     "receiver_bounds",
 ]
 
@@ -76,7 +75,6 @@ log = logging.getLogger(__name__)
 EFFECTS = ("glow", "fog", "dof")
 
 PLAN_MODES = ("auto", "all")
-SEGMENT_MODES = ("auto", "always", "never")
 
 
 @dataclass(frozen=True)
@@ -121,52 +119,6 @@ class LayerInput:
 
 
 @dataclass
-class ShadowOptions:
-    """How shadows are cast (:func:`reshadow.reshade.reshadow_pair`'s knobs).
-
-    ``mutual = False`` lets a layer cast only on the layers after it (the
-    first layer is A, as in ``reshadow_pair(a, b, mutual=False)``).
-    ``segment``: 'auto' segments a caster only where it has depth jumps,
-    'always' segments every caster, 'never' none. ``double`` is 'channel' or
-    'none' ('selfmap' needs every receiver's own shadow rays, which culling
-    would change).
-    """
-
-    enabled: bool = True
-    mutual: bool = True
-    strength: float = 0.5
-    filter: str = "box"
-    width: int = 1
-    samples: int = 1
-    double: str = "channel"
-    back: str = "auto"
-    extrapolate: bool = False
-    segment: str = "auto"
-    engine: str = "auto"
-
-    def __post_init__(self):
-        from .filtering import FILTERS
-
-        validate_method(self.filter, FILTERS, "filter")
-        validate_method(self.double, ("channel", "none"), "double")
-        validate_method(self.back, _backs(), "back")
-        validate_method(self.segment, SEGMENT_MODES, "segment")
-        if not 0.0 <= float(self.strength) <= 1.0:
-            raise ValueError(f"`strength` must be in [0, 1], got {self.strength}")
-        for name in ("width", "samples"):
-            v = getattr(self, name)
-            if int(v) != v or v < 1:
-                raise ValueError(f"`{name}` must be an integer >= 1, got {v}")
-
-
-def _backs() -> tuple[str, ...]:
-    """The back completions :func:`reshadow.surface.reconstruct` knows."""
-    from . import surface
-
-    return tuple(getattr(surface, "BACKS", ("none", "mirror")))
-
-
-@dataclass
 class Plan:
     """The steps of a composite and the decisions behind them.
 
@@ -178,7 +130,8 @@ class Plan:
     layers : list of LayerInput
     lights : list of Light
         Camera space.
-    shadows : ShadowOptions
+    shadows : ShadowSettings or None
+        How shadows are cast; None: shadows off.
     effects : dict of str to dict
         Parameters of the effects asked for.
     composite : dict
@@ -200,7 +153,7 @@ class Plan:
     mode: str = "auto"
     layers: list[LayerInput] = field(default_factory=list)
     lights: list = field(default_factory=list)
-    shadows: ShadowOptions = field(default_factory=ShadowOptions)
+    shadows: ShadowSettings | None = field(default_factory=resolve)
     effects: dict = field(default_factory=dict)
     composite: dict = field(default_factory=dict)
     traces: dict = field(default_factory=dict)
@@ -288,38 +241,54 @@ def receiver_bounds(image) -> np.ndarray | None:
     return np.stack([p.min(0), p.max(0)])
 
 
-def caster_bounds(image, *, back: str = "mirror") -> np.ndarray | None:
+def caster_bounds(image, *, back: str = "mirror", margin: int = 1) -> np.ndarray | None:
     """Camera-space box (2, 3) holding every reconstruction of a depth image.
 
-    The frustum piece over the caster's pixel rectangle (widened by a pixel)
+    The frustum piece over the caster's pixel rectangle (widened by `margin`
+    pixels: a caster reconstructed from every n-th pixel reaches n - 1
+    pixels past its own)
     between its nearest and farthest planar depth, the farthest being
     ``4 zmax - 3 zmin`` with any back completion (module docstring:
     :func:`reshadow.surface.reconstruct` clamps its back vertices to their
     segment's ``2 (zmax + shift) - zmin`` along the vertex's own pixel ray,
-    the shift at most the segment's depth range), and under 'auto' at least
-    ``zmax + min(xr, yr) / FLAT_FACET_COS`` (its flat-facet depth prior).
-    None when the image has no depth.
+    the shift at most the segment's depth range), at least ``zmax + t /
+    FLAT_FACET_COS`` for a ``reshadow:thickness`` t and the deepest
+    ``Zback``. None when the image has no depth.
     """
-    validate_method(back, _backs(), "back")
+    from .shadows.knobs import BACKS
+
+    validate_method(back, BACKS, "back")
     p, good, cam = _points(image)
     if not good.any():
         return None
     zs = p[..., 2][good]
     zlo, zhi = float(zs.min()), float(zs.max())
+    if image.zstep:
+        # De-terraced geometry moves within half a quantization step
+        zlo, zhi = max(zlo - image.zstep, 0.0), zhi + image.zstep
     if back != "none":
+        from .shadows.engine import ZBACK, thickness
+
         # A mirror about a plane moved back by at most the segment's depth
-        # range (reshadow.surface: the pinhole's outline correction), and
-        # under 'auto' a face-on flat facet as deep as its narrower side
+        # range (reshadow.surface: the pinhole's outline correction), a flat
+        # facet by its thickness, a back the file gives as deep as it says
         deep = 4.0 * zhi - 3.0 * zlo
-        if back == "auto":
-            xr, yr = np.ptp(p[..., 0][good]), np.ptp(p[..., 1][good])
-            deep = max(deep, zhi + float(min(xr, yr)) / FLAT_FACET_COS)
+        t = thickness(image)
+        if t:
+            deep = max(deep, zhi + t / FLAT_FACET_COS)
+        zb = image.channels.get(ZBACK)
+        if zb is not None:
+            from .surface import planar_zback
+
+            zbp = planar_zback(zb, image.z, cam)
+            if np.isfinite(zbp).any():
+                deep = max(deep, float(np.nanmax(zbp)))
         zhi = deep
     rows = np.flatnonzero(good.any(1))
     cols = np.flatnonzero(good.any(0))
-    # Pixel rectangle in NDC, one pixel wider than the pixels' footprints
-    u = np.array([cols[0] - 1.0, cols[-1] + 2.0]) / cam.width
-    v = np.array([rows[0] - 1.0, rows[-1] + 2.0]) / cam.height
+    # Pixel rectangle in NDC, `margin` pixels wider than the footprints
+    u = np.array([cols[0] - margin, cols[-1] + 1.0 + margin]) / cam.width
+    v = np.array([rows[0] - margin, rows[-1] + 1.0 + margin]) / cam.height
     ndc = np.array([[a, b] for a in u for b in v])
     o, d = cam.ndc_rays(ndc)
     corners = []
@@ -422,36 +391,6 @@ def can_shadow(caster_box, receiver_box, light) -> bool:
     return True
 
 
-def has_depth_jumps(image) -> bool:
-    """Whether segmentation could split a depth image into several regions.
-
-    False when its pixels with depth form one 4-connected region and no
-    neighbour pair's relative depth change exceeds its slopes enough to seed
-    a Canny edge: Canny's gradient is at most sqrt(2) times the largest pair
-    excess (:func:`segmentation.jump_excess`), and an edge needs the high
-    threshold (:data:`segmentation.DEFAULT_HIGH`); a 10 % margin covers the
-    int16 rounding of the gradient. Segmentation then gives every pixel one
-    label.
-    """
-    import cv2
-
-    from segmentation import DEFAULT_HIGH, jump_excess
-
-    z = np.asarray(image.z)
-    valid = np.isfinite(z) & (z > 0)
-    if not valid.any():
-        return False
-    n, _ = cv2.connectedComponents(valid.astype(np.uint8), connectivity=4)
-    if n - 1 > 1:
-        return True
-    _, ex, _, ey = jump_excess(z)
-    big = max(
-        float(np.nanmax(ex)) if ex.size else 0.0,
-        float(np.nanmax(ey)) if ey.size else 0.0,
-    )
-    return big * np.sqrt(2.0) >= 0.9 * float(np.log1p(DEFAULT_HIGH))
-
-
 # --------------------------------------------------------------------------
 # building the plan
 
@@ -514,7 +453,7 @@ def build_plan(
     source,
     *,
     lights=None,
-    shadows: ShadowOptions | dict | bool | None = None,
+    shadows: ShadowSettings | dict | bool | None = None,
     effects: dict | None = None,
     composite: dict | None = None,
     plan: Literal["auto", "all"] | None = None,
@@ -529,8 +468,10 @@ def build_plan(
         files for `frame` and supplies every other argument's default).
     lights : sequence of Light, optional
         Camera-space lights. None: the union of the layers' own lights.
-    shadows : ShadowOptions, dict, bool, optional
-        Shadow settings; False turns shadows off; None: the defaults (on).
+    shadows : ShadowSettings, dict, bool, optional
+        Shadow settings (a dict: ``quality`` and knobs for
+        :func:`reshadow.shadows.resolve`); False turns shadows off; None:
+        the default preset (on).
     effects : dict of str to dict, optional
         Effects asked for and their parameters (``{'fog': {'density': 0.1}}``);
         names among :data:`EFFECTS`.
@@ -555,7 +496,8 @@ def build_plan(
         job = source
         layers = job.load_layers(frame)
         lights = job.camera_lights(layers) if lights is None else lights
-        shadows = job.shadows if shadows is None else shadows
+        if shadows is None:
+            shadows = False if job.shadows is None else job.shadows
         effects = job.effects if effects is None else effects
         composite = job.composite if composite is None else composite
         plan = job.plan if plan is None else plan
@@ -563,11 +505,21 @@ def build_plan(
         layers = _as_layers(source)
     mode = validate_method(plan or "auto", PLAN_MODES, "plan")
     if shadows is None or shadows is True:
-        shadows = ShadowOptions()
+        shadows = resolve()
     elif shadows is False:
-        shadows = ShadowOptions(enabled=False)
+        shadows = None
     elif isinstance(shadows, Mapping):
-        shadows = ShadowOptions(**shadows)
+        shadows = resolve(**shadows)
+    elif not isinstance(shadows, ShadowSettings):
+        raise TypeError(
+            "`shadows` must be ShadowSettings, a dict of knobs or a bool, got "
+            f"{type(shadows).__name__}"
+        )
+    if shadows is not None and shadows.double == "selfmap":
+        from .shadows.knobs import SettingsError
+
+        # Culling a pair would change the receiver's own shadow rays
+        raise SettingsError("a plan takes double='channel' or 'none', not 'selfmap'")
     effects = dict(effects or {})
     unknown = [k for k in effects if k not in EFFECTS]
     if unknown:
@@ -593,9 +545,9 @@ def build_plan(
     steps = out.steps
 
     # Lights and the shadow stage
-    if shadows.enabled:
+    if shadows is not None:
         if lights is None:
-            from .reshade import union_lights
+            from .lights import union_lights
 
             groups = [
                 lay.image.camera_lights()
@@ -628,7 +580,15 @@ def build_plan(
     return out
 
 
+#: A box that holds everything: the caster cannot be culled.
+_UNBOUNDED = np.array([[-np.inf] * 3, [np.inf] * 3])
+
+
 def _plan_shadows(out: Plan, cull: bool) -> None:
+    from segmentation import SEGMENT_ID
+
+    from .shadows.engine import has_depth_jumps
+
     layers, steps, opts = out.layers, out.steps, out.shadows
     lights = out.lights
     casters = [lay for lay in layers if lay.cast]
@@ -660,9 +620,13 @@ def _plan_shadows(out: Plan, cull: bool) -> None:
 
     def cbox(name):
         if ("c", name) not in boxes:
-            boxes[("c", name)] = caster_bounds(
-                layers[order[name]].image, back=opts.back
-            )
+            boxes[("c", name)] = (
+                # A hidden continuation may reach past the pixels' rectangle
+                _UNBOUNDED if opts.hidden == "extend" and
+                layers[order[name]].image.has_depth.any()
+                else caster_bounds(layers[order[name]].image, back=opts.back,
+                                   margin=opts.density)
+            )  # fmt: skip
         return boxes[("c", name)]
 
     pair_steps = []
@@ -717,14 +681,17 @@ def _plan_shadows(out: Plan, cull: bool) -> None:
     for c in casters:
         if c.name not in need:
             continue
-        if opts.segment == "never":
+        if not opts.segment:
             out.segment[c.name] = False
-            steps.append(Step(f"segment {c.name}", "segment = never", True))
+            steps.append(Step(f"segment {c.name}", "segment = false", True))
             continue
-        if opts.segment == "always" or not cull:
+        if SEGMENT_ID in c.image.channels:
             out.segment[c.name] = True
-            steps.append(Step(f"segment {c.name}", f"segment = {opts.segment}"
-                              + ("" if cull else " (plan=all)")))  # fmt: skip
+            steps.append(Step(f"segment {c.name}", f"its {SEGMENT_ID} channel"))
+            continue
+        if not cull:
+            out.segment[c.name] = True
+            steps.append(Step(f"segment {c.name}", "plan=all"))
             continue
         jumps = has_depth_jumps(c.image)
         out.segment[c.name] = jumps
@@ -784,21 +751,13 @@ class PlanResult:
     layers: dict
 
 
-def _labels(lay: LayerInput, plan: Plan):
-    opts = plan.shadows
-    if opts.segment == "never":
-        return None
-    if plan.segment.get(lay.name):
-        from segmentation import segment_for_reshadow
-
-        return segment_for_reshadow(lay.image)
-    # Not segmented because it has no jumps: the one label segmentation gives
-    z = lay.image.z
-    return (np.isfinite(z) & (z > 0)).astype(np.int32)
-
-
 def execute(plan: Plan) -> PlanResult:
     """Run a plan: shadows, the depth composite, then the effects.
+
+    Every shadow step runs through the engine
+    (:mod:`reshadow.shadows.engine`) with the plan's settings; a pair the
+    plan culled for a light is shaded with that light unblocked (what its
+    rays would give).
 
     Parameters
     ----------
@@ -809,67 +768,36 @@ def execute(plan: Plan) -> PlanResult:
     -------
     PlanResult
     """
-    from .filtering import filter_shadow_map
-    from .lights import light_shares
-    from .reshade import apply_shadow
+    from .shadows import engine
 
-    opts = plan.shadows
+    s = plan.shadows
     layers = {lay.name: lay for lay in plan.layers}
     images = {lay.name: lay.image for lay in plan.layers}
     lights = plan.lights
-    if opts.enabled and plan.build:
-        from .shadow import ShadowCaster, shadow_fraction
-        from .surface import reconstruct
-
-        casters: dict = {}
+    casters: dict = {}
+    if s is not None:
         for name in plan.build:
-            lay = layers[name]
-            cam = lay.image.require_camera("reshadowing")
-            mesh = reconstruct(
-                lay.image.z, cam, labels=_labels(lay, plan),
-                extrapolate=opts.extrapolate, back=opts.back,
-            )  # fmt: skip
-            casters[name] = ShadowCaster(mesh, engine=opts.engine)
-    if opts.enabled and lights and plan.shades:
-        shares = light_shares(lights)
-        points: dict = {}
+            image = layers[name].image
+            if s.segment and not plan.segment.get(name, True):
+                labels = engine.one_region(image)  # no depth jumps
+            else:
+                # the plan has decided whether segmentation runs
+                labels = engine.caster_labels(image, s, cull=False)
+            casters[name] = engine.build_caster(image, s, labels=labels)
+    if s is not None and lights and plan.shades:
         for cname, rname in plan.shades:
             recv = images[rname]
-            cam = recv.require_camera("reshadowing")
             idx = plan.traces.get((cname, rname), [])
-            if not idx and opts.filter in _EXACT_FILTERS:
-                # Every light reaches every point: these filters keep a map
-                # of ones exactly, so the shading changes only the channel
-                images[rname] = _lit(recv)
-                continue
-            if rname not in points:
-                points[rname] = cam.points(recv.z)
-            pts = points[rname]
             # Blocked fraction per light: traced where the plan says, else
             # every light reaches every point (what the rays would give)
-            frac = np.zeros((len(lights),) + recv.z.shape, np.float32)
-            frac[:, ~np.isfinite(pts).all(-1)] = np.nan
+            frac = np.zeros((len(lights), *recv.shape), np.float32)
+            frac[:, ~recv.has_depth] = np.nan
             if idx:
-                frac[idx] = shadow_fraction(
-                    pts, casters[cname], [lights[i] for i in idx],
-                    samples=opts.samples, per_light=True, engine=opts.engine,
-                )  # fmt: skip
-            maps = np.stack(
-                [
-                    filter_shadow_map(
-                        1.0 - f, kind=opts.filter, width=opts.width, depth=recv.z
-                    )
-                    for f in frac
-                ]
-            )
+                frac[idx] = engine.blocked_fractions(
+                    recv, casters[cname], [lights[i] for i in idx], s
+                )
             count("pixels_filtered", recv.z.size * len(lights))
-            rgba, shadow = apply_shadow(
-                recv.rgba, maps, strength=opts.strength, share=shares,
-                shadow=recv.channels.get("shadow"), double=opts.double,
-            )  # fmt: skip
-            channels = dict(recv.channels)
-            channels["shadow"] = shadow
-            images[rname] = replace(recv, rgba=rgba, channels=channels)
+            images[rname] = engine.shade(recv, frac, lights, s)
     # Depth composite, layers in order (ties to the earlier)
     order = [lay.name for lay in plan.layers]
     first = images[order[0]]
@@ -890,29 +818,6 @@ def execute(plan: Plan) -> PlanResult:
     for name in plan.run_effects:
         image = _apply_effect(name, dict(plan.effects[name]), image, images, order)
     return PlanResult(image=image, layers=images)
-
-
-#: Shadow-map filters that map a map of ones (with NaN where no depth) to
-#: exactly ones: neighbour counts of zero black pixels are exactly zero.
-_EXACT_FILTERS = ("weighted", "box", "none")
-
-
-def _lit(recv):
-    """`recv` shaded by a caster that blocks no light (apply_shadow's result).
-
-    :func:`reshadow.reshade.apply_shadow` with a map of ones darkens nothing
-    (its factor is exactly 1) and writes the old channel, cleaned, back.
-    """
-    channels = dict(recv.channels)
-    old = channels.get("shadow")
-    if old is None:
-        new = np.zeros(recv.z.shape, np.float32)
-    else:
-        old = np.asarray(old, np.float64)
-        new = np.clip(np.nan_to_num(old, nan=0.0, posinf=1.0, neginf=0.0), 0, 1)
-        new = new.astype(np.float32)
-    channels["shadow"] = new
-    return replace(recv, rgba=np.asarray(recv.rgba, np.float32), channels=channels)
 
 
 def _world_lights(first, lights):

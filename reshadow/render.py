@@ -114,7 +114,8 @@ def _hit_sphere(o, d, center, radius, tmin=0.0):
     t1 = q
     near, far = np.minimum(t0, t1), np.maximum(t0, t1)
     near = np.where(np.isnan(near), far, near)
-    t[ok] = np.where(near > tmin, near, np.where(far > tmin, far, np.inf))
+    tm = tmin[ok] if np.ndim(tmin) else tmin
+    t[ok] = np.where(near > tm, near, np.where(far > tm, far, np.inf))
     return t
 
 
@@ -258,6 +259,22 @@ class _Tracer:
             normal[m] = self.face_normal[face[m]]
         return best, oid, normal
 
+    def exit(self, o, d, t, oid):
+        """Where rays that entered an object at t leave it again.
+
+        Spheres and boxes: their far intersection; a plane, quad or mesh has
+        no inside: NaN (the contract's "unknown").
+        """
+        out = np.full(len(d), np.nan)
+        for i, kind, g in self.analytic:
+            m = oid == i
+            if kind not in ("sphere", "box") or not m.any():
+                continue
+            oo = o[m] if o.ndim == 2 else o
+            tx = self._hit(kind, g, oo, d[m], t[m])
+            out[m] = np.where(np.isfinite(tx), tx, t[m])
+        return out
+
     def occluded(self, o, d, tmax):
         """True where an object lies on o + t d, 0 < t < tmax."""
         occ = np.zeros(len(d), bool)
@@ -288,7 +305,7 @@ def _resolve(scene, frame, width, height, sampling, depth) -> Scene:
     return scene.with_camera(width=width, height=height, sampling=sampling, depth=depth)
 
 
-def _trace_tile(o, d, tracer, cam, lights, shading, albedo, ambient):
+def _trace_tile(o, d, tracer, cam, lights, shading, albedo, ambient, back=False):
     """Trace and shade one tile of primary rays.
 
     Returns
@@ -299,14 +316,26 @@ def _trace_tile(o, d, tracer, cam, lights, shading, albedo, ambient):
         Object ids (0: none).
     colour : (M, 3), blocked : (M,), zs : (M,)
         Colour, blocked light fraction and depth of the M hits.
+    zback : (M,) or None
+        With `back`: depth where each hit's ray leaves its object (NaN:
+        unknown).
     """
     t, oid, normal = tracer.intersect(o, d)
     mask = oid > 0
     hit = np.flatnonzero(mask)
     if hit.size == 0:
-        return mask, oid, np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+        return mask, oid, np.zeros((0, 3)), np.zeros(0), np.zeros(0), None
     dh = d[hit]
     p = (o if o.ndim == 1 else o[hit]) + t[hit, None] * dh
+    zback = None
+    if back:
+        oh = o if o.ndim == 1 else o[hit]
+        tx = tracer.exit(oh, dh, t[hit], oid[hit])
+        known = np.isfinite(tx)
+        q = oh + np.where(known, tx, 0.0)[:, None] * dh
+        zback = np.where(
+            known, cam.depth_of(_to_camera(q, cam.world_to_camera)), np.nan
+        )
     # Two-sided surfaces: the shading normal faces the viewer
     nf = normal[hit]
     nf *= np.where(np.einsum("ij,ij->i", nf, dh) > 0, -1.0, 1.0)[:, None]
@@ -354,7 +383,7 @@ def _trace_tile(o, d, tracer, cam, lights, shading, albedo, ambient):
         light_sum += gain[:, None] * (np.asarray(light.color) * light.intensity)
         blocked += share * (1.0 - lit_sum / n)
     colour = albedo[oid[hit]] * (ambient + light_sum)
-    return mask, oid, colour, blocked, zs
+    return mask, oid, colour, blocked, zs, zback
 
 
 def render(
@@ -371,6 +400,7 @@ def render(
     light_samples: int | None = None,
     frame: int | None = None,
     engine: str = "auto",
+    zback: bool = False,
 ):
     """Render a scene, or some of its layers, to a depth image.
 
@@ -406,6 +436,11 @@ def render(
         Animation frame (:meth:`Scene.at_frame`); if None, the scene as given.
     engine : str
         Ray backend for triangle meshes (:func:`reshadow.ray.get_backend`).
+    zback : bool
+        Also write the contract's ``Zback`` channel: the depth where the ray
+        of the sub-sample that gives the pixel's depth leaves the object it
+        hit (spheres and boxes; +inf for surfaces without an inside and
+        where nothing was hit), as deep renderers write it.
 
     Returns
     -------
@@ -481,6 +516,7 @@ def render(
     zmax = np.full(npx, -np.inf)
     zsum = np.zeros(npx)
     zpick = np.full(npx, np.inf)
+    zb = np.full(npx, np.inf) if zback else None
     # The lower-left sub-sample: smallest dx, largest dy (rows grow downwards)
     pick = int(np.lexsort((offsets[:, 0], -offsets[:, 1]))[0])
     rendered = sorted(ids)
@@ -500,8 +536,8 @@ def render(
             o = eye if eye is not None else cam.to_world(oc[sl])
             d = _xform(dc[sl], c2w[:3, :3])
             d /= np.linalg.norm(d, axis=-1, keepdims=True)
-            mask, oid, colour, blocked, zs = _trace_tile(
-                o, d, tracer, cam, lights, shading, albedo, ambient
+            mask, oid, colour, blocked, zs, zx = _trace_tile(
+                o, d, tracer, cam, lights, shading, albedo, ambient, zback
             )
             # Accumulate the sub-sample
             full = np.zeros((len(d), 5))
@@ -513,6 +549,13 @@ def render(
             zsum[sl] += full[:, 4]
             cover[sl] += mask
             zfull = np.where(mask, full[:, 4], np.inf)
+            if zb is not None:
+                # The back of the sub-sample that holds the pixel's minimum
+                nearer = zfull < zmin[sl]
+                back_full = np.full(len(d), np.inf)
+                if zx is not None:
+                    back_full[mask] = np.where(np.isnan(zx), np.inf, zx)
+                zb[sl] = np.where(nearer, back_full, zb[sl])
             np.minimum(zmin[sl], zfull, out=zmin[sl])
             np.maximum(zmax[sl], np.where(mask, zfull, -np.inf), out=zmax[sl])
             if s == pick:
@@ -549,6 +592,7 @@ def render(
         channels={
             "shadow": np.clip(sh, 0.0, 1.0).reshape(h, w).astype(np.float32),
             "id": idc.reshape(h, w).astype(np.float32),
+            **({} if zb is None else {"Zback": zb.reshape(h, w).astype(np.float32)}),
         },
     )
 

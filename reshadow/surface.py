@@ -40,19 +40,19 @@ Where the thesis is vague this module decides, and says so:
     that intersection *is* the box; a single flat facet gets no thickness.
   - 'auto': 'slab' for segments whose facets cover ``FACET_COVERAGE`` of
     their interior pixels, 'mirror' for the others (curved segments). A
-    segment that is a single flat facet seen face-on (within the angle of
-    ``FLAT_FACET_COS``: a pillar or a box seen from the front) is given a
-    depth behind that facet equal to its narrower side on screen, the
-    camera-space x or y extent of its points: the image cannot show that
-    depth, and "as deep as it is wide" is the guess the mirror makes for a
-    sphere. A thin card seen face-on comes out too deep: use 'slab' or
-    'mirror' for such scenes.
+    segment that is one flat facet is a card: the image cannot show how
+    deep it is, and no guess is made. Where the file says,
+    ``reshadow:thickness`` gives such a facet that depth behind it (under
+    'slab' too), and a ``Zback`` channel (the depth where each pixel's ray
+    leaves its surface, as deep renderers write it) places the back of any
+    completion wherever it is known.
 
   A back never reaches deeper than ``2 zmax - zmin`` of its segment (planar
-  depth), or for a face-on flat facet under 'auto' ``zmax + min(xr, yr) /
-  FLAT_FACET_COS`` (xr, yr: its camera-space extents), which bounds it for
-  shadow-volume culling (:func:`reshadow.plan.caster_bounds`), and segments that are
-  background seen through the frame (``MIRROR_BORDER_FRACTION``) get none.
+  depth), or for a flat facet given a thickness t ``zmax + t /
+  FLAT_FACET_COS``, or the deepest ``Zback`` of the segment, which bounds
+  it for shadow-volume culling (:func:`reshadow.plan.caster_bounds`), and
+  segments that are background seen through the frame
+  (``MIRROR_BORDER_FRACTION``) get none.
 """
 
 from __future__ import annotations
@@ -79,7 +79,7 @@ from ._constants import (
 from ._instrument import count
 from ._validation import check_depth, validate_method
 
-__all__ = ["Mesh", "reconstruct", "segments", "BACKS", "HIDDEN"]
+__all__ = ["Mesh", "reconstruct", "segments", "planar_zback", "BACKS", "HIDDEN"]
 
 #: Back-surface completions of :func:`reconstruct`.
 BACKS = ("none", "mirror", "slab", "auto")
@@ -523,8 +523,14 @@ def _boundary_edges(tri, keep):
     return np.concatenate(edges) if edges else np.zeros((0, 2), np.int64)
 
 
-def _twins(depth_pts, valid, seg, back, camera, seen=None):
-    """Which segments get a back surface, and how (a :class:`_Back`)."""
+def _twins(depth_pts, valid, seg, back, camera, seen=None, thickness=None,
+           zback=None):  # fmt: skip
+    """Which segments get a back surface, and how (a :class:`_Back`).
+
+    `thickness` (scene units) is the depth a lone flat facet gets behind its
+    plane; `zback` (M, N) planar depth where each pixel's ray leaves its
+    surface (NaN: unknown) lifts a segment's depth limit to what it says.
+    """
     h, w = valid.shape
     nseg = int(seg.max())
     if nseg == 0:
@@ -611,6 +617,10 @@ def _twins(depth_pts, valid, seg, back, camera, seen=None):
     # points, at most 4 zmax - 3 zmin (the bound that shadow-volume culling,
     # reshadow.plan, relies on)
     zlim = 2.0 * (zmax + zshift) - zmin
+    if zback is not None:
+        # The file says how deep its surfaces are: no guess limits that
+        known = valid & np.isfinite(zback)
+        np.maximum.at(zlim, seg[known], zback[known])
     # Completion of each segment: mirror, or slabs of its planar facets
     mode = np.where(twin, _MIRROR, _NONE)
     slabs: dict = {}
@@ -634,10 +644,10 @@ def _twins(depth_pts, valid, seg, back, camera, seen=None):
             normals, coverage, centre, lo, hi = fit
             if back == "slab" or coverage >= FACET_COVERAGE:
                 mode[k] = _SLAB
-                if back == "auto" and len(normals) == 1:
-                    lo, hi, depth = _flat_depth(pv[ix][sv[ix]], normals[0], centre,
-                                                lo, hi, camera)  # fmt: skip
-                    zlim[k] = max(zlim[k], zmax[k] + depth / FLAT_FACET_COS)
+                if thickness and len(normals) == 1:
+                    lo, hi = _thicken(normals[0], centre, lo, hi, camera,
+                                      thickness)  # fmt: skip
+                    zlim[k] = max(zlim[k], zmax[k] + thickness / FLAT_FACET_COS)
                 slabs[k] = (normals, centre, lo, hi)
         log.debug(
             "back=%r: %d segment(s) mirrored, %d completed by facet slabs",
@@ -698,27 +708,21 @@ def _slab_fit(q: np.ndarray, nrm: np.ndarray):
     return normals, coverage, centre, s.min(0), s.max(0)
 
 
-def _flat_depth(q, n, centre, lo, hi, camera):
-    """The depth prior of a lone flat facet: (lo, hi, depth) of its one slab.
+def _thicken(n, centre, lo, hi, camera, thickness):
+    """The slab of a lone flat facet widened away from the camera.
 
-    q (m, 3) are the segment's points, n its facet normal. Seen face-on (the
-    view ray at `centre` within ``FLAT_FACET_COS`` of `n`), the slab is
-    widened away from the camera by the narrower camera-space x or y extent
-    of q; otherwise it is returned as it is, with depth 0.
+    n is the facet's normal, (lo, hi) its slab: ``lo <= n . (x - centre) <=
+    hi``; the side the camera does not see moves back by `thickness`.
     """
     _, d = camera.ndc_rays(camera.project(centre[None]))
-    facing = float(d[0] @ n)
-    if len(q) < 2 or not abs(facing) >= FLAT_FACET_COS:
-        return lo, hi, 0.0
-    depth = float(min(np.ptp(q[:, 0]), np.ptp(q[:, 1])))
     lo, hi = lo.copy(), hi.copy()
     # The slab coordinate n . (x - centre) grows away from the camera when n
     # points along the ray
-    if facing > 0:
-        hi[0] += depth
+    if float(d[0] @ n) > 0:
+        hi[0] += thickness
     else:
-        lo[0] -= depth
-    return lo, hi, depth
+        lo[0] -= thickness
+    return lo, hi
 
 
 def _slab_depth(p, d, normals, centre, lo, hi):
@@ -742,7 +746,25 @@ def _slab_depth(p, d, normals, centre, lo, hi):
     return p[:, 2] + s_exit * d[:, 2]
 
 
-def _complete_back(vertices, tri, keep, cell_seg, bk, camera):
+def _vertex_zback(p, vseg, zback, pixel_seg, camera):
+    """Known back depth at vertices p (n, 3): the deepest of the (up to four)
+    pixels around each vertex in its own segment; NaN where none is known."""
+    h, w = zback.shape
+    uv = camera.project(p)[:, :2] * (w, h)
+    # A pixel's middle vertex lies inside it, a corner vertex at the corner
+    # of four: the pixels whose centres are within half a pixel either way
+    out = np.full(len(p), -np.inf)
+    for dc in (-0.5, 0.5):
+        for dr in (-0.5, 0.5):
+            c = np.clip(np.floor(uv[:, 0] + dc).astype(np.int64), 0, w - 1)
+            r = np.clip(np.floor(uv[:, 1] + dr).astype(np.int64), 0, h - 1)
+            z = np.where(pixel_seg[r, c] == vseg, zback[r, c], np.nan)
+            out = np.fmax(out, z)
+    return np.where(np.isfinite(out), out, np.nan)
+
+
+def _complete_back(vertices, tri, keep, cell_seg, bk, camera, zback=None,
+                   pixel_seg=None):  # fmt: skip
     """Append back faces and silhouette stitches for the twin segments."""
     twin, zs, planes = bk.twin, bk.zs, bk.planes
     sel = keep & twin[cell_seg][..., None]
@@ -782,6 +804,11 @@ def _complete_back(vertices, tri, keep, cell_seg, bk, camera):
         on = vs == k
         if on.any():
             zb[on] = _slab_depth(p[on], d[on], normals, centre, lo, hi)
+    if zback is not None:
+        # Where the file gives the back depth, it replaces every guess: the
+        # deepest known back of the pixels around the vertex in its segment
+        known = _vertex_zback(p, vs, zback, pixel_seg, camera)
+        zb = np.where(np.isfinite(known), known, zb)
     zb = np.clip(zb, p[:, 2], np.maximum(bk.zlim[vs], p[:, 2]))
     # Move each vertex along its own pixel ray to the mirrored planar depth
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -828,6 +855,8 @@ def reconstruct(
     back: Literal["none", "mirror", "slab", "auto"] = "none",
     hidden: Literal["none", "extend"] = "none",
     seen=None,
+    zback=None,
+    thickness: float | None = None,
 ) -> Mesh:
     """Triangulate the visible surface of a depth image (thesis section 4.1).
 
@@ -875,6 +904,15 @@ def reconstruct(
         facet is measured on the seen pixels only (a continuation guessed
         behind an occluder says nothing about an object's width). None:
         every pixel is seen.
+    zback : array_like of shape (M, N), optional
+        The contract's ``Zback``: depth (in `depth`'s convention) where each
+        pixel's ray leaves the surface it entered; +inf, NaN or not beyond
+        `depth`: unknown. Where known it places the back surface of any
+        `back` completion but 'none'.
+    thickness : float, optional
+        The contract's ``reshadow:thickness`` (scene units): the depth a
+        segment that is one flat facet gets behind it under 'slab' and
+        'auto' (without it such a facet is a card: no thickness).
 
     Returns
     -------
@@ -930,9 +968,12 @@ def reconstruct(
     faces = np.concatenate(
         [_gather(c, m, k) for (c, m, _), k in zip(layers, keeps, strict=True)]
     )
+    zb_planar = None
+    if zback is not None and back != "none":
+        zb_planar = planar_zback(zback, z, camera)
     if back != "none" and len(faces):
         seg = segments(valid, labels)
-        bk = _twins(points, valid, seg, back, camera, seen)
+        bk = _twins(points, valid, seg, back, camera, seen, thickness, zb_planar)
         if bk is not None:
             vertices, faces, layers = _compact_grid(vertices, faces, layers)
             extra = []
@@ -950,20 +991,34 @@ def reconstruct(
                         -1,
                     )
                     cell_seg = cs.max(-1)
-                vertices, f = _complete_back(vertices, tri, keep, cell_seg, bk, camera)
+                vertices, f = _complete_back(
+                    vertices, tri, keep, cell_seg, bk, camera, zb_planar, seg
+                )
                 extra.append(f)
             faces = np.concatenate([faces] + extra)
     vertices, faces = _compact(vertices, faces)
     count("triangles", len(faces))
     mesh = Mesh(vertices, faces)
     if hidden == "extend":
-        extra = _hidden_meshes(z, camera, mask, labels, extrapolate, back)
+        extra = _hidden_meshes(z, camera, mask, labels, extrapolate, back, thickness)
         if extra:
             mesh = Mesh.concatenate([mesh, *extra])
     return mesh
 
 
-def _hidden_meshes(z, camera, mask, labels, extrapolate, back) -> list:
+def planar_zback(zback, z, camera) -> np.ndarray:
+    """Camera-space z of the known back depths (NaN where unknown)."""
+    zb = np.asarray(zback, np.float64)
+    if zb.shape != z.shape:
+        raise ValueError(f"`zback` has shape {zb.shape}, expected {z.shape}")
+    with np.errstate(invalid="ignore"):
+        known = np.isfinite(zb) & (zb > z)
+    if camera.depth == "planar":
+        return np.where(known, zb, np.nan)
+    return np.where(known, camera.points(np.where(known, zb, np.inf))[..., 2], np.nan)
+
+
+def _hidden_meshes(z, camera, mask, labels, extrapolate, back, thickness) -> list:
     """Meshes of the regions continued behind their occluders (see reconstruct)."""
     from .hidden import complete_hidden
 
@@ -1009,6 +1064,7 @@ def _hidden_meshes(z, camera, mask, labels, extrapolate, back) -> list:
                 labels=dl[r0:r1, c0:c1],
                 back=back,
                 seen=seen[r0:r1, c0:c1],
+                thickness=thickness,
             )
         )
         todo = rest

@@ -16,7 +16,7 @@ Two kinds of figures come out:
   per-object best-match IoU, boundary F-score within 2 pixels, over- and
   under-segmentation counts, on the full render and on each layer;
 * the figure that matters downstream: the layers reshadowed by each other
-  (:func:`reshadow.reshade.reshadow_pair` with ``labels_a`` / ``labels_b``)
+  (:func:`reshadow.shadows.reshadow_pair` with ``labels_a`` / ``labels_b``)
   and composited, whose shadow mask (``shadow`` > 0.5) is compared with the
   full render's: shadow IoU, false shadow pixels (shadowed in the composite,
   lit in the full render) and missed ones.
@@ -246,11 +246,12 @@ def shadow_rows(name, a, b, full, methods=METHODS, *, backs=BACKS, **kw) -> list
     """Downstream: reshadowed composite's shadows against the full render.
 
     One row with no reshadowing, then one per method and back-surface mode
-    of :func:`reshadow.reshade.reshadow_pair` (its default first), and for
-    'auto' one more with the hidden surfaces continued behind their
-    occluders (``hidden='extend'``, the CLI's default; back "auto+hidden").
+    of :func:`reshadow.shadows.reshadow_pair` (the thesis preset with each
+    method's labels and back), and for 'auto' one more with the hidden
+    surfaces continued behind their occluders (``hidden='extend'``; back
+    "auto+hidden").
     """
-    from reshadow.reshade import reshadow_pair
+    from reshadow.shadows import reshadow_pair
 
     truth = full.channels["shadow"] > 0.5
     rows = []
@@ -279,15 +280,19 @@ def shadow_rows(name, a, b, full, methods=METHODS, *, backs=BACKS, **kw) -> list
         runs.insert(backs.index("auto") + 1, ("auto", "extend"))
     for back, hidden in runs:
         for method in methods:
+            if method == "none" and hidden != "none":
+                continue  # hidden completion continues regions: it needs some
             if method == "none":
                 la = lb = None
             else:
                 la = method_labels(method, a, **kw.get(method, {}))
                 lb = method_labels(method, b, **kw.get(method, {}))
             t0 = time.perf_counter()
+            # The thesis' one ray per light, segmented by the method's labels
             a2, b2 = reshadow_pair(
-                a, b, labels_a=la, labels_b=lb, back=back, hidden=hidden
-            )
+                a, b, quality="thesis", labels_a=la, labels_b=lb, back=back,
+                hidden=hidden, segment=la is not None,
+            )  # fmt: skip
             label = back if hidden == "none" else f"{back}+hidden"
             row(method, label, _composite_shadow(a2, b2), time.perf_counter() - t0)
     return rows
@@ -315,7 +320,7 @@ def run_experiments(
     width, height, supersample : int
         Render size (None: the scene's) and N x N supersampling.
     downstream : bool
-        Also reshadow and composite the layers (needs reshadow.reshade).
+        Also reshadow and composite the layers.
     backs : sequence of {'auto', 'mirror', 'slab', 'none'}
         Back-surface modes of the reshadow to run ('auto' also with hidden
         completion).
@@ -338,8 +343,10 @@ def run_experiments(
         images = {"full": full}
         split = receiver_split(sc)
         if split is not None:
-            a = render(sc, layers=split[0], **rkw)
-            b = render(sc, layers=split[1], **rkw)
+            # The layers with their back depth (Zback), as a deep renderer
+            # writes them: how deep a face-on box is comes from the file
+            a = render(sc, layers=split[0], zback=True, **rkw)
+            b = render(sc, layers=split[1], zback=True, **rkw)
             images[" + ".join(split[0])] = a
         regions += region_rows(name, images, methods, **kw)
         if downstream and split is not None:
@@ -454,7 +461,7 @@ def time_segmentation(
         "overhead": nan,
     }
     if reshadow and split:
-        from reshadow.reshade import reshadow_pair
+        from reshadow.shadows import reshadow_pair
 
         la = segment_for_reshadow(a, reuse=False)
         lb = segment_for_reshadow(b, reuse=False)
@@ -465,12 +472,12 @@ def time_segmentation(
             # Interleaved, so that machine load affects both alike
             with counting() as work:
                 t0 = time.perf_counter()
-                reshadow_pair(a, b)
+                reshadow_pair(a, b, segment=False)
                 plain.append(time.perf_counter() - t0)
                 out["triangles"] = work["triangles"]
             with counting() as work:
                 t0 = time.perf_counter()
-                reshadow_pair(a, b, labels_a=la, labels_b=lb)
+                reshadow_pair(a, b, segment=False, labels_a=la, labels_b=lb)
                 labelled.append(time.perf_counter() - t0)
                 out["triangles_labels"] = work["triangles"]
         out["reshadow_s"] = statistics.median(plain)

@@ -25,17 +25,6 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("reshadow", "oiio_plugins", "segmentation")
 
-#: Import edges allowed to close a known cycle, each with why and until when.
-#: They are left out of the graph; delete an entry once its edge is gone.
-ALLOWED_EDGES = {
-    # reshadow.reshade and the shadow pipeline call each other (the pipeline
-    # imports reshade's apply_shadow in a function, and names from its own
-    # package, whose lazy attributes import it back); the pipeline is being
-    # folded into one engine, which removes the cycle: delete these then.
-    ("reshadow.shadow_methods.pipeline", "reshadow.reshade"),
-    ("reshadow.shadow_methods", "reshadow.shadow_methods.pipeline"),
-}
-
 
 def _modules() -> dict[str, Path]:
     """Module name -> source file, for every module of the packages."""
@@ -163,8 +152,6 @@ def test_every_module_imports(name):
 
 def test_no_import_cycles():
     graph = import_graph()
-    for a, b in ALLOWED_EDGES:
-        graph.get(a, set()).discard(b)
     cycles = [_cycle(graph, c) for c in _components(graph)]
     assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
 

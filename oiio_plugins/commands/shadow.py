@@ -23,74 +23,53 @@ extension), through trimesh::
 
 from __future__ import annotations
 
-from .._options import CommandError
+from .._options import CommandError, Option
 from .._registry import command
 from .._runtime import Image, check_buf, oiio
 
 _SECTION = "Shadows"
 
-_BACKS = ("none", "mirror", "slab", "auto")
-_HIDDEN = ("none", "extend")
-_DOUBLES = ("channel", "selfmap", "none")
-_FILTERS = ("weighted", "box", "gaussian", "bilateral", "none")
 _MESH_FORMATS = ("ply", "obj", "glb", "gltf", "stl", "off")
-
-_COMMON_HELP = (
-    "filter=none|weighted|box|gaussian|bilateral; samples: rays per area light; "
-    "light= adds and lights= replaces lights (JSON object or array, world space "
-    "of the first input); back=auto|mirror|slab|none completes each caster's "
-    "hidden back; segment=1 reconstructs the regions of segmentation."
-    "segment_for_reshadow (or the segment.id channel) separately"
-)
 
 
 # --------------------------------------------------------------------------
-# modifiers
+# modifiers: the shadow knobs, declared once (reshadow.shadows.knobs)
 
 
-def _choice(op, name: str, default: str, choices) -> str:
-    value = op.options.get_str(name, default)
-    if value not in choices:
-        raise CommandError(
-            f"Invalid value {value!r} for modifier {name!r} "
-            f"(expected one of {', '.join(choices)})"
-        )
-    return value
+def _shadow_options(*, skip=(), more=()):
+    """The modifiers of a shadow command: quality=, every knob, the lights."""
+    from reshadow.shadows.knobs import KNOBS, QUALITIES
+
+    opts = [
+        Option("quality", "choice", "default", "the preset every other knob "
+               "starts from", choices=QUALITIES),
+    ]  # fmt: skip
+    for k in KNOBS:
+        if k.name in skip:
+            continue
+        suffix = f" (method={k.method})" if k.method else ""
+        opts.append(Option(k.name, k.kind, k.default, k.help + suffix,
+                           choices=k.choices, min=k.lo, max=k.hi))  # fmt: skip
+    opts += [
+        Option("light", "json", None, "add lights: a contract light object or "
+               "array, world space of the first input"),
+        Option("lights", "json", None, "replace the lights (same form)"),
+        *more,
+    ]  # fmt: skip
+    return tuple(opts)
 
 
-def _raw_json(token: str, name: str) -> str | None:
-    """The text of modifier `name` when it is an unquoted JSON value.
+def _settings(op):
+    """The command's ShadowSettings: quality= and every knob given."""
+    from reshadow.shadows.knobs import KNOBS, SettingsError
+    from reshadow.shadows.settings import resolve
 
-    oiiotool's grammar ends an unquoted value at the next ``:``, which JSON
-    is full of; a value that starts with ``{`` or ``[`` runs to its matching
-    bracket instead (brackets inside JSON strings do not count).
-    """
-    key = f":{name}="
-    start = token.find(key)
-    if start < 0:
-        return None
-    i = start + len(key)
-    if i >= len(token) or token[i] not in "{[":
-        return None
-    depth, in_str, esc = 0, False, False
-    for j in range(i, len(token)):
-        c = token[j]
-        if in_str:
-            if esc:
-                esc = False
-            elif c == "\\":
-                esc = True
-            elif c == '"':
-                in_str = False
-        elif c == '"':
-            in_str = True
-        elif c in "{[":
-            depth += 1
-        elif c in "}]":
-            depth -= 1
-            if depth == 0:
-                return token[i : j + 1]
-    return token[i:]  # unbalanced: json.loads says where
+    names = {k.name for k in KNOBS}
+    given = {k: v for k, v in op.options.given().items() if k in names}
+    try:
+        return resolve(op.options.get_str("quality"), **given)
+    except SettingsError as exc:
+        raise CommandError(f"invalid shadow settings: {exc}") from None
 
 
 def _json_lights(op, name: str, camera):
@@ -99,18 +78,17 @@ def _json_lights(op, name: str, camera):
 
     from reshadow.lights import lights_from_json
 
-    text = _raw_json(op.token, name)
-    if text is None:
-        text = op.options.get_str(name)
-    if text is None:
-        return None
     try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
+        data = op.options.value(name)
+    except CommandError:
+        raise
+    except ValueError as exc:  # json.JSONDecodeError
         raise CommandError(
-            f"Invalid value {text!r} for modifier {name!r} (expected a JSON light "
-            f"object or array: {exc})"
+            f"Invalid value {op.options[name]!r} for modifier {name!r} (expected "
+            f"a JSON light object or array: {exc})"
         ) from None
+    if data is None:
+        return None
     lights = lights_from_json(json.dumps(data), source=f"modifier {name!r}")
     if lights and camera is None:
         raise CommandError(
@@ -126,7 +104,7 @@ def _lights(op, images):
     replaced = _json_lights(op, "lights", cam)
     if replaced is None and not added:
         return None, None, []
-    from reshadow.reshade import union_lights
+    from reshadow.lights import union_lights
 
     if replaced is None:
         base = union_lights(*(im.camera_lights() for im in images))
@@ -139,7 +117,7 @@ def _with_lights(image, replaced, added):
     """`image` with the lights that lit it, in its own world space."""
     import numpy as np
 
-    from reshadow.reshade import union_lights
+    from reshadow.lights import union_lights
 
     if replaced is None and not added:
         return image
@@ -149,71 +127,6 @@ def _with_lights(image, replaced, added):
     base = image.lights if replaced is None else own
     image.lights = union_lights(base, more)
     return image
-
-
-def _labels(op, image, default: bool):
-    """Region labels of a caster for ``segment=1``; None when off or empty."""
-    if not op.options.get_bool("segment", default) or not image.has_depth.any():
-        return None
-    from segmentation import segment_for_reshadow
-
-    return segment_for_reshadow(image)
-
-
-def _common(op, *, filter_default: str) -> dict:
-    opts = op.options
-    width = opts.get_int("width", 1)
-    samples = opts.get_int("samples", 1)
-    if width < 1:
-        raise CommandError(
-            f"Invalid value {width} for modifier 'width' (expected >= 1)"
-        )
-    if samples < 1:
-        raise CommandError(
-            f"Invalid value {samples} for modifier 'samples' (expected >= 1)"
-        )
-    return dict(
-        filter=_choice(op, "filter", filter_default, _FILTERS),
-        width=width,
-        samples=samples,
-        back=_choice(op, "back", "auto", _BACKS),
-        engine=opts.get_str("engine", "auto"),
-        extrapolate=opts.get_bool("extrapolate", False),
-    )
-
-
-#: Backend and cost knobs of --reshadow, by type (reshadow.shadow_methods).
-_INT_KNOBS = (
-    "density",
-    "receiver_density",
-    "supersample",
-    "resolution",
-    "pcf",
-    "steps",
-)
-_FLOAT_KNOBS = ("decimate", "bias", "thickness", "edge_threshold")
-
-
-def _method_options(op) -> dict:
-    """quality=, method= and the knobs actually given (none: exact rays)."""
-    from reshadow.presets import QUALITIES
-
-    opts, out = op.options, {}
-    if "quality" in opts:
-        out["quality"] = _choice(op, "quality", "default", tuple(QUALITIES))
-    if "method" in opts:
-        method = _choice(
-            op, "method", "raycast", ("raycast", "shadowmap", "screenspace")
-        )
-        if method != "raycast":
-            out["method"] = method
-    for name in _INT_KNOBS:
-        if name in opts:
-            out[name] = opts.get_int(name, 0)
-    for name in _FLOAT_KNOBS:
-        if name in opts:
-            out[name] = opts.get_float(name, 0.0)
-    return out
 
 
 def _say(op, message: str) -> None:
@@ -232,6 +145,10 @@ def _require_view(a, b):
     )
 
 
+#: Knobs of applying a shadow, which a shadow map does not do.
+_NOT_FOR_MAPS = ("strength", "double", "mutual")
+
+
 # --------------------------------------------------------------------------
 # --reshadow
 
@@ -240,38 +157,17 @@ def _require_view(a, b):
     "--reshadow",
     ninputs=2,
     section=_SECTION,
-    help="Shadow A and B (the top two images, A first read) by each other; "
-    "pops both and pushes both reshadowed, A then B "
-    "(options: mutual=1, strength=0.5, filter=box, width=1, samples=1, "
-    "light=, lights=, back=auto, double=channel, engine=auto, extrapolate=0, "
-    "segment=1, hidden=extend, quality=, method=raycast, density=, "
-    "receiver_density=, supersample=, resolution=, bias=, pcf=, steps=, "
-    "thickness=) "
-    "quality=draft|default|final: a measured preset; method=raycast|shadowmap|"
-    "screenspace: the shadow backend, with its knobs; "
-    "mutual=0 shadows B only; strength: fraction of "
-    "the colour a full shadow removes; double=channel|selfmap|none: the remedy "
-    "against shadowing twice; hidden=extend|none: continue each caster region "
-    "behind the nearer regions that hide part of it; " + _COMMON_HELP,
+    help="Shadow A and B (the top two images, A first read) by each other; pops "
+    "both and pushes both reshadowed, A then B. quality= is a preset; each "
+    "modifier given replaces the preset's value",
+    options=_shadow_options(),
 )
 def _reshadow(op, a_img, b_img):
-    from reshadow.reshade import reshadow_pair
+    from reshadow.shadows.engine import reshadow_pair
 
     a, b = a_img.depth(), b_img.depth()
     _require_view(a, b)
-    kw = _common(op, filter_default="box")
-    strength = op.options.get_float("strength", 0.5)
-    if not 0.0 <= strength <= 1.0:
-        raise CommandError(
-            f"Invalid value {strength} for modifier 'strength' (expected 0..1)"
-        )
-    mutual = op.options.get_bool("mutual", True)
-    double = _choice(op, "double", "channel", _DOUBLES)
-    # hidden=extend by default: examples/reshadow_accuracy.py measures it
-    # within 0.001 of none on every example scene with segmentation
-    # (occluding 0.988 both, yard_1080p 0.955 vs 0.956) and better where the
-    # segmentation misses an occlusion (occluding unsegmented: 0.795 vs 0.735)
-    hidden = _choice(op, "hidden", "extend", _HIDDEN)
+    settings = _settings(op)
     lights, replaced, added = _lights(op, (a, b))
     names = f"{a_img.name}, {b_img.name}"
     if not (lights if lights is not None else a.lights or b.lights):
@@ -279,22 +175,9 @@ def _reshadow(op, a_img, b_img):
         return a_img, b_img
     if not a.has_depth.any():
         _say(op, f"{a_img.name} has no depth: it casts no shadow on {b_img.name}")
-    if mutual and not b.has_depth.any():
+    if settings.mutual and not b.has_depth.any():
         _say(op, f"{b_img.name} has no depth: it casts no shadow on {a_img.name}")
-    extra = _method_options(op)
-    a2, b2 = reshadow_pair(
-        a,
-        b,
-        mutual=mutual,
-        strength=strength,
-        double=double,
-        lights=lights,
-        labels_a=_labels(op, a, True),
-        labels_b=_labels(op, b, True) if mutual else None,
-        **({} if extra else {"hidden": hidden}),
-        **kw,
-        **extra,
-    )
+    a2, b2 = reshadow_pair(a, b, settings=settings, lights=lights)
     out = []
     for img, res in ((a_img, a2), (b_img, b2)):
         if res is img.depth():
@@ -318,36 +201,29 @@ def _reshadow(op, a_img, b_img):
     help="Replace a receiver and a caster (the top two images, receiver first "
     "read) by the shadow map the caster casts on the receiver: channel "
     "'shadowmap', 1 lit .. 0 shadowed (1 where the receiver has no depth), "
-    "lights weighted by their share; perlight=1: one channel shadowmap.<i> per "
-    "light (options: filter=none, width=1, samples=1, light=, lights=, back=auto, "
-    "engine=auto, extrapolate=0, segment=1, perlight=0, quality=, method=raycast, "
-    "density=, receiver_density=, supersample=, resolution=, bias=, pcf=, "
-    "steps=, thickness=) quality= and method= as for --reshadow; " + _COMMON_HELP,
+    "lights weighted by their share; quality= and the knobs as for --reshadow",
+    options=_shadow_options(
+        skip=_NOT_FOR_MAPS,
+        more=(Option("perlight", bool, False, "one channel shadowmap.<i> per light"),),
+    ),
 )
 def _shadowmap(op, recv_img, cast_img):
     import numpy as np
 
     from reshadow.lights import light_shares
-    from reshadow.reshade import cast_shadow_maps
+    from reshadow.shadows.engine import cast_shadow_maps
 
     recv, caster = recv_img.depth(), cast_img.depth()
     _require_view(recv, caster)
-    kw = _common(op, filter_default="none")
+    settings = _settings(op)
     lights, _, _ = _lights(op, (recv, caster))
     if lights is None and not (recv.lights or caster.lights):
         _say(op, f"no lights in {recv_img.name}, {cast_img.name} or the modifiers")
     if not caster.has_depth.any():
         _say(op, f"{cast_img.name} has no depth: it casts no shadow")
-    maps, used = cast_shadow_maps(
-        recv,
-        caster,
-        lights=lights,
-        labels=_labels(op, caster, True),
-        **kw,
-        **_method_options(op),
-    )
+    maps, used = cast_shadow_maps(recv, caster, settings=settings, lights=lights)
     maps = np.where(np.isfinite(maps), maps, 1.0).astype(np.float32)
-    if op.options.get_bool("perlight", False):
+    if op.options.get_bool("perlight"):
         names = [f"shadowmap.{i}" for i in range(len(used))]
         if not names:
             names, maps = ["shadowmap"], np.ones((1, *recv.shape), np.float32)
@@ -480,10 +356,29 @@ class MeshItem(Image):
     section=_SECTION,
     help="Replace the top image by its reconstructed visible surface (thesis "
     "4.1), a triangle mesh that the next -o writes as .ply, .obj, .glb/.gltf, "
-    ".stl or .off (no image is pushed) "
-    "(options: back=none, extrapolate=0, segment=0, world=0) back=auto|mirror|"
-    "slab closes each segment's hidden back; segment=1 keeps regions apart; "
-    "world=1 writes world coordinates (default: the contract's camera space)",
+    ".stl or .off (no image is pushed)",
+    options=(
+        Option(
+            "back",
+            "choice",
+            "none",
+            "close each segment's hidden back",
+            choices=("none", "mirror", "slab", "auto"),
+        ),
+        Option(
+            "extrapolate",
+            bool,
+            False,
+            "extrapolated silhouette corners (thesis fig. 4.7)",
+        ),
+        Option("segment", bool, False, "reconstruct the depth segments apart"),
+        Option(
+            "world",
+            bool,
+            False,
+            "write world coordinates (default: the contract's camera space)",
+        ),
+    ),  # fmt: skip
 )
 def _reconstruct(op, img):
     import numpy as np
@@ -492,16 +387,21 @@ def _reconstruct(op, img):
 
     image = img.depth()
     cam = image.require_camera("--reconstruct")
+    labels = None
+    if op.options.get_bool("segment") and image.has_depth.any():
+        from segmentation import segment_for_reshadow
+
+        labels = segment_for_reshadow(image)
     mesh = reconstruct(
         image.z,
         cam,
-        extrapolate=op.options.get_bool("extrapolate", False),
-        labels=_labels(op, image, False),
-        back=_choice(op, "back", "none", _BACKS),
+        extrapolate=op.options.get_bool("extrapolate"),
+        labels=labels,
+        back=op.options.get_str("back"),
     )
     if mesh.is_empty:
         _say(op, f"{img.name} has no depth: the mesh is empty")
-    if op.options.get_bool("world", False):
+    if op.options.get_bool("world"):
         v = np.asarray(cam.to_world(mesh.vertices), np.float64)
         # Camera space is left-handed: keep the faces outward in world space
         flip = np.linalg.det(cam.world_to_camera[:3, :3]) < 0

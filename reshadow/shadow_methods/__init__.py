@@ -8,7 +8,7 @@ caster: ``'mesh'`` (a :class:`reshadow.surface.Mesh`) or ``'depth'`` (the
 caster's depth image of the same view). A backend may also have
 ``fraction_of_depth(depth, camera, caster, lights, ...)``, the same from a
 receiver's depth image, making only the points it needs
-(:func:`layer_fraction` prefers it).
+(the engine prefers it).
 
 * ``raycast``: exact rays against the reconstruction (Embree), the default
   (:mod:`.raycast`, wrapping :func:`reshadow.shadow.shadow_fraction`);
@@ -18,8 +18,8 @@ receiver's depth image, making only the points it needs
   buffer, knobs ``steps``, ``thickness``, ``edge_threshold``, ``jitter``
   (:mod:`.screenspace`).
 
-:func:`reshadow_layers` runs the whole reshadowing with any of them and the
-cost knobs of :mod:`reshadow.presets`.
+:mod:`reshadow.shadows.engine` runs the whole reshadowing with any of them
+and the knobs of :mod:`reshadow.shadows.settings`.
 """
 
 from __future__ import annotations
@@ -30,12 +30,6 @@ __all__ = [
     "METHODS",
     "fraction",
     "get_method",
-    "reshadow_layers",
-    "shadow_maps",
-    "layer_fraction",
-    "build_caster",
-    "downsample_depth",
-    "method_knobs",
 ]
 
 _MODULES = {
@@ -82,12 +76,3 @@ def get_method(name: str):
 def fraction(points, caster, lights, *, method: str = "raycast", **kwargs):
     """Dispatch to ``METHODS[method].fraction`` (see the module docstring)."""
     return get_method(method).fraction(points, caster, lights, **kwargs)
-
-
-def __getattr__(name: str):
-    if name in ("reshadow_layers", "shadow_maps", "layer_fraction",
-                "build_caster", "downsample_depth", "method_knobs"):  # fmt: skip
-        from . import pipeline
-
-        return getattr(pipeline, name)
-    raise AttributeError(f"module 'reshadow.shadow_methods' has no attribute {name!r}")

@@ -18,6 +18,29 @@ import numpy as np
 __all__ = ["raster_depth", "lookup_depth", "march_depth"]
 
 
+@numba.njit(inline="always")
+def _index_in(x, n):  # pragma: no cover - jit
+    """floor(x) as an index of range(n), or -1 when outside or not finite.
+
+    Converting a float that int64 cannot hold (inf, NaN, 1e30) is undefined
+    in LLVM: the bounds tests after such a conversion may be optimised away.
+    The test is made on the float first.
+    """
+    if not (x >= 0.0 and x < n):
+        return -1
+    return int(x)
+
+
+@numba.njit(inline="always")
+def _clamped(x, n):  # pragma: no cover - jit
+    """floor(x) clamped to range(n) (0 when not finite; _index_in's note)."""
+    if not x >= 0.0:
+        return 0
+    if x >= n - 1:
+        return n - 1
+    return int(x)
+
+
 @numba.njit(cache=True, nogil=True)
 def _raster_tri(x, y, a, zbuf, persp):  # pragma: no cover - jit
     """Rasterize one screen triangle; `a` is 1/z (perspective) or z."""
@@ -27,10 +50,15 @@ def _raster_tri(x, y, a, zbuf, persp):  # pragma: no cover - jit
         return
     inv = 1.0 / area
     # Pixel centres (i + 0.5, j + 0.5) inside the triangle's bounding box
-    c0 = max(0, int(math.ceil(min(x[0], x[1], x[2]) - 0.5)))
-    c1 = min(w - 1, int(math.floor(max(x[0], x[1], x[2]) - 0.5)))
-    r0 = max(0, int(math.ceil(min(y[0], y[1], y[2]) - 0.5)))
-    r1 = min(h - 1, int(math.floor(max(y[0], y[1], y[2]) - 0.5)))
+    # (clamped to the map as floats: _index_in's note on float-to-int)
+    xlo = min(max(min(x[0], x[1], x[2]) - 0.5, -1.0), w + 1.0)
+    xhi = min(max(max(x[0], x[1], x[2]) - 0.5, -1.0), w + 1.0)
+    ylo = min(max(min(y[0], y[1], y[2]) - 0.5, -1.0), h + 1.0)
+    yhi = min(max(max(y[0], y[1], y[2]) - 0.5, -1.0), h + 1.0)
+    c0 = max(0, int(math.ceil(xlo)))
+    c1 = min(w - 1, int(math.floor(xhi)))
+    r0 = max(0, int(math.ceil(ylo)))
+    r1 = min(h - 1, int(math.floor(yhi)))
     for r in range(r0, r1 + 1):
         py = r + 0.5
         for c in range(c0, c1 + 1):
@@ -145,6 +173,8 @@ def lookup_depth(
             u = cx + fx * q[i, 0]
             v = cy + fy * q[i, 1]
             size = texel
+        if not (math.isfinite(u) and math.isfinite(v)):
+            continue
         # A texel holds one depth for its whole footprint. On the receiver's
         # tangent plane n.x = n.q the map's depth changes per texel by
         # texel z^2 (|nx| + |ny|) / |n.q| (perspective: z = n.q / n.(u, v, 1))
@@ -161,8 +191,10 @@ def lookup_depth(
                 num = abs(nx) + abs(ny)
             slope = slope_max if num >= slope_max * nq else num / nq
         zt = z - bias * size * (pcf + 1.0) * slope - rel * abs(z)
-        col = int(math.floor(u))
-        row = int(math.floor(v))
+        # Taps within pcf of the texel (u, v); the texel itself may be off
+        # the map (clamped as floats first: _index_in's note)
+        col = int(math.floor(min(max(u, -pcf - 1.0), w + pcf + 1.0)))
+        row = int(math.floor(min(max(v, -pcf - 1.0), h + pcf + 1.0)))
         hit = 0
         for dr in range(-pcf, pcf + 1):
             rr = row + dr
@@ -181,9 +213,9 @@ def lookup_depth(
 def _sample(zc, col, row, edge):  # pragma: no cover - jit
     """Caster depth at a continuous pixel position (inf: none)."""
     h, w = zc.shape
-    r = int(math.floor(row + 0.5))
-    c = int(math.floor(col + 0.5))
-    if r < 0 or r >= h or c < 0 or c >= w:
+    r = _index_in(row + 0.5, h)
+    c = _index_in(col + 0.5, w)
+    if r < 0 or c < 0:
         return np.inf
     z = zc[r, c]
     if edge <= 0.0:
@@ -191,9 +223,9 @@ def _sample(zc, col, row, edge):  # pragma: no cover - jit
     # Bilinear between the four nearest pixels, unless their depths differ
     # by more than `edge` (relative): a silhouette, where interpolation would
     # invent a surface bridging the gap (nearest sample then)
-    r0 = int(math.floor(row))
-    c0 = int(math.floor(col))
-    if r0 < 0 or c0 < 0 or r0 + 1 >= h or c0 + 1 >= w:
+    r0 = _index_in(row, h - 1)
+    c0 = _index_in(col, w - 1)
+    if r0 < 0 or c0 < 0:
         return z
     z00, z01 = zc[r0, c0], zc[r0, c0 + 1]
     z10, z11 = zc[r0 + 1, c0], zc[r0 + 1, c0 + 1]
@@ -324,8 +356,8 @@ def march_depth(
                     zr = (iza + sg * (izb - iza)) / (iwa + sg * (iwb - iwa))
                     d = zr - zb
                     # Behind the surface, within its assumed thickness
-                    ri = min(hc - 1, max(0, int(math.floor(va + sg * dv + 0.5))))
-                    ci = min(wc - 1, max(0, int(math.floor(ua + sg * du + 0.5))))
+                    ri = _clamped(va + sg * dv + 0.5, hc)
+                    ci = _clamped(ua + sg * du + 0.5, wc)
                     if d > rel * zr and d < thickness[ri, ci]:
                         hit = True
                         break

@@ -120,7 +120,7 @@ def test_malformed_and_unknown_modifiers(tmp_path, cam, capsys):
         capsys,
         [a, b, "--reshadow:strength=abc", "-o", str(out)],
         "-reshadow",
-        "Invalid value 'abc' for modifier 'strength' (expected float)",
+        "Invalid value 'abc' for modifier 'strength' (expected float 0..1)",
     )
     assert not out.exists()
     rc = main([a, b, "--reshadow:strenght=0.3", "--zcomposite", "-o", str(out)])

@@ -17,7 +17,7 @@ from hypothesis.extra.numpy import arrays
 
 from reshadow.camera import Camera
 from reshadow.composite import zcomposite
-from reshadow.reshade import reshadow_pair
+from reshadow.shadows import reshadow_pair
 
 pytest.importorskip("embreex")
 

@@ -12,8 +12,8 @@ import pytest
 from _scenes import ground_depth, layer, point_light, square_depth
 
 from reshadow.camera import Camera
-from reshadow.reshade import reshadow_pair
 from reshadow.shadow import shadow_fraction
+from reshadow.shadows import reshadow_pair
 from reshadow.surface import reconstruct
 
 pytest.importorskip("embreex")

@@ -28,16 +28,16 @@ def test_demo_times_the_work_apart_from_loading_the_kernels(tmp_path, monkeypatc
     # (on a fresh install compiles) the kernels, as the untimed layer renders
     # do for the renderer; both are reported
     import reshadow.demo as demo
-    import reshadow.reshade
+    import reshadow.shadows.engine as engine
 
     calls = []
-    real = reshadow.reshade.reshadow_pair
+    real = engine.reshadow_pair
 
     def counted(*args, **kwargs):
         calls.append(1)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(reshadow.reshade, "reshadow_pair", counted)
+    monkeypatch.setattr(engine, "reshadow_pair", counted)
     res = demo.run_demo(tmp_path / "d", width=48, height=36, supersample=1)
     assert len(calls) == 2
     assert res.seconds_first_call > 0 and res.seconds_reshadow > 0

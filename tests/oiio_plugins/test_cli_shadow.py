@@ -60,27 +60,24 @@ def test_reshadow_then_zcomposite_matches_full_render(scene_files, tmp_path):
     f = scene_files
     base = composite_of(f["ball"], f["plane"], tmp_path=tmp_path, name="base.exr")
     full = read_depth_image(f["full"])
-    # The exact chain of the issue, defaults (weighted filter, auto back)
+    # The exact chain of the issue, no options: the default preset
     out = tmp_path / "out.exr"
     argv = [f["ball"], f["plane"], "--reshadow", "--zcomposite", "-o", str(out)]
     assert main(argv) == 0
     got = read_depth_image(out)
-    # The thesis' weighted filter grows a shadow by about a pixel (it darkens
-    # lit pixels next to dark ones and never the reverse): at 64x48 that is
-    # a fifth of this one (measured 0.79)
-    assert shadow_iou(got, base, full) >= 0.75
+    assert shadow_iou(got, base, full) >= 0.95
     assert (got.rgba[..., :3] <= base.rgba[..., :3] + 1e-6).all()
-    # The unfiltered map follows the render closely (measured 0.988)
-    raw = composite_of(
-        f["ball"], f["plane"], "--reshadow:filter=none", tmp_path=tmp_path
+    # The thesis' configuration grows the shadow by the box filter's ring
+    thesis = composite_of(
+        f["ball"], f["plane"], "--reshadow:quality=thesis", tmp_path=tmp_path
     )
-    assert shadow_iou(raw, base, full) >= 0.95
+    assert shadow_iou(thesis, base, full) < shadow_iou(got, base, full)
     assert "shadow" in got.channels and got.channels["shadow"].max() > 0.5
 
 
 def test_reshadow_options_reach_the_core(scene_files, tmp_path):
     from reshadow.composite import zcomposite
-    from reshadow.reshade import reshadow_pair
+    from reshadow.shadows import reshadow_pair
 
     f = scene_files
     mods = "filter=box:width=2:strength=0.7:back=mirror:double=none:segment=0"
@@ -336,3 +333,65 @@ def test_receiver_density_modifier_casts_fewer_rays(scene_files, tmp_path):
             work.append(c["shadow_points"])
     # a small image: its edges are a large share of its pixels
     assert 0 < work[1] < 0.8 * work[0]
+
+
+# --- one engine, one settings object ------------------------------------------
+
+
+def _run_counting(argv):
+    from reshadow._instrument import counting
+
+    with counting() as c:
+        assert main(argv) == 0
+    return dict(c)
+
+
+@pytest.mark.parametrize("command", ["--reshadow", "--shadowmap"])
+def test_an_explicit_modifier_wins_over_the_preset(scene_files, tmp_path, command):
+    # draft segments its casters; segment=0 given with it runs no segmentation
+    # (the whole scene as the caster: the ball on the plane is a depth jump)
+    f = scene_files
+    args = [f["full"], f["plane"]]
+    if command == "--shadowmap":  # the receiver first
+        args = args[::-1]
+    out = str(tmp_path / "o.exr")
+    draft = _run_counting([*args, f"{command}:quality=draft", "-o", out])
+    off = _run_counting([*args, f"{command}:quality=draft:segment=0", "-o", out])
+    assert draft.get("segmentation_pixels", 0) > 0
+    assert off.get("segmentation_pixels", 0) == 0
+    # ... and samples=1 given with the default preset casts one ray per
+    # point of an area light
+    sphere = ':lights={"type":"sphere","position":[2,6,3],"radius":0.8}'
+    one = _run_counting([*args, f"{command}{sphere}:samples=1", "-o", out])
+    sixteen = _run_counting([*args, f"{command}{sphere}", "-o", out])
+    assert 8 * one["shadow_queries"] < sixteen["shadow_queries"]
+
+
+@pytest.mark.parametrize("command", ["--reshadow", "--shadowmap"])
+def test_plain_command_is_the_default_preset_bit_for_bit(
+    scene_files, tmp_path, command
+):
+    f = scene_files
+    outs = []
+    for i, mod in enumerate(("", ":quality=default")):
+        out = tmp_path / f"o{i}.exr"
+        extra = ["--zcomposite"] if command == "--reshadow" else []
+        assert main([f["ball"], f["plane"], command + mod, *extra, "-o", str(out)]) == 0
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1]
+
+
+def test_invalid_settings_are_one_line_errors(scene_files, tmp_path, capsys):
+    f = scene_files
+    out = tmp_path / "x.exr"
+    bad = [
+        (":double=selfmap:method=shadowmap", "needs method='raycast'"),
+        (":resolution=512", "knob of method='shadowmap'"),
+        (":samples=0", "modifier 'samples'"),
+        (":quality=ultra", "modifier 'quality'"),
+    ]
+    for mod, match in bad:
+        assert main([f["ball"], f["plane"], "--reshadow" + mod, "-o", str(out)]) != 0
+        err = capsys.readouterr().err
+        assert match in err and "Traceback" not in err, err
+        assert not out.exists()

@@ -107,7 +107,7 @@ radius_px = 2.0
         ("[dof]\nfstop = 2\nfocus = 3\n", r"\[dof\] needs `focal_length`"),
         ("[glow]\nlayer = 'sky'\n", "layer 'sky' is not one of the layers"),
         ("[shadows]\nfilter = 'blur'\n", "`filter` must be one of"),
-        ("[shadows]\nsamples = 0\n", "`samples` must be an integer"),
+        ("[shadows]\nsamples = 0\n", r"`samples` must be in \[1, 4096\], got 0"),
         ("plan = 'most'\n", "`plan` must be one of"),
         ("framepadding = 0\n", "`framepadding` must be"),
     ],
@@ -183,3 +183,19 @@ def test_job_lights_are_added(frames_dir):
     assert len(plan.lights) == 2
     # The new light on the right brings the far ball back into reach
     assert not plan.step("shadow ball -> floor").skipped
+
+
+def test_job_shadows_are_the_one_settings_object(tmp_path):
+    from reshadow.shadows.settings import resolve
+
+    # No [shadows] table: the default preset, as the plain command
+    assert load_job(_job(tmp_path)).shadows == resolve()
+    # A preset and an override: the override wins
+    text = JOB + '\n[shadows]\nquality = "draft"\nsegment = false\n'
+    got = load_job(_job(tmp_path, text)).shadows
+    assert got == resolve("draft", segment=False)
+    # Older spellings of segmentation still read
+    text = JOB + '\n[shadows]\nsegment = "never"\n'
+    assert load_job(_job(tmp_path, text)).shadows.segment is False
+    text = JOB + "\n[shadows]\nenabled = false\n"
+    assert load_job(_job(tmp_path, text)).shadows is None

@@ -11,16 +11,15 @@ from reshadow._instrument import counting
 from reshadow.lights import Light
 from reshadow.plan import (
     LayerInput,
-    ShadowOptions,
     build_plan,
     can_shadow,
     caster_bounds,
     execute,
-    has_depth_jumps,
     receiver_bounds,
 )
 from reshadow.render import render
 from reshadow.scene import load_scene
+from reshadow.shadows.engine import has_depth_jumps
 
 pytest.importorskip("embreex")
 
@@ -258,23 +257,25 @@ def _two_balls():
 
 def test_one_direction_only_is_not_mutual():
     layers = _layers(_two_balls())
-    plan, res, work = _run(layers, shadows={"segment": "never"})
+    plan, res, work = _run(layers, shadows={"segment": False})
     assert not plan.step("shadow left -> right").skipped
     assert plan.step("shadow right -> left").skipped
     mutual = plan.step("mutual left <-> right")
     assert mutual.skipped and "only left -> right" in mutual.reason
     assert work["bvh_builds"] == 1
-    _, res_all, work_all = _run(layers, plan="all", shadows={"segment": "never"})
+    _, res_all, work_all = _run(layers, plan="all", shadows={"segment": False})
     assert work_all["bvh_builds"] == 2
     _same(res, res_all)
 
 
-def test_plan_equals_reshadow_pair():
-    from reshadow.reshade import reshadow_pair
+@pytest.mark.parametrize("shadows", [None, {"quality": "draft"}, {"filter": "box"}])
+def test_plan_equals_reshadow_pair(shadows):
+    # Jobs and the library run one engine with one settings object
+    from reshadow.shadows import reshadow_pair
 
     layers = _layers(_two_balls())
-    _, res, _ = _run(layers, shadows={"segment": "never"})
-    a2, b2 = reshadow_pair(layers[0].image, layers[1].image)
+    _, res, _ = _run(layers, shadows=shadows)
+    a2, b2 = reshadow_pair(layers[0].image, layers[1].image, **(shadows or {}))
     assert np.array_equal(res.layers["left"].rgba, a2.rgba)
     assert np.array_equal(res.layers["right"].rgba, b2.rgba)
     assert np.array_equal(res.layers["right"].channels["shadow"], b2.channels["shadow"])
@@ -369,8 +370,8 @@ def test_build_plan_rejects_bad_input():
         build_plan(layers, plan="some")
     with pytest.raises(ValueError, match="layer names must be unique"):
         build_plan([layers[0], layers[0]])
-    with pytest.raises(ValueError, match="`double` must be one of"):
-        ShadowOptions(double="selfmap")
+    with pytest.raises(ValueError, match="not 'selfmap'"):
+        build_plan(layers, shadows={"double": "selfmap"})
     small = render(_scene(lights=[]), layers="ball", width=24, supersample=1)
     with pytest.raises(ValueError, match="not the same view|differ"):
         build_plan([layers[0], LayerInput("small", small)])

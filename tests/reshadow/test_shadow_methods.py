@@ -1,4 +1,5 @@
-"""Tests of reshadow.shadow_methods: the three shadow backends and the pipeline."""
+"""Tests of reshadow.shadow_methods (the three backends) and of the engine's
+caster building and receiver sampling that feed them."""
 
 from __future__ import annotations
 
@@ -6,17 +7,13 @@ import numpy as np
 import pytest
 
 from reshadow.camera import Camera
+from reshadow.io import DepthImage
 from reshadow.lights import Light
-from reshadow.shadow_methods import (
-    METHODS,
-    build_caster,
-    downsample_depth,
-    fraction,
-    get_method,
-    layer_fraction,
-    method_knobs,
-)
+from reshadow.shadow_methods import METHODS, fraction, get_method
 from reshadow.shadow_methods.screenspace import DepthCaster
+from reshadow.shadows import engine
+from reshadow.shadows.engine import downsample_depth
+from reshadow.shadows.settings import resolve
 from reshadow.surface import Mesh, reconstruct
 
 pytest.importorskip("embreex")
@@ -52,6 +49,19 @@ def square_scene():
     return cam, zr, zc, light
 
 
+def build_caster(method, z, cam, **knobs):
+    """The backend's caster object of depth `z` (no segmentation)."""
+    s = resolve(method=method, segment=False, **knobs)
+    return engine.build_caster(DepthImage(None, z, cam), s).obj
+
+
+def layer_fraction(z, cam, caster, lights, **knobs):
+    """Blocked fractions (L, M, N) of the receiver depth `z` (ray cast)."""
+    s = resolve(samples=1, **knobs)
+    c = engine.Caster("caster", s.method, caster, False)
+    return engine.blocked_fractions(DepthImage(None, z, cam), c, lights, s)
+
+
 def iou(a, b):
     return (a & b).sum() / max((a | b).sum(), 1)
 
@@ -68,8 +78,15 @@ def test_registry_names_the_three_backends():
         "shadowmap": "mesh",
         "screenspace": "depth",
     }
-    assert "resolution" in method_knobs("shadowmap")
-    assert "steps" in method_knobs("screenspace")
+    # Every backend knob declared for a method is a keyword of its backend
+    import inspect
+
+    from reshadow.shadows.knobs import KNOBS
+
+    for k in KNOBS:
+        if k.method is not None:
+            params = inspect.signature(METHODS[k.method].fraction).parameters
+            assert params[k.name].kind == inspect.Parameter.KEYWORD_ONLY, k.name
     with pytest.raises(ValueError, match="`method` must be one of"):
         get_method("rasterize")
 
@@ -464,28 +481,13 @@ def pair():
     return tuple(render(scene, layers=[n], **kw) for n in ("ball", "plane"))
 
 
-def test_reshadow_layers_defaults_are_reshadow_pair(pair):
-    from reshadow.presets import BASE
-    from reshadow.reshade import reshadow_pair
-    from reshadow.shadow_methods import reshadow_layers
-
-    a, b = pair
-    want = reshadow_pair(a, b, filter=BASE["filter"], back=BASE["back"])
-    stats = {}
-    got = reshadow_layers(a, b, stats=stats)
-    for w, g in zip(want, got, strict=True):
-        np.testing.assert_array_equal(w.rgba, g.rgba)
-        np.testing.assert_array_equal(w.channels["shadow"], g.channels["shadow"])
-    assert stats["shadow_s"] > 0 and stats["options"]["method"] == "raycast"
-
-
 @pytest.mark.parametrize("method", ["shadowmap", "screenspace"])
-def test_reshadow_layers_other_methods_shadow_the_plane(pair, method):
-    from reshadow.shadow_methods import reshadow_layers
+def test_other_methods_shadow_the_plane(pair, method):
+    from reshadow.shadows import reshadow_pair
 
     a, b = pair
-    _, b_ref = reshadow_layers(a, b, filter="none")
-    _, b2 = reshadow_layers(a, b, method=method, filter="none")
+    _, b_ref = reshadow_pair(a, b, filter="none")
+    _, b2 = reshadow_pair(a, b, method=method, filter="none")
     ref = b_ref.channels["shadow"] > 0.5
     got = b2.channels["shadow"] > 0.5
     assert ref.sum() > 20
@@ -496,7 +498,6 @@ def test_jitter_lands_on_the_tangent_plane():
     # Receiver sub-samples on each pixel's tangent plane, checked against
     # the plane itself and a direct numpy evaluation of the same rule
     from reshadow.shadow import grid_normals
-    from reshadow.shadow_methods import pipeline
 
     w, h = 320, 240
     cam = Camera.look_at((0, 3, 8), (0, 0, 0), fov=45, width=w, height=h)
@@ -508,7 +509,7 @@ def test_jitter_lands_on_the_tangent_plane():
     centre = cam.points(z)
     nrm = grid_normals(centre)
     off = (0.25, -0.25)
-    got = pipeline._jittered(cam, z, centre, nrm, off)
+    got = engine._jittered(cam, z, centre, nrm, off)
     # the rule in numpy: the sub-sample ray meets the tangent plane at q,
     # kept within JITTER_MAX_FOOTPRINT of the pixel's own footprint
     oj, dj = cam.rays(offsets=off)
@@ -516,7 +517,7 @@ def test_jitter_lands_on_the_tangent_plane():
     with np.errstate(invalid="ignore", divide="ignore"):
         t = (nrm * (centre - oj)).sum(-1) / (nrm * dj).sum(-1)
         q = oj + t[..., None] * dj
-        reach = pipeline.JITTER_MAX_FOOTPRINT * np.linalg.norm(flat - centre, axis=-1)
+        reach = engine.JITTER_MAX_FOOTPRINT * np.linalg.norm(flat - centre, axis=-1)
         ok = np.linalg.norm(q - centre, axis=-1) <= reach
     want = np.where(ok[..., None], q, flat)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
@@ -527,18 +528,3 @@ def test_jitter_lands_on_the_tangent_plane():
     on = np.abs(got[good] @ n0 - 5.0) < 1e-6 * np.linalg.norm(got[good], axis=-1)
     assert on.mean() > 0.95
     assert np.abs(got[good] - centre[good]).max() > 1e-3
-
-
-def test_shadow_maps_defaults_are_cast_shadow_maps(pair):
-    from reshadow.reshade import cast_shadow_maps
-    from reshadow.shadow_methods import shadow_maps
-
-    ball, plane = pair
-    want, lights = cast_shadow_maps(plane, ball)
-    got, got_lights = shadow_maps(plane, ball, method="raycast")
-    assert got_lights == lights
-    assert np.nanmin(want) < 0.5  # the ball shadows the plane
-    np.testing.assert_array_equal(got, want)
-    # a preset goes through the same path, with its own knobs
-    draft, _ = cast_shadow_maps(plane, ball, quality="draft")
-    assert draft.shape == want.shape and np.nanmin(draft) < 0.5

@@ -310,33 +310,71 @@ def test_flat_square_gets_no_back(back):
     assert len(closed.faces) == len(front.faces)
 
 
-def test_auto_gives_face_on_flat_facet_its_narrower_side():
-    # 12 x 14 pixels facing the camera: 'auto' takes it for the front of a
-    # box as deep as its narrower side on screen
+@pytest.mark.parametrize("back", ["mirror", "slab", "auto"])
+def test_face_on_card_stays_a_card(back):
+    # 12 x 14 pixels facing the camera: nothing in the image says how deep
+    # it is, and no completion guesses (a thin card seen face-on)
     z = np.full((24, 24), np.inf)
     z[6:18, 5:19] = 4.0
     c = cam(24, 24)
-    p = c.points(z)[6:18, 5:19].reshape(-1, 3)
-    depth = min(np.ptp(p[:, 0]), np.ptp(p[:, 1]))
-    closed = reconstruct(z, c, back="auto")
-    assert np.isclose(closed.vertices[:, 2].max(), 4.0 + depth, rtol=1e-9)
+    closed = reconstruct(z, c, back=back)
+    assert np.allclose(closed.vertices[:, 2], 4.0, rtol=1e-9)
+    assert len(closed.faces) == len(reconstruct(z, c).faces)
+
+
+@pytest.mark.parametrize("back", ["slab", "auto"])
+def test_thickness_gives_a_flat_facet_its_depth(back):
+    # The contract's reshadow:thickness: the facet becomes a slab that deep
+    z = np.full((24, 24), np.inf)
+    z[6:18, 5:19] = 4.0
+    c = cam(24, 24)
+    closed = reconstruct(z, c, back=back, thickness=0.75)
+    assert np.isclose(closed.vertices[:, 2].max(), 4.75, rtol=1e-9)
     assert np.isclose(closed.vertices[:, 2].min(), 4.0, rtol=1e-9)
+    assert np.allclose(
+        reconstruct(z, c, back="none", thickness=0.75).vertices[:, 2], 4.0
+    )
 
 
-def test_auto_depth_prior_measures_only_seen_pixels():
-    # The same square, of which the right half is a completion behind an
-    # occluder: its depth comes from the seen half (narrower on screen)
+def test_thickness_seen_through_completed_pixels():
+    # The same square of which the right half is a completion behind an
+    # occluder: the thickness applies to the whole facet
     z = np.full((24, 24), np.inf)
     z[4:20, 5:19] = 4.0
     seen = np.zeros(z.shape, bool)
     seen[4:20, 5:10] = True
     c = cam(24, 24)
-    p = c.points(z)[4:20, 5:10].reshape(-1, 3)
-    depth = min(np.ptp(p[:, 0]), np.ptp(p[:, 1]))
-    closed = reconstruct(z, c, back="auto", seen=seen)
-    assert np.isclose(closed.vertices[:, 2].max(), 4.0 + depth, rtol=1e-9)
-    full = reconstruct(z, c, back="auto")
-    assert full.vertices[:, 2].max() > 4.0 + 1.5 * depth
+    closed = reconstruct(z, c, back="auto", seen=seen, thickness=0.5)
+    assert np.isclose(closed.vertices[:, 2].max(), 4.5, rtol=1e-9)
+
+
+@pytest.mark.parametrize("back", ["mirror", "slab", "auto"])
+def test_zback_places_the_back(back):
+    # A ball's exit depths, as a deep renderer writes them (Zback): the back
+    # vertices lie on them, whatever the completion would have guessed
+    c = cam(64, 48)
+    z = sphere_depth(c, centre=(0.0, 0.0, 6.0), radius=1.2)
+    o, d = c.rays()
+    # the far intersection of each pixel ray with the ball (planar depth)
+    f = o - np.array([0.0, 0.0, 6.0])
+    b = -(f * d).sum(-1)
+    disc = b * b - ((f * f).sum(-1) - 1.2**2)
+    with np.errstate(invalid="ignore"):
+        zb = np.where(np.isfinite(z), (b + np.sqrt(disc)) * d[..., 2], np.inf)
+    mesh = reconstruct(z, c, back=back, zback=zb)
+    deepest = np.nanmax(zb[np.isfinite(zb)])
+    assert np.isclose(mesh.vertices[:, 2].max(), deepest, rtol=1e-3)
+    # unknown (inf, or not beyond Z) everywhere: the completion's own guess
+    guess = reconstruct(z, c, back=back)
+    same = reconstruct(z, c, back=back, zback=np.where(np.isfinite(z), z, np.inf))
+    np.testing.assert_array_equal(same.vertices, guess.vertices)
+
+
+def test_zback_shape_is_checked():
+    c = cam(24, 24)
+    z = np.full((24, 24), 4.0)
+    with pytest.raises(ValueError, match="`zback` has shape"):
+        reconstruct(z, c, back="auto", zback=np.ones((3, 3)))
 
 
 def test_auto_leaves_oblique_flat_facet_flat():

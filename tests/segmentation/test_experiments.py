@@ -24,12 +24,13 @@ def test_occluding_scene_needs_segmentation():
     # A sphere in front of a pillar in one caster image: the Canny regions
     # reconstruct each alone (no curtain across the jump), and the shadow
     # matches the full render; without them the curtain casts false shadow
+    # (the layers carry Zback, so that both know how deep the pillar is)
     rows = _rows("occluding")
     seg, plain = rows[("canny", "auto")], rows[("none", "auto")]
     assert seg["shadow_iou"] >= 0.95
-    assert plain["shadow_iou"] < 0.9
-    assert plain["false_px"] > 5 * seg["false_px"]
-    # the CLI's default (hidden completion) keeps it
+    assert plain["shadow_iou"] < seg["shadow_iou"] - 0.03
+    assert plain["false_px"] > 2.5 * seg["false_px"]
+    # hidden completion keeps it
     assert rows[("canny", "auto+hidden")]["shadow_iou"] >= 0.95
 
 

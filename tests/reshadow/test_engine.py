@@ -1,4 +1,5 @@
-"""Tests of reshadow.reshade: applying shadow maps, reshadowing a pair."""
+"""Tests of reshadow.shadows: applying shadow maps (apply), reshadowing a pair
+(engine), every entry point on one engine."""
 
 from __future__ import annotations
 
@@ -13,8 +14,8 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from reshadow.camera import Camera, ViewMismatchError
-from reshadow.lights import Light
-from reshadow.reshade import apply_shadow, reshadow_pair, union_lights
+from reshadow.lights import Light, union_lights
+from reshadow.shadows import apply_shadow, reshadow_pair
 
 SCENES = Path(__file__).resolve().parents[2] / "examples" / "scenes"
 
@@ -150,7 +151,7 @@ def test_pair_no_lights_or_caster_unchanged(pair, caplog, camera):
     a, b = pair
     a0 = depth_image(a.z, a.rgba, [], camera)
     b0 = depth_image(b.z, b.rgba, [], camera)
-    with caplog.at_level(logging.INFO, logger="reshadow.reshade"):
+    with caplog.at_level(logging.INFO, logger="reshadow.shadows"):
         a2, b2 = reshadow_pair(a0, b0)
     assert a2 is a0 and b2 is b0 and "has lights" in caplog.text
     empty = depth_image(np.full(a.z.shape, np.inf), None, a.lights, camera)
@@ -178,8 +179,9 @@ def test_pair_selfmap_leaves_own_shadow(camera):
     world_light = light.transformed(np.linalg.inv(camera.world_to_camera))
     b = depth_image(z, img(0.8, z.shape), [world_light], camera)
     a = depth_image(z, img(0.8, z.shape), [world_light], camera)
-    _, none = reshadow_pair(a, b, double="none", back="none", filter="none")
-    _, selfm = reshadow_pair(a, b, double="selfmap", back="none", filter="none")
+    kw = dict(back="none", filter="none", segment=False)  # the riser casts
+    _, none = reshadow_pair(a, b, double="none", **kw)
+    _, selfm = reshadow_pair(a, b, double="selfmap", **kw)
     assert (none.rgba[..., 0] < 0.8 - 1e-3).any()
     assert np.allclose(selfm.rgba, b.rgba)
 
@@ -274,7 +276,7 @@ def test_compiled_apply_matches_numpy(double, lights, monkeypatch):
     # From COMPILED_PIXELS_MIN pixels apply_shadow runs compiled: the same
     # image and shadow channel as the numpy form (NaN maps and channels,
     # out-of-range values included)
-    import reshadow.reshade as rs
+    import reshadow.shadows.apply as rs
 
     rng = np.random.default_rng(3)
     h, w = 260, 260
@@ -296,3 +298,69 @@ def test_compiled_apply_matches_numpy(double, lights, monkeypatch):
         assert f.dtype == s.dtype == np.float32
         np.testing.assert_allclose(f, s, rtol=2e-7, atol=0)
     assert not np.allclose(fast[0], rgba)
+
+
+# --- one engine, one settings object -------------------------------------------
+
+
+def test_no_options_is_the_default_preset_bit_for_bit(pair):
+    from reshadow.shadows.settings import resolve
+
+    a, b = pair
+    runs = [reshadow_pair(a, b), reshadow_pair(a, b, quality="default"),
+            reshadow_pair(a, b, settings=resolve())]  # fmt: skip
+    for other in runs[1:]:
+        for x, y in zip(runs[0], other, strict=True):
+            np.testing.assert_array_equal(x.rgba, y.rgba)
+            np.testing.assert_array_equal(x.channels["shadow"], y.channels["shadow"])
+
+
+def test_settings_or_knobs_not_both(pair):
+    from reshadow.shadows.settings import resolve
+
+    with pytest.raises(TypeError, match="not both"):
+        reshadow_pair(*pair, settings=resolve(), samples=3)
+
+
+def test_an_explicit_knob_wins_over_the_preset(camera, plane_depth):
+    from reshadow._instrument import counting
+
+    # A caster with a depth jump (a step), which draft segments
+    z = np.full(plane_depth.shape, 9.0, np.float32)
+    z[:, : z.shape[1] // 2] = 6.0
+    light = Light("point", position=(0.0, 5.0, 1.0))
+    a = depth_image(z, img(0.9, z.shape), [light], camera)
+    b = depth_image(plane_depth, img(0.8, z.shape), [light], camera)
+    with counting() as c:
+        reshadow_pair(a, b, quality="draft")
+        draft = dict(c)
+    with counting() as c:
+        reshadow_pair(a, b, quality="draft", segment=False)
+        off = dict(c)
+    assert draft.get("segmentation_pixels", 0) > 0
+    assert off.get("segmentation_pixels", 0) == 0
+
+
+@pytest.mark.parametrize("quality", ["thesis", "draft", "default", "final"])
+@pytest.mark.parametrize("method", ["raycast", "shadowmap", "screenspace"])
+def test_quantized_depth_is_deterraced_on_every_path(
+    pair, quality, method, monkeypatch
+):
+    # Shadow geometry of quantized depth is de-terraced whatever the preset
+    # and backend: the receiver's and the caster's
+    import reshadow.quantized as q
+
+    calls = []
+    real = q.deterrace
+
+    def spy(depth, step, **kw):
+        calls.append(step)
+        return real(depth, step, **kw)
+
+    monkeypatch.setattr(q, "deterrace", spy)
+    a, b = pair
+    from dataclasses import replace
+
+    a, b = replace(a, zstep=0.01), replace(b, zstep=0.02)
+    reshadow_pair(a, b, quality=quality, method=method)
+    assert 0.01 in calls and 0.02 in calls

@@ -1,0 +1,179 @@
+"""Applying shadow maps to images (thesis 5.3, 5.4).
+
+The thesis darkens a pixel of colour c under shadow-map value S (1 lit,
+0 black) to ``c' = (S (1 - D) + D) c``. It calls D "the intensity reduction
+to be performed when S is 0", but at S = 0 the formula gives ``c' = D c``:
+D is the fraction of the intensity *kept*. Its default halves the colour
+(D = 0.5), which both readings agree on. This module exposes the unambiguous
+``strength = 1 - D``, the fraction of the colour a full shadow removes, and
+evaluates the thesis' formula exactly: ``c' = (1 - strength (1 - S)) c``.
+
+Several lights: each light's map removes only that light's share of the
+colour (:func:`reshadow.lights.light_shares`),
+``c' = (1 - strength * sum_l share_l (1 - S_l)) c``.
+
+Double shadowing (thesis 5.4), two remedies:
+
+* ``'channel'``: the contract's ``shadow`` channel (0 lit .. 1 shadowed)
+  says how much shadow a pixel already has. The new amount is
+  ``max(old, cast)`` and the pixel is darkened only by the increase,
+  ``c' = (1 - strength * max(0, cast - old)) c``. Why max and not the
+  independent-occluder union ``old + (1 - old) cast``: a point blocked from a
+  light by two objects is no darker than one blocked by one, and the common
+  case is the same light (the thesis' case: "a pixel already in shadow is
+  not darkened again"). The union would darken such pixels a second time.
+  The channel is updated to the new amount.
+* ``'selfmap'``: the receiver's own reconstruction shadows it from each light
+  (the thesis' second method); where it already is shadowed from a light,
+  the new shadow from that light is removed: ``cast_l = max(0, cast_l -
+  self_l)`` (binary maps: black in both -> white, as the thesis says).
+
+Colour channels only; alpha is unchanged, which keeps premultiplied colour
+premultiplied. A shadow never brightens a pixel.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from .._validation import check_rgba, validate_method
+from ..camera import COMPILED_RAYS_MIN as COMPILED_PIXELS_MIN
+from .knobs import DOUBLES as DOUBLE_MODES
+
+__all__ = ["apply_shadow", "DOUBLE_MODES"]
+
+
+def apply_shadow(
+    rgba,
+    shadow_map,
+    *,
+    strength: float = 0.5,
+    share=None,
+    shadow=None,
+    self_map=None,
+    double: Literal["channel", "selfmap", "none"] = "channel",
+) -> tuple[np.ndarray, np.ndarray]:
+    """Darken an image where a shadow map is dark (thesis section 5.3).
+
+    Parameters
+    ----------
+    rgba : array_like of shape (M, N, 4)
+        Premultiplied colour and alpha.
+    shadow_map : array_like of shape (M, N) or (L, M, N)
+        1 lit, 0 shadowed, one map per light; NaN (no depth) counts as lit.
+    strength : float, optional
+        Fraction of the colour a full shadow (S = 0) removes: the thesis'
+        ``1 - D``; default 0.5 (the thesis' halving).
+    share : array_like of shape (L,), optional
+        Each light's share of the light; None: equal shares.
+    shadow : array_like of shape (M, N), optional
+        The image's ``shadow`` channel (0 lit .. 1 shadowed); None: 0.
+    self_map : array_like of shape (M, N) or (L, M, N), optional
+        The receiver's own shadow map per light, for ``double='selfmap'``.
+    double : {'channel', 'selfmap', 'none'}, optional
+        Remedy against darkening twice (module docstring).
+
+    Returns
+    -------
+    rgba : ndarray of float32, shape (M, N, 4)
+        The darkened image (alpha unchanged).
+    shadow : ndarray of float32, shape (M, N)
+        The updated ``shadow`` channel: ``max(old, new shadow)``.
+
+    Raises
+    ------
+    ValueError
+        On shapes that do not match, `strength` outside [0, 1], or a
+        `double` mode without the input it needs.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> c = np.ones((1, 2, 4), np.float32)
+    >>> s = np.array([[0.0, 1.0]], np.float32)
+    >>> apply_shadow(c, s)[0][0, :, 0].tolist()  # halved in full shadow
+    [0.5, 1.0]
+    """
+    double = validate_method(double, DOUBLE_MODES, "double")
+    img = check_rgba(rgba).astype(np.float32)
+    h, w = img.shape[:2]
+    if not 0.0 <= float(strength) <= 1.0:
+        raise ValueError(f"`strength` must be in [0, 1], got {strength}")
+    maps = _as_maps(shadow_map, (h, w), "shadow_map", keep_float=True)
+    n = maps.shape[0]
+    if share is None:
+        wts = np.full(n, 1.0 / n)
+    else:
+        wts = np.asarray(share, np.float64).reshape(-1)
+        if wts.shape != (n,):
+            raise ValueError(f"`share` must have {n} values, got {wts.size}")
+    if double != "selfmap" and h * w >= COMPILED_PIXELS_MIN:
+        return _apply_compiled(img, maps, wts, shadow, strength, double)
+    maps = maps.astype(np.float64, copy=False)
+    # Blackness per light: 1 - S, no depth = lit
+    black = np.where(np.isfinite(maps), 1.0 - np.clip(maps, 0.0, 1.0), 0.0)
+    if double == "selfmap":
+        if self_map is None:
+            raise ValueError("`double='selfmap'` needs `self_map`")
+        sm = _as_maps(self_map, (h, w), "self_map")
+        if sm.shape[0] != n:
+            raise ValueError(f"`self_map` must hold {n} maps, got {sm.shape[0]}")
+        self_black = np.where(np.isfinite(sm), 1.0 - np.clip(sm, 0.0, 1.0), 0.0)
+        present = np.tensordot(wts, np.maximum(black, self_black), axes=1)
+        black = np.maximum(0.0, black - self_black)
+    cast = np.clip(np.tensordot(wts, black, axes=1), 0.0, 1.0)
+    old = np.zeros((h, w))
+    if shadow is not None:
+        old = np.asarray(shadow, np.float64)
+        if old.shape != (h, w):
+            raise ValueError(f"`shadow` must have shape {(h, w)}, got {old.shape}")
+        old = np.clip(np.nan_to_num(old, nan=0.0, posinf=1.0, neginf=0.0), 0, 1)
+    if double == "channel":
+        darken = np.maximum(0.0, cast - old)
+        new = np.maximum(old, cast)
+    elif double == "selfmap":
+        darken = cast
+        new = np.maximum(old, present)
+    else:
+        darken = cast
+        new = np.maximum(old, cast)
+    factor = (1.0 - float(strength) * darken).astype(np.float32)
+    out = img.copy()
+    out[..., :3] *= factor[..., None]
+    return out, new.astype(np.float32)
+
+
+def _apply_compiled(img, maps, wts, shadow, strength, double):
+    """apply_shadow's numpy arithmetic in one compiled pass per pixel."""
+    from .._shade_kernels import darken
+
+    h, w = img.shape[:2]
+    if shadow is None:
+        old = np.zeros(0)
+    else:
+        old = np.asarray(shadow)
+        if old.shape != (h, w):
+            raise ValueError(f"`shadow` must have shape {(h, w)}, got {old.shape}")
+        old = np.ascontiguousarray(old).reshape(-1)
+    out = np.empty((h * w, 4), np.float32)
+    new = np.empty(h * w, np.float32)
+    darken(np.ascontiguousarray(img).reshape(-1, 4),
+           np.ascontiguousarray(maps).reshape(len(maps), -1), wts, old,
+           float(strength), double == "channel", out, new)  # fmt: skip
+    return out.reshape(h, w, 4), new.reshape(h, w)
+
+
+def _as_maps(m, shape, name, keep_float=False) -> np.ndarray:
+    a = np.asarray(m)
+    if not (keep_float and a.dtype in (np.float32, np.float64)):
+        a = a.astype(np.float64)
+    if a.ndim == 2:
+        a = a[None]
+    if a.ndim != 3 or a.shape[1:] != tuple(shape) or a.shape[0] == 0:
+        raise ValueError(
+            f"`{name}` must have shape {tuple(shape)} or (L, *{tuple(shape)}), "
+            f"got {np.asarray(m).shape}"
+        )
+    return a

@@ -1,0 +1,159 @@
+"""The shadow knobs, declared once as data (no heavy imports).
+
+:data:`KNOBS` declares every knob of :class:`reshadow.shadows.ShadowSettings`:
+its type, default (the ``default`` preset's value), bounds and help; the
+command line's ``--reshadow`` / ``--shadowmap`` modifiers, the job file's
+``[shadows]`` keys and the settings' validation are generated from it. This
+module imports nothing heavy, so that the command line's start-up can read
+it.
+"""
+
+from __future__ import annotations
+
+__all__ = ["KNOBS", "Knob", "PRESETS", "QUALITIES", "SettingsError", "DEFAULTS"]
+
+METHODS = ("raycast", "shadowmap", "screenspace")
+FILTERS = ("weighted", "box", "gaussian", "bilateral", "none")
+BACKS = ("none", "mirror", "slab", "auto")
+HIDDEN = ("none", "extend")
+DOUBLES = ("channel", "selfmap", "none")
+ENGINES = ("auto", "embree_direct", "embree")
+
+
+class SettingsError(ValueError):
+    """Shadow settings that are out of range or cannot work together."""
+
+
+class Knob:
+    """The declaration of one shadow knob.
+
+    Attributes
+    ----------
+    name : str
+    kind : {'int', 'float', 'bool', 'choice'}
+    help : str
+        One line.
+    choices : tuple of str
+        For 'choice'.
+    lo, hi : float or None
+        Inclusive bounds of a number.
+    default
+        The ``default`` preset's value; None: the backend's own default.
+    method : str or None
+        The backend whose own knob this is (None: every backend).
+    """
+
+    # A plain class, not a dataclass: the command line reads the knobs at
+    # start-up, and dataclasses imports inspect (~10 ms)
+    __slots__ = ("name", "kind", "default", "help", "choices", "lo", "hi", "method")
+
+    def __init__(self, name, kind, default, help, choices=(), lo=None, hi=None,
+                 method=None):  # fmt: skip
+        self.name, self.kind, self.default, self.help = name, kind, default, help
+        self.choices, self.lo, self.hi, self.method = tuple(choices), lo, hi, method
+
+    def __repr__(self) -> str:
+        return f"Knob({self.name!r}, {self.kind!r}, default={self.default!r})"
+
+    def check(self, value):
+        """`value` converted to the knob's type; SettingsError if invalid."""
+        if self.kind == "choice":
+            if not isinstance(value, str) or value not in self.choices:
+                raise SettingsError(
+                    f"`{self.name}` must be one of "
+                    f"{', '.join(repr(c) for c in self.choices)}, got {value!r}"
+                )
+            return value
+        if self.kind == "bool":
+            if not isinstance(value, (bool, int)) or value not in (0, 1):
+                raise SettingsError(f"`{self.name}` must be a bool, got {value!r}")
+            return bool(value)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise SettingsError(f"`{self.name}` must be a number, got {value!r}")
+        if self.kind == "int":
+            if int(value) != value:
+                raise SettingsError(f"`{self.name}` must be an integer, got {value!r}")
+            value = int(value)
+        else:
+            value = float(value)
+            if value != value:
+                raise SettingsError(f"`{self.name}` must be a number, got nan")
+        if (self.lo is not None and value < self.lo) or (
+            self.hi is not None and value > self.hi
+        ):
+            raise SettingsError(
+                f"`{self.name}` must be in [{_num(self.lo)}, {_num(self.hi)}], "
+                f"got {value!r}"
+            )
+        return value
+
+
+def _num(x) -> str:
+    if x is None:
+        return "..."
+    return str(int(x)) if float(x).is_integer() else str(x)
+
+
+#: Every knob, in the order help lists them. Backend knobs last.
+KNOBS = (
+    Knob("method", "choice", "raycast", "shadow backend: exact rays, "
+         "light-space shadow maps, or a march through the caster's depth "
+         "buffer", METHODS),
+    Knob("samples", "int", 16, "shadow rays (or maps) per area light",
+         lo=1, hi=4096),
+    Knob("density", "int", 1, "reconstruct the caster from every n-th pixel",
+         lo=1, hi=64),
+    Knob("decimate", "float", 0.0, "then remove this fraction of the "
+         "caster's triangles (needs fast-simplification)", lo=0.0, hi=0.99),
+    Knob("supersample", "int", 1, "n x n receiver points per pixel "
+         "(antialiased shadow edges)", lo=1, hi=16),
+    Knob("filter", "choice", "none", "shadow-map filter (thesis 5.2)",
+         FILTERS),
+    Knob("width", "int", 1, "filter half-width in pixels", lo=1, hi=64),
+    Knob("back", "choice", "auto", "complete each caster segment's hidden "
+         "back", BACKS),
+    Knob("segment", "bool", True, "reconstruct each depth segment of a "
+         "caster apart (Canny depth edges, or the segment.id channel)"),
+    Knob("hidden", "choice", "none", "continue each caster region behind the "
+         "nearer regions that hide part of it", HIDDEN),
+    Knob("strength", "float", 0.5, "fraction of the colour a full shadow "
+         "removes (the thesis' 1 - D)", lo=0.0, hi=1.0),
+    Knob("double", "choice", "channel", "remedy against shadowing twice "
+         "(thesis 5.4)", DOUBLES),
+    Knob("mutual", "bool", True, "B shadows A as well as A shadows B"),
+    Knob("extrapolate", "bool", False, "reconstruct with extrapolated "
+         "silhouette corners (thesis fig. 4.7)"),
+    Knob("engine", "choice", "auto", "ray-casting library of the exact "
+         "ray cast", ENGINES),
+    Knob("receiver_density", "int", None, "rays from every n-th receiver "
+         "pixel and the depth and shadow edges between", lo=1, hi=16,
+         method="raycast"),
+    Knob("resolution", "int", None, "shadow-map size in texels", lo=16,
+         hi=16384, method="shadowmap"),
+    Knob("bias", "float", None, "depth bias in texels", lo=0.0, hi=1e3,
+         method="shadowmap"),
+    Knob("pcf", "int", None, "percentage-closer filter half-width in texels",
+         lo=0, hi=16, method="shadowmap"),
+    Knob("steps", "int", None, "march steps per ray", lo=1, hi=4096,
+         method="screenspace"),
+    Knob("thickness", "float", None, "assumed thickness of the depth buffer "
+         "(scene units)", lo=0.0, method="screenspace"),
+    Knob("edge_threshold", "float", None, "relative depth jump that ends a "
+         "march", lo=0.0, method="screenspace"),
+)  # fmt: skip
+
+#: Each knob's value under the ``default`` preset (None: the backend's).
+DEFAULTS = {k.name: k.default for k in KNOBS}
+
+#: Presets, cheapest first: the knobs each sets over :data:`DEFAULTS`.
+PRESETS = {
+    "thesis": dict(samples=1, filter="box", back="none", segment=False),
+    "draft": dict(samples=4, density=4, receiver_density=2),
+    "default": dict(),
+    "final": dict(samples=32, supersample=2),
+}
+
+#: Preset names, cheapest first.
+QUALITIES = tuple(PRESETS)
+
+_BY_NAME = {k.name: k for k in KNOBS}

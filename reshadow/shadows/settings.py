@@ -1,0 +1,184 @@
+"""Shadow settings: every knob of reshadowing, declared once, resolved once.
+
+:class:`ShadowSettings` is the one description of how shadows are cast and
+applied; every entry point (:func:`reshadow.shadows.reshadow_pair`, the
+command line's ``--reshadow`` and ``--shadowmap``, jobs and their plans)
+builds one with :func:`resolve` and hands it to the engine
+(:mod:`reshadow.shadows.engine`). The knobs are declared as data
+(:data:`KNOBS`): the command-line modifiers, the job file's ``[shadows]``
+keys and their help are generated from the declarations.
+
+Resolution: a preset (:data:`PRESETS`, ``quality=``) gives every knob a
+value; each knob given explicitly replaces the preset's, also when it equals
+the preset's or some default (None means "not given"). A preset's backend
+knobs (``receiver_density`` of the ray cast, say) go when another ``method``
+is asked for; a backend knob given for a method that does not have it is an
+error, as are combinations that cannot work (``double='selfmap'`` needs the
+exact ray cast, which shadows a receiver by its own reconstruction).
+
+The presets, cheapest first (``examples/accuracy_vs_time.py`` measures
+them):
+
+* ``thesis``: the thesis' own configuration (front surface only, one ray per
+  light, its box filter, no segmentation), for experiments that reproduce
+  it;
+* ``draft``: exact rays on a caster reconstructed from every 4th pixel, cast
+  from every 2nd receiver pixel and from the pixels between them at depth
+  and shadow edges, 4 samples per area light;
+* ``default``: exact rays on the full-resolution caster, 16 samples per area
+  light: what the plain command, ``reshadow_pair()`` and a job without
+  settings use;
+* ``final``: 2 x 2 supersampled receivers and 32 samples per area light.
+
+Every preset but ``thesis`` segments the casters
+(:func:`segmentation.segment_for_reshadow`): without it, objects of one layer
+that touch in the image are joined by curtains of false surface (thesis fig.
+4.1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from .knobs import DEFAULTS as _D
+from .knobs import KNOBS, PRESETS, QUALITIES, Knob, SettingsError
+
+__all__ = [
+    "KNOBS",
+    "Knob",
+    "PRESETS",
+    "QUALITIES",
+    "SettingsError",
+    "ShadowSettings",
+    "resolve",
+]
+
+_BY_NAME = {k.name: k for k in KNOBS}
+
+
+@dataclass(frozen=True)
+class ShadowSettings:
+    """How shadows are cast and applied: every knob, valid, resolved.
+
+    Build one with :func:`resolve` (a preset plus explicit values); the
+    constructor checks every value (:data:`KNOBS`) and every combination,
+    and raises :class:`SettingsError` for what cannot work. The fields are
+    the knobs of :data:`KNOBS`; a backend knob (``resolution``, ``steps``
+    ...) is None when it takes the backend's own default, and must be None
+    under another method.
+    """
+
+    method: str = _D["method"]
+    samples: int = _D["samples"]
+    density: int = _D["density"]
+    decimate: float = _D["decimate"]
+    supersample: int = _D["supersample"]
+    filter: str = _D["filter"]
+    width: int = _D["width"]
+    back: str = _D["back"]
+    segment: bool = _D["segment"]
+    hidden: str = _D["hidden"]
+    strength: float = _D["strength"]
+    double: str = _D["double"]
+    mutual: bool = _D["mutual"]
+    extrapolate: bool = _D["extrapolate"]
+    engine: str = _D["engine"]
+    receiver_density: int | None = _D["receiver_density"]
+    resolution: int | None = _D["resolution"]
+    bias: float | None = _D["bias"]
+    pcf: int | None = _D["pcf"]
+    steps: int | None = _D["steps"]
+    thickness: float | None = _D["thickness"]
+    edge_threshold: float | None = _D["edge_threshold"]
+    #: The preset the values started from (for messages).
+    quality: str = "default"
+
+    def __post_init__(self):
+        if self.quality not in PRESETS:
+            raise SettingsError(
+                f"`quality` must be one of {', '.join(repr(q) for q in PRESETS)}, "
+                f"got {self.quality!r}"
+            )
+        for knob in KNOBS:
+            value = getattr(self, knob.name)
+            if value is None:
+                if knob.method is None:
+                    raise SettingsError(f"`{knob.name}` must be given")
+                continue
+            if knob.method not in (None, self.method):
+                raise SettingsError(
+                    f"`{knob.name}` is a knob of method={knob.method!r}, not of "
+                    f"method={self.method!r}"
+                )
+            object.__setattr__(self, knob.name, knob.check(value))
+        if self.hidden == "extend" and not self.segment:
+            raise SettingsError(
+                "hidden='extend' continues each caster region behind the regions "
+                "that hide part of it: it needs segment=True"
+            )
+        if self.double == "selfmap" and self.method != "raycast":
+            raise SettingsError(
+                "double='selfmap' shadows each receiver by its own reconstruction "
+                f"with exact rays: it needs method='raycast', not {self.method!r}"
+            )
+
+    def backend_knobs(self) -> dict:
+        """The set knobs of this method's backend (name -> value)."""
+        return {
+            k.name: getattr(self, k.name)
+            for k in KNOBS
+            if k.method == self.method and getattr(self, k.name) is not None
+        }
+
+    def to_dict(self) -> dict:
+        """Every knob's value (and ``quality``), as :func:`resolve` takes them."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def resolve(quality: str | None = None, **given) -> ShadowSettings:
+    """The settings of a call: `quality`'s preset, then every knob `given`.
+
+    Parameters
+    ----------
+    quality : {'thesis', 'draft', 'default', 'final'}, optional
+        None: 'default'.
+    **given
+        Knobs of :data:`KNOBS`; None means not given. A given value always
+        wins over the preset's.
+
+    Returns
+    -------
+    ShadowSettings
+
+    Raises
+    ------
+    SettingsError
+        For an unknown preset or knob, a value out of range, or a
+        combination that cannot work.
+
+    Examples
+    --------
+    >>> resolve("draft").density
+    4
+    >>> s = resolve("draft", method="shadowmap", resolution=256)
+    >>> s.method, s.resolution, s.density, s.receiver_density
+    ('shadowmap', 256, 4, None)
+    >>> resolve("default", samples=1).samples
+    1
+    """
+    quality = "default" if quality is None else quality
+    if quality not in PRESETS:
+        return ShadowSettings(quality=quality)  # raises, naming the presets
+    unknown = [k for k in given if k not in _BY_NAME]
+    if unknown:
+        raise SettingsError(
+            f"unknown shadow setting{'s' if len(unknown) > 1 else ''} "
+            f"{', '.join(repr(k) for k in unknown)} (known: {', '.join(_BY_NAME)})"
+        )
+    values = dict(PRESETS[quality])
+    set_ = {k: v for k, v in given.items() if v is not None}
+    method = set_.get("method", values.get("method", "raycast"))
+    # A preset's backend knobs belong to its method
+    values = {k: v for k, v in values.items() if _BY_NAME[k].method in (None, method)}
+    values.update(set_)
+    return ShadowSettings(quality=quality, **values)
