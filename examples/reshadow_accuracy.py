@@ -10,11 +10,14 @@ and compare with the full render:
 * PSNR of the composite vs. the full render, next to the PSNR of a plain
   depth composite without reshadowing (``zover``).
 
-Each method: the thesis' (front surface only, weighted filter), the
-mirrored back surface and the default 'auto' back (facet slabs for planar-
-faceted segments, mirror for curved ones), with and without the filter, and
-'auto' with the segmentation package's labels, and both with the hidden
-surfaces continued behind their occluders (``hidden='extend'``). Writes
+Each method starts from the thesis preset (one ray per light, no
+segmentation): the thesis' own (front surface only, weighted filter), the
+mirrored back surface and the 'auto' back (facet slabs for planar-faceted
+segments, mirror for curved ones), with and without the filter, 'auto' with
+the segmentation package's labels, and with the hidden surfaces continued
+behind their occluders (``hidden='extend'``); then what users get with no
+options (the default preset), from layers without and with the ``Zback``
+channel a deep renderer writes. Writes
 examples/out/reshadow_accuracy.md (a summary of shadow IoU without filter,
 then every row) and .csv.
 
@@ -56,21 +59,23 @@ METHODS = {
     "auto, no filter, segmented": dict(
         quality="thesis", back="auto", filter="none", segment=True, hidden="none"
     ),
-    "auto, no filter, hidden": dict(
-        quality="thesis", back="auto", filter="none", hidden="extend"
-    ),
     "auto, no filter, segmented, hidden": dict(
         quality="thesis", back="auto", filter="none", segment=True, hidden="extend"
     ),
+    # What users get: no options (the default preset), from files without
+    # and with Zback (the depth where each pixel's ray leaves its object)
+    "default (no options)": dict(),
+    "default, Zback": dict(zback=True),
 }
 #: Summary columns: the unfiltered maps (the filter only blurs edges).
 SUMMARY = {
-    "front": "front, no filter",
+    "front (thesis)": "front, no filter",
     "mirror": "mirror, no filter",
     "auto": "auto, no filter",
     "auto + segmentation": "auto, no filter, segmented",
-    "auto + hidden": "auto, no filter, hidden",
-    "auto + segmentation + hidden": "auto, no filter, segmented, hidden",
+    "+ hidden completion": "auto, no filter, segmented, hidden",
+    "no options": "default (no options)",
+    "no options, Zback": "default, Zback",
 }
 
 
@@ -93,13 +98,22 @@ def evaluate(path, width, supersample):
     kw = dict(width=width, height=h, supersample=supersample)
     full = render(scene, **kw)
     la, lb = (render(scene, layers=[n], **kw) for n in scene.layers)
+    deep = None  # the layers with Zback, rendered when a method asks
     base, _ = zcomposite(la.rgba, la.z, lb.rgba, lb.z)
     tau = 0.5 * light_shares(full.lights).min() if full.lights else 0.5
     opaque = full.rgba[..., 3] > 0.99
     truth = (full.channels.get("shadow", np.zeros(full.shape)) > tau) & opaque
     rows = []
     for name, kwm in METHODS.items():
-        a2, b2 = reshadow_pair(la, lb, **kwm)
+        kwm = dict(kwm)
+        layers = (la, lb)
+        if kwm.pop("zback", False):
+            if deep is None:
+                deep = [
+                    render(scene, layers=[n], zback=True, **kw) for n in scene.layers
+                ]
+            layers = deep
+        a2, b2 = reshadow_pair(*layers, **kwm)
         out, _ = zcomposite(a2.rgba, a2.z, b2.rgba, b2.z)
         with np.errstate(invalid="ignore", divide="ignore"):
             dark = 1 - out[..., :3].sum(-1) / base[..., :3].sum(-1)

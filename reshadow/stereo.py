@@ -80,25 +80,19 @@ Units = Literal["m", "mm"]
 _MM_PER_UNIT = {"m": 1000.0, "mm": 1.0}
 
 #: Matching presets, chosen by measurement on the Middlebury 2014 Motorcycle
-#: pair (741x500, the quarter-size images scikit-image ships; 2 CPU cores;
-#: ``python examples/bench_stereo.py``). Percentages are bad-2.0 over all
-#: ground-truth pixels at 100 % density; times the median of 3 runs.
+#: pair (``python examples/bench_stereo.py``; the README gives the figures):
 #:
-#: * ``draft``: 3-way SGBM, 3x3 blocks, WLS; 7.2 % bad-2.0 in ~0.15 s.
-#: * ``default``: 4-path SGBM (``MODE_HH4``, better than the 8-path ``HH``
-#:   and the 5-path ``SGBM`` modes on this pair, and faster than ``HH``),
-#:   3x3 blocks, uniqueness 10, WLS; 6.1 % in 0.2 to 0.3 s.
-#: * ``final``: ``default`` on the pair enlarged 2x (sub-pixel accuracy:
-#:   mean error 0.97 px instead of 1.17); 5.7 % in 1.6 to 3.6 s.
+#: * ``draft``: 3-way SGBM, 3x3 blocks, WLS;
+#: * ``default``: 4-path SGBM (``MODE_HH4``: on that pair more accurate than
+#:   the 8-path ``HH`` and 5-path ``SGBM`` modes, and faster than ``HH``),
+#:   3x3 blocks, uniqueness 10, WLS;
+#: * ``final``: ``default`` on the pair enlarged 2x (sub-pixel accuracy).
 #:
-#: Measured alternatives that lost: 5x5 or 7x7 blocks (+0.5 to +1 point),
-#: grey instead of colour (+3 points), larger P2 (P1/P2 = 8/64: +1 point),
-#: WLS sigma 1.5 with lambda 8000 (the ximgproc sample's values: +1 to +2),
-#: padding the right border as well (+2.7 points; measured, cause not
-#: established), a larger search range than the scene
-#: needs (no gain, slower), a colour-guided weighted median over the filled
-#: pixels, fusing two block sizes or two modes by confidence (all within
-#: 0.1 point).
+#: Alternatives that measured worse: larger blocks, grey instead of colour,
+#: a larger P2, the ximgproc sample's WLS sigma and lambda, padding the
+#: right border as well, a larger search range than the scene needs, a
+#: colour-guided weighted median over the filled pixels, fusing two block
+#: sizes or two modes by confidence.
 #:
 #: ``P1``/``P2`` are given per channel and block pixel, as OpenCV's docs
 #: write them (``P1 = 8 * cn * blockSize**2``): the factors here are the 8.
