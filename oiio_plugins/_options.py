@@ -28,7 +28,6 @@ __all__ = [
     "Options",
     "UndeclaredOptionError",
     "extract_options",
-    "parse_option_defaults",
 ]
 
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -148,34 +147,6 @@ def extract_options(token: str, brackets=()) -> tuple[str, dict[str, str]]:
             break
         i = k + 1
     return head, options
-
-
-def parse_option_defaults(help_text: str) -> dict[str, str]:
-    """Modifier names and defaults from a help's ``(options: a=1, b=x, c)``.
-
-    The legacy path, for commands registered without ``options=``: their
-    modifiers are read from their help text, and their getters take the
-    defaults the code passes. Declared commands (:class:`Option`) do not use
-    it.
-
-    A name without ``=`` has no default (an empty string).
-
-    >>> parse_option_defaults("Blur (options: kernel=gaussian, n=2)")
-    {'kernel': 'gaussian', 'n': '2'}
-    """
-    m = re.search(r"\(options:\s*([^)]*)\)", help_text)
-    if not m:
-        return {}
-    out: dict[str, str] = {}
-    for piece in m.group(1).split(","):
-        piece = piece.strip()
-        if not piece:
-            continue
-        name, _, default = piece.partition("=")
-        name = name.strip()
-        if _IDENT.fullmatch(name):
-            out[name] = default.strip()
-    return out
 
 
 def _parse_int(text: str) -> int:
@@ -436,21 +407,15 @@ class Options(Mapping):
     """A command's modifiers as given, read through typed getters.
 
     As a mapping, the modifiers given and their text. The getters convert:
-    for a command that declares its options (`declared`), a modifier not
-    given reads as its declared default, reading one not declared raises
-    :class:`UndeclaredOptionError`, and passing a default is a TypeError
-    (the default is declared). For a command declared the legacy way (by
-    its help text), the getters take the default the caller passes.
+    a modifier not given reads as its declared default, reading one not
+    declared raises :class:`UndeclaredOptionError`, and passing a default is
+    a TypeError (the default is declared).
 
     Parameters
     ----------
     values : dict of str to str
         As returned by :func:`extract_options`.
-    known : iterable of str, optional
-        The modifiers the command understands; others are listed by
-        :meth:`unknown`. None means every name is known. Ignored when
-        `declared` is given.
-    declared : iterable of Option, optional
+    declared : iterable of Option
         The command's declared options.
 
     Examples
@@ -460,13 +425,9 @@ class Options(Mapping):
     (3, None, {'n': 3})
     """
 
-    def __init__(self, values: dict[str, str] | None = None, known=None, declared=None):
+    def __init__(self, values: dict[str, str] | None = None, declared=()):
         self._values = dict(values or {})
-        self._declared = None
-        if declared is not None:
-            self._declared = {o.name: o for o in declared}
-            known = self._declared
-        self._known = None if known is None else set(known)
+        self._declared = {o.name: o for o in declared}
 
     def __getitem__(self, key: str) -> str:
         return self._values[key]
@@ -482,9 +443,7 @@ class Options(Mapping):
 
     def unknown(self) -> list[str]:
         """Names given that the command does not know, in the order given."""
-        if self._known is None:
-            return []
-        return [k for k in self._values if k not in self._known]
+        return [k for k in self._values if k not in self._declared]
 
     def _option(self, name: str) -> Option:
         option = self._declared.get(name)
@@ -498,8 +457,6 @@ class Options(Mapping):
 
     def value(self, name: str):
         """The value of declared option `name`: as given, or its default."""
-        if self._declared is None:
-            raise TypeError("value() needs the command's declared options")
         option = self._option(name)
         if name not in self._values:
             return option.default
@@ -507,23 +464,9 @@ class Options(Mapping):
 
     def given(self) -> dict:
         """The declared options given, with their values (in the order given)."""
-        if self._declared is None:
-            raise TypeError("given() needs the command's declared options")
         return {k: self.value(k) for k in self._values if k in self._declared}
 
-    def _get(self, name: str, default, kinds: tuple[str, ...], legacy):
-        if self._declared is None:
-            expected, convert, legacy_default = legacy
-            if name not in self._values:
-                return legacy_default if default is _UNSET else default
-            text = self._values[name]
-            try:
-                return convert(text)
-            except (TypeError, ValueError):
-                raise CommandError(
-                    f"Invalid value {text!r} for modifier {name!r} "
-                    f"(expected {expected})"
-                ) from None
+    def _get(self, name: str, default, kinds: tuple[str, ...]):
         option = self._option(name)
         if default is not _UNSET:
             raise TypeError(
@@ -539,16 +482,16 @@ class Options(Mapping):
 
     def get_str(self, name: str, default=_UNSET) -> str | None:
         """The value of a str or choice modifier, or the default."""
-        return self._get(name, default, ("str", "choice"), ("text", str, None))
+        return self._get(name, default, ("str", "choice"))
 
     def get_float(self, name: str, default=_UNSET) -> float | None:
         """The value as a float, or the default; CommandError if not a number."""
-        return self._get(name, default, ("float",), ("float", float, None))
+        return self._get(name, default, ("float",))
 
     def get_int(self, name: str, default=_UNSET) -> int | None:
         """The value as an int, or the default; CommandError if not an integer."""
-        return self._get(name, default, ("int",), ("int", _parse_int, None))
+        return self._get(name, default, ("int",))
 
     def get_bool(self, name: str, default=_UNSET) -> bool:
         """1/0, true/false, yes/no, on/off, or the default."""
-        return self._get(name, default, ("bool",), ("0 or 1", _parse_bool, False))
+        return self._get(name, default, ("bool",))

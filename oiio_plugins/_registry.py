@@ -24,7 +24,7 @@ import importlib
 import os
 from collections.abc import Callable
 
-from ._options import Option, Options, format_help, parse_option_defaults
+from ._options import Option, Options, format_help
 
 __all__ = [
     "COMMANDS",
@@ -57,9 +57,8 @@ class Command:
         Heading under which ``--help`` lists the command.
     options : dict of str to str
         Known modifiers and their defaults, as the help writes them.
-    declared : tuple of Option or None
-        The declared modifiers; None for a command declared the legacy way,
-        by its help text (:func:`~oiio_plugins._options.parse_option_defaults`).
+    declared : tuple of Option
+        The declared modifiers.
     brackets : tuple of str
         Its 'json' options, whose unquoted values run to the matching bracket.
     kind : {'op', 'flag'}
@@ -112,13 +111,11 @@ class Command:
         self.reads = reads
         self.writes = writes
         self.declared = declared
-        self.brackets = tuple(o.name for o in declared or () if o.kind == "json")
+        self.brackets = tuple(o.name for o in declared if o.kind == "json")
 
     def modifiers(self, values: dict[str, str]) -> Options:
         """The modifiers `values` (from :func:`extract_options`) as Options."""
-        if self.declared is None:
-            return Options(values, self.options)
-        return Options(values, declared=self.declared)
+        return Options(values, self.declared)
 
     def __repr__(self) -> str:
         return f"Command({self.name!r}, ninputs={self.ninputs}, kind={self.kind!r})"
@@ -175,9 +172,8 @@ def command(
     section : str
         ``--help`` heading.
     options : sequence of Option, optional
-        Every modifier the command reads, declared once. Left out, a help
-        that lists ``(options: name=default, ...)`` itself declares them the
-        legacy way; any other command takes no modifier.
+        Every modifier the command reads, declared once; none: the command
+        takes no modifier.
     ninputs_from : str, optional
         A declared int option (with ``min >= 1`` and `ninputs` as its
         default) that overrides `ninputs`.
@@ -188,25 +184,21 @@ def command(
         For an inconsistent declaration (an option declared twice, a help
         that lists options as well as `options`, ...).
     """
-    if options is None and "(options:" in help:
-        declared = None
-        defaults = parse_option_defaults(help)
-    else:
-        declared = tuple(() if options is None else options)
-        if not all(isinstance(o, Option) for o in declared):
-            raise TypeError(f"options of {name} must be Option declarations")
-        names = [o.name for o in declared]
-        twice = sorted({n for n in names if names.count(n) > 1})
-        if twice:
-            raise ValueError(f"{name} declares options {twice} twice")
-        if "(options:" in help:
-            raise ValueError(
-                f"help of {name} lists its options: they are generated from options="
-            )
-        defaults = {o.name: o.default_text for o in declared}
-        help = format_help(help, declared)
+    declared = tuple(() if options is None else options)
+    if not all(isinstance(o, Option) for o in declared):
+        raise TypeError(f"options of {name} must be Option declarations")
+    names = [o.name for o in declared]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"{name} declares options {twice} twice")
+    if "(options:" in help:
+        raise ValueError(
+            f"help of {name} lists its options: they are generated from options="
+        )
+    defaults = {o.name: o.default_text for o in declared}
+    help = format_help(help, declared)
     if ninputs_from is not None:
-        by_name = {o.name: o for o in declared or ()}
+        by_name = {o.name: o for o in declared}
         opt = by_name.get(ninputs_from)
         if (
             opt is None

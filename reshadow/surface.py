@@ -747,20 +747,34 @@ def _slab_depth(p, d, normals, centre, lo, hi):
 
 
 def _vertex_zback(p, vseg, zback, pixel_seg, camera):
-    """Known back depth at vertices p (n, 3): the deepest of the (up to four)
-    pixels around each vertex in its own segment; NaN where none is known."""
+    """Known back depth at vertices p (n, 3), NaN where none is known.
+
+    Bilinear in the pixels around each vertex, over those of its own
+    segment whose back is known (weights renormalised): a pixel's middle
+    vertex takes its own pixel's value, a corner vertex the mean of the
+    pixels that share it.
+    """
     h, w = zback.shape
-    uv = camera.project(p)[:, :2] * (w, h)
-    # A pixel's middle vertex lies inside it, a corner vertex at the corner
-    # of four: the pixels whose centres are within half a pixel either way
-    out = np.full(len(p), -np.inf)
-    for dc in (-0.5, 0.5):
-        for dr in (-0.5, 0.5):
-            c = np.clip(np.floor(uv[:, 0] + dc).astype(np.int64), 0, w - 1)
-            r = np.clip(np.floor(uv[:, 1] + dr).astype(np.int64), 0, h - 1)
-            z = np.where(pixel_seg[r, c] == vseg, zback[r, c], np.nan)
-            out = np.fmax(out, z)
-    return np.where(np.isfinite(out), out, np.nan)
+    # Continuous pixel coordinates with pixel centres on integers
+    uv = camera.project(p)[:, :2] * (w, h) - 0.5
+    uv = np.where(np.isfinite(uv), uv, -2.0)
+    base = np.floor(uv)
+    frac = uv - base
+    acc = np.zeros(len(p))
+    wsum = np.zeros(len(p))
+    for dc in (0, 1):
+        for dr in (0, 1):
+            c = np.clip(base[:, 0].astype(np.int64) + dc, 0, w - 1)
+            r = np.clip(base[:, 1].astype(np.int64) + dr, 0, h - 1)
+            wt = (frac[:, 0] if dc else 1 - frac[:, 0]) * (
+                frac[:, 1] if dr else 1 - frac[:, 1]
+            )
+            z = zback[r, c]
+            ok = (pixel_seg[r, c] == vseg) & np.isfinite(z) & (wt > 0)
+            acc += np.where(ok, wt * np.where(ok, z, 0.0), 0.0)
+            wsum += np.where(ok, wt, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(wsum > 0, acc / wsum, np.nan)
 
 
 def _complete_back(vertices, tri, keep, cell_seg, bk, camera, zback=None,

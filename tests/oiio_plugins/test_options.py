@@ -11,14 +11,16 @@ from oiio_plugins._options import (
     UndeclaredOptionError,
     extract_options,
     format_help,
-    parse_option_defaults,
 )
 from oiio_plugins._registry import COMMANDS, command, load_commands
 from oiio_plugins.cli import help_text, main
 
-#: Modules whose commands are still declared by their help text (the legacy
-#: path of parse_option_defaults).
-LEGACY_MODULES = {"oiio_plugins.commands.shadow"}
+
+def _listed(help_text: str) -> dict[str, str]:
+    """Names and defaults of a help's ``(options: a=1, b=x)``, as written."""
+    part = help_text.partition("(options:")[2].partition(")")[0]
+    pieces = (p.strip().partition("=") for p in part.split(",") if p.strip())
+    return {name.strip(): default.strip() for name, _, default in pieces}
 
 
 @pytest.mark.parametrize(
@@ -51,54 +53,10 @@ def test_extract_options(token, name, expected):
     assert extract_options(token) == (name, expected)
 
 
-def test_parse_option_defaults():
-    text = "Composite (options: filter=auto, epsilon=, zeroisinf=0, n=2) more text"
-    assert parse_option_defaults(text) == {
-        "filter": "auto",
-        "epsilon": "",
-        "zeroisinf": "0",
-        "n": "2",
-    }
-    assert parse_option_defaults("No options here") == {}
-
-
-def test_typed_getters_of_a_legacy_command():
-    # no declarations: the defaults the caller passes
-    opts = Options({"f": "0.5", "i": "3", "s": "box", "b": "yes", "z": "0"})
-    assert opts.get_float("f") == 0.5
-    assert opts.get_int("i") == 3
-    assert opts.get_str("s") == "box"
-    assert opts.get_bool("b") is True
-    assert opts.get_bool("z", True) is False
-    # defaults when absent
-    assert opts.get_float("missing", 1.5) == 1.5
-    assert opts.get_int("missing", 7) == 7
-    assert opts.get_str("missing", "d") == "d"
-    assert opts.get_bool("missing", True) is True
-
-
-@pytest.mark.parametrize(
-    "getter, value, kind",
-    [
-        ("get_float", "abc", "float"),
-        ("get_int", "1.5", "int"),
-        ("get_int", "x", "int"),
-        ("get_bool", "maybe", "0 or 1"),
-    ],
-)
-def test_bad_value_of_a_legacy_command_is_an_error(getter, value, kind):
-    opts = Options({"bias": value})
-    with pytest.raises(CommandError) as info:
-        getattr(opts, getter)("bias")
-    assert str(info.value) == (
-        f"Invalid value {value!r} for modifier 'bias' (expected {kind})"
-    )
-
-
 def test_unknown_names():
-    opts = Options({"bias": "1", "biass": "2"}, known=["bias", "engine"])
+    opts = Options({"bias": "1", "biass": "2"}, [Option("bias", float)])
     assert opts.unknown() == ["biass"]
-    assert Options({"x": "1"}).unknown() == []  # known=None: all known
+    assert Options({"x": "1"}).unknown() == ["x"]  # no declarations: none known
 
 
 def test_bad_modifier_value_from_cli(pair, tmp_path, capsys):
@@ -155,9 +113,8 @@ def test_json_values_run_to_their_matching_bracket():
 
 
 def _declared():
-    """(name, command) of every command that declares its options."""
-    load_commands()
-    return [(k, c) for k, c in COMMANDS.items() if c.declared is not None]
+    """(name, command) of every command (each declares its modifiers)."""
+    return list(load_commands().items())
 
 
 def _help_options(cmd) -> str:
@@ -165,21 +122,10 @@ def _help_options(cmd) -> str:
     return cmd.help.partition("(options:")[2].partition(")")[0]
 
 
-def test_every_command_outside_the_legacy_modules_declares_its_options():
-    load_commands()
-    legacy = [
-        name
-        for name, cmd in COMMANDS.items()
-        if cmd.declared is None
-        and getattr(cmd.impl, "__module__", None) not in LEGACY_MODULES
-    ]
-    assert legacy == []
-
-
 @pytest.mark.parametrize("name", sorted(load_commands()))
 def test_every_option_in_the_help_is_accepted(name):
     cmd = COMMANDS[name]
-    listed = parse_option_defaults(cmd.help)
+    listed = _listed(cmd.help)
     assert cmd.options == listed  # names and defaults, as the help writes them
     given = {k: "1" for k in listed}
     assert cmd.modifiers(given).unknown() == []
