@@ -621,11 +621,13 @@ def _plan_shadows(out: Plan, cull: bool) -> None:
     def cbox(name):
         if ("c", name) not in boxes:
             boxes[("c", name)] = (
-                # A hidden continuation may reach past the pixels' rectangle
+                # A hidden continuation may reach past the pixels' rectangle;
+                # a caster built from every n-th pixel reaches up to a block
+                # (and its corner vertices) past them
                 _UNBOUNDED if opts.hidden == "extend" and
                 layers[order[name]].image.has_depth.any()
                 else caster_bounds(layers[order[name]].image, back=opts.back,
-                                   margin=opts.density)
+                                   margin=2 * opts.density)
             )  # fmt: skip
         return boxes[("c", name)]
 

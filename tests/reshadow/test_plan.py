@@ -375,3 +375,15 @@ def test_build_plan_rejects_bad_input():
     small = render(_scene(lights=[]), layers="ball", width=24, supersample=1)
     with pytest.raises(ValueError, match="not the same view|differ"):
         build_plan([layers[0], LayerInput("small", small)])
+
+
+@pytest.mark.parametrize(
+    "shadows", [{"quality": "draft"}, {"quality": "final"}, {"back": "mirror"}]
+)
+def test_culling_is_exact_under_every_preset(shadows):
+    # The bounds hold what each preset builds (downsampled casters reach
+    # past their pixels' rectangle), so culling never changes a pixel
+    layers = _layers(_two_balls())
+    _, res, _ = _run(layers, shadows=shadows)
+    _, res_all, _ = _run(layers, plan="all", shadows=shadows)
+    _same(res, res_all)
