@@ -23,10 +23,10 @@ def _peak_mib() -> float:
 def run(width, height, density):
     """One size: render, reshadow + composite, measure."""
     from reshadow.composite import zcomposite
-    from reshadow.metrics import new_shadow_masks, shadow_iou
-    from reshadow.render import render
-    from reshadow.scene import default_scene
     from reshadow.shadows import reshadow_pair
+    from reshadow.testing.metrics import new_shadow_masks, shadow_iou
+    from reshadow.testing.render import render
+    from reshadow.testing.scene import default_scene
 
     scene = default_scene()
     kw = dict(width=width, height=height, supersample=1)

@@ -33,8 +33,8 @@ import numpy as np
 from reshadow._instrument import counting
 from reshadow.io import read_depth_image, write_depth_image
 from reshadow.job import expand_frame, load_job, run_job
-from reshadow.render import render
-from reshadow.scene import load_scene
+from reshadow.testing.render import render
+from reshadow.testing.scene import load_scene
 
 HERE = Path(__file__).resolve().parent
 SCENE = HERE / "scenes" / "moving_out.toml"

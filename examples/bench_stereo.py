@@ -98,8 +98,8 @@ def run_wls(left, right):
 
 def shadow_iou(left, right, gt, calib, preset="default"):
     """IoU of the sphere's shadow on imported vs ground-truth depth."""
-    from reshadow.render import render
     from reshadow.stereo import import_stereo
+    from reshadow.testing.render import render
 
     photo = import_stereo(left, right, calib, preset=preset, alpha="opaque")
     truth = demo.photo_depth_from_ground_truth(left, gt, calib)

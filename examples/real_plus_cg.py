@@ -62,7 +62,7 @@ def motorcycle():
 
 def sphere_scene(camera, *, sphere=None, light=None):
     """The renderer's scene: the sphere, the light, the photograph's camera."""
-    from reshadow.scene import load_scene
+    from reshadow.testing.scene import load_scene
 
     sphere = SPHERE if sphere is None else sphere
     light = LIGHT if light is None else light
@@ -118,8 +118,8 @@ def composite(front, back):
 
 def main():
     from reshadow.io import write_depth_image, write_preview_png
-    from reshadow.render import render
     from reshadow.stereo import import_stereo
+    from reshadow.testing.render import render
 
     OUT.mkdir(exist_ok=True)
     left, right, _, calib = motorcycle()

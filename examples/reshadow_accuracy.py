@@ -87,9 +87,9 @@ def psnr(a, b):
 def evaluate(path, width, supersample):
     from reshadow.composite import zcomposite
     from reshadow.lights import light_shares
-    from reshadow.render import render
-    from reshadow.scene import load_scene
     from reshadow.shadows import reshadow_pair
+    from reshadow.testing.render import render
+    from reshadow.testing.scene import load_scene
 
     scene = load_scene(path)
     if len(scene.layers) != 2:

@@ -41,6 +41,7 @@ __all__ = [
     "look_at_matrix",
     "perspective_matrix",
     "require_same_view",
+    "subsample_offsets",
 ]
 
 Sampling = Literal["center", "corner"]
@@ -483,6 +484,24 @@ def _apply(points, m: np.ndarray) -> np.ndarray:
     h = _affine(p, m)
     with np.errstate(divide="ignore", invalid="ignore"):
         return h[..., :3] / h[..., 3:4]
+
+
+def subsample_offsets(n: int) -> np.ndarray:
+    """Stratified sub-pixel offsets of an n x n supersampling grid.
+
+    Returns
+    -------
+    offsets : ndarray of shape (n * n, 2)
+        (dx, dy) in pixels, the centres of an n x n grid over
+        [-0.5, 0.5]^2, row by row from the top (dy grows downwards, as image
+        rows do). ``n = 1`` gives the single offset (0, 0): the pixel's own
+        sample point.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"`supersample` must be an integer >= 1, got {n!r}")
+    c = (np.arange(n) + 0.5) / n - 0.5
+    dx, dy = np.meshgrid(c, c)
+    return np.stack([dx.ravel(), dy.ravel()], axis=-1)
 
 
 def require_same_view(a: Camera, b: Camera, names=("A", "B")) -> None:

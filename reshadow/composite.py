@@ -1321,7 +1321,7 @@ def zcomposite(
     supersample : int, optional
         With ``depth_rule='min'``: the ``n`` of the ``n x n`` stratified
         sub-sample grid the minimum was taken over (as
-        :func:`reshadow.render.render`'s `supersample`), which puts the
+        :func:`reshadow.testing.render.render`'s `supersample`), which puts the
         minimum ``(n - 1) / (2n)`` pixel from the centre per axis. If None,
         half a pixel (fine or jittered sampling; ``MIN_DEPTH_OFFSET``).
     out : (ndarray or None, ndarray or None), optional

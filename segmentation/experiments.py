@@ -1,6 +1,6 @@
 """Segmentation experiments: methods against object ids, and downstream shadows.
 
-For each scene the reference renderer (:func:`reshadow.render.render`) gives
+For each scene the reference renderer (:func:`reshadow.testing.render.render`) gives
 the full image, with the ``id`` channel of true object ids, and the image of
 each layer. Each method labels the depth images:
 
@@ -176,7 +176,7 @@ def method_labels(method: str, image, **kw) -> np.ndarray:
 
 
 def _load(scene):
-    from reshadow.scene import load_scene
+    from reshadow.testing.scene import load_scene
 
     if isinstance(scene, str) and scene in EXTRA_SCENES:
         return scene, load_scene(EXTRA_SCENES[scene])
@@ -332,7 +332,7 @@ def run_experiments(
     regions, shadows : list of dict
         One row per (scene, image, method), and per (scene, method).
     """
-    from reshadow.render import render
+    from reshadow.testing.render import render
 
     kw = method_kw or {}
     regions, shadows = [], []
@@ -372,7 +372,7 @@ def sweep_thresholds(
         objects of the full renders), ``min_iou`` (worst object) and
         ``f_score`` (mean over scenes).
     """
-    from reshadow.render import render
+    from reshadow.testing.render import render
 
     from .regions import segment_depth
 
@@ -437,7 +437,7 @@ def time_segmentation(
         ``triangles_labels``, the work counters of the reshadow without and
         with labels, say whether the labels change the work).
     """
-    from reshadow.render import render
+    from reshadow.testing.render import render
 
     _, sc = _load(scene)
     split = receiver_split(sc)

@@ -26,7 +26,7 @@ from .._registry import command
 def _demo(op):
     import sys
 
-    from reshadow.demo import format_result, run_demo
+    from reshadow.testing.demo import format_result, run_demo
 
     try:
         res = run_demo(

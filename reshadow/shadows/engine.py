@@ -399,7 +399,7 @@ def blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSettings
             **knobs,
         )  # fmt: skip
         return f.astype(np.float32)
-    from ..render import subsample_offsets
+    from ..camera import subsample_offsets
 
     n = settings.supersample
     centre = cam.points(z)

@@ -27,8 +27,8 @@ def test_demo_times_the_work_apart_from_loading_the_kernels(tmp_path, monkeypatc
     # the reported reshadow time is the second call's: the first one loads
     # (on a fresh install compiles) the kernels, as the untimed layer renders
     # do for the renderer; both are reported
-    import reshadow.demo as demo
     import reshadow.shadows.engine as engine
+    import reshadow.testing.demo as demo
 
     calls = []
     real = engine.reshadow_pair

@@ -22,7 +22,7 @@ W, H = 64, 48
 @pytest.fixture(scope="module")
 def scene_files(tmp_path_factory):
     """ball_over_plane at 64x48: the ball layer, the plane layer, the whole."""
-    render = pytest.importorskip("reshadow.render")
+    render = pytest.importorskip("reshadow.testing.render")
     d = tmp_path_factory.mktemp("ball_over_plane")
     kw = dict(width=W, height=H, supersample=2)
     path = SCENES / "ball_over_plane.toml"

@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 from _tolerances import rtol
 
-from reshadow.camera import Camera, ViewMismatchError, require_same_view
+from reshadow.camera import (
+    Camera,
+    ViewMismatchError,
+    require_same_view,
+    subsample_offsets,
+)
 
 
 def _sphere_hit(o, d, c, r):
@@ -180,3 +185,16 @@ def test_compiled_rays_match_numpy(kind, monkeypatch):
     np.testing.assert_allclose(o, o_np, rtol=1e-12, atol=1e-15)
     if kind != "pinhole":
         assert np.abs(o).max() > 0
+
+
+def test_subsample_offsets():
+    np.testing.assert_array_equal(subsample_offsets(1), [[0.0, 0.0]])
+    off = subsample_offsets(4)
+    assert off.shape == (16, 2)
+    assert off.min() == -0.375 and off.max() == 0.375
+    # Stratified: one offset in each cell of the 4 x 4 grid
+    cells = {(int((x + 0.5) * 4), int((y + 0.5) * 4)) for x, y in off}
+    assert len(cells) == 16
+    for bad in (0, -1, 2.5, True):
+        with pytest.raises(ValueError, match="`supersample` must be an integer >= 1"):
+            subsample_offsets(bad)

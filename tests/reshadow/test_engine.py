@@ -236,7 +236,7 @@ def composite(a, b):
 
 
 def shadow_iou(scene_file, *, back="mirror", width=160):
-    render = pytest.importorskip("reshadow.render")
+    render = pytest.importorskip("reshadow.testing.render")
     from reshadow.lights import light_shares
 
     path = SCENES / scene_file

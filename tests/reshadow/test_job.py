@@ -9,8 +9,8 @@ from _job_scenes import moving_ball
 from reshadow._instrument import counting
 from reshadow.io import read_depth_image, write_depth_image
 from reshadow.job import JobError, expand_frame, load_job, parse_frames, run_job
-from reshadow.render import render
-from reshadow.scene import load_scene
+from reshadow.testing.render import render
+from reshadow.testing.scene import load_scene
 
 pytest.importorskip("embreex")
 

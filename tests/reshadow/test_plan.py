@@ -17,9 +17,9 @@ from reshadow.plan import (
     execute,
     receiver_bounds,
 )
-from reshadow.render import render
-from reshadow.scene import load_scene
 from reshadow.shadows.engine import has_depth_jumps
+from reshadow.testing.render import render
+from reshadow.testing.scene import load_scene
 
 pytest.importorskip("embreex")
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from reshadow.scene import EXAMPLE_SCENES
+from reshadow.testing.scene import EXAMPLE_SCENES
 from segmentation.experiments import run_experiments
 
 

@@ -6,7 +6,7 @@ other), depth-composites them, and writes a PNG that shows the composite
 beside the full render and beside a plain composite without new shadows,
 with the shadow IoU and PSNR against the full render.
 
-Run it with ``reshadow --demo OUTDIR`` or ``python -m reshadow.demo OUTDIR``.
+Run it with ``reshadow --demo OUTDIR`` or ``python -m reshadow.testing.demo OUTDIR``.
 """
 
 from __future__ import annotations
@@ -55,12 +55,12 @@ def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 
     -------
     DemoResult
     """
-    from .composite import zcomposite
-    from .io import DepthImage, write_depth_image, write_preview_png
+    from ..composite import zcomposite
+    from ..io import DepthImage, write_depth_image, write_preview_png
+    from ..shadows import reshadow_pair
     from .metrics import new_shadow_masks, psnr, shadow_iou
     from .render import render
     from .scene import default_scene
-    from .shadows import reshadow_pair
 
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
@@ -89,7 +89,7 @@ def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 
     plain_rgba, _ = zcomposite(ball.rgba, ball.z, plane.rgba, plane.z)
     comp = DepthImage(rgba, z, ball.camera, ball.lights, source="composite")
 
-    # Accuracy against the full render (reshadow.metrics: one definition)
+    # Accuracy against the full render (reshadow.testing.metrics: one definition)
     ours, truth = new_shadow_masks(full, (ball, plane), rgba, plain_rgba)
     iou = shadow_iou(ours, truth)
     p_re, p_plain = psnr(rgba, full.rgba), psnr(plain_rgba, full.rgba)
@@ -109,8 +109,10 @@ def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 
 
 
 def main(argv=None) -> int:
-    """Command-line entry: ``python -m reshadow.demo [OUTDIR]``."""
-    ap = argparse.ArgumentParser(prog="python -m reshadow.demo", description=__doc__)
+    """Command-line entry: ``python -m reshadow.testing.demo [OUTDIR]``."""
+    ap = argparse.ArgumentParser(
+        prog="python -m reshadow.testing.demo", description=__doc__
+    )
     ap.add_argument("outdir", nargs="?", default="reshadow_demo")
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--height", type=int, default=240)

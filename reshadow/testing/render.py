@@ -37,13 +37,14 @@ import logging
 
 import numpy as np
 
-from ._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL
-from ._instrument import count
-from ._validation import validate_method
-from .lights import light_shares
+from .._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL
+from .._instrument import count
+from .._validation import validate_method
+from ..camera import subsample_offsets
+from ..lights import light_shares
 from .scene import Scene, load_scene
 
-__all__ = ["render", "render_layers", "subsample_offsets", "DEPTH_RULES"]
+__all__ = ["render", "render_layers", "DEPTH_RULES"]
 
 log = logging.getLogger(__name__)
 
@@ -54,24 +55,6 @@ CHUNK = 1 << 15
 
 #: Ways to pick an antialiased pixel's depth from its covered sub-samples.
 DEPTH_RULES = ("min", "max", "mean", "sample")
-
-
-def subsample_offsets(n: int) -> np.ndarray:
-    """Stratified sub-pixel offsets of an n x n supersampling grid.
-
-    Returns
-    -------
-    offsets : ndarray of shape (n * n, 2)
-        (dx, dy) in pixels, the centres of an n x n grid over
-        [-0.5, 0.5]^2, row by row from the top (dy grows downwards, as image
-        rows do). ``n = 1`` gives the single offset (0, 0): the pixel's own
-        sample point.
-    """
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"`supersample` must be an integer >= 1, got {n!r}")
-    c = (np.arange(n) + 0.5) / n - 0.5
-    dx, dy = np.meshgrid(c, c)
-    return np.stack([dx.ravel(), dy.ravel()], axis=-1)
 
 
 def _xform(v, m):
@@ -195,7 +178,7 @@ class _Tracer:
                 nv += len(g["vertices"])
         self.bvh = None
         if mesh_v:
-            from .ray import get_backend
+            from ..ray import get_backend
 
             v = np.concatenate(mesh_v)
             f = np.concatenate(mesh_f)
@@ -407,7 +390,7 @@ def render(
     Parameters
     ----------
     scene : Scene, path, TOML text or dict
-        Anything :func:`reshadow.scene.load_scene` reads.
+        Anything :func:`reshadow.testing.scene.load_scene` reads.
     layers : str or sequence of str, optional
         Render only the objects of these layers, shadowed only by each other.
         If None, every object.
@@ -416,7 +399,8 @@ def render(
         scene's.
     supersample : int
         ``n`` gives ``n x n`` stratified sub-samples per pixel, over the pixel's
-        footprint around its sample point (see :func:`subsample_offsets`).
+        footprint around its sample point (see
+        :func:`reshadow.camera.subsample_offsets`).
     depth_rule : {'min', 'max', 'mean', 'sample'}
         Depth of an antialiased pixel, over its covered sub-samples: the
         minimum (the contract's rule, thesis section 3.2), the maximum, the
@@ -461,15 +445,15 @@ def render(
 
     Examples
     --------
-    >>> from reshadow.render import render
-    >>> from reshadow.scene import DEFAULT_SCENE
+    >>> from reshadow.testing.render import render
+    >>> from reshadow.testing.scene import DEFAULT_SCENE
     >>> img = render(DEFAULT_SCENE, width=32, supersample=1)
     >>> img.shape
     (24, 32)
     >>> sorted(img.channels)
     ['id', 'shadow']
     """
-    from .io import DepthImage
+    from ..io import DepthImage
 
     offsets = subsample_offsets(supersample)
     validate_method(depth_rule, DEPTH_RULES, "depth_rule")

@@ -1,4 +1,4 @@
-"""Tests for reshadow.scene: TOML scene files, objects, animation."""
+"""Tests for reshadow.testing.scene: TOML scene files, objects, animation."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from _tolerances import atol, rtol
 
-from reshadow.scene import (
+from reshadow.testing.scene import (
     DEFAULT_SCENE,
     EXAMPLE_SCENES,
     Scene,

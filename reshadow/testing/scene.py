@@ -76,8 +76,8 @@ from typing import Any
 
 import numpy as np
 
-from .camera import Camera
-from .lights import Light, LightError
+from ..camera import Camera
+from ..lights import Light, LightError
 
 __all__ = [
     "DEFAULT_SCENE",
@@ -94,7 +94,7 @@ __all__ = [
 DEFAULT_SCENE = Path(__file__).parent / "data" / "ball_over_plane.toml"
 
 #: The example scenes of the source tree (absent in an installed package).
-EXAMPLE_SCENES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
+EXAMPLE_SCENES = Path(__file__).resolve().parents[2] / "examples" / "scenes"
 
 _KINDS = ("sphere", "box", "plane", "quad", "mesh")
 _COMMON = ("name", "type", "color", "layer", "rotate_per_frame", "move_per_frame")

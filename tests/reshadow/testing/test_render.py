@@ -1,4 +1,4 @@
-"""Tests for reshadow.render: the reference renderer's ground truth."""
+"""Tests for reshadow.testing.render: the reference renderer's ground truth."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import pytest
 from _tolerances import atol, rtol
 
 from reshadow.lights import light_shares
-from reshadow.render import render, render_layers, subsample_offsets
-from reshadow.scene import EXAMPLE_SCENES, load_scene
+from reshadow.testing.render import render, render_layers
+from reshadow.testing.scene import EXAMPLE_SCENES, load_scene
 
 F32 = np.float32
 BALL = EXAMPLE_SCENES / "ball_over_plane.toml"
@@ -59,19 +59,6 @@ def _world(img):
 
 
 # --- geometry --------------------------------------------------------------
-
-
-def test_subsample_offsets():
-    np.testing.assert_array_equal(subsample_offsets(1), [[0.0, 0.0]])
-    off = subsample_offsets(4)
-    assert off.shape == (16, 2)
-    assert off.min() == -0.375 and off.max() == 0.375
-    # Stratified: one offset in each cell of the 4 x 4 grid
-    cells = {(int((x + 0.5) * 4), int((y + 0.5) * 4)) for x, y in off}
-    assert len(cells) == 16
-    for bad in (0, -1, 2.5, True):
-        with pytest.raises(ValueError, match="`supersample` must be an integer >= 1"):
-            subsample_offsets(bad)
 
 
 @pytest.mark.parametrize("sampling", ["center", "corner"])

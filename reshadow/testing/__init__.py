@@ -1,0 +1,47 @@
+"""The reference renderer, its scene format and the demo: not the product.
+
+Tests, examples and ``reshadow --demo`` need images whose every pixel is
+known, shadows included; this package makes them from analytic scenes.
+
+* :mod:`.scene`: the TOML scene format (:func:`load_scene`, :class:`Scene`),
+  the bundled :data:`DEFAULT_SCENE` and :data:`EXAMPLE_SCENES`, the folder of
+  ``examples/scenes``;
+* :mod:`.render`: a ray tracer that writes depth images by the contract
+  (:func:`render`, :func:`render_layers`);
+* :mod:`.metrics`: shadow IoU and PSNR against a full render;
+* :mod:`.demo`: the ``reshadow --demo`` comparison.
+
+Names load on first use.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+#: Public name -> module that defines it (imported on first use).
+_LAZY = {
+    "render_layers": "reshadow.testing.render",
+    "DEPTH_RULES": "reshadow.testing.render",
+    "load_scene": "reshadow.testing.scene",
+    "default_scene": "reshadow.testing.scene",
+    "Scene": "reshadow.testing.scene",
+    "SceneError": "reshadow.testing.scene",
+    "DEFAULT_SCENE": "reshadow.testing.scene",
+    "EXAMPLE_SCENES": "reshadow.testing.scene",
+    "new_shadow_masks": "reshadow.testing.metrics",
+    "psnr": "reshadow.testing.metrics",
+    "shadow_iou": "reshadow.testing.metrics",
+    "run_demo": "reshadow.testing.demo",
+}
+
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)
