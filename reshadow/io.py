@@ -100,7 +100,7 @@ class DepthImage:
     zstep : float or None
         Quantization step of the depth when it was read from the contract's
         quantized storage (None for float depth); see
-        :func:`reshadow.quantized.deterrace`.
+        :func:`reshadow.surface.terraces.deterrace`.
     """
 
     rgba: np.ndarray

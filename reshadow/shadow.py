@@ -92,7 +92,7 @@ def grid_normals(points) -> np.ndarray:
     One-sided differences where a neighbour has no point; NaN where neither
     side has one. Oriented towards the camera (negative z component).
     """
-    from ._surface_kernels import grid_normals as kernel
+    from .surface._kernels import grid_normals as kernel
 
     p = np.ascontiguousarray(points, np.float64)
     if p.ndim != 3 or p.shape[-1] != 3:
@@ -193,7 +193,7 @@ def shadow_fraction(
     shape = pts.shape[:-1]
     flat = pts.reshape(-1, 3)
     # Points with depth, in one compiled pass (the rays below load numba)
-    from ._surface_kernels import finite_rows
+    from .surface._kernels import finite_rows
 
     good = np.empty(flat.shape[0], bool)
     finite_rows(np.ascontiguousarray(flat), good)
@@ -242,7 +242,7 @@ def shadow_fraction(
 
 def _blocked(caster, p, targets, direction, nrm, off) -> np.ndarray:
     """Blocked fraction for points p (n, 3) from one light's samples."""
-    from ._surface_kernels import shadow_rays
+    from .surface._kernels import shadow_rays
 
     n = len(p)
     p = np.ascontiguousarray(p, np.float64)

@@ -1,6 +1,6 @@
 """Completion of surfaces hidden behind nearer regions, on this package's regions.
 
-The completion itself is the core's (:mod:`reshadow.hidden`, which
+The completion itself is the core's (:mod:`reshadow.surface.hidden`, which
 :func:`reshadow.surface.reconstruct` uses for ``hidden='extend'``): each
 region is continued from its occluded edges behind the nearer regions that
 hide part of it. Here the regions default to :func:`segmentation.segment_depth`
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from reshadow import hidden as _hidden
-from reshadow.hidden import FIT_PIXELS, HIDDEN_MARGIN, OCCLUSION_RATIO
+from reshadow.surface import hidden as _hidden
+from reshadow.surface.hidden import FIT_PIXELS, HIDDEN_MARGIN, OCCLUSION_RATIO
 from reshadow.validation import check_depth
 
 __all__ = ["complete_hidden", "HIDDEN_MARGIN", "OCCLUSION_RATIO", "FIT_PIXELS"]
@@ -29,7 +29,7 @@ def complete_hidden(
 ):
     """Depth of the surfaces that nearer regions hide, continued from their edges.
 
-    :func:`reshadow.hidden.complete_hidden`, with the regions segmented
+    :func:`reshadow.surface.hidden.complete_hidden`, with the regions segmented
     here when `labels` is None.
 
     Parameters
@@ -40,7 +40,7 @@ def complete_hidden(
         Regions (0 = none). If None, :func:`segmentation.segment_depth` of
         `depth`.
     reach, ratio, margin, fit_pixels
-        As for :func:`reshadow.hidden.complete_hidden`.
+        As for :func:`reshadow.surface.hidden.complete_hidden`.
 
     Returns
     -------

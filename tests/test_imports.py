@@ -183,7 +183,9 @@ def test_the_core_does_not_import_the_command_line():
 
 def test_surface_reconstruction_does_not_import_segmentation():
     graph = import_graph()
-    assert not {m for m in graph["reshadow.surface"] if m.startswith("segmentation")}
+    surface = [m for m in graph if m.split(".")[:2] == ["reshadow", "surface"]]
+    assert surface
+    assert not {m for s in surface for m in graph[s] if m.startswith("segmentation")}
 
 
 def test_the_graph_sees_function_level_relative_and_lazy_imports():

@@ -128,7 +128,7 @@ class _PointGrid:
 
     def normals_at(self, rows, cols):
         if isinstance(self._nrm, str):
-            from .._surface_kernels import grid_normals_at
+            from ..surface._kernels import grid_normals_at
 
             out = np.empty((rows.size, 3))
             grid_normals_at(self._p, rows, cols, out)  # the full grid's normals
@@ -159,7 +159,7 @@ class _DepthGrid:
         return out
 
     def normals_at(self, rows, cols):
-        from .._surface_kernels import grid_normals_of_depth
+        from ..surface._kernels import grid_normals_of_depth
 
         out = np.empty((rows.size, 3))
         grid_normals_of_depth(

@@ -71,7 +71,7 @@ def geometry_depth(image) -> np.ndarray:
     """The depth to build shadow geometry from: de-terraced if quantized."""
     if not image.zstep:
         return image.z
-    from ..quantized import deterrace
+    from ..surface import deterrace
 
     return deterrace(image.z, image.zstep).astype(np.float32)
 

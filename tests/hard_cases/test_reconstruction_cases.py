@@ -100,7 +100,7 @@ def test_tiny_casters_give_empty_meshes_and_pass_through(cam, valid, caplog):
 @pytest.mark.parametrize("nbytes", [1, 2])
 @pytest.mark.parametrize("light", [(6.0, 2.0, -1.0), (6.0, 0.5, -1.0), (0, 1, -8)])
 def test_quantized_tilted_plane_terraces(tmp_path, nbytes, light):
-    from reshadow.quantized import deterrace, quantization_offset
+    from reshadow.surface import deterrace, quantization_offset
 
     cam = Camera.look_at((0, 3.0, 6.0), (0, 0, 0), fov=50, width=64, height=48)
     z = ground_depth(cam)

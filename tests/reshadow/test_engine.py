@@ -348,7 +348,7 @@ def test_quantized_depth_is_deterraced_on_every_path(
 ):
     # Shadow geometry of quantized depth is de-terraced whatever the preset
     # and backend: the receiver's and the caster's
-    import reshadow.quantized as q
+    import reshadow.surface.terraces as q
 
     calls = []
     real = q.deterrace

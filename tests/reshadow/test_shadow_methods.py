@@ -394,8 +394,8 @@ def test_fraction_of_depth_matches_the_point_grid(step):
 
 
 def test_normals_of_depth_are_the_grid_normals():
-    from reshadow._surface_kernels import grid_normals_of_depth
     from reshadow.shadow import grid_normals
+    from reshadow.surface._kernels import grid_normals_of_depth
 
     cam, zr, zc = _two_spheres_scene(37, 29)
     z = np.where(np.isfinite(zc), zc, zr)  # depth edges around the balls

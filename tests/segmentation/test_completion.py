@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-import reshadow.hidden
+import reshadow.surface.hidden
 from segmentation import segment_depth
 from segmentation.completion import HIDDEN_MARGIN, complete_hidden
 
@@ -22,7 +22,7 @@ def test_without_labels_the_regions_are_segmented():
     z = _pillar_and_disc()
     hz, hl = complete_hidden(z)
     labels = segment_depth(np.where(z > 0, z, np.inf))
-    ez, el = reshadow.hidden.complete_hidden(z, labels)
+    ez, el = reshadow.surface.hidden.complete_hidden(z, labels)
     np.testing.assert_array_equal(hz, ez)
     np.testing.assert_array_equal(hl, el)
     assert (hl > 0).any()  # the pillar goes on behind the disc
@@ -36,4 +36,4 @@ def test_given_labels_are_used_as_they_are():
 
 
 def test_the_core_knobs_are_these():
-    assert HIDDEN_MARGIN is reshadow.hidden.HIDDEN_MARGIN
+    assert HIDDEN_MARGIN is reshadow.surface.hidden.HIDDEN_MARGIN

@@ -1,4 +1,4 @@
-"""Compiled line scanners of :mod:`reshadow.hidden`.
+"""Compiled line scanners of :mod:`reshadow.surface.hidden`.
 
 Kept at module level (not built inside a function) so that numba's on-disk
 cache finds them again in the next process instead of recompiling.

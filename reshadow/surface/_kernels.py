@@ -11,7 +11,7 @@ import math
 import numba
 import numpy as np
 
-from ._camera_kernels import point_at
+from .._camera_kernels import point_at
 
 __all__ = ["keep_triangles", "gather_faces", "compact"]
 

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._validation import check_depth
+from .._validation import check_depth
 
 __all__ = ["complete_hidden", "HIDDEN_MARGIN", "OCCLUSION_RATIO", "FIT_PIXELS"]
 

@@ -1,11 +1,12 @@
-"""reshadow.hidden: surfaces continued behind occluders."""
+"""reshadow.surface.hidden: surfaces continued behind occluders."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from reshadow.hidden import HIDDEN_MARGIN, complete_hidden
+from reshadow.surface import complete_hidden
+from reshadow.surface.hidden import HIDDEN_MARGIN
 
 H, W = 40, 30
 
@@ -114,7 +115,7 @@ def test_reconstruct_hidden_needs_the_regions():
 @pytest.mark.parametrize("sampling", ["center", "corner"])
 def test_crop_camera_keeps_the_rays(sampling):
     from reshadow.camera import Camera
-    from reshadow.surface import _crop_camera
+    from reshadow.surface.reconstruction import _crop_camera
 
     cam = Camera.look_at(
         (0, 1, -3), (0.2, 0, 1), fov=50, width=W, height=H, sampling=sampling
@@ -136,8 +137,8 @@ def test_scanner_is_loaded_from_numba_cache_in_a_new_process(tmp_path):
 
     code = (
         "import numpy as np\n"
-        "from reshadow.hidden import complete_hidden\n"
-        "from reshadow import _hidden_kernels as k\n"
+        "from reshadow.surface.hidden import complete_hidden\n"
+        "from reshadow.surface import _hidden_kernels as k\n"
         "z = np.full((1, 9), 4.0, np.float32); z[0, 3:6] = 1.0\n"
         "complete_hidden(z, np.array([[1, 1, 1, 2, 2, 2, 1, 1, 1]]))\n"
         "print(sum(k.scan_all.stats.cache_hits.values()))\n"

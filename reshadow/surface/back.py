@@ -1,0 +1,412 @@
+"""Back completion: closing each segment of the front surface behind it.
+
+The completions 'mirror', 'slab' and 'auto' of
+:func:`reshadow.surface.reconstruct` (described in
+:mod:`reshadow.surface.reconstruction`): twin vertices moved back along
+their pixel rays, stitched to the front along the silhouette.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._constants import (
+    BACK_MOVE_REL,
+    DEGENERATE_AREA_REL,
+    FACET_ANGLE_DEG,
+    FACET_COVERAGE,
+    FACET_MAX,
+    FACET_MIN_SHARE,
+    FLAT_FACET_COS,
+    MIRROR_BORDER_FRACTION,
+)
+from .front import _shift
+
+log = logging.getLogger(__name__)
+_NONE, _MIRROR, _SLAB = 0, 1, 2
+
+
+# ---------------------------------------------------------------------------
+# back-surface completion
+
+
+@dataclass
+class _Back:
+    """Per-segment back completion (index = segment number)."""
+
+    twin: np.ndarray  # bool: the segment gets a back
+    zs: np.ndarray  # deepest silhouette depth (mirror fallback)
+    planes: np.ndarray  # silhouette plane (n, offset) for the mirror
+    zlim: np.ndarray  # deepest planar depth a back vertex may reach
+    mode: np.ndarray  # _NONE, _MIRROR or _SLAB
+    slabs: dict  # segment -> (normals, centre, lo, hi) for _SLAB
+    centres: np.ndarray  # mirror centre (pinhole cameras), NaN: the plane
+
+
+def _boundary_edges(tri, keep):
+    """Front-surface edges used by one kept triangle only: (n, 2) vertex ids.
+
+    Found on the cell grid (no edge sort): an outer edge is shared with the
+    neighbouring cell's opposite triangle when that one is kept with the same
+    two vertices; a spoke to the middle vertex with the cell's previous or
+    next triangle.
+    """
+    edges = []
+    # Outer edge k of cell (r, c) against edge k + 2 of the cell across it
+    across = {0: (-1, 0), 1: (0, 1), 2: (1, 0), 3: (0, -1)}
+    for k, (dr, dc) in across.items():
+        j = (k + 2) % 4
+        nb_tri = _shift(tri[..., j, :2], dr, dc, -1)
+        nb_keep = _shift(keep[..., j], dr, dc, False)
+        shared = (
+            nb_keep
+            & (nb_tri[..., 0] == tri[..., k, 1])
+            & (nb_tri[..., 1] == tri[..., k, 0])
+        )
+        b = keep[..., k] & ~shared
+        edges.append(tri[..., k, :2][b])
+    # Spoke into corner k: edge (mid -> corner k) of triangle k, shared with
+    # edge (corner k -> mid) of triangle k - 1
+    for k in range(4):
+        p = (k - 1) % 4
+        b = keep[..., k] & ~keep[..., p]
+        edges.append(np.stack([tri[..., k, 2][b], tri[..., k, 0][b]], -1))
+        b = keep[..., p] & ~keep[..., k]
+        edges.append(np.stack([tri[..., p, 1][b], tri[..., p, 2][b]], -1))
+    return np.concatenate(edges) if edges else np.zeros((0, 2), np.int64)
+
+
+def _twins(depth_pts, valid, seg, back, camera, seen=None, thickness=None,
+           zback=None):  # fmt: skip
+    """Which segments get a back surface, and how (a :class:`_Back`).
+
+    `thickness` (scene units) is the depth a lone flat facet gets behind its
+    plane; `zback` (M, N) planar depth where each pixel's ray leaves its
+    surface (NaN: unknown) lifts a segment's depth limit to what it says.
+    """
+    h, w = valid.shape
+    nseg = int(seg.max())
+    if nseg == 0:
+        return None
+    # Boundary pixels: a 4-neighbour outside the segment (or off the image)
+    pad = np.pad(seg, 1, constant_values=0)
+    inner = np.ones_like(valid)
+    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+        inner &= pad[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] == seg
+    boundary = valid & ~inner
+    border = np.zeros_like(valid)
+    border[0, :] = border[-1, :] = border[:, 0] = border[:, -1] = True
+    nb = np.bincount(seg[boundary], minlength=nseg + 1)
+    nbord = np.bincount(seg[boundary & border], minlength=nseg + 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        frac = nbord / np.maximum(nb, 1)
+    twin = (frac <= MIRROR_BORDER_FRACTION) & (nb > 0)
+    twin[0] = False
+    # Silhouette depth: deepest boundary pixel off the image border
+    z = depth_pts[..., 2]
+    sil = boundary & ~border
+    zs = np.full(nseg + 1, -np.inf)
+    np.maximum.at(zs, seg[sil], z[sil])
+    twin &= np.isfinite(zs)
+    skipped = int(((frac > MIRROR_BORDER_FRACTION) & (nb > 0))[1:].sum())
+    if skipped:
+        log.info(
+            "back=%r: %d segment(s) touch the image border on more than "
+            "%.0f%% of their outline (background): no back surface",
+            back,
+            skipped,
+            100 * MIRROR_BORDER_FRACTION,
+        )
+    if not twin.any():
+        return None
+    # Depth range of each segment's points
+    zall = z[valid]
+    sall = seg[valid]
+    zmax = np.full(nseg + 1, -np.inf)
+    zmin = np.full(nseg + 1, np.inf)
+    np.maximum.at(zmax, sall, zall)
+    np.minimum.at(zmin, sall, zall)
+    # Silhouette surface: the least-squares plane through each segment's
+    # silhouette points (a flat object's twin then has no thickness)
+    planes = np.full((nseg + 1, 4), np.nan)
+    zshift = np.zeros(nseg + 1)
+    centres = np.full((nseg + 1, 3), np.nan)
+    perspective = camera.is_perspective
+    pts = depth_pts[sil]
+    sid = seg[sil]
+    order = np.argsort(sid, kind="stable")
+    pts, sid = pts[order], sid[order]
+    starts = np.searchsorted(sid, np.arange(nseg + 2))
+    for k in np.flatnonzero(twin):
+        q = pts[starts[k] : starts[k + 1]]
+        if len(q) < 3:
+            continue
+        c = q.mean(0)
+        _, sv, vt = np.linalg.svd(q - c, full_matrices=False)
+        if len(sv) < 2 or not sv[1] > 0:
+            continue
+        # Facing away from the camera, and moved back to the deepest
+        # silhouette point: a sphere's outline circle is tilted by
+        # perspective and this recovers its far half (a flat object's outline
+        # lies in its plane, so nothing moves)
+        n = vt[-1] if vt[-1][2] >= 0 else -vt[-1]
+        offset = float((q @ n).max())
+        planes[k] = (*n, offset)
+        if perspective and offset > 0:
+            # Seen from a pinhole, a sphere's outline is a circle (radius a,
+            # at distance s along its axis) a^2 / s in front of the centre
+            # (the tangent cone), and every chord's midpoint is the centre's
+            # projection on the ray: mirror about that point, not the
+            # outline's plane (too shallow by 2 a^2 / s in the middle). `a`
+            # from the outline's narrower principal axis (a circle's
+            # variance is a^2 / 2 along each), so that a cylinder seen
+            # side-on takes its radius, not its length; the shift at most
+            # the segment's depth range, the bound reshadow.plan assumes
+            a2 = 2.0 * float(sv[1]) ** 2 / len(q)
+            shift = min(a2 / offset, float(zmax[k] - zmin[k]))
+            centres[k] = c + n * (offset - float(c @ n) + shift)
+            zshift[k] = shift
+    # Depth limit of each back: 2 (zmax + shift) - zmin of the segment's
+    # points, at most 4 zmax - 3 zmin (the bound that shadow-volume culling,
+    # reshadow.plan, relies on)
+    zlim = 2.0 * (zmax + zshift) - zmin
+    if zback is not None:
+        # The file says how deep its surfaces are: no guess limits that
+        known = valid & np.isfinite(zback)
+        np.maximum.at(zlim, seg[known], zback[known])
+    # Completion of each segment: mirror, or slabs of its planar facets
+    mode = np.where(twin, _MIRROR, _NONE)
+    slabs: dict = {}
+    if back in ("slab", "auto"):
+        from ._kernels import grid_normals
+
+        nrm = np.empty_like(depth_pts)
+        grid_normals(np.where(valid[..., None], depth_pts, np.nan), nrm.reshape(-1, 3))
+        # Facet normals from interior pixels only: a boundary pixel's
+        # difference may reach into another segment
+        usable = (inner & valid & np.isfinite(nrm).all(-1))[valid]
+        pv, nv = depth_pts[valid], nrm[valid]
+        sv = np.ones(len(pv), bool) if seen is None else seen[valid]
+        order = np.argsort(sall, kind="stable")
+        bounds = np.searchsorted(sall[order], np.arange(nseg + 2))
+        for k in np.flatnonzero(twin):
+            ix = order[bounds[k] : bounds[k + 1]]
+            fit = _slab_fit(pv[ix], nv[ix][usable[ix]])
+            if fit is None:
+                continue
+            normals, coverage, centre, lo, hi = fit
+            if back == "slab" or coverage >= FACET_COVERAGE:
+                mode[k] = _SLAB
+                if thickness and len(normals) == 1:
+                    lo, hi = _thicken(normals[0], centre, lo, hi, camera,
+                                      thickness)  # fmt: skip
+                    zlim[k] = max(zlim[k], zmax[k] + thickness / FLAT_FACET_COS)
+                slabs[k] = (normals, centre, lo, hi)
+        log.debug(
+            "back=%r: %d segment(s) mirrored, %d completed by facet slabs",
+            back,
+            int((mode == _MIRROR).sum()),
+            int((mode == _SLAB).sum()),
+        )
+    return _Back(twin, zs, planes, zlim, mode, slabs, centres)
+
+
+def _dominant_normals(nrm: np.ndarray):
+    """Greedy clusters of unit normals (n, 3): (centres (K, 3), covered share).
+
+    Each round takes the normal with the most others within
+    ``FACET_ANGLE_DEG`` (candidates and counts from an even subsample, so a
+    round costs O(n)), refines the centre to the mean of its members and
+    removes them; a round that gathers under ``FACET_MIN_SHARE`` of the
+    normals ends the search (what is left is edges and curvature).
+    """
+    cos_t = np.cos(np.radians(FACET_ANGLE_DEG))
+    total = len(nrm)
+    rest = nrm
+    centres = []
+    covered = 0
+    for _ in range(FACET_MAX):
+        if len(rest) < max(3, FACET_MIN_SHARE * total):
+            break
+        sub = rest[:: max(1, len(rest) // 4096)]
+        cand = sub[:: max(1, len(sub) // 64)]
+        c = cand[int(np.argmax((sub @ cand.T > cos_t).sum(0)))]
+        for _ in range(2):
+            near = rest @ c > cos_t
+            m = rest[near].mean(0)
+            c = m / np.linalg.norm(m)
+        near = rest @ c > cos_t
+        if near.sum() < FACET_MIN_SHARE * total:
+            break
+        centres.append(c)
+        covered += int(near.sum())
+        rest = rest[~near]
+    return np.asarray(centres).reshape(-1, 3), covered / max(total, 1)
+
+
+def _slab_fit(q: np.ndarray, nrm: np.ndarray):
+    """Facet slabs of one segment: points q (n, 3), interior normals (m, 3).
+
+    Returns (normals (K, 3), coverage, centre (3,), lo (K,), hi (K,)) with
+    ``lo <= n_k . (p - centre) <= hi`` holding for every point p; None when
+    no facet was found.
+    """
+    if len(nrm) < 3:
+        return None
+    normals, coverage = _dominant_normals(nrm)
+    if len(normals) == 0:
+        return None
+    centre = q.mean(0)
+    s = (q - centre) @ normals.T
+    return normals, coverage, centre, s.min(0), s.max(0)
+
+
+def _thicken(n, centre, lo, hi, camera, thickness):
+    """The slab of a lone flat facet widened away from the camera.
+
+    n is the facet's normal, (lo, hi) its slab: ``lo <= n . (x - centre) <=
+    hi``; the side the camera does not see moves back by `thickness`.
+    """
+    _, d = camera.ndc_rays(camera.project(centre[None]))
+    lo, hi = lo.copy(), hi.copy()
+    # The slab coordinate n . (x - centre) grows away from the camera when n
+    # points along the ray
+    if float(d[0] @ n) > 0:
+        hi[0] += thickness
+    else:
+        lo[0] -= thickness
+    return lo, hi
+
+
+def _slab_depth(p, d, normals, centre, lo, hi):
+    """Planar depth where rays p + s d (s >= 0) leave the slabs' polytope.
+
+    p, d : (n, 3). Each slab ``lo_k <= n_k . (x - centre) <= hi_k`` is left
+    through the side the ray heads for; the polytope is left at the first.
+    A ray (nearly) parallel to every slab stays at its point.
+    """
+    x = p - centre
+    s_exit = np.full(len(p), np.inf)
+    for n, a, b in zip(normals, lo, hi, strict=True):
+        nd = d @ n
+        nx = x @ n
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(nd < 0, (a - nx) / nd, (b - nx) / nd)
+        # Parallel to this slab's planes: it never leaves through them
+        s = np.where(np.abs(nd) > 1e-9, np.maximum(s, 0.0), np.inf)
+        s_exit = np.minimum(s_exit, s)
+    s_exit = np.where(np.isfinite(s_exit), s_exit, 0.0)
+    return p[:, 2] + s_exit * d[:, 2]
+
+
+def _vertex_zback(p, vseg, zback, pixel_seg, camera):
+    """Known back depth at vertices p (n, 3), NaN where none is known.
+
+    Bilinear in the pixels around each vertex, over those of its own
+    segment whose back is known (weights renormalised): a pixel's middle
+    vertex takes its own pixel's value, a corner vertex the mean of the
+    pixels that share it.
+    """
+    h, w = zback.shape
+    # Continuous pixel coordinates with pixel centres on integers
+    uv = camera.project(p)[:, :2] * (w, h) - 0.5
+    uv = np.where(np.isfinite(uv), uv, -2.0)
+    base = np.floor(uv)
+    frac = uv - base
+    acc = np.zeros(len(p))
+    wsum = np.zeros(len(p))
+    for dc in (0, 1):
+        for dr in (0, 1):
+            c = np.clip(base[:, 0].astype(np.int64) + dc, 0, w - 1)
+            r = np.clip(base[:, 1].astype(np.int64) + dr, 0, h - 1)
+            wt = (frac[:, 0] if dc else 1 - frac[:, 0]) * (
+                frac[:, 1] if dr else 1 - frac[:, 1]
+            )
+            z = zback[r, c]
+            ok = (pixel_seg[r, c] == vseg) & np.isfinite(z) & (wt > 0)
+            acc += np.where(ok, wt * np.where(ok, z, 0.0), 0.0)
+            wsum += np.where(ok, wt, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(wsum > 0, acc / wsum, np.nan)
+
+
+def _complete_back(vertices, tri, keep, cell_seg, bk, camera, zback=None,
+                   pixel_seg=None):  # fmt: skip
+    """Append back faces and silhouette stitches for the twin segments."""
+    twin, zs, planes = bk.twin, bk.zs, bk.planes
+    sel = keep & twin[cell_seg][..., None]
+    if not sel.any():
+        return vertices, np.zeros((0, 3), np.int64)
+    front = tri[sel]
+    mark = np.zeros(len(vertices), bool)
+    mark[front.ravel()] = True
+    used = np.flatnonzero(mark)
+    # Segment of each used vertex (8-connected segments never share one)
+    vseg = np.zeros(len(vertices), np.int64)
+    segs = np.broadcast_to(cell_seg[..., None], sel.shape)[sel]
+    vseg[front] = segs[:, None]
+    p = vertices[used]
+    o, d = camera.ndc_rays(camera.project(p))
+    # Silhouette depth on each vertex's ray: where it meets the segment's
+    # silhouette plane; the deepest silhouette pixel where the ray runs
+    # (nearly) inside that plane or no plane was fitted
+    pl = planes[vseg[used]]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nd = (pl[:, :3] * d).sum(1)
+        ts = (pl[:, 3] - (pl[:, :3] * o).sum(1)) / nd
+        zsil = o[:, 2] + ts * d[:, 2]
+    fallback = zs[vseg[used]]
+    bad = ~np.isfinite(zsil) | (np.abs(nd) < 1e-3)
+    zsil = np.where(bad, fallback, zsil)
+    # Pinhole: the mirror point on each ray is the mirror centre's
+    # projection on it (_twins)
+    cen = bk.centres[vseg[used]]
+    at_centre = np.isfinite(cen).all(1)
+    zmid = o[:, 2] + ((cen - o) * d).sum(1) * d[:, 2]
+    zsil = np.where(at_centre, zmid, zsil)
+    zb = 2.0 * zsil - p[:, 2]
+    # Facet segments: where each vertex's ray leaves its segment's slabs
+    vs = vseg[used]
+    for k, (normals, centre, lo, hi) in bk.slabs.items():
+        on = vs == k
+        if on.any():
+            zb[on] = _slab_depth(p[on], d[on], normals, centre, lo, hi)
+    if zback is not None:
+        # Where the file gives the back depth, it replaces every guess: the
+        # deepest known back of the pixels around the vertex in its segment
+        known = _vertex_zback(p, vs, zback, pixel_seg, camera)
+        zb = np.where(np.isfinite(known), known, zb)
+    zb = np.clip(zb, p[:, 2], np.maximum(bk.zlim[vs], p[:, 2]))
+    # Move each vertex along its own pixel ray to the mirrored planar depth
+    with np.errstate(invalid="ignore", divide="ignore"):
+        q = p + d * ((zb - p[:, 2]) / d[:, 2])[:, None]
+    bad = ~np.isfinite(q).all(1)
+    q[bad] = p[bad]
+    # A vertex the mirror leaves in place (on the silhouette) is its own twin:
+    # front and back then share it and the closed mesh has no slit
+    # (moves within rounding of the plane fit are no move: a flat object)
+    moved = zb - p[:, 2] > BACK_MOVE_REL * np.abs(p).max(1)
+    twin_id = np.full(len(vertices), -1, np.int64)
+    twin_id[used] = used
+    twin_id[used[moved]] = len(vertices) + np.arange(int(moved.sum()))
+    q = q[moved]
+    back = twin_id[front][:, ::-1]
+    # A back face on unmoved vertices only is its front face reversed: it
+    # blocks nothing the front does not, and would double the BVH's work
+    back = back[(back != front[:, ::-1]).any(1)]
+    # Stitch: quad between each boundary edge (a, b) and its twin (a', b')
+    e = _boundary_edges(tri, sel)
+    a, b = e[:, 0], e[:, 1]
+    at, bt = twin_id[a], twin_id[b]
+    stitch = np.concatenate([np.stack([b, a, at], 1), np.stack([b, at, bt], 1)])
+    faces = np.ascontiguousarray(np.concatenate([back, stitch]))
+    allv = np.concatenate([vertices, q])
+    # Drop stitches that collapsed (front and back meet at the silhouette)
+    from ._kernels import nondegenerate
+
+    good = np.empty(len(faces), bool)
+    nondegenerate(allv, faces, DEGENERATE_AREA_REL, good)
+    return allv, faces[good]
