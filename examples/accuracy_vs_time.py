@@ -121,7 +121,7 @@ class Scene:
 
     def __init__(self, name, width, height, supersample):
         from reshadow.composite import zcomposite
-        from reshadow.lights import light_shares
+        from reshadow.shadows.lights import light_shares
         from reshadow.testing.render import render
         from reshadow.testing.scene import EXAMPLE_SCENES, load_scene
 
@@ -285,7 +285,7 @@ def plot(rows, path):
 
 def raster_comparison(sc: Scene, resolution=1024):
     """Seconds of one light-view depth map of the caster: VTK vs. compiled."""
-    from reshadow.shadow_methods.shadowmap import light_views, render_map
+    from reshadow.shadows.backends.shadowmap import light_views, render_map
     from reshadow.surface import reconstruct
 
     mesh = reconstruct(sc.a.z, sc.a.camera, back="auto")

@@ -7,7 +7,7 @@ shadow rays), filter, apply, composite. In the same process the *floor* is
 measured on the same mesh: Embree's own BVH build (the direct backend's
 commit, with zero-copy buffers) plus one occlusion query per pixel with the
 rays already in Embree's format, without the vertex-gap retry of
-:mod:`reshadow.ray._embree_direct` (the occlusion stage includes it). The
+:mod:`reshadow.shadows.ray._embree_direct` (the occlusion stage includes it). The
 report gives the whole reshadow's ratio
 to the floor and the peak memory (resident set, which counts Embree's BVH),
 and how both grow from 540p to 4K (each size in its own process).
@@ -33,7 +33,7 @@ SIZES = {540: (960, 540), 720: (1280, 720), 1080: (1920, 1080), 2160: (3840, 216
 
 def scene(width, height):
     from reshadow.camera import Camera
-    from reshadow.lights import Light
+    from reshadow.shadows.lights import Light
 
     cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50, width=width, height=height)
     o, d = cam.rays()
@@ -48,10 +48,10 @@ def scene(width, height):
 
 def run_size(size, repeat, engine):
     from reshadow.composite import zcomposite
-    from reshadow.filtering import filter_shadow_map
-    from reshadow.ray import get_backend
-    from reshadow.shadow import ShadowCaster, shadow_fraction
     from reshadow.shadows import apply_shadow
+    from reshadow.shadows.caster import ShadowCaster, shadow_fraction
+    from reshadow.shadows.filtering import filter_shadow_map
+    from reshadow.shadows.ray import get_backend
     from reshadow.surface import reconstruct
 
     w, h = SIZES[size]

@@ -40,7 +40,7 @@ def _reshadow(*args) -> None:
 def score(full, a, b, out, a2, b2):
     """(shadow IoU, soft-shadow MAE) of one frame, as accuracy_vs_time."""
     from reshadow.composite import zcomposite
-    from reshadow.lights import light_shares
+    from reshadow.shadows.lights import light_shares
 
     base, _ = zcomposite(a.rgba, a.z, b.rgba, b.z)
     tau = 0.5 * light_shares(full.lights).min()

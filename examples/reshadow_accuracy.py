@@ -86,8 +86,8 @@ def psnr(a, b):
 
 def evaluate(path, width, supersample):
     from reshadow.composite import zcomposite
-    from reshadow.lights import light_shares
     from reshadow.shadows import reshadow_pair
+    from reshadow.shadows.lights import light_shares
     from reshadow.testing.render import render
     from reshadow.testing.scene import load_scene
 

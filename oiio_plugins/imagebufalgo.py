@@ -259,7 +259,7 @@ def _header(spec, source: str):
     from types import SimpleNamespace
 
     from reshadow import io as rio
-    from reshadow.lights import LightError, lights_from_json
+    from reshadow.shadows.lights import LightError, lights_from_json
 
     attrs = rio._attr_dict(spec)
     head = rio._header_json(attrs)
@@ -335,7 +335,7 @@ class ZcompositeStrips:
     def __init__(self, a, b, spec_a, spec_b, *, filter="auto", epsilon=None,
                  supersample=None, names=("A", "B"), rows=None):  # fmt: skip
         from reshadow.composite import _settings
-        from reshadow.lights import lights_to_json
+        from reshadow.shadows.lights import lights_to_json
 
         if filter not in ("auto", "none"):
             raise ValueError(f"`filter` must be 'auto' or 'none', got {filter!r}")
@@ -616,7 +616,7 @@ def load_zcomposite() -> None:
     """
     import reshadow.composite  # noqa: F401
     import reshadow.io  # noqa: F401
-    import reshadow.lights  # noqa: F401
+    import reshadow.shadows.lights  # noqa: F401
 
 
 def zcomposite_bufs(

@@ -120,7 +120,7 @@ BACK_MOVE_REL = 1e-9
 
 #: A light whose direction makes a cosine below this with the receiver's
 #: normal lies in the receiver's plane as far as the ray offset can tell
-#: (reshadow.shadow): the origin is then pushed to the normal's side (the
+#: (reshadow.shadows.caster): the origin is then pushed to the normal's side (the
 #: side the camera sees) instead of by the sign of rounding noise. Grid
 #: normals from float32 depth wobble by ~1e-5 rad; 1e-4 (0.006 degrees) is
 #: ten times that, and a light that close to the plane lights it by a
@@ -128,14 +128,14 @@ BACK_MOVE_REL = 1e-9
 GRAZING_SIDE_COS = 1e-4
 
 #: Sideways move of a ray cast a second time because Embree let it through a
-#: shared vertex (reshadow.ray), as a fraction of the shadow-ray origin
+#: shared vertex (reshadow.shadows.ray), as a fraction of the shadow-ray origin
 #: offset (RAY_OFFSET_REL * |o| + RAY_OFFSET_ABS) at the ray's origin. An
 #: eighth keeps a ray that left a surface off it whichever way it moves, and
 #: is still 8 float32 ULPs of |o|, past the rounding that opens the gap (a
 #: 1080p flat fan: none of 2 M rays aimed at its vertices gets through).
 WATERTIGHT_SHIFT_FRACTION = 0.125
 
-#: Receivers shaded at every n-th pixel (reshadow.shadow_methods.raycast,
+#: Receivers shaded at every n-th pixel (reshadow.shadows.backends.raycast,
 #: ``receiver_density``): a pixel takes the mix of the samples around it
 #: only where each lies on its surface, its depth within this fraction of
 #: the pixel's own per pixel of separation. A ground plane seen at 10

@@ -34,7 +34,7 @@ from ._constants import MAX_PIXELS_DEFAULT
 from ._log import debug
 from .camera import Camera
 from .errors import DepthImageError, LightError, NegativeDepthError, OIIOError
-from .lights import Light, lights_from_json, lights_to_json
+from .shadows.lights import Light, lights_from_json, lights_to_json
 
 __all__ = [
     "DepthImage",

@@ -211,7 +211,7 @@ class Job:
 
     def camera_lights(self, layers: list[LayerInput]) -> list:
         """Camera-space lights: the files' (unless replaced) and the job's."""
-        from .lights import union_lights
+        from .shadows.lights import union_lights
 
         groups = []
         if self.lights_mode == "add":
@@ -320,7 +320,7 @@ def load_job(job, *, base_dir=None) -> Job:
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise JobError(f"{name}: two layers are named {dup[0]!r}")
-    from .lights import Light, LightError
+    from .shadows.lights import Light, LightError
 
     try:
         lights = [

@@ -342,7 +342,7 @@ def can_shadow(caster_box, receiver_box, light) -> bool:
     Examples
     --------
     >>> import numpy as np
-    >>> from reshadow.lights import Light
+    >>> from reshadow.shadows.lights import Light
     >>> up = Light("point", position=(0.0, 10.0, 0.0))
     >>> floor = np.array([[-1, 0, -1], [1, 0, 1]], float)
     >>> can_shadow(np.array([[-.5, 2, -.5], [.5, 3, .5]]), floor, up)
@@ -547,7 +547,7 @@ def build_plan(
     # Lights and the shadow stage
     if shadows is not None:
         if lights is None:
-            from .lights import union_lights
+            from .shadows.lights import union_lights
 
             groups = [
                 lay.image.camera_lights()

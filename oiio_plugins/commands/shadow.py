@@ -76,7 +76,7 @@ def _json_lights(op, name: str, camera):
     """Lights of modifier `name` in camera space; None when not given."""
     import json
 
-    from reshadow.lights import lights_from_json
+    from reshadow.shadows.lights import lights_from_json
 
     try:
         data = op.options.value(name)
@@ -104,7 +104,7 @@ def _lights(op, images):
     replaced = _json_lights(op, "lights", cam)
     if replaced is None and not added:
         return None, None, []
-    from reshadow.lights import union_lights
+    from reshadow.shadows.lights import union_lights
 
     if replaced is None:
         base = union_lights(*(im.camera_lights() for im in images))
@@ -117,7 +117,7 @@ def _with_lights(image, replaced, added):
     """`image` with the lights that lit it, in its own world space."""
     import numpy as np
 
-    from reshadow.lights import union_lights
+    from reshadow.shadows.lights import union_lights
 
     if replaced is None and not added:
         return image
@@ -210,8 +210,8 @@ def _reshadow(op, a_img, b_img):
 def _shadowmap(op, recv_img, cast_img):
     import numpy as np
 
-    from reshadow.lights import light_shares
     from reshadow.shadows.engine import cast_shadow_maps
+    from reshadow.shadows.lights import light_shares
 
     recv, caster = recv_img.depth(), cast_img.depth()
     _require_view(recv, caster)

@@ -1,8 +1,16 @@
-"""Reshadowing: settings, the engine, and applying shadows to colour.
+"""Reshadowing: lights, shadow casting, filtering and applying shadows.
 
 * :mod:`.knobs`: every knob declared once as data (:data:`KNOBS`) and the
   presets (:data:`PRESETS`), importable without numpy;
 * :mod:`.settings`: :class:`ShadowSettings` and :func:`resolve`;
+* :mod:`.lights`: :class:`Light`, the lights of the contract's
+  ``reshadow:lights`` and their shares of the light;
+* :mod:`.caster`: :class:`ShadowCaster` and :func:`shadow_fraction`, exact
+  shadow rays against a reconstruction;
+* :mod:`.backends`: the shadow backends behind one interface (raycast,
+  shadowmap, screenspace);
+* :mod:`.ray`: the Embree ray-casting layer under them;
+* :mod:`.filtering`: :func:`filter_shadow_map`, smoothing blocked fractions;
 * :mod:`.engine`: prepare, build the caster, blocked fractions, filter,
   apply: :func:`reshadow_pair` and :func:`cast_shadow_maps`;
 * :mod:`.apply`: :func:`apply_shadow`, the thesis' darkening (5.3) and its
@@ -17,6 +25,12 @@ import importlib
 
 _WHERE = {
     "DOUBLE_MODES": "apply",
+    "Light": "lights",
+    "lights_from_json": "lights",
+    "lights_to_json": "lights",
+    "ShadowCaster": "caster",
+    "shadow_fraction": "caster",
+    "filter_shadow_map": "filtering",
     "apply_shadow": "apply",
     "cast_shadow_maps": "engine",
     "reshadow_pair": "engine",

@@ -9,7 +9,7 @@ D is the fraction of the intensity *kept*. Its default halves the colour
 evaluates the thesis' formula exactly: ``c' = (1 - strength (1 - S)) c``.
 
 Several lights: each light's map removes only that light's share of the
-colour (:func:`reshadow.lights.light_shares`),
+colour (:func:`reshadow.shadows.lights.light_shares`),
 ``c' = (1 - strength * sum_l share_l (1 - S_l)) c``.
 
 Double shadowing (thesis 5.4), two remedies:
@@ -147,7 +147,7 @@ def apply_shadow(
 
 def _apply_compiled(img, maps, wts, shadow, strength, double):
     """apply_shadow's numpy arithmetic in one compiled pass per pixel."""
-    from .._shade_kernels import darken
+    from ._shade_kernels import darken
 
     h, w = img.shape[:2]
     if shadow is None:

@@ -172,7 +172,7 @@ def downsample_depth(depth, camera, factor: int, *, labels=None):
     z = np.asarray(depth, np.float32)
     if f == 1:
         return z, camera, labels
-    from ..shadow_methods._kernels import block_depth
+    from .backends._kernels import block_depth
 
     h, w = z.shape
     hh, ww = -(-h // f), -(-w // f)
@@ -262,14 +262,14 @@ def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
     -------
     Caster
     """
-    from ..shadow_methods import METHODS
+    from .backends import METHODS
 
     cam0 = image.require_camera("casting shadows")
     z, cam, lab = downsample_depth(
         geometry_depth(image), cam0, settings.density, labels=labels
     )
     if METHODS[settings.method].CASTER == "depth":
-        from ..shadow_methods.screenspace import DepthCaster
+        from .backends.screenspace import DepthCaster
 
         return Caster(
             image.name, settings.method, DepthCaster(z, cam), not np.isfinite(z).any()
@@ -287,7 +287,7 @@ def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
         mesh = _decimate(mesh, settings.decimate)
     obj = mesh
     if settings.method == "raycast":
-        from ..shadow import ShadowCaster
+        from .caster import ShadowCaster
 
         obj = ShadowCaster(mesh, engine=settings.engine)
     return Caster(image.name, settings.method, obj, mesh.is_empty)
@@ -339,7 +339,7 @@ def _ray_knobs(receiver, z, settings) -> dict:
 
     pts = receiver.camera.points(z)
     if settings.double == "selfmap":
-        from ..shadow import grid_normals
+        from .caster import grid_normals
 
         off = _footprint(pts)
         if receiver.zstep:
@@ -376,7 +376,7 @@ def blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSettings
         Camera space.
     settings : ShadowSettings
     """
-    from ..shadow_methods import METHODS
+    from .backends import METHODS
 
     backend = METHODS[settings.method]
     cam = receiver.camera
@@ -404,7 +404,7 @@ def blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSettings
     n = settings.supersample
     centre = cam.points(z)
     if n > 1:
-        from ..shadow import grid_normals
+        from .caster import grid_normals
 
         nrm = grid_normals(centre)
     acc = None
@@ -430,7 +430,7 @@ def _jittered(camera, z, centre, nrm, off):
     # One compiled pass per point; the sub-sample at the pixel's depth from
     # the same rays
     from .._camera_kernels import points
-    from ..shadow_methods._kernels import jitter_points
+    from .backends._kernels import jitter_points
 
     o, d = camera.rays(offsets=tuple(off))
     o, d, centre, nrm = (np.ascontiguousarray(x, np.float64).reshape(-1, 3)
@@ -449,7 +449,7 @@ def _jittered(camera, z, centre, nrm, off):
 
 def shadow_maps(fractions, settings: ShadowSettings, depth) -> np.ndarray:
     """Filtered shadow maps (L, M, N) float32, 1 lit: each ``1 - fraction``."""
-    from ..filtering import filter_shadow_map
+    from .filtering import filter_shadow_map
 
     return np.stack(
         [
@@ -480,8 +480,8 @@ def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None):
     DepthImage
         A copy with darkened colour and the updated ``shadow`` channel.
     """
-    from ..lights import light_shares
     from .apply import apply_shadow
+    from .lights import light_shares
 
     self_map = None if own is None else 1.0 - np.nan_to_num(own, nan=0.0)
     rgba, shadow = apply_shadow(
@@ -502,7 +502,7 @@ def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None):
 def _view_and_lights(x, y, lights, what):
     """The two images' cameras (one view) and the lights: given, or both's."""
     from ..camera import require_same_view
-    from ..lights import union_lights
+    from .lights import union_lights
 
     cx = x.require_camera(what)
     cy = y.require_camera(what)
@@ -655,7 +655,7 @@ def cast_shadow_maps(
     >>> import numpy as np
     >>> from reshadow.camera import Camera
     >>> from reshadow.io import DepthImage
-    >>> from reshadow.lights import Light
+    >>> from reshadow.shadows.lights import Light
     >>> cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=4, height=3)
     >>> wall = DepthImage(None, np.full((3, 4), 5.0), cam)
     >>> nothing = DepthImage(None, np.full((3, 4), np.inf), cam)

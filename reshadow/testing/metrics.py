@@ -45,7 +45,7 @@ def new_shadow_masks(full, layers, composite_rgba, plain_rgba, *, strength=0.5):
     strength : float
         The darkening a full shadow applies (reshadow's ``strength``).
     """
-    from ..lights import light_shares
+    from ..shadows.lights import light_shares
 
     shares = light_shares(full.lights) if full.lights else np.ones(1)
     # Half a shadow of the weakest light: the threshold on both sides

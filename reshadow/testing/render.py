@@ -9,7 +9,7 @@ truth they should match.
 
 Geometry. Spheres, planes, quads and boxes are intersected analytically in
 float64, so rendered depth is exact to float32 rounding; triangle meshes go
-through the Embree backend (:func:`reshadow.ray.get_backend`). Surfaces are
+through the Embree backend (:func:`reshadow.shadows.ray.get_backend`). Surfaces are
 two-sided: the shading normal faces the viewer.
 
 Shading. ``'lambert'``: ``albedo * (ambient + sum_l lit_l * color_l *
@@ -20,14 +20,14 @@ irradiance it gives a surface facing it). ``'flat'``: each light adds
 keeps only its ambient term; with ``ambient`` equal to a light's
 ``color * intensity`` a shadow halves the colour, which is the thesis'
 default reshadowing (section 5.3). Area lights (sphere, rect) are sampled at
-``samples`` points (:meth:`reshadow.lights.Light.sample_points`), each
+``samples`` points (:meth:`reshadow.shadows.lights.Light.sample_points`), each
 carrying an equal part of the light, which gives soft shadows.
 
 Shadow channel. A light sample is *blocked* at a surface point when a
 rendered object lies between them, or (``'lambert'``) when the surface faces
 away from it (attached shadow: the thesis' "shadow" is the light a pixel does
 not get). ``shadow`` = the light-power-weighted fraction of blocked samples
-(:func:`reshadow.lights.light_shares`), averaged over the pixel's covered
+(:func:`reshadow.shadows.lights.light_shares`), averaged over the pixel's covered
 sub-samples: 0 fully lit, 1 fully shadowed.
 """
 
@@ -41,7 +41,7 @@ from .._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL
 from .._instrument import count
 from .._validation import validate_method
 from ..camera import subsample_offsets
-from ..lights import light_shares
+from ..shadows.lights import light_shares
 from .scene import Scene, load_scene
 
 __all__ = ["render", "render_layers", "DEPTH_RULES"]
@@ -178,7 +178,7 @@ class _Tracer:
                 nv += len(g["vertices"])
         self.bvh = None
         if mesh_v:
-            from ..ray import get_backend
+            from ..shadows.ray import get_backend
 
             v = np.concatenate(mesh_v)
             f = np.concatenate(mesh_f)
@@ -419,7 +419,7 @@ def render(
     frame : int, optional
         Animation frame (:meth:`Scene.at_frame`); if None, the scene as given.
     engine : str
-        Ray backend for triangle meshes (:func:`reshadow.ray.get_backend`).
+        Ray backend for triangle meshes (:func:`reshadow.shadows.ray.get_backend`).
     zback : bool
         Also write the contract's ``Zback`` channel: the depth where the ray
         of the sub-sample that gives the pixel's depth leaves the object it

@@ -77,7 +77,7 @@ from typing import Any
 import numpy as np
 
 from ..camera import Camera
-from ..lights import Light, LightError
+from ..shadows.lights import Light, LightError
 
 __all__ = [
     "DEFAULT_SCENE",

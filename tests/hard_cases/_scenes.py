@@ -6,7 +6,7 @@ import numpy as np
 
 from reshadow.camera import Camera
 from reshadow.io import DepthImage
-from reshadow.lights import Light
+from reshadow.shadows.lights import Light
 
 
 def ground_depth(camera: Camera, height: float = 0.0) -> np.ndarray:

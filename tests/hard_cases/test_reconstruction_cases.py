@@ -19,8 +19,8 @@ from reshadow.io import (
     read_depth_image,
     write_depth_image,
 )
-from reshadow.shadow import shadow_fraction
 from reshadow.shadows import reshadow_pair
+from reshadow.shadows.caster import shadow_fraction
 from reshadow.surface import reconstruct
 
 pytest.importorskip("embreex")

@@ -12,8 +12,8 @@ import pytest
 from _scenes import ground_depth, layer, point_light, square_depth
 
 from reshadow.camera import Camera
-from reshadow.shadow import shadow_fraction
 from reshadow.shadows import reshadow_pair
+from reshadow.shadows.caster import shadow_fraction
 from reshadow.surface import reconstruct
 
 pytest.importorskip("embreex")
@@ -94,7 +94,7 @@ def test_shadow_boundary_moves_continuously():
 @pytest.mark.parametrize("offset", [0.0, 1e5])
 def test_rays_through_grid_vertices_and_edges_find_the_caster(offset):
     """Rays aimed exactly at the interior vertices and edges of the grid mesh."""
-    from reshadow.lights import Light
+    from reshadow.shadows.lights import Light
 
     cam = Camera.look_at(
         (offset, 4.0, offset + 3.0),

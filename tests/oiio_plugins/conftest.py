@@ -8,7 +8,7 @@ import pytest
 from _helpers import solid
 
 from reshadow.io import DepthImage, atomic_write, to_imagebuf, write_depth_image
-from reshadow.lights import Light
+from reshadow.shadows.lights import Light
 
 
 @pytest.fixture

@@ -11,7 +11,7 @@ import pytest
 from oiio_plugins.cli import main
 from reshadow.camera import Camera
 from reshadow.io import DepthImage, read_depth_image, write_depth_image
-from reshadow.lights import Light, light_shares
+from reshadow.shadows.lights import Light, light_shares
 
 pytest.importorskip("embreex")
 

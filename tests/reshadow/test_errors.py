@@ -4,7 +4,7 @@ import pickle
 
 import pytest
 
-from reshadow import camera, io, lights
+from reshadow import camera, io
 from reshadow.errors import (
     DepthImageError,
     LightError,
@@ -13,6 +13,7 @@ from reshadow.errors import (
     ReshadowError,
     ViewMismatchError,
 )
+from reshadow.shadows import lights
 
 
 @pytest.mark.parametrize(

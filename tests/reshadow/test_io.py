@@ -23,7 +23,7 @@ from reshadow.io import (
     write_depth_image,
     write_preview_png,
 )
-from reshadow.lights import Light
+from reshadow.shadows.lights import Light
 
 
 @pytest.fixture

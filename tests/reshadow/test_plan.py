@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from reshadow._instrument import counting
-from reshadow.lights import Light
 from reshadow.plan import (
     LayerInput,
     build_plan,
@@ -18,6 +17,7 @@ from reshadow.plan import (
     receiver_bounds,
 )
 from reshadow.shadows.engine import has_depth_jumps
+from reshadow.shadows.lights import Light
 from reshadow.testing.render import render
 from reshadow.testing.scene import load_scene
 

@@ -202,7 +202,7 @@ def test_mirror_closes_ball_not_background():
     assert closed.bounds[1, 2] > front.bounds[1, 2] + 1.0
     # Closed: every ray from the ball's centre meets the surface
     pytest.importorskip("embreex")
-    from reshadow.shadow import ShadowCaster
+    from reshadow.shadows.caster import ShadowCaster
 
     d = np.random.RandomState(5).normal(size=(500, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
@@ -257,7 +257,7 @@ def box_depths(c, centre=(0.0, 0.0, 6.0), half=(1.0, 0.7, 0.8), angles=(30, 35))
 def far_depth(mesh, c):
     """Planar depth of the farthest surface of `mesh` on each pixel ray."""
     pytest.importorskip("embreex")
-    from reshadow.ray import get_backend
+    from reshadow.shadows.ray import get_backend
 
     s = get_backend("auto").build(mesh.vertices, mesh.faces)
     o, d = c.rays()

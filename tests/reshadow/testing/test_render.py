@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from _tolerances import atol, rtol
 
-from reshadow.lights import light_shares
+from reshadow.shadows.lights import light_shares
 from reshadow.testing.render import render, render_layers
 from reshadow.testing.scene import EXAMPLE_SCENES, load_scene
 

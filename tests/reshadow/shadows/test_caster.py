@@ -1,4 +1,4 @@
-"""Tests of reshadow.shadow: shadow rays against a reconstructed caster."""
+"""Tests of reshadow.shadows.caster: shadow rays against a reconstructed caster."""
 
 from __future__ import annotations
 
@@ -7,8 +7,13 @@ import pytest
 
 from reshadow import _instrument
 from reshadow.camera import Camera
-from reshadow.lights import Light
-from reshadow.shadow import ShadowCaster, grid_normals, shadow_fraction, shadow_map
+from reshadow.shadows.caster import (
+    ShadowCaster,
+    grid_normals,
+    shadow_fraction,
+    shadow_map,
+)
+from reshadow.shadows.lights import Light
 from reshadow.surface import Mesh, reconstruct
 
 pytest.importorskip("embreex")

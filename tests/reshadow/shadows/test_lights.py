@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from reshadow.camera import look_at_matrix
-from reshadow.lights import (
+from reshadow.shadows.lights import (
     Light,
     LightError,
     light_shares,

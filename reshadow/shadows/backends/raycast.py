@@ -1,7 +1,7 @@
 """Exact shadows: rays against the caster's reconstruction (Embree).
 
-The reference backend, :func:`reshadow.shadow.shadow_fraction` behind the
-shared interface of :mod:`reshadow.shadow_methods`: one shadow ray per
+The reference backend, :func:`reshadow.shadows.caster.shadow_fraction` behind the
+shared interface of :mod:`reshadow.shadows.backends`: one shadow ray per
 receiver point and light sample, tested against the BVH of the caster's
 mesh. Its only approximations are the reconstruction's own.
 """
@@ -12,8 +12,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .._instrument import count
-from .._validation import check_depth, validate_method
+from ..._instrument import count
+from ..._validation import check_depth, validate_method
 from ..lights import Light
 
 __all__ = ["fraction", "fraction_of_depth", "CASTER"]
@@ -41,7 +41,7 @@ def fraction(
     points : ndarray of shape (M, N, 3)
         Receiver points in the shared camera space; NaN where no depth.
     caster : Mesh or ShadowCaster
-        The caster's reconstruction; a :class:`reshadow.shadow.ShadowCaster`
+        The caster's reconstruction; a :class:`reshadow.shadows.caster.ShadowCaster`
         reuses its BVH across calls.
     lights : sequence of Light
         Lights in the same camera space.
@@ -50,7 +50,7 @@ def fraction(
     per_light : bool, optional
         Return (L, M, N) instead of the share-weighted sum.
     engine, offset, normals
-        As :func:`reshadow.shadow.shadow_fraction`.
+        As :func:`reshadow.shadows.caster.shadow_fraction`.
     receiver_density : int, optional
         n > 1: rays from every n-th pixel of each row and column of the
         grid (and the last) only, and from the pixels between where the
@@ -76,7 +76,7 @@ def fraction(
             int(receiver_density), samples=samples, per_light=per_light,
             engine=engine,
         )  # fmt: skip
-    from ..shadow import shadow_fraction
+    from ..caster import shadow_fraction
 
     out = shadow_fraction(
         points, caster, lights, samples=samples, per_light=per_light,
@@ -128,7 +128,7 @@ class _PointGrid:
 
     def normals_at(self, rows, cols):
         if isinstance(self._nrm, str):
-            from ..surface._kernels import grid_normals_at
+            from ...surface._kernels import grid_normals_at
 
             out = np.empty((rows.size, 3))
             grid_normals_at(self._p, rows, cols, out)  # the full grid's normals
@@ -152,14 +152,14 @@ class _DepthGrid:
         self._planar = camera.depth == "planar"
 
     def points_at(self, rows, cols):
-        from .._camera_kernels import points_at
+        from ..._camera_kernels import points_at
 
         out = np.empty((rows.size, 3))
         points_at(self.depth, self._o, self._d, self._planar, rows, cols, out)
         return out
 
     def normals_at(self, rows, cols):
-        from ..surface._kernels import grid_normals_of_depth
+        from ...surface._kernels import grid_normals_of_depth
 
         out = np.empty((rows.size, 3))
         grid_normals_of_depth(
@@ -217,9 +217,9 @@ def fraction_of_depth(
 
 def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine):
     """:func:`fraction` from every `step`-th receiver and the edges between."""
-    from .._constants import RECEIVER_DEPTH_REL, RECEIVER_SPREAD
+    from ..._constants import RECEIVER_DEPTH_REL, RECEIVER_SPREAD
+    from ..caster import ShadowCaster, shadow_fraction
     from ..lights import light_shares
-    from ..shadow import ShadowCaster, shadow_fraction
     from ._kernels import upsample_fraction
 
     lights = list(lights)

@@ -18,8 +18,8 @@ BACKENDS = {
     # Embree 4 through ctypes + numba: zero-copy geometry, compiled ray loop
     # (build ~3x and queries ~2x faster than embreex at 1080p: see
     # examples/bench_reshadow.py); needs embreex for the library itself
-    "embree_direct": ("reshadow.ray._embree_direct", "numba"),
-    "embree": ("reshadow.ray._embree", "embreex"),
+    "embree_direct": ("reshadow.shadows.ray._embree_direct", "numba"),
+    "embree": ("reshadow.shadows.ray._embree", "embreex"),
 }
 
 

@@ -14,10 +14,10 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from reshadow.camera import Camera, ViewMismatchError
-from reshadow.lights import Light, union_lights
 from reshadow.shadows import apply_shadow, reshadow_pair
+from reshadow.shadows.lights import Light, union_lights
 
-SCENES = Path(__file__).resolve().parents[2] / "examples" / "scenes"
+SCENES = Path(__file__).resolve().parents[3] / "examples" / "scenes"
 
 
 def img(value=0.8, shape=(4, 5)):
@@ -237,7 +237,7 @@ def composite(a, b):
 
 def shadow_iou(scene_file, *, back="mirror", width=160):
     render = pytest.importorskip("reshadow.testing.render")
-    from reshadow.lights import light_shares
+    from reshadow.shadows.lights import light_shares
 
     path = SCENES / scene_file
     if not path.exists():

@@ -1,4 +1,4 @@
-"""Tests of reshadow.shadow_methods (the three backends) and of the engine's
+"""Tests of reshadow.shadows.backends (the three backends) and of the engine's
 caster building and receiver sampling that feed them."""
 
 from __future__ import annotations
@@ -8,11 +8,11 @@ import pytest
 
 from reshadow.camera import Camera
 from reshadow.io import DepthImage
-from reshadow.lights import Light
-from reshadow.shadow_methods import METHODS, fraction, get_method
-from reshadow.shadow_methods.screenspace import DepthCaster
 from reshadow.shadows import engine
+from reshadow.shadows.backends import METHODS, fraction, get_method
+from reshadow.shadows.backends.screenspace import DepthCaster
 from reshadow.shadows.engine import downsample_depth
+from reshadow.shadows.lights import Light
 from reshadow.shadows.settings import resolve
 from reshadow.surface import Mesh, reconstruct
 
@@ -92,7 +92,7 @@ def test_registry_names_the_three_backends():
 
 
 def test_raycast_is_shadow_fraction(square_scene):
-    from reshadow.shadow import shadow_fraction
+    from reshadow.shadows.caster import shadow_fraction
 
     cam, zr, zc, light = square_scene
     mesh = reconstruct(zc, cam)
@@ -394,7 +394,7 @@ def test_fraction_of_depth_matches_the_point_grid(step):
 
 
 def test_normals_of_depth_are_the_grid_normals():
-    from reshadow.shadow import grid_normals
+    from reshadow.shadows.caster import grid_normals
     from reshadow.surface._kernels import grid_normals_of_depth
 
     cam, zr, zc = _two_spheres_scene(37, 29)
@@ -497,7 +497,7 @@ def test_other_methods_shadow_the_plane(pair, method):
 def test_jitter_lands_on_the_tangent_plane():
     # Receiver sub-samples on each pixel's tangent plane, checked against
     # the plane itself and a direct numpy evaluation of the same rule
-    from reshadow.shadow import grid_normals
+    from reshadow.shadows.caster import grid_normals
 
     w, h = 320, 240
     cam = Camera.look_at((0, 3, 8), (0, 0, 0), fov=45, width=w, height=h)

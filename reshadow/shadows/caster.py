@@ -27,9 +27,9 @@ from typing import Literal
 
 import numpy as np
 
-from ._constants import GRAZING_SIDE_COS, RAY_OFFSET_ABS, RAY_OFFSET_REL
-from ._instrument import count
-from ._validation import validate_method
+from .._constants import GRAZING_SIDE_COS, RAY_OFFSET_ABS, RAY_OFFSET_REL
+from .._instrument import count
+from .._validation import validate_method
 from .lights import Light, light_shares
 
 __all__ = ["ShadowCaster", "shadow_fraction", "shadow_map", "grid_normals"]
@@ -48,7 +48,7 @@ class ShadowCaster:
     mesh : Mesh
         The caster's surface in camera space (:func:`reshadow.surface.reconstruct`).
     engine : {'auto', 'embree_direct', 'embree'}, optional
-        Ray backend (:func:`reshadow.ray.get_backend`).
+        Ray backend (:func:`reshadow.shadows.ray.get_backend`).
     """
 
     def __init__(self, mesh, *, engine: str = "auto"):
@@ -92,7 +92,7 @@ def grid_normals(points) -> np.ndarray:
     One-sided differences where a neighbour has no point; NaN where neither
     side has one. Oriented towards the camera (negative z component).
     """
-    from .surface._kernels import grid_normals as kernel
+    from ..surface._kernels import grid_normals as kernel
 
     p = np.ascontiguousarray(points, np.float64)
     if p.ndim != 3 or p.shape[-1] != 3:
@@ -158,7 +158,7 @@ def shadow_fraction(
         None offsets along the ray.
     per_light : bool, optional
         Return one map per light, shape (L, M, N), instead of their sum
-        weighted by :func:`reshadow.lights.light_shares`.
+        weighted by :func:`reshadow.shadows.lights.light_shares`.
     engine : {'auto', 'embree_direct', 'embree'}, optional
         Ray backend.
 
@@ -178,7 +178,7 @@ def shadow_fraction(
     --------
     >>> import numpy as np
     >>> from reshadow.surface import Mesh
-    >>> from reshadow.lights import Light
+    >>> from reshadow.shadows.lights import Light
     >>> plane = np.zeros((4, 4, 3)); plane[..., 2] = 5.0
     >>> light = Light("point", position=(0.0, 5.0, 0.0))
     >>> float(shadow_fraction(plane, Mesh.empty(), [light]).max())
@@ -193,7 +193,7 @@ def shadow_fraction(
     shape = pts.shape[:-1]
     flat = pts.reshape(-1, 3)
     # Points with depth, in one compiled pass (the rays below load numba)
-    from .surface._kernels import finite_rows
+    from ..surface._kernels import finite_rows
 
     good = np.empty(flat.shape[0], bool)
     finite_rows(np.ascontiguousarray(flat), good)
@@ -242,7 +242,7 @@ def shadow_fraction(
 
 def _blocked(caster, p, targets, direction, nrm, off) -> np.ndarray:
     """Blocked fraction for points p (n, 3) from one light's samples."""
-    from .surface._kernels import shadow_rays
+    from ..surface._kernels import shadow_rays
 
     n = len(p)
     p = np.ascontiguousarray(p, np.float64)

@@ -11,7 +11,7 @@ receiver's depth image, making only the points it needs
 (the engine prefers it).
 
 * ``raycast``: exact rays against the reconstruction (Embree), the default
-  (:mod:`.raycast`, wrapping :func:`reshadow.shadow.shadow_fraction`);
+  (:mod:`.raycast`, wrapping :func:`reshadow.shadows.caster.shadow_fraction`);
 * ``shadowmap``: a light-space depth map of the reconstruction (Williams
   1978), knobs ``resolution``, ``bias``, ``pcf`` (:mod:`.shadowmap`);
 * ``screenspace``: contact shadows marched through the caster's depth
@@ -33,9 +33,9 @@ __all__ = [
 ]
 
 _MODULES = {
-    "raycast": "reshadow.shadow_methods.raycast",
-    "shadowmap": "reshadow.shadow_methods.shadowmap",
-    "screenspace": "reshadow.shadow_methods.screenspace",
+    "raycast": "reshadow.shadows.backends.raycast",
+    "shadowmap": "reshadow.shadows.backends.shadowmap",
+    "screenspace": "reshadow.shadows.backends.screenspace",
 }
 
 
@@ -68,7 +68,7 @@ METHODS = _Registry()
 
 def get_method(name: str):
     """The backend module called `name` (ValueError naming the choices)."""
-    from .._validation import validate_method
+    from ..._validation import validate_method
 
     return METHODS[validate_method(name, tuple(_MODULES), "method")]
 

@@ -1,7 +1,7 @@
 """Shadow maps (Williams 1978): the caster's depth as seen from each light.
 
 The caster's reconstruction is rasterized into a depth map from the light
-(:func:`reshadow.shadow_methods._kernels.raster_depth`, a compiled z-buffer
+(:func:`reshadow.shadows.backends._kernels.raster_depth`, a compiled z-buffer
 rasterizer), and a receiver point is shadowed where the map holds a surface
 nearer to the light than the point itself. Cost is one rasterization per
 light sample plus one lookup per receiver point and sample, independent of
@@ -49,7 +49,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .._instrument import count
+from ..._instrument import count
 from ..lights import Light, light_shares
 
 __all__ = ["fraction", "light_views", "render_map", "CASTER"]
@@ -302,8 +302,8 @@ def fraction(
         If `points` is not of shape (M, N, 3), `samples` < 1,
         `resolution` < 2, `bias` < 0 or `pcf` < 0.
     """
-    from ..shadow import grid_normals
-    from ..surface import Mesh
+    from ...surface import Mesh
+    from ..caster import grid_normals
 
     pts = _check(points, samples)
     if not isinstance(caster, Mesh):

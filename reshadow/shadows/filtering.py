@@ -31,7 +31,7 @@ from typing import Literal
 
 import numpy as np
 
-from ._validation import validate_method
+from .._validation import validate_method
 
 __all__ = ["filter_shadow_map", "FILTERS"]
 

@@ -1,4 +1,4 @@
-"""Tests of reshadow.filtering: the thesis' box and weighted filters."""
+"""Tests of reshadow.shadows.filtering: the thesis' box and weighted filters."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from _tolerances import atol
 
-from reshadow.filtering import FILTERS, filter_shadow_map
+from reshadow.shadows.filtering import FILTERS, filter_shadow_map
 
 
 def with_black(n, size=3):

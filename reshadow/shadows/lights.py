@@ -13,7 +13,7 @@ from typing import Literal
 
 import numpy as np
 
-from .errors import LightError
+from ..errors import LightError
 
 __all__ = [
     "Light",

@@ -4,12 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._constants import (
-    RAY_OFFSET_ABS,
-    RAY_OFFSET_REL,
-    WATERTIGHT_SHIFT_FRACTION,
-)
-from .._instrument import count
+from ..._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL, WATERTIGHT_SHIFT_FRACTION
+from ..._instrument import count
 
 __all__ = ["build", "EmbreeRayScene"]
 
@@ -44,7 +40,7 @@ class EmbreeRayScene:
         """True where the segment origin + t * direction, 0 < t < tmax, hits.
 
         `watertight`: rays that miss but cross the mesh's box are cast once
-        more, moved sideways (:mod:`reshadow.ray._embree_direct` says why).
+        more, moved sideways (:mod:`reshadow.shadows.ray._embree_direct` says why).
         """
         origins = np.asarray(origins, np.float32).reshape(-1, 3)
         directions = np.asarray(directions, np.float32).reshape(-1, 3)

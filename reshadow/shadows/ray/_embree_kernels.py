@@ -1,4 +1,4 @@
-"""Compiled Embree ray loops for :mod:`reshadow.ray._embree_direct` (numba).
+"""Compiled Embree ray loops for :mod:`reshadow.shadows.ray._embree_direct` (numba).
 
 The Embree entry points are bound by symbol name (``ExternalFunction``) once
 the library is loaded into the process, so the compiled loops can be cached

@@ -1,11 +1,11 @@
-"""Tests of the ray backends (reshadow.ray): same answers, no cracks."""
+"""Tests of the ray backends (reshadow.shadows.ray): same answers, no cracks."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from reshadow.ray import BACKENDS, available_backends, get_backend
+from reshadow.shadows.ray import BACKENDS, available_backends, get_backend
 
 ENGINES = [e for e in BACKENDS if e in available_backends()]
 
@@ -68,7 +68,7 @@ def test_no_cracks_at_shared_edges_and_vertices(engine):
 
 @pytest.mark.parametrize("engine", ENGINES)
 def test_no_cracks_far_from_origin(engine):
-    from reshadow.shadow import ShadowCaster
+    from reshadow.shadows.caster import ShadowCaster
     from reshadow.surface import Mesh
 
     v, f = grid_mesh(shift=1e5)
@@ -106,7 +106,7 @@ def test_no_gaps_at_shared_vertices_of_a_flat_fan(engine, offset):
     # lets some of them through the four-triangle fans (76 of 2852 at the
     # middle vertices here); the retry closes every gap
     from reshadow.camera import Camera
-    from reshadow.shadow import ShadowCaster
+    from reshadow.shadows.caster import ShadowCaster
     from reshadow.surface import reconstruct
 
     cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50, width=64, height=48)

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._instrument import count
+from ..._instrument import count
 from ..lights import Light
 from .shadowmap import _check, _combine
 
@@ -85,7 +85,7 @@ class DepthCaster:
 
     def planar(self) -> np.ndarray:
         """The caster's planar depth (camera-space z), float32, +inf: none."""
-        from .._validation import check_depth
+        from ..._validation import check_depth
 
         z = check_depth(self.depth, name="caster depth")
         pz = self.camera.points(z)[..., 2]

@@ -2,7 +2,7 @@
 
 The same Embree library that embreex ships, reached through ``ctypes`` for
 scene set-up and through numba-compiled loops for the queries. Compared with
-:mod:`reshadow.ray._embree` (embreex):
+:mod:`reshadow.shadows.ray._embree` (embreex):
 
 * the geometry is *shared* with numpy (``rtcSetSharedGeometryBuffer``), not
   copied vertex by vertex at Python speed (embreex's ``TriangleMesh`` spends
@@ -33,12 +33,8 @@ import threading
 
 import numpy as np
 
-from .._constants import (
-    RAY_OFFSET_ABS,
-    RAY_OFFSET_REL,
-    WATERTIGHT_SHIFT_FRACTION,
-)
-from .._instrument import count
+from ..._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL, WATERTIGHT_SHIFT_FRACTION
+from ..._instrument import count
 
 __all__ = ["build", "EmbreeDirectScene", "library_path"]
 
