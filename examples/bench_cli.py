@@ -41,7 +41,8 @@ from pathlib import Path
 import numpy as np
 
 from reshadow.camera import Camera
-from reshadow.io import DepthImage, write_depth_image
+from reshadow.image import DepthImage
+from reshadow.io import write_depth_image
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -87,7 +87,7 @@ def sphere_scene(camera, *, sphere=None, light=None):
 
 def photo_depth_from_ground_truth(left, gt, calib):
     """The photograph with its ground-truth depth (for comparisons)."""
-    from reshadow.io import DepthImage
+    from reshadow.image import DepthImage
     from reshadow.stereo import depth_from_disparity, srgb_to_linear
 
     z = depth_from_disparity(gt, calib)

@@ -1,7 +1,7 @@
 """What commands see when they run: stack images, the op, the run context.
 
 An :class:`Image` on the stack holds an OpenImageIO ``ImageBuf``, a
-:class:`reshadow.io.DepthImage`, or both, and converts on demand: a file name
+:class:`reshadow.image.DepthImage`, or both, and converts on demand: a file name
 pushes an image that is read only when a command needs its pixels, through
 ``reshadow.io.read_depth_image`` when the command wants a depth image and as
 an ``ImageBuf`` for plain oiiotool-style ops.
@@ -35,7 +35,7 @@ def oiio():
 
 def check_buf(buf, what: str):
     """Return `buf`, or raise OIIOError with OIIO's message if it has an error."""
-    from reshadow.io import OIIOError
+    from reshadow.errors import OIIOError
 
     if buf is None:
         raise OIIOError(f"{what}: no result")
@@ -106,7 +106,7 @@ class Image:
         if problem is not None:
             # imported here: reshadow.io loads numpy, which a valid file's
             # header does not need (start_read overlaps it with the pixels)
-            from reshadow.io import DepthImageError
+            from reshadow.errors import DepthImageError
 
             raise DepthImageError(f"{path}: {problem}")
         img = cls(path=path, **kw)
@@ -123,7 +123,7 @@ class Image:
             o = oiio()
             buf = o.ImageBuf(self.path)
             if not buf.init_spec(self.path, 0, 0) or buf.has_error:
-                from reshadow.io import OIIOError
+                from reshadow.errors import OIIOError
 
                 msg = buf.geterror() or o.geterror() or "unknown format"
                 raise OIIOError(f"{self.path}: cannot read: {msg}")
@@ -131,7 +131,7 @@ class Image:
             w, h = spec.width, spec.height
             limit = MAX_PIXELS_DEFAULT if self.max_pixels is None else self.max_pixels
             if w <= 0 or h <= 0 or spec.nchannels <= 0 or w * h > limit:
-                from reshadow.io import DepthImageError
+                from reshadow.errors import DepthImageError
 
                 if w <= 0 or h <= 0 or spec.nchannels <= 0:
                     raise DepthImageError(
@@ -189,7 +189,7 @@ class Image:
         self._reader = None
         buf, message = reader.result()
         if buf is None:
-            from reshadow.io import OIIOError
+            from reshadow.errors import OIIOError
 
             raise OIIOError(f"{self.path}: cannot read: {message}")
         return buf

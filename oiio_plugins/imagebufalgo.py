@@ -6,7 +6,7 @@ Each function comes in OpenImageIO's two forms::
     ok = zcomposite(dst, A, B, filter="auto")  # writes into dst, returns bool
 
 As in ``ImageBufAlgo``, the first form raises nothing for bad *pixels*: it
-raises :class:`reshadow.io.DepthImageError` / ``ValueError`` for inputs that
+raises :class:`reshadow.errors.DepthImageError` / ``ValueError`` for inputs that
 are not depth images by the contract (missing Z, negative depth, different
 views ...). The second form returns False instead and leaves the message for
 :func:`geterror` (OpenImageIO's Python binding has no way to set an
@@ -59,7 +59,8 @@ def _name(buf, default: str) -> str:
 
 def _as_depth(buf_or_image, default: str, zeroisinf: bool = False):
     """A DepthImage from an ImageBuf (validated) or a DepthImage as it is."""
-    from reshadow.io import DepthImage, from_imagebuf
+    from reshadow.image import DepthImage
+    from reshadow.io import from_imagebuf
 
     if isinstance(buf_or_image, DepthImage):
         return buf_or_image
@@ -87,7 +88,7 @@ def _dispatch(args, nin: int, compute, roi):
 
 
 def _finish(buf, roi):
-    from reshadow.io import OIIOError
+    from reshadow.errors import OIIOError
 
     if roi is None or not roi.defined:
         return buf
@@ -99,7 +100,7 @@ def _finish(buf, roi):
 
 def _check_pair(a, b) -> None:
     from reshadow.camera import require_same_view
-    from reshadow.io import DepthImageError
+    from reshadow.errors import DepthImageError
 
     if a.shape != b.shape:
         raise DepthImageError(
@@ -192,7 +193,7 @@ def zcomposite_images(
         each pixel (the point test), 0 where that input lacks the channel.
     """
     from reshadow.composite import zcomposite as _core
-    from reshadow.io import DepthImage
+    from reshadow.image import DepthImage
 
     _check_pair(a, b)
     camera = a.camera if a.camera is not None else b.camera
@@ -240,7 +241,7 @@ def plain_depth_spec(spec) -> bool:
 
     Such images composite on the plain path of :func:`zcomposite_bufs`; others
     (extra channels, half or integer pixels, data windows) take the numpy
-    path through :class:`reshadow.io.DepthImage`.
+    path through :class:`reshadow.image.DepthImage`.
     """
     o = _oiio()
     fmts = list(spec.channelformats) or [spec.format] * spec.nchannels
@@ -258,7 +259,8 @@ def _header(spec, source: str):
     """Camera and lights of a depth image's header, as reshadow.io reads them."""
     from types import SimpleNamespace
 
-    from reshadow import io as rio
+    from reshadow.errors import DepthImageError
+    from reshadow.io import read as rio
     from reshadow.shadows.lights import LightError, lights_from_json
 
     attrs = rio._attr_dict(spec)
@@ -269,7 +271,7 @@ def _header(spec, source: str):
             rio._get(attrs, head, "reshadow:lights"), source=source
         )
     except LightError as exc:
-        raise rio.DepthImageError(str(exc)) from None
+        raise DepthImageError(str(exc)) from None
     h, w = spec.height, spec.width
     return SimpleNamespace(
         name=source, camera=camera, lights=lights, shape=(h, w), width=w, height=h
@@ -426,7 +428,7 @@ class ZcompositeStrips:
             yield y0, y1, out
         for i in (0, 1):
             if not seen[i]:
-                from reshadow.io import DepthImageError
+                from reshadow.errors import DepthImageError
 
                 raise DepthImageError(f"{self.names[i]}: depth is NaN at every pixel")
 
@@ -442,7 +444,7 @@ def strips_to_buf(spec, strips):
     for y0, y1, px in strips:
         roi = o.ROI(0, spec.width, y0, y1, 0, 1, 0, spec.nchannels)
         if not result.set_pixels(roi, px):
-            from reshadow.io import OIIOError
+            from reshadow.errors import OIIOError
 
             raise OIIOError(f"writing pixels: {result.geterror()}")
     return result
@@ -555,7 +557,7 @@ class _Bands:
             # row, twice as fast as picking out two channels
             p = buf.get_pixels(o.FLOAT, roi)
             if p is None or buf.has_error:
-                from reshadow.io import OIIOError
+                from reshadow.errors import OIIOError
 
                 raise OIIOError(f"{name}: could not read pixels: {buf.geterror()}")
             p = p.reshape(y1 - y0, self.w, 5)
@@ -615,7 +617,7 @@ def load_zcomposite() -> None:
     For callers that can overlap it with something else (reading the inputs).
     """
     import reshadow.composite  # noqa: F401
-    import reshadow.io  # noqa: F401
+    import reshadow.io.read  # noqa: F401
     import reshadow.shadows.lights  # noqa: F401
 
 
@@ -752,7 +754,7 @@ def porter_duff_images(a, b, op: str = "over"):
 
     from reshadow.composite import PORTER_DUFF, PORTER_DUFF_ALIASES
     from reshadow.composite import porter_duff as _core
-    from reshadow.io import DepthImage
+    from reshadow.image import DepthImage
 
     _check_pair(a, b)
     rgba = _core(op, a.rgba, b.rgba)
@@ -829,7 +831,7 @@ def position(*args, roi=None, nthreads: int = 0):
             out.copy_metadata(to_imagebuf(A))
         out.set_pixels(o.ROI(), np.ascontiguousarray(p))
         if out.has_error:
-            from reshadow.io import OIIOError
+            from reshadow.errors import OIIOError
 
             raise OIIOError(f"position pass: {out.geterror()}")
         return out

@@ -19,9 +19,9 @@ _LAZY = {
     "Light": "reshadow.shadows.lights",
     "lights_from_json": "reshadow.shadows.lights",
     "lights_to_json": "reshadow.shadows.lights",
-    "DepthImage": "reshadow.io",
-    "DepthImageError": "reshadow.io",
-    "OIIOError": "reshadow.io",
+    "DepthImage": "reshadow.image",
+    "DepthImageError": "reshadow.errors",
+    "OIIOError": "reshadow.errors",
     "read_depth_image": "reshadow.io",
     "write_depth_image": "reshadow.io",
     "write_preview_png": "reshadow.io",
@@ -53,8 +53,8 @@ _LAZY = {
     "read_middlebury_calib": "reshadow.stereo",
     "read_q_matrix": "reshadow.stereo",
     "StereoCalib": "reshadow.stereo",
-    "read_pfm": "reshadow.pfm",
-    "write_pfm": "reshadow.pfm",
+    "read_pfm": "reshadow.io.pfm",
+    "write_pfm": "reshadow.io.pfm",
 }
 
 __all__ = ["__version__", *_LAZY]

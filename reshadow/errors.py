@@ -13,7 +13,7 @@ failed OpenImageIO call), so ``except ValueError`` keeps catching them::
 
 Callers tell errors apart with ``except`` or ``isinstance``, never by their
 message text. The modules that raise them re-export them
-(``reshadow.io.DepthImageError``, ``reshadow.camera.ViewMismatchError``,
+(``reshadow.errors.DepthImageError``, ``reshadow.camera.ViewMismatchError``,
 ``reshadow.shadows.lights.LightError``).
 """
 

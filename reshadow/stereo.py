@@ -1023,7 +1023,7 @@ def import_stereo(
 
     Returns
     -------
-    image : reshadow.io.DepthImage
+    image : reshadow.image.DepthImage
         ``rgba`` the left image, linear, premultiplied; ``z`` planar depth in
         `units`, +inf where there is none; ``camera`` the left camera
         (``worldToCamera`` the identity); channels ``Z.confidence`` (0..1),
@@ -1036,7 +1036,7 @@ def import_stereo(
         If the images differ in size (naming both), cannot be read, or the
         calibration is for another image size.
     """
-    from .io import DepthImage
+    from .image import DepthImage
 
     units = validate_method(units, ("m", "mm"), "units")
     alpha = validate_method(alpha, ("trusted", "opaque"), "alpha")

@@ -10,7 +10,7 @@ arguments as the core does, with the same messages and errors:
 * :func:`float_type`: the float type a computation on a dtype uses;
 * :func:`validate_method`: one of a fixed set of strings.
 
-A :class:`reshadow.io.DepthImage` has been checked already: code given one
+A :class:`reshadow.image.DepthImage` has been checked already: code given one
 uses its ``z`` as it is.
 """
 

@@ -148,7 +148,7 @@ def method_labels(method: str, image, **kw) -> np.ndarray:
     Parameters
     ----------
     method : {'none', 'ratio', 'canny', 'oracle'}
-    image : reshadow.io.DepthImage
+    image : reshadow.image.DepthImage
         'oracle' needs its ``id`` channel.
     **kw
         For 'canny', passed to :func:`segment_for_reshadow`; for 'ratio',

@@ -13,7 +13,7 @@ OCCLUDED pixels of :func:`segmentation.classify_edges`); creases
 (HIGH_CURVATURE) do not split: the thesis' prism ridge stays one region.
 
 Labels are int32 (H, W): 0 where there is no depth, 1..K otherwise; every
-pixel with depth has a label. In a :class:`reshadow.io.DepthImage` they
+pixel with depth has a label. In a :class:`reshadow.image.DepthImage` they
 travel as the float32 channel ``segment.id`` (integers held exactly up to
 2^24), the edge classes as ``segment.edge``.
 """
@@ -376,7 +376,7 @@ def segment_for_reshadow(image, *, reuse: bool = True, **kw) -> np.ndarray:
 
     Parameters
     ----------
-    image : reshadow.io.DepthImage
+    image : reshadow.image.DepthImage
     reuse : bool
         If the image already carries a ``segment.id`` channel (written by
         ``reshadow --segment``, or a renderer's object ids copied there),
@@ -406,7 +406,7 @@ def add_segment_channels(image, *, labels=None, classes=None, **kw):
 
     Parameters
     ----------
-    image : reshadow.io.DepthImage
+    image : reshadow.image.DepthImage
     labels : ndarray of int, shape (H, W), optional
         If None, :func:`segment_depth` of the image (with `kw`).
     classes : ndarray of uint8, shape (H, W), optional
@@ -418,7 +418,7 @@ def add_segment_channels(image, *, labels=None, classes=None, **kw):
 
     Returns
     -------
-    image : reshadow.io.DepthImage
+    image : reshadow.image.DepthImage
         New image; both channels float32 holding integers.
     """
     from .canny_depth import classify_edges

@@ -190,8 +190,8 @@ def test_surface_reconstruction_does_not_import_segmentation():
 
 def test_the_graph_sees_function_level_relative_and_lazy_imports():
     graph = import_graph()
-    # module level, relative: `from .camera import Camera` in reshadow.io
-    assert "reshadow.camera" in graph["reshadow.io"]
+    # module level, relative: `from ..camera import Camera` in reshadow.io.read
+    assert "reshadow.camera" in graph["reshadow.io.read"]
     # function level: `from .cli import main` inside oiio_plugins.main()
     assert "oiio_plugins.cli" in graph["oiio_plugins"]
     # `from package import module` names the module

@@ -216,7 +216,7 @@ def thickness(image) -> float | None:
         except (TypeError, ValueError):
             t = float("nan")
         if not (t >= 0.0 and np.isfinite(t)):
-            from ..io import DepthImageError
+            from ..errors import DepthImageError
 
             raise DepthImageError(
                 f"{image.name}: {THICKNESS} must be a finite number >= 0, got {value!r}"

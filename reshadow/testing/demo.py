@@ -56,7 +56,8 @@ def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 
     DemoResult
     """
     from ..composite import zcomposite
-    from ..io import DepthImage, write_depth_image, write_preview_png
+    from ..image import DepthImage
+    from ..io import write_depth_image, write_preview_png
     from ..shadows import reshadow_pair
     from .metrics import new_shadow_masks, psnr, shadow_iou
     from .render import render

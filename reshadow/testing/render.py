@@ -428,7 +428,7 @@ def render(
 
     Returns
     -------
-    image : reshadow.io.DepthImage
+    image : reshadow.image.DepthImage
         ``rgba`` (H, W, 4) float32 premultiplied, alpha the covered fraction
         of sub-samples; ``z`` (H, W) float32, +inf where nothing was hit;
         ``channels['shadow']`` (H, W) float32 in [0, 1]; ``channels['id']``
@@ -453,7 +453,7 @@ def render(
     >>> sorted(img.channels)
     ['id', 'shadow']
     """
-    from ..io import DepthImage
+    from ..image import DepthImage
 
     offsets = subsample_offsets(supersample)
     validate_method(depth_rule, DEPTH_RULES, "depth_rule")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from reshadow.camera import Camera
-from reshadow.io import DepthImage
+from reshadow.image import DepthImage
 from reshadow.shadows.lights import Light
 
 

@@ -10,7 +10,8 @@ import pytest
 
 from oiio_plugins.cli import main
 from reshadow.camera import Camera
-from reshadow.io import DepthImage, write_depth_image
+from reshadow.image import DepthImage
+from reshadow.io import write_depth_image
 from reshadow.shadows.lights import Light
 
 

@@ -9,12 +9,9 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from reshadow.io import (
-    DepthImage,
-    DepthImageError,
-    read_depth_image,
-    write_depth_image,
-)
+from reshadow.errors import DepthImageError
+from reshadow.image import DepthImage
+from reshadow.io import read_depth_image, write_depth_image
 
 
 def _exr(path, z, names="RGBAZ"):

@@ -14,11 +14,8 @@ import pytest
 from _scenes import ground_depth, layer, point_light, square_depth
 
 from reshadow.camera import Camera
-from reshadow.io import (
-    DepthImage,
-    read_depth_image,
-    write_depth_image,
-)
+from reshadow.image import DepthImage
+from reshadow.io import read_depth_image, write_depth_image
 from reshadow.shadows import reshadow_pair
 from reshadow.shadows.caster import shadow_fraction
 from reshadow.surface import reconstruct

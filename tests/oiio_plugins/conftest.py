@@ -7,7 +7,8 @@ import OpenImageIO as oiio
 import pytest
 from _helpers import solid
 
-from reshadow.io import DepthImage, atomic_write, to_imagebuf, write_depth_image
+from reshadow.image import DepthImage
+from reshadow.io import atomic_write, to_imagebuf, write_depth_image
 from reshadow.shadows.lights import Light
 
 

@@ -11,7 +11,7 @@ import OpenImageIO as oiio
 import pytest
 from _helpers import channel_names, oiiotool, read_pixels, run_module
 
-import reshadow.io
+import reshadow.io.atomic
 from oiio_plugins._registry import COMMANDS
 from oiio_plugins.cli import help_text, main
 from reshadow.camera import Camera
@@ -170,7 +170,7 @@ def test_failed_write_leaves_nothing_and_keeps_the_old_file(
     def boom(src, dst):
         raise OSError(28, "No space left on device", str(dst))
 
-    monkeypatch.setattr(reshadow.io.os, "replace", boom)
+    monkeypatch.setattr(reshadow.io.atomic.os, "replace", boom)
     rc = main([a, b, "--zcomposite", "-o", str(out)])
     assert rc == 1
     assert "No space left on device" in err_of(capsys)
@@ -387,7 +387,8 @@ def test_program_exits_quietly_after_a_composite(tmp_path):
     # Regression: objects frozen for the collector before exit made
     # OpenImageIO's bindings print hundreds of "leaked instance" lines
     from reshadow.camera import Camera
-    from reshadow.io import DepthImage, write_depth_image
+    from reshadow.image import DepthImage
+    from reshadow.io import write_depth_image
 
     cam = Camera.look_at((0, 0, 5), (0, 0, 0), fov=40, width=8, height=6)
     for name, depth in (("a", 2.0), ("b", 3.0)):

@@ -10,7 +10,8 @@ import pytest
 
 from oiio_plugins.cli import main
 from reshadow.camera import Camera
-from reshadow.io import DepthImage, read_depth_image, write_depth_image
+from reshadow.image import DepthImage
+from reshadow.io import read_depth_image, write_depth_image
 from reshadow.shadows.lights import Light, light_shares
 
 pytest.importorskip("embreex")

@@ -10,7 +10,8 @@ from _tolerances import atol
 from oiio_plugins import imagebufalgo as iba
 from reshadow.camera import Camera, ViewMismatchError
 from reshadow.composite import porter_duff, zcomposite
-from reshadow.io import DepthImageError, from_imagebuf, read_depth_image
+from reshadow.errors import DepthImageError
+from reshadow.io import from_imagebuf, read_depth_image
 
 
 @pytest.fixture
@@ -155,7 +156,8 @@ def test_plain_depth_spec_rejects_other_layouts(bufs):
 
 
 def _layer(path, camera, z, alpha, colour):
-    from reshadow.io import DepthImage, write_depth_image
+    from reshadow.image import DepthImage
+    from reshadow.io import write_depth_image
 
     z = np.asarray(z, np.float32)
     rgba = np.empty(z.shape + (4,), np.float32)

@@ -10,7 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from reshadow.io import DepthImage, read_depth_image, write_depth_image
+from reshadow.image import DepthImage
+from reshadow.io import read_depth_image, write_depth_image
 from segmentation import (
     SEGMENT_EDGE,
     SEGMENT_ID,

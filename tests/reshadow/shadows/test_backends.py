@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from reshadow.camera import Camera
-from reshadow.io import DepthImage
+from reshadow.image import DepthImage
 from reshadow.shadows import engine
 from reshadow.shadows.backends import METHODS, fraction, get_method
 from reshadow.shadows.backends.screenspace import DepthCaster

@@ -111,7 +111,7 @@ def test_union_lights_dedupes():
 
 
 def depth_image(z, rgba=None, lights=(), camera=None, **ch):
-    from reshadow.io import DepthImage
+    from reshadow.image import DepthImage
 
     return DepthImage(
         rgba, z.astype(np.float32), camera=camera, lights=list(lights), channels=ch

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reshadow.pfm import PFMError, read_pfm, write_pfm
+from reshadow.io import PFMError, read_pfm, write_pfm
 
 
 @pytest.mark.parametrize("byteorder", ["little", "big"])

@@ -10,11 +10,9 @@ import OpenImageIO as oiio
 import pytest
 
 from reshadow.camera import Camera
+from reshadow.errors import DepthImageError, NegativeDepthError, OIIOError
+from reshadow.image import DepthImage
 from reshadow.io import (
-    DepthImage,
-    DepthImageError,
-    NegativeDepthError,
-    OIIOError,
     atomic_write_strips,
     depth_sidecar,
     dequantize_depth,

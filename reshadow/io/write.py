@@ -1,0 +1,228 @@
+"""Writing depth images by the contract: EXR, quantized TIFF/PNG, previews.
+
+See :mod:`reshadow.io` for the file forms.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .._log import debug
+from ..errors import OIIOError
+from ..image import _QUANTIZED_EXT, DepthImage
+from ..shadows.lights import lights_to_json
+from ._common import _check, _oiio
+from .atomic import atomic_write
+from .quantized import depth_sidecar, quantize_depth
+
+__all__ = ["write_depth_image", "write_preview_png", "to_imagebuf"]
+
+
+# --------------------------------------------------------------------------
+# Writing
+
+
+def _set_attr(spec, name, type_str, value):
+    oiio = _oiio()
+    try:
+        spec.attribute(name, oiio.TypeDesc(type_str), value)
+    except (TypeError, ValueError, RuntimeError):
+        debug(__name__, "attribute %s (%s) not carried", name, type_str)
+
+
+def _contract_attrs(img: DepthImage, extra: dict) -> dict:
+    out = dict(extra)
+    if img.camera is not None:
+        out["worldToCamera"] = [float(x) for x in img.camera.world_to_camera.ravel()]
+        out["worldToNDC"] = [float(x) for x in img.camera.world_to_ndc.ravel()]
+        out["reshadow:sampling"] = img.camera.sampling
+        out["reshadow:depth"] = img.camera.depth
+    if img.lights:
+        out["reshadow:lights"] = lights_to_json(img.lights)
+    return out
+
+
+def to_imagebuf(
+    img: DepthImage,
+    *,
+    half: bool = False,
+    zbytes: int | None = None,
+    zmin: float | None = None,
+    zmax: float | None = None,
+    channels: list[str] | None = None,
+    fileformat: str = "exr",
+):
+    """Build an ImageBuf holding `img` by the contract.
+
+    Parameters
+    ----------
+    img : DepthImage
+    half : bool
+        Store colour (and extra channels) as half floats. Depth always stays
+        float32: half would turn 70000 into inf and 1e-8 into 0.
+    zbytes : int, optional
+        Quantize depth to 1..4 bytes (integer files).
+    channels : list of str, optional
+        Extra channels to write (default all).
+    fileformat : str
+        Target format ('exr', 'tif', 'png'), for the metadata form.
+    """
+    oiio = _oiio()
+    h, w = img.shape
+    extra_names = list(img.channels) if channels is None else list(channels)
+    names = ["R", "G", "B", "A", "Z", *extra_names]
+    attrs: dict = {}
+    if zbytes is not None:
+        v, lo, hi = quantize_depth(img.z, zbytes, zmin, zmax)
+        dtype = {1: np.uint8, 2: np.uint16, 3: np.uint32, 4: np.uint32}[zbytes]
+        tmax = float(np.iinfo(dtype).max)
+        data = np.empty((h, w, len(names)), dtype)
+
+        # Colour and extras: normalized integers (clipped to [0, 1])
+        def norm(c):
+            # float64: float32 rounds 2^32 - 1 up to 2^32, which overflows
+            c = np.nan_to_num(np.asarray(c, np.float64), nan=0.0)
+            return np.rint(np.clip(c, 0, 1) * tmax).astype(dtype)
+
+        for k in range(4):
+            data[..., k] = norm(img.rgba[..., k])
+        data[..., 4] = v
+        for k, n in enumerate(extra_names):
+            data[..., 5 + k] = norm(img.channels[n])
+        fmt = {np.uint8: oiio.UINT8, np.uint16: oiio.UINT16, np.uint32: oiio.UINT32}[
+            dtype
+        ]
+        attrs.update(
+            {"reshadow:zbytes": zbytes, "reshadow:zmin": lo, "reshadow:zmax": hi}
+        )
+    else:
+        data = np.empty((h, w, len(names)), np.float32)
+        data[..., :4] = img.rgba
+        data[..., 4] = img.z
+        for k, n in enumerate(extra_names):
+            data[..., 5 + k] = img.channels[n]
+        fmt = oiio.FLOAT
+    spec = oiio.ImageSpec(w, h, len(names), fmt)
+    spec.channelnames = tuple(names)
+    spec.alpha_channel = 3
+    spec.z_channel = 4
+    # Header attributes carried from the source file first, then the contract's
+    for name, type_str, value in img.attributes:
+        _set_attr(spec, name, type_str, value)
+    attrs = _contract_attrs(img, attrs)
+    for name, value in attrs.items():
+        if name in ("worldToCamera", "worldToNDC"):
+            if fileformat == "png":
+                spec.attribute(name, " ".join(repr(x) for x in value))
+            else:
+                spec.attribute(name, oiio.TypeDesc("matrix"), tuple(value))
+        elif isinstance(value, str):
+            spec.attribute(name, value)
+        elif isinstance(value, int):
+            spec.attribute(name, str(value) if fileformat == "png" else value)
+        else:
+            spec.attribute(
+                name, repr(float(value)) if fileformat == "png" else float(value)
+            )
+    if fileformat in ("tif", "tiff"):
+        # TIFF keeps neither channel names nor custom attributes: JSON header
+        spec.attribute(
+            "ImageDescription", json.dumps({"reshadow": {**attrs, "channels": names}})
+        )
+    buf = oiio.ImageBuf(spec)
+    _check(buf, "creating image")
+    if not buf.set_pixels(oiio.ROI(), np.ascontiguousarray(data)):
+        raise OIIOError(f"setting pixels: {buf.geterror()}")
+    if half and zbytes is None:
+        buf.set_write_format(
+            tuple([oiio.HALF] * 4 + [oiio.FLOAT] + [oiio.HALF] * len(extra_names))
+        )
+    return buf
+
+
+def write_depth_image(
+    img: DepthImage,
+    path,
+    *,
+    zbytes: int | None = None,
+    zmin: float | None = None,
+    zmax: float | None = None,
+    half: bool = False,
+) -> None:
+    """Write `img` to `path` by the contract, atomically.
+
+    EXR keeps float depth (``half=True`` stores colour as half; depth stays
+    float). Integer formats store the contract's quantized depth:
+    ``zbytes`` defaults to 2 for PNG and 4 for TIFF. A PNG gets its depth in
+    the sidecar ``<stem>.Z.png`` (PNG holds at most four channels).
+    """
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext in _QUANTIZED_EXT:
+        if zbytes is None:
+            zbytes = 2 if ext == ".png" else 4
+        if ext == ".png":
+            if zbytes > 2:
+                raise ValueError(
+                    f"{path}: PNG holds at most 16 bits: zbytes must be 1 or 2"
+                )
+            _write_png_pair(img, path, zbytes, zmin, zmax)
+            return
+        fileformat = "tif" if ext in (".tif", ".tiff") else ext.lstrip(".")
+    else:
+        fileformat = ext.lstrip(".") or "exr"
+    buf = to_imagebuf(
+        img, half=half, zbytes=zbytes, zmin=zmin, zmax=zmax, fileformat=fileformat
+    )
+    atomic_write(buf, path)
+
+
+def _write_png_pair(img, path: Path, zbytes, zmin, zmax):
+    oiio = _oiio()
+    full = to_imagebuf(
+        img, zbytes=zbytes, zmin=zmin, zmax=zmax, channels=[], fileformat="png"
+    )
+    rgba = oiio.ImageBufAlgo.channels(full, (0, 1, 2, 3))
+    _check(rgba, f"{path}: splitting channels")
+    depth = oiio.ImageBufAlgo.channels(full, (4,), newchannelnames=("Z",))
+    _check(depth, f"{path}: splitting channels")
+    for b in (rgba, depth):
+        for a in full.spec().extra_attribs:
+            b.specmod().attribute(a.name, a.type, a.value)
+    side = depth_sidecar(path)
+    atomic_write(depth, side)
+    atomic_write(rgba, path)
+
+
+def write_preview_png(image, path, *, background=None) -> None:
+    """Write an 8-bit sRGB PNG a person can look at (colour over `background`).
+
+    Parameters
+    ----------
+    image : DepthImage or ndarray (H, W, 4) premultiplied, or (H, W) grey
+    background : (3,) floats, optional
+        Linear colour composited under the image (default: black).
+    """
+    oiio = _oiio()
+    arr = image.rgba if isinstance(image, DepthImage) else np.asarray(image, np.float32)
+    if arr.ndim == 2:
+        arr = np.repeat(arr[..., None], 3, axis=-1)
+    rgb = np.array(arr[..., :3], np.float32)
+    if arr.shape[-1] == 4 and background is not None:
+        rgb += (1 - arr[..., 3:4]) * np.asarray(background, np.float32)
+    rgb = np.nan_to_num(rgb, nan=0.0, posinf=1.0, neginf=0.0)
+    # Linear -> sRGB transfer function, then 8 bits
+    rgb = np.clip(rgb, 0, 1)
+    srgb = np.where(
+        rgb <= 0.0031308, 12.92 * rgb, 1.055 * np.power(rgb, 1 / 2.4) - 0.055
+    )
+    data = np.rint(srgb * 255).astype(np.uint8)
+    spec = oiio.ImageSpec(data.shape[1], data.shape[0], 3, oiio.UINT8)
+    spec.attribute("oiio:ColorSpace", "sRGB")
+    buf = oiio.ImageBuf(spec)
+    buf.set_pixels(oiio.ROI(), np.ascontiguousarray(data))
+    _check(buf, f"{path}")
+    atomic_write(buf, path)
