@@ -336,7 +336,7 @@ class ZcompositeStrips:
 
     def __init__(self, a, b, spec_a, spec_b, *, filter="auto", epsilon=None,
                  supersample=None, names=("A", "B"), rows=None):  # fmt: skip
-        from reshadow.composite import _settings
+        from reshadow.composite.api import _settings
         from reshadow.shadows.lights import lights_to_json
 
         if filter not in ("auto", "none"):
@@ -371,7 +371,8 @@ class ZcompositeStrips:
         as float32 arrays of shape (y1 - y0, W, 5) (fresh for each strip)."""
         import numpy as np
 
-        from reshadow.composite import _TILE, zover_fixes
+        from reshadow.composite import zover_fixes
+        from reshadow.composite._sparse import _TILE
 
         a, b = self.inputs()
         h, w = self.height, self.width
@@ -616,7 +617,7 @@ def load_zcomposite() -> None:
 
     For callers that can overlap it with something else (reading the inputs).
     """
-    import reshadow.composite  # noqa: F401
+    import reshadow.composite.api  # noqa: F401
     import reshadow.io.read  # noqa: F401
     import reshadow.shadows.lights  # noqa: F401
 

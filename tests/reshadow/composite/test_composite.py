@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from reshadow import composite as C
-from reshadow._constants import TIE_ATOL, TIE_RTOL
+from reshadow._constants import MIN_DEPTH_OFFSET, TIE_ATOL, TIE_RTOL
+from reshadow.composite import _sparse, api
 
 FILTERS = C.ZFILTERS
 ENGINES = ["numpy", "numba", "sparse"]
@@ -808,18 +809,18 @@ def test_zover_fixes_validation(rng):
 def test_auto_engine_rule(monkeypatch):
     import sys
 
-    monkeypatch.setattr(C, "_state", {"uncompiled_pixels": 0})
-    monkeypatch.delitem(sys.modules, "reshadow._composite_numba", raising=False)
-    assert C._auto_engine(3, 1000) == "sparse"
-    assert C._auto_engine(0, 1000) == "sparse"
-    assert C._auto_engine(2, 1000) == "numba"  # no sparse form of 'center'
+    monkeypatch.setattr(api, "_state", {"uncompiled_pixels": 0})
+    monkeypatch.delitem(sys.modules, "reshadow.composite._kernels", raising=False)
+    assert api._auto_engine(3, 1000) == "sparse"
+    assert api._auto_engine(0, 1000) == "sparse"
+    assert api._auto_engine(2, 1000) == "numba"  # no sparse form of 'center'
     # once the pixels composited without numba would pay its start-up
-    assert C._auto_engine(3, C.AUTO_SPARSE_PIXELS + 1) == "numba"
-    C._state["uncompiled_pixels"] = C.AUTO_SPARSE_PIXELS
-    assert C._auto_engine(3, 1) == "numba"
-    monkeypatch.setitem(sys.modules, "reshadow._composite_numba", object())
-    C._state["uncompiled_pixels"] = 0
-    assert C._auto_engine(3, 1) == "numba"  # compiled already
+    assert api._auto_engine(3, C.AUTO_SPARSE_PIXELS + 1) == "numba"
+    api._state["uncompiled_pixels"] = C.AUTO_SPARSE_PIXELS
+    assert api._auto_engine(3, 1) == "numba"
+    monkeypatch.setitem(sys.modules, "reshadow.composite._kernels", object())
+    api._state["uncompiled_pixels"] = 0
+    assert api._auto_engine(3, 1) == "numba"  # compiled already
 
 
 def test_auto_does_not_import_numba_for_one_frame():
@@ -861,15 +862,15 @@ def test_candidates_keep_every_pixel_the_kernel_refines_at_steps_on_tile_edges(s
     # neighbour difference across the edge makes the kernel refine them
     rng = np.random.default_rng(seed)
     h, w = 40, 48
-    t = C._TILE
+    t = _sparse._TILE
     zb = np.full((h, w), 5.5, np.float32)
     zb[: t * int(rng.integers(1, 4))] = 4.0  # a step on a tile row edge
     zb[:, : t * int(rng.integers(1, 5))] += 0.7  # and one on a tile column edge
     yy, xx = np.mgrid[0:h, 0:w]
     za = (6.4 + 0.001 * rng.standard_normal() * xx + 0.0005 * yy).astype(np.float32)
     one = np.ones((h, w), np.float32)
-    margin = C.MIN_DEPTH_OFFSET + 0.5
-    idx, _ = C._candidates(one, za, one, zb, 3, TIE_RTOL, TIE_ATOL, margin, False)
+    margin = MIN_DEPTH_OFFSET + 0.5
+    idx, _ = _sparse._candidates(one, za, one, zb, 3, TIE_RTOL, TIE_ATOL, margin, False)
     kept = np.zeros(h * w, bool)
     kept[idx] = True
     want = _kernel_refines(za, zb, margin).ravel()
@@ -882,5 +883,5 @@ def test_candidates_keep_every_pixel_the_kernel_refines_at_steps_on_tile_edges(s
 def test_block_max_is_reduceat(shape, axis):
     x = np.random.default_rng(sum(shape)).random(shape).astype(np.float32)
     x[0, -1] = np.nan  # propagates
-    want = np.maximum.reduceat(x, np.arange(0, shape[axis], C._TILE), axis=axis)
-    np.testing.assert_array_equal(C._block_max(x, C._TILE, axis), want)
+    want = np.maximum.reduceat(x, np.arange(0, shape[axis], _sparse._TILE), axis=axis)
+    np.testing.assert_array_equal(_sparse._block_max(x, _sparse._TILE, axis), want)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import get_num_threads, njit, prange
 
-from ._constants import OPAQUE_ALPHA, SLOPE_AGREEMENT
+from .._constants import OPAQUE_ALPHA, SLOPE_AGREEMENT
 
 __all__ = ["zcomp", "zcomp_auto", "nblocks"]
 
