@@ -32,7 +32,8 @@ import numpy as np
 
 from reshadow._instrument import counting
 from reshadow.io import read_depth_image, write_depth_image
-from reshadow.job import expand_frame, load_job, run_job
+from reshadow.jobs import load_job, run_job
+from reshadow.jobs.job import expand_frame
 from reshadow.testing.render import render
 from reshadow.testing.scene import load_scene
 

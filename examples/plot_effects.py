@@ -37,8 +37,7 @@ from reshadow.effects import (
     glow,
 )
 from reshadow.io import write_depth_image, write_preview_png
-from reshadow.job import run_job
-from reshadow.plan import LayerInput, build_plan, execute
+from reshadow.jobs import LayerInput, build_plan, execute, run_job
 from reshadow.testing.render import render
 from reshadow.testing.scene import load_scene
 

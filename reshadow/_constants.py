@@ -74,7 +74,7 @@ STEREO_CONFIDENCE_THRESHOLD = 0.5
 #: the pixels fall below half of it.
 STEREO_TEXTURE_STD = 1.0
 
-#: Widening of the boxes in the plan's shadow-volume test (reshadow.plan),
+#: Widening of the boxes in the plan's shadow-volume test (reshadow.jobs.plan),
 #: relative to the largest coordinate involved. It must cover the shadow-ray
 #: origin offset (RAY_OFFSET_REL ~ 7.6e-6 of |p|, plus the normal's tilt),
 #: float32 rounding of the BVH's vertices (~1.2e-7 relative) and the LP
@@ -99,7 +99,7 @@ FACET_COVERAGE = 0.8
 #: A flat facet given a thickness t (reshadow.surface, the contract's
 #: ``reshadow:thickness``) reaches at most ``t / FLAT_FACET_COS`` deeper in
 #: planar depth than its deepest point: the depth bound of its back for
-#: shadow-volume culling (reshadow.plan), exact for facets within 45 degrees
+#: shadow-volume culling (reshadow.jobs.plan), exact for facets within 45 degrees
 #: of face-on and a cap on more oblique ones.
 FLAT_FACET_COS = 0.7071
 

@@ -1,8 +1,8 @@
-"""--job: run a composite job file (reshadow.job).
+"""--job: run a composite job file (reshadow.jobs.job).
 
 ``reshadow --job job.toml`` reads the layers, lights, effects and outputs a
 TOML job names, plans the steps its inputs and request call for
-(reshadow.plan) and runs them, frame by frame. ``-v`` prints each frame's
+(reshadow.jobs.plan) and runs them, frame by frame. ``-v`` prints each frame's
 plan with the reason for every skipped step; ``--job:dry_run=1`` prints the
 plans and runs nothing (``-n`` / ``--dry-run`` does the same where the
 command line honours the command's dry-run hook); ``--job:plan=all``
@@ -27,7 +27,7 @@ def _settings(op):
 
 
 def _load(op):
-    from reshadow.job import load_job
+    from reshadow.jobs import load_job
 
     return load_job(op.args[0])
 
@@ -44,7 +44,7 @@ def _printer(op, job):
 
 def _job_dry_run(op) -> None:
     """Print each frame's plan; read the inputs, compute and write nothing."""
-    from reshadow.job import run_job
+    from reshadow.jobs import run_job
 
     job = _load(op)
     plan, frames = _settings(op)
@@ -71,7 +71,7 @@ def _job_dry_run(op) -> None:
     ),
 )
 def _job(op):
-    from reshadow.job import run_job
+    from reshadow.jobs import run_job
 
     job = _load(op)
     if op.options.get_bool("dry_run") or op.ctx.settings.get("dry_run"):

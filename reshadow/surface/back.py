@@ -164,14 +164,14 @@ def _twins(depth_pts, valid, seg, back, camera, seen=None, thickness=None,
             # from the outline's narrower principal axis (a circle's
             # variance is a^2 / 2 along each), so that a cylinder seen
             # side-on takes its radius, not its length; the shift at most
-            # the segment's depth range, the bound reshadow.plan assumes
+            # the segment's depth range, the bound reshadow.jobs.plan assumes
             a2 = 2.0 * float(sv[1]) ** 2 / len(q)
             shift = min(a2 / offset, float(zmax[k] - zmin[k]))
             centres[k] = c + n * (offset - float(c @ n) + shift)
             zshift[k] = shift
     # Depth limit of each back: 2 (zmax + shift) - zmin of the segment's
     # points, at most 4 zmax - 3 zmin (the bound that shadow-volume culling,
-    # reshadow.plan, relies on)
+    # reshadow.jobs.plan, relies on)
     zlim = 2.0 * (zmax + zshift) - zmin
     if zback is not None:
         # The file says how deep its surfaces are: no guess limits that

@@ -50,7 +50,7 @@ Where the thesis is vague this module decides, and says so:
   A back never reaches deeper than ``2 zmax - zmin`` of its segment (planar
   depth), or for a flat facet given a thickness t ``zmax + t /
   FLAT_FACET_COS``, or the deepest ``Zback`` of the segment, which bounds
-  it for shadow-volume culling (:func:`reshadow.plan.caster_bounds`), and
+  it for shadow-volume culling (:func:`reshadow.jobs.caster_bounds`), and
   segments that are background seen through the frame
   (``MIRROR_BORDER_FRACTION``) get none.
 """

@@ -8,7 +8,7 @@ import pytest
 from _helpers import read_pixels, run_module
 
 from oiio_plugins.cli import main
-from reshadow.job import load_job
+from reshadow.jobs import load_job
 
 
 def test_command_line_and_job_find_the_same_frames(tmp_path, monkeypatch, capsys):

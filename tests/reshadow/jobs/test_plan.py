@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from reshadow._instrument import counting
-from reshadow.plan import (
+from reshadow.jobs import (
     LayerInput,
     build_plan,
     can_shadow,

@@ -8,7 +8,8 @@ from _job_scenes import moving_ball
 
 from reshadow._instrument import counting
 from reshadow.io import read_depth_image, write_depth_image
-from reshadow.job import JobError, expand_frame, load_job, parse_frames, run_job
+from reshadow.jobs import JobError, load_job, run_job
+from reshadow.jobs.job import expand_frame, parse_frames
 from reshadow.testing.render import render
 from reshadow.testing.scene import load_scene
 

@@ -26,49 +26,24 @@ receiver point (the value its rays would have given, since no segment from
 a receiver point to the light meets the caster's bounds) and goes through
 the same filtering and application as a traced one.
 
-The bounding-volume test, conservatively: the caster's reconstruction lies
-inside the frustum piece spanned by its pixels' rectangle (one pixel wider
-on each side) between its nearest planar depth and its farthest (``4 zmax -
-3 zmin`` with a back completion: a mirrored back surface lies no deeper, and
-at least ``zmax + t / FLAT_FACET_COS`` for a ``reshadow:thickness`` t, and
-the deepest ``Zback`` the file gives). Its
-axis-aligned box ``C`` in camera space is tested against the shadow volume
-of the receiver's box ``R`` toward a light ``L``: the set of segments from
-``R`` to ``L`` is the convex hull of ``R`` and ``L`` (both convex), swept to
-infinity for a directional light. Whether that hull meets ``C`` is a linear
-feasibility problem (convex weights of the hull's vertices landing inside
-``C``), solved exactly by scipy's HiGHS; boxes are widened by
-``CULL_MARGIN_REL`` first, and a solver failure counts as "can reach".
+The culling test is :mod:`reshadow.jobs.bounds`'s; :func:`execute`
+(:mod:`reshadow.jobs.executor`) runs a plan.
 """
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 
-from ._constants import CULL_MARGIN_REL, FLAT_FACET_COS
-from ._instrument import count
-from ._validation import validate_method
-from .shadows.settings import ShadowSettings, resolve
+from .._validation import validate_method
+from ..shadows.settings import ShadowSettings, resolve
+from .bounds import can_shadow, caster_bounds, receiver_bounds
 
-__all__ = [
-    "EFFECTS",
-    "LayerInput",
-    "Plan",
-    "PlanResult",
-    "Step",
-    "build_plan",
-    "can_shadow",
-    "caster_bounds",
-    "execute",
-    "receiver_bounds",
-]
+__all__ = ["EFFECTS", "LayerInput", "Plan", "Step", "build_plan"]
 
-log = logging.getLogger(__name__)
 
 #: Effects in the order they are applied to the composite: emitted light,
 #: then the atmosphere it crosses, then the lens.
@@ -185,213 +160,6 @@ class Plan:
 
 
 # --------------------------------------------------------------------------
-# bounding volumes
-
-
-def _margin(*boxes) -> float:
-    scale = max(float(np.abs(b).max()) for b in boxes if b is not None)
-    return CULL_MARGIN_REL * max(scale, 1.0)
-
-
-_RAY_CACHE: dict = {}
-
-
-def _pixel_rays(cam):
-    """(o, q, c) with a pixel's point ``o + (depth - c) q`` (cached per view).
-
-    Planar depth: ``q = d / d_z`` and ``c = o_z``; ray depth: ``q = d``,
-    ``c = 0`` (the algebra of :meth:`Camera.points`, rounded differently:
-    the bounds are widened by ``CULL_MARGIN_REL`` anyway).
-    """
-    key = (cam.world_to_camera.tobytes(), cam.world_to_ndc.tobytes(),
-           cam.width, cam.height, cam.sampling, cam.depth)  # fmt: skip
-    hit = _RAY_CACHE.get(key)
-    if hit is None:
-        o, d = cam.rays()
-        if cam.depth == "planar":
-            with np.errstate(divide="ignore", invalid="ignore"):
-                hit = (o, d / d[..., 2:3], o[..., 2])
-        else:
-            hit = (o, d, np.zeros(o.shape[:2]))
-        if len(_RAY_CACHE) >= 4:
-            _RAY_CACHE.pop(next(iter(_RAY_CACHE)))
-        _RAY_CACHE[key] = hit
-    return hit
-
-
-def _points(image):
-    cam = image.require_camera("planning shadows")
-    if image.z.shape != cam.shape:
-        raise ValueError(
-            f"{image.name}: depth has shape {image.z.shape}, expected {cam.shape}"
-        )
-    o, q, c = _pixel_rays(cam)
-    good = np.isfinite(image.z)
-    z = np.where(good, image.z, 0.0)
-    p = o + (z - c)[..., None] * q
-    return p, good & np.isfinite(p).all(-1), cam
-
-
-def receiver_bounds(image) -> np.ndarray | None:
-    """Camera-space box (2, 3) of a depth image's points; None if it has none."""
-    p, good, _ = _points(image)
-    if not good.any():
-        return None
-    p = p[good]
-    return np.stack([p.min(0), p.max(0)])
-
-
-def caster_bounds(image, *, back: str = "mirror", margin: int = 1) -> np.ndarray | None:
-    """Camera-space box (2, 3) holding every reconstruction of a depth image.
-
-    The frustum piece over the caster's pixel rectangle (widened by `margin`
-    pixels: a caster reconstructed from every n-th pixel reaches n - 1
-    pixels past its own)
-    between its nearest and farthest planar depth, the farthest being
-    ``4 zmax - 3 zmin`` with any back completion (module docstring:
-    :func:`reshadow.surface.reconstruct` clamps its back vertices to their
-    segment's ``2 (zmax + shift) - zmin`` along the vertex's own pixel ray,
-    the shift at most the segment's depth range), at least ``zmax + t /
-    FLAT_FACET_COS`` for a ``reshadow:thickness`` t and the deepest
-    ``Zback``. None when the image has no depth.
-    """
-    from .shadows.knobs import BACKS
-
-    validate_method(back, BACKS, "back")
-    p, good, cam = _points(image)
-    if not good.any():
-        return None
-    zs = p[..., 2][good]
-    zlo, zhi = float(zs.min()), float(zs.max())
-    if image.zstep:
-        # De-terraced geometry moves within half a quantization step
-        zlo, zhi = max(zlo - image.zstep, 0.0), zhi + image.zstep
-    if back != "none":
-        from .shadows.engine import ZBACK, thickness
-
-        # A mirror about a plane moved back by at most the segment's depth
-        # range (reshadow.surface: the pinhole's outline correction), a flat
-        # facet by its thickness, a back the file gives as deep as it says
-        deep = 4.0 * zhi - 3.0 * zlo
-        t = thickness(image)
-        if t:
-            deep = max(deep, zhi + t / FLAT_FACET_COS)
-        zb = image.channels.get(ZBACK)
-        if zb is not None:
-            from .surface import planar_zback
-
-            zbp = planar_zback(zb, image.z, cam)
-            if np.isfinite(zbp).any():
-                deep = max(deep, float(np.nanmax(zbp)))
-        zhi = deep
-    rows = np.flatnonzero(good.any(1))
-    cols = np.flatnonzero(good.any(0))
-    # Pixel rectangle in NDC, `margin` pixels wider than the footprints
-    u = np.array([cols[0] - margin, cols[-1] + 1.0 + margin]) / cam.width
-    v = np.array([rows[0] - margin, rows[-1] + 1.0 + margin]) / cam.height
-    ndc = np.array([[a, b] for a in u for b in v])
-    o, d = cam.ndc_rays(ndc)
-    corners = []
-    for z in (zlo, zhi):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (z - o[:, 2]) / d[:, 2]
-        corners.append(o + t[:, None] * d)
-    c = np.concatenate(corners)
-    if not np.isfinite(c).all():
-        return np.array([[-np.inf] * 3, [np.inf] * 3])
-    return np.stack([c.min(0), c.max(0)])
-
-
-def _box_corners(box) -> np.ndarray:
-    lo, hi = box
-    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                     for z in (lo[2], hi[2])])  # fmt: skip
-
-
-def _light_geometry(light):
-    """(points (k, 3) of a convex set holding the light, sweep direction)."""
-    if light.type == "directional":
-        d = -np.asarray(light.direction, np.float64)
-        return None, d / np.linalg.norm(d)
-    pos = np.asarray(light.position, np.float64)
-    if light.type == "sphere":
-        r = float(light.radius)
-        return _box_corners(np.stack([pos - r, pos + r])), None
-    if light.type == "rect":
-        u, v = np.asarray(light.u, np.float64), np.asarray(light.v, np.float64)
-        return np.stack([pos, pos + u, pos + v, pos + u + v]), None
-    return pos[None], None
-
-
-def can_shadow(caster_box, receiver_box, light) -> bool:
-    """Whether any segment from the receiver's box to the light meets the caster.
-
-    Parameters
-    ----------
-    caster_box, receiver_box : ndarray of shape (2, 3)
-        Camera-space boxes (min corner, max corner).
-    light : Light
-        In the same camera space.
-
-    Returns
-    -------
-    bool
-        False only when no point of the receiver's box can be shadowed from
-        any point of the light by anything inside the caster's box.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from reshadow.shadows.lights import Light
-    >>> up = Light("point", position=(0.0, 10.0, 0.0))
-    >>> floor = np.array([[-1, 0, -1], [1, 0, 1]], float)
-    >>> can_shadow(np.array([[-.5, 2, -.5], [.5, 3, .5]]), floor, up)
-    True
-    >>> can_shadow(np.array([[5, 2, 5], [6, 3, 6]]), floor, up)
-    False
-    """
-    if caster_box is None or receiver_box is None:
-        return False
-    cb = np.asarray(caster_box, np.float64)
-    rb = np.asarray(receiver_box, np.float64)
-    if not np.isfinite(cb).all():
-        return True
-    pts, sweep = _light_geometry(light)
-    m = _margin(cb, rb, pts)
-    lo, hi = cb[0] - m, cb[1] + m
-    rb = np.stack([rb[0] - m, rb[1] + m])
-    verts = _box_corners(rb) if pts is None else np.concatenate([_box_corners(rb), pts])
-    # Quick reject: the hull's own box misses the caster's
-    vlo, vhi = verts.min(0), verts.max(0)
-    if sweep is not None:
-        vlo = np.where(sweep < 0, -np.inf, vlo)
-        vhi = np.where(sweep > 0, np.inf, vhi)
-    if np.any(vhi < lo) or np.any(vlo > hi):
-        return False
-    # Exact test: convex weights of the hull's vertices (plus a sweep along
-    # the light direction) that land inside the caster's box
-    from scipy.optimize import linprog
-
-    n = len(verts)
-    cols = verts.T  # (3, n)
-    if sweep is not None:
-        cols = np.concatenate([cols, sweep[:, None]], axis=1)
-    k = cols.shape[1]
-    a_ub = np.concatenate([cols, -cols])
-    b_ub = np.concatenate([hi, -lo])
-    a_eq = np.zeros((1, k))
-    a_eq[0, :n] = 1.0
-    res = linprog(
-        np.zeros(k), A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[1.0],
-        bounds=[(0, None)] * k, method="highs",
-    )  # fmt: skip
-    count("cull_tests")
-    if res.status == 2:  # infeasible: no segment meets the box
-        return False
-    return True
-
-
-# --------------------------------------------------------------------------
 # building the plan
 
 
@@ -428,7 +196,7 @@ def _effect_step(name: str, params: dict, layers) -> Step:
     if name == "glow" and float(params.get("intensity", 1.0)) == 0:
         return Step(name, "intensity 0: nothing glows", True)
     if name == "dof":
-        from .effects import circle_of_confusion
+        from ..effects import circle_of_confusion
 
         lens = {k: params[k] for k in ("focal_length", "fstop", "focus")}
         # The composite's depth is one of the layers' depths (or none) at
@@ -464,7 +232,7 @@ def build_plan(
     Parameters
     ----------
     source : Job, sequence of LayerInput / (name, DepthImage), or dict
-        The layers in composite order (a :class:`reshadow.job.Job` reads its
+        The layers in composite order (a :class:`reshadow.jobs.job.Job` reads its
         files for `frame` and supplies every other argument's default).
     lights : sequence of Light, optional
         Camera-space lights. None: the union of the layers' own lights.
@@ -516,7 +284,7 @@ def build_plan(
             f"{type(shadows).__name__}"
         )
     if shadows is not None and shadows.double == "selfmap":
-        from .shadows.knobs import SettingsError
+        from ..shadows.knobs import SettingsError
 
         # Culling a pair would change the receiver's own shadow rays
         raise SettingsError("a plan takes double='channel' or 'none', not 'selfmap'")
@@ -526,7 +294,7 @@ def build_plan(
         raise ValueError(
             f"unknown effect {unknown[0]!r} (expected one of {', '.join(EFFECTS)})"
         )
-    from .camera import require_same_view
+    from ..camera import require_same_view
 
     first = layers[0].image
     for lay in layers[1:]:
@@ -547,7 +315,7 @@ def build_plan(
     # Lights and the shadow stage
     if shadows is not None:
         if lights is None:
-            from .shadows.lights import union_lights
+            from ..shadows.lights import union_lights
 
             groups = [
                 lay.image.camera_lights()
@@ -587,7 +355,7 @@ _UNBOUNDED = np.array([[-np.inf] * 3, [np.inf] * 3])
 def _plan_shadows(out: Plan, cull: bool) -> None:
     from segmentation import SEGMENT_ID
 
-    from .shadows.engine import has_depth_jumps
+    from ..shadows.engine import has_depth_jumps
 
     layers, steps, opts = out.layers, out.steps, out.shadows
     lights = out.lights
@@ -731,125 +499,3 @@ def _plan_shadows(out: Plan, cull: bool) -> None:
                 steps.append(Step(name, f"only {src} -> {dst} can cast", True))
             else:
                 steps.append(Step(name, "neither direction can cast", True))
-
-
-# --------------------------------------------------------------------------
-# running the plan
-
-
-@dataclass
-class PlanResult:
-    """What :func:`execute` made.
-
-    Attributes
-    ----------
-    image : DepthImage
-        The composite, effects applied.
-    layers : dict of str to DepthImage
-        Each layer after shadowing, before compositing.
-    """
-
-    image: object
-    layers: dict
-
-
-def execute(plan: Plan) -> PlanResult:
-    """Run a plan: shadows, the depth composite, then the effects.
-
-    Every shadow step runs through the engine
-    (:mod:`reshadow.shadows.engine`) with the plan's settings; a pair the
-    plan culled for a light is shaded with that light unblocked (what its
-    rays would give).
-
-    Parameters
-    ----------
-    plan : Plan
-        From :func:`build_plan`.
-
-    Returns
-    -------
-    PlanResult
-    """
-    from .shadows import engine
-
-    s = plan.shadows
-    layers = {lay.name: lay for lay in plan.layers}
-    images = {lay.name: lay.image for lay in plan.layers}
-    lights = plan.lights
-    casters: dict = {}
-    if s is not None:
-        for name in plan.build:
-            image = layers[name].image
-            if s.segment and not plan.segment.get(name, True):
-                labels = engine.one_region(image)  # no depth jumps
-            else:
-                # the plan has decided whether segmentation runs
-                labels = engine.caster_labels(image, s, cull=False)
-            casters[name] = engine.build_caster(image, s, labels=labels)
-    if s is not None and lights and plan.shades:
-        for cname, rname in plan.shades:
-            recv = images[rname]
-            idx = plan.traces.get((cname, rname), [])
-            # Blocked fraction per light: traced where the plan says, else
-            # every light reaches every point (what the rays would give)
-            frac = np.zeros((len(lights), *recv.shape), np.float32)
-            frac[:, ~recv.has_depth] = np.nan
-            if idx:
-                frac[idx] = engine.blocked_fractions(
-                    recv, casters[cname], [lights[i] for i in idx], s
-                )
-            count("pixels_filtered", recv.z.size * len(lights))
-            images[rname] = engine.shade(recv, frac, lights, s)
-    # Depth composite, layers in order (ties to the earlier)
-    order = [lay.name for lay in plan.layers]
-    first = images[order[0]]
-    if len(order) > 1:
-        from .composite import zcomposite_many
-
-        rgba, z = zcomposite_many([images[n] for n in order], **plan.composite)
-        image = replace(
-            first,
-            rgba=rgba,
-            z=z,
-            channels={},
-            lights=_world_lights(first, lights) if lights else list(first.lights),
-        )
-    else:
-        image = first
-    # Effects on the composite
-    for name in plan.run_effects:
-        image = _apply_effect(name, dict(plan.effects[name]), image, images, order)
-    return PlanResult(image=image, layers=images)
-
-
-def _world_lights(first, lights):
-    """Camera-space lights carried into the first layer's world space."""
-    cam = first.camera
-    if cam is None:
-        return list(first.lights)
-    inv = np.linalg.inv(cam.world_to_camera)
-    return [light.transformed(inv) for light in lights]
-
-
-def _apply_effect(name, params, image, layers, order):
-    from . import effects as fx
-
-    cam = image.camera
-    if name == "fog":
-        rgba = fx.fog(image.rgba, image.z, camera=cam, **params)
-    elif name == "dof":
-        rgba = fx.depth_of_field(image.rgba, image.z, camera=cam, **params)
-    else:
-        layer = params.pop("layer", None)
-        if layer is not None:
-            if layer not in layers:
-                raise ValueError(
-                    f"glow: no layer {layer!r} (layers: {', '.join(order)})"
-                )
-            src = layers[layer]
-            # The layer's pixels where it is the visible surface
-            with np.errstate(invalid="ignore"):
-                vis = src.z <= image.z
-            params["mask"] = np.where(vis, np.clip(src.rgba[..., 3], 0, 1), 0.0)
-        rgba = fx.glow(image.rgba, image.z, camera=cam, **params)
-    return replace(image, rgba=rgba.astype(np.float32))

@@ -3,7 +3,7 @@
 The command-line chain (``reshadow a.exr b.exr --reshadow --zcomposite -o
 out.exr``) stays the low-level form; a job file states the whole request,
 and :func:`run_job` does the work it calls for and no more
-(:mod:`reshadow.plan`). Paths are relative to the job file::
+(:mod:`reshadow.jobs.plan`). Paths are relative to the job file::
 
     description = "free text"             # optional
     frames = "1-24"                       # optional; 1-24x2, 1,3,5 ...
@@ -55,11 +55,11 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ._validation import validate_method
-from .frames import expand_frame, find_frames, has_wildcard
-from .frames import parse_frames as _parse_frames
+from .._validation import validate_method
+from ..frames import expand_frame, find_frames, has_wildcard
+from ..frames import parse_frames as _parse_frames
+from ..shadows.settings import KNOBS, ShadowSettings, resolve
 from .plan import EFFECTS, PLAN_MODES, LayerInput
-from .shadows.settings import KNOBS, ShadowSettings, resolve
 
 __all__ = [
     "Job",
@@ -195,7 +195,7 @@ class Job:
 
     def load_layers(self, frame: int | None = None) -> list[LayerInput]:
         """Read the layers' files for `frame` (contract depth images)."""
-        from .io import read_depth_image
+        from ..io import read_depth_image
 
         out = []
         for lay in self.layers:
@@ -211,7 +211,7 @@ class Job:
 
     def camera_lights(self, layers: list[LayerInput]) -> list:
         """Camera-space lights: the files' (unless replaced) and the job's."""
-        from .shadows.lights import union_lights
+        from ..shadows.lights import union_lights
 
         groups = []
         if self.lights_mode == "add":
@@ -320,7 +320,7 @@ def load_job(job, *, base_dir=None) -> Job:
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise JobError(f"{name}: two layers are named {dup[0]!r}")
-    from .shadows.lights import Light, LightError
+    from ..shadows.lights import Light, LightError
 
     try:
         lights = [
@@ -432,7 +432,8 @@ def run_job(
     -------
     JobResult
     """
-    from .plan import build_plan, execute
+    from .executor import execute
+    from .plan import build_plan
 
     if not isinstance(job, Job):
         job = load_job(job)
@@ -451,13 +452,13 @@ def run_job(
         image = execute(p).image
         result.image = image
         if write and job.output:
-            from .io import write_depth_image
+            from ..io import write_depth_image
 
             out = job.path(expand_frame(job.output, frame, job.framepadding))
             write_depth_image(image, out)
             result.outputs.append(out)
         if write and job.preview:
-            from .io import write_preview_png
+            from ..io import write_preview_png
 
             out = job.path(expand_frame(job.preview, frame, job.framepadding))
             write_preview_png(image, out)
