@@ -122,8 +122,9 @@ class Scene:
     def __init__(self, name, width, height, supersample):
         from reshadow.composite import zcomposite
         from reshadow.shadows.lights import light_shares
+        from reshadow.testing import load_scene
         from reshadow.testing.render import render
-        from reshadow.testing.scene import EXAMPLE_SCENES, load_scene
+        from reshadow.testing.scene import EXAMPLE_SCENES
 
         scene = load_scene(EXAMPLE_SCENES / f"{name}.toml")
         self.name = name if width is None else f"{name}@{width}"

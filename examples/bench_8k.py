@@ -24,9 +24,9 @@ def run(width, height, density):
     """One size: render, reshadow + composite, measure."""
     from reshadow.composite import zcomposite
     from reshadow.shadows import reshadow_pair
+    from reshadow.testing import default_scene
     from reshadow.testing.metrics import new_shadow_masks, shadow_iou
     from reshadow.testing.render import render
-    from reshadow.testing.scene import default_scene
 
     scene = default_scene()
     kw = dict(width=width, height=height, supersample=1)

@@ -52,8 +52,8 @@ SCENE = REPO / "examples" / "scenes" / "ball_over_plane.toml"
 def make_sequence(directory: Path, frames: int, width: int, height: int) -> None:
     """ball.####.exr and plane.####.exr: one render each, linked per frame."""
     from reshadow.io import write_depth_image
+    from reshadow.testing import load_scene
     from reshadow.testing.render import render
-    from reshadow.testing.scene import load_scene
 
     scene = load_scene(SCENE)
     for layer in ("ball", "plane"):

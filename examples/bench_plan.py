@@ -34,8 +34,8 @@ from reshadow._instrument import counting
 from reshadow.io import read_depth_image, write_depth_image
 from reshadow.jobs import load_job, run_job
 from reshadow.jobs.job import expand_frame
+from reshadow.testing import load_scene
 from reshadow.testing.render import render
-from reshadow.testing.scene import load_scene
 
 HERE = Path(__file__).resolve().parent
 SCENE = HERE / "scenes" / "moving_out.toml"

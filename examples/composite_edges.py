@@ -33,8 +33,8 @@ from scipy.ndimage import binary_dilation
 
 from reshadow.composite import ZFILTERS, zcomposite
 from reshadow.io import write_preview_png
+from reshadow.testing import load_scene
 from reshadow.testing.render import render
-from reshadow.testing.scene import load_scene
 
 HERE = Path(__file__).parent
 

@@ -63,8 +63,9 @@ def score(full, a, b, out, a2, b2):
 
 def run_scene(name, width, supersample, work: Path):
     from reshadow.io import read_depth_image, write_depth_image
+    from reshadow.testing import load_scene
     from reshadow.testing.render import render
-    from reshadow.testing.scene import EXAMPLE_SCENES, load_scene
+    from reshadow.testing.scene import EXAMPLE_SCENES
 
     scene = load_scene(EXAMPLE_SCENES / f"{name}.toml")
     la, lb = scene.layers

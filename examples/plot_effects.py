@@ -38,8 +38,8 @@ from reshadow.effects import (
 )
 from reshadow.io import write_depth_image, write_preview_png
 from reshadow.jobs import LayerInput, build_plan, execute, run_job
+from reshadow.testing import load_scene
 from reshadow.testing.render import render
-from reshadow.testing.scene import load_scene
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "out"

@@ -38,8 +38,8 @@ def main(argv=None) -> int:
     """Render, composite and write the two figures."""
     from reshadow.composite import zcomposite
     from reshadow.io import write_preview_png
+    from reshadow.testing import load_scene
     from reshadow.testing.render import render
-    from reshadow.testing.scene import load_scene
 
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--width", type=int, default=161)

@@ -62,7 +62,7 @@ def motorcycle():
 
 def sphere_scene(camera, *, sphere=None, light=None):
     """The renderer's scene: the sphere, the light, the photograph's camera."""
-    from reshadow.testing.scene import load_scene
+    from reshadow.testing import load_scene
 
     sphere = SPHERE if sphere is None else sphere
     light = LIGHT if light is None else light

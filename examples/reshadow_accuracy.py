@@ -88,8 +88,8 @@ def evaluate(path, width, supersample):
     from reshadow.composite import zcomposite
     from reshadow.shadows import reshadow_pair
     from reshadow.shadows.lights import light_shares
+    from reshadow.testing import load_scene
     from reshadow.testing.render import render
-    from reshadow.testing.scene import load_scene
 
     scene = load_scene(path)
     if len(scene.layers) != 2:

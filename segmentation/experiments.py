@@ -176,7 +176,7 @@ def method_labels(method: str, image, **kw) -> np.ndarray:
 
 
 def _load(scene):
-    from reshadow.testing.scene import load_scene
+    from reshadow.testing import load_scene
 
     if isinstance(scene, str) and scene in EXTRA_SCENES:
         return scene, load_scene(EXTRA_SCENES[scene])

@@ -3,9 +3,11 @@
 Tests, examples and ``reshadow --demo`` need images whose every pixel is
 known, shadows included; this package makes them from analytic scenes.
 
-* :mod:`.scene`: the TOML scene format (:func:`load_scene`, :class:`Scene`),
-  the bundled :data:`DEFAULT_SCENE` and :data:`EXAMPLE_SCENES`, the folder of
+* :mod:`.scene`: the scene (:class:`Scene`, :class:`SceneObject`), the
+  bundled :data:`DEFAULT_SCENE` and :data:`EXAMPLE_SCENES`, the folder of
   ``examples/scenes``;
+* :mod:`.scene_file`: the TOML scene format (:func:`load_scene`,
+  :func:`default_scene`);
 * :mod:`.render`: a ray tracer that writes depth images by the contract
   (:func:`render`, :func:`render_layers`);
 * :mod:`.metrics`: shadow IoU and PSNR against a full render;
@@ -22,8 +24,8 @@ import importlib
 _LAZY = {
     "render_layers": "reshadow.testing.render",
     "DEPTH_RULES": "reshadow.testing.render",
-    "load_scene": "reshadow.testing.scene",
-    "default_scene": "reshadow.testing.scene",
+    "load_scene": "reshadow.testing.scene_file",
+    "default_scene": "reshadow.testing.scene_file",
     "Scene": "reshadow.testing.scene",
     "SceneError": "reshadow.testing.scene",
     "DEFAULT_SCENE": "reshadow.testing.scene",

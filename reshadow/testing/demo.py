@@ -61,7 +61,7 @@ def run_demo(outdir, *, width: int = 320, height: int = 240, supersample: int = 
     from ..shadows import reshadow_pair
     from .metrics import new_shadow_masks, psnr, shadow_iou
     from .render import render
-    from .scene import default_scene
+    from .scene_file import default_scene
 
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)

@@ -42,7 +42,8 @@ from .._instrument import count
 from .._validation import validate_method
 from ..camera import subsample_offsets
 from ..shadows.lights import light_shares
-from .scene import Scene, load_scene
+from .scene import Scene
+from .scene_file import load_scene
 
 __all__ = ["render", "render_layers", "DEPTH_RULES"]
 
@@ -390,7 +391,7 @@ def render(
     Parameters
     ----------
     scene : Scene, path, TOML text or dict
-        Anything :func:`reshadow.testing.scene.load_scene` reads.
+        Anything :func:`reshadow.testing.load_scene` reads.
     layers : str or sequence of str, optional
         Render only the objects of these layers, shadowed only by each other.
         If None, every object.

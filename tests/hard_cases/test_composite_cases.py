@@ -96,8 +96,9 @@ def test_glow_pixel_stays_additive():
 @pytest.mark.slow
 def test_rotating_square_does_not_flicker():
     """The thesis' animation: frame-to-frame change stays smooth at the crossing."""
+    from reshadow.testing import load_scene
     from reshadow.testing.render import render
-    from reshadow.testing.scene import EXAMPLE_SCENES, load_scene
+    from reshadow.testing.scene import EXAMPLE_SCENES
 
     scene = load_scene(EXAMPLE_SCENES / "rotating_square.toml")
     names = scene.layers

@@ -56,8 +56,8 @@ def test_reshadow_same_for_any_thread_count_and_run():
     pytest.importorskip("embreex")
     numba = pytest.importorskip("numba")
     from reshadow.shadows import reshadow_pair
+    from reshadow.testing import default_scene
     from reshadow.testing.render import render
-    from reshadow.testing.scene import default_scene
 
     scene = default_scene()
     ball = render(scene, layers=["ball"], width=64, height=48, supersample=1)

@@ -10,8 +10,8 @@ from _job_scenes import moving_ball
 from oiio_plugins.cli import help_text, main
 from reshadow._instrument import counting
 from reshadow.io import read_depth_image, write_depth_image
+from reshadow.testing import load_scene
 from reshadow.testing.render import render
-from reshadow.testing.scene import load_scene
 
 pytest.importorskip("embreex")
 

@@ -10,8 +10,8 @@ from reshadow._instrument import counting
 from reshadow.io import read_depth_image, write_depth_image
 from reshadow.jobs import JobError, load_job, run_job
 from reshadow.jobs.job import expand_frame, parse_frames
+from reshadow.testing import load_scene
 from reshadow.testing.render import render
-from reshadow.testing.scene import load_scene
 
 pytest.importorskip("embreex")
 

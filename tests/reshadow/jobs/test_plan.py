@@ -18,8 +18,8 @@ from reshadow.jobs import (
 )
 from reshadow.shadows.engine import has_depth_jumps
 from reshadow.shadows.lights import Light
+from reshadow.testing import load_scene
 from reshadow.testing.render import render
-from reshadow.testing.scene import load_scene
 
 pytest.importorskip("embreex")
 

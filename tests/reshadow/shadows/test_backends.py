@@ -168,8 +168,8 @@ def test_screenspace_finds_a_contact_shadow():
     # A box standing on the plane: receiver pixels beside its foot, on the
     # side away from the light, are in its shadow
     cam = Camera.look_at((0, 3, 6), (0, 0.5, 0), fov=50, width=96, height=72)
+    from reshadow.testing import load_scene
     from reshadow.testing.render import render
-    from reshadow.testing.scene import load_scene
 
     scene = load_scene(
         {
@@ -473,8 +473,9 @@ def test_decimated_caster_keeps_the_shadow(square_scene):
 
 @pytest.fixture
 def pair():
+    from reshadow.testing import load_scene
     from reshadow.testing.render import render
-    from reshadow.testing.scene import EXAMPLE_SCENES, load_scene
+    from reshadow.testing.scene import EXAMPLE_SCENES
 
     scene = load_scene(EXAMPLE_SCENES / "ball_over_plane.toml")
     kw = dict(width=48, height=36, supersample=1)

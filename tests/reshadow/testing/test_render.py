@@ -9,8 +9,9 @@ import pytest
 from _tolerances import atol, rtol
 
 from reshadow.shadows.lights import light_shares
+from reshadow.testing import load_scene
 from reshadow.testing.render import render, render_layers
-from reshadow.testing.scene import EXAMPLE_SCENES, load_scene
+from reshadow.testing.scene import EXAMPLE_SCENES
 
 F32 = np.float32
 BALL = EXAMPLE_SCENES / "ball_over_plane.toml"

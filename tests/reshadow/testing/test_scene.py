@@ -11,13 +11,12 @@ import numpy as np
 import pytest
 from _tolerances import atol, rtol
 
+from reshadow.testing import default_scene, load_scene
 from reshadow.testing.scene import (
     DEFAULT_SCENE,
     EXAMPLE_SCENES,
     Scene,
     SceneError,
-    default_scene,
-    load_scene,
     rotation_matrix,
 )
 
