@@ -109,7 +109,7 @@ def caster_bounds(image, *, back: str = "mirror", margin: int = 1) -> np.ndarray
         # De-terraced geometry moves within half a quantization step
         zlo, zhi = max(zlo - image.zstep, 0.0), zhi + image.zstep
     if back != "none":
-        from ..shadows.engine import ZBACK, thickness
+        from ..shadows.geometry import ZBACK, thickness
 
         # A mirror about a plane moved back by at most the segment's depth
         # range (reshadow.surface: the pinhole's outline correction), a flat

@@ -51,7 +51,7 @@ def execute(plan: Plan) -> PlanResult:
     -------
     PlanResult
     """
-    from ..shadows import engine
+    from ..shadows import engine, geometry
 
     s = plan.shadows
     layers = {lay.name: lay for lay in plan.layers}
@@ -62,11 +62,11 @@ def execute(plan: Plan) -> PlanResult:
         for name in plan.build:
             image = layers[name].image
             if s.segment and not plan.segment.get(name, True):
-                labels = engine.one_region(image)  # no depth jumps
+                labels = geometry.one_region(image)  # no depth jumps
             else:
                 # the plan has decided whether segmentation runs
-                labels = engine.caster_labels(image, s, cull=False)
-            casters[name] = engine.build_caster(image, s, labels=labels)
+                labels = geometry.caster_labels(image, s, cull=False)
+            casters[name] = geometry.build_caster(image, s, labels=labels)
     if s is not None and lights and plan.shades:
         for cname, rname in plan.shades:
             recv = images[rname]

@@ -355,7 +355,7 @@ _UNBOUNDED = np.array([[-np.inf] * 3, [np.inf] * 3])
 def _plan_shadows(out: Plan, cull: bool) -> None:
     from segmentation import SEGMENT_ID
 
-    from ..shadows.engine import has_depth_jumps
+    from ..shadows.geometry import has_depth_jumps
 
     layers, steps, opts = out.layers, out.steps, out.shadows
     lights = out.lights

@@ -13,6 +13,8 @@
 * :mod:`.filtering`: :func:`filter_shadow_map`, smoothing blocked fractions;
 * :mod:`.engine`: prepare, build the caster, blocked fractions, filter,
   apply: :func:`reshadow_pair` and :func:`cast_shadow_maps`;
+* :mod:`.geometry`: the engine's first two stages, each image's geometry
+  prepared and its caster built;
 * :mod:`.apply`: :func:`apply_shadow`, the thesis' darkening (5.3) and its
   double-shadow remedies (5.4).
 

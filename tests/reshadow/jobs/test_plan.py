@@ -16,7 +16,7 @@ from reshadow.jobs import (
     execute,
     receiver_bounds,
 )
-from reshadow.shadows.engine import has_depth_jumps
+from reshadow.shadows.geometry import has_depth_jumps
 from reshadow.shadows.lights import Light
 from reshadow.testing import load_scene
 from reshadow.testing.render import render

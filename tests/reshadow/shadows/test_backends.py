@@ -8,10 +8,10 @@ import pytest
 
 from reshadow.camera import Camera
 from reshadow.image import DepthImage
-from reshadow.shadows import engine
+from reshadow.shadows import engine, geometry
 from reshadow.shadows.backends import METHODS, fraction, get_method
 from reshadow.shadows.backends.screenspace import DepthCaster
-from reshadow.shadows.engine import downsample_depth
+from reshadow.shadows.geometry import downsample_depth
 from reshadow.shadows.lights import Light
 from reshadow.shadows.settings import resolve
 from reshadow.surface import Mesh, reconstruct
@@ -52,13 +52,13 @@ def square_scene():
 def build_caster(method, z, cam, **knobs):
     """The backend's caster object of depth `z` (no segmentation)."""
     s = resolve(method=method, segment=False, **knobs)
-    return engine.build_caster(DepthImage(None, z, cam), s).obj
+    return geometry.build_caster(DepthImage(None, z, cam), s).obj
 
 
 def layer_fraction(z, cam, caster, lights, **knobs):
     """Blocked fractions (L, M, N) of the receiver depth `z` (ray cast)."""
     s = resolve(samples=1, **knobs)
-    c = engine.Caster("caster", s.method, caster, False)
+    c = geometry.Caster("caster", s.method, caster, False)
     return engine.blocked_fractions(DepthImage(None, z, cam), c, lights, s)
 
 

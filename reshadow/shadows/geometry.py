@@ -1,0 +1,276 @@
+"""Stages 1 and 2 of the shadow engine (:mod:`reshadow.shadows.engine`):
+prepare each image's geometry and build its caster.
+
+1. **prepare**: quantized depth de-terraced (:func:`geometry_depth`),
+   casters segmented (:func:`caster_labels`);
+2. **build** (:func:`build_caster`): downsampled to ``density``,
+   reconstructed with its ``back`` and ``hidden`` completion, decimated,
+   put in the backend's structure (a BVH for the ray cast).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .settings import ShadowSettings
+
+__all__ = [
+    "Caster",
+    "build_caster",
+    "caster_labels",
+    "downsample_depth",
+    "geometry_depth",
+    "has_depth_jumps",
+    "one_region",
+    "thickness",
+]
+
+
+# --------------------------------------------------------------------------
+# 1. prepare
+
+
+def geometry_depth(image) -> np.ndarray:
+    """The depth to build shadow geometry from: de-terraced if quantized."""
+    if not image.zstep:
+        return image.z
+    from ..surface import deterrace
+
+    return deterrace(image.z, image.zstep).astype(np.float32)
+
+
+def has_depth_jumps(image) -> bool:
+    """Whether segmentation could split a depth image into several regions.
+
+    False when its pixels with depth form one 4-connected region and no
+    neighbour pair's relative depth change exceeds its slopes enough to seed
+    a Canny edge: Canny's gradient is at most sqrt(2) times the largest pair
+    excess (:func:`segmentation.jump_excess`), and an edge needs the high
+    threshold (:data:`segmentation.DEFAULT_HIGH`); a 10 % margin covers the
+    int16 rounding of the gradient. Segmentation then gives every pixel one
+    label.
+    """
+    import cv2
+
+    from segmentation import DEFAULT_HIGH, jump_excess
+
+    z = np.asarray(image.z)
+    valid = np.isfinite(z) & (z > 0)
+    if not valid.any():
+        return False
+    n, _ = cv2.connectedComponents(valid.astype(np.uint8), connectivity=4)
+    if n - 1 > 1:
+        return True
+    _, ex, _, ey = jump_excess(z)
+    big = max(
+        float(np.nanmax(ex)) if ex.size else 0.0,
+        float(np.nanmax(ey)) if ey.size else 0.0,
+    )
+    return bool(big * np.sqrt(2.0) >= 0.9 * float(np.log1p(DEFAULT_HIGH)))
+
+
+def caster_labels(image, settings: ShadowSettings, labels=None, *, cull=True):
+    """Region labels a caster is reconstructed with; None: one surface.
+
+    `labels` given win. Else, with ``segment``, the image's ``segment.id``
+    channel or its Canny depth segmentation
+    (:func:`segmentation.segment_for_reshadow`); with `cull`, an image
+    without depth jumps is one region without running the segmentation
+    (:func:`has_depth_jumps`: the same labels).
+    """
+    if labels is not None:
+        return labels
+    if not settings.segment or not image.has_depth.any():
+        return None
+    from segmentation import SEGMENT_ID, segment_for_reshadow
+
+    if cull and SEGMENT_ID not in image.channels and not has_depth_jumps(image):
+        return one_region(image)
+    return segment_for_reshadow(image)
+
+
+def one_region(image) -> np.ndarray:
+    """The labels segmentation gives an image without depth jumps: one."""
+    return (np.isfinite(image.z) & (image.z > 0)).astype(np.int32)
+
+
+# --------------------------------------------------------------------------
+# 2. build
+
+
+def downsample_depth(depth, camera, factor: int, *, labels=None):
+    """A depth image of every `factor`-th pixel, with its camera.
+
+    Each block of ``factor x factor`` pixels becomes one pixel of a camera
+    with the same projection (the block's centre is the new pixel's centre).
+    A block with depth in at least half its pixels has depth: the harmonic
+    mean of its depths (exact at the block centre for a plane seen with
+    planar depth), over the pixels of its nearest pixel's label when
+    `labels` are given (so that no depth mixes two objects). Without labels
+    a block on a depth jump averages both sides, as the unlabelled
+    reconstruction bridges them anyway. Blocks over the image's right and
+    bottom edges average the pixels they have.
+
+    Parameters
+    ----------
+    depth : ndarray of float32, shape (M, N)
+        +inf: no depth.
+    camera : Camera
+    factor : int
+        Block size, >= 1; 1 returns the inputs.
+    labels : ndarray of int, shape (M, N), optional
+        Region labels, taken at each block's nearest pixel.
+
+    Returns
+    -------
+    depth : ndarray of float32, shape (ceil(M / f), ceil(N / f))
+    camera : Camera
+    labels : ndarray of int, or None
+    """
+    from ..camera import Camera
+
+    f = int(factor)
+    if f != factor or f < 1:
+        raise ValueError(f"`factor` must be an integer >= 1, got {factor}")
+    z = np.asarray(depth, np.float32)
+    if f == 1:
+        return z, camera, labels
+    from .backends._kernels import block_depth
+
+    h, w = z.shape
+    hh, ww = -(-h // f), -(-w // f)
+    # One compiled pass per block (the numpy form's block copies and
+    # temporaries are several times slower). Harmonic mean: 1/z is affine in
+    # screen space on a plane, so the mean of 1/z is the plane's depth at the
+    # block centre exactly (planar depth). Majority coverage: silhouettes
+    # stay where they were on average
+    out = np.empty((hh, ww), np.float32)
+    lab = np.empty((hh, ww), np.int64)
+    lbl = np.zeros((0, 0), np.int64) if labels is None else labels
+    block_depth(z, f, np.ascontiguousarray(lbl, np.int64), out, lab)
+    # Same projection over a window of f x f times fewer pixels: the padded
+    # window spans (ww f / w) of the original NDC, so NDC scales by w / (ww f)
+    s = np.diag([w / (ww * f), h / (hh * f), 1.0, 1.0])
+    cam = Camera(
+        camera.world_to_camera, camera.world_to_ndc @ s, ww, hh,
+        camera.sampling, camera.depth,
+    )  # fmt: skip
+    return out, cam, (None if labels is None else lab)
+
+
+#: The contract's back-depth channel and thickness attribute.
+ZBACK = "Zback"
+THICKNESS = "reshadow:thickness"
+
+
+def thickness(image) -> float | None:
+    """The image's ``reshadow:thickness`` (scene units), or None.
+
+    Raises
+    ------
+    DepthImageError
+        If the attribute is not a finite number >= 0.
+    """
+    for name, _, value in image.attributes:
+        if name != THICKNESS:
+            continue
+        try:
+            t = float(value)
+        except (TypeError, ValueError):
+            t = float("nan")
+        if not (t >= 0.0 and np.isfinite(t)):
+            from ..errors import DepthImageError
+
+            raise DepthImageError(
+                f"{image.name}: {THICKNESS} must be a finite number >= 0, got {value!r}"
+            )
+        return t or None
+    return None
+
+
+@dataclass(frozen=True)
+class Caster:
+    """A caster image built for one backend.
+
+    Attributes
+    ----------
+    name : str
+        The image's name, for messages.
+    method : str
+        The backend it was built for.
+    obj : ShadowCaster, Mesh or DepthCaster
+        What the backend's ``fraction`` takes.
+    is_empty : bool
+        It has no surface: it shadows nothing.
+    """
+
+    name: str
+    method: str
+    obj: object
+    is_empty: bool
+
+
+def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
+    """Build a caster image for `settings`' backend.
+
+    Parameters
+    ----------
+    image : DepthImage
+        With a camera.
+    settings : ShadowSettings
+    labels : ndarray of int, shape (M, N), optional
+        From :func:`caster_labels`.
+
+    Returns
+    -------
+    Caster
+    """
+    from .backends import METHODS
+
+    cam0 = image.require_camera("casting shadows")
+    z, cam, lab = downsample_depth(
+        geometry_depth(image), cam0, settings.density, labels=labels
+    )
+    if METHODS[settings.method].CASTER == "depth":
+        from .backends.screenspace import DepthCaster
+
+        return Caster(
+            image.name, settings.method, DepthCaster(z, cam), not np.isfinite(z).any()
+        )
+    from ..surface import reconstruct
+
+    zback = image.channels.get(ZBACK)
+    if zback is not None:
+        zback, _, _ = downsample_depth(zback, cam0, settings.density, labels=labels)
+    mesh = reconstruct(
+        z, cam, labels=lab, back=settings.back, hidden=settings.hidden,
+        extrapolate=settings.extrapolate, zback=zback, thickness=thickness(image),
+    )  # fmt: skip
+    if settings.decimate:
+        mesh = _decimate(mesh, settings.decimate)
+    obj = mesh
+    if settings.method == "raycast":
+        from .caster import ShadowCaster
+
+        obj = ShadowCaster(mesh, engine=settings.engine)
+    return Caster(image.name, settings.method, obj, mesh.is_empty)
+
+
+def _decimate(mesh, fraction):
+    from ..surface import Mesh
+
+    try:
+        import fast_simplification
+    except ImportError:  # pragma: no cover - optional dependency
+        raise ImportError(
+            "`decimate` needs the optional dependency 'fast-simplification'; "
+            "install with: pip install fast-simplification"
+        ) from None
+    if mesh.is_empty:
+        return mesh
+    v, f = fast_simplification.simplify(
+        mesh.vertices.astype(np.float32), mesh.faces, target_reduction=float(fraction)
+    )
+    return Mesh(v.astype(np.float64), f)
