@@ -28,7 +28,7 @@ import numpy as np
 import OpenImageIO as oiio
 from OpenImageIO import ImageBufAlgo
 
-from oiio_plugins.imagebufalgo import zcomposite_bufs
+from oiio_plugins.strips import zcomposite_bufs
 from reshadow.composite import ZFILTERS, zcomposite
 
 SIZES = {"1080p": (1080, 1920), "4k": (2160, 3840)}

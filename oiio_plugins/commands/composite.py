@@ -77,7 +77,7 @@ def _zcomposite(op, *images):
     supersample = op.options.get_int("supersample")
     plain = filt in ("auto", "none") and not zeroisinf
     if plain and len(images) > 1 and all(_plain(img) for img in images):
-        from oiio_plugins.imagebufalgo import load_zcomposite
+        from oiio_plugins.strips import load_zcomposite
 
         # the files are read in the background while numpy and the core load
         for img in images:
@@ -134,7 +134,7 @@ def _plain(img) -> bool:
     """True if `img` is (or will read as) a plain float RGBAZ ImageBuf."""
     if img.primary != "buf" or img.zeroisinf or img.depth_path is not None:
         return False
-    from oiio_plugins.imagebufalgo import plain_depth_spec
+    from oiio_plugins.strips import plain_depth_spec
 
     return plain_depth_spec(img.header())
 
@@ -149,7 +149,7 @@ class _Strips:
     """
 
     def __init__(self, op, images, filt, epsilon, supersample):
-        from oiio_plugins.imagebufalgo import ZcompositeStrips
+        from oiio_plugins.strips import ZcompositeStrips
 
         self.command = op.name
         self.images = images
@@ -174,7 +174,7 @@ class _Strips:
         if len(self.images) == 2:
             return self.images[0].header()
         # the fold's header: the first image's, with the lights of the others
-        from oiio_plugins.imagebufalgo import ZcompositeStrips
+        from oiio_plugins.strips import ZcompositeStrips
 
         spec = self.images[0].header()
         for n, img in enumerate(self.images[1:-1], 1):
@@ -187,7 +187,7 @@ class _Strips:
     def _fold(self):
         """All images but the last, composited (folds from the first: ties go
         to the earliest layer)."""
-        from oiio_plugins.imagebufalgo import zcomposite_bufs
+        from oiio_plugins.strips import zcomposite_bufs
 
         result = self.images[0].buf
         for n, img in enumerate(self.images[1:-1], 1):
@@ -217,7 +217,7 @@ class _Strips:
             raise error from None
 
     def to_buf(self):
-        from oiio_plugins.imagebufalgo import strips_to_buf
+        from oiio_plugins.strips import strips_to_buf
 
         return strips_to_buf(self.spec, self.strips())
 

@@ -8,6 +8,7 @@ import pytest
 from _tolerances import atol
 
 from oiio_plugins import imagebufalgo as iba
+from oiio_plugins import strips
 from reshadow.camera import Camera, ViewMismatchError
 from reshadow.composite import porter_duff, zcomposite
 from reshadow.errors import DepthImageError
@@ -131,7 +132,7 @@ def test_zcomposite_plain_bufs_take_the_cpp_path_and_equal_the_core(
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     a = oiio.ImageBuf(write_image(tmp_path / "a.exr", 3 + 0.1 * xx + 0.03 * yy))
     b = oiio.ImageBuf(write_image(tmp_path / "b.exr", np.full((h, w), 4.2), (0, 0, 1)))
-    assert iba.plain_depth_spec(a.spec()) and iba.plain_depth_spec(b.spec())
+    assert strips.plain_depth_spec(a.spec()) and strips.plain_depth_spec(b.spec())
     fast = iba.zcomposite(a, b)
     slow = iba.zcomposite_images(from_imagebuf(a), from_imagebuf(b))
     px = fast.get_pixels(oiio.FLOAT)
@@ -145,14 +146,16 @@ def test_zcomposite_plain_bufs_take_the_cpp_path_and_equal_the_core(
 
 def test_plain_depth_spec_rejects_other_layouts(bufs):
     A, _ = bufs
-    assert iba.plain_depth_spec(A.spec())
-    assert not iba.plain_depth_spec(oiio.ImageBufAlgo.channels(A, (0, 1, 2, 3)).spec())
+    assert strips.plain_depth_spec(A.spec())
+    assert not strips.plain_depth_spec(
+        oiio.ImageBufAlgo.channels(A, (0, 1, 2, 3)).spec()
+    )
     half = oiio.ImageSpec(4, 4, 5, oiio.HALF)
     half.channelnames = ("R", "G", "B", "A", "Z")
-    assert not iba.plain_depth_spec(half)
+    assert not strips.plain_depth_spec(half)
     moved = oiio.ImageSpec(A.spec())
     moved.x = 3
-    assert not iba.plain_depth_spec(moved)
+    assert not strips.plain_depth_spec(moved)
 
 
 def _layer(path, camera, z, alpha, colour):
@@ -175,7 +178,7 @@ def _layer(path, camera, z, alpha, colour):
 def test_zcomposite_bufs_alpha_layouts_equal_the_core(tmp_path, monkeypatch, kind):
     # alpha planes are read only for layers not exactly opaque: every layout
     # gives the core's pixels bit for bit (strips of 16 rows: two per image)
-    monkeypatch.setattr(iba, "_STRIP_ROWS", 16)
+    monkeypatch.setattr(strips, "_STRIP_ROWS", 16)
     h, w = 23, 16
     cam = Camera.look_at((0, 0, 5), (0, 0, 0), fov=40, width=w, height=h)
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
@@ -232,14 +235,14 @@ def _hard_layer(rng, h, w, depths):
 def test_strips_equal_the_core_bit_for_bit_on_hard_layers(monkeypatch, filt, seed):
     # strips of 16 rows on 7 to 61 rows: halos, short last strips, one strip;
     # 300 columns: masks with more runs than are copied run by run
-    monkeypatch.setattr(iba, "_STRIP_ROWS", 16)
+    monkeypatch.setattr(strips, "_STRIP_ROWS", 16)
     rng = np.random.default_rng(seed)
     h = (7, 23, 40, 61, 16, 33, 24, 9)[seed]
     w = 300 if seed >= 6 else int(rng.integers(5, 30))
     pa = _hard_layer(rng, h, w, [1.0, 2.0, 3.0, np.inf, np.nan])
     pb = _hard_layer(rng, h, w, [1.0, 2.0, 2.5, np.inf])
     a, b = _raw_buf(pa), _raw_buf(pb)
-    got = iba.zcomposite_bufs(a, b, filter=filt).get_pixels(oiio.FLOAT)
+    got = strips.zcomposite_bufs(a, b, filter=filt).get_pixels(oiio.FLOAT)
     want = zcomposite(pa[..., :4], pa[..., 4], pb[..., :4], pb[..., 4], filter=filt)
     np.testing.assert_array_equal(got[..., :4].view(np.uint32), want[0].view(np.uint32))
     np.testing.assert_array_equal(got[..., 4].view(np.uint32), want[1].view(np.uint32))
@@ -258,7 +261,7 @@ def test_a_hidden_layer_is_not_read(engine):
     np.testing.assert_array_equal(rgba[0, 0].view(np.uint32), a[0, 0].view(np.uint32))
     np.testing.assert_array_equal(rgba[0, 1].view(np.uint32), b[0, 1].view(np.uint32))
     np.testing.assert_array_equal(z, [[1.0, 3.0]])
-    buf = iba.zcomposite_bufs(
+    buf = strips.zcomposite_bufs(
         _raw_buf(np.dstack([a, za])), _raw_buf(np.dstack([b, zb])), filter="none"
     )
     px = buf.get_pixels(oiio.FLOAT)

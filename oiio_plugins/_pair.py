@@ -1,0 +1,63 @@
+"""What the two-input ImageBuf functions share: OIIO, input names, the
+same-view check and the merged lights of a pair.
+"""
+
+from __future__ import annotations
+
+
+def _oiio():
+    import OpenImageIO
+
+    return OpenImageIO
+
+
+def _name(buf, default: str) -> str:
+    name = getattr(buf, "name", "") or ""
+    return str(name) or default
+
+
+def _check_pair(a, b) -> None:
+    from reshadow.camera import require_same_view
+    from reshadow.errors import DepthImageError
+
+    if a.shape != b.shape:
+        raise DepthImageError(
+            f"{a.name} is {a.width}x{a.height} but {b.name} is {b.width}x{b.height}"
+        )
+    if a.camera is not None and b.camera is not None:
+        require_same_view(a.camera, b.camera, names=(a.name, b.name))
+
+
+def _merged_lights(a, b) -> list:
+    """A's lights, then B's carried into A's world (through the shared camera)."""
+    import numpy as np
+
+    lights = list(a.lights)
+    if not b.lights:
+        return lights
+    if a.camera is not None and b.camera is not None:
+        # world_B -> camera (B's worldToCamera) -> world_A (A's inverse)
+        m = b.camera.world_to_camera @ np.linalg.inv(a.camera.world_to_camera)
+        extra = [light.transformed(m) for light in b.lights]
+    else:
+        extra = list(b.lights)
+    for light in extra:
+        if not any(_same_light(light, known) for known in lights):
+            lights.append(light)
+    return lights
+
+
+def _same_light(p, q) -> bool:
+    import numpy as np
+
+    dp, dq = p.to_dict(), q.to_dict()
+    if dp.keys() != dq.keys():
+        return False
+    for key, value in dp.items():
+        other = dq[key]
+        if isinstance(value, list | float | int) and not isinstance(value, bool):
+            if not np.allclose(value, other, rtol=1e-6, atol=1e-9):
+                return False
+        elif value != other:
+            return False
+    return True
