@@ -5,7 +5,7 @@ rectangle, as float32 RGBA + Z at 1080p and 4K. Every filter of
 :func:`reshadow.composite.zcomposite` (into preallocated ``out`` buffers, and
 allocating; 'auto' runs the numba kernels, loaded by then), the numpy-only
 'sparse' engine, the command line's ImageBuf path
-(:func:`oiio_plugins.imagebufalgo.zcomposite_bufs`: the point test's winner
+(:func:`oiio_plugins.strips.zcomposite_bufs`: the point test's winner
 copied and the few pixels where the core differs computed, strip by strip)
 and ``zover`` run in the same process, on the same threads:
 median of the repeats after a warm-up. The memory floor is the bytes one

@@ -5,8 +5,9 @@ The thesis reconstructs the visible surface of a depth image as one mesh
 do not occlude one another: otherwise triangles join an object to the one
 behind it and cast false shadows (fig. 4.1). Section 4.2.2 proposes edge
 detection on the depth image as the way out. This package does that with
-OpenCV's Canny on relative depth (:mod:`segmentation.canny_depth`), labels
-the pieces of surface between the jumps (:mod:`segmentation.regions`),
+OpenCV's Canny on relative depth (:mod:`segmentation.canny_depth`), tells
+jumps from creases (:mod:`segmentation.creases`), labels the pieces of
+surface between the jumps (:mod:`segmentation.regions`),
 scores segmentations against object ids (:mod:`segmentation.metrics`) and
 runs the comparison on rendered scenes (:mod:`segmentation.experiments`).
 
@@ -21,11 +22,11 @@ import importlib
 _LAZY = {
     "EdgeClass": "segmentation.canny_depth",
     "depth_edges": "segmentation.canny_depth",
-    "classify_edges": "segmentation.canny_depth",
+    "classify_edges": "segmentation.creases",
     "jump_excess": "segmentation.canny_depth",
     "DEFAULT_LOW": "segmentation.canny_depth",
     "DEFAULT_HIGH": "segmentation.canny_depth",
-    "DEFAULT_CREASE_ANGLE": "segmentation.canny_depth",
+    "DEFAULT_CREASE_ANGLE": "segmentation.creases",
     "segment_depth": "segmentation.regions",
     "depth_ratio_labels": "segmentation.regions",
     "segment_for_reshadow": "segmentation.regions",

@@ -421,7 +421,7 @@ def add_segment_channels(image, *, labels=None, classes=None, **kw):
     image : reshadow.image.DepthImage
         New image; both channels float32 holding integers.
     """
-    from .canny_depth import classify_edges
+    from .creases import classify_edges
 
     edge_kw = {
         k: kw[k] for k in ("low", "high", "sigma", "rgb", "crease_angle") if k in kw

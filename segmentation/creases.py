@@ -1,0 +1,154 @@
+"""Depth edges told apart: jumps (occlusion boundaries) from creases
+(:func:`classify_edges`), a crease being where the surface turns by more
+than an angle between neighbouring camera-space points.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from .canny_depth import EdgeClass, _excess, _Jumps, _shifted
+
+__all__ = ["classify_edges", "DEFAULT_CREASE_ANGLE"]
+
+
+#: Degrees the surface must turn at a pixel, in excess of its turn two pixels
+#: to either side (see _turn_excess), to be a crease (HIGH_CURVATURE). Smooth
+#: surfaces have an excess near 0 or below (a sphere's turn grows gradually
+#: towards its silhouette); a box edge or a prism ridge has 45 to 90.
+DEFAULT_CREASE_ANGLE = 20.0
+
+
+def _camera_points(z: np.ndarray, camera) -> np.ndarray:
+    """Camera-space points of the pixels (NaN where no depth)."""
+    from reshadow.camera import Camera
+
+    if camera is None:
+        # Image-space stand-in: a pinhole with focal length = the larger image
+        # side (a ~53 degree field), planar depth. Angles between normals do
+        # not depend on the depth's scale, only roughly on this focal length.
+        h, w = z.shape
+        f = float(max(h, w))
+        camera = Camera.from_intrinsics(f, f, (w - 1) / 2, (h - 1) / 2, w, h)
+    # inf depth times a zero direction component is NaN, as wanted: silence
+    # the warning numpy gives for it
+    with np.errstate(invalid="ignore"):
+        return camera.points(np.where(np.isfinite(z) & (z > 0), z, np.inf))
+
+
+def _turn_excess(points: np.ndarray, usable: np.ndarray, axis: int) -> np.ndarray:
+    """How much more the surface turns at each pixel than just beside it.
+
+    With tangents ``t_k = P[k+1] - P[k]`` along `axis`, the turn at k is the
+    angle between ``t_{k-1}`` and ``t_{k+1}``: the tangent ``t_k`` that may
+    straddle a crease is skipped, so a crease anywhere between pixels k and
+    k+1 shows its full angle. Its excess over the turns two pixels before
+    and after (:func:`_excess`) is what makes a crease: a curved surface
+    turns about as much everywhere (a sphere near its silhouette turns fast,
+    but gradually), a crease turns at one place. Degrees, at pixel k; 0
+    where any of the pixels k-1 .. k+2 is not `usable`.
+    """
+    p = points if axis == 1 else points.transpose(1, 0, 2)
+    ok = usable if axis == 1 else usable.T
+    h, w = ok.shape
+    turn = np.full((h, max(w - 1, 0)), np.nan, np.float32)
+    if w >= 4:
+        t = p[:, 1:] - p[:, :-1]
+        a, b = t[:, : w - 3], t[:, 2:]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = np.einsum("ijk,ijk->ij", a, b) / (
+                np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
+            )
+        ang = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+        good = ok[:, : w - 3] & ok[:, 1 : w - 2] & ok[:, 2 : w - 1] & ok[:, 3:]
+        turn[:, 1 : w - 2] = np.where(good, ang, np.nan)
+    ex = _excess(turn, *_shifted(turn, 1, 2))
+    out = np.zeros((h, w), np.float32)
+    out[:, : w - 1] = ex
+    return out if axis == 1 else out.T
+
+
+def _crease_pixels(points: np.ndarray, usable: np.ndarray, angle: float) -> np.ndarray:
+    """Pixels whose turn excess along an axis exceeds `angle` degrees.
+
+    Thinned to one pixel by non-maximum suppression along that axis (the
+    strict-before / non-strict-after rule of OpenCV's Canny).
+    """
+    out = np.zeros(usable.shape, bool)
+    for axis in (0, 1):
+        s = _turn_excess(points, usable, axis)
+        before = np.zeros_like(s)
+        after = np.zeros_like(s)
+        if axis == 1:
+            before[:, 1:], after[:, :-1] = s[:, :-1], s[:, 1:]
+        else:
+            before[1:], after[:-1] = s[:-1], s[1:]
+        out |= (s > angle) & (s > before) & (s >= after)
+    return out
+
+
+def classify_edges(
+    depth,
+    *,
+    camera=None,
+    low: float | None = None,
+    high: float | None = None,
+    sigma: float | None = None,
+    method: Literal["canny", "ratio"] = "canny",
+    crease_angle: float | None = None,
+    rgb=None,
+) -> np.ndarray:
+    """Edge class of every pixel, in the Point Cloud Library's vocabulary.
+
+    Parameters
+    ----------
+    depth : array_like of shape (M, N)
+        Depth in `camera`'s convention; +inf, NaN and 0 mean no depth.
+    camera : Camera, optional
+        Gives the camera-space points whose turn (the change of their
+        tangents, so of their normals) finds creases (:meth:`Camera.points`).
+        If None, an image-space stand-in: a pinhole whose focal length is
+        the larger image side, planar depth.
+    low, high, sigma, method
+        As :func:`depth_edges`.
+    crease_angle : float, optional
+        Degrees the surface must turn at a pixel more than beside it (see
+        :func:`_turn_excess`) for HIGH_CURVATURE; if None,
+        :data:`DEFAULT_CREASE_ANGLE`.
+    rgb : array_like of shape (M, N, 3) or (M, N, 4), optional
+        Colour image whose Canny edges count where the depth also has a weak
+        jump (a quarter of `low`); see :func:`segmentation.segment_depth`.
+
+    Returns
+    -------
+    classes : ndarray of uint8, shape (M, N)
+        :class:`EdgeClass` values. Jumps win over NAN_BOUNDARY, which wins
+        over HIGH_CURVATURE; no-depth pixels are NONE.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> z = np.full((5, 6), 10.0, np.float32); z[:, :3] = 1.0
+    >>> classify_edges(z)[2].tolist()
+    [0, 0, 1, 2, 0, 0]
+    """
+    import cv2
+
+    angle = DEFAULT_CREASE_ANGLE if crease_angle is None else float(crease_angle)
+    if not (0 < angle < 180):
+        raise ValueError(f"`crease_angle` must be in (0, 180) degrees, got {angle}")
+    jumps = _Jumps(depth, low=low, high=high, sigma=sigma, method=method, rgb=rgb)
+    valid = jumps.valid
+    out = np.zeros(jumps.shape, np.uint8)
+    # Creases: the turn of the camera's points, away from jumps and holes
+    pts = _camera_points(jumps.z, camera)
+    usable = valid & ~jumps.jump_pixels & np.isfinite(pts).all(-1)
+    out[_crease_pixels(pts, usable, angle) & usable] = EdgeClass.HIGH_CURVATURE
+    # Pixels next to no depth (8-neighbourhood)
+    holes = cv2.dilate((~valid).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    out[holes & valid] = EdgeClass.NAN_BOUNDARY
+    out[jumps.occluded] = EdgeClass.OCCLUDED
+    out[jumps.occluding] = EdgeClass.OCCLUDING
+    return out
