@@ -30,8 +30,8 @@ class DepthImage:
 
     The depth is validated here, once, so that code given a DepthImage
     trusts its `z`: it becomes float32, NaN becomes +inf (no depth), and
-    negative depth raises :class:`NegativeDepthError` naming the image and
-    the number of pixels.
+    negative depth raises :class:`~reshadow.errors.NegativeDepthError` naming the image
+    and the number of pixels.
 
     Attributes
     ----------

@@ -90,7 +90,8 @@ COLOR_WEAK_FRACTION = 0.25
 
 
 class EdgeClass(IntEnum):
-    """Edge classes of :func:`classify_edges` (the Point Cloud Library's)."""
+    """Edge classes of :func:`~segmentation.classify_edges` (the Point Cloud
+    Library's)."""
 
     NONE = 0
     #: Near side of a depth jump: this surface hides the one behind.

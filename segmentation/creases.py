@@ -45,7 +45,8 @@ def _turn_excess(points: np.ndarray, usable: np.ndarray, axis: int) -> np.ndarra
     angle between ``t_{k-1}`` and ``t_{k+1}``: the tangent ``t_k`` that may
     straddle a crease is skipped, so a crease anywhere between pixels k and
     k+1 shows its full angle. Its excess over the turns two pixels before
-    and after (:func:`_excess`) is what makes a crease: a curved surface
+    and after (:func:`~segmentation.canny_depth._excess`) is what makes a crease: a
+    curved surface
     turns about as much everywhere (a sphere near its silhouette turns fast,
     but gradually), a crease turns at one place. Degrees, at pixel k; 0
     where any of the pixels k-1 .. k+2 is not `usable`.
@@ -112,7 +113,7 @@ def classify_edges(
         If None, an image-space stand-in: a pinhole whose focal length is
         the larger image side, planar depth.
     low, high, sigma, method
-        As :func:`depth_edges`.
+        As :func:`~segmentation.depth_edges`.
     crease_angle : float, optional
         Degrees the surface must turn at a pixel more than beside it (see
         :func:`_turn_excess`) for HIGH_CURVATURE; if None,
@@ -124,7 +125,7 @@ def classify_edges(
     Returns
     -------
     classes : ndarray of uint8, shape (M, N)
-        :class:`EdgeClass` values. Jumps win over NAN_BOUNDARY, which wins
+        :class:`~segmentation.EdgeClass` values. Jumps win over NAN_BOUNDARY, which wins
         over HIGH_CURVATURE; no-depth pixels are NONE.
 
     Examples

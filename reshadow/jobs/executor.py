@@ -45,7 +45,7 @@ def execute(plan: Plan) -> PlanResult:
     Parameters
     ----------
     plan : Plan
-        From :func:`build_plan`.
+        From :func:`~reshadow.jobs.build_plan`.
 
     Returns
     -------

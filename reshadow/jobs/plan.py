@@ -12,7 +12,7 @@ the ones that cannot change the output as skipped, each with its reason:
 * a caster whose reconstruction cannot reach a receiver's shadow volume for
   a light casts no rays for that light, and a caster that reaches no
   receiver for any light is neither reconstructed nor put in a BVH
-  (:func:`can_shadow`, a bounding-volume test);
+  (:func:`~reshadow.jobs.can_shadow`, a bounding-volume test);
 * a pair where only one direction can cast is not mutual;
 * a caster with no depth jump is not segmented;
 * effects not asked for, or that cannot change a pixel (fog of density 0,
@@ -26,7 +26,7 @@ receiver point (the value its rays would have given, since no segment from
 a receiver point to the light meets the caster's bounds) and goes through
 the same filtering and application as a traced one.
 
-The culling test is :mod:`reshadow.jobs.bounds`'s; :func:`execute`
+The culling test is :mod:`reshadow.jobs.bounds`'s; :func:`~reshadow.jobs.execute`
 (:mod:`reshadow.jobs.executor`) runs a plan.
 """
 

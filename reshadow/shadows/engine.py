@@ -119,7 +119,7 @@ def blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSettings
     ----------
     receiver : DepthImage
     caster : Caster
-        From :func:`build_caster` with the same `settings`.
+        From :func:`~reshadow.shadows.geometry.build_caster` with the same `settings`.
     lights : sequence of Light
         Camera space.
     settings : ShadowSettings
@@ -291,7 +291,8 @@ def reshadow_pair(
         lights, each carried into camera space by its own file's
         ``worldToCamera``, every distinct light once.
     labels_a, labels_b : ndarray of int, shape (M, N), optional
-        Region labels of each image (else :func:`caster_labels`).
+        Region labels of each image (else
+        :func:`~reshadow.shadows.geometry.caster_labels`).
     stats : dict, optional
         Filled with ``shadow_s``, the seconds spent building casters and
         computing blocked fractions, and ``settings``.
@@ -377,8 +378,8 @@ def cast_shadow_maps(
 ):
     """The shadow maps a caster image casts on a receiver image, per light.
 
-    The caster is built (:func:`build_caster`) and a shadow ray (or the
-    backend's equivalent) goes from every receiver pixel to every light
+    The caster is built (:func:`~reshadow.shadows.geometry.build_caster`) and a shadow
+    ray (or the backend's equivalent) goes from every receiver pixel to every light
     (thesis 5.1); each light's map is then filtered (thesis 5.2).
 
     Parameters
@@ -388,7 +389,8 @@ def cast_shadow_maps(
     settings, quality, lights, **knobs
         As :func:`reshadow_pair`.
     labels : ndarray of int, shape (M, N), optional
-        Region labels of the caster (else :func:`caster_labels`).
+        Region labels of the caster (else
+        :func:`~reshadow.shadows.geometry.caster_labels`).
 
     Returns
     -------

@@ -82,13 +82,14 @@ def import_stereo(
     ----------
     left, right : ndarray of shape (H, W, 3) or (H, W), or path
         The photographs (sRGB-encoded, RGB order): uint8, uint16, or float
-        in [0, 1]; paths are read with :func:`read_stereo_image`.
+        in [0, 1]; paths are read with :func:`~reshadow.stereo.read_stereo_image`.
     calib : StereoCalib, optional
-        From :func:`read_middlebury_calib`, :func:`read_q_matrix` or
-        :func:`calib_from_q`. If None, :meth:`StereoCalib.uncalibrated`
+        From :func:`~reshadow.stereo.read_middlebury_calib`,
+        :func:`~reshadow.stereo.read_q_matrix` or
+        :func:`~reshadow.stereo.calib_from_q`. If None, :meth:`StereoCalib.uncalibrated`
         (depth right only up to `scale`).
     preset : {'draft', 'default', 'final'}
-        Matcher settings (:data:`PRESETS`).
+        Matcher settings (:data:`~reshadow.stereo.PRESETS`).
     units : {'m', 'mm'}
         World unit of the depth and of `offset`.
     scale, offset : float
@@ -107,7 +108,7 @@ def import_stereo(
     disparity_channel : bool
         Also store the ``disparity`` channel (pixels; NaN where none).
     min_disparity, num_disparities, **params
-        As :func:`match_stereo`.
+        As :func:`~reshadow.stereo.match_stereo`.
     names : (str, str), optional
         Names of the two images in messages (default: the paths, or
         'left'/'right').

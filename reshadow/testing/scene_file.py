@@ -33,7 +33,7 @@ __all__ = ["default_scene", "load_scene"]
 
 
 def default_scene() -> Scene:
-    """The embedded default scene (:data:`DEFAULT_SCENE`)."""
+    """The embedded default scene (:data:`~reshadow.testing.DEFAULT_SCENE`)."""
     return load_scene(DEFAULT_SCENE)
 
 
@@ -127,7 +127,7 @@ def load_scene(scene, *, base_dir=None) -> Scene:
     scene : str, path-like or dict
         A path to a ``.toml`` file, the TOML text itself (a string that is not
         an existing file and contains ``=`` or a newline), or the parsed
-        tables as a dict. A :class:`Scene` is returned unchanged.
+        tables as a dict. A :class:`~reshadow.testing.Scene` is returned unchanged.
     base_dir : path-like, optional
         Directory for relative mesh paths. If None, the scene file's
         directory (the working directory for text and dicts).
