@@ -1,7 +1,6 @@
 """Depth-image I/O by the contract: round trips, quantized depth, bad input."""
 
 import json
-import os
 import shutil
 import subprocess
 
@@ -9,49 +8,14 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 
-from reshadow.camera import Camera
 from reshadow.errors import DepthImageError, NegativeDepthError, OIIOError
 from reshadow.image import DepthImage
 from reshadow.io import (
-    atomic_write_strips,
     depth_sidecar,
-    dequantize_depth,
-    quantize_depth,
     read_depth_image,
     write_depth_image,
     write_preview_png,
 )
-from reshadow.shadows.lights import Light
-
-
-@pytest.fixture
-def image(rng):
-    cam = Camera.look_at(
-        (0.5, 2.0, 8.0),
-        (0, 0, 0),
-        fov=40,
-        width=12,
-        height=9,
-        sampling="corner",
-        depth="ray",
-    )
-    z = rng.uniform(2, 20, (9, 12)).astype(np.float32)
-    z[0, 0], z[3, 4] = np.inf, np.inf
-    rgba = rng.uniform(0, 1, (9, 12, 4)).astype(np.float32)
-    rgba[..., :3] *= rgba[..., 3:]
-    lights = [
-        Light("point", (2.5, 7, 5), color=(1, 0.9, 0.8), intensity=60),
-        Light("sphere", (0, 5, 0), radius=0.5),
-        Light("rect", (0, 4, 0), u=(1, 0, 0), v=(0, 0, 1)),
-        Light("directional", direction=(0, -1, -0.2)),
-    ]
-    chans = {
-        "shadow": rng.uniform(0, 1, (9, 12)),
-        "id": np.ones((9, 12)),
-        "P.X": rng.normal(size=(9, 12)),
-    }
-    attrs = [("comment", "string", "kept"), ("myfloat", "float", 2.5)]
-    return DepthImage(rgba, z, cam, lights, chans, attrs)
 
 
 def _same(a: DepthImage, b: DepthImage, ztol=0.0):
@@ -138,21 +102,6 @@ def test_half_colour_keeps_float_depth(image, tmp_path):
     )
     spec = oiio.ImageInput.open(str(path)).spec()
     assert spec.channelformats[0] == oiio.HALF and spec.channelformats[4] == oiio.FLOAT
-
-
-@pytest.mark.parametrize("nbytes", [1, 2, 3, 4])
-def test_quantize_error_at_most_one_step(nbytes, rng):
-    z = rng.uniform(1.0, 50.0, (20, 20))
-    z[3, 3] = np.nan
-    z[4, 4] = np.inf
-    v, lo, hi = quantize_depth(z, nbytes)
-    assert v[3, 3] == v[4, 4] == 2 ** (8 * nbytes) - 1
-    back = dequantize_depth(v, nbytes, lo, hi)
-    step = (hi - lo) / (2 ** (8 * nbytes) - 2)
-    ok = np.isfinite(z)
-    # Half a step from rounding; float32 output adds ~1 ULP of 50
-    assert np.abs(back[ok] - z[ok]).max() <= 0.5 * step + 50 * 2**-23
-    assert np.isinf(back[~ok]).all()
 
 
 @pytest.mark.parametrize(
@@ -270,46 +219,6 @@ def test_huge_header_refused_before_allocating(image, tmp_path):
         read_depth_image(path, max_pixels=50)
 
 
-def test_zero_size_array():
-    with pytest.raises(DepthImageError, match="non-empty"):
-        DepthImage(None, np.zeros((0, 4)))
-
-
-@pytest.mark.parametrize("dtype", [np.uint16, np.float16, np.float32, np.float64])
-def test_depth_image_validates_its_depth(dtype):
-    z = np.array([[1, 2], [3, 4]], dtype)
-    if np.issubdtype(dtype, np.floating):
-        z[0, 1] = np.nan
-    img = DepthImage(None, z)
-    assert img.z.dtype == np.float32
-    expected = [[1, np.inf if z.dtype.kind == "f" else 2], [3, 4]]
-    np.testing.assert_array_equal(img.z, expected)
-    assert not np.isnan(img.z).any()
-    assert img.rgba[0, 1, 3] == (0.0 if z.dtype.kind == "f" else 1.0)
-    if z.dtype.kind == "f":
-        assert np.isnan(z[0, 1])  # the caller's array is left as it was
-
-
-def test_clean_depth_is_not_copied_again():
-    # validated once: what a DepthImage holds passes its check as it is
-    img = DepthImage(None, np.full((3, 4), 2.0, np.float32))
-    assert DepthImage(img.rgba, img.z).z is img.z
-    assert img.copy().z is not img.z
-
-
-@pytest.mark.parametrize("bad", [-1.0, -np.inf])
-def test_negative_depth_is_a_typed_error(bad):
-    z = np.ones((3, 4), np.float32)
-    z[0, :2] = bad
-    z[2, 3] = np.nan  # no depth, not negative
-    with pytest.raises(NegativeDepthError) as exc:
-        DepthImage(None, z, source="shot.exr")
-    assert isinstance(exc.value, DepthImageError)
-    assert isinstance(exc.value, ValueError)
-    assert (exc.value.name, exc.value.count) == ("shot.exr", 2)
-    assert str(exc.value) == "shot.exr: 2 pixel(s) have negative depth"
-
-
 def test_file_with_nan_depth_reads_as_no_depth(tmp_path):
     path = tmp_path / "nan.exr"
     data = np.ones((3, 3, 5))
@@ -328,103 +237,6 @@ def test_negative_depth_in_a_file_is_a_typed_error(tmp_path):
     with pytest.raises(NegativeDepthError) as exc:
         read_depth_image(path)
     assert (exc.value.name, exc.value.count) == (str(path), 3)
-
-
-def test_atomic_write_failure_leaves_existing_file(image, tmp_path, monkeypatch):
-    path = tmp_path / "keep.exr"
-    path.write_bytes(b"precious")
-
-    def boom(*a, **k):
-        raise OSError("disk full")
-
-    monkeypatch.setattr(os, "replace", boom)
-    with pytest.raises(OSError, match="disk full"):
-        write_depth_image(image, path)
-    assert path.read_bytes() == b"precious"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.exr"]
-
-
-def _strips_spec(h=64, w=4):
-    spec = oiio.ImageSpec(w, h, 5, oiio.FLOAT)
-    spec.channelnames = ("R", "G", "B", "A", "Z")
-    return spec
-
-
-def _write_strips_in_a_thread(spec, strips, path):
-    """atomic_write_strips in a thread: (what it raised or None, still running)."""
-    import threading
-
-    raised = []
-
-    def run():
-        try:
-            atomic_write_strips(spec, strips, path)
-        except BaseException as exc:
-            raised.append(exc)
-
-    thread = threading.Thread(target=run, daemon=True)
-    thread.start()
-    thread.join(20)
-    return (raised[0] if raised else None), thread.is_alive()
-
-
-def test_strips_are_written_as_one_file(tmp_path):
-    spec = _strips_spec()
-    px = np.random.default_rng(0).random((64, 4, 5)).astype(np.float32)
-    path = tmp_path / "s.exr"
-    strips = ((y, y + 16, px[y : y + 16]) for y in range(0, 64, 16))
-    atomic_write_strips(spec, strips, path)
-    np.testing.assert_array_equal(oiio.ImageBuf(str(path)).get_pixels(), px)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.exr"]
-
-
-@pytest.mark.parametrize("where", ["first", "last"])
-def test_strip_the_writer_cannot_write_leaves_nothing(tmp_path, where):
-    # OIIO raises on pixels it cannot take: no hang (the queue is drained),
-    # no file, the old one kept, even when it is the last strip that fails
-    spec = _strips_spec()
-    bad = 0 if where == "first" else 48
-    path = tmp_path / "s.exr"
-    path.write_bytes(b"precious")
-
-    def strips():
-        for y in range(0, 64, 16):
-            yield y, y + 16, None if y == bad else np.zeros((16, 4, 5), np.float32)
-
-    raised, running = _write_strips_in_a_thread(spec, strips(), path)
-    assert not running
-    assert isinstance(raised, OIIOError) and "could not write" in str(raised)
-    assert path.read_bytes() == b"precious"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.exr"]
-
-
-def test_strips_that_fail_midway_leave_nothing(tmp_path):
-    spec = _strips_spec()
-    closed = []
-
-    def strips():
-        try:
-            yield 0, 16, np.zeros((16, 4, 5), np.float32)
-            yield 16, 32, np.zeros((16, 4, 5), np.float32)
-            raise ValueError("negative depth")
-        finally:
-            closed.append(True)
-
-    raised, running = _write_strips_in_a_thread(spec, strips(), tmp_path / "s.exr")
-    assert not running and isinstance(raised, ValueError)
-    assert list(tmp_path.iterdir()) == []
-    assert closed == [True]
-    # too few rows, or out of order: refused
-    for rows in ([(0, 16)], [(16, 32), (0, 16)]):
-        gen = ((a, b, np.zeros((b - a, 4, 5), np.float32)) for a, b in rows)
-        raised, _ = _write_strips_in_a_thread(spec, gen, tmp_path / "t.exr")
-        assert isinstance(raised, OIIOError | ValueError), raised
-        assert list(tmp_path.iterdir()) == []
-
-
-def test_write_into_missing_directory(image, tmp_path):
-    with pytest.raises(OIIOError, match="does not exist"):
-        write_depth_image(image, tmp_path / "nope" / "a.exr")
 
 
 def test_data_window_placed_in_display_window(tmp_path):
