@@ -9,6 +9,7 @@ failed OpenImageIO call), so ``except ValueError`` keeps catching them::
     │   └── NegativeDepthError         depth < 0, with the image and pixel count
     ├── ViewMismatchError (ValueError) images that must share a view do not
     ├── LightError (ValueError)        a ``reshadow:lights`` value that is not lights
+    ├── SceneDescriptionError (ValueError) a USD stage without the shot asked for
     └── OIIOError (RuntimeError)       an OpenImageIO call failed
 
 Callers tell errors apart with ``except`` or ``isinstance``, never by their
@@ -25,6 +26,7 @@ __all__ = [
     "NegativeDepthError",
     "OIIOError",
     "ReshadowError",
+    "SceneDescriptionError",
     "ViewMismatchError",
 ]
 
@@ -81,6 +83,14 @@ class ViewMismatchError(ReshadowError, ValueError):
 
 class LightError(ReshadowError, ValueError):
     """A ``reshadow:lights`` value that does not describe valid lights."""
+
+
+class SceneDescriptionError(ReshadowError, ValueError):
+    """A scene description (a USD stage) that does not give the shot asked for.
+
+    Examples: no camera, several cameras and none chosen, a path that is not
+    a camera. The message names the file.
+    """
 
 
 class OIIOError(ReshadowError, RuntimeError):

@@ -53,6 +53,7 @@ _LAZY = {
     "PFMError": "reshadow.io.pfm",
     "read_pfm": "reshadow.io.pfm",
     "write_pfm": "reshadow.io.pfm",
+    "read_shot": "reshadow.io.usd",
     "DepthImageError": "reshadow.errors",
     "NegativeDepthError": "reshadow.errors",
     "OIIOError": "reshadow.errors",
