@@ -35,6 +35,13 @@ _QUANTIZED = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp", ".ppm")
     options=(
         Option("zeroisinf", bool, False, "read Z = 0 as no depth"),
         Option("depth", str, None, "a depth-only image to pair with it"),
+        Option(
+            "layer",
+            str,
+            None,
+            "the view layer of a multi-layer file (Blender: ViewLayer); "
+            "default: its only one",
+        ),
     ),
 )
 def _input(op):  # pragma: no cover - reads are run by the CLI itself
