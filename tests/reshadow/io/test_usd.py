@@ -368,3 +368,25 @@ def test_module_import_does_not_import_pxr():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     )
     assert out.stdout.strip() == "False"
+
+
+def test_spot_cone_warns_and_scale_grows_the_sphere(tmp_path):
+    body = (
+        CAMERA
+        + """
+def SphereLight "spot" (
+    prepend apiSchemas = ["ShapingAPI"]
+)
+{
+    float inputs:radius = 0.5
+    float inputs:shaping:cone:angle = 30
+    bool inputs:normalize = 1
+    float3 xformOp:scale = (2, 2, 2)
+    uniform token[] xformOpOrder = ["xformOp:scale"]
+}
+"""
+    )
+    with pytest.warns(UserWarning, match="/spot.*cone"):
+        (spot,) = read_shot(_stage(tmp_path, body), width=8, height=8).lights
+    assert spot.type == "sphere" and spot.radius == pytest.approx(1.0)
+    assert spot.intensity == pytest.approx(1 / 4)  # normalized: size-free
