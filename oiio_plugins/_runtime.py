@@ -59,6 +59,8 @@ class Image:
         Read Z = 0 as no depth (``-i:zeroisinf=1``).
     depth_path : str, optional
         A depth-only image to pair with an RGBA file (``-i:depth=FILE``).
+    layer : str, optional
+        The view layer of a multi-layer file (``-i:layer=NAME``).
     max_pixels : int, optional
         Largest accepted image (``--maxpixels``).
     source : object, optional
@@ -76,6 +78,7 @@ class Image:
         name: str | None = None,
         zeroisinf: bool = False,
         depth_path: str | None = None,
+        layer: str | None = None,
         max_pixels: int | None = None,
         source=None,
     ):
@@ -86,6 +89,7 @@ class Image:
         self.name = name or path or getattr(depth, "source", None) or "<image>"
         self.zeroisinf = zeroisinf
         self.depth_path = depth_path
+        self.layer = layer
         self.max_pixels = max_pixels
         #: The representation that is authoritative ('buf' or 'depth').
         self.primary = "depth" if depth is not None and buf is None else "buf"
@@ -204,6 +208,7 @@ class Image:
                     self.path,
                     zeroisinf=self.zeroisinf,
                     depth_path=self.depth_path,
+                    layer=self.layer,
                     max_pixels=self.max_pixels,
                 )
             else:

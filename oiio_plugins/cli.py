@@ -116,6 +116,7 @@ def _read(ctx: Context, path: str, options: dict) -> None:
         path,
         zeroisinf=opts.get_bool("zeroisinf"),
         depth_path=opts.get_str("depth"),
+        layer=opts.get_str("layer"),
         max_pixels=ctx.settings["maxpixels"],
     )
     if ctx.first_input is None:

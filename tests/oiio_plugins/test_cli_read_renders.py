@@ -40,10 +40,6 @@ def test_zcomposite_of_blender_renders(tmp_path):
     assert names[:5] == ("R", "G", "B", "A", "Z")
 
 
-@pytest.mark.xfail(
-    reason="oiio_plugins/cli.py does not pass -i:layer to read_depth_image yet",
-    strict=True,
-)
 def test_unknown_layer_is_a_one_line_error(tmp_path, capsys):
     out = tmp_path / "out.exr"
     rc = main(["-i:layer=Nope", str(BALL), str(GROUND), "--zcomposite", "-o", str(out)])
