@@ -7,7 +7,7 @@ OpenCV, pyvista) load only when a function that needs them runs.
 
 from __future__ import annotations
 
-import importlib
+from ._lazy import attributes
 
 __version__ = "0.1.0"
 
@@ -60,11 +60,4 @@ _LAZY = {
 __all__ = ["__version__", *_LAZY]
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'reshadow' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(__all__)
+__getattr__, __dir__ = attributes(__name__, _LAZY)

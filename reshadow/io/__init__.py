@@ -35,7 +35,7 @@ are :mod:`reshadow.errors`' (re-exported here). Names load on first use.
 
 from __future__ import annotations
 
-import importlib
+from reshadow._lazy import attributes
 
 #: Public name -> module that defines it (imported on first use).
 _LAZY = {
@@ -62,11 +62,4 @@ _LAZY = {
 __all__ = sorted(_LAZY)
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(__all__)
+__getattr__, __dir__ = attributes(__name__, _LAZY)

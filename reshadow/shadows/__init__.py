@@ -23,35 +23,28 @@ Names load on first use, so that ``reshadow.shadows.knobs`` stays light.
 
 from __future__ import annotations
 
-import importlib
+from reshadow._lazy import attributes
 
-_WHERE = {
-    "DOUBLE_MODES": "apply",
-    "Light": "lights",
-    "lights_from_json": "lights",
-    "lights_to_json": "lights",
-    "ShadowCaster": "caster",
-    "shadow_fraction": "caster",
-    "filter_shadow_map": "filtering",
-    "apply_shadow": "apply",
-    "cast_shadow_maps": "engine",
-    "reshadow_pair": "engine",
-    "KNOBS": "knobs",
-    "PRESETS": "knobs",
-    "QUALITIES": "knobs",
-    "SettingsError": "knobs",
-    "ShadowSettings": "settings",
-    "resolve": "settings",
+_LAZY = {
+    "DOUBLE_MODES": "reshadow.shadows.apply",
+    "Light": "reshadow.shadows.lights",
+    "lights_from_json": "reshadow.shadows.lights",
+    "lights_to_json": "reshadow.shadows.lights",
+    "ShadowCaster": "reshadow.shadows.caster",
+    "shadow_fraction": "reshadow.shadows.caster",
+    "filter_shadow_map": "reshadow.shadows.filtering",
+    "apply_shadow": "reshadow.shadows.apply",
+    "cast_shadow_maps": "reshadow.shadows.engine",
+    "reshadow_pair": "reshadow.shadows.engine",
+    "KNOBS": "reshadow.shadows.knobs",
+    "PRESETS": "reshadow.shadows.knobs",
+    "QUALITIES": "reshadow.shadows.knobs",
+    "SettingsError": "reshadow.shadows.knobs",
+    "ShadowSettings": "reshadow.shadows.settings",
+    "resolve": "reshadow.shadows.settings",
 }
 
-__all__ = sorted(_WHERE)
+__all__ = sorted(_LAZY)
 
 
-def __getattr__(name: str):
-    if name in _WHERE:
-        return getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_WHERE))
+__getattr__, __dir__ = attributes(__name__, _LAZY)

@@ -13,7 +13,7 @@ Names load on first use.
 
 from __future__ import annotations
 
-import importlib
+from reshadow._lazy import attributes
 
 #: Public name -> module that defines it (imported on first use).
 _LAZY = {
@@ -36,11 +36,4 @@ _LAZY = {
 __all__ = sorted(_LAZY)
 
 
-def __getattr__(name: str):
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(__all__)
+__getattr__, __dir__ = attributes(__name__, _LAZY)
