@@ -38,6 +38,8 @@ _SETTINGS_DEFAULTS = {
     "progress": False,
     "skip_bad_frames": False,
     "maxpixels": None,
+    "scene": None,
+    "scene_camera": None,
     "info": False,
     "help": False,
     "version": False,
@@ -96,6 +98,19 @@ _flag(
     "maxpixels",
     "Largest image accepted from a file header (default 8192x8192)",
     ("N",),
+)
+_flag(
+    "--scene",
+    "scene",
+    "A USD stage (.usd, .usda, .usdc) describing the shot: its camera and "
+    "lights for every input that carries none (needs usd-core)",
+    ("FILE",),
+)
+_flag(
+    "--scene-camera",
+    "scene_camera",
+    "The camera prim of --scene when the stage has several (/path/to/camera)",
+    ("PATH",),
 )
 _flag(
     "--frames",

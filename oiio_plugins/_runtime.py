@@ -61,6 +61,9 @@ class Image:
         A depth-only image to pair with an RGBA file (``-i:depth=FILE``).
     layer : str, optional
         The view layer of a multi-layer file (``-i:layer=NAME``).
+    scene, scene_camera : str, optional
+        A USD stage (``--scene``) whose camera and lights the image takes
+        where its file carries none, and the camera prim to use.
     max_pixels : int, optional
         Largest accepted image (``--maxpixels``).
     source : object, optional
@@ -79,6 +82,8 @@ class Image:
         zeroisinf: bool = False,
         depth_path: str | None = None,
         layer: str | None = None,
+        scene: str | None = None,
+        scene_camera: str | None = None,
         max_pixels: int | None = None,
         source=None,
     ):
@@ -90,6 +95,8 @@ class Image:
         self.zeroisinf = zeroisinf
         self.depth_path = depth_path
         self.layer = layer
+        self.scene = scene
+        self.scene_camera = scene_camera
         self.max_pixels = max_pixels
         #: The representation that is authoritative ('buf' or 'depth').
         self.primary = "depth" if depth is not None and buf is None else "buf"
@@ -211,6 +218,8 @@ class Image:
                     layer=self.layer,
                     max_pixels=self.max_pixels,
                 )
+                if self.scene is not None:
+                    self._depth = _with_shot(self._depth, self.scene, self.scene_camera)
             else:
                 self._depth = from_imagebuf(
                     self.buf,
@@ -363,3 +372,23 @@ class Op:
     def warn(self, message: str) -> None:
         """``reshadow WARNING: -cmd : message`` (the run goes on)."""
         self.ctx.warning(self.name, message)
+
+
+def _with_shot(image, scene: str, camera: str | None):
+    """`image` with the stage's camera and lights where the file has none.
+
+    The file's own attributes describe the image and win where both exist
+    (the contract).
+    """
+    if image.camera is not None and image.lights:
+        return image
+    from dataclasses import replace
+
+    from reshadow.io import read_shot
+
+    shot = read_shot(scene, camera=camera, width=image.width, height=image.height)
+    return replace(
+        image,
+        camera=image.camera if image.camera is not None else shot.camera,
+        lights=list(image.lights) or list(shot.lights),
+    )
