@@ -384,11 +384,27 @@ def _with_shot(image, scene: str, camera: str | None):
         return image
     from dataclasses import replace
 
-    from reshadow.io import read_shot
-
-    shot = read_shot(scene, camera=camera, width=image.width, height=image.height)
+    shot = _shot(scene, camera, image.width, image.height)
     return replace(
         image,
         camera=image.camera if image.camera is not None else shot.camera,
         lights=list(image.lights) or list(shot.lights),
     )
+
+
+def _shot(scene: str, camera: str | None, width: int, height: int):
+    """The stage read once for each image size (again if the file changes)."""
+    try:
+        stamp = os.stat(scene).st_mtime_ns
+    except OSError:
+        stamp = None  # read_shot says what is wrong with the path
+    key = (scene, stamp, camera, width, height)
+    if key not in _SHOTS:
+        from reshadow.io import read_shot
+
+        _SHOTS[key] = read_shot(scene, camera=camera, width=width, height=height)
+    return _SHOTS[key]
+
+
+#: Stages read by --scene, by (file, its mtime, camera, width, height).
+_SHOTS: dict = {}
