@@ -33,6 +33,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .antialias import refine_edges, subpixel_points
 from .geometry import Caster, build_caster, caster_labels, geometry_depth, ray_caster
 from .settings import ShadowSettings, resolve
 
@@ -65,13 +66,6 @@ def settings_of(settings=None, quality=None, **knobs) -> ShadowSettings:
 
 # --------------------------------------------------------------------------
 # 3. blocked fractions
-
-
-#: A jittered receiver point may move at most this many times the pixel's
-#: footprint along its tangent plane; beyond, the plane is too oblique to
-#: the ray (or its normal is a silhouette's) and the point keeps the pixel's
-#: depth instead.
-JITTER_MAX_FOOTPRINT = 4.0
 
 
 def _ray_knobs(receiver, z, settings) -> dict:
@@ -157,8 +151,9 @@ def _blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSetting
     ray = _ray_knobs(receiver, z, settings)
     lights = list(lights)
     of_depth = getattr(backend, "fraction_of_depth", None)
+    n = settings.supersample
     if (
-        settings.supersample == 1
+        n == 1
         and not ray
         and of_depth is not None
         and set(knobs) <= set(inspect.signature(of_depth).parameters)
@@ -168,9 +163,22 @@ def _blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSetting
             z, cam, caster.obj, lights, samples=settings.samples, per_light=True,
             **knobs,
         )  # fmt: skip
-        return f.astype(np.float32)
+    else:
+        f = _supersampled(backend, receiver, z, caster, lights, settings, knobs, ray)
+    f = f.astype(np.float32)
+    if settings.antialias > n:
+        # shadow edges' pixels integrated over more points than the rest
+        f = refine_edges(f, receiver, z, backend, caster.obj, lights,
+                         n=settings.antialias, samples=settings.samples,
+                         knobs=knobs, ray=ray)  # fmt: skip
+    return f
+
+
+def _supersampled(backend, receiver, z, caster, lights, settings, knobs, ray):
+    """(L, M, N) fractions, each pixel the mean of n x n sub-samples."""
     from ..camera import subsample_offsets
 
+    cam = receiver.camera
     n = settings.supersample
     centre = cam.points(z)
     if n > 1:
@@ -180,37 +188,13 @@ def _blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSetting
     acc = None
     offsets = subsample_offsets(n)
     for off in offsets:
-        pts = centre if n == 1 else _jittered(cam, z, centre, nrm, off)
+        pts = centre if n == 1 else subpixel_points(cam, z, centre, nrm, off)
         f = backend.fraction(
             pts, caster.obj, lights, samples=settings.samples, per_light=True,
             **knobs, **ray,
         )  # fmt: skip
         acc = f if acc is None else acc + f
-    return (acc / len(offsets)).astype(np.float32)
-
-
-def _jittered(camera, z, centre, nrm, off):
-    """Receiver points on rays through `off` (pixels) of each footprint.
-
-    Each lands on its pixel's tangent plane (point `centre`, normal `nrm`),
-    so that the jitter moves along the surface: at the pixel's own depth, a
-    ground plane's points would move off it, vertically, and never cross a
-    shadow edge parallel to the image rows.
-    """
-    # One compiled pass per point; the sub-sample at the pixel's depth from
-    # the same rays
-    from .._camera_kernels import points
-    from .backends._kernels import jitter_points
-
-    o, d = camera.rays(offsets=tuple(off))
-    o, d, centre, nrm = (np.ascontiguousarray(x, np.float64).reshape(-1, 3)
-                         for x in (o, d, centre, nrm))  # fmt: skip
-    flat = np.empty(o.shape)
-    points(np.ascontiguousarray(z, np.float64).ravel(), o, d,
-           camera.depth == "planar", flat)  # fmt: skip
-    out = np.empty(o.shape)
-    jitter_points(flat, o, d, centre, nrm, JITTER_MAX_FOOTPRINT, out)
-    return out.reshape(*z.shape, 3)
+    return acc / len(offsets)
 
 
 # --------------------------------------------------------------------------

@@ -163,6 +163,8 @@ KNOBS = (
          "caster's triangles (needs fast-simplification)", lo=0.0, hi=0.99),
     Knob("supersample", "int", 1, "n x n receiver points per pixel "
          "(antialiased shadow edges)", lo=1, hi=16),
+    Knob("antialias", "int", 3, "n x n receiver points in the pixels a "
+         "shadow's edge crosses (1: one ray a pixel)", lo=1, hi=16),
     Knob("filter", "choice", "none", "shadow-map filter (thesis 5.2)",
          FILTERS),
     Knob("width", "int", 1, "filter half-width in pixels", lo=1, hi=64),
@@ -212,11 +214,16 @@ DEFAULTS = {k.name: k.default for k in KNOBS}
 #: Presets, cheapest first: the knobs each sets over :data:`DEFAULTS`.
 PRESETS = {
     "thesis": dict(
-        samples=1, filter="box", back="none", segment="none", strength=THESIS_STRENGTH
+        samples=1,
+        filter="box",
+        back="none",
+        segment="none",
+        strength=THESIS_STRENGTH,
+        antialias=1,
     ),
     "draft": dict(samples=4, density=4, receiver_density=2),
     "default": dict(),
-    "final": dict(samples=32, supersample=2),
+    "final": dict(samples=32, supersample=2, antialias=4),
 }
 
 #: Preset names, cheapest first.

@@ -26,9 +26,11 @@ them):
   from every 2nd receiver pixel and from the pixels between them at depth
   and shadow edges, 4 samples per area light;
 * ``default``: exact rays on the full-resolution caster, 16 samples per area
-  light: what the plain command, ``reshadow_pair()`` and a job without
-  settings use;
-* ``final``: 2 x 2 supersampled receivers and 32 samples per area light.
+  light, 3 x 3 rays in the pixels a shadow's edge crosses
+  (:mod:`reshadow.shadows.antialias`): what the plain command,
+  ``reshadow_pair()`` and a job without settings use;
+* ``final``: 2 x 2 supersampled receivers, 4 x 4 on shadow edges and 32
+  samples per area light.
 
 Every preset but ``thesis`` segments the casters
 (:func:`segmentation.segment_for_reshadow`, ``segment='auto'``: the objects
@@ -80,6 +82,7 @@ class ShadowSettings:
     density: int = _D["density"]
     decimate: float = _D["decimate"]
     supersample: int = _D["supersample"]
+    antialias: int = _D["antialias"]
     filter: str = _D["filter"]
     width: int = _D["width"]
     back: str = _D["back"]

@@ -7,6 +7,7 @@ dome (a sky the ball hides from the plane beside it).
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -58,6 +59,9 @@ def test_two_lights_shadowed_pixels_lose_the_render_s_fraction():
     blocked = {n: groups[n].sum(-1) < 1e-6 * seen[n].sum(-1).max() for n in groups}
     lit = {n: np.abs(groups[n] - seen[n]).sum(-1) < 1e-6 for n in groups}
     one = plane & ((blocked["near"] & lit["far"]) | (blocked["far"] & lit["near"]))
+    # ... whose 3 x 3 neighbourhood is too (the edges' pixels are integrated
+    # over other sub-samples than the render's)
+    one = cv2.erode(one.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     assert one.sum() > 30
     with np.errstate(invalid="ignore", divide="ignore"):
         want = full.rgba[..., :3].sum(-1) / plain[..., :3].sum(-1)
@@ -95,3 +99,15 @@ def test_a_dome_lit_ball_gains_its_contact_darkening():
     # Nothing gets brighter than its input, and no NaN
     assert np.isfinite(ours).all()
     assert (ours[..., :3] <= np.maximum(plain[..., :3], 0) + 1e-6).all()
+
+
+def test_antialiased_shadow_edges_come_closer_to_the_render():
+    # The render integrates each pixel's footprint; one ray a pixel makes a
+    # staircase of the outlines, n x n rays where they cross do not
+    full, a, b = _layers("direct_two_lights")
+    a, b = without_light_groups(a), without_light_groups(b)
+    one = psnr(_composite(a, b, antialias=1), full.rgba)
+    default = psnr(_composite(a, b), full.rgba)
+    everywhere = psnr(_composite(a, b, antialias=1, supersample=3), full.rgba)
+    assert default > one + 3.0
+    assert default > everywhere - 0.5

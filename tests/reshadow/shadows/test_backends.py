@@ -8,7 +8,7 @@ import pytest
 
 from reshadow.camera import Camera
 from reshadow.image import DepthImage
-from reshadow.shadows import engine, geometry
+from reshadow.shadows import antialias, engine, geometry
 from reshadow.shadows.backends import METHODS, fraction, get_method
 from reshadow.shadows.backends.screenspace import DepthCaster
 from reshadow.shadows.geometry import downsample_depth
@@ -510,7 +510,7 @@ def test_jitter_lands_on_the_tangent_plane():
     centre = cam.points(z)
     nrm = grid_normals(centre)
     off = (0.25, -0.25)
-    got = engine._jittered(cam, z, centre, nrm, off)
+    got = antialias.subpixel_points(cam, z, centre, nrm, off)
     # the rule in numpy: the sub-sample ray meets the tangent plane at q,
     # kept within JITTER_MAX_FOOTPRINT of the pixel's own footprint
     oj, dj = cam.rays(offsets=off)
@@ -518,7 +518,7 @@ def test_jitter_lands_on_the_tangent_plane():
     with np.errstate(invalid="ignore", divide="ignore"):
         t = (nrm * (centre - oj)).sum(-1) / (nrm * dj).sum(-1)
         q = oj + t[..., None] * dj
-        reach = engine.JITTER_MAX_FOOTPRINT * np.linalg.norm(flat - centre, axis=-1)
+        reach = antialias.JITTER_MAX_FOOTPRINT * np.linalg.norm(flat - centre, axis=-1)
         ok = np.linalg.norm(q - centre, axis=-1) <= reach
     want = np.where(ok[..., None], q, flat)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)

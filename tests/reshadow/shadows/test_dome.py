@@ -151,5 +151,5 @@ def test_the_dome_is_sampled_only_when_its_share_is_known():
     lights = [Light("dome", intensity=0.4), Light("point", position=(0, 5, 0))]
     box, ground = box_on_ground(lights)
     with _instrument.counting() as c:
-        _, thesis = reshadow_pair(box, ground, mutual=False, samples=8)
+        _, thesis = reshadow_pair(box, ground, mutual=False, samples=8, antialias=1)
     assert c["shadow_queries"] == int(ground.has_depth.sum())  # the point's

@@ -507,7 +507,7 @@ def test_light_groups_make_shadows_remove_exactly_the_blocked_light(pair, caplog
     ]
     expect = bg.rgba[..., :3] - sum(lost)
     np.testing.assert_allclose(b2.rgba[..., :3], expect, atol=1e-5)
-    assert (frac[0] > 0.99).sum() >= 5  # a real umbra of the key
+    assert (frac[0] > 0.99).sum() >= 3  # a real umbra of the key
     # The group layers lose the same light: still summing to the beauty
     got = sum(
         np.stack([b2.channels[f"RGBA_{n}.{c}"] for c in "RGB"], -1) for n in groups
