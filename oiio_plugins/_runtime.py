@@ -350,6 +350,8 @@ class Context:
         #: The steps after the one running (a command may defer its work to
         #: an output that follows it).
         self.later_steps: list = []
+        #: --runstats: the run's RunStats, which times each command; or None.
+        self.stats = None
         self.rc = 0
 
     @property

@@ -22,6 +22,7 @@ import contextlib
 import io
 import os
 import sys
+import time
 
 from reshadow import frames as _frames
 
@@ -36,11 +37,17 @@ from ._cmdline import (
 )
 from ._options import CommandError
 from ._registry import COMMANDS, load_commands, lookup
+from ._runstats import RunStats
 from ._runtime import Context, Image, Op
+
+#: When the command line's module was imported (the start of a run where the
+#: process's own start is not known)
+_IMPORTED = time.perf_counter()
 
 __all__ = [
     "EXIT_INTERRUPTED",
     "EXIT_TERMINATED",
+    "RunStats",
     "Terminated",
     "console_main",
     "main",
@@ -180,16 +187,28 @@ def _warnings_said(ctx: Context, step: Step):
 
 
 def run_steps(ctx: Context, steps: list[Step]) -> int:
-    """Run one frame's steps in order; errors are caught and printed here."""
-    pending: Step | None = None  # a command given before its inputs
+    """Run one frame's steps in order; errors are caught and printed here.
 
-    def run(step: Step) -> None:
-        if step.command is None:
-            _read(ctx, step.token, {})
-        elif step.command.reads:
-            _read(ctx, step.args[0], step.options)
-        else:
-            _run_op(ctx, step)
+    The one place commands run: ``--runstats`` times each here
+    (``ctx.stats``), reads and writes included.
+    """
+    pending: Step | None = None  # a command given before its inputs
+    pending_index = 0
+    stats = ctx.stats
+
+    def run(step: Step, index: int) -> None:
+        t0 = stats.start(index) if stats is not None else 0.0
+        try:
+            with _warnings_said(ctx, step):
+                if step.command is None:
+                    _read(ctx, step.token, {})
+                elif step.command.reads:
+                    _read(ctx, step.args[0], step.options)
+                else:
+                    _run_op(ctx, step)
+        finally:
+            if stats is not None:
+                stats.stop(index, t0)
 
     current = None
     for index, step in enumerate(steps):
@@ -206,15 +225,13 @@ def run_steps(ctx: Context, steps: list[Step]) -> int:
                 and pending is None
                 and any(s.input_path is not None for s in steps[index + 1 :])
             ):
-                pending = step  # postponed until its inputs are read
+                pending, pending_index = step, index  # until its inputs are read
                 continue
             ctx.later_steps = steps[index + 1 :]
-            with _warnings_said(ctx, step):
-                run(step)
+            run(step, index)
             if pending is not None and len(ctx.stack) >= _ninputs(pending):
                 current, pending = pending, None
-                with _warnings_said(ctx, current):
-                    run(current)
+                run(current, pending_index)
         except Exception as exc:  # the one place errors are reported
             message = _user_error(exc)
             if message is None:
@@ -391,10 +408,18 @@ def _frames_example(out: str) -> str:
 
 
 def run_frame(
-    argv: list[str], frame: int | None, settings: dict, steps: list[Step], out, err
+    argv: list[str],
+    frame: int | None,
+    settings: dict,
+    steps: list[Step],
+    out,
+    err,
+    stats: RunStats | None = None,
 ) -> int:
-    """Run the whole command line for one frame (wildcards expanded)."""
+    """Run the whole command line for one frame (wildcards expanded); `stats`
+    adds each command's time to its entry."""
     ctx = Context(f"{PROG} {' '.join(argv)}", settings, out=out, err=err, frame=frame)
+    ctx.stats = stats
     concrete = [s.expanded(frame, settings["framepadding"]) for s in steps]
     if settings["dry_run"]:
         ctx.out.write(f"{PROG} {' '.join(s.text() for s in concrete)}\n")
@@ -556,7 +581,7 @@ def tune_process() -> None:
             pass
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, stats: RunStats | None = None) -> int:
     """Run the ``reshadow`` command line; return the exit status.
 
     Parameters
@@ -564,6 +589,10 @@ def main(argv: list[str] | None = None) -> int:
     argv : list of str, optional
         The arguments (without the program name); default ``sys.argv[1:]``,
         as the ``reshadow`` program.
+    stats : RunStats, optional
+        Filled with the numbers ``--runstats`` prints (each command's time,
+        the start-up, the peak memory), with or without the flag; left as
+        it was when the command line does not parse.
     """
     tune_process()
     # No gc.freeze() to speed up the exit: OpenImageIO's bindings then report
@@ -571,7 +600,7 @@ def main(argv: list[str] | None = None) -> int:
     # teardown instead)
     with _signals():
         try:
-            return _main(list(sys.argv[1:] if argv is None else argv))
+            return _main(list(sys.argv[1:] if argv is None else argv), stats)
         except KeyboardInterrupt as exc:
             # Ctrl-C, or SIGTERM (Terminated): the writes under way leave no
             # temporary file, and one line says why the run stopped
@@ -654,7 +683,7 @@ def _quick_exit(rc: int) -> None:
     os._exit(rc)
 
 
-def _main(argv: list[str]) -> int:
+def _main(argv: list[str], stats: RunStats | None = None) -> int:
     boot = Context(f"{PROG} {' '.join(argv)}", dict(_SETTINGS_DEFAULTS))
     try:
         settings, steps, warnings = parse(argv)
@@ -676,6 +705,27 @@ def _main(argv: list[str]) -> int:
         boot.error("-frames", str(exc))
         return 1
 
+    if stats is None and settings.get("runstats"):
+        stats = RunStats(_IMPORTED)
+    if stats is not None:
+        stats.begin(steps)
+    rc = _run_chain(argv, settings, steps, frames, boot, stats)
+    if stats is not None:
+        stats.finish()
+        if settings.get("runstats"):  # also after an error, as oiiotool at exit
+            sys.stdout.write(stats.report())
+    return rc
+
+
+def _run_chain(
+    argv: list[str],
+    settings: dict,
+    steps: list[Step],
+    frames: list,
+    boot: Context,
+    stats: RunStats | None,
+) -> int:
+    """Check the paths of every frame, then run the frames."""
     # Checks before anything runs: outputs never overwrite inputs or each
     # other, each frame writes files of its own, and every output directory
     # exists and is writable
@@ -700,6 +750,8 @@ def _main(argv: list[str]) -> int:
     if settings.get("scheduler") is not None and not settings["dry_run"]:
         from ._dask import run_frames  # --scheduler: one Dask task per frame
 
+        if stats is not None:
+            stats.in_workers = True
         return run_frames(argv, good, settings, run=run_frame_captured, rc=rc)
     progress = _Progress(len(good), settings["progress"] or sys.stderr.isatty())
     try:
@@ -707,6 +759,8 @@ def _main(argv: list[str]) -> int:
             import multiprocessing
             from concurrent.futures import ProcessPoolExecutor
 
+            if stats is not None:
+                stats.in_workers = True
             workers = min(os.cpu_count() or 1, len(good))
             # spawn: OpenImageIO's thread pools do not survive a fork safely
             context = multiprocessing.get_context("spawn")
@@ -729,7 +783,7 @@ def _main(argv: list[str]) -> int:
         else:
             for frame in good:
                 frame_rc = run_frame(
-                    argv, frame, settings, steps, sys.stdout, sys.stderr
+                    argv, frame, settings, steps, sys.stdout, sys.stderr, stats
                 )
                 progress.update()
                 rc = max(rc, frame_rc)
