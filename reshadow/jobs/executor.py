@@ -37,10 +37,10 @@ class PlanResult:
 def execute(plan: Plan) -> PlanResult:
     """Run a plan: shadows, the depth composite, then the effects.
 
-    Every shadow step runs through the engine
-    (:mod:`reshadow.shadows.engine`) with the plan's settings; a pair the
-    plan culled for a light is shaded with that light unblocked (what its
-    rays would give).
+    Every shadow step is the engine's
+    (:func:`reshadow.shadows.engine.shade_receiver`) with the plan's
+    settings; a pair the plan culled for a light is shaded with that light
+    unblocked (what its rays would give).
 
     Parameters
     ----------
@@ -66,21 +66,21 @@ def execute(plan: Plan) -> PlanResult:
             else:
                 # the plan has decided whether segmentation runs
                 labels = geometry.caster_labels(image, s, cull=False)
-            casters[name] = geometry.build_caster(image, s, labels=labels)
+            casters[name] = engine.ImageCasters(image, s, labels=labels)
+            # A reconstruction the plan lists is built, rays or not (plan=all
+            # builds them without lights)
+            casters[name].built  # noqa: B018
     if s is not None and lights and plan.shades:
         for cname, rname in plan.shades:
-            recv = images[rname]
-            idx = plan.traces.get((cname, rname), [])
-            # Blocked fraction per light: traced where the plan says, else
-            # every light reaches every point (what the rays would give)
-            frac = np.zeros((len(lights), *recv.shape), np.float32)
-            frac[:, ~recv.has_depth] = np.nan
-            if idx:
-                frac[idx] = engine.blocked_fractions(
-                    recv, casters[cname], [lights[i] for i in idx], s
-                )
-            count("pixels_filtered", recv.z.size * len(lights))
-            images[rname] = engine.shade(recv, frac, lights, s)
+            if rname not in casters:
+                # the receiver's own geometry (double='selfmap', a dome's
+                # sky), built only if asked for
+                casters[rname] = engine.ImageCasters(layers[rname].image, s)
+            count("pixels_filtered", images[rname].z.size * len(lights))
+            images[rname] = engine.shade_receiver(
+                images[rname], casters.get(cname), lights, s,
+                own=casters[rname], traced=plan.traces.get((cname, rname), []),
+            )  # fmt: skip
     # Depth composite, layers in order (ties to the earlier)
     order = [lay.name for lay in plan.layers]
     first = images[order[0]]

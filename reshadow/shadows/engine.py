@@ -16,12 +16,17 @@ command line, jobs and their plans, Dask frames) runs these stages, with one
    offsets (a quantization step off quantized depth), supersampling and
    ``receiver_density``; a dome's, the part of each pixel's sky the caster
    hides and its own reconstruction does not (:mod:`reshadow.shadows.dome`);
-4. **filter and apply** (:func:`shade`): each light's map filtered (thesis
-   5.2), the colour darkened by each light's share of it
-   (:func:`reshadow.shadows.apply.apply_shadow`; the shares from the light
-   groups, from the lights' irradiance at each pixel
+4. **filter and apply** (:func:`reshadow.shadows.shading.shade`): each
+   light's map filtered (thesis 5.2), the colour darkened by each light's
+   share of it (:func:`reshadow.shadows.apply.apply_shadow`; the shares from
+   the light groups, from the lights' irradiance at each pixel
    (:mod:`reshadow.shadows.shares`), or the thesis' constant strength), the
    ``shadow`` channel updated.
+
+Stages 2 to 4 for one receiver and one caster are :func:`shade_receiver`,
+which every entry point that darkens images calls (:func:`reshadow_pair`,
+:func:`reshadow.jobs.execute`), each image's casters held by an
+:class:`ImageCasters`.
 """
 
 from __future__ import annotations
@@ -29,21 +34,24 @@ from __future__ import annotations
 import inspect
 import logging
 import time
-from dataclasses import replace
+from functools import cached_property
 
 import numpy as np
 
 from .antialias import refine_edges, subpixel_points
 from .geometry import Caster, build_caster, caster_labels, geometry_depth, ray_caster
 from .settings import ShadowSettings, resolve
+from .shading import darkening_mode, full_shadow_strength, shade, shadow_maps
 
 __all__ = [
+    "ImageCasters",
     "blocked_fractions",
     "full_shadow_strength",
     "cast_shadow_maps",
     "reshadow_pair",
     "settings_of",
     "shade",
+    "shade_receiver",
     "shadow_maps",
 ]
 
@@ -120,7 +128,7 @@ def blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSettings
         From :func:`~reshadow.shadows.geometry.build_caster` with the same `settings`.
     lights : sequence of Light
         Camera space. The backend never sees dome lights: their rows are 0
-        here (NaN where the receiver has no depth); :func:`reshadow_pair`
+        here (NaN where the receiver has no depth); :func:`shade_receiver`
         fills them with the sky the caster hides (:mod:`reshadow.shadows.dome`).
     settings : ShadowSettings
     """
@@ -198,167 +206,160 @@ def _supersampled(backend, receiver, z, caster, lights, settings, knobs, ray):
 
 
 # --------------------------------------------------------------------------
-# 4. filter and apply
+# one receiver by one caster
 
 
-def shadow_maps(fractions, settings: ShadowSettings, depth) -> np.ndarray:
-    """Filtered shadow maps (L, M, N) float32, 1 lit: each ``1 - fraction``."""
-    from .filtering import filter_shadow_map
+class ImageCasters:
+    """One image as a caster for `settings`, each form built on first use.
 
-    return np.stack(
-        [
-            filter_shadow_map(
-                1.0 - f, kind=settings.filter, width=settings.width, depth=depth
-            )
-            for f in fractions
-        ]
-    ).astype(np.float32)
+    Parameters
+    ----------
+    image : DepthImage
+        With a camera.
+    settings : ShadowSettings
+    labels : ndarray of int, shape (M, N), optional
+        Its region labels; None:
+        :func:`~reshadow.shadows.geometry.caster_labels`'s, on first use.
+
+    Attributes
+    ----------
+    labels : ndarray of int or None
+        The region labels both forms are built with.
+    built : Caster
+        For the backend's shadow rays
+        (:func:`~reshadow.shadows.geometry.build_caster`).
+    rays : ShadowCaster or None
+        For rays of any direction, a dome's
+        (:func:`~reshadow.shadows.geometry.ray_caster`); None when empty.
+    """
+
+    def __init__(self, image, settings: ShadowSettings, *, labels=None):
+        self.image = image
+        self.settings = settings
+        self._given = labels
+
+    @cached_property
+    def labels(self):
+        return caster_labels(self.image, self.settings, self._given)
+
+    @cached_property
+    def built(self) -> Caster:
+        return build_caster(self.image, self.settings, labels=self.labels)
+
+    @cached_property
+    def rays(self):
+        return ray_caster(self.built, self.image, self.settings, labels=self.labels)
 
 
-def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
-          sky=None):  # fmt: skip
-    """`receiver` darkened by the blocked `fractions` (L, M, N) of `lights`.
+def shade_receiver(
+    receiver,
+    caster: ImageCasters | None,
+    lights,
+    settings: ShadowSettings,
+    *,
+    own: ImageCasters | None = None,
+    traced=None,
+    stats: dict | None = None,
+):
+    """`receiver` darkened by the shadows `caster` casts on it.
 
-    How much each blocked light takes (``strength='auto'``, :func:`_darkening`):
-    where the receiver carries the light-group layers of all the `lights`
-    (:func:`reshadow.io.light_groups`, matched by the lights' names), each
-    pixel loses exactly the blocked part of each light's own colour there,
-    and the group layers are darkened with it; else, where every light gives
-    its intensity, each pixel loses the blocked part of each light's share
-    of its irradiance (:mod:`reshadow.shadows.shares`); else each light
-    removes the thesis' 0.5 of its share of the colour
-    (:func:`reshadow.shadows.lights.light_shares`). An explicit ``strength``
-    is the thesis' formula with that strength over the last shares.
+    The blocked fractions of the `traced` lights
+    (:func:`blocked_fractions`); with ``double='selfmap'`` the receiver's
+    own (every light's); for dome lights, where their share is known (light
+    groups or every light's intensity, :func:`darkening_mode`), the part of
+    the sky `caster` hides and the sky the receiver's own geometry leaves it
+    (:mod:`reshadow.shadows.dome`); then :func:`shade`.
 
     Parameters
     ----------
     receiver : DepthImage
-    fractions : ndarray of shape (L, M, N)
-        From :func:`blocked_fractions` (a dome's row: its blocked part of
-        the sky, :mod:`reshadow.shadows.dome`).
+        Its colour as it stands (an earlier caster's shadows included).
+    caster : ImageCasters or None
+        The other image's; None only where no light is `traced`.
     lights : sequence of Light
+        Camera space.
     settings : ShadowSettings
-    own : ndarray of shape (L, M, N), optional
-        The receiver's blocked fractions by its own reconstruction, for
-        ``double='selfmap'``.
-    sky : ndarray of shape (M, N), optional
-        The sky the receiver's own geometry leaves it (``V_own``), for a
-        dome's share; None: all of it.
+        The settings `caster` and `own` were made with.
+    own : ImageCasters, optional
+        The receiver's own geometry, for ``double='selfmap'`` and a dome's
+        sky; None: ``ImageCasters(receiver, settings)`` where needed.
+    traced : sequence of int, optional
+        Indices of the lights whose rays are cast; the others reach every
+        point unblocked (the lights a plan culled: what their rays would
+        give). None: every light.
+    stats : dict, optional
+        Its ``shadow_s`` grows by the seconds spent building casters and
+        computing blocked fractions.
 
     Returns
     -------
     DepthImage
-        A copy with darkened colour (and light-group layers) and the updated
-        ``shadow`` channel.
+        A copy with darkened colour and updated ``shadow`` channel; the
+        receiver itself (the reason logged at INFO level) when `caster` has
+        no surface.
     """
-    from .apply import apply_shadow
-
-    maps = shadow_maps(fractions, settings, receiver.z)
-    strength, share, groups = _darkening(receiver, lights, settings, own=own, sky=sky)
-    self_map = None if own is None else 1.0 - np.nan_to_num(own, nan=0.0)
-    # A dome's share, where it has one, is no second shadow: the 'channel'
-    # remedy leaves it alone (apply_shadow's `remedied`)
-    remedied = None
-    if np.ndim(share) > 1:
-        remedied = [light.type != "dome" for light in lights]
-    rgba, shadow = apply_shadow(
-        receiver.rgba, maps, strength=strength, share=share,
-        shadow=receiver.channels.get("shadow"), self_map=self_map,
-        double=settings.double, remedied=remedied,
-    )  # fmt: skip
-    channels = dict(receiver.channels)
-    channels["shadow"] = shadow
-    if groups:
-        from .shares import darkened_groups
-
-        channels.update(darkened_groups(receiver, rgba, maps, lights, groups))
-    return replace(receiver, rgba=rgba, channels=channels)
-
-
-def _mode(receiver, lights, settings: ShadowSettings):
-    """(mode, groups): how shadows darken, 'explicit', 'groups',
-    'radiometry' or 'thesis' (:func:`shade`), and the receiver's light-group
-    channels of the `lights` (name -> its R, G, B channel names)."""
-    if settings.strength != "auto":
-        return "explicit", {}
-    groups = {}
-    if receiver.channels and lights:
-        from ..io.lightgroups import light_group_channels
-
-        groups = light_group_channels(receiver, lights=lights)
-    if lights and all(light.name in groups for light in lights):
-        return "groups", groups
-    if lights and all(light.intensity_given for light in lights):
-        return "radiometry", groups
-    return "thesis", groups
-
-
-def full_shadow_strength(receiver, lights, settings: ShadowSettings | None = None):
-    """What a full shadow removes of a blocked light's share in `receiver`.
-
-    The `settings`' strength, or under ``strength='auto'`` 1 where the light
-    groups or the lights' radiometry say each light's share exactly, else
-    the thesis' 0.5 (:func:`shade`).
-    """
-    from .knobs import THESIS_STRENGTH
-
-    settings = resolve() if settings is None else settings
-    mode, _ = _mode(receiver, list(lights), settings)
-    if mode == "explicit":
-        return float(settings.strength)
-    return THESIS_STRENGTH if mode == "thesis" else 1.0
-
-
-def _darkening(receiver, lights, settings: ShadowSettings, *, own=None, sky=None):
-    """(strength, share, groups) for :func:`apply_shadow`, by :func:`_mode`:
-    exact shares from the receiver's light groups (groups: name -> its R, G,
-    B channel names), each pixel's shares of the lights' irradiance, or the
-    lights' shares of the whole image (groups None); logged."""
-    from .knobs import THESIS_STRENGTH
-    from .lights import light_shares
-
     lights = list(lights)
-    mode, groups = _mode(receiver, lights, settings)
-    if mode == "explicit":
-        return float(settings.strength), light_shares(lights), None
-    missing = [i for i, light in enumerate(lights) if light.name not in groups]
-    names = ", ".join(lights[i].name or f"{i} (unnamed)" for i in missing)
-    plural = "s" if len(missing) > 1 else ""
-    why = (
-        f"light groups {', '.join(groups)} do not cover light{plural} {names}"
-        if groups
-        else "no light-group layers"
-    )
-    if mode == "radiometry":
-        from .shares import radiometric_shares, receiver_frame
-
+    s = settings
+    t = time.perf_counter()
+    idx = list(range(len(lights))) if traced is None else sorted(traced)
+    if idx and caster.built.is_empty:
         log.info(
-            "%s: %s; every light gives its intensity: each shadow removes its "
-            "light's share of the irradiance at each pixel", receiver.name, why,
+            "reshadow: %s has no surface to cast shadows: %s unchanged",
+            caster.built.name, receiver.name,
         )  # fmt: skip
-        pts, nrm = receiver_frame(receiver)
-        share = radiometric_shares(
-            lights, pts, nrm, samples=settings.samples, sky=sky, own=own
-        )
-        return 1.0, share, None
-    if mode == "thesis":
-        dark = [light.name or f"{i} (unnamed)" for i, light in enumerate(lights)
-                if not light.intensity_given]  # fmt: skip
-        if dark:
-            why += (
-                f" and light{'s' if len(dark) > 1 else ''} {', '.join(dark)} "
-                f"give{'' if len(dark) > 1 else 's'} no intensity"
+        return receiver
+    if len(idx) == len(lights):
+        frac = blocked_fractions(receiver, caster.built, lights, s)
+    else:
+        frac = np.zeros((len(lights), *receiver.shape), np.float32)
+        frac[:, ~receiver.has_depth] = np.nan
+        if idx:
+            frac[idx] = blocked_fractions(
+                receiver, caster.built, [lights[i] for i in idx], s
             )
-        log.info("%s: %s: strength %g (the thesis')", receiver.name, why,
-                 THESIS_STRENGTH)  # fmt: skip
-        return THESIS_STRENGTH, light_shares(lights), None
-    from .shares import group_shares
+    if own is None:
+        own = ImageCasters(receiver, s)
+    own_frac = None
+    if s.double == "selfmap":
+        # The receiver's own shadows do not depend on the other caster:
+        # every light's, whatever is traced
+        mine = own.built
+        own_frac = (np.zeros_like(frac) if mine.is_empty
+                    else blocked_fractions(receiver, mine, lights, s))  # fmt: skip
+    how = darkening_mode(receiver, lights, s)
+    sky = None
+    if (
+        idx
+        and how[0] in ("groups", "radiometry")
+        and any(light.type == "dome" for light in lights)
+    ):
+        domes = [i for i in idx if lights[i].type == "dome"]
+        # The sky the receiver saw counts in every light's share, a culled
+        # dome's included: computed whenever any light is traced
+        other = caster.rays if domes else None
+        frac, sky = _with_domes(receiver, frac, domes, other, own.rays, s)
+    if stats is not None:
+        stats["shadow_s"] = stats.get("shadow_s", 0.0) + time.perf_counter() - t
+    return shade(receiver, frac, lights, s, own=own_frac, sky=sky, mode=how)
 
-    log.info(
-        "%s: light groups %s: each shadow removes its light's own colour",
-        receiver.name, ", ".join(groups),
-    )  # fmt: skip
-    return 1.0, group_shares(receiver, lights, groups), groups
+
+def _with_domes(receiver, fractions, rows, other, own, settings):
+    """`fractions` with the dome rows `rows` their blocked part of the sky,
+    and the sky the receiver's own geometry leaves it.
+
+    `other` and `own`: the other layer's and the receiver's own
+    :func:`~reshadow.shadows.geometry.ray_caster` (None: empty).
+    """
+    from .dome import dome_occlusion
+    from .shares import receiver_frame
+
+    pts, nrm = receiver_frame(receiver)
+    blocked, sky = dome_occlusion(
+        pts, nrm, other, own, samples=settings.samples, offset=receiver.zstep or None
+    )
+    out = np.array(fractions, np.float32)
+    out[rows] = blocked
+    return out, sky
 
 
 # --------------------------------------------------------------------------
@@ -377,28 +378,6 @@ def _view_and_lights(x, y, lights, what):
     if lights is None:
         lights = union_lights(x.camera_lights(), y.camera_lights())
     return list(lights)
-
-
-def _with_domes(receiver, fractions, lights, other, own, settings):
-    """`fractions` with each dome light's row its blocked part of the sky,
-    and the sky the receiver's own geometry leaves it (None without domes).
-
-    `other` and `own`: the other layer's and the receiver's own
-    :func:`~reshadow.shadows.geometry.ray_caster` (None: empty).
-    """
-    domes = [i for i, light in enumerate(lights) if light.type == "dome"]
-    if not domes or other is None:
-        return fractions, None
-    from .dome import dome_occlusion
-    from .shares import receiver_frame
-
-    pts, nrm = receiver_frame(receiver)
-    blocked, sky = dome_occlusion(
-        pts, nrm, other, own, samples=settings.samples, offset=receiver.zstep or None
-    )
-    out = np.array(fractions, np.float32)
-    out[domes] = blocked
-    return out, sky
 
 
 def reshadow_pair(
@@ -433,7 +412,8 @@ def reshadow_pair(
         ``worldToCamera``, every distinct light once. A dome light darkens
         each receiver by the sky the other layer hides from it
         (:mod:`reshadow.shadows.dome`), where its share is known (light
-        groups, or every light's intensity: :func:`shade`).
+        groups, or every light's intensity: :func:`shade`;
+        :func:`shade_receiver`).
     labels_a, labels_b : ndarray of int, shape (M, N), optional
         Region labels of each image (else
         :func:`~reshadow.shadows.geometry.caster_labels`).
@@ -476,57 +456,10 @@ def reshadow_pair(
             a.name, b.name,
         )  # fmt: skip
         return a, b
-    t0 = time.perf_counter()
-    given = {"a": labels_a, "b": labels_b}
-    images = {"a": a, "b": b}
-    casters: dict = {}
-
-    def caster(key):
-        if key not in casters:
-            img = images[key]
-            casters[key] = build_caster(
-                img, s, labels=caster_labels(img, s, given[key])
-            )
-        return casters[key]
-
-    def rays(key):
-        """The caster of `key` for rays of any direction (a dome's)."""
-        if ("rays", key) not in casters:
-            img = images[key]
-            casters["rays", key] = ray_caster(
-                caster(key), img, s, labels=caster_labels(img, s, given[key])
-            )
-        return casters["rays", key]
-
-    domes = any(light.type == "dome" for light in lights)
-
-    def shade_by(recv_key, cast_key):
-        recv, by = images[recv_key], caster(cast_key)
-        if by.is_empty:
-            log.info(
-                "reshadow: %s has no surface to cast shadows: %s unchanged",
-                by.name, recv.name,
-            )  # fmt: skip
-            return recv, 0.0
-        t = time.perf_counter()
-        frac = blocked_fractions(recv, by, lights, s)
-        own = None
-        if s.double == "selfmap":
-            mine = caster(recv_key)
-            own = (np.zeros_like(frac) if mine.is_empty
-                   else blocked_fractions(recv, mine, lights, s))  # fmt: skip
-        sky = None
-        if domes and _mode(recv, lights, s)[0] in ("groups", "radiometry"):
-            frac, sky = _with_domes(recv, frac, lights, rays(cast_key),
-                                    rays(recv_key), s)  # fmt: skip
-        spent = time.perf_counter() - t
-        return shade(recv, frac, lights, s, own=own, sky=sky), spent
-
-    built = time.perf_counter() - t0
-    b2, tb = shade_by("b", "a")
-    a2, ta = shade_by("a", "b") if s.mutual else (a, 0.0)
-    if stats is not None:
-        stats["shadow_s"] = built + tb + ta
+    ca = ImageCasters(a, s, labels=labels_a)
+    cb = ImageCasters(b, s, labels=labels_b)
+    b2 = shade_receiver(b, ca, lights, s, own=cb, stats=stats)
+    a2 = shade_receiver(a, cb, lights, s, own=ca, stats=stats) if s.mutual else a
     return a2, b2
 
 
@@ -583,14 +516,10 @@ def cast_shadow_maps(
     if not lights:
         return np.zeros((0, *receiver.shape), np.float32), lights
     s.check_memory(receiver.shape, len(lights))  # before any work (--maxmemory)
-    labels = caster_labels(caster, s, labels)
-    built = build_caster(caster, s, labels=labels)
-    frac = blocked_fractions(receiver, built, lights, s)
-    if any(light.type == "dome" for light in lights) and not built.is_empty:
-        own = caster_labels(receiver, s, None)
-        mine = build_caster(receiver, s, labels=own)
-        frac, _ = _with_domes(
-            receiver, frac, lights, ray_caster(built, caster, s, labels=labels),
-            ray_caster(mine, receiver, s, labels=own), s,
-        )  # fmt: skip
+    by = ImageCasters(caster, s, labels=labels)
+    frac = blocked_fractions(receiver, by.built, lights, s)
+    domes = [i for i, light in enumerate(lights) if light.type == "dome"]
+    if domes and not by.built.is_empty:
+        frac, _ = _with_domes(receiver, frac, domes, by.rays,
+                              ImageCasters(receiver, s).rays, s)  # fmt: skip
     return shadow_maps(frac, s, receiver.z), lights

@@ -440,6 +440,56 @@ def test_backends_skip_domes(pair, method):
     assert np.nanmax(f[0]) == 0.0 and np.nanmax(f[1]) > 0.5
 
 
+def _dome_ball(width=48, height=36):
+    """Layers ball and plane of the dome-lit example, tiny."""
+    from reshadow.testing import load_scene
+    from reshadow.testing.render import render
+
+    scene = load_scene(SCENES / "dome_ball.toml")
+    return [render(scene, layers=[n], width=width, height=height, supersample=1)
+            for n in ("ball", "plane")]  # fmt: skip
+
+
+def test_shade_receiver_leaves_the_untraced_lights_unblocked():
+    from reshadow.shadows.engine import ImageCasters, shade_receiver
+    from reshadow.shadows.settings import resolve
+
+    ball, plane = _dome_ball()
+    s = resolve()
+    lights = union_lights(ball.camera_lights(), plane.camera_lights())
+    assert [light.type for light in lights] == ["dome", "point"]
+    by = ImageCasters(ball, s)
+    full = shade_receiver(plane, by, lights, s)
+    _, want = reshadow_pair(ball, plane, settings=s)
+    np.testing.assert_array_equal(full.rgba, want.rgba)
+    every = shade_receiver(plane, by, lights, s, traced=[1, 0])
+    np.testing.assert_array_equal(every.rgba, full.rgba)
+    # Nothing traced: nothing blocked, the caster not even needed
+    none = shade_receiver(plane, None, lights, s, traced=[])
+    np.testing.assert_array_equal(none.rgba, plane.rgba)
+    # The key light only: its shadow, not the sky the ball hides
+    key = shade_receiver(plane, by, lights, s, traced=[1])
+    lost = [(plane.rgba - im.rgba)[..., :3].sum() for im in (key, full)]
+    assert 0.0 < lost[0] < lost[1]
+
+
+def test_the_darkening_mode_is_decided_once_per_receiver(monkeypatch):
+    from reshadow.shadows import engine, shading
+
+    calls = []
+    real = shading.darkening_mode
+
+    def spy(receiver, lights, settings):
+        calls.append(receiver)
+        return real(receiver, lights, settings)
+
+    monkeypatch.setattr(engine, "darkening_mode", spy)
+    monkeypatch.setattr(shading, "darkening_mode", spy)
+    ball, plane = _dome_ball()
+    reshadow_pair(ball, plane)
+    assert len(calls) == 2
+
+
 # --- how much a shadow removes ---------------------------------------------------
 
 

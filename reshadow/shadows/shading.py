@@ -1,0 +1,207 @@
+"""The engine's last stage: each light's blocked fractions filtered into a
+shadow map and the receiver darkened by them (:func:`shade`).
+
+How much a blocked light takes (:func:`darkening_mode`) is decided once per
+receiver: from its light-group layers, from the lights' irradiance at each
+pixel, or the thesis' constant strength. :mod:`reshadow.shadows.engine`
+computes the blocked fractions and calls :func:`shade`.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+
+import numpy as np
+
+from .settings import ShadowSettings, resolve
+
+__all__ = ["darkening_mode", "full_shadow_strength", "shade", "shadow_maps"]
+
+
+log = logging.getLogger("reshadow.shadows")
+
+
+def shadow_maps(fractions, settings: ShadowSettings, depth) -> np.ndarray:
+    """Filtered shadow maps (L, M, N) float32, 1 lit: each ``1 - fraction``."""
+    from .filtering import filter_shadow_map
+
+    return np.stack(
+        [
+            filter_shadow_map(
+                1.0 - f, kind=settings.filter, width=settings.width, depth=depth
+            )
+            for f in fractions
+        ]
+    ).astype(np.float32)
+
+
+def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
+          sky=None, mode=None):  # fmt: skip
+    """`receiver` darkened by the blocked `fractions` (L, M, N) of `lights`.
+
+    How much each blocked light takes (``strength='auto'``,
+    :func:`darkening_mode`):
+    where the receiver carries the light-group layers of all the `lights`
+    (:func:`reshadow.io.light_groups`, matched by the lights' names), each
+    pixel loses exactly the blocked part of each light's own colour there,
+    and the group layers are darkened with it; else, where every light gives
+    its intensity, each pixel loses the blocked part of each light's share
+    of its irradiance (:mod:`reshadow.shadows.shares`); else each light
+    removes the thesis' 0.5 of its share of the colour
+    (:func:`reshadow.shadows.lights.light_shares`). An explicit ``strength``
+    is the thesis' formula with that strength over the last shares.
+
+    Parameters
+    ----------
+    receiver : DepthImage
+    fractions : ndarray of shape (L, M, N)
+        From :func:`reshadow.shadows.engine.blocked_fractions` (a dome's
+        row: its blocked part of the sky, :mod:`reshadow.shadows.dome`).
+    lights : sequence of Light
+    settings : ShadowSettings
+    own : ndarray of shape (L, M, N), optional
+        The receiver's blocked fractions by its own reconstruction, for
+        ``double='selfmap'``.
+    sky : ndarray of shape (M, N), optional
+        The sky the receiver's own geometry leaves it (``V_own``), for a
+        dome's share; None: all of it.
+    mode : tuple, optional
+        ``(mode, groups)`` of :func:`darkening_mode` for `receiver`,
+        `lights` and `settings`, where the caller has it already; None:
+        computed here.
+
+    Returns
+    -------
+    DepthImage
+        A copy with darkened colour (and light-group layers) and the updated
+        ``shadow`` channel.
+    """
+    from .apply import apply_shadow
+
+    lights = list(lights)
+    maps = shadow_maps(fractions, settings, receiver.z)
+    if mode is None:
+        mode = darkening_mode(receiver, lights, settings)
+    strength, share, groups = _darkening(receiver, lights, settings, mode,
+                                         own=own, sky=sky)  # fmt: skip
+    self_map = None if own is None else 1.0 - np.nan_to_num(own, nan=0.0)
+    # A dome's share, where it has one, is no second shadow: the 'channel'
+    # remedy leaves it alone (apply_shadow's `remedied`)
+    remedied = None
+    if np.ndim(share) > 1:
+        remedied = [light.type != "dome" for light in lights]
+    rgba, shadow = apply_shadow(
+        receiver.rgba, maps, strength=strength, share=share,
+        shadow=receiver.channels.get("shadow"), self_map=self_map,
+        double=settings.double, remedied=remedied,
+    )  # fmt: skip
+    channels = dict(receiver.channels)
+    channels["shadow"] = shadow
+    if groups:
+        from .shares import darkened_groups
+
+        channels.update(darkened_groups(receiver, rgba, maps, lights, groups))
+    return replace(receiver, rgba=rgba, channels=channels)
+
+
+def darkening_mode(receiver, lights, settings: ShadowSettings):
+    """How shadows darken `receiver` (:func:`shade`).
+
+    Parameters
+    ----------
+    receiver : DepthImage
+    lights : list of Light
+    settings : ShadowSettings
+
+    Returns
+    -------
+    mode : {'explicit', 'groups', 'radiometry', 'thesis'}
+        An explicit ``strength``; else the light groups' exact shares, each
+        pixel's shares of the lights' irradiance, or the thesis' strength.
+    groups : dict of str to tuple of str
+        The receiver's light-group channels of the `lights` (name -> its R,
+        G, B channel names).
+    """
+    if settings.strength != "auto":
+        return "explicit", {}
+    groups = {}
+    if receiver.channels and lights:
+        from ..io.lightgroups import light_group_channels
+
+        groups = light_group_channels(receiver, lights=lights)
+    if lights and all(light.name in groups for light in lights):
+        return "groups", groups
+    if lights and all(light.intensity_given for light in lights):
+        return "radiometry", groups
+    return "thesis", groups
+
+
+def full_shadow_strength(receiver, lights, settings: ShadowSettings | None = None):
+    """What a full shadow removes of a blocked light's share in `receiver`.
+
+    The `settings`' strength, or under ``strength='auto'`` 1 where the light
+    groups or the lights' radiometry say each light's share exactly, else
+    the thesis' 0.5 (:func:`shade`).
+    """
+    from .knobs import THESIS_STRENGTH
+
+    settings = resolve() if settings is None else settings
+    mode, _ = darkening_mode(receiver, list(lights), settings)
+    if mode == "explicit":
+        return float(settings.strength)
+    return THESIS_STRENGTH if mode == "thesis" else 1.0
+
+
+def _darkening(receiver, lights, settings: ShadowSettings, how, *, own=None,
+               sky=None):  # fmt: skip
+    """(strength, share, groups) for :func:`apply_shadow`, by `how`
+    (:func:`darkening_mode`'s ``(mode, groups)``):
+    exact shares from the receiver's light groups (groups: name -> its R, G,
+    B channel names), each pixel's shares of the lights' irradiance, or the
+    lights' shares of the whole image (groups None); logged."""
+    from .knobs import THESIS_STRENGTH
+    from .lights import light_shares
+
+    lights = list(lights)
+    mode, groups = how
+    if mode == "explicit":
+        return float(settings.strength), light_shares(lights), None
+    missing = [i for i, light in enumerate(lights) if light.name not in groups]
+    names = ", ".join(lights[i].name or f"{i} (unnamed)" for i in missing)
+    plural = "s" if len(missing) > 1 else ""
+    why = (
+        f"light groups {', '.join(groups)} do not cover light{plural} {names}"
+        if groups
+        else "no light-group layers"
+    )
+    if mode == "radiometry":
+        from .shares import radiometric_shares, receiver_frame
+
+        log.info(
+            "%s: %s; every light gives its intensity: each shadow removes its "
+            "light's share of the irradiance at each pixel", receiver.name, why,
+        )  # fmt: skip
+        pts, nrm = receiver_frame(receiver)
+        share = radiometric_shares(
+            lights, pts, nrm, samples=settings.samples, sky=sky, own=own
+        )
+        return 1.0, share, None
+    if mode == "thesis":
+        dark = [light.name or f"{i} (unnamed)" for i, light in enumerate(lights)
+                if not light.intensity_given]  # fmt: skip
+        if dark:
+            why += (
+                f" and light{'s' if len(dark) > 1 else ''} {', '.join(dark)} "
+                f"give{'' if len(dark) > 1 else 's'} no intensity"
+            )
+        log.info("%s: %s: strength %g (the thesis')", receiver.name, why,
+                 THESIS_STRENGTH)  # fmt: skip
+        return THESIS_STRENGTH, light_shares(lights), None
+    from .shares import group_shares
+
+    log.info(
+        "%s: light groups %s: each shadow removes its light's own colour",
+        receiver.name, ", ".join(groups),
+    )  # fmt: skip
+    return 1.0, group_shares(receiver, lights, groups), groups
