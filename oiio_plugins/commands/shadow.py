@@ -129,6 +129,22 @@ def _with_lights(image, replaced, added):
     return image
 
 
+def _unlit_files(op, images) -> bool:
+    """True when every image is a file whose header holds no light and no
+    modifier adds any: known without reading a pixel."""
+    if op.options.get("light") is not None or op.options.get("lights") is not None:
+        return False
+    for img in images:
+        if not img.is_direct_read or img.scene is not None or img.layer is not None:
+            return False
+        text = img.header().getattribute("reshadow:lights")
+        if text is None:
+            continue
+        if not isinstance(text, str) or text.strip() not in ("", "[]"):
+            return False  # lights, or something for the reader to judge
+    return True
+
+
 def _say(op, message: str) -> None:
     """A -v message: what the command did not do, and why."""
     if op.ctx.verbose:
@@ -163,13 +179,17 @@ _NOT_FOR_MAPS = ("strength", "double", "mutual")
     options=_shadow_options(),
 )
 def _reshadow(op, a_img, b_img):
+    names = f"{a_img.name}, {b_img.name}"
+    if _unlit_files(op, (a_img, b_img)):
+        # Nothing to cast: the files stay unread for the composite to stream
+        _say(op, f"no lights in {names} or the modifiers: passed through unchanged")
+        return a_img, b_img
     from reshadow.shadows.engine import reshadow_pair
 
     a, b = a_img.depth(), b_img.depth()
     _require_view(a, b)
     settings = _settings(op)
     lights, replaced, added = _lights(op, (a, b))
-    names = f"{a_img.name}, {b_img.name}"
     if not (lights if lights is not None else a.lights or b.lights):
         _say(op, f"no lights in {names} or the modifiers: passed through unchanged")
         return a_img, b_img

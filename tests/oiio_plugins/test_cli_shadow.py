@@ -179,6 +179,33 @@ def test_no_lights_passes_through(scene_files, tmp_path, capsys):
     assert "no lights" not in capsys.readouterr().out
 
 
+def test_unlit_files_are_composited_as_without_reshadow(scene_files, tmp_path):
+    # Files whose headers hold no light: no pixel read for --reshadow, no
+    # shadow engine or numba loaded, the composite streamed from the files
+    import os
+    import subprocess
+    import sys
+
+    a = _unlit(scene_files["ball"], tmp_path / "a.exr")
+    b = _unlit(scene_files["plane"], tmp_path / "b.exr")
+    plain = composite_of(a, b, tmp_path=tmp_path, name="plain.exr")
+    out = tmp_path / "out.exr"
+    code = (
+        "import sys\n"
+        "from oiio_plugins.cli import main\n"
+        f"rc = main([{a!r}, {b!r}, '--reshadow', '--zcomposite', '-o', {str(out)!r}])\n"
+        "heavy = ('numba', 'reshadow.shadows.engine', 'embreex', 'cv2')\n"
+        "print(rc, sorted(m for m in heavy if m in sys.modules))\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split("\n")[-2] == "0 []"
+    assert np.array_equal(read_depth_image(out).rgba, plain.rgba)
+
+
 def test_light_modifier_adds_and_lights_replaces(scene_files, tmp_path):
     a = _unlit(scene_files["ball"], tmp_path / "a.exr")
     b = _unlit(scene_files["plane"], tmp_path / "b.exr")
