@@ -194,6 +194,8 @@ def can_shadow(caster_box, receiver_box, light) -> bool:
     """
     if caster_box is None or receiver_box is None:
         return False
+    if light.type == "dome":
+        return True  # the sky comes from every direction above the receiver
     cb = np.asarray(caster_box, np.float64)
     rb = np.asarray(receiver_box, np.float64)
     if not np.isfinite(cb).all():

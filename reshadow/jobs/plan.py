@@ -283,11 +283,6 @@ def build_plan(
             "`shadows` must be ShadowSettings, a dict of knobs or a bool, got "
             f"{type(shadows).__name__}"
         )
-    if shadows is not None and shadows.double == "selfmap":
-        from ..shadows.knobs import SettingsError
-
-        # Culling a pair would change the receiver's own shadow rays
-        raise SettingsError("a plan takes double='channel' or 'none', not 'selfmap'")
     effects = dict(effects or {})
     unknown = [k for k in effects if k not in EFFECTS]
     if unknown:

@@ -3,8 +3,6 @@ reshadow_pair runs (dome lights, the receiver's own shadows)."""
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
@@ -80,10 +78,10 @@ def test_a_dome_lit_job_file_equals_reshadow_pair(tmp_path):
 
 @pytest.mark.parametrize("scene_file", ["ball_over_plane.toml", "dome_ball.toml"])
 def test_a_selfmap_plan_equals_reshadow_pair(scene_file):
-    # build_plan takes no 'selfmap' (test_plan); a plan that holds it is
-    # run with each receiver's own shadow map, as reshadow_pair runs it
+    # A plan with 'selfmap' runs each receiver's own shadow map, as
+    # reshadow_pair runs it, whatever the plan culls
     images = _images(scene_file)
-    plan = build_plan([LayerInput(n, im) for n, im in images.items()])
-    plan = replace(plan, shadows=replace(plan.shadows, double="selfmap"))
+    layers = [LayerInput(n, im) for n, im in images.items()]
+    plan = build_plan(layers, shadows={"double": "selfmap"})
     res = execute(plan)
     _same_as_pair(res, images["ball"], images["plane"], settings=plan.shadows)

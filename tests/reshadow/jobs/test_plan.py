@@ -370,8 +370,6 @@ def test_build_plan_rejects_bad_input():
         build_plan(layers, plan="some")
     with pytest.raises(ValueError, match="layer names must be unique"):
         build_plan([layers[0], layers[0]])
-    with pytest.raises(ValueError, match="not 'selfmap'"):
-        build_plan(layers, shadows={"double": "selfmap"})
     small = render(_scene(lights=[]), layers="ball", width=24, supersample=1)
     with pytest.raises(ValueError, match="not the same view|differ"):
         build_plan([layers[0], LayerInput("small", small)])
@@ -387,3 +385,15 @@ def test_culling_is_exact_under_every_preset(shadows):
     _, res, _ = _run(layers, shadows=shadows)
     _, res_all, _ = _run(layers, plan="all", shadows=shadows)
     _same(res, res_all)
+
+
+def test_a_dome_is_never_culled():
+    # The sky reaches a receiver from every direction above it: no box
+    # keeps a caster from hiding part of it (a dome has no position)
+    from reshadow.jobs.bounds import can_shadow
+    from reshadow.shadows.lights import Light
+
+    floor = np.array([[-1, 0, -1], [1, 0, 1]], float)
+    far = np.array([[5, 2, 5], [6, 3, 6]], float)
+    assert not can_shadow(far, floor, Light("point", position=(0.0, 10.0, 0.0)))
+    assert can_shadow(far, floor, Light("dome", intensity=1.0))
