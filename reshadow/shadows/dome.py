@@ -36,7 +36,8 @@ __all__ = ["dome_occlusion"]
 CHUNK_RAYS = 1 << 22
 
 
-def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None):
+def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None,
+                   needed=None):  # fmt: skip
     """Blocked fraction of a dome and the sky the receiver saw, per point.
 
     Parameters
@@ -58,6 +59,12 @@ def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None):
         Ray start offset along the normal where larger than the usual one
         (``RAY_OFFSET_REL * |p| + RAY_OFFSET_ABS``), as the shadow rays take
         it (a quantization step off quantized depth).
+    needed : ndarray of bool, shape (M, N), optional
+        Where ``V_own`` is wanted even if the caster hides none of the sky
+        (pixels another light's shadow darkens: their shares count the
+        sky). Elsewhere the own rays are cast only where the caster hides
+        some of the sky, and ``V_own`` reads 1 where they are not. None:
+        everywhere.
 
     Returns
     -------
@@ -96,46 +103,79 @@ def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None):
     rays = good & np.isfinite(nrm).all(-1)
     blocked = np.zeros(len(flat))
     visible = np.ones(len(flat))
-    idx = np.flatnonzero(rays)
+    caster = None if caster is None or caster.is_empty else caster
+    own = None if own is None or own.is_empty else own
+    # A point whose tangent plane has the caster's whole box below it sends
+    # it no ray: every direction is above the plane
+    toward = (
+        rays & ~_below_plane(flat, nrm, caster) if caster is not None else rays & False
+    )
+    want = rays if needed is None else rays & np.asarray(needed, bool).reshape(-1)
+    if own is None:
+        want = want & False  # nothing of its own hides its sky: V_own = 1
+    idx = np.flatnonzero(toward | want)
     step = max(1, CHUNK_RAYS // k)
-    casters = [c for c in (caster, own) if c is not None and not c.is_empty]
-    if casters and len(idx):
-        for c0 in range(0, len(idx), step):
-            sel = idx[c0 : c0 + step]
-            # A pattern of its own per batch (the seed): batches do not
-            # repeat each other's rotations
-            dirs = hemisphere_directions(nrm[sel], k, seed=c0 // step)
-            b, v = _cast(flat[sel], nrm[sel], dirs, caster, own,
-                         None if off is None else off[sel])  # fmt: skip
-            blocked[sel], visible[sel] = b, v
+    for c0 in range(0, len(idx), step):
+        sel = idx[c0 : c0 + step]
+        # A pattern of its own per batch (the seed): batches do not repeat
+        # each other's rotations
+        dirs = hemisphere_directions(nrm[sel], k, seed=c0 // step)
+        blocked[sel], visible[sel] = _cast(
+            flat[sel], nrm[sel], dirs, caster, own,
+            None if off is None else off[sel], toward[sel], want[sel],
+        )  # fmt: skip
     blocked[~good] = np.nan
     visible[~good] = np.nan
     return (blocked.reshape(shape).astype(np.float32),
             visible.reshape(shape).astype(np.float32))  # fmt: skip
 
 
-def _cast(p, nrm, dirs, caster, own, off):
-    """(blocked, V_own) of points p (n, 3) from directions dirs (k, n, 3)."""
+def _below_plane(p, nrm, caster) -> np.ndarray:
+    """True where the caster's bounding box lies wholly below each point's
+    tangent plane (p, nrm: (n, 3)); False where the normal is unknown."""
+    lo, hi = caster.mesh.bounds
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    # The box's farthest reach along n: n . centre + |n| . half
+    with np.errstate(invalid="ignore"):
+        reach = nrm @ centre + np.abs(nrm) @ half - np.einsum("ij,ij->i", nrm, p)
+        return reach < -(RAY_OFFSET_REL * np.abs(p).max(-1) + RAY_OFFSET_ABS)
+
+
+def _cast(p, nrm, dirs, caster, own, off, toward, want):
+    """(blocked, V_own) of points p (n, 3) from directions dirs (k, n, 3):
+    the caster's rays where `toward`, the own rays where `want` or where a
+    caster's ray hit."""
     k, n = dirs.shape[:2]
-    mine = np.zeros((k, n), bool)
     theirs = np.zeros((k, n), bool)
-    for hits, c in ((theirs, caster), (mine, own)):
-        if c is None or c.is_empty:
-            continue
-        # Origins pushed off the receiver along its normal (every direction
-        # is on the normal's side), by the shadow rays' offset in the
-        # caster's local frame (why: reshadow.shadows.caster)
-        local = p - c.origin
-        eps = RAY_OFFSET_REL * np.abs(local).max(-1) + RAY_OFFSET_ABS
-        if off is not None:
-            eps = np.fmax(eps, off)
-        o = (local + eps[:, None] * nrm).astype(np.float32)
-        for j in range(k):
-            hits[j] = c.scene_occluded(o, dirs[j].astype(np.float32), np.inf)
-        count("shadow_queries", k * n)
+    mine = np.zeros((k, n), bool)
+    if caster is not None and toward.any():
+        theirs[:, toward] = _hits(caster, p[toward], nrm[toward], dirs[:, toward],
+                                  None if off is None else off[toward])  # fmt: skip
+    cast_own = want | theirs.any(0)
+    if own is not None and cast_own.any():
+        mine[:, cast_own] = _hits(own, p[cast_own], nrm[cast_own], dirs[:, cast_own],
+                                  None if off is None else off[cast_own])  # fmt: skip
     seen = ~mine
     v = seen.mean(0)
     lost = (theirs & seen).mean(0)
     with np.errstate(invalid="ignore", divide="ignore"):
         b = np.where(v > 0, lost / v, 0.0)
     return np.clip(b, 0.0, 1.0), v
+
+
+def _hits(c, p, nrm, dirs, off) -> np.ndarray:
+    """Hits (k, n) of the unbounded rays from p (n, 3) along dirs (k, n, 3)."""
+    k, n = dirs.shape[:2]
+    # Origins pushed off the receiver along its normal (every direction is
+    # on the normal's side), by the shadow rays' offset in the caster's
+    # local frame (why: reshadow.shadows.caster)
+    local = p - c.origin
+    eps = RAY_OFFSET_REL * np.abs(local).max(-1) + RAY_OFFSET_ABS
+    if off is not None:
+        eps = np.fmax(eps, off)
+    o = (local + eps[:, None] * nrm).astype(np.float32)
+    hits = np.empty((k, n), bool)
+    for j in range(k):
+        hits[j] = c.scene_occluded(o, dirs[j].astype(np.float32), np.inf)
+    count("shadow_queries", k * n)
+    return hits

@@ -337,26 +337,34 @@ def shade_receiver(
         # The sky the receiver saw counts in every light's share, a culled
         # dome's included: computed whenever any light is traced
         other = caster.rays if domes else None
-        frac, sky = _with_domes(receiver, frac, domes, other, own.rays, s)
+        frac, sky = _with_domes(receiver, frac, domes, other, own.rays, s,
+                                shares=how[0] == "radiometry")  # fmt: skip
     if stats is not None:
         stats["shadow_s"] = stats.get("shadow_s", 0.0) + time.perf_counter() - t
     return shade(receiver, frac, lights, s, own=own_frac, sky=sky, mode=how)
 
 
-def _with_domes(receiver, fractions, rows, other, own, settings):
+def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False):
     """`fractions` with the dome rows `rows` their blocked part of the sky,
     and the sky the receiver's own geometry leaves it.
 
     `other` and `own`: the other layer's and the receiver's own
-    :func:`~reshadow.shadows.geometry.ray_caster` (None: empty).
+    :func:`~reshadow.shadows.geometry.ray_caster` (None: empty). The sky
+    is needed where the dome is blocked and, when it enters the lights'
+    radiometric `shares`, where another light is: elsewhere nothing darkens.
     """
     from .dome import dome_occlusion
     from .shares import receiver_frame
 
+    rest = [i for i in range(len(fractions)) if i not in rows]
+    with np.errstate(invalid="ignore"):
+        needed = np.zeros(receiver.shape, bool) if not (shares and rest) else (
+            np.asarray(fractions)[rest] > 0).any(0)  # fmt: skip
     pts, nrm = receiver_frame(receiver)
     blocked, sky = dome_occlusion(
-        pts, nrm, other, own, samples=settings.samples, offset=receiver.zstep or None
-    )
+        pts, nrm, other, own, samples=settings.samples,
+        offset=receiver.zstep or None, needed=needed,
+    )  # fmt: skip
     out = np.array(fractions, np.float32)
     out[rows] = blocked
     return out, sky

@@ -146,10 +146,29 @@ def test_the_dome_is_sampled_only_when_its_share_is_known():
     # strength, where a dome has no share)
     box, ground = box_on_ground([Light("dome", intensity=0.4)])
     with _instrument.counting() as c:
-        reshadow_pair(box, ground, mutual=False, samples=8)
-    assert c["shadow_queries"] == 2 * 8 * int(ground.has_depth.sum())
+        _, ground2 = reshadow_pair(box, ground, mutual=False, samples=8)
+    # every ground pixel sees the box above its plane: 8 rays to it; the
+    # ground's own rays only where one of those hit (the pixels darkened:
+    # a flat ground hides none of its own sky)
+    hit = int((ground2.rgba[..., 0] < ground.rgba[..., 0]).sum())
+    assert 0 < hit < ground.has_depth.sum() / 4
+    assert c["shadow_queries"] == 8 * int(ground.has_depth.sum()) + 8 * hit
     lights = [Light("dome", intensity=0.4), Light("point", position=(0, 5, 0))]
     box, ground = box_on_ground(lights)
     with _instrument.counting() as c:
         _, thesis = reshadow_pair(box, ground, mutual=False, samples=8, antialias=1)
     assert c["shadow_queries"] == int(ground.has_depth.sum())  # the point's
+
+
+def test_no_ray_goes_to_a_caster_below_the_tangent_plane():
+    # A wall wholly under a point's horizon hides none of its sky: the
+    # point casts it no ray; one just above the horizon gets them all
+    below = wall(2)  # z = 0, 0 <= y <= 1e3: the second point is above its top
+    p = np.array([[[0.0, 2.0, 1.0], [0.0, 1e3 + 1.0, 1.0]]])
+    n = np.broadcast_to(UP, p.shape).copy()
+    n[0, 0] = [0.0, 0.0, -1.0]  # facing the wall: the wall is above its plane
+    with _instrument.counting() as c:
+        b, v = dome_occlusion(p, n, below, None, samples=8)
+    assert c["shadow_queries"] == 8  # the first point's only
+    assert b[0, 1] == 0.0 and v[0, 1] == 1.0
+    assert b[0, 0] > 0.3
