@@ -32,19 +32,16 @@ import argparse
 import os
 import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from benchutil import REPO, quartiles, reshadow_cmd, timed
 
 from reshadow.camera import Camera
 from reshadow.image import DepthImage
 from reshadow.io import write_depth_image
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def make_inputs(
@@ -75,21 +72,6 @@ def make_inputs(
     write_depth_image(DepthImage(ca, za, cam), a)
     write_depth_image(DepthImage(cb, zb, cam), b)
     return str(a), str(b)
-
-
-def reshadow_cmd() -> list[str]:
-    """The installed entry point, else ``python -m oiio_plugins`` on this tree."""
-    exe = shutil.which("reshadow")
-    return [exe] if exe else [sys.executable, "-m", "oiio_plugins"]
-
-
-def timed(cmd: list[str], env: dict) -> float:
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, env=env, capture_output=True, text=True)
-    dt = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise SystemExit(f"failed: {' '.join(cmd)}\n{proc.stderr}")
-    return dt
 
 
 def main() -> None:
@@ -152,19 +134,10 @@ def main() -> None:
     print(f"{'command':<40} {'median s':>9} {'x oiiotool':>11} {'quartiles':>12}")
     for name, values in times.items():
         ratios = [v / a for v, a in zip(values, anchor, strict=True)]
-        q1, q2, q3 = _quartiles(ratios)
+        q1, q2, q3 = quartiles(ratios)
         print(
             f"{name:<40} {statistics.median(values):9.3f} {q2:11.2f} {q1:6.2f}-{q3:.2f}"
         )
-
-
-def _quartiles(values: list[float]) -> tuple[float, float, float]:
-    """First quartile, median and third quartile (the median for one value)."""
-    if len(values) < 2:
-        m = statistics.median(values)
-        return m, m, m
-    q1, q2, q3 = statistics.quantiles(values, n=4)
-    return q1, statistics.median(values), q3
 
 
 if __name__ == "__main__":

@@ -1,0 +1,282 @@
+"""Whole-command timings as users run them, on renders of the example scenes.
+
+    PYTHONPATH=. python examples/bench_interactive.py
+        [--scenes yard_1080p,ball_over_plane] [--sizes 1920x1080,3840x2160]
+        [--repeat 5] [--lights scene|point] [--work DIR]
+    PYTHONPATH=. python examples/bench_interactive.py --quick   # 320x180, 1 round
+    PYTHONPATH=. python examples/bench_interactive.py --scenes ball_over_plane \
+        --lights point --repeat 3 --work ~/.cache/bench_interactive
+
+The reference renderer writes, for each scene and size (``supersample=1``),
+its two layers each alone (``A.exr``, ``B.exr``: ``yard_1080p``'s first two
+layers, ``ball_over_plane``'s ball and plane) and the full render; they are
+kept in ``--work DIR`` (default a temporary directory) and reused by the
+next run with the same DIR: a 1920x1080 render takes about a minute, a
+3840x2160 one four times that. ``--lights point`` keeps only the scenes'
+non-dome lights in the files' headers (the "one point light" command set);
+by default the headers hold the scene's own lights.
+
+Then, as separate processes (start-up, reading, shadowing, compositing and
+writing included), interleaved round by round (``--repeat N`` rounds, after
+one warm-up run of each):
+
+* ``oiiotool A B --zover -o C`` (the anchor)
+* ``reshadow A B --zcomposite -o C``
+* ``reshadow A B --reshadow:quality=draft --zcomposite -o C``
+* ``reshadow A B --reshadow --zcomposite -o C`` (the plain command)
+* ``reshadow A B --reshadow:quality=final --zcomposite -o C``
+* ``reshadow A' B' --reshadow --zcomposite -o C`` on copies of A and B whose
+  headers hold no light
+
+Reported per command: the median wall time; the median (and quartiles) of
+its time over oiiotool's *in the same round*, a paired ratio, steadier on a
+shared machine than a ratio of medians; the peak resident memory of the
+process (its ``ru_maxrss``, median over the rounds); and, for the
+reshadowing commands, the shadow IoU of the composite's new shadows against
+the full render's (``reshadow.testing.metrics``, scored as
+``examples/plain_command_accuracy.py`` scores the plain command). One more
+run of each reshadow command with ``--runstats`` gives where its time goes.
+
+The table goes to ``examples/out/bench_interactive_<scene>_<size>.md``
+(``--out DIR`` elsewhere) and is printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import shutil
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+from benchutil import bench_env, quartiles, reshadow_cmd, run_child
+
+HERE = Path(__file__).resolve().parent
+
+#: Scene name -> the two layers composited (A first)
+LAYERS = {"ball_over_plane": ("ball", "plane")}
+
+#: Command key -> (label, reshadow arguments between the inputs and -o; None:
+#: oiiotool's --zover), and whether it reads the copies without lights
+COMMANDS = {
+    "oiiotool": ("`oiiotool A B --zover -o C`", None, False),
+    "zcomposite": ("`reshadow A B --zcomposite -o C`", ["--zcomposite"], False),
+    "draft": (
+        "`reshadow A B --reshadow:quality=draft --zcomposite -o C`",
+        ["--reshadow:quality=draft", "--zcomposite"],
+        False,
+    ),
+    "plain": (
+        "`reshadow A B --reshadow --zcomposite -o C`",
+        ["--reshadow", "--zcomposite"],
+        False,
+    ),
+    "final": (
+        "`reshadow A B --reshadow:quality=final --zcomposite -o C`",
+        ["--reshadow:quality=final", "--zcomposite"],
+        False,
+    ),
+    "nolights": (
+        "`reshadow A' B' --reshadow --zcomposite -o C` (no lights in the headers)",
+        ["--reshadow", "--zcomposite"],
+        True,
+    ),
+}
+
+
+def render_inputs(name: str, width: int, height: int, cache: Path) -> Path:
+    """The renders of scene `name` at width x height, in `cache` (kept).
+
+    ``<cache>/<name>_<W>x<H>/``: ``A.exr`` and ``B.exr`` (each layer alone)
+    and ``full.exr``, with the scene's lights; a file already there is reused.
+    """
+    from reshadow.io import write_depth_image
+    from reshadow.testing import load_scene
+    from reshadow.testing.render import render
+    from reshadow.testing.scene import EXAMPLE_SCENES
+
+    scene = load_scene(EXAMPLE_SCENES / f"{name}.toml")
+    la, lb = LAYERS.get(name, tuple(scene.layers[:2]))
+    d = cache / f"{name}_{width}x{height}"
+    d.mkdir(parents=True, exist_ok=True)
+    kw = dict(width=width, height=height, supersample=1)
+    for file, layers in (("A.exr", [la]), ("B.exr", [lb]), ("full.exr", None)):
+        path = d / file
+        if path.exists():
+            continue
+        print(f"  rendering {name} {width}x{height} {file}", flush=True)
+        img = (
+            render(scene, **kw)
+            if layers is None
+            else render(scene, layers=layers, **kw)
+        )
+        write_depth_image(img, path)
+    return d
+
+
+def _keep(lights, which: str):
+    return [lt for lt in lights if lt.type != "dome"] if which == "point" else lights
+
+
+def bench_inputs(renders: Path, which: str, work: Path) -> dict[str, Path]:
+    """The files the commands read: A, B (lights `which`), A0, B0 (no light)."""
+    from reshadow.io import read_depth_image, write_depth_image
+
+    work.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for key in ("A", "B"):
+        img = read_depth_image(renders / f"{key}.exr")
+        img.lights = _keep(img.lights, which)
+        paths[key] = work / f"{key}.exr"
+        write_depth_image(img, paths[key])
+        img.lights = []
+        paths[key + "0"] = work / f"{key}0.exr"
+        write_depth_image(img, paths[key + "0"])
+    return paths
+
+
+def commands(paths: dict[str, Path], work: Path, tool: str) -> dict[str, list[str]]:
+    """Command key -> argv; each writes ``<work>/C_<key>.exr``."""
+    rs = reshadow_cmd()
+    out = {}
+    for key, (_, args, bare) in COMMANDS.items():
+        a, b = (
+            (str(paths["A0"]), str(paths["B0"]))
+            if bare
+            else (str(paths["A"]), str(paths["B"]))
+        )
+        c = str(work / f"C_{key}.exr")
+        out[key] = (
+            [tool, a, b, "--zover", "-o", c]
+            if args is None
+            else [*rs, a, b, *args, "-o", c]
+        )
+    return out
+
+
+def shadow_iou_of(output: Path, renders: Path, which: str) -> float:
+    """Shadow IoU of a command's composite against the full render.
+
+    As ``examples/plain_command_accuracy.py`` scores the plain command: the
+    new shadows of the composite and of the full render against the plain
+    composite of the layers (:func:`reshadow.testing.metrics.new_shadow_masks`),
+    the full render's lights being those the commands' files hold.
+    """
+    from reshadow.composite import zcomposite
+    from reshadow.io import read_depth_image
+    from reshadow.testing.metrics import new_shadow_masks, shadow_iou
+
+    a = read_depth_image(renders / "A.exr")
+    b = read_depth_image(renders / "B.exr")
+    full = read_depth_image(renders / "full.exr")
+    full.lights = _keep(full.lights, which)
+    base, _ = zcomposite(a.rgba, a.z, b.rgba, b.z)
+    ours, truth = new_shadow_masks(full, (a, b), read_depth_image(output).rgba, base)
+    return shadow_iou(ours, truth)
+
+
+def runstats(cmd: list[str], env: dict) -> str:
+    """What ``--runstats`` prints for one run of `cmd` (launched as the others)."""
+    return run_child([*cmd, "--runstats"], env, stdout=True)[2].strip()
+
+
+def bench(name, width, height, args, tool, env) -> str:
+    """Run one scene at one size; the Markdown it reports."""
+    renders = render_inputs(name, width, height, args.work)
+    work = args.work / f"{name}_{width}x{height}_{args.lights}"
+    paths = bench_inputs(renders, args.lights, work)
+    cases = commands(paths, work, tool)
+    for cmd in cases.values():  # warm caches (files, numba's kernel cache)
+        run_child(cmd, env)
+    times: dict[str, list[float]] = {k: [] for k in cases}
+    rss: dict[str, list[int]] = {k: [] for k in cases}
+    for r in range(args.repeat):
+        for key, cmd in cases.items():
+            dt, peak, _ = run_child(cmd, env)
+            times[key].append(dt)
+            if peak is not None:
+                rss[key].append(peak)
+        print(f"  {name} {width}x{height}: round {r + 1}/{args.repeat}", flush=True)
+    stats = {k: runstats(cmd, env) for k, cmd in cases.items() if k != "oiiotool"}
+    anchor = times["oiiotool"]
+    lights = "non-dome lights only" if args.lights == "point" else "the scene's lights"
+    lines = [
+        f"`python examples/bench_interactive.py`: {name}, {width}x{height} "
+        f"(reference renderer, supersample=1; headers: {lights}), "
+        f"{args.repeat} interleaved rounds",
+        "",
+        "| command | whole (median s) | × oiiotool (median, quartiles) "
+        "| peak memory | shadow IoU |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for key, values in times.items():
+        label, cmd_args, _ = COMMANDS[key]
+        q1, q2, q3 = quartiles([v / a for v, a in zip(values, anchor, strict=True)])
+        mem = f"{statistics.median(rss[key]) / 2**20:.0f} MB" if rss[key] else "—"
+        if cmd_args is not None and any(x.startswith("--reshadow") for x in cmd_args):
+            iou = shadow_iou_of(work / f"C_{key}.exr", renders, args.lights)
+            iou_text = f"{iou:.3f}"
+        else:
+            iou_text = "—"
+        lines.append(
+            f"| {label} | {statistics.median(values):.3f} | {q2:.2f} "
+            f"({q1:.2f}–{q3:.2f}) | {mem} | {iou_text} |"
+        )
+    lines += [
+        "",
+        f"oiiotool's median: {statistics.median(anchor):.3f} s; machine: "
+        f"{os.cpu_count()} CPUs ({platform.system()} {platform.machine()}).",
+        "",
+        "`--runstats` of one run of each reshadow command:",
+        "",
+    ]
+    for key, text in stats.items():
+        lines += [COMMANDS[key][0], "", "```", text, "```", ""]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _size(text: str) -> tuple[int, int]:
+    w, h = (int(v) for v in text.lower().split("x"))
+    return w, h
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", default="yard_1080p,ball_over_plane")
+    ap.add_argument("--sizes", "--size", default=None, help="default 1920x1080")
+    ap.add_argument("--repeat", type=int, default=None, help="default 5")
+    ap.add_argument("--lights", choices=("scene", "point"), default="scene")
+    ap.add_argument("--work", type=Path, default=None, help="cache of the renders")
+    ap.add_argument("--out", type=Path, default=HERE / "out")
+    ap.add_argument(
+        "--quick", action="store_true", help="320x180 and 1 round unless given"
+    )
+    args = ap.parse_args(argv)
+    args.sizes = args.sizes or ("320x180" if args.quick else "1920x1080")
+    args.repeat = args.repeat or (1 if args.quick else 5)
+    tool = shutil.which("oiiotool") or shutil.which(
+        "oiiotool", path=str(Path(sys.executable).parent)
+    )
+    if tool is None:
+        raise SystemExit("oiiotool is not on PATH")
+    env = bench_env()
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.work is None:
+            args.work = Path(tmp)
+        args.work = args.work.resolve()
+        args.out.mkdir(parents=True, exist_ok=True)
+        for size in args.sizes.split(","):
+            width, height = _size(size)
+            for name in args.scenes.split(","):
+                text = bench(name, width, height, args, tool, env)
+                path = args.out / f"bench_interactive_{name}_{width}x{height}.md"
+                path.write_text(text)
+                print(text, flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
