@@ -7,8 +7,9 @@ passes over the image.
 
 import math
 
-import numba
 import numpy as np
+
+from reshadow.jit import numba
 
 
 @numba.njit(cache=True, parallel=True)

@@ -9,9 +9,11 @@ in :mod:`reshadow.composite` computes the same numbers.
 from __future__ import annotations
 
 import numpy as np
-from numba import get_num_threads, njit, prange
 
 from .._constants import OPAQUE_ALPHA, SLOPE_AGREEMENT
+from ..jit import numba
+
+get_num_threads, njit, prange = numba.get_num_threads, numba.njit, numba.prange
 
 __all__ = ["zcomp", "zcomp_auto", "nblocks"]
 

@@ -319,7 +319,7 @@ _SCATTER = None
 def _scatter(rows, cols, colour, radius, acc, alpha_acc, weight):
     global _SCATTER
     if _SCATTER is None:
-        import numba
+        from ..jit import numba
 
         _SCATTER = numba.njit(cache=True)(_scatter_discs)
     _SCATTER(rows, cols, colour, radius, acc, alpha_acc, weight)

@@ -6,8 +6,9 @@ pass per pixel instead of a dozen passes over the image.
 
 import math
 
-import numba
 import numpy as np
+
+from reshadow.jit import numba
 
 
 @numba.njit(cache=True, parallel=True)

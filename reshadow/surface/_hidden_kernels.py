@@ -4,7 +4,7 @@ Kept at module level (not built inside a function) so that numba's on-disk
 cache finds them again in the next process instead of recompiling.
 """
 
-import numba
+from reshadow.jit import numba
 
 
 @numba.njit(cache=True)

@@ -7,9 +7,10 @@ on disk: no absolute addresses are baked into them.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numba import types
+
+from reshadow.jit import numba
 
 __all__ = ["load", "occluded", "intersect"]
 
