@@ -163,3 +163,19 @@ MAX_MEMORY_FALLBACK = 8 * 10**9
 #: million frames is 11.5 hours at 24 frames a second, far beyond any shot
 #: or sequence, and checking that many outputs already takes seconds.
 MAX_FRAMES = 10**6
+
+#: Screen-space margin (pixels) of the heightfield ray backend
+#: (reshadow.shadows.ray._heightfield): each triangle is binned by its
+#: projected box widened by this, and a ray's part inside a grid cell is
+#: taken over the cell widened by this, so that float64 rounding of the
+#: projections (~1e-16 relative, ~1e-12 px at 8K) never drops a triangle a
+#: ray meets from the cells it visits. 1e-3 px is far above that rounding
+#: and far below a cell (1-4 px): it adds no measurable work.
+HEIGHTFIELD_PAD_PX = 1e-3
+
+#: Relative margin of the heightfield backend's depth ranges and mesh box,
+#: times the largest coordinate (or depth) magnitude, for the same reason:
+#: float64 rounding of the depth along a ray is ~1e-16 relative; 1e-9 is
+#: millions of times that and still far below the float32 resolution
+#: (~1e-7) of the vertices themselves.
+HEIGHTFIELD_PAD_REL = 1e-9

@@ -34,7 +34,7 @@ from .lights import Light, light_shares
 
 __all__ = ["ShadowCaster", "shadow_fraction", "shadow_map", "grid_normals"]
 
-Engine = Literal["auto", "embree_direct", "embree"]
+Engine = Literal["auto", "heightfield", "embree_direct", "embree"]
 
 #: Receiver points per batch of rays: bounds the temporaries (~150 MB).
 CHUNK = 1 << 20
@@ -47,16 +47,28 @@ class ShadowCaster:
     ----------
     mesh : Mesh
         The caster's surface in camera space (:func:`reshadow.surface.reconstruct`).
-    engine : {'auto', 'embree_direct', 'embree'}, optional
-        Ray backend (:func:`reshadow.shadows.ray.get_backend`).
+    engine : {'auto', 'heightfield', 'embree_direct', 'embree'}, optional
+        Ray backend (:func:`reshadow.shadows.ray.get_backend`). 'auto' takes
+        'heightfield' when `camera` is given and every vertex is in front of
+        it, else the fastest installed BVH backend.
+    camera : Camera, optional
+        The camera `mesh` was reconstructed in (the downsampled one at a
+        ``density`` > 1): the heightfield backend needs it.
+
+    Attributes
+    ----------
+    backend : str
+        The backend the scene was built with ('' when the mesh is empty).
     """
 
-    def __init__(self, mesh, *, engine: str = "auto"):
+    def __init__(self, mesh, *, engine: str = "auto", camera=None):
         from .ray import BACKENDS, get_backend
 
         validate_method(engine, ("auto", *BACKENDS), "engine")
         self.mesh = mesh
         self.engine = engine
+        self.camera = camera
+        self.backend = ""
         self._scene = None
         self.origin = np.zeros(3)
         if mesh.is_empty:
@@ -64,8 +76,24 @@ class ShadowCaster:
         # Local frame: the centre of the bounding box (why: module docstring)
         lo, hi = mesh.bounds
         self.origin = 0.5 * (lo + hi)
-        backend = get_backend(engine)
-        self._scene = backend.build(mesh.vertices - self.origin, mesh.faces)
+        local = mesh.vertices - self.origin
+        if engine in ("auto", "heightfield") and camera is not None:
+            from .ray import _heightfield
+
+            self._scene = _heightfield.build(
+                local, mesh.faces, camera=camera, origin=self.origin
+            )
+            if self._scene is not None:
+                self.backend = "heightfield"
+                return
+        if engine == "heightfield":
+            raise ValueError(
+                "engine 'heightfield' needs the `camera` the caster was "
+                "reconstructed in, with every vertex in front of it"
+            )
+        name = get_backend(engine).__name__ if engine == "auto" else engine
+        self.backend = name.rsplit("._", 1)[-1]
+        self._scene = get_backend(engine).build(local, mesh.faces)
 
     @property
     def is_empty(self) -> bool:
@@ -159,8 +187,10 @@ def shadow_fraction(
     per_light : bool, optional
         Return one map per light, shape (L, M, N), instead of their sum
         weighted by :func:`reshadow.shadows.lights.light_shares`.
-    engine : {'auto', 'embree_direct', 'embree'}, optional
-        Ray backend.
+    engine : {'auto', 'heightfield', 'embree_direct', 'embree'}, optional
+        Ray backend; a bare mesh has no camera, so 'auto' takes a BVH
+        backend (pass a :class:`ShadowCaster` built with its camera for the
+        heightfield).
 
     Returns
     -------

@@ -20,6 +20,7 @@ __all__ = [
     "Caster",
     "build_caster",
     "caster_labels",
+    "downsample_camera",
     "downsample_depth",
     "geometry_depth",
     "has_depth_jumps",
@@ -138,8 +139,6 @@ def downsample_depth(depth, camera, factor: int, *, labels=None):
     camera : Camera
     labels : ndarray of int, or None
     """
-    from ..camera import Camera
-
     f = int(factor)
     if f != factor or f < 1:
         raise ValueError(f"`factor` must be an integer >= 1, got {factor}")
@@ -159,14 +158,37 @@ def downsample_depth(depth, camera, factor: int, *, labels=None):
     lab = np.empty((hh, ww), np.int64)
     lbl = np.zeros((0, 0), np.int64) if labels is None else labels
     block_depth(z, f, np.ascontiguousarray(lbl, np.int64), out, lab)
+    return out, downsample_camera(camera, f), (None if labels is None else lab)
+
+
+def downsample_camera(camera, factor: int):
+    """The camera of :func:`downsample_depth`'s image: one pixel per block.
+
+    Parameters
+    ----------
+    camera : Camera
+    factor : int
+        Block size, >= 1; 1 returns `camera`.
+
+    Returns
+    -------
+    Camera
+        ``ceil(height / factor) x ceil(width / factor)`` pixels.
+    """
+    from ..camera import Camera
+
+    f = int(factor)
+    if f == 1:
+        return camera
+    w, h = camera.width, camera.height
+    hh, ww = -(-h // f), -(-w // f)
     # Same projection over a window of f x f times fewer pixels: the padded
     # window spans (ww f / w) of the original NDC, so NDC scales by w / (ww f)
     s = np.diag([w / (ww * f), h / (hh * f), 1.0, 1.0])
-    cam = Camera(
+    return Camera(
         camera.world_to_camera, camera.world_to_ndc @ s, ww, hh,
         camera.sampling, camera.depth,
     )  # fmt: skip
-    return out, cam, (None if labels is None else lab)
 
 
 #: The contract's back-depth channel and thickness attribute.
@@ -263,7 +285,7 @@ def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
     if settings.method == "raycast":
         from .caster import ShadowCaster
 
-        obj = ShadowCaster(mesh, engine=settings.engine)
+        obj = ShadowCaster(mesh, engine=settings.engine, camera=cam)
     return Caster(image.name, settings.method, obj, mesh.is_empty)
 
 
@@ -284,7 +306,12 @@ def ray_caster(caster: Caster, image, settings: ShadowSettings, *, labels=None):
     from ..surface import Mesh
 
     if isinstance(caster.obj, Mesh):
-        return ShadowCaster(caster.obj, engine=settings.engine)
+        # The mesh was reconstructed in the image's camera downsampled to
+        # `density` (build_caster)
+        cam = downsample_camera(
+            image.require_camera("casting shadows"), settings.density
+        )
+        return ShadowCaster(caster.obj, engine=settings.engine, camera=cam)
     from dataclasses import replace
 
     rebuilt = build_caster(image, replace(settings, method="raycast"), labels=labels)

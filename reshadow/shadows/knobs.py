@@ -10,6 +10,8 @@ it.
 
 from __future__ import annotations
 
+from .ray import BACKENDS as _BACKENDS
+
 __all__ = [
     "KNOBS",
     "Knob",
@@ -27,7 +29,8 @@ FILTERS = ("weighted", "box", "gaussian", "bilateral", "none")
 BACKS = ("none", "mirror", "slab", "auto")
 HIDDEN = ("none", "extend")
 DOUBLES = ("channel", "selfmap", "none")
-ENGINES = ("auto", "embree_direct", "embree")
+#: Ray backends of the exact ray cast, from their registry.
+ENGINES = ("auto", *_BACKENDS)
 #: Where the casters' region labels come from: depth edges, Cryptomatte ids,
 #: ids split by depth edges, 'both' where the image has Cryptomatte else
 #: 'depth' (auto: measured best, segmentation.regions.AUTO_WITH_IDS), or no
@@ -189,8 +192,10 @@ KNOBS = (
     Knob("mutual", "bool", True, "B shadows A as well as A shadows B"),
     Knob("extrapolate", "bool", False, "reconstruct with extrapolated "
          "silhouette corners (thesis fig. 4.7)"),
-    Knob("engine", "choice", "auto", "ray-casting library of the exact "
-         "ray cast", ENGINES),
+    Knob("engine", "choice", "auto", "ray-casting backend of the exact "
+         "ray cast: auto = heightfield (the caster camera's screen grid, no "
+         "BVH build) when every caster vertex is in front of that camera, "
+         "else the fastest Embree", ENGINES),
     Knob("receiver_density", "int", None, "rays from every n-th receiver "
          "pixel and the depth and shadow edges between", lo=1, hi=16,
          method="raycast"),

@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reshadow.shadows.ray import BACKENDS, available_backends, get_backend
+from reshadow.shadows.ray import BACKENDS, NEEDS_CAMERA, available_backends, get_backend
 
-ENGINES = [e for e in BACKENDS if e in available_backends()]
+# Backends for any mesh; the heightfield needs the mesh's camera and has its
+# own tests (ray/test_heightfield.py, against Embree)
+ENGINES = [e for e in BACKENDS if e in available_backends() and e not in NEEDS_CAMERA]
 
 
 def grid_mesh(n=6, shift=0.0):

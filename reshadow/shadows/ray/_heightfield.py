@@ -1,0 +1,226 @@
+"""Rays against a mesh that one camera sees: a screen grid, no BVH.
+
+Every caster mesh here is reconstructed from one camera's depth image, so
+each of its triangles projects into that camera's screen in front of it.
+The triangles are binned, in O(triangles), into a uniform grid of
+``CELL`` x ``CELL``-pixel cells by their projected boxes (CSR lists); each
+cell keeps the range of an affine depth (``w`` under perspective, the
+distance along the view axis when orthographic) over its triangles'
+vertices, and a min-max pyramid (2 x 2 cells per node, level after level)
+bounds larger regions.
+
+A ray is clipped to the mesh's box and depth range, then walked down the
+pyramid (a max-mipmap / Hi-Z traversal: Tevs, Ihrke & Seidel 2008; McGuire
+& Mara 2014): a node is skipped when the ray's depth, over the part of the
+ray inside the node's screen box, misses the node's range. Under
+perspective the screen position along a ray is a ratio of affine functions
+of the ray parameter, so "inside the box" is four linear conditions on t,
+solved exactly, and the depth is affine in t: no interpolation in screen
+space. At a leaf cell every listed triangle is tested exactly, in float64,
+with the watertight test of Woop, Benthin & Wald (2013): a ray through an
+edge or vertex that neighbouring triangles share hits one of them, so,
+unlike Embree's robust mode, no second ray is needed
+(:mod:`reshadow.shadows.ray._embree_direct`).
+
+Vertices and rays are rounded to float32 first, as Embree stores them, so
+that both backends answer for the same geometry: answers differ only where
+a ray touches an edge or a vertex within Embree's float32 rounding.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ..._constants import HEIGHTFIELD_PAD_PX, HEIGHTFIELD_PAD_REL
+from ..._instrument import count
+
+__all__ = ["build", "HeightfieldScene", "CELL"]
+
+#: Leaf cell size in pixels. A reconstructed pixel is four triangles about
+#: a pixel across: 2 x 2 cells list ~30 of them, few enough that the exact
+#: tests at a leaf stay cheap, and the grid has a quarter of the pixels'
+#: nodes (timings in the README).
+CELL = 2
+
+#: Largest grid, in cells, as a multiple of the camera's frame: triangles
+#: projected far outside the frame (extrapolated silhouettes) widen the
+#: grid; past this its memory would outgrow the mesh's, and the caller
+#: takes a BVH backend instead.
+MAX_GRID_FRAMES = 16
+
+
+class HeightfieldScene:
+    """A mesh binned in its camera's screen grid, for exact ray queries.
+
+    Parameters
+    ----------
+    vertices : ndarray of shape (V, 3)
+        In the local frame (camera space minus `origin`).
+    faces : ndarray of shape (F, 3)
+    camera : Camera
+        The camera every vertex is in front of (the mesh's reconstruction
+        camera, downsampled ones included).
+    origin : ndarray of shape (3,), optional
+        The local frame's origin in camera space (default 0).
+
+    Raises
+    ------
+    ValueError
+        If a vertex is not in front of `camera` or not finite, or the
+        projected mesh spans more than ``MAX_GRID_FRAMES`` frames
+        (:func:`build` returns None instead).
+    """
+
+    def __init__(self, vertices, faces, *, camera, origin=None):
+        from . import _heightfield_kernels as k
+
+        self._k = k
+        faces = np.ascontiguousarray(np.asarray(faces).reshape(-1, 3), np.int64)
+        # float32 first, as Embree stores them (module docstring)
+        v = np.asarray(vertices, np.float32).reshape(-1, 3).astype(np.float64)
+        self.n_triangles = int(len(faces))
+        if self.n_triangles == 0:
+            return
+        origin = np.zeros(3) if origin is None else np.asarray(origin, np.float64)
+        c = np.asarray(camera.camera_to_ndc, np.float64)
+        # Rows x, y (pixels, homogeneous), w and the depth f of a local point
+        # p: [p, 1] @ P; the origin folded into the constant row
+        m = np.empty((4, 4))
+        m[:3, 0] = c[:3, 0] * camera.width
+        m[:3, 1] = c[:3, 1] * camera.height
+        m[:3, 2] = c[:3, 3]
+        m[3, :3] = origin @ m[:3, :3] + np.array(
+            [c[3, 0] * camera.width, c[3, 1] * camera.height, c[3, 3]]
+        )
+        if camera.is_perspective:
+            # w: affine, > 0 in front, the depth along the pixel rays
+            m[:, 3] = m[:, 2]
+        else:
+            # Orthographic: w is constant; the depth along the view axis
+            # (the rays' common direction) is what separates the surfaces
+            g = np.cross(c[:3, 0], c[:3, 1])
+            g /= np.linalg.norm(g)
+            m[:3, 3] = g
+            m[3, 3] = origin @ g
+        self._P = m
+        n = len(v)
+        px, py, f = np.empty(n), np.empty(n), np.empty(n)
+        if not k.project(v, m, px, py, f):
+            raise ValueError("a vertex is not in front of the camera (or not finite)")
+        pad = HEIGHTFIELD_PAD_PX
+        gx = float(np.floor(px.min() - 2 * pad))
+        gy = float(np.floor(py.min() - 2 * pad))
+        gw = int(np.ceil((px.max() + 2 * pad - gx) / CELL)) + 1
+        gh = int(np.ceil((py.max() + 2 * pad - gy) / CELL)) + 1
+        frame = -(-camera.width // CELL) * -(-camera.height // CELL)
+        if gw * gh > MAX_GRID_FRAMES * frame:
+            raise ValueError("the projected mesh spans too many frames")
+        # CSR lists: per-chunk counts (chunks of contiguous triangle ids, one
+        # per thread: no atomics), then cursors
+        chunks = max(1, min(numba.get_num_threads(), 16))
+        counts = np.zeros((chunks, gw * gh), np.int32)
+        k.count_cells(faces, px, py, gx, gy, CELL, pad, gw, gh, counts)
+        start = np.zeros(gw * gh + 1, np.int64)
+        np.cumsum(counts.sum(0, dtype=np.int64), out=start[1:])
+        items = np.empty(int(start[-1]), np.int32)
+        k.fill_cells(faces, px, py, gx, gy, CELL, pad, gw, gh, counts, start, items)
+        del counts
+        # Pyramid levels up to one node
+        dims = [(gw, gh)]
+        while dims[-1] != (1, 1):
+            w0, h0 = dims[-1]
+            dims.append(((w0 + 1) // 2, (h0 + 1) // 2))
+        off = np.zeros(len(dims), np.int64)
+        off[1:] = np.cumsum([w * h for w, h in dims])[:-1]
+        total = int(off[-1]) + 1
+        fmin, fmax = np.empty(total), np.empty(total)
+        fpad = HEIGHTFIELD_PAD_REL * float(np.abs(f).max() + np.ptp(f))
+        k.cell_ranges(faces, f, start, items, fpad, fmin, fmax)
+        for lev in range(1, len(dims)):
+            (w0, h0), (w1, h1) = dims[lev - 1], dims[lev]
+            k.pyramid_level(fmin, fmax, off[lev - 1], w0, h0, off[lev], w1, h1)
+        lo, hi = v.min(0), v.max(0)
+        bpad = HEIGHTFIELD_PAD_REL * float(np.abs(v).max() + (hi - lo).max())
+        self._lo, self._hi = lo - bpad, hi + bpad
+        self._v, self._faces = v, faces
+        self._grid = (gx, gy, CELL, pad)
+        self._off = off
+        self._dims = np.array(dims, np.int64)
+        self._fmin, self._fmax = fmin, fmax
+        self._start, self._items = start, items
+        count("bvh_builds")
+        count("bvh_triangles", self.n_triangles)
+
+    def _args(self):
+        gx, gy, cell, pad = self._grid
+        return (
+            self._v, self._faces, self._P, self._lo, self._hi, gx, gy, cell, pad,
+            self._off, self._dims, self._fmin, self._fmax, self._start, self._items,
+        )  # fmt: skip
+
+    def occluded(self, origins, directions, tmax=None) -> np.ndarray:
+        """True where the segment origin + t * direction, 0 < t < tmax, hits.
+
+        Parameters
+        ----------
+        origins, directions : ndarray of shape (n, 3)
+            In the local frame (rounded to float32, as Embree takes them).
+        tmax : float or ndarray of shape (n,), optional
+            Segment lengths in units of `directions`; None or inf: rays.
+
+        Returns
+        -------
+        ndarray of bool, shape (n,)
+        """
+        o = _rays(origins)
+        d = _rays(directions)
+        n = len(o)
+        out = np.zeros(n, bool)
+        if self.n_triangles == 0 or n == 0:
+            return out
+        if tmax is None:
+            tmax = np.inf
+        t = np.broadcast_to(np.asarray(tmax, np.float32), (n,)).astype(np.float64)
+        count("rays", n)
+        self._k.occluded(o, d, t, out, *self._args())
+        return out
+
+    def intersect(self, origins, directions) -> tuple[np.ndarray, np.ndarray]:
+        """Distance along each ray to the first hit (inf if none) and its face.
+
+        Returns
+        -------
+        t : ndarray of float32, shape (n,)
+        prim : ndarray of int64, shape (n,)
+            -1 where the ray hits nothing.
+        """
+        o = _rays(origins)
+        d = _rays(directions)
+        n = len(o)
+        t = np.full(n, np.inf)
+        prim = np.full(n, -1, np.int64)
+        if self.n_triangles == 0 or n == 0:
+            return t.astype(np.float32), prim
+        count("rays", n)
+        self._k.intersect(o, d, t, prim, *self._args())
+        return t.astype(np.float32), prim
+
+
+def _rays(a) -> np.ndarray:
+    """(n, 3) float64 of float32-rounded values, contiguous."""
+    a = np.asarray(a, np.float32).reshape(-1, 3)
+    return np.ascontiguousarray(a, np.float64)
+
+
+def build(vertices, faces, *, camera, origin=None) -> HeightfieldScene | None:
+    """The heightfield scene of a mesh seen by `camera`, or None if it does not fit.
+
+    None when a vertex is not in front of `camera` (or not finite) or the
+    projected mesh spans more than ``MAX_GRID_FRAMES`` frames: such a mesh
+    needs a BVH backend.
+    """
+    try:
+        return HeightfieldScene(vertices, faces, camera=camera, origin=origin)
+    except ValueError:
+        return None

@@ -1,0 +1,308 @@
+"""The heightfield ray backend answers as Embree does, ray for ray.
+
+Every case builds one caster mesh from a tiny render of
+``ball_over_plane.toml`` (64 x 48) and casts the same rays through
+``engine='heightfield'`` and ``engine='embree_direct'`` (both in the
+:class:`~reshadow.shadows.caster.ShadowCaster`'s local frame). The answers
+must be equal but for two kinds of rays, both checked one by one against a
+plain float64 Moeller-Trumbore test of every triangle (:func:`_reference`):
+
+* ties: rays that pass within ``TIE_BARY`` (barycentric) of an edge or a
+  vertex of a triangle they cross, where the heightfield's exact float64
+  watertight test and Embree's robust float32 one (with its sideways retry
+  of rays that slipped through a vertex) may decide either way. The set
+  ``eye`` is made of them on purpose: rays from the eye through the pixel
+  centres pass exactly through the fan vertices, and where a vertex is on
+  the mesh's border (a silhouette, a segment's or a hole's edge) its fan is
+  open and the ray grazes it;
+* Embree's float32 errors on sliver triangles (the thin triangles of a fan
+  that spans a depth edge, area ~1e-7 of their squared edge): there float32
+  cannot tell the triangle's side, and the float64 reference agrees with
+  the heightfield.
+
+No other difference is allowed, and outside ``eye`` all differences
+together stay under ``DIFF_REL`` of the rays (measured: at most 7 of 1894
+shadow rays, on the hole's slivers).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reshadow.camera import Camera
+from reshadow.shadows.caster import ShadowCaster
+from reshadow.shadows.ray import available_backends
+from reshadow.surface import reconstruct
+
+pytestmark = pytest.mark.skipif(
+    "embree_direct" not in available_backends(), reason="needs Embree to compare"
+)
+
+#: Largest share of rays, outside the set ``eye``, whose answers may differ
+#: (ties and Embree's sliver errors, module docstring).
+DIFF_REL = 5e-3
+
+#: A ray that crosses a triangle's plane within this barycentric distance of
+#: its edges (or its vertices) is a tie: far above float32's relative 6e-8
+#: at the reconstruction's triangles, which are a pixel across.
+TIE_BARY = 1e-4
+
+#: Largest share of rays whose nearest triangle may differ in `intersect`.
+TIES_REL = 1e-3
+
+W, H = 64, 48
+
+
+@pytest.fixture(scope="module")
+def renders():
+    from reshadow.testing import load_scene
+    from reshadow.testing.render import render
+    from reshadow.testing.scene import EXAMPLE_SCENES
+
+    scene = load_scene(EXAMPLE_SCENES / "ball_over_plane.toml")
+    ball = render(scene, layers=["ball"], width=W, height=H, supersample=1)
+    full = render(scene, width=W, height=H, supersample=1)
+    return ball, full
+
+
+def _ortho(w, h):
+    w2n = np.zeros((4, 4))
+    w2n[0, 0], w2n[1, 1], w2n[3, 0], w2n[3, 1], w2n[3, 3] = 0.1, -0.1, 0.5, 0.5, 1
+    w2n[2, 2] = 1
+    return Camera(np.eye(4), w2n, w, h)
+
+
+def _mesh(case, renders):
+    """(mesh, camera it was reconstructed in) of one hard case."""
+    from reshadow.shadows.geometry import downsample_depth
+
+    ball, full = renders
+    cam = ball.camera
+    z = np.asarray(ball.z, np.float64)
+    if case == "ball":
+        return reconstruct(z, cam), cam
+    if case in ("back_auto", "back_mirror"):
+        return reconstruct(z, cam, back=case.split("_")[1]), cam
+    if case == "hidden":
+        return reconstruct(z, cam, back="auto", hidden="extend"), cam
+    if case == "labels":
+        # The whole frame, ball and plane as two segments, each completed
+        zf = np.asarray(full.z, np.float64)
+        lab = np.where(np.isfinite(z), 1, 2).astype(np.int32)
+        return reconstruct(zf, cam, labels=lab, back="auto"), cam
+    if case == "density4":
+        zd, cd, _ = downsample_depth(np.asarray(full.z, np.float32), cam, 4)
+        return reconstruct(zd, cd), cd
+    if case == "hole":
+        zf = np.asarray(full.z, np.float64).copy()
+        zf[18:30, 20:40] = np.nan
+        return reconstruct(zf, cam), cam
+    if case == "orthographic":
+        # A bumpy surface seen by an orthographic camera (z = depth)
+        oc = _ortho(W, H)
+        yy, xx = np.mgrid[0:H, 0:W]
+        zo = 5.0 + np.sin(xx / 5.0) * np.cos(yy / 4.0)
+        zo[20:28, 30:40] = 2.0  # a block standing out
+        return reconstruct(zo, oc), oc
+    raise AssertionError(case)
+
+
+def _ray_sets(mesh, cam, full, rng):
+    """{name: (origins, directions, tmax)} in camera space."""
+    lo, hi = mesh.bounds
+    ext = hi - lo
+    mid = 0.5 * (lo + hi)
+    out = {}
+    n = 4000
+    # Random segments, from inside the box and from far outside the frame
+    o = rng.uniform(lo - ext, hi + ext, (n, 3))
+    d = rng.normal(size=(n, 3))
+    out["random"] = (o, d, rng.uniform(0, 3, n) * np.linalg.norm(ext))
+    out["random_inf"] = (o, d, np.full(n, np.inf))
+    o = rng.uniform(lo, hi, (n, 3))
+    out["inside_box"] = (o, rng.normal(size=(n, 3)), np.full(n, np.inf))
+    # Sideways: leave the frame and come back (long, nearly parallel to it)
+    d = rng.normal(size=(n, 3)) * [1.0, 1.0, 0.05]
+    o = mid + rng.uniform(-1, 1, (n, 3)) * ext * [3.0, 3.0, 0.5]
+    out["sideways"] = (o, d, np.full(n, 10.0 * np.linalg.norm(ext)))
+    # Shadow rays from the full render's surface points to lights
+    p = full.camera.points(full.z).reshape(-1, 3)
+    p = p[np.isfinite(p).all(1)]
+    if len(p) > n:
+        p = p[rng.choice(len(p), n, replace=False)]
+    top = mid + [0.0, 4.0 * ext[1], 0.0]
+    lights = {
+        "light_above": top,
+        # near the receiving plane's horizon: grazing rays over it
+        "light_grazing": mid + [8.0 * ext[0], 0.02 * ext[1], 0.0],
+        "light_behind_camera": np.array([1.0, 2.0, -3.0 * abs(mid[2]) - 1.0]),
+    }
+    for name, pos in lights.items():
+        d = pos - p
+        dist = np.linalg.norm(d, axis=1)
+        d /= dist[:, None]
+        # Off the surface towards the light, as the ray cast pushes them
+        o = p + d * (1e-4 * np.abs(p).max(1, keepdims=True) + 1e-6)
+        out[name] = (o, d, dist * (1 - 2e-4))
+    ld = np.array([0.3, 1.0, -0.4])
+    o = p + ld / np.linalg.norm(ld) * 1e-4 * np.abs(p).max(1, keepdims=True)
+    out["directional"] = (o, np.tile(ld, (len(p), 1)), np.full(len(p), np.inf))
+    # Along silhouettes: rays from beside the mesh aimed just past and just
+    # inside its outline vertices, in every direction across them
+    v = mesh.vertices[rng.choice(len(mesh.vertices), n)]
+    jitter = rng.normal(size=(n, 3)) * 1e-3 * np.linalg.norm(ext)
+    o = v + rng.normal(size=(n, 3)) * np.linalg.norm(ext)
+    out["at_vertices"] = (o, v + jitter - o, np.full(n, 2.0))
+    # From the eye (or the ortho ray's start) through every pixel centre:
+    # exactly through the fan vertices (ties for Embree, module docstring)
+    eo, ed = cam.rays()
+    out["eye"] = (eo.reshape(-1, 3) - 1e-3 * ed.reshape(-1, 3), ed.reshape(-1, 3),
+                  np.full(eo.size // 3, np.inf))  # fmt: skip
+    return out
+
+
+CASES = [
+    "ball", "back_auto", "back_mirror", "hidden", "labels", "density4", "hole",
+    "orthographic",
+]  # fmt: skip
+
+
+def _reference(v, f, o, d, tmax):
+    """(hit, tie) of one ray by Moeller-Trumbore in float64 over every face.
+
+    `tie`: the ray crosses some triangle's plane in (0, tmax) within
+    ``TIE_BARY`` of the triangle's edges.
+    """
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    e1, e2 = b - a, c - a
+    p = np.cross(d, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det
+        s = o - a
+        u = np.einsum("ij,ij->i", s, p) * inv
+        q = np.cross(s, e1)
+        w = (q @ d) * inv
+        t = np.einsum("ij,ij->i", e2, q) * inv
+    ok = (t > 0) & (t < tmax) & (det != 0)
+    margin = np.minimum(np.minimum(u, w), 1.0 - u - w)
+    hit = bool((ok & (margin >= 0)).any())
+    tie = bool((ok & (np.abs(margin) <= TIE_BARY)).any())
+    return hit, tie
+
+
+def _agreement(mesh, cam, rays):
+    """{set: (differing, rays, hits, unexplained)} of occluded, and the casters.
+
+    `unexplained`: differing rays that are no tie and where the float64
+    reference sides with Embree.
+    """
+    hf = ShadowCaster(mesh, engine="heightfield", camera=cam)
+    em = ShadowCaster(mesh, engine="embree_direct")
+    assert hf.backend == "heightfield" and em.backend == "embree_direct"
+    v = mesh.vertices.astype(np.float32).astype(np.float64) - hf.origin
+    v = v.astype(np.float32).astype(np.float64)
+    res = {}
+    for name, (o, d, t) in rays.items():
+        d = d / np.linalg.norm(d, axis=1, keepdims=True)
+        a = hf.occluded(o, d, t)
+        b = em.occluded(o, d, t)
+        bad = 0
+        for i in np.flatnonzero(a != b):
+            oi = (o[i] - hf.origin).astype(np.float32).astype(np.float64)
+            di = d[i].astype(np.float32).astype(np.float64)
+            ti = float(np.float32(t[i]))
+            hit, tie = _reference(v, mesh.faces, oi, di, ti)
+            bad += not (tie or hit == a[i])
+        res[name] = (int((a != b).sum()), len(a), int(a.sum()), bad)
+    return res, hf, em
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_occluded_agrees_with_embree(case, renders, rng):
+    mesh, cam = _mesh(case, renders)
+    assert not mesh.is_empty
+    res, _, _ = _agreement(mesh, cam, _ray_sets(mesh, cam, renders[1], rng))
+    assert all(r[3] == 0 for r in res.values()), res
+    for name, r in res.items():
+        if name != "eye":
+            assert r[0] <= max(1, DIFF_REL * r[1]), (name, res)
+    # Every set exercises both answers somewhere (no trivial agreement)
+    total = sum(r[1] for r in res.values())
+    assert sum(r[2] for r in res.values()) > 0.05 * total
+
+
+@pytest.mark.parametrize("case", ["ball", "labels", "orthographic"])
+def test_intersect_agrees_with_embree(case, renders, rng):
+    mesh, cam = _mesh(case, renders)
+    hf = ShadowCaster(mesh, engine="heightfield", camera=cam)
+    em = ShadowCaster(mesh, engine="embree_direct")
+    o, d, _ = _ray_sets(mesh, cam, renders[1], rng)["random"]
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    o = o - hf.origin
+    t1, p1 = hf._scene.intersect(o, d)
+    t0, p0 = em._scene.intersect(o, d)
+    assert (p1 >= 0).sum() > 100
+    assert (p1 != p0).sum() <= max(1, TIES_REL * len(o))
+    same = (p1 == p0) & (p1 >= 0)
+    # Embree's t is a float32 computation: its rounding, relative to the
+    # extent of the ray's coordinates
+    scale = np.abs(o[same]).max(1) + t0[same]
+    assert np.all(np.abs(t1[same] - t0[same]) <= 1e-5 * scale)
+
+
+def test_no_gaps_at_shared_vertices_without_a_retry():
+    # Rays aimed exactly at the vertices of a flat reconstruction (a light at
+    # the eye): the exact watertight test hits every one of them
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50, width=64, height=48)
+    caster = ShadowCaster(reconstruct(np.full((48, 64), 5.0), cam), camera=cam)
+    assert caster.backend == "heightfield"
+    for offset in (None, (0.5, 0.5)):
+        o, d = cam.rays(offset)
+        p = (o + d * (10.0 / d[..., 2:3])).reshape(-1, 3)
+        hit = caster.occluded(p, -d.reshape(-1, 3), np.full(len(p), 9.0))
+        inner = np.zeros((48, 64), bool)
+        inner[1:-1, 1:-1] = True  # border rays run along the mesh's own edge
+        assert hit.reshape(48, 64)[inner].all()
+
+
+def test_auto_picks_heightfield_only_with_a_camera(renders):
+    mesh, cam = _mesh("ball", renders)
+    assert ShadowCaster(mesh, camera=cam).backend == "heightfield"
+    assert ShadowCaster(mesh).backend in ("embree_direct", "embree")
+    assert ShadowCaster(mesh, engine="embree_direct", camera=cam).backend == (
+        "embree_direct"
+    )
+    with pytest.raises(ValueError, match="needs the `camera`"):
+        ShadowCaster(mesh, engine="heightfield")
+
+
+def test_auto_falls_back_when_a_vertex_is_behind_the_camera(renders):
+    from reshadow.surface import Mesh
+
+    mesh, cam = _mesh("ball", renders)
+    v = mesh.vertices.copy()
+    v[0, 2] = -1.0  # behind the eye
+    caster = ShadowCaster(Mesh(v, mesh.faces), camera=cam)
+    assert caster.backend in ("embree_direct", "embree")
+
+
+def test_counts_rays(renders):
+    from reshadow._instrument import counting
+
+    mesh, cam = _mesh("ball", renders)
+    caster = ShadowCaster(mesh, camera=cam)
+    with counting() as c:
+        caster.occluded(np.zeros((5, 3)), np.ones((5, 3)), np.ones(5))
+    assert c["rays"] == 5
+
+
+def test_empty_and_degenerate_rays(renders):
+    mesh, cam = _mesh("ball", renders)
+    caster = ShadowCaster(mesh, camera=cam)
+    lo, hi = mesh.bounds
+    mid = 0.5 * (lo + hi)
+    o = np.tile(mid, (3, 1))
+    d = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    assert caster.occluded(o, d, np.array([1.0, 0.0, -1.0])).tolist() == [False] * 3
