@@ -2,15 +2,17 @@
 
 A receiver (a tilted ground plane) is shadowed by a full-frame caster (a
 wavy wall, ~8 M triangles at 1080p) under one point light. Each stage is
-timed (median of --repeat runs): reconstruct, BVH build, occlusion (the
-shadow rays), filter, apply, composite. In the same process the *floor* is
-measured on the same mesh: Embree's own BVH build (the direct backend's
-commit, with zero-copy buffers) plus one occlusion query per pixel with the
-rays already in Embree's format, without the vertex-gap retry of
-:mod:`reshadow.shadows.ray._embree_direct` (the occlusion stage includes it). The
-report gives the whole reshadow's ratio
-to the floor and the peak memory (resident set, which counts Embree's BVH),
-and how both grow from 540p to 4K (each size in its own process).
+timed (median of --repeat runs): reconstruct, caster build (bvh_build: the
+structure engine 'auto' picks, the heightfield's screen grid when it fits),
+occlusion (the shadow rays), filter, apply, composite. In the same process
+the *floor* is measured on the same mesh: Embree's own BVH build (the
+direct backend's commit, with zero-copy buffers) plus one occlusion query
+per pixel with the rays already in Embree's format, without the vertex-gap
+retry of :mod:`reshadow.shadows.ray._embree_direct` (the occlusion stage
+includes it); beside it the heightfield backend's build and the same
+query. The report gives the whole reshadow's ratio to the floor and the
+peak memory (resident set, which counts Embree's BVH), and how both grow
+from 540p to 4K (each size in its own process).
 
     python examples/bench_reshadow.py            # 540p, 1080p, 4K
     python examples/bench_reshadow.py --quick    # 540p, 1080p
@@ -65,14 +67,17 @@ def run_size(size, repeat, engine):
 
     # Warm-up: compiles/loads the numba kernels once
     small = reconstruct(zc[:8, :8], cam.with_size(8, 8))
-    ShadowCaster(small, engine=engine)
+    small_cam = cam.with_size(8, 8)
+    ShadowCaster(small, engine=engine, camera=small_cam)
+    get_backend("heightfield").build(small.vertices, small.faces, camera=small_cam)
     for _ in range(repeat):
         t0 = time.perf_counter()
         mesh = reconstruct(zc, cam)
         tick("reconstruct", t0)
         t0 = time.perf_counter()
-        caster = ShadowCaster(mesh, engine=engine)
+        caster = ShadowCaster(mesh, engine=engine, camera=cam)
         tick("bvh_build", t0)
+        caster_backend = caster.backend
         t0 = time.perf_counter()
         pts = cam.points(zr)
         tick("receiver_points", t0)
@@ -102,6 +107,15 @@ def run_size(size, repeat, engine):
         t0 = time.perf_counter()
         scene_.occluded(p, dvec, dist, watertight=False)  # Embree alone
         tick("floor_occlusion", t0)
+        del scene_
+        # The heightfield backend on the same mesh and rays
+        hf = get_backend("heightfield")
+        t0 = time.perf_counter()
+        scene_ = hf.build(v32, mesh.faces, camera=cam, origin=caster.origin)
+        tick("heightfield_build", t0)
+        t0 = time.perf_counter()
+        scene_.occluded(p, dvec, dist)
+        tick("heightfield_occlusion", t0)
         del scene_, caster
     med = {k: float(np.median(v)) for k, v in times.items()}
     whole = sum(
@@ -113,11 +127,13 @@ def run_size(size, repeat, engine):
     )  # fmt: skip
     reshadow = whole - med["composite"]
     floor = med["floor_build"] + med["floor_occlusion"]
+    hf = med["heightfield_build"] + med["heightfield_occlusion"]
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # MiB
     return dict(
         size=size, width=w, height=h, triangles=len(mesh.faces), engine=engine,
         median_s=med, reshadow_s=reshadow, whole_s=whole, floor_s=floor,
-        ratio=reshadow / floor, peak_rss_mib=peak,
+        ratio=reshadow / floor, heightfield_s=hf, hf_ratio=hf / floor,
+        backend=caster_backend, peak_rss_mib=peak,
     )  # fmt: skip
 
 
@@ -151,6 +167,9 @@ def main(argv=None):
         ("reshadow (no composite)", "reshadow_s", "{:.3f}"),
         ("floor (build + 1 query/pixel)", "floor_s", "{:.3f}"),
         ("reshadow / floor", "ratio", "{:.2f}"),
+        ("heightfield (build + 1 query/pixel)", "heightfield_s", "{:.3f}"),
+        ("heightfield / floor", "hf_ratio", "{:.2f}"),
+        ("caster backend", "backend", "{}"),
         ("peak RSS (MiB)", "peak_rss_mib", "{:.0f}"),
     ):
         print(f"| {label} | " + " | ".join(fmt.format(r[key]) for r in rows) + " |")
