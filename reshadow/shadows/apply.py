@@ -46,7 +46,7 @@ from .._validation import check_rgba, validate_method
 from ..camera import COMPILED_RAYS_MIN as COMPILED_PIXELS_MIN
 from .knobs import DOUBLES as DOUBLE_MODES
 
-__all__ = ["apply_shadow", "DOUBLE_MODES"]
+__all__ = ["apply_shadow", "apply_shadow_at", "DOUBLE_MODES"]
 
 
 def apply_shadow(
@@ -148,19 +148,16 @@ def apply_shadow(
         self_black = np.where(np.isfinite(sm), 1.0 - np.clip(sm, 0.0, 1.0), 0.0)
         present = _weigh(wts, np.maximum(black, self_black), img)[0]
         black = np.maximum(0.0, black - self_black)
-    cast, per_channel = _weigh(wts, black, img)
     free = free_pc = None
     if remedied is not None and double == "channel":
         # The remedy on the other lights' part only: the free part is added
-        # back in full below
-        free, free_pc = _weigh(np.where(_axis0(~sel, wts), wts, 0.0), black, img)
-        cast, per_channel = _weigh(np.where(_axis0(sel, wts), wts, 0.0), black, img)
-    old = np.zeros((h, w))
-    if shadow is not None:
-        old = np.asarray(shadow, np.float64)
-        if old.shape != (h, w):
-            raise ValueError(f"`shadow` must have shape {(h, w)}, got {old.shape}")
-        old = np.clip(np.nan_to_num(old, nan=0.0, posinf=1.0, neginf=0.0), 0, 1)
+        # back in full below. Each part sums its own lights alone: the same
+        # sums as over all lights with the others' weights 0 (x + 0 is x)
+        free, free_pc = _weigh(wts[~sel], black[~sel], img)
+        cast, per_channel = _weigh(wts[sel], black[sel], img)
+    else:
+        cast, per_channel = _weigh(wts, black, img)
+    old = _old_shadow(shadow, (h, w))
     if double == "channel":
         darken = np.maximum(0.0, cast - old)
         new = np.maximum(old, cast)
@@ -191,9 +188,66 @@ def apply_shadow(
     return out, new.astype(np.float32)
 
 
-def _axis0(mask, wts):
-    """`mask` (L,) shaped to broadcast against `wts` (L, ...)."""
-    return mask.reshape((-1,) + (1,) * (wts.ndim - 1))
+def apply_shadow_at(rgba, shadow_map, at, *, share=None, shadow=None,
+                    self_map=None, **kwargs):  # fmt: skip
+    """:func:`apply_shadow` computed on the pixels `at` only.
+
+    Every other pixel must be lit by every map (and by every `self_map`):
+    :func:`apply_shadow` leaves its colour as it is and its ``shadow``
+    channel at the old value, which is what it gets here without its
+    arithmetic. Most of a receiver is lit: its shares (one per light, pixel
+    and channel) are then needed at few pixels.
+
+    Parameters
+    ----------
+    rgba, shadow_map, shadow, self_map
+        As :func:`apply_shadow`, of the whole image.
+    at : ndarray of bool, shape (M, N)
+        The pixels where some map (or self map) is below 1.
+    share : array_like of shape (L,), (L, K) or (L, K, 3), optional
+        As :func:`apply_shadow`'s, per pixel for the K pixels of `at` only
+        (in ``np.nonzero(at)`` order).
+    **kwargs
+        :func:`apply_shadow`'s `strength`, `double` and `remedied`.
+
+    Returns
+    -------
+    rgba, shadow : ndarray of float32
+        As :func:`apply_shadow`.
+    """
+    img = check_rgba(rgba).astype(np.float32)
+    h, w = img.shape[:2]
+    at = np.asarray(at, bool)
+    if at.shape != (h, w):
+        raise ValueError(f"`at` must have shape {(h, w)}, got {at.shape}")
+    new = _old_shadow(shadow, (h, w)).astype(np.float32)
+    rows, cols = np.nonzero(at)
+    if not rows.size:
+        return img, new
+    maps = _as_maps(shadow_map, (h, w), "shadow_map", keep_float=True)
+    if np.ndim(share) > 1:
+        # The pixels as one image row: (L, K, ...) -> (L, 1, K, ...)
+        share = np.expand_dims(np.asarray(share), 1)
+    sm = None if self_map is None else _as_maps(self_map, (h, w), "self_map")
+    sub, sub_new = apply_shadow(
+        img[rows, cols][None], maps[:, rows, cols][:, None], share=share,
+        shadow=None if shadow is None else np.asarray(shadow)[rows, cols][None],
+        self_map=None if sm is None else sm[:, rows, cols][:, None], **kwargs,
+    )  # fmt: skip
+    img[rows, cols] = sub[0]
+    new[rows, cols] = sub_new[0]
+    return img, new
+
+
+def _old_shadow(shadow, shape) -> np.ndarray:
+    """The ``shadow`` channel as :func:`apply_shadow` reads it: float64 in
+    0 .. 1 (NaN and -inf 0, +inf 1); zeros where there is none."""
+    if shadow is None:
+        return np.zeros(shape)
+    old = np.asarray(shadow, np.float64)
+    if old.shape != tuple(shape):
+        raise ValueError(f"`shadow` must have shape {tuple(shape)}, got {old.shape}")
+    return np.clip(np.nan_to_num(old, nan=0.0, posinf=1.0, neginf=0.0), 0, 1)
 
 
 def _weigh(wts, black, img):
@@ -203,16 +257,29 @@ def _weigh(wts, black, img):
         return np.clip(np.tensordot(wts, black, axes=1), 0.0, 1.0), None
     if wts.ndim == 3:
         return np.clip((wts * black).sum(0), 0.0, 1.0), None
-    per_channel = np.clip((wts * black[..., None]).sum(0), 0.0, 1.0)
+    # One light at a time into one (M, N, 3) sum, in the lights' order: the
+    # values of (wts * black[..., None]).sum(0) without its (L, M, N, 3)
+    # temporary
+    per_channel = np.zeros(wts.shape[1:])
+    for w, b in zip(wts, black, strict=True):
+        per_channel += w * b[..., None]
+    np.clip(per_channel, 0.0, 1.0, out=per_channel)
     # The pixel's blocked share: of its total colour (the channels' mean
     # where it is black)
     colour = np.maximum(img[..., :3].astype(np.float64), 0.0)
-    total = colour.sum(-1)
+    total = _sum3(colour)
     with np.errstate(invalid="ignore", divide="ignore"):
         cast = np.where(
-            total > 0, (per_channel * colour).sum(-1) / total, per_channel.mean(-1)
+            total > 0, _sum3(per_channel * colour) / total, _sum3(per_channel) / 3
         )
     return cast, per_channel
+
+
+def _sum3(a):
+    """a[..., 0] + a[..., 1] + a[..., 2]: numpy's sum over a last axis of 3,
+    which adds in this order, without its slow reduction over a short axis
+    (and so its mean, that sum over 3)."""
+    return a[..., 0] + a[..., 1] + a[..., 2]
 
 
 def _apply_compiled(img, maps, wts, shadow, strength, double):

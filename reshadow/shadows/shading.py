@@ -77,25 +77,31 @@ def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
         A copy with darkened colour (and light-group layers) and the updated
         ``shadow`` channel.
     """
-    from .apply import apply_shadow
+    from .apply import apply_shadow, apply_shadow_at
 
     lights = list(lights)
     maps = shadow_maps(fractions, settings, receiver.z)
     if mode is None:
         mode = darkening_mode(receiver, lights, settings)
-    strength, share, groups = _darkening(receiver, lights, settings, mode,
-                                         own=own, sky=sky)  # fmt: skip
     self_map = None if own is None else 1.0 - np.nan_to_num(own, nan=0.0)
+    at = None
+    if mode[0] in ("groups", "radiometry"):
+        # Per-pixel shares are needed only where a shadow falls: elsewhere
+        # apply_shadow leaves the pixel as it is
+        at = _shadowed(maps, self_map if settings.double == "selfmap" else None)
+    strength, share, groups = _darkening(receiver, lights, settings, mode,
+                                         own=own, sky=sky, at=at)  # fmt: skip
     # A dome's share, where it has one, is no second shadow: the 'channel'
     # remedy leaves it alone (apply_shadow's `remedied`)
     remedied = None
     if np.ndim(share) > 1:
         remedied = [light.type != "dome" for light in lights]
-    rgba, shadow = apply_shadow(
-        receiver.rgba, maps, strength=strength, share=share,
-        shadow=receiver.channels.get("shadow"), self_map=self_map,
-        double=settings.double, remedied=remedied,
-    )  # fmt: skip
+    kw = dict(strength=strength, share=share, shadow=receiver.channels.get("shadow"),
+              self_map=self_map, double=settings.double, remedied=remedied)  # fmt: skip
+    if at is None:
+        rgba, shadow = apply_shadow(receiver.rgba, maps, **kw)
+    else:
+        rgba, shadow = apply_shadow_at(receiver.rgba, maps, at, **kw)
     channels = dict(receiver.channels)
     channels["shadow"] = shadow
     if groups:
@@ -153,13 +159,26 @@ def full_shadow_strength(receiver, lights, settings: ShadowSettings | None = Non
     return THESIS_STRENGTH if mode == "thesis" else 1.0
 
 
+def _shadowed(maps, self_map=None) -> np.ndarray:
+    """(M, N) bool: the pixels some map darkens, for :func:`apply_shadow`
+    (a blackness ``1 - S`` above 0: S below 1 and finite, NaN being lit);
+    with `self_map` (``double='selfmap'``) also those its own maps darken,
+    whose ``shadow`` channel they raise."""
+    out = np.zeros(maps.shape[1:], bool)
+    for m in [*maps, *([] if self_map is None else self_map)]:
+        out |= (m < 1) & np.isfinite(m)
+    return out
+
+
 def _darkening(receiver, lights, settings: ShadowSettings, how, *, own=None,
-               sky=None):  # fmt: skip
+               sky=None, at=None):  # fmt: skip
     """(strength, share, groups) for :func:`apply_shadow`, by `how`
     (:func:`darkening_mode`'s ``(mode, groups)``):
     exact shares from the receiver's light groups (groups: name -> its R, G,
     B channel names), each pixel's shares of the lights' irradiance, or the
-    lights' shares of the whole image (groups None); logged."""
+    lights' shares of the whole image (groups None); logged. Per-pixel
+    shares at the pixels of `at` ((M, N) bool) only where it is given: (L,
+    K, 3) in ``np.nonzero(at)`` order."""
     from .knobs import THESIS_STRENGTH
     from .lights import light_shares
 
@@ -182,7 +201,11 @@ def _darkening(receiver, lights, settings: ShadowSettings, how, *, own=None,
             "%s: %s; every light gives its intensity: each shadow removes its "
             "light's share of the irradiance at each pixel", receiver.name, why,
         )  # fmt: skip
-        pts, nrm = receiver_frame(receiver)
+        idx = None if at is None else np.nonzero(at)
+        pts, nrm = receiver_frame(receiver, at=idx)
+        if idx is not None:
+            sky = None if sky is None else np.asarray(sky)[idx]
+            own = None if own is None else np.asarray(own)[(slice(None), *idx)]
         share = radiometric_shares(
             lights, pts, nrm, samples=settings.samples, sky=sky, own=own
         )
@@ -204,4 +227,4 @@ def _darkening(receiver, lights, settings: ShadowSettings, how, *, own=None,
         "%s: light groups %s: each shadow removes its light's own colour",
         receiver.name, ", ".join(groups),
     )  # fmt: skip
-    return 1.0, group_shares(receiver, lights, groups), groups
+    return 1.0, group_shares(receiver, lights, groups, at=at), groups

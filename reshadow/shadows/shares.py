@@ -19,17 +19,19 @@ import numpy as np
 __all__ = ["darkened_groups", "group_shares", "radiometric_shares", "receiver_frame"]
 
 
-def receiver_frame(receiver) -> tuple[np.ndarray, np.ndarray]:
+def receiver_frame(receiver, at=None) -> tuple[np.ndarray, np.ndarray]:
     """The points and normals a receiver's shadow rays start from.
 
     Parameters
     ----------
     receiver : DepthImage
         With a camera.
+    at : tuple of ndarray, optional
+        ``(rows, cols)`` of the pixels wanted; None: every pixel.
 
     Returns
     -------
-    points, normals : ndarray of float64, shape (M, N, 3)
+    points, normals : ndarray of float64, shape (M, N, 3), or (K, 3) at `at`
         Camera space, from the receiver's geometry depth (de-terraced when
         quantized: :func:`reshadow.shadows.geometry.geometry_depth`);
         normals by :func:`reshadow.shadows.caster.grid_normals` (towards the
@@ -39,8 +41,25 @@ def receiver_frame(receiver) -> tuple[np.ndarray, np.ndarray]:
     from .geometry import geometry_depth
 
     cam = receiver.require_camera("computing positions")
-    pts = cam.points(geometry_depth(receiver))
-    return pts, grid_normals(pts)
+    depth = geometry_depth(receiver)
+    if at is None:
+        pts = cam.points(depth)
+        return pts, grid_normals(pts)
+    from .._camera_kernels import points_at
+    from ..surface._kernels import grid_normals_of_depth
+
+    # The full grid's points and normals at the pixels asked for only: each
+    # normal from its pixel's 3 x 3 neighbourhood, as grid_normals takes it
+    z = np.ascontiguousarray(depth, np.float64)
+    if z.shape != cam.shape:
+        raise ValueError(f"`depth` has shape {z.shape}, expected {cam.shape}")
+    o, d = (np.ascontiguousarray(a).reshape(-1, 3) for a in cam.rays())
+    planar = cam.depth == "planar"
+    rows, cols = (np.ascontiguousarray(a, np.intp) for a in at)
+    pts, nrm = np.empty((rows.size, 3)), np.empty((rows.size, 3))
+    points_at(z, o, d, planar, rows, cols, pts)
+    grid_normals_of_depth(z, o, d, planar, rows, cols, nrm)
+    return pts, nrm
 
 
 def radiometric_shares(lights, points, normals, *, samples: int, sky=None, own=None):
@@ -50,22 +69,22 @@ def radiometric_shares(lights, points, normals, *, samples: int, sky=None, own=N
     ----------
     lights : sequence of Light
         Camera space, as `points`.
-    points, normals : ndarray of shape (M, N, 3)
-        From :func:`receiver_frame`.
+    points, normals : ndarray of shape (M, N, 3) or (K, 3)
+        From :func:`receiver_frame` (the pixels of an image or some of them).
     samples : int
         Sample points of area lights (the ``samples`` knob: the shadow
         rays' own).
-    sky : ndarray of shape (M, N), optional
+    sky : ndarray of shape (M, N) or (K,), optional
         ``V_own`` of :func:`reshadow.shadows.dome.dome_occlusion` for the
         dome lights; None: 1.
-    own : ndarray of shape (L, M, N), optional
+    own : ndarray of shape (L, M, N) or (L, K), optional
         The receiver's blocked fractions by its own reconstruction
         (``double='selfmap'``): the light the receiver did not get when it
         was rendered is left out of the sums.
 
     Returns
     -------
-    share : ndarray of float64, shape (L, M, N, 3)
+    share : ndarray of float64, shape (L, M, N, 3) or (L, K, 3)
         0 .. 1, summing to 1 over the lights where any light reaches the
         pixel, else 0 (and 0 where the receiver has no depth).
     """
@@ -87,22 +106,26 @@ def radiometric_shares(lights, points, normals, *, samples: int, sky=None, own=N
                 kept = 1.0 - np.nan_to_num(np.asarray(own[i], np.float64), nan=0.0)
                 e[i] *= np.clip(kept, 0.0, 1.0).reshape(-1, 1)
     # NaN where there is no depth (or no sky known): no light counted
-    e = np.nan_to_num(e, nan=0.0, posinf=0.0, neginf=0.0)
+    np.nan_to_num(e, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
     total = e.sum(0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        share = np.where(total > 0, e / total, 0.0)
-    return np.clip(share, 0.0, 1.0).reshape(len(lights), *shape, 3)
+    # In place, where the sum has light (0 elsewhere): the values of
+    # where(total > 0, e / total, 0) without its two (L, M, N, 3) temporaries
+    np.divide(e, total, out=e, where=total > 0)
+    e[:, ~(total > 0)] = 0.0
+    return np.clip(e, 0.0, 1.0, out=e).reshape(len(lights), *shape, 3)
 
 
-def group_shares(receiver, lights, groups) -> np.ndarray:
+def group_shares(receiver, lights, groups, at=None) -> np.ndarray:
     """Each light's share of each pixel's colour from the receiver's light
     groups (name -> its R, G, B channel names), (L, M, N, 3) float64 in 0 .. 1:
     the group's colour over the beauty; a group that holds several lights
-    gives each its part of their power."""
-    colour = receiver.rgba[..., :3].astype(np.float64)
+    gives each its part of their power. (L, K, 3) at the K pixels of `at`
+    ((M, N) bool, in ``np.nonzero(at)`` order) only where it is given."""
+    pick = (lambda a: a) if at is None else (lambda a: np.asarray(a)[at])
+    colour = pick(receiver.rgba[..., :3]).astype(np.float64)
     share = np.zeros((len(lights), *colour.shape))
     for i, light in enumerate(lights):
-        group = np.stack([receiver.channels[c] for c in groups[light.name]], -1)
+        group = np.stack([pick(receiver.channels[c]) for c in groups[light.name]], -1)
         members = [x for x in lights if x.name == light.name]
         power = sum(x.power for x in members)
         part = light.power / power if power > 0 else 1.0 / len(members)

@@ -1,0 +1,140 @@
+"""Tests of reshadow.shadows.shading: shading computed where shadows fall only."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reshadow.image import DepthImage
+from reshadow.shadows.apply import apply_shadow
+from reshadow.shadows.lights import Light
+from reshadow.shadows.settings import resolve
+from reshadow.shadows.shading import _darkening, darkening_mode, shade, shadow_maps
+
+#: shade against the dense computation: one float32 rounding of the output
+#: (2 ulps relative). The sparse path takes the receiver's points and normals
+#: from the compiled per-pixel kernels, the dense one from the camera's numpy
+#: form on small images: the same formulas, float64 roundings apart.
+SPARSE_RTOL = 2.4e-7
+
+WORLD_LIGHTS = [
+    Light("point", position=(0.0, 5.0, 1.0), intensity=20.0, name="key"),
+    Light(
+        "sphere",
+        position=(-3.0, 4.0, 2.0),
+        radius=0.8,
+        intensity=9.0,
+        color=(0.9, 0.8, 1.0),
+        name="fill",
+    ),  # fmt: skip
+    Light("directional", direction=(0.3, -1.0, -0.2), intensity=0.7, name="sun"),
+    Light("dome", intensity=0.1, name="sky"),
+]
+
+
+def _receiver(camera, plane_depth, rng, *, groups=False):
+    h, w = plane_depth.shape
+    rgba = np.ones((h, w, 4), np.float32)
+    rgba[..., :3] = rng.uniform(0.0, 1.0, (h, w, 3))
+    rgba[2, :, :3] = 0.0  # black pixels: the channels' mean
+    old = rng.uniform(-0.2, 1.2, (h, w)).astype(np.float32)
+    old[3, :] = np.nan
+    ch = {"shadow": old}
+    if groups:
+        parts = rng.dirichlet(np.ones(len(WORLD_LIGHTS)), (h, w, 3))
+        for i, light in enumerate(WORLD_LIGHTS):
+            for k, comp in enumerate("RGB"):
+                ch[f"RGBA_{light.name}.{comp}"] = (
+                    rgba[..., k] * parts[..., k, i]
+                ).astype(np.float32)
+    return DepthImage(rgba, plane_depth, camera=camera, lights=WORLD_LIGHTS,
+                      channels=ch)  # fmt: skip
+
+
+def _sparse(rng, shape, n, depth, density=0.2):
+    """(n, *shape) float32 fractions: some pixels blocked, NaN without depth."""
+    f = rng.uniform(0.0, 1.0, (n, *shape)) * (rng.random((n, *shape)) < density)
+    f[:, ~depth] = np.nan
+    return f.astype(np.float32)
+
+
+def _dense(receiver, frac, lights, s, *, own=None, sky=None):
+    """shade's result computed on every pixel: shares of the whole image."""
+    maps = shadow_maps(frac, s, receiver.z)
+    how = darkening_mode(receiver, lights, s)
+    strength, share, _ = _darkening(receiver, lights, s, how, own=own, sky=sky)
+    self_map = None if own is None else 1.0 - np.nan_to_num(own, nan=0.0)
+    return apply_shadow(
+        receiver.rgba, maps, strength=strength, share=share,
+        shadow=receiver.channels.get("shadow"), self_map=self_map,
+        double=s.double, remedied=[light.type != "dome" for light in lights],
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("double", ["channel", "selfmap", "none"])
+@pytest.mark.parametrize("groups", [False, True])
+@pytest.mark.parametrize("filter", ["none", "weighted"])
+def test_shading_where_shadows_fall_equals_the_dense_computation(
+    camera, plane_depth, double, groups, filter
+):
+    rng = np.random.default_rng(7)
+    receiver = _receiver(camera, plane_depth, rng, groups=groups)
+    lights = receiver.camera_lights()
+    s = resolve(None, filter=filter, double=double)
+    assert darkening_mode(receiver, lights, s)[0] == (
+        "groups" if groups else "radiometry"
+    )
+    depth = receiver.has_depth
+    frac = _sparse(rng, receiver.shape, len(lights), depth)
+    sky = rng.uniform(0.3, 1.0, receiver.shape)
+    own = _sparse(rng, receiver.shape, len(lights), depth, 0.1)
+    own = own if double == "selfmap" else None
+    out = shade(receiver, frac, lights, s, own=own, sky=sky)
+    rgba, shadow = _dense(receiver, frac, lights, s, own=own, sky=sky)
+    assert out.rgba.dtype == np.float32
+    assert not np.allclose(out.rgba, receiver.rgba)
+    np.testing.assert_allclose(out.rgba, rgba, rtol=SPARSE_RTOL, atol=0)
+    np.testing.assert_allclose(out.channels["shadow"], shadow, rtol=SPARSE_RTOL,
+                               atol=0)  # fmt: skip
+    if groups:
+        maps = shadow_maps(frac, s, receiver.z)
+        from reshadow.shadows.shares import darkened_groups
+
+        how = darkening_mode(receiver, lights, s)
+        dense = darkened_groups(receiver, rgba, maps, lights, how[1])
+        for c, v in dense.items():
+            np.testing.assert_allclose(out.channels[c], v, rtol=SPARSE_RTOL,
+                                       atol=1e-7)  # fmt: skip
+
+
+@pytest.mark.parametrize("double", ["channel", "selfmap"])
+def test_a_receiver_without_shadow_comes_back_unchanged(
+    camera, plane_depth, double, monkeypatch
+):
+    import reshadow.shadows.shares as shares
+
+    rng = np.random.default_rng(8)
+    receiver = _receiver(camera, plane_depth, rng)
+    lights = receiver.camera_lights()
+    s = resolve(None, double=double)
+    frac = np.zeros((len(lights), *receiver.shape), np.float32)
+    frac[:, ~receiver.has_depth] = np.nan
+    own = frac.copy() if double == "selfmap" else None
+    calls = []
+    real = shares.radiometric_shares
+
+    def counted(*args, **kwargs):
+        calls.append(args[1].shape)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(shares, "radiometric_shares", counted)
+    out = shade(receiver, frac, lights, s, own=own)
+    assert calls == [(0, 3)]  # no pixel's shares computed
+    np.testing.assert_array_equal(out.rgba, receiver.rgba)
+    old = receiver.channels["shadow"]
+    want = np.clip(np.nan_to_num(old, nan=0.0), 0.0, 1.0)
+    np.testing.assert_array_equal(out.channels["shadow"], want)
+    # The same as a dense computation
+    rgba, shadow = _dense(receiver, frac, lights, s, own=own)
+    np.testing.assert_array_equal(out.rgba, rgba)
+    np.testing.assert_array_equal(out.channels["shadow"], shadow)
