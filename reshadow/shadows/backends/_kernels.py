@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from reshadow.jit import numba
 
 __all__ = ["raster_depth", "lookup_depth", "march_depth"]
 
@@ -380,30 +381,22 @@ def march_depth(
             out[r, c] += blocked / ns
 
 
-@numba.njit(cache=True, parallel=True)
-def jitter_points(flat, o, d, centre, nrm, kmax, out):  # pragma: no cover - jit
+def jitter_points(flat, o, d, centre, nrm, kmax, out):
     """Receiver sub-sample points on their pixel's tangent plane (n, 3) each.
 
     The ray (o, d) meets the plane (centre, nrm) at q; q is kept when it
     lies within `kmax` times |flat - centre| of the centre (flat: the
-    sub-sample at the pixel's depth), else flat is.
+    sub-sample at the pixel's depth), else flat is. A C loop (the
+    ``_reshadow_native`` module), not numba: the default reshadow path then
+    loads no JIT. `out` (n, 3) float64, C-contiguous.
     """
-    for i in numba.prange(flat.shape[0]):
-        nd = nrm[i, 0] * d[i, 0] + nrm[i, 1] * d[i, 1] + nrm[i, 2] * d[i, 2]
-        nc = 0.0
-        for k in range(3):
-            nc += nrm[i, k] * (centre[i, k] - o[i, k])
-        t = nc / nd if nd != 0.0 else np.nan
-        r2 = 0.0
-        f2 = 0.0
-        for k in range(3):
-            q = o[i, k] + t * d[i, k]
-            r2 += (q - centre[i, k]) ** 2
-            f2 += (flat[i, k] - centre[i, k]) ** 2
-        # NaN (no depth, no normal, a ray in the plane) fails the test
-        keep = math.sqrt(r2) <= kmax * math.sqrt(f2)
-        for k in range(3):
-            out[i, k] = o[i, k] + t * d[i, k] if keep else flat[i, k]
+    import _reshadow_native
+
+    def f64(x):
+        return np.ascontiguousarray(x, np.float64)
+
+    _reshadow_native.jitter_points(f64(flat), f64(o), f64(d), f64(centre),
+                                   f64(nrm), float(kmax), out)  # fmt: skip
 
 
 @numba.njit(inline="always")

@@ -1,0 +1,123 @@
+/* Argument checks at the module's boundary (buffer protocol). */
+#include "native.h"
+
+#include <string.h>
+
+static const char *elem_name(enum elem el)
+{
+    switch (el) {
+    case E_F64: return "float64";
+    case E_F32: return "float32";
+    case E_I64: return "int64";
+    case E_I32: return "int32";
+    default: return "bool";
+    }
+}
+
+/* Whether buffer format `f` with item size `size` is element type `el` in
+ * native byte order. */
+static int format_is(const char *f, Py_ssize_t size, enum elem el)
+{
+    if (f == NULL)
+        f = "B";
+    /* '@' and '=' are native order; '<' is too on a little-endian host */
+    if (*f == '@' || *f == '=')
+        f++;
+#if PY_LITTLE_ENDIAN
+    else if (*f == '<')
+        f++;
+#endif
+    if (f[0] == '\0' || f[1] != '\0')
+        return 0;
+    switch (el) {
+    case E_F64: return *f == 'd' && size == 8;
+    case E_F32: return *f == 'f' && size == 4;
+    /* int64 is 'l' or 'q' depending on the platform's long */
+    case E_I64: return (*f == 'l' || *f == 'q') && size == 8;
+    case E_I32: return (*f == 'i' || *f == 'l') && size == 4;
+    default: return *f == '?' && size == 1;
+    }
+}
+
+int arr_get(PyObject *obj, const char *fn, const char *name, enum elem el,
+            int out, int ndim, const Py_ssize_t *shape, Arr *a)
+{
+    a->held = 0;
+    if (!PyObject_CheckBuffer(obj)) {
+        PyErr_Format(PyExc_TypeError,
+                     "%s: `%s` must be a %s array, got %.100s", fn, name,
+                     elem_name(el), Py_TYPE(obj)->tp_name);
+        return -1;
+    }
+    /* Strides and format asked for, contiguity and writability checked
+     * here: the exporter's own errors would not name the argument */
+    if (PyObject_GetBuffer(obj, &a->view, PyBUF_RECORDS_RO) < 0) {
+        PyErr_Clear();
+        PyErr_Format(PyExc_TypeError,
+                     "%s: `%s` does not export a strided buffer", fn, name);
+        return -1;
+    }
+    a->held = 1;
+    if (!format_is(a->view.format, a->view.itemsize, el)) {
+        PyErr_Format(PyExc_TypeError,
+                     "%s: `%s` must be %s, got buffer format '%s'", fn, name,
+                     elem_name(el), a->view.format ? a->view.format : "B");
+        goto fail;
+    }
+    if (a->view.ndim != ndim) {
+        PyErr_Format(PyExc_ValueError,
+                     "%s: `%s` must have %d dimension(s), got %d", fn, name,
+                     ndim, a->view.ndim);
+        goto fail;
+    }
+    for (int k = 0; k < ndim; k++) {
+        if (shape != NULL && shape[k] != ANY && a->view.shape[k] != shape[k]) {
+            PyErr_Format(PyExc_ValueError,
+                         "%s: `%s` has length %zd along axis %d, expected %zd",
+                         fn, name, a->view.shape[k], k, shape[k]);
+            goto fail;
+        }
+    }
+    if (!PyBuffer_IsContiguous(&a->view, 'C')) {
+        PyErr_Format(PyExc_ValueError, "%s: `%s` must be C-contiguous", fn,
+                     name);
+        goto fail;
+    }
+    if (out && a->view.readonly) {
+        PyErr_Format(PyExc_ValueError, "%s: `%s` (an output) is read-only",
+                     fn, name);
+        goto fail;
+    }
+    return 0;
+fail:
+    PyBuffer_Release(&a->view);
+    a->held = 0;
+    return -1;
+}
+
+int arr_dim(const Arr *a, const char *fn, const char *name, int axis,
+            Py_ssize_t n)
+{
+    if (a->view.shape[axis] == n)
+        return 0;
+    PyErr_Format(PyExc_ValueError,
+                 "%s: `%s` has length %zd along axis %d, expected %zd", fn,
+                 name, a->view.shape[axis], axis, n);
+    return -1;
+}
+
+void arr_release(Arr *arrs, int n)
+{
+    for (int i = 0; i < n; i++) {
+        if (arrs[i].held) {
+            PyBuffer_Release(&arrs[i].view);
+            arrs[i].held = 0;
+        }
+    }
+}
+
+void index_error(const char *fn, const char *name)
+{
+    PyErr_Format(PyExc_IndexError, "%s: an index of `%s` is out of range", fn,
+                 name);
+}

@@ -1,0 +1,161 @@
+/* Per-pixel rays and points of reshadow.camera.Camera (ndc_rays, points). */
+#include "native.h"
+
+/* ndc_rays(u, v, k0, ku, kv, wc, c, offset, origin, direction):
+ * rays through NDC (u[i], v[i]) into origin (n, 3), direction (n, 3).
+ * k0, ku, kv: the affine direction's vectors; wc, c: the camera-to-NDC
+ * matrix's W column (3,) and the matrix (4, 4); offset: false for a pinhole
+ * at the origin (origins stay 0). */
+PyObject *k_ndc_rays(PyObject *self, PyObject *args)
+{
+    static const char *fn = "ndc_rays";
+    PyObject *o[9];
+    int offset;
+    Arr a[9] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOOOpOO:ndc_rays", &o[0], &o[1], &o[2],
+                          &o[3], &o[4], &o[5], &o[6], &offset, &o[7], &o[8]))
+        return NULL;
+    const Py_ssize_t s1[] = {ANY}, s3[] = {3}, s44[] = {4, 4};
+    if (arr_get(o[0], fn, "u", E_F64, 0, 1, s1, &a[0]) < 0)
+        goto done;
+    Py_ssize_t n = LEN(a[0], 0);
+    const Py_ssize_t sn[] = {n}, sn3[] = {n, 3};
+    if (arr_get(o[1], fn, "v", E_F64, 0, 1, sn, &a[1]) < 0 ||
+        arr_get(o[2], fn, "k0", E_F64, 0, 1, s3, &a[2]) < 0 ||
+        arr_get(o[3], fn, "ku", E_F64, 0, 1, s3, &a[3]) < 0 ||
+        arr_get(o[4], fn, "kv", E_F64, 0, 1, s3, &a[4]) < 0 ||
+        arr_get(o[5], fn, "wc", E_F64, 0, 1, s3, &a[5]) < 0 ||
+        arr_get(o[6], fn, "c", E_F64, 0, 2, s44, &a[6]) < 0 ||
+        arr_get(o[7], fn, "origin", E_F64, 1, 2, sn3, &a[7]) < 0 ||
+        arr_get(o[8], fn, "direction", E_F64, 1, 2, sn3, &a[8]) < 0)
+        goto done;
+    const double *u = DATA(a[0], double), *v = DATA(a[1], double);
+    const double *k0 = DATA(a[2], double), *ku = DATA(a[3], double);
+    const double *kv = DATA(a[4], double), *wc = DATA(a[5], double);
+    const double *c = DATA(a[6], double);
+    double *org = DATA(a[7], double), *dir = DATA(a[8], double);
+    Py_BEGIN_ALLOW_THREADS
+    const double a0 = c[0], a1 = c[4], b0 = c[1], b1 = c[5];
+    const double c30 = c[12], c31 = c[13], c33 = c[15];
+#pragma omp parallel for schedule(static) if (n > PAR_MIN)
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double ui = u[i], vi = v[i];
+        double dx = k0[0] + ui * ku[0] + vi * kv[0];
+        double dy = k0[1] + ui * ku[1] + vi * kv[1];
+        double dz = k0[2] + ui * ku[2] + vi * kv[2];
+        double front = dx * wc[0] + dy * wc[1];
+        front += dz * wc[2];
+        double s = copysign(sqrt(dx * dx + dy * dy + dz * dz), front);
+        dir[3 * i] = dx / s;
+        dir[3 * i + 1] = dy / s;
+        dir[3 * i + 2] = dz / s;
+        double ox = 0.0, oy = 0.0;
+        if (offset) {
+            double d1 = c30 - ui * c33;
+            double d2 = c31 - vi * c33;
+            double n1x = a0 - ui * wc[0], n1y = a1 - ui * wc[1];
+            double n2x = b0 - vi * wc[0], n2y = b1 - vi * wc[1];
+            double det = n1x * n2y - n1y * n2x;
+            if (det != 0) {
+                ox = (-d1 * n2y + d2 * n1y) / det;
+                oy = (-d2 * n1x + d1 * n2x) / det;
+            }
+        }
+        org[3 * i] = ox;
+        org[3 * i + 1] = oy;
+        org[3 * i + 2] = 0.0;
+    }
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 9);
+    return ret;
+}
+
+/* points(depth, origin, direction, planar, out): out[i] = the point at
+ * depth[i] (n,) on ray i (origin, direction (n, 3)); NaN where the depth is
+ * not finite. */
+PyObject *k_points(PyObject *self, PyObject *args)
+{
+    static const char *fn = "points";
+    PyObject *o[4];
+    int planar;
+    Arr a[4] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOOpO:points", &o[0], &o[1], &o[2], &planar,
+                          &o[3]))
+        return NULL;
+    const Py_ssize_t s1[] = {ANY};
+    if (arr_get(o[0], fn, "depth", E_F64, 0, 1, s1, &a[0]) < 0)
+        goto done;
+    Py_ssize_t n = LEN(a[0], 0);
+    const Py_ssize_t sn3[] = {n, 3};
+    if (arr_get(o[1], fn, "origin", E_F64, 0, 2, sn3, &a[1]) < 0 ||
+        arr_get(o[2], fn, "direction", E_F64, 0, 2, sn3, &a[2]) < 0 ||
+        arr_get(o[3], fn, "out", E_F64, 1, 2, sn3, &a[3]) < 0)
+        goto done;
+    const double *z = DATA(a[0], double), *org = DATA(a[1], double);
+    const double *dir = DATA(a[2], double);
+    double *out = DATA(a[3], double);
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (n > PAR_MIN)
+    for (Py_ssize_t i = 0; i < n; i++)
+        point_at(z[i], org + 3 * i, dir + 3 * i, planar, out + 3 * i);
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 4);
+    return ret;
+}
+
+/* points_at(depth, origin, direction, planar, rows, cols, out): the points
+ * of pixels (rows[m], cols[m]) of depth (h, w) into out (n, 3); origin and
+ * direction (h * w, 3), row-major. */
+PyObject *k_points_at(PyObject *self, PyObject *args)
+{
+    static const char *fn = "points_at";
+    PyObject *o[6];
+    int planar;
+    Arr a[6] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOOpOOO:points_at", &o[0], &o[1], &o[2],
+                          &planar, &o[3], &o[4], &o[5]))
+        return NULL;
+    const Py_ssize_t s2[] = {ANY, ANY}, s1[] = {ANY};
+    if (arr_get(o[0], fn, "depth", E_F64, 0, 2, s2, &a[0]) < 0 ||
+        arr_get(o[3], fn, "rows", E_I64, 0, 1, s1, &a[3]) < 0)
+        goto done;
+    Py_ssize_t h = LEN(a[0], 0), w = LEN(a[0], 1), n = LEN(a[3], 0);
+    const Py_ssize_t sp[] = {h * w, 3}, sn[] = {n}, sn3[] = {n, 3};
+    if (arr_get(o[1], fn, "origin", E_F64, 0, 2, sp, &a[1]) < 0 ||
+        arr_get(o[2], fn, "direction", E_F64, 0, 2, sp, &a[2]) < 0 ||
+        arr_get(o[4], fn, "cols", E_I64, 0, 1, sn, &a[4]) < 0 ||
+        arr_get(o[5], fn, "out", E_F64, 1, 2, sn3, &a[5]) < 0)
+        goto done;
+    const double *z = DATA(a[0], double), *org = DATA(a[1], double);
+    const double *dir = DATA(a[2], double);
+    const int64_t *rows = DATA(a[3], int64_t), *cols = DATA(a[4], int64_t);
+    double *out = DATA(a[5], double);
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (n > PAR_MIN) reduction(| : bad)
+    for (Py_ssize_t m = 0; m < n; m++) {
+        int64_t r = rows[m], cc = cols[m];
+        if (r < 0 || r >= h || cc < 0 || cc >= w) {
+            bad = 1;
+            continue;
+        }
+        Py_ssize_t i = r * w + cc;
+        point_at(z[i], org + 3 * i, dir + 3 * i, planar, out + 3 * m);
+    }
+    Py_END_ALLOW_THREADS
+    if (bad) {
+        index_error(fn, "rows`/`cols");
+        goto done;
+    }
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 6);
+    return ret;
+}

@@ -1,0 +1,49 @@
+/* _reshadow_native: the compiled kernels of reshadow's default path.
+ *
+ * Each function takes its arrays (inputs and preallocated outputs) through
+ * the buffer protocol, checks them, and runs its loop with the GIL released
+ * (OpenMP threads where the loop is large). The Python-level entry points,
+ * which convert arguments first, are reshadow._camera_kernels,
+ * reshadow.surface._kernels and reshadow.shadows.backends._kernels. */
+#include "native.h"
+
+#define K(name, doc) {#name, k_##name, METH_VARARGS, doc}
+
+static PyMethodDef methods[] = {
+    K(ndc_rays, "ndc_rays(u, v, k0, ku, kv, wc, c, offset, origin, direction)"),
+    K(points, "points(depth, origin, direction, planar, out)"),
+    K(points_at, "points_at(depth, origin, direction, planar, rows, cols, out)"),
+    K(keep_triangles, "keep_triangles(vertices, cid, mid, ok, rel, keep)"),
+    K(gather_faces, "gather_faces(cid, mid, keep, out)"),
+    K(compact, "compact(nv, faces, used, out)"),
+    K(nondegenerate, "nondegenerate(vertices, faces, rel, out)"),
+    K(grid_normals, "grid_normals(p, out)"),
+    K(grid_normals_at, "grid_normals_at(p, rows, cols, out)"),
+    K(grid_normals_of_depth,
+      "grid_normals_of_depth(depth, origin, direction, planar, rows, cols, "
+      "out)"),
+    K(label_corners,
+      "label_corners(points, valid, labels, corner_pts, counts, owner)"),
+    K(label_segments, "label_segments(valid, labels, out)"),
+    K(corner_ids, "corner_ids(valid, owner, remap, cid)"),
+    K(finite_rows, "finite_rows(p, out)"),
+    K(shadow_rays,
+      "shadow_rays(p, origin, target, direction, nrm, off, rel, absolute, "
+      "graze, o, d, t)"),
+    K(jitter_points, "jitter_points(flat, o, d, centre, nrm, kmax, out)"),
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT,
+    "_reshadow_native",
+    "Compiled kernels of reshadow's default path (buffer protocol, OpenMP).",
+    -1,
+    methods,
+    NULL,
+    NULL,
+    NULL,
+    NULL,
+};
+
+PyMODINIT_FUNC PyInit__reshadow_native(void) { return PyModule_Create(&module); }

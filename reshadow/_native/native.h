@@ -1,0 +1,92 @@
+/* Shared declarations of the _reshadow_native extension module.
+ *
+ * Arrays cross the boundary through the buffer protocol: every argument is
+ * checked for element type, number of dimensions, shape, C contiguity and
+ * (outputs) writability before any loop runs, so the kernels index raw
+ * pointers without further checks. */
+#ifndef RESHADOW_NATIVE_H
+#define RESHADOW_NATIVE_H
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <stdint.h>
+
+/* Element types a kernel accepts. */
+enum elem { E_F64, E_F32, E_I64, E_I32, E_BOOL };
+
+/* One array argument: the buffer and what the checks need to name it. */
+typedef struct {
+    Py_buffer view;
+    int held;
+} Arr;
+
+/* Shape entry that matches any length. */
+#define ANY (-1)
+
+/* Acquire `obj` as argument `name` of kernel `fn`: element type `el`,
+ * `ndim` dimensions of lengths `shape` (ANY: any), C-contiguous, writable
+ * when `out`. 0 on success; -1 with TypeError (not a buffer, wrong element
+ * type) or ValueError (dimensions, shape, layout, read-only) set. */
+int arr_get(PyObject *obj, const char *fn, const char *name, enum elem el,
+            int out, int ndim, const Py_ssize_t *shape, Arr *a);
+
+/* ValueError unless axis `axis` of `a` has length `n`. */
+int arr_dim(const Arr *a, const char *fn, const char *name, int axis,
+            Py_ssize_t n);
+
+/* Release every held buffer of `arrs`. */
+void arr_release(Arr *arrs, int n);
+
+/* A kernel's result: None, a new reference in r. */
+#define RETURN_NONE(r) ((r) = Py_None, Py_INCREF(Py_None))
+
+#define DATA(a, T) ((T *)(a).view.buf)
+#define LEN(a, k) ((a).view.shape[k])
+
+/* IndexError naming `name` (set by the caller after the loop, which only
+ * records that an index was out of range: the GIL is released there). */
+void index_error(const char *fn, const char *name);
+
+/* Python's max(a, b): b if b > a else a (NaN handling included), as the
+ * numba kernels this module replaced evaluated it. */
+static inline double pymax(double a, double b) { return b > a ? b : a; }
+
+/* The point of pixel i (ray i) at depth z into out[0..2]: NaN where z is
+ * not finite; `planar`: z is the camera-space z, else the distance along
+ * the unit ray. */
+static inline void point_at(double z, const double *origin,
+                            const double *direction, int planar, double *out)
+{
+    if (!isfinite(z)) {
+        out[0] = out[1] = out[2] = NAN;
+        return;
+    }
+    double t = planar ? (z - origin[2]) / direction[2] : z;
+    for (int k = 0; k < 3; k++)
+        out[k] = origin[k] + t * direction[k];
+}
+
+/* Loops over fewer items run on the calling thread: waking the OpenMP
+ * team costs more than such a loop's work. */
+#define PAR_MIN 2048
+
+/* Kernels: module-level functions, one per Python kernel. */
+PyObject *k_ndc_rays(PyObject *self, PyObject *args);
+PyObject *k_points(PyObject *self, PyObject *args);
+PyObject *k_points_at(PyObject *self, PyObject *args);
+PyObject *k_keep_triangles(PyObject *self, PyObject *args);
+PyObject *k_gather_faces(PyObject *self, PyObject *args);
+PyObject *k_compact(PyObject *self, PyObject *args);
+PyObject *k_nondegenerate(PyObject *self, PyObject *args);
+PyObject *k_grid_normals(PyObject *self, PyObject *args);
+PyObject *k_grid_normals_at(PyObject *self, PyObject *args);
+PyObject *k_grid_normals_of_depth(PyObject *self, PyObject *args);
+PyObject *k_label_corners(PyObject *self, PyObject *args);
+PyObject *k_label_segments(PyObject *self, PyObject *args);
+PyObject *k_corner_ids(PyObject *self, PyObject *args);
+PyObject *k_finite_rows(PyObject *self, PyObject *args);
+PyObject *k_shadow_rays(PyObject *self, PyObject *args);
+PyObject *k_jitter_points(PyObject *self, PyObject *args);
+
+#endif

@@ -1,0 +1,185 @@
+/* Unit normals of point grids by central differences (reshadow.surface). */
+#include "native.h"
+
+/* Coordinate k of the difference of grid p (h, w, 3) at (r, c) along
+ * (dr, dc): central where both neighbours have a point, one-sided where
+ * one has, NaN where neither has. */
+static inline double grid_diff(const double *p, Py_ssize_t h, Py_ssize_t w,
+                               Py_ssize_t r, Py_ssize_t c, int dr, int dc,
+                               int k)
+{
+    Py_ssize_t rb = r - dr, cb = c - dc, rf = r + dr, cf = c + dc;
+    int fb = rb >= 0 && cb >= 0 && isfinite(p[3 * (rb * w + cb)]);
+    int ff = rf < h && cf < w && isfinite(p[3 * (rf * w + cf)]);
+    if (fb && ff)
+        return 0.5 * (p[3 * (rf * w + cf) + k] - p[3 * (rb * w + cb) + k]);
+    if (ff)
+        return p[3 * (rf * w + cf) + k] - p[3 * (r * w + c) + k];
+    if (fb)
+        return p[3 * (r * w + c) + k] - p[3 * (rb * w + cb) + k];
+    return NAN;
+}
+
+/* Unit normal of grid p at (r, c) into out[0..2]: turned to face the
+ * camera (negative z), NaN where the pixel has no point or the normal no
+ * length. */
+static inline void grid_normal(const double *p, Py_ssize_t h, Py_ssize_t w,
+                               Py_ssize_t r, Py_ssize_t c, double *out)
+{
+    double ux = grid_diff(p, h, w, r, c, 0, 1, 0);
+    double uy = grid_diff(p, h, w, r, c, 0, 1, 1);
+    double uz = grid_diff(p, h, w, r, c, 0, 1, 2);
+    double vx = grid_diff(p, h, w, r, c, 1, 0, 0);
+    double vy = grid_diff(p, h, w, r, c, 1, 0, 1);
+    double vz = grid_diff(p, h, w, r, c, 1, 0, 2);
+    double nx = uy * vz - uz * vy;
+    double ny = uz * vx - ux * vz;
+    double nz = ux * vy - uy * vx;
+    double n = sqrt(nx * nx + ny * ny + nz * nz);
+    if (!isfinite(p[3 * (r * w + c)]) || !(n > 0)) {
+        out[0] = out[1] = out[2] = NAN;
+        return;
+    }
+    double s = nz > 0 ? -1.0 / n : 1.0 / n;
+    out[0] = nx * s;
+    out[1] = ny * s;
+    out[2] = nz * s;
+}
+
+/* grid_normals(p, out): the normals of every pixel of p (h, w, 3) into
+ * out (h * w, 3), row-major. */
+PyObject *k_grid_normals(PyObject *self, PyObject *args)
+{
+    static const char *fn = "grid_normals";
+    PyObject *o[2];
+    Arr a[2] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OO:grid_normals", &o[0], &o[1]))
+        return NULL;
+    const Py_ssize_t sp[] = {ANY, ANY, 3};
+    if (arr_get(o[0], fn, "p", E_F64, 0, 3, sp, &a[0]) < 0)
+        goto done;
+    Py_ssize_t h = LEN(a[0], 0), w = LEN(a[0], 1);
+    const Py_ssize_t so[] = {h * w, 3};
+    if (arr_get(o[1], fn, "out", E_F64, 1, 2, so, &a[1]) < 0)
+        goto done;
+    const double *p = DATA(a[0], double);
+    double *out = DATA(a[1], double);
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
+    for (Py_ssize_t r = 0; r < h; r++)
+        for (Py_ssize_t c = 0; c < w; c++)
+            grid_normal(p, h, w, r, c, out + 3 * (r * w + c));
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 2);
+    return ret;
+}
+
+/* grid_normals_at(p, rows, cols, out): grid_normals at pixels
+ * (rows[i], cols[i]) only, into out (n, 3). */
+PyObject *k_grid_normals_at(PyObject *self, PyObject *args)
+{
+    static const char *fn = "grid_normals_at";
+    PyObject *o[4];
+    Arr a[4] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOOO:grid_normals_at", &o[0], &o[1], &o[2],
+                          &o[3]))
+        return NULL;
+    const Py_ssize_t sp[] = {ANY, ANY, 3}, s1[] = {ANY};
+    if (arr_get(o[0], fn, "p", E_F64, 0, 3, sp, &a[0]) < 0 ||
+        arr_get(o[1], fn, "rows", E_I64, 0, 1, s1, &a[1]) < 0)
+        goto done;
+    Py_ssize_t h = LEN(a[0], 0), w = LEN(a[0], 1), n = LEN(a[1], 0);
+    const Py_ssize_t sn[] = {n}, sn3[] = {n, 3};
+    if (arr_get(o[2], fn, "cols", E_I64, 0, 1, sn, &a[2]) < 0 ||
+        arr_get(o[3], fn, "out", E_F64, 1, 2, sn3, &a[3]) < 0)
+        goto done;
+    const double *p = DATA(a[0], double);
+    const int64_t *rows = DATA(a[1], int64_t), *cols = DATA(a[2], int64_t);
+    double *out = DATA(a[3], double);
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (n > PAR_MIN) reduction(| : bad)
+    for (Py_ssize_t i = 0; i < n; i++) {
+        if (rows[i] < 0 || rows[i] >= h || cols[i] < 0 || cols[i] >= w) {
+            bad = 1;
+            continue;
+        }
+        grid_normal(p, h, w, rows[i], cols[i], out + 3 * i);
+    }
+    Py_END_ALLOW_THREADS
+    if (bad)
+        index_error(fn, "rows`/`cols");
+    else
+        RETURN_NONE(ret);
+done:
+    arr_release(a, 4);
+    return ret;
+}
+
+/* grid_normals_of_depth(depth, origin, direction, planar, rows, cols, out):
+ * grid_normals_at of the camera's point grid of depth (h, w), whose points
+ * are computed for each pixel's 3 x 3 neighbourhood only (origin, direction
+ * (h * w, 3): the pixel rays). A neighbour outside the image counts as one
+ * without depth, as at the full grid's border: the same normals. */
+PyObject *k_grid_normals_of_depth(PyObject *self, PyObject *args)
+{
+    static const char *fn = "grid_normals_of_depth";
+    PyObject *o[6];
+    int planar;
+    Arr a[6] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOOpOOO:grid_normals_of_depth", &o[0], &o[1],
+                          &o[2], &planar, &o[3], &o[4], &o[5]))
+        return NULL;
+    const Py_ssize_t s2[] = {ANY, ANY}, s1[] = {ANY};
+    if (arr_get(o[0], fn, "depth", E_F64, 0, 2, s2, &a[0]) < 0 ||
+        arr_get(o[3], fn, "rows", E_I64, 0, 1, s1, &a[3]) < 0)
+        goto done;
+    Py_ssize_t h = LEN(a[0], 0), w = LEN(a[0], 1), n = LEN(a[3], 0);
+    const Py_ssize_t sp[] = {h * w, 3}, sn[] = {n}, sn3[] = {n, 3};
+    if (arr_get(o[1], fn, "origin", E_F64, 0, 2, sp, &a[1]) < 0 ||
+        arr_get(o[2], fn, "direction", E_F64, 0, 2, sp, &a[2]) < 0 ||
+        arr_get(o[4], fn, "cols", E_I64, 0, 1, sn, &a[4]) < 0 ||
+        arr_get(o[5], fn, "out", E_F64, 1, 2, sn3, &a[5]) < 0)
+        goto done;
+    const double *z = DATA(a[0], double), *org = DATA(a[1], double);
+    const double *dir = DATA(a[2], double);
+    const int64_t *rows = DATA(a[3], int64_t), *cols = DATA(a[4], int64_t);
+    double *out = DATA(a[5], double);
+    int bad = 0;
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (n > PAR_MIN) reduction(| : bad)
+    for (Py_ssize_t m = 0; m < n; m++) {
+        int64_t r = rows[m], c = cols[m];
+        if (r < 0 || r >= h || c < 0 || c >= w) {
+            bad = 1;
+            continue;
+        }
+        double patch[27];
+        for (int da = 0; da < 3; da++) {
+            for (int db = 0; db < 3; db++) {
+                int64_t rr = r + da - 1, cc = c + db - 1;
+                double *q = patch + 3 * (3 * da + db);
+                if (rr >= 0 && rr < h && cc >= 0 && cc < w) {
+                    Py_ssize_t i = rr * w + cc;
+                    point_at(z[i], org + 3 * i, dir + 3 * i, planar, q);
+                } else {
+                    q[0] = q[1] = q[2] = NAN;
+                }
+            }
+        }
+        grid_normal(patch, 3, 3, 1, 1, out + 3 * m);
+    }
+    Py_END_ALLOW_THREADS
+    if (bad)
+        index_error(fn, "rows`/`cols");
+    else
+        RETURN_NONE(ret);
+done:
+    arr_release(a, 6);
+    return ret;
+}
