@@ -137,7 +137,10 @@ def _unlit_files(op, images) -> bool:
     for img in images:
         if not img.is_direct_read or img.scene is not None or img.layer is not None:
             return False
-        text = img.header().getattribute("reshadow:lights")
+        spec = img.header()
+        if spec.getattribute("worldToCamera") is None:
+            return False  # the full path says that reshadowing needs a camera
+        text = spec.getattribute("reshadow:lights")
         if text is None:
             continue
         if not isinstance(text, str) or text.strip() not in ("", "[]"):

@@ -63,8 +63,9 @@ def subpixel_points(camera, z, centre, nrm, off, pixels=None) -> np.ndarray:
     """
     # One compiled pass per point; the sub-sample at the pixel's depth from
     # the same rays
+    import _reshadow_native
+
     from .._camera_kernels import points
-    from .backends._kernels import jitter_points
 
     if pixels is None:
         o, d = camera.rays(offsets=tuple(off))
@@ -83,7 +84,9 @@ def subpixel_points(camera, z, centre, nrm, off, pixels=None) -> np.ndarray:
     points(np.ascontiguousarray(zz, np.float64).ravel(), o, d,
            camera.depth == "planar", flat)  # fmt: skip
     out = np.empty(o.shape)
-    jitter_points(flat, o, d, cc, nn, JITTER_MAX_FOOTPRINT, out)
+    # The compiled rule: the ray (o, d) meets the plane (cc, nn) at q, kept
+    # within JITTER_MAX_FOOTPRINT times |flat - cc| of the centre, else flat
+    _reshadow_native.jitter_points(flat, o, d, cc, nn, JITTER_MAX_FOOTPRINT, out)
     return out.reshape(shape)
 
 

@@ -381,24 +381,6 @@ def march_depth(
             out[r, c] += blocked / ns
 
 
-def jitter_points(flat, o, d, centre, nrm, kmax, out):
-    """Receiver sub-sample points on their pixel's tangent plane (n, 3) each.
-
-    The ray (o, d) meets the plane (centre, nrm) at q; q is kept when it
-    lies within `kmax` times |flat - centre| of the centre (flat: the
-    sub-sample at the pixel's depth), else flat is. A C loop (the
-    ``_reshadow_native`` module), not numba: the default reshadow path then
-    loads no JIT. `out` (n, 3) float64, C-contiguous.
-    """
-    import _reshadow_native
-
-    def f64(x):
-        return np.ascontiguousarray(x, np.float64)
-
-    _reshadow_native.jitter_points(f64(flat), f64(o), f64(d), f64(centre),
-                                   f64(nrm), float(kmax), out)  # fmt: skip
-
-
 @numba.njit(inline="always")
 def _cell(samples, step, i):  # pragma: no cover - jit
     """(k0, k1, t): the samples around pixel i and i's weight towards k1."""
