@@ -46,7 +46,19 @@ def process_age() -> float | None:
 
 
 def peak_rss() -> int | None:
-    """The process's peak resident memory in bytes, or None."""
+    """The process's peak resident memory in bytes, or None.
+
+    On Linux the high-water mark of this program's own memory (``VmHWM``):
+    ``ru_maxrss`` keeps the parent's across ``exec``, so a command started
+    from a large process would report that process's size.
+    """
+    try:
+        with open("/proc/self/status", "rb") as f:
+            for line in f:
+                if line.startswith(b"VmHWM:"):
+                    return int(line.split()[1]) * 1024  # kB
+    except (OSError, ValueError, IndexError):
+        pass
     try:
         import resource
     except ImportError:  # Windows

@@ -112,3 +112,22 @@ def test_the_program_prints_them(pair, tmp_path):
     assert _summary(text, "Start-up") > 0  # the interpreter's start and imports
     assert _summary(text, "Time") >= _summary(text, "Start-up")
     assert _summary(text, "Peak memory") > 0
+
+
+def test_peak_memory_is_the_commands_own_not_its_parents():
+    # ru_maxrss survives exec: a command started from a large process would
+    # report that process's size as its own peak
+    import os
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    big = np.ones(40_000_000)  # 320 MB held while the child runs
+    code = "from oiio_plugins._runstats import peak_rss; print(peak_rss())"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert 0 < int(proc.stdout) < big.nbytes / 4
