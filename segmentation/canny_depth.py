@@ -202,10 +202,7 @@ def _pair_excess(d: np.ndarray, axis: int) -> np.ndarray:
     if d.size >= COMPILED_MIN and d.dtype == np.float32:
         from ._canny_kernels import pair_excess
 
-        out = np.empty(d.shape, np.float32)
-        # Lines along `axis`: rows as they are, columns through the transpose
-        pair_excess(d if axis == 1 else d.T, out if axis == 1 else out.T)
-        return out
+        return pair_excess(d, axis)
     before, after = _shifted(d, axis, 1)
     with np.errstate(invalid="ignore"):
         before = np.where(before * d < 0, 0, np.abs(before))
@@ -263,14 +260,7 @@ def _pixel_field(d: np.ndarray, ex: np.ndarray, axis: int) -> np.ndarray:
     if ex.size >= COMPILED_MIN and d.dtype == np.float32 and ex.dtype == np.float32:
         from ._canny_kernels import pixel_field
 
-        shape = list(ex.shape)
-        shape[axis] += 1
-        out = np.empty(shape, np.float32)
-        if axis == 1:
-            pixel_field(d, ex, out)
-        else:
-            pixel_field(d.T, ex.T, out.T)
-        return out
+        return pixel_field(d, ex, axis)
     signed = np.where(ex > 0, np.copysign(ex, np.nan_to_num(d)), 0).astype(np.float32)
     shape = list(ex.shape)
     shape[axis] += 1

@@ -31,6 +31,8 @@ static PyMethodDef methods[] = {
       "shadow_rays(p, origin, target, direction, nrm, off, rel, absolute, "
       "graze, o, d, t)"),
     K(jitter_points, "jitter_points(flat, o, d, centre, nrm, kmax, out)"),
+    K(pair_excess, "pair_excess(d, axis, out)"),
+    K(pixel_field, "pixel_field(d, ex, axis, out)"),
     {NULL, NULL, 0, NULL},
 };
 

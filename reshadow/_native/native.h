@@ -88,5 +88,7 @@ PyObject *k_corner_ids(PyObject *self, PyObject *args);
 PyObject *k_finite_rows(PyObject *self, PyObject *args);
 PyObject *k_shadow_rays(PyObject *self, PyObject *args);
 PyObject *k_jitter_points(PyObject *self, PyObject *args);
+PyObject *k_pair_excess(PyObject *self, PyObject *args);
+PyObject *k_pixel_field(PyObject *self, PyObject *args);
 
 #endif

@@ -212,3 +212,14 @@ def test_camera_points_use_the_compiled_loop_at_size():
     with np.errstate(invalid="ignore"):
         t = (z - o[..., 2]) / d[..., 2]
     np.testing.assert_array_equal(cam.points(z), o + t[..., None] * d)
+
+
+def test_jump_fields_take_an_axis_and_refuse_others():
+    d = np.zeros((4, 5), np.float32)
+    out = np.empty((4, 5), np.float32)
+    with pytest.raises(ValueError, match="pair_excess: `axis` must be 0 or 1"):
+        native.pair_excess(d, 2, out)
+    with pytest.raises(ValueError, match="out"):
+        native.pixel_field(d, d, 0, out)  # axis 0 needs (5, 5)
+    with pytest.raises(TypeError, match="d"):
+        native.pair_excess(d.astype(np.float64), 1, out)
