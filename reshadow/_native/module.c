@@ -4,7 +4,8 @@
  * the buffer protocol, checks them, and runs its loop with the GIL released
  * (OpenMP threads where the loop is large). The Python-level entry points,
  * which convert arguments first, are reshadow._camera_kernels,
- * reshadow.surface._kernels and reshadow.shadows.backends._kernels. */
+ * reshadow.surface._kernels and reshadow.shadows.backends._kernels; the
+ * heightfield ray backend's, reshadow.shadows.ray._heightfield. */
 #include "native.h"
 
 #define K(name, doc) {#name, k_##name, METH_VARARGS, doc}
@@ -31,6 +32,20 @@ static PyMethodDef methods[] = {
       "shadow_rays(p, origin, target, direction, nrm, off, rel, absolute, "
       "graze, o, d, t)"),
     K(jitter_points, "jitter_points(flat, o, d, centre, nrm, kmax, out)"),
+    K(hf_project, "hf_project(v, P, px, py, f, stats)"),
+    K(hf_count,
+      "hf_count(faces, px, py, f, gx, gy, cell, pad, gw, gh, boxes, counts, "
+      "cmin, cmax)"),
+    K(hf_fill,
+      "hf_fill(boxes, gw, counts, cmin, cmax, fpad, start, items, fmin, "
+      "fmax)"),
+    K(hf_pyramid, "hf_pyramid(fmin, fmax, off, dims)"),
+    K(hf_occluded,
+      "hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
+      "fmax, start, items, o, d, tmax, out)"),
+    K(hf_intersect,
+      "hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
+      "fmax, start, items, o, d, t, prim)"),
     K(pair_excess, "pair_excess(d, axis, out)"),
     K(pixel_field, "pixel_field(d, ex, axis, out)"),
     {NULL, NULL, 0, NULL},

@@ -88,6 +88,12 @@ PyObject *k_corner_ids(PyObject *self, PyObject *args);
 PyObject *k_finite_rows(PyObject *self, PyObject *args);
 PyObject *k_shadow_rays(PyObject *self, PyObject *args);
 PyObject *k_jitter_points(PyObject *self, PyObject *args);
+PyObject *k_hf_project(PyObject *self, PyObject *args);
+PyObject *k_hf_count(PyObject *self, PyObject *args);
+PyObject *k_hf_fill(PyObject *self, PyObject *args);
+PyObject *k_hf_pyramid(PyObject *self, PyObject *args);
+PyObject *k_hf_occluded(PyObject *self, PyObject *args);
+PyObject *k_hf_intersect(PyObject *self, PyObject *args);
 PyObject *k_pair_excess(PyObject *self, PyObject *args);
 PyObject *k_pixel_field(PyObject *self, PyObject *args);
 

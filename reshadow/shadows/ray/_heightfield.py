@@ -25,11 +25,17 @@ unlike Embree's robust mode, no second ray is needed
 Vertices and rays are rounded to float32 first, as Embree stores them, so
 that both backends answer for the same geometry: answers differ only where
 a ray touches an edge or a vertex within Embree's float32 rounding.
+
+The loops are C (``reshadow/_native/heightfield.c`` in the
+``_reshadow_native`` extension module), which loads in milliseconds where a
+JIT's kernels cost every process a compiler's start-up.
 """
 
 from __future__ import annotations
 
-import numba
+import os
+
+import _reshadow_native as _native
 import numpy as np
 
 from ..._constants import HEIGHTFIELD_PAD_PX, HEIGHTFIELD_PAD_REL
@@ -73,12 +79,10 @@ class HeightfieldScene:
     """
 
     def __init__(self, vertices, faces, *, camera, origin=None):
-        from . import _heightfield_kernels as k
-
-        self._k = k
         faces = np.ascontiguousarray(np.asarray(faces).reshape(-1, 3), np.int64)
-        # float32 first, as Embree stores them (module docstring)
-        v = np.asarray(vertices, np.float32).reshape(-1, 3).astype(np.float64)
+        # float32, as Embree stores them (module docstring); the kernels read
+        # them exactly into float64
+        v = np.ascontiguousarray(np.asarray(vertices).reshape(-1, 3), np.float32)
         self.n_triangles = int(len(faces))
         if self.n_triangles == 0:
             return
@@ -106,26 +110,32 @@ class HeightfieldScene:
         self._P = m
         n = len(v)
         px, py, f = np.empty(n), np.empty(n), np.empty(n)
-        if not k.project(v, m, px, py, f):
+        # px, py, f (min, max), the vertices' box (min xyz, max xyz)
+        st = np.empty(12)
+        if not _native.hf_project(v, m, px, py, f, st):
             raise ValueError("a vertex is not in front of the camera (or not finite)")
         pad = HEIGHTFIELD_PAD_PX
-        gx = float(np.floor(px.min() - 2 * pad))
-        gy = float(np.floor(py.min() - 2 * pad))
-        gw = int(np.ceil((px.max() + 2 * pad - gx) / CELL)) + 1
-        gh = int(np.ceil((py.max() + 2 * pad - gy) / CELL)) + 1
+        gx = float(np.floor(st[0] - 2 * pad))
+        gy = float(np.floor(st[2] - 2 * pad))
+        gw = int(np.ceil((st[1] + 2 * pad - gx) / CELL)) + 1
+        gh = int(np.ceil((st[3] + 2 * pad - gy) / CELL)) + 1
         frame = -(-camera.width // CELL) * -(-camera.height // CELL)
         if gw * gh > MAX_GRID_FRAMES * frame:
             raise ValueError("the projected mesh spans too many frames")
-        # CSR lists: per-chunk counts (chunks of contiguous triangle ids, one
-        # per thread: no atomics), then cursors
-        chunks = max(1, min(numba.get_num_threads(), 16))
+        # One pass over the triangles: each one's cells, counted per chunk
+        # of contiguous ids (one per thread: no atomics) with the chunk's
+        # per-cell depth ranges; the CSR fill reuses the cells
+        chunks = max(1, min(_threads(), 16))
+        boxes = np.empty((self.n_triangles, 4), np.int32)
         counts = np.zeros((chunks, gw * gh), np.int32)
-        k.count_cells(faces, px, py, gx, gy, CELL, pad, gw, gh, counts)
+        cmin = np.empty((chunks, gw * gh), np.float32)
+        cmax = np.empty((chunks, gw * gh), np.float32)
+        _native.hf_count(faces, px, py, f, gx, gy, CELL, pad, gw, gh, boxes,
+                         counts, cmin, cmax)  # fmt: skip
+        del px, py
         start = np.zeros(gw * gh + 1, np.int64)
         np.cumsum(counts.sum(0, dtype=np.int64), out=start[1:])
         items = np.empty(int(start[-1]), np.int32)
-        k.fill_cells(faces, px, py, gx, gy, CELL, pad, gw, gh, counts, start, items)
-        del counts
         # Pyramid levels up to one node
         dims = [(gw, gh)]
         while dims[-1] != (1, 1):
@@ -135,18 +145,21 @@ class HeightfieldScene:
         off[1:] = np.cumsum([w * h for w, h in dims])[:-1]
         total = int(off[-1]) + 1
         fmin, fmax = np.empty(total), np.empty(total)
-        fpad = HEIGHTFIELD_PAD_REL * float(np.abs(f).max() + np.ptp(f))
-        k.cell_ranges(faces, f, start, items, fpad, fmin, fmax)
-        for lev in range(1, len(dims)):
-            (w0, h0), (w1, h1) = dims[lev - 1], dims[lev]
-            k.pyramid_level(fmin, fmax, off[lev - 1], w0, h0, off[lev], w1, h1)
-        lo, hi = v.min(0), v.max(0)
-        bpad = HEIGHTFIELD_PAD_REL * float(np.abs(v).max() + (hi - lo).max())
+        fpad = HEIGHTFIELD_PAD_REL * float(max(abs(st[4]), abs(st[5])) + st[5] - st[4])
+        _native.hf_fill(boxes, gw, counts, cmin, cmax, fpad, start, items, fmin,
+                        fmax)  # fmt: skip
+        del boxes, counts, cmin, cmax
+        dims = np.array(dims, np.int64)
+        _native.hf_pyramid(fmin, fmax, off, dims)
+        lo, hi = st[6:9].copy(), st[9:12].copy()
+        bpad = HEIGHTFIELD_PAD_REL * float(
+            max(np.abs(lo).max(), np.abs(hi).max()) + (hi - lo).max()
+        )
         self._lo, self._hi = lo - bpad, hi + bpad
         self._v, self._faces = v, faces
         self._grid = (gx, gy, CELL, pad)
         self._off = off
-        self._dims = np.array(dims, np.int64)
+        self._dims = dims
         self._fmin, self._fmax = fmin, fmax
         self._start, self._items = start, items
         count("bvh_builds")
@@ -183,7 +196,7 @@ class HeightfieldScene:
             tmax = np.inf
         t = np.broadcast_to(np.asarray(tmax, np.float32), (n,)).astype(np.float64)
         count("rays", n)
-        self._k.occluded(o, d, t, out, *self._args())
+        _native.hf_occluded(*self._args(), o, d, t, out)
         return out
 
     def intersect(self, origins, directions) -> tuple[np.ndarray, np.ndarray]:
@@ -203,8 +216,16 @@ class HeightfieldScene:
         if self.n_triangles == 0 or n == 0:
             return t.astype(np.float32), prim
         count("rays", n)
-        self._k.intersect(o, d, t, prim, *self._args())
+        _native.hf_intersect(*self._args(), o, d, t, prim)
         return t.astype(np.float32), prim
+
+
+def _threads() -> int:
+    """CPUs this process may run on (the chunks of the build's passes)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
 
 
 def _rays(a) -> np.ndarray:

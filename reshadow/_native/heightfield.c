@@ -1,0 +1,796 @@
+/* Build and traversal of reshadow.shadows.ray._heightfield: triangles of a
+ * mesh binned in its camera's screen grid, a min-max depth pyramid, exact
+ * float64 watertight ray-triangle tests.
+ *
+ * Conventions shared by every kernel:
+ *
+ * - P (4, 4) maps a local-frame point p to (hx, hy, hw, f) = P[:3].T @ p +
+ *   P[3]: hx / hw and hy / hw are pixel coordinates of the caster's camera,
+ *   hw > 0 in front of it, and f is an affine depth (hw itself under
+ *   perspective). Along a ray every row is affine in the ray parameter t, so
+ *   "the ray is inside a screen box" and "its depth is in a range" are
+ *   linear conditions on t, solved exactly (no interpolation of depth in
+ *   screen space).
+ * - The screen grid's leaf cells are cell x cell pixels starting at pixel
+ *   (gx, gy); level k of the pyramid groups 2^k x 2^k leaves. off[k] is the
+ *   level's first node, dims[k] = (width, height).
+ * - Work on triangles is split in chunks of contiguous ids (counts (chunks,
+ *   cells) and the per-chunk depth ranges): every cell lists its triangles
+ *   in increasing id and every range is an exact min / max, whatever the
+ *   thread count. */
+#include "native.h"
+
+#include <float.h>
+
+/* The pyramid has at most this many levels: a grid of 2^62 cells a side. */
+#define MAX_LEVELS 64
+
+/* Traversal stack: at most 4 children pushed per level. */
+#define STACK (4 * MAX_LEVELS + 4)
+
+static inline double dmin(double a, double b) { return b < a ? b : a; }
+static inline double dmax(double a, double b) { return b > a ? b : a; }
+
+/* hf_project(v, P, px, py, f, stats): px, py, f of every vertex (float32
+ * rows (V, 3), read exactly into float64: the rounding Embree's storage
+ * applies, without a float64 copy of the mesh). stats (12,) = px min, max,
+ * py min, max, f min, max, then the vertices' box: min x, y, z, max x, y,
+ * z. Returns False if a vertex is not in front (hw <= 0) or not finite. */
+PyObject *k_hf_project(PyObject *self, PyObject *args)
+{
+    static const char *fn = "hf_project";
+    PyObject *ob[6];
+    Arr a[6] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOO:hf_project", &ob[0], &ob[1], &ob[2],
+                          &ob[3], &ob[4], &ob[5]))
+        return NULL;
+    const Py_ssize_t sv[] = {ANY, 3}, s44[] = {4, 4}, s12[] = {12};
+    if (arr_get(ob[0], fn, "v", E_F32, 0, 2, sv, &a[0]) < 0)
+        goto done;
+    Py_ssize_t n = LEN(a[0], 0);
+    const Py_ssize_t sn[] = {n};
+    if (arr_get(ob[1], fn, "P", E_F64, 0, 2, s44, &a[1]) < 0 ||
+        arr_get(ob[2], fn, "px", E_F64, 1, 1, sn, &a[2]) < 0 ||
+        arr_get(ob[3], fn, "py", E_F64, 1, 1, sn, &a[3]) < 0 ||
+        arr_get(ob[4], fn, "f", E_F64, 1, 1, sn, &a[4]) < 0 ||
+        arr_get(ob[5], fn, "stats", E_F64, 1, 1, s12, &a[5]) < 0)
+        goto done;
+    const float *v = DATA(a[0], float);
+    const double *P = DATA(a[1], double);
+    double *px = DATA(a[2], double), *py = DATA(a[3], double);
+    double *f = DATA(a[4], double), *st = DATA(a[5], double);
+    int bad = 0;
+    double acc[12];
+    for (int m = 0; m < 12; m += 2) {
+        acc[m] = INFINITY;
+        acc[m + 1] = -INFINITY;
+    }
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel if (n > PAR_MIN)
+    {
+        /* Per-thread min / max, merged after: exact, so the same whatever
+         * the thread count */
+        double loc[12];
+        int lbad = 0;
+        for (int m = 0; m < 12; m += 2) {
+            loc[m] = INFINITY;
+            loc[m + 1] = -INFINITY;
+        }
+#pragma omp for schedule(static)
+        for (Py_ssize_t i = 0; i < n; i++) {
+            double x = v[3 * i], y = v[3 * i + 1], z = v[3 * i + 2];
+            double hx = x * P[0] + y * P[4] + z * P[8] + P[12];
+            double hy = x * P[1] + y * P[5] + z * P[9] + P[13];
+            double hw = x * P[2] + y * P[6] + z * P[10] + P[14];
+            double fi = x * P[3] + y * P[7] + z * P[11] + P[15];
+            f[i] = fi;
+            /* !(hw > 0) also catches NaN */
+            if (!(hw > 0.0) || !isfinite(hx + hy + fi)) {
+                lbad = 1;
+                px[i] = py[i] = 0.0;
+                continue;
+            }
+            double qx = hx / hw, qy = hy / hw;
+            px[i] = qx;
+            py[i] = qy;
+            double q[6] = {qx, qy, fi, x, y, z};
+            for (int m = 0; m < 6; m++) {
+                loc[2 * m] = dmin(loc[2 * m], q[m]);
+                loc[2 * m + 1] = dmax(loc[2 * m + 1], q[m]);
+            }
+        }
+#pragma omp critical(hf_project)
+        {
+            bad |= lbad;
+            for (int m = 0; m < 12; m += 2) {
+                acc[m] = dmin(acc[m], loc[m]);
+                acc[m + 1] = dmax(acc[m + 1], loc[m + 1]);
+            }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    /* stats order: px, py, f (min, max), then box min xyz, max xyz */
+    for (int m = 0; m < 6; m++)
+        st[m] = acc[m];
+    for (int k = 0; k < 3; k++) {
+        st[6 + k] = acc[6 + 2 * k];
+        st[9 + k] = acc[7 + 2 * k];
+    }
+    ret = PyBool_FromLong(!bad);
+done:
+    arr_release(a, 6);
+    return ret;
+}
+
+/* float32 at or below x (at or above for f32_up): the per-chunk depth
+ * ranges are kept in float32, half the memory, and rounded outwards so that
+ * they still bound every vertex. */
+static inline float f32_down(double x)
+{
+    float r = (float)x;
+    return (double)r > x ? nextafterf(r, -INFINITY) : r;
+}
+
+static inline float f32_up(double x)
+{
+    float r = (float)x;
+    return (double)r < x ? nextafterf(r, INFINITY) : r;
+}
+
+/* hf_count(faces, px, py, f, gx, gy, cell, pad, boxes, counts, cmin, cmax):
+ * one pass over the triangles. boxes[j] = (x0, x1, y0, y1), the leaf cells
+ * (inclusive, clamped to the grid of counts' width gw x gh) of triangle j's
+ * projected box widened by pad; counts[c, k] = the triangles of chunk c
+ * binned in cell k (counts zeroed by the caller); cmin, cmax[c, k] = the
+ * range of f over those triangles' vertices (float32, rounded outwards;
+ * empty: +inf, -inf). gw, gh are passed as arguments. */
+PyObject *k_hf_count(PyObject *self, PyObject *args)
+{
+    static const char *fn = "hf_count";
+    PyObject *ob[8];
+    double gx, gy, cell, pad;
+    Py_ssize_t gw, gh;
+    Arr a[8] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOddddnnOOOO:hf_count", &ob[0], &ob[1],
+                          &ob[2], &ob[3], &gx, &gy, &cell, &pad, &gw, &gh,
+                          &ob[4], &ob[5], &ob[6], &ob[7]))
+        return NULL;
+    const Py_ssize_t s3[] = {ANY, 3}, s1[] = {ANY}, sc[] = {ANY, gw * gh};
+    if (arr_get(ob[0], fn, "faces", E_I64, 0, 2, s3, &a[0]) < 0 ||
+        arr_get(ob[1], fn, "px", E_F64, 0, 1, s1, &a[1]) < 0)
+        goto done;
+    Py_ssize_t nf = LEN(a[0], 0), nv = LEN(a[1], 0);
+    const Py_ssize_t sv[] = {nv}, sb[] = {nf, 4};
+    if (arr_get(ob[2], fn, "py", E_F64, 0, 1, sv, &a[2]) < 0 ||
+        arr_get(ob[3], fn, "f", E_F64, 0, 1, sv, &a[3]) < 0 ||
+        arr_get(ob[4], fn, "boxes", E_I32, 1, 2, sb, &a[4]) < 0 ||
+        arr_get(ob[5], fn, "counts", E_I32, 1, 2, sc, &a[5]) < 0)
+        goto done;
+    const Py_ssize_t sr[] = {LEN(a[5], 0), gw * gh};
+    if (arr_get(ob[6], fn, "cmin", E_F32, 1, 2, sr, &a[6]) < 0 ||
+        arr_get(ob[7], fn, "cmax", E_F32, 1, 2, sr, &a[7]) < 0)
+        goto done;
+    const int64_t *faces = DATA(a[0], int64_t);
+    const double *px = DATA(a[1], double), *py = DATA(a[2], double);
+    const double *f = DATA(a[3], double);
+    int32_t *boxes = DATA(a[4], int32_t), *counts = DATA(a[5], int32_t);
+    float *cmin = DATA(a[6], float), *cmax = DATA(a[7], float);
+    const Py_ssize_t nc = LEN(a[5], 0), ncell = gw * gh;
+    const Py_ssize_t per = nc > 0 ? (nf + nc - 1) / nc : 0;
+    int oob = 0;
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) reduction(| : oob) if (nf > PAR_MIN)
+    for (Py_ssize_t c = 0; c < nc; c++) {
+        int32_t *cnt = counts + c * ncell;
+        float *mn = cmin + c * ncell, *mx = cmax + c * ncell;
+        for (Py_ssize_t k = 0; k < ncell; k++) {
+            mn[k] = INFINITY;
+            mx[k] = -INFINITY;
+        }
+        Py_ssize_t j1 = (c + 1) * per < nf ? (c + 1) * per : nf;
+        for (Py_ssize_t j = c * per; j < j1; j++) {
+            int64_t ia = faces[3 * j], ib = faces[3 * j + 1],
+                    ic = faces[3 * j + 2];
+            if (ia < 0 || ia >= nv || ib < 0 || ib >= nv || ic < 0 ||
+                ic >= nv) {
+                oob = 1;
+                boxes[4 * j] = 0;
+                boxes[4 * j + 1] = -1;
+                boxes[4 * j + 2] = 0;
+                boxes[4 * j + 3] = -1;
+                continue;
+            }
+            double xmin = dmin(px[ia], dmin(px[ib], px[ic])) - pad;
+            double xmax = dmax(px[ia], dmax(px[ib], px[ic])) + pad;
+            double ymin = dmin(py[ia], dmin(py[ib], py[ic])) - pad;
+            double ymax = dmax(py[ia], dmax(py[ib], py[ic])) + pad;
+            Py_ssize_t x0 = (Py_ssize_t)floor((xmin - gx) / cell);
+            Py_ssize_t x1 = (Py_ssize_t)floor((xmax - gx) / cell);
+            Py_ssize_t y0 = (Py_ssize_t)floor((ymin - gy) / cell);
+            Py_ssize_t y1 = (Py_ssize_t)floor((ymax - gy) / cell);
+            x0 = x0 < 0 ? 0 : x0;
+            y0 = y0 < 0 ? 0 : y0;
+            x1 = x1 > gw - 1 ? gw - 1 : x1;
+            y1 = y1 > gh - 1 ? gh - 1 : y1;
+            boxes[4 * j] = (int32_t)x0;
+            boxes[4 * j + 1] = (int32_t)x1;
+            boxes[4 * j + 2] = (int32_t)y0;
+            boxes[4 * j + 3] = (int32_t)y1;
+            /* The triangle's depth (affine) lies between its vertices' */
+            float lo = f32_down(dmin(f[ia], dmin(f[ib], f[ic])));
+            float hi = f32_up(dmax(f[ia], dmax(f[ib], f[ic])));
+            for (Py_ssize_t yy = y0; yy <= y1; yy++) {
+                for (Py_ssize_t xx = x0; xx <= x1; xx++) {
+                    Py_ssize_t k = yy * gw + xx;
+                    cnt[k]++;
+                    mn[k] = lo < mn[k] ? lo : mn[k];
+                    mx[k] = hi > mx[k] ? hi : mx[k];
+                }
+            }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    if (oob) {
+        index_error(fn, "faces");
+        goto done;
+    }
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 8);
+    return ret;
+}
+
+/* hf_fill(boxes, gw, counts, cmin, cmax, fpad, start, items, fmin, fmax):
+ * the CSR fill of hf_count's boxes: counts (chunks, cells) becomes each
+ * chunk's write cursor (chunk c writes cell k's entries after those of
+ * chunks < c: increasing ids in every cell), and leaf cell k's depth range
+ * fmin[k], fmax[k] = the chunks' ranges merged, widened by fpad (empty:
+ * +inf, -inf). */
+PyObject *k_hf_fill(PyObject *self, PyObject *args)
+{
+    static const char *fn = "hf_fill";
+    PyObject *ob[8];
+    Py_ssize_t gw;
+    double fpad;
+    Arr a[8] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OnOOOdOOOO:hf_fill", &ob[0], &gw, &ob[1],
+                          &ob[2], &ob[3], &fpad, &ob[4], &ob[5], &ob[6],
+                          &ob[7]))
+        return NULL;
+    const Py_ssize_t sb[] = {ANY, 4}, s2[] = {ANY, ANY}, s1[] = {ANY};
+    if (arr_get(ob[0], fn, "boxes", E_I32, 0, 2, sb, &a[0]) < 0 ||
+        arr_get(ob[1], fn, "counts", E_I32, 1, 2, s2, &a[1]) < 0)
+        goto done;
+    const Py_ssize_t nf = LEN(a[0], 0), nc = LEN(a[1], 0);
+    const Py_ssize_t ncell = LEN(a[1], 1);
+    const Py_ssize_t sr[] = {nc, ncell}, ss[] = {ncell + 1};
+    if (arr_get(ob[2], fn, "cmin", E_F32, 0, 2, sr, &a[2]) < 0 ||
+        arr_get(ob[3], fn, "cmax", E_F32, 0, 2, sr, &a[3]) < 0 ||
+        arr_get(ob[4], fn, "start", E_I64, 0, 1, ss, &a[4]) < 0 ||
+        arr_get(ob[5], fn, "items", E_I32, 1, 1, s1, &a[5]) < 0 ||
+        arr_get(ob[6], fn, "fmin", E_F64, 1, 1, s1, &a[6]) < 0 ||
+        arr_get(ob[7], fn, "fmax", E_F64, 1, 1, s1, &a[7]) < 0)
+        goto done;
+    if (LEN(a[6], 0) < ncell || LEN(a[7], 0) < ncell) {
+        PyErr_Format(PyExc_ValueError, "%s: `fmin`, `fmax` shorter than the "
+                     "grid", fn);
+        goto done;
+    }
+    const int32_t *boxes = DATA(a[0], int32_t);
+    int32_t *counts = DATA(a[1], int32_t), *items = DATA(a[5], int32_t);
+    const float *cmin = DATA(a[2], float), *cmax = DATA(a[3], float);
+    const int64_t *start = DATA(a[4], int64_t);
+    double *fmin = DATA(a[6], double), *fmax = DATA(a[7], double);
+    const Py_ssize_t nitems = LEN(a[5], 0);
+    if (start[ncell] != nitems) {
+        PyErr_Format(PyExc_ValueError,
+                     "%s: `items` has %zd entries, `start` ends at %lld", fn,
+                     nitems, (long long)start[ncell]);
+        goto done;
+    }
+    const Py_ssize_t per = nc > 0 ? (nf + nc - 1) / nc : 0;
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (ncell > PAR_MIN)
+    for (Py_ssize_t k = 0; k < ncell; k++) {
+        int64_t acc = start[k];
+        double lo = INFINITY, hi = -INFINITY;
+        for (Py_ssize_t c = 0; c < nc; c++) {
+            int32_t n = counts[c * ncell + k];
+            counts[c * ncell + k] = (int32_t)acc;
+            acc += n;
+            lo = dmin(lo, cmin[c * ncell + k]);
+            hi = dmax(hi, cmax[c * ncell + k]);
+        }
+        if (lo <= hi) {
+            lo -= fpad;
+            hi += fpad;
+        }
+        fmin[k] = lo;
+        fmax[k] = hi;
+    }
+#pragma omp parallel for schedule(static) if (nf > PAR_MIN)
+    for (Py_ssize_t c = 0; c < nc; c++) {
+        int32_t *cur = counts + c * ncell;
+        Py_ssize_t j1 = (c + 1) * per < nf ? (c + 1) * per : nf;
+        for (Py_ssize_t j = c * per; j < j1; j++) {
+            const int32_t *b = boxes + 4 * j;
+            for (Py_ssize_t yy = b[2]; yy <= b[3]; yy++)
+                for (Py_ssize_t xx = b[0]; xx <= b[1]; xx++)
+                    items[cur[yy * gw + xx]++] = (int32_t)j;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 8);
+    return ret;
+}
+
+/* hf_pyramid(fmin, fmax, off, dims): every level above the leaves, the min
+ * / max over 2 x 2 nodes of the level below. */
+PyObject *k_hf_pyramid(PyObject *self, PyObject *args)
+{
+    static const char *fn = "hf_pyramid";
+    PyObject *ob[4];
+    Arr a[4] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOOO:hf_pyramid", &ob[0], &ob[1], &ob[2],
+                          &ob[3]))
+        return NULL;
+    const Py_ssize_t s1[] = {ANY}, sd[] = {ANY, 2};
+    if (arr_get(ob[0], fn, "fmin", E_F64, 1, 1, s1, &a[0]) < 0 ||
+        arr_get(ob[1], fn, "fmax", E_F64, 1, 1, s1, &a[1]) < 0 ||
+        arr_get(ob[2], fn, "off", E_I64, 0, 1, s1, &a[2]) < 0 ||
+        arr_get(ob[3], fn, "dims", E_I64, 0, 2, sd, &a[3]) < 0 ||
+        arr_dim(&a[3], fn, "dims", 0, LEN(a[2], 0)) < 0 ||
+        arr_dim(&a[1], fn, "fmax", 0, LEN(a[0], 0)) < 0)
+        goto done;
+    double *fmin = DATA(a[0], double), *fmax = DATA(a[1], double);
+    const int64_t *off = DATA(a[2], int64_t), *dims = DATA(a[3], int64_t);
+    const Py_ssize_t nl = LEN(a[2], 0);
+    if (nl > 0 && off[nl - 1] + dims[2 * nl - 2] * dims[2 * nl - 1] >
+                      LEN(a[0], 0)) {
+        PyErr_Format(PyExc_ValueError, "%s: `fmin` shorter than the pyramid",
+                     fn);
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t lev = 1; lev < nl; lev++) {
+        const int64_t o0 = off[lev - 1], w0 = dims[2 * lev - 2],
+                      h0 = dims[2 * lev - 1];
+        const int64_t o1 = off[lev], w1 = dims[2 * lev], h1 = dims[2 * lev + 1];
+#pragma omp parallel for schedule(static) if (w1 * h1 > PAR_MIN)
+        for (int64_t k = 0; k < w1 * h1; k++) {
+            int64_t iy = k / w1, ix = k % w1;
+            double lo = INFINITY, hi = -INFINITY;
+            for (int dy = 0; dy < 2; dy++) {
+                int64_t y = 2 * iy + dy;
+                if (y >= h0)
+                    continue;
+                for (int dx = 0; dx < 2; dx++) {
+                    int64_t x = 2 * ix + dx;
+                    if (x >= w0)
+                        continue;
+                    lo = dmin(lo, fmin[o0 + y * w0 + x]);
+                    hi = dmax(hi, fmax[o0 + y * w0 + x]);
+                }
+            }
+            fmin[o1 + k] = lo;
+            fmax[o1 + k] = hi;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 4);
+    return ret;
+}
+
+/* ---------------------------------------------------------------- queries */
+
+/* The scene as the traversal reads it. */
+typedef struct {
+    const float *v;
+    const int64_t *faces;
+    const double *P, *lo, *hi;
+    double gx, gy, cell, pad;
+    const int64_t *off, *dims;
+    const double *fmin, *fmax;
+    const int64_t *start;
+    const int32_t *items;
+    int nlev;
+} Scene;
+
+/* [*t0, *t1] restricted to a + b t >= 0 (empty: t0 > t1). */
+static inline void clip(double a, double b, double *t0, double *t1)
+{
+    if (b > 0.0)
+        *t0 = dmax(*t0, -a / b);
+    else if (b < 0.0)
+        *t1 = dmin(*t1, -a / b);
+    else if (a < 0.0)
+        *t1 = -INFINITY;
+}
+
+/* Part of [*t0, *t1] where the ray's pixel position is in [x0, x1] x [y0,
+ * y1]. r = (ax, bx, ay, by, aw, bw, af, bf): hx = ax + bx t etc. With hw >
+ * 0, x >= x0 is hx - x0 hw >= 0: affine in t. */
+static inline void node_span(const double *r, double x0, double x1, double y0,
+                             double y1, double *t0, double *t1)
+{
+    clip(r[0] - x0 * r[4], r[1] - x0 * r[5], t0, t1);
+    clip(x1 * r[4] - r[0], x1 * r[5] - r[1], t0, t1);
+    clip(r[2] - y0 * r[4], r[3] - y0 * r[5], t0, t1);
+    clip(y1 * r[4] - r[2], y1 * r[5] - r[3], t0, t1);
+}
+
+/* The ray's depth over [t0, t1] (affine: between the ends) meets [lo, hi]. */
+static inline int overlaps(const double *r, double t0, double t1, double lo,
+                           double hi)
+{
+    double fa = r[6] + r[7] * t0, fb = r[6] + r[7] * t1;
+    return dmin(fa, fb) <= hi && dmax(fa, fb) >= lo;
+}
+
+/* Clip the ray to the mesh's box and depth range [flo, fhi]; fill r.
+ * Returns 0 if nothing is left, else 1 with [*t0, *t1] the clipped part of
+ * (0, tmax) in the ray's parameter and r holding the rows of P along the
+ * ray rebased at the box entry *base: row m at t is r[2m] + r[2m + 1] (t -
+ * base). */
+static int setup(const double *o, const double *d, double tmax,
+                 const Scene *s, double flo, double fhi, double *r,
+                 double *t0p, double *t1p, double *base)
+{
+    double t0 = 0.0, t1 = tmax;
+    for (int k = 0; k < 3; k++) {
+        if (d[k] == 0.0) {
+            if (o[k] < s->lo[k] || o[k] > s->hi[k])
+                return 0;
+            continue;
+        }
+        double a = (s->lo[k] - o[k]) / d[k], b = (s->hi[k] - o[k]) / d[k];
+        if (a > b) {
+            double tmp = a;
+            a = b;
+            b = tmp;
+        }
+        t0 = dmax(t0, a);
+        t1 = dmin(t1, b);
+    }
+    if (!(t0 <= t1))
+        return 0;
+    /* Rebase at the clipped start: the rows' constant terms are then of the
+     * size of the mesh's own coordinates, whatever the origin's distance */
+    double bx = o[0] + t0 * d[0], by = o[1] + t0 * d[1], bz = o[2] + t0 * d[2];
+    const double *P = s->P;
+    for (int m = 0; m < 4; m++) {
+        r[2 * m] = bx * P[m] + by * P[4 + m] + bz * P[8 + m] + P[12 + m];
+        r[2 * m + 1] = d[0] * P[m] + d[1] * P[4 + m] + d[2] * P[8 + m];
+    }
+    /* Inside the depth range of all triangles (under perspective f = hw, so
+     * hw > 0 on what is left: the screen conditions hold as written) */
+    double s0 = 0.0, s1 = t1 - t0;
+    clip(r[6] - flo, r[7], &s0, &s1);
+    clip(fhi - r[6], -r[7], &s0, &s1);
+    if (!(s0 <= s1))
+        return 0;
+    *t0p = t0 + s0;
+    *t1p = t0 + s1;
+    *base = t0;
+    return 1;
+}
+
+/* The watertight test's shear of one ray (Woop, Benthin & Wald 2013). */
+typedef struct {
+    int kx, ky, kz;
+    double sx, sy, sz, ox, oy, oz;
+} Shear;
+
+/* Watertight ray-triangle test in float64: t of the hit with 0 < t < tmax,
+ * or -1. The vertices are sheared one at a time, so the edge function of an
+ * edge two triangles share is the same products in opposite order, exactly
+ * its negative: no ray slips between them (edges and vertices both), and
+ * one exactly on an edge hits both. */
+static inline double hit(const Scene *s, int64_t j, const Shear *h,
+                         double tmax)
+{
+    const float *va = s->v + 3 * s->faces[3 * j];
+    const float *vb = s->v + 3 * s->faces[3 * j + 1];
+    const float *vc = s->v + 3 * s->faces[3 * j + 2];
+    double az = va[h->kz] - h->oz, bz = vb[h->kz] - h->oz;
+    double cz = vc[h->kz] - h->oz;
+    double ax = (va[h->kx] - h->ox) - h->sx * az;
+    double ay = (va[h->ky] - h->oy) - h->sy * az;
+    double bx = (vb[h->kx] - h->ox) - h->sx * bz;
+    double by = (vb[h->ky] - h->oy) - h->sy * bz;
+    double cx = (vc[h->kx] - h->ox) - h->sx * cz;
+    double cy = (vc[h->ky] - h->oy) - h->sy * cz;
+    double u = cx * by - cy * bx;
+    double w = ax * cy - ay * cx;
+    double e = bx * ay - by * ax;
+    if ((u < 0.0 || w < 0.0 || e < 0.0) && (u > 0.0 || w > 0.0 || e > 0.0))
+        return -1.0;
+    double det = u + w + e;
+    if (det == 0.0)
+        return -1.0;
+    double t = (u * az + w * bz + e * cz) * h->sz / det;
+    return (t > 0.0 && t < tmax) ? t : -1.0;
+}
+
+/* The first hit of ray (o, d) in (0, tmax) into *tbest, *pbest (left as
+ * they are if none: inf, -1), any hit if any_hit. */
+static void trace(const Scene *s, const double *o, const double *d,
+                  double tmax, int any_hit, double *tbest, int64_t *pbest)
+{
+    const int nlev = s->nlev;
+    /* Watertight test's shear (Woop et al.): kz the direction's largest
+     * axis */
+    int kz = 0;
+    if (fabs(d[1]) > fabs(d[kz]))
+        kz = 1;
+    if (fabs(d[2]) > fabs(d[kz]))
+        kz = 2;
+    if (d[kz] == 0.0)
+        return;
+    Shear h;
+    h.kz = kz;
+    h.kx = (kz + 1) % 3;
+    h.ky = (h.kx + 1) % 3;
+    if (d[kz] < 0.0) {
+        int tmp = h.kx;
+        h.kx = h.ky;
+        h.ky = tmp;
+    }
+    h.sx = d[h.kx] / d[kz];
+    h.sy = d[h.ky] / d[kz];
+    h.sz = 1.0 / d[kz];
+    h.ox = o[h.kx];
+    h.oy = o[h.ky];
+    h.oz = o[kz];
+    const int64_t top = s->off[nlev - 1];
+    double r[8], t0, t1, base;
+    if (!setup(o, d, tmax, s, s->fmin[top], s->fmax[top], r, &t0, &t1, &base))
+        return;
+    /* The root node (the whole grid); every node on the stack has passed its
+     * screen and depth test, with its span in the rebased parameter t -
+     * base */
+    const double cell = s->cell, pad = s->pad, gx = s->gx, gy = s->gy;
+    double size = cell * (double)((int64_t)1 << (nlev - 1));
+    double sa = t0 - base, sb = t1 - base;
+    node_span(r, gx - pad, gx + size + pad, gy - pad, gy + size + pad, &sa,
+              &sb);
+    if (!(sa <= sb) || !overlaps(r, sa, sb, s->fmin[top], s->fmax[top]))
+        return;
+    double best = INFINITY;
+    int64_t prim = -1;
+    int st_l[STACK];
+    int64_t st_x[STACK], st_y[STACK];
+    double st_a[STACK], st_b[STACK];
+    st_l[0] = nlev - 1;
+    st_x[0] = st_y[0] = 0;
+    st_a[0] = sa;
+    st_b[0] = sb;
+    int sp = 1;
+    while (sp > 0) {
+        sp--;
+        const int lev = st_l[sp];
+        const int64_t ix = st_x[sp], iy = st_y[sp];
+        sa = st_a[sp];
+        sb = st_b[sp];
+        if (sa + base >= best)
+            continue;
+        if (lev == 0) {
+            const int64_t k = s->off[0] + iy * s->dims[0] + ix;
+            for (int64_t e = s->start[k]; e < s->start[k + 1]; e++) {
+                const int64_t j = s->items[e];
+                double t = hit(s, j, &h, tmax);
+                if (t >= 0.0 && (t < best || (t == best && j < prim))) {
+                    best = t;
+                    prim = j;
+                    if (any_hit)
+                        goto found;
+                }
+            }
+            continue;
+        }
+        /* Children nearest first (popped in that order): for the first hit,
+         * a hit found early culls every node that starts beyond it */
+        int n = 0;
+        double ca[4], cb[4];
+        int64_t cxs[4], cys[4];
+        const int64_t w1 = s->dims[2 * (lev - 1)], h1 = s->dims[2 * lev - 1];
+        const double half = cell * (double)((int64_t)1 << (lev - 1));
+        for (int dy = 0; dy < 2; dy++) {
+            const int64_t cy = 2 * iy + dy;
+            if (cy >= h1)
+                continue;
+            for (int dx = 0; dx < 2; dx++) {
+                const int64_t cx = 2 * ix + dx;
+                if (cx >= w1)
+                    continue;
+                const double xa = gx + cx * half, ya = gy + cy * half;
+                double a2 = sa, b2 = sb;
+                node_span(r, xa - pad, xa + half + pad, ya - pad,
+                          ya + half + pad, &a2, &b2);
+                if (!(a2 <= b2))
+                    continue;
+                const int64_t kk = s->off[lev - 1] + cy * w1 + cx;
+                if (!overlaps(r, a2, b2, s->fmin[kk], s->fmax[kk]))
+                    continue;
+                /* insertion by entry, farthest first */
+                int m = n;
+                while (m > 0 && ca[m - 1] < a2) {
+                    ca[m] = ca[m - 1];
+                    cb[m] = cb[m - 1];
+                    cxs[m] = cxs[m - 1];
+                    cys[m] = cys[m - 1];
+                    m--;
+                }
+                ca[m] = a2;
+                cb[m] = b2;
+                cxs[m] = cx;
+                cys[m] = cy;
+                n++;
+            }
+        }
+        for (int m = 0; m < n; m++) {
+            st_l[sp] = lev - 1;
+            st_x[sp] = cxs[m];
+            st_y[sp] = cys[m];
+            st_a[sp] = ca[m];
+            st_b[sp] = cb[m];
+            sp++;
+        }
+    }
+found:
+    if (prim >= 0) {
+        *tbest = best;
+        *pbest = prim;
+    }
+}
+
+/* Parse the scene arguments (v, faces, P, lo, hi, gx, gy, cell, pad, off,
+ * dims, fmin, fmax, start, items) of ob / the doubles into s; a[0..9]
+ * receive the buffers. */
+static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
+                     double cell, double pad, Arr *a, Scene *s)
+{
+    const Py_ssize_t s3[] = {ANY, 3}, s44[] = {4, 4}, s1[] = {ANY};
+    const Py_ssize_t sd[] = {ANY, 2}, sx[] = {3};
+    if (arr_get(ob[0], fn, "v", E_F32, 0, 2, s3, &a[0]) < 0 ||
+        arr_get(ob[1], fn, "faces", E_I64, 0, 2, s3, &a[1]) < 0 ||
+        arr_get(ob[2], fn, "P", E_F64, 0, 2, s44, &a[2]) < 0 ||
+        arr_get(ob[3], fn, "lo", E_F64, 0, 1, sx, &a[3]) < 0 ||
+        arr_get(ob[4], fn, "hi", E_F64, 0, 1, sx, &a[4]) < 0 ||
+        arr_get(ob[5], fn, "off", E_I64, 0, 1, s1, &a[5]) < 0 ||
+        arr_get(ob[6], fn, "dims", E_I64, 0, 2, sd, &a[6]) < 0 ||
+        arr_get(ob[7], fn, "fmin", E_F64, 0, 1, s1, &a[7]) < 0 ||
+        arr_get(ob[8], fn, "fmax", E_F64, 0, 1, s1, &a[8]) < 0 ||
+        arr_get(ob[9], fn, "start", E_I64, 0, 1, s1, &a[9]) < 0 ||
+        arr_get(ob[10], fn, "items", E_I32, 0, 1, s1, &a[10]) < 0 ||
+        arr_dim(&a[6], fn, "dims", 0, LEN(a[5], 0)) < 0 ||
+        arr_dim(&a[8], fn, "fmax", 0, LEN(a[7], 0)) < 0)
+        return -1;
+    const Py_ssize_t nl = LEN(a[5], 0);
+    if (nl < 1 || nl > MAX_LEVELS) {
+        PyErr_Format(PyExc_ValueError, "%s: %zd pyramid levels", fn, nl);
+        return -1;
+    }
+    s->v = DATA(a[0], float);
+    s->faces = DATA(a[1], int64_t);
+    s->P = DATA(a[2], double);
+    s->lo = DATA(a[3], double);
+    s->hi = DATA(a[4], double);
+    s->off = DATA(a[5], int64_t);
+    s->dims = DATA(a[6], int64_t);
+    s->fmin = DATA(a[7], double);
+    s->fmax = DATA(a[8], double);
+    s->start = DATA(a[9], int64_t);
+    s->items = DATA(a[10], int32_t);
+    s->gx = gx;
+    s->gy = gy;
+    s->cell = cell;
+    s->pad = pad;
+    s->nlev = (int)nl;
+    /* The sizes the traversal relies on: the pyramid inside fmin, one
+     * leaf-level CSR row per cell */
+    const int64_t *off = s->off, *dims = s->dims;
+    if (off[nl - 1] + 1 > LEN(a[7], 0) ||
+        LEN(a[9], 0) != dims[0] * dims[1] + 1 || off[0] != 0) {
+        PyErr_Format(PyExc_ValueError, "%s: inconsistent grid arrays", fn);
+        return -1;
+    }
+    return 0;
+}
+
+/* Rays per parallel work item: enough to hide the scheduling cost. */
+#define BLOCK 256
+
+/* hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, fmax,
+ * start, items, o, d, tmax, out): out[i] = the segment o[i] + t d[i], 0 <
+ * t < tmax[i], hits a triangle. */
+PyObject *k_hf_occluded(PyObject *self, PyObject *args)
+{
+    static const char *fn = "hf_occluded";
+    PyObject *ob[15];
+    double gx, gy, cell, pad;
+    Arr a[15] = {0};
+    PyObject *ret = NULL;
+    Scene s;
+    if (!PyArg_ParseTuple(args, "OOOOOddddOOOOOOOOOO:hf_occluded", &ob[0],
+                          &ob[1], &ob[2], &ob[3], &ob[4], &gx, &gy, &cell,
+                          &pad, &ob[5], &ob[6], &ob[7], &ob[8], &ob[9],
+                          &ob[10], &ob[11], &ob[12], &ob[13], &ob[14]))
+        return NULL;
+    if (get_scene(fn, ob, gx, gy, cell, pad, a, &s) < 0)
+        goto done;
+    const Py_ssize_t s3[] = {ANY, 3};
+    if (arr_get(ob[11], fn, "o", E_F64, 0, 2, s3, &a[11]) < 0)
+        goto done;
+    const Py_ssize_t n = LEN(a[11], 0);
+    const Py_ssize_t sn3[] = {n, 3}, sn[] = {n};
+    if (arr_get(ob[12], fn, "d", E_F64, 0, 2, sn3, &a[12]) < 0 ||
+        arr_get(ob[13], fn, "tmax", E_F64, 0, 1, sn, &a[13]) < 0 ||
+        arr_get(ob[14], fn, "out", E_BOOL, 1, 1, sn, &a[14]) < 0)
+        goto done;
+    const double *o = DATA(a[11], double), *d = DATA(a[12], double);
+    const double *tm = DATA(a[13], double);
+    char *out = DATA(a[14], char);
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(dynamic, BLOCK) if (n > BLOCK)
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double t = INFINITY;
+        int64_t j = -1;
+        trace(&s, o + 3 * i, d + 3 * i, tm[i], 1, &t, &j);
+        out[i] = j >= 0;
+    }
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 15);
+    return ret;
+}
+
+/* hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin,
+ * fmax, start, items, o, d, t, prim): t[i], prim[i] = distance and
+ * triangle of the first hit (left as they are if none). */
+PyObject *k_hf_intersect(PyObject *self, PyObject *args)
+{
+    static const char *fn = "hf_intersect";
+    PyObject *ob[15];
+    double gx, gy, cell, pad;
+    Arr a[15] = {0};
+    PyObject *ret = NULL;
+    Scene s;
+    if (!PyArg_ParseTuple(args, "OOOOOddddOOOOOOOOOO:hf_intersect", &ob[0],
+                          &ob[1], &ob[2], &ob[3], &ob[4], &gx, &gy, &cell,
+                          &pad, &ob[5], &ob[6], &ob[7], &ob[8], &ob[9],
+                          &ob[10], &ob[11], &ob[12], &ob[13], &ob[14]))
+        return NULL;
+    if (get_scene(fn, ob, gx, gy, cell, pad, a, &s) < 0)
+        goto done;
+    const Py_ssize_t s3[] = {ANY, 3};
+    if (arr_get(ob[11], fn, "o", E_F64, 0, 2, s3, &a[11]) < 0)
+        goto done;
+    const Py_ssize_t n = LEN(a[11], 0);
+    const Py_ssize_t sn3[] = {n, 3}, sn[] = {n};
+    if (arr_get(ob[12], fn, "d", E_F64, 0, 2, sn3, &a[12]) < 0 ||
+        arr_get(ob[13], fn, "t", E_F64, 1, 1, sn, &a[13]) < 0 ||
+        arr_get(ob[14], fn, "prim", E_I64, 1, 1, sn, &a[14]) < 0)
+        goto done;
+    const double *o = DATA(a[11], double), *d = DATA(a[12], double);
+    double *t = DATA(a[13], double);
+    int64_t *prim = DATA(a[14], int64_t);
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(dynamic, BLOCK) if (n > BLOCK)
+    for (Py_ssize_t i = 0; i < n; i++)
+        trace(&s, o + 3 * i, d + 3 * i, INFINITY, 0, &t[i], &prim[i]);
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 15);
+    return ret;
+}
