@@ -111,9 +111,10 @@ static int64_t find(int64_t *parent, int64_t i)
     return root;
 }
 
-/* label_segments(valid, labels, out): 8-connected components of valid
- * (h, w) within equal labels (union-find); out (int32): 0 where not valid,
- * else 1, 2, ... in order of first appearance (row-major). */
+/* label_segments(valid, labels, out[, connectivity]): 8- (default) or
+ * 4-connected components of valid (h, w) within equal labels (union-find);
+ * out (int32): 0 where not valid, else 1, 2, ... in order of first
+ * appearance (row-major). */
 PyObject *k_label_segments(PyObject *self, PyObject *args)
 {
     static const char *fn = "label_segments";
@@ -122,8 +123,16 @@ PyObject *k_label_segments(PyObject *self, PyObject *args)
     PyObject *ret = NULL;
     int64_t *parent = NULL;
     int32_t *ids = NULL;
-    if (!PyArg_ParseTuple(args, "OOO:label_segments", &o[0], &o[1], &o[2]))
+    int connectivity = 8;
+    if (!PyArg_ParseTuple(args, "OOO|i:label_segments", &o[0], &o[1], &o[2],
+                          &connectivity))
         return NULL;
+    if (connectivity != 4 && connectivity != 8) {
+        PyErr_Format(PyExc_ValueError,
+                     "%s: `connectivity` must be 4 or 8, got %d", fn,
+                     connectivity);
+        return NULL;
+    }
     const Py_ssize_t s2[] = {ANY, ANY};
     if (arr_get(o[0], fn, "valid", E_BOOL, 0, 2, s2, &a[0]) < 0)
         goto done;
@@ -142,8 +151,10 @@ PyObject *k_label_segments(PyObject *self, PyObject *args)
     const int64_t *labels = DATA(a[1], int64_t);
     int32_t *out = DATA(a[2], int32_t);
     Py_BEGIN_ALLOW_THREADS
-    /* Neighbours already visited: left, up-left, up, up-right */
-    static const int DR[4] = {0, -1, -1, -1}, DC[4] = {-1, -1, 0, 1};
+    /* Neighbours already visited: left, up, then (8-connected) up-left and
+     * up-right */
+    static const int DR[4] = {0, -1, -1, -1}, DC[4] = {-1, 0, -1, 1};
+    const int nk = connectivity == 8 ? 4 : 2;
     for (Py_ssize_t i = 0; i < n; i++)
         parent[i] = i;
     for (Py_ssize_t r = 0; r < h; r++) {
@@ -151,7 +162,7 @@ PyObject *k_label_segments(PyObject *self, PyObject *args)
             Py_ssize_t i = r * w + c;
             if (!valid[i])
                 continue;
-            for (int k = 0; k < 4; k++) {
+            for (int k = 0; k < nk; k++) {
                 Py_ssize_t rr = r + DR[k], cc = c + DC[k];
                 if (rr < 0 || cc < 0 || cc >= w)
                     continue;

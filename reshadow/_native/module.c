@@ -25,7 +25,7 @@ static PyMethodDef methods[] = {
       "out)"),
     K(label_corners,
       "label_corners(points, valid, labels, corner_pts, counts, owner)"),
-    K(label_segments, "label_segments(valid, labels, out)"),
+    K(label_segments, "label_segments(valid, labels, out[, connectivity])"),
     K(corner_ids, "corner_ids(valid, owner, remap, cid)"),
     K(finite_rows, "finite_rows(p, out)"),
     K(shadow_rays,

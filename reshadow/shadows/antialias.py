@@ -103,20 +103,28 @@ def edge_pixels(fractions, *, jump: float = EDGE_JUMP) -> np.ndarray:
     edges : ndarray of bool, shape (M, N)
         False where the pixel has no depth.
     """
-    import cv2
-
-    kernel = np.ones((3, 3), np.uint8)
     edges = np.zeros(fractions.shape[1:], bool)
     for f in fractions:
         f = np.asarray(f, np.float32)
         good = np.isfinite(f)
         # No depth: neither the largest nor the smallest of a neighbourhood
-        hi = cv2.dilate(np.where(good, f, -np.inf).astype(np.float32), kernel,
-                        borderType=cv2.BORDER_REPLICATE)  # fmt: skip
-        lo = cv2.erode(np.where(good, f, np.inf).astype(np.float32), kernel,
-                       borderType=cv2.BORDER_REPLICATE)  # fmt: skip
+        hi = _spread(np.where(good, f, -np.inf), np.maximum)
+        lo = _spread(np.where(good, f, np.inf), np.minimum)
         edges |= good & (hi - lo > jump)
     return edges
+
+
+def _spread(a, op):
+    """`op` (np.maximum or np.minimum) over each 3 x 3 neighbourhood, the
+    border repeated: a pass along the rows, then one down the columns (the
+    3 x 3 box is separable)."""
+    out = a.copy()
+    op(out[:, 1:], a[:, :-1], out=out[:, 1:])
+    op(out[:, :-1], a[:, 1:], out=out[:, :-1])
+    rows = out.copy()
+    op(out[1:], rows[:-1], out=out[1:])
+    op(out[:-1], rows[1:], out=out[:-1])
+    return out
 
 
 def refine_edges(fractions, receiver, z, backend, caster, lights, *, n: int,

@@ -54,17 +54,21 @@ def has_depth_jumps(image) -> bool:
     int16 rounding of the gradient. Segmentation then gives every pixel one
     label.
     """
-    import cv2
-
     from segmentation import DEFAULT_HIGH, jump_excess
+
+    from ..surface._kernels import label_segments
 
     z = np.asarray(image.z)
     valid = np.isfinite(z) & (z > 0)
     if not valid.any():
         return False
-    n, _ = cv2.connectedComponents(valid.astype(np.uint8), connectivity=4)
-    if n - 1 > 1:
-        return True
+    if not valid.all():
+        # 4-connected, as segmentation's regions (a compiled pass: no cv2
+        # to load for a layer that needs no segmentation)
+        ids = np.empty(valid.shape, np.int32)
+        label_segments(valid, np.zeros(valid.shape, np.int64), ids, connectivity=4)
+        if ids.max() > 1:
+            return True
     _, ex, _, ey = jump_excess(z)
     big = max(
         float(np.nanmax(ex)) if ex.size else 0.0,

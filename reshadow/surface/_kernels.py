@@ -140,13 +140,14 @@ def label_corners(points, valid, labels, corner_pts, counts, owner):
                           counts, owner)  # fmt: skip
 
 
-def label_segments(valid, labels, out):
-    """8-connected components of `valid` within equal `labels` (union-find).
+def label_segments(valid, labels, out, connectivity: int = 8):
+    """8- or 4-connected components of `valid` within equal `labels`
+    (union-find).
 
     ``out`` (int32, like `valid`): 0 where not valid, else 1, 2, ... in order
     of first appearance (row-major).
     """
-    _native.label_segments(_bool(valid), _i64(labels), out)
+    _native.label_segments(_bool(valid), _i64(labels), out, int(connectivity))
 
 
 def nondegenerate(vertices, faces, rel, out):

@@ -77,14 +77,11 @@ def segments(valid: np.ndarray, labels: np.ndarray | None = None) -> np.ndarray:
     seg : ndarray of int32, shape (M, N)
         0 where not valid, else the segment number (1, 2, ...).
     """
-    import cv2
+    from ._kernels import label_segments
 
     valid = np.asarray(valid, bool)
     if labels is None:
-        _, seg = cv2.connectedComponents(valid.astype(np.uint8), connectivity=8)
-        return seg.astype(np.int32)
-    from ._kernels import label_segments
-
+        labels = np.zeros(valid.shape, np.int64)
     # Union-find over same-label 8-neighbour links, numbered in order of
     # first appearance
     seg = np.empty(valid.shape, np.int32)
