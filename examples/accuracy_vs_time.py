@@ -26,6 +26,18 @@ compare with the full render:
 In the same run the full scene's render at the same size and supersampling
 is timed: the anchor of the "reshadow instead of re-render" ratio.
 
+Whole commands, as users run them (unless --no-commands): each scene's two
+layers are written once as EXR files (:func:`reshadow.io.write_depth_image`),
+then ``reshadow A.exr B.exr --reshadow:quality=Q --zcomposite -o out.exr``
+for each preset Q (thesis, draft, default, final) runs as its own process
+(start-up, reading, shadowing, compositing and writing included),
+interleaved round by round (--command-repeat rounds, after one warm-up run
+of each) with ``oiiotool A.exr B.exr --zover -o o.exr`` as the anchor: the
+"x oiiotool" column is the median of the per-round ratios. Each command's
+output, read back (:func:`reshadow.io.read_depth_image`), is scored as the
+in-process rows are (:meth:`Scene.score_composite`). The thesis preset,
+which the sweep leaves out, is timed in process beside them.
+
 Writes examples/out/accuracy_vs_time.csv, accuracy_vs_time.png (one panel
 per scene: error vs. whole-path time, the front highlighted) and
 accuracy_vs_time.md (presets, bars, failures, every row).
@@ -34,6 +46,7 @@ accuracy_vs_time.md (presets, bars, failures, every row).
     python examples/accuracy_vs_time.py --quick         # small scenes only
     python examples/accuracy_vs_time.py --large         # + 4K
     python examples/accuracy_vs_time.py --raster        # VTK vs compiled z-buffer
+    python examples/accuracy_vs_time.py --no-commands   # in-process rows only
 """
 
 from __future__ import annotations
@@ -42,11 +55,13 @@ import argparse
 import csv
 import statistics
 import sys
+import tempfile
 import time
 import tracemalloc
 from pathlib import Path
 
 import numpy as np
+from benchutil import bench_env, oiiotool, quartiles, reshadow_cmd, timed
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "out"
@@ -149,15 +164,26 @@ class Scene:
         self.lit = lit
 
     def score(self, a2, b2, out):
+        """Scores of reshadowed layers `a2`, `b2` and their composite `out`."""
+        # The composite's shadow channel: the nearer layer's, per pixel
+        front = a2.z <= b2.z
+        frac = np.where(front, a2.channels["shadow"], b2.channels["shadow"])
+        return self.score_composite(out, frac)
+
+    def score_composite(self, out, frac):
+        """Scores of a composite's RGBA `out` and its shadow channel `frac`.
+
+        `frac` None (a composite without one): the MAEs are NaN.
+        """
         with np.errstate(invalid="ignore", divide="ignore"):
             dark = 1 - out[..., :3].sum(-1) / self.base[..., :3].sum(-1)
         ours = (np.nan_to_num(dark) > 0.5 * self.tau) & self.opaque
         t, o = self.truth & self.lit, ours & self.lit
         union = (t | o).sum()
         iou = float((t & o).sum() / union) if union else float("nan")
-        # The composite's shadow channel: the nearer layer's, per pixel
-        front = a2.z <= b2.z
-        frac = np.where(front, a2.channels["shadow"], b2.channels["shadow"])
+        if frac is None:
+            nan = float("nan")
+            return dict(iou=iou, psnr=psnr(out, self.full.rgba), mae=nan, mae_all=nan)
         region = self.opaque & ((frac > 0.01) | (self.truth_frac > 0.01))
         err = np.abs(frac - self.truth_frac)
         mae = float(err[region].mean()) if region.any() else 0.0
@@ -198,6 +224,56 @@ def run_setting(sc: Scene, knobs: dict, repeat: int, memory: bool):
     else:
         row["peak_mb"] = float("nan")
     return row
+
+
+#: The presets run as whole commands (the reshadow command's --reshadow:quality)
+COMMAND_PRESETS = ("thesis", "draft", "default", "final")
+
+
+def run_commands(sc: Scene, rounds: int, tool: str, env: dict) -> dict:
+    """Preset -> its whole command's times and scores, on scene `sc`'s layers.
+
+    The layers are written once; each command and oiiotool's ``--zover`` run
+    once untimed, then `rounds` interleaved rounds. ``ratio`` (with its
+    quartiles) is the median over the rounds of the command's time over
+    oiiotool's in the same round; the scores are those of the last run's
+    output, read back.
+    """
+    from reshadow.io import read_depth_image, write_depth_image
+
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        a, b = str(d / "A.exr"), str(d / "B.exr")
+        write_depth_image(sc.a, a)
+        write_depth_image(sc.b, b)
+        rs = reshadow_cmd()
+        cases = {"oiiotool": [tool, a, b, "--zover", "-o", str(d / "o.exr")]}
+        for q in COMMAND_PRESETS:
+            out = str(d / f"out_{q}.exr")
+            cases[q] = [*rs, a, b, f"--reshadow:quality={q}", "--zcomposite", "-o", out]
+        for cmd in cases.values():  # warm caches (files, compiled kernels)
+            timed(cmd, env)
+        times: dict[str, list[float]] = {k: [] for k in cases}
+        for _ in range(rounds):
+            for key, cmd in cases.items():
+                times[key].append(timed(cmd, env))
+        anchor = times["oiiotool"]
+        rows = {}
+        for q in COMMAND_PRESETS:
+            q1, q2, q3 = quartiles(
+                [t / o for t, o in zip(times[q], anchor, strict=True)]
+            )
+            img = read_depth_image(d / f"out_{q}.exr")
+            scores = sc.score_composite(img.rgba, img.channels.get("shadow"))
+            rows[q] = dict(
+                command_s=statistics.median(times[q]),
+                ratio=q2,
+                ratio_q1=q1,
+                ratio_q3=q3,
+                oiiotool_s=statistics.median(anchor),
+                **scores,
+            )
+    return rows
 
 
 def error_of(r):
@@ -335,10 +411,18 @@ def fmt(x, nd=3):
     return str(x)
 
 
-def report(rows, scenes, args, raster):
+def report(rows, scenes, args, raster, commands=None, failed=None):
+    """The Markdown report.
+
+    `commands`: (scene, preset) -> :func:`run_commands`' row, and
+    (scene, "preset:thesis") -> the thesis preset's in-process row.
+    `failed`: "scene setting" -> why the library refused it.
+    """
     from reshadow.shadows.knobs import PRESETS
 
+    commands = commands or {}
     by = {(r["scene"], r["setting"]): r for r in rows}
+    inproc = {**by, **{k: v for k, v in commands.items() if k[1].startswith("preset:")}}
     lines = [
         "# Shadow accuracy vs. time",
         "",
@@ -360,23 +444,84 @@ def report(rows, scenes, args, raster):
     ]
     for q, p in PRESETS.items():
         lines.append(f"| {q} | {', '.join(f'{k}={v}' for k, v in p.items())} |")
-    lines += [
-        "",
-        "| scene | size | preset | shadow s | total s | IoU | MAE | PSNR dB |"
-        " peak MB | full render s | render / total |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    if commands:
+        lines += [
+            "",
+            "*Whole command*: `reshadow A.exr B.exr --reshadow:quality=Q"
+            " --zcomposite -o out.exr` as its own process (start-up, reading,"
+            " shadowing, compositing, writing), median of"
+            f" {args.command_repeat} rounds interleaved with `oiiotool A.exr"
+            " B.exr --zover -o o.exr`; *× oiiotool*: median (quartiles) of the"
+            " per-round ratios; its IoU and MAE: of the output EXR read back."
+            " *In process*: the whole path (reshadow + filter + apply + depth"
+            " composite) timed inside this process, as in every other table;"
+            " its IoU, MAE, shadow stage, PSNR and peak memory are of that path.",
+        ]
+    lines += [""]
+    head = "| scene | size | preset |"
+    rule = "|---|---|---|"
+    if commands:
+        head += (
+            " whole command (s) | × oiiotool | in process (s) |"
+            " shadow IoU: command | shadow IoU: in process |"
+            " soft-shadow MAE: command | soft-shadow MAE: in process |"
+        )
+        rule += "---:|---:|---:|---:|---:|---:|---:|"
+    else:
+        head += " in process (s) | shadow IoU | soft-shadow MAE |"
+        rule += "---:|---:|---:|"
+    head += (
+        " shadow s (in process) | PSNR dB (in process) | peak MB (in process) |"
+        " full render s | render / in process |"
+    )
+    rule += "---:|---:|---:|---:|---:|"
+    lines += [head, rule]
     for sc in scenes:
         for q in PRESETS:
-            r = by.get((sc.name, f"preset:{q}"))
-            if r is None:
+            r = inproc.get((sc.name, f"preset:{q}"))
+            c = commands.get((sc.name, q))
+            if r is None and c is None:
                 continue
-            lines.append(
-                f"| {sc.name} | {sc.size} | {q} | {fmt(r['shadow_s'])} | "
-                f"{fmt(r['total_s'])} | {fmt(r['iou'])} | {fmt(r['mae'])} | "
-                f"{fmt(r['psnr'], 2)} | {fmt(r['peak_mb'], 0)} | "
-                f"{fmt(sc.render_s, 2)} | {sc.render_s / r['total_s']:.1f} |"
+            r = r or dict.fromkeys(
+                ("shadow_s", "total_s", "iou", "mae", "psnr", "peak_mb"), float("nan")
             )
+            cells = [sc.name, sc.size, q]
+            if commands:
+                if c is None:
+                    cells += ["n/a", "n/a"]
+                else:
+                    cells += [
+                        fmt(c["command_s"]),
+                        f"{c['ratio']:.2f} ({c['ratio_q1']:.2f}–{c['ratio_q3']:.2f})",
+                    ]
+                nan = float("nan")
+                cells += [
+                    fmt(r["total_s"]),
+                    fmt(c["iou"] if c else nan),
+                    fmt(r["iou"]),
+                    fmt(c["mae"] if c else nan, 4),
+                    fmt(r["mae"], 4),
+                ]
+            else:
+                cells += [fmt(r["total_s"]), fmt(r["iou"]), fmt(r["mae"], 4)]
+            cells += [
+                fmt(r["shadow_s"]),
+                fmt(r["psnr"], 2),
+                fmt(r["peak_mb"], 0),
+                fmt(sc.render_s, 2),
+                fmt(sc.render_s / r["total_s"], 1),
+            ]
+            lines.append("| " + " | ".join(cells) + " |")
+    if commands:
+        anchors = {
+            k[0]: v["oiiotool_s"] for k, v in commands.items() if "oiiotool_s" in v
+        }
+        lines += [
+            "",
+            "oiiotool's median: "
+            + ", ".join(f"{n} {t:.3f} s" for n, t in anchors.items())
+            + ".",
+        ]
     lines += ["", "## Bars", ""]
     for sc in scenes:
         d, f = by.get((sc.name, "preset:draft")), by.get((sc.name, "preset:final"))
@@ -411,6 +556,9 @@ def report(rows, scenes, args, raster):
         if r0 and r1 and r2:
             ious = " | ".join(fmt(r["iou"]) for r in (r0, r1, r2))
             lines.append(f"| {sc.name} | {ious} |")
+    if failed:
+        lines += ["", "## Settings that raised (no row)", ""]
+        lines += [f"* {k}: {v}" for k, v in failed.items()]
     if raster:
         lines += ["", "## Rasterizer", "", "```", repr(raster), "```"]
     lines += [
@@ -434,10 +582,12 @@ def report(rows, scenes, args, raster):
     return "\n".join(lines) + "\n"
 
 
-def _read_rows():
-    """The rows of the existing CSV, numbers as numbers."""
+def _read_rows(out=OUT):
+    """The rows of the existing CSV, numbers as numbers (none without one)."""
     rows = []
-    with open(OUT / "accuracy_vs_time.csv", newline="") as f:
+    if not (out / "accuracy_vs_time.csv").exists():
+        return rows
+    with open(out / "accuracy_vs_time.csv", newline="") as f:
         for r in csv.DictReader(f):
             for k in ("shadow_s", "total_s", "iou", "psnr", "mae", "mae_all",
                       "peak_mb", "render_s"):  # fmt: skip
@@ -458,6 +608,18 @@ def main(argv=None):
     ap.add_argument("--raster", action="store_true", help="VTK vs compiled raster")
     ap.add_argument("--no-memory", action="store_true")
     ap.add_argument("--scenes", nargs="*", help="scene names (default: all)")
+    ap.add_argument(
+        "--no-commands",
+        action="store_true",
+        help="skip the whole-command rows (reshadow and oiiotool as processes)",
+    )
+    ap.add_argument(
+        "--command-repeat",
+        type=int,
+        default=None,
+        help="interleaved rounds of the whole commands (default 5; --quick 3)",
+    )
+    ap.add_argument("--out", type=Path, default=OUT, help="where the outputs go")
     ap.add_argument("--replot", action="store_true", help="redraw the PNG from the CSV")
     ap.add_argument(
         "--update-presets",
@@ -466,7 +628,10 @@ def main(argv=None):
         "in the existing CSV",
     )
     args = ap.parse_args(argv)
+    args.command_repeat = args.command_repeat or (3 if args.quick else 5)
+    out_dir = args.out
     from oiio_plugins.cli import tune_process
+    from reshadow.shadows.knobs import SettingsError
     from reshadow.shadows.settings import resolve
 
     # The allocator settings of the reshadow command: freed blocks up to
@@ -481,15 +646,28 @@ def main(argv=None):
     if args.scenes:
         jobs = [j for j in jobs if j[0] in args.scenes]
     if args.replot:
-        plot(_read_rows(), OUT / "accuracy_vs_time.png")
+        plot(_read_rows(out_dir), out_dir / "accuracy_vs_time.png")
         return 0
-    # Warm-up: compile every kernel once, outside the timings
+    tool = None if args.no_commands else oiiotool()
+    if not args.no_commands and tool is None:
+        raise SystemExit("oiiotool is not on PATH (--no-commands skips its rows)")
+    env = bench_env()
+    # Warm-up: compile every kernel once, outside the timings (--update-presets:
+    # the presets' kernels)
     warm = Scene("ball_over_plane", 32, None, 1)
-    for _, kn in settings(True, False):
-        run_setting(warm, kn, 1, False)
-    rows, scenes, raster = [], [], None
-    OUT.mkdir(exist_ok=True)
-    old = _read_rows() if args.update_presets else []
+    failed: dict[str, str] = {}
+    for setting, kn in settings(True, False):
+        if args.update_presets and not setting.startswith("preset:"):
+            continue
+        try:
+            run_setting(warm, kn, 1, False)
+        except SettingsError as exc:
+            failed[f"{warm.name} {setting}"] = str(exc)
+    if not args.no_commands:
+        run_setting(warm, {"quality": "thesis"}, 1, False)
+    rows, scenes, raster, commands = [], [], None, {}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    old = _read_rows(out_dir) if args.update_presets else []
     for name, w, h in jobs:
         t0 = time.perf_counter()
         sc = Scene(name, w, h, args.supersample)
@@ -516,7 +694,13 @@ def main(argv=None):
                 "shadowmap res=1024",
                 "screenspace steps=64",
             )
-            row = run_setting(sc, kn, r_here, mem and not args.no_memory)
+            try:
+                row = run_setting(sc, kn, r_here, mem and not args.no_memory)
+            except SettingsError as exc:
+                # Refused by the library: listed in the report, not a row
+                failed[f"{sc.name} {setting}"] = str(exc)
+                print(f"{sc.name:18s} {setting:30s} failed: {exc}", flush=True)
+                continue
             method = kn.get("method") or resolve(kn.get("quality")).method
             rows.append(dict(scene=sc.name, size=sc.size, setting=setting,
                              method=method, soft=sc.soft, render_s=sc.render_s,
@@ -527,6 +711,21 @@ def main(argv=None):
                 f"MAE {row['mae']:.4f}",
                 flush=True,
             )
+        if not args.no_commands:
+            # The preset the sweep leaves out, in process, for the command's
+            # row; then the whole commands
+            r_here = max(args.repeat, 5) if large else args.repeat
+            commands[(sc.name, "preset:thesis")] = run_setting(
+                sc, {"quality": "thesis"}, r_here, not args.no_memory
+            )
+            for q, c in run_commands(sc, args.command_repeat, tool, env).items():
+                commands[(sc.name, q)] = c
+                print(
+                    f"{sc.name:18s} command quality={q:23s} whole "
+                    f"{c['command_s']:7.3f}s x oiiotool {c['ratio']:6.2f} "
+                    f"IoU {c['iou']:.3f} MAE {c['mae']:.4f}",
+                    flush=True,
+                )
         if args.raster and large and raster is None:
             raster = raster_comparison(sc)
             print("raster", raster, flush=True)
@@ -538,13 +737,14 @@ def main(argv=None):
             new = {(r["scene"], r["setting"]): r for r in rows}
             out = [new.pop((r["scene"], r["setting"]), r) for r in old]
             out += list(new.values())
-        with open(OUT / "accuracy_vs_time.csv", "w", newline="") as f:
+        with open(out_dir / "accuracy_vs_time.csv", "w", newline="") as f:
             wr = csv.DictWriter(f, fieldnames=list(out[0]))
             wr.writeheader()
             wr.writerows(out)
-        plot(out, OUT / "accuracy_vs_time.png")
-        (OUT / "accuracy_vs_time.md").write_text(report(out, scenes, args, raster))
-    print((OUT / "accuracy_vs_time.md").read_text())
+        plot(out, out_dir / "accuracy_vs_time.png")
+        text = report(out, scenes, args, raster, commands, failed)
+        (out_dir / "accuracy_vs_time.md").write_text(text)
+    print((out_dir / "accuracy_vs_time.md").read_text())
     return 0
 
 

@@ -3,6 +3,7 @@
     PYTHONPATH=. python examples/bench_interactive.py
         [--scenes yard_1080p,ball_over_plane] [--sizes 1920x1080,3840x2160]
         [--repeat 5] [--lights scene|point] [--work DIR]
+        [--commands oiiotool,draft,plain] [--runstats draft|all|none]
     PYTHONPATH=. python examples/bench_interactive.py --quick   # 320x180, 1 round
     PYTHONPATH=. python examples/bench_interactive.py --scenes ball_over_plane \
         --lights point --repeat 3 --work ~/.cache/bench_interactive
@@ -28,6 +29,9 @@ one warm-up run of each):
 * ``reshadow A' B' --reshadow --zcomposite -o C`` on copies of A and B whose
   headers hold no light
 
+``--commands KEY,...`` times only those (keys: oiiotool, zcomposite,
+draft, plain, final, nolights; oiiotool, the anchor, always runs).
+
 Reported per command: the median wall time; the median (and quartiles) of
 its time over oiiotool's *in the same round*, a paired ratio, steadier on a
 shared machine than a ratio of medians; the peak resident memory of the
@@ -35,7 +39,8 @@ process (its ``ru_maxrss``, median over the rounds); and, for the
 reshadowing commands, the shadow IoU of the composite's new shadows against
 the full render's (``reshadow.testing.metrics``, scored as
 ``examples/plain_command_accuracy.py`` scores the plain command). One more
-run of each reshadow command with ``--runstats`` gives where its time goes.
+run of each reshadow command with ``--runstats`` gives where its time goes
+(``--runstats KEY,...``: of those only; ``none``: of none).
 
 The table goes to ``examples/out/bench_interactive_<scene>_<size>.md``
 (``--out DIR`` elsewhere) and is printed.
@@ -46,13 +51,11 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import shutil
 import statistics
-import sys
 import tempfile
 from pathlib import Path
 
-from benchutil import bench_env, quartiles, reshadow_cmd, run_child
+from benchutil import bench_env, oiiotool, quartiles, reshadow_cmd, run_child
 
 HERE = Path(__file__).resolve().parent
 
@@ -138,11 +141,14 @@ def bench_inputs(renders: Path, which: str, work: Path) -> dict[str, Path]:
     return paths
 
 
-def commands(paths: dict[str, Path], work: Path, tool: str) -> dict[str, list[str]]:
-    """Command key -> argv; each writes ``<work>/C_<key>.exr``."""
+def commands(
+    paths: dict[str, Path], work: Path, tool: str, keys=tuple(COMMANDS)
+) -> dict[str, list[str]]:
+    """Command key -> argv of `keys`; each writes ``<work>/C_<key>.exr``."""
     rs = reshadow_cmd()
     out = {}
-    for key, (_, args, bare) in COMMANDS.items():
+    for key in keys:
+        _, args, bare = COMMANDS[key]
         a, b = (
             (str(paths["A0"]), str(paths["B0"]))
             if bare
@@ -188,7 +194,7 @@ def bench(name, width, height, args, tool, env) -> str:
     renders = render_inputs(name, width, height, args.work)
     work = args.work / f"{name}_{width}x{height}_{args.lights}"
     paths = bench_inputs(renders, args.lights, work)
-    cases = commands(paths, work, tool)
+    cases = commands(paths, work, tool, args.commands)
     for cmd in cases.values():  # warm caches (files, numba's kernel cache)
         run_child(cmd, env)
     times: dict[str, list[float]] = {k: [] for k in cases}
@@ -200,7 +206,7 @@ def bench(name, width, height, args, tool, env) -> str:
             if peak is not None:
                 rss[key].append(peak)
         print(f"  {name} {width}x{height}: round {r + 1}/{args.repeat}", flush=True)
-    stats = {k: runstats(cmd, env) for k, cmd in cases.items() if k != "oiiotool"}
+    stats = {k: runstats(cmd, env) for k, cmd in cases.items() if k in args.runstats}
     anchor = times["oiiotool"]
     lights = "non-dome lights only" if args.lights == "point" else "the scene's lights"
     lines = [
@@ -230,9 +236,9 @@ def bench(name, width, height, args, tool, env) -> str:
         f"oiiotool's median: {statistics.median(anchor):.3f} s; machine: "
         f"{os.cpu_count()} CPUs ({platform.system()} {platform.machine()}).",
         "",
-        "`--runstats` of one run of each reshadow command:",
-        "",
     ]
+    if stats:
+        lines += ["`--runstats` of one run of each command below:", ""]
     for key, text in stats.items():
         lines += [COMMANDS[key][0], "", "```", text, "```", ""]
     return "\n".join(lines).rstrip() + "\n"
@@ -254,12 +260,39 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--quick", action="store_true", help="320x180 and 1 round unless given"
     )
+    ap.add_argument(
+        "--commands",
+        default=",".join(COMMANDS),
+        help="command keys to time, comma-separated (oiiotool always runs)",
+    )
+    ap.add_argument(
+        "--runstats",
+        default="all",
+        help="reshadow command keys to run once more with --runstats "
+        "(all, none, or keys)",
+    )
     args = ap.parse_args(argv)
+    keys = [k for k in args.commands.split(",") if k]
+    unknown = sorted(set(keys) - set(COMMANDS))
+    if unknown:
+        ap.error(f"unknown --commands {unknown}; known: {', '.join(COMMANDS)}")
+    args.commands = [
+        "oiiotool",
+        *(k for k in COMMANDS if k in keys and k != "oiiotool"),
+    ]
+    if args.runstats == "all":
+        args.runstats = set(args.commands) - {"oiiotool"}
+    elif args.runstats == "none":
+        args.runstats = set()
+    else:
+        args.runstats = set(args.runstats.split(","))
+        unknown = sorted(args.runstats - set(args.commands) - {""})
+        if unknown:
+            ap.error(f"--runstats {unknown} not among the commands timed")
+        args.runstats -= {"oiiotool", ""}
     args.sizes = args.sizes or ("320x180" if args.quick else "1920x1080")
     args.repeat = args.repeat or (1 if args.quick else 5)
-    tool = shutil.which("oiiotool") or shutil.which(
-        "oiiotool", path=str(Path(sys.executable).parent)
-    )
+    tool = oiiotool()
     if tool is None:
         raise SystemExit("oiiotool is not on PATH")
     env = bench_env()

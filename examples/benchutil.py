@@ -1,7 +1,8 @@
-"""Helpers of the whole-command benchmarks (bench_cli.py, bench_interactive.py).
+"""Helpers of the whole-command benchmarks.
 
-Each command runs as its own process; its wall time is taken around the
-child, its peak resident memory is the child's own ``ru_maxrss`` (from
+Used by bench_cli.py, bench_interactive.py and accuracy_vs_time.py. Each
+command runs as its own process; its wall time is taken around the child,
+its peak resident memory is the child's own ``ru_maxrss`` (from
 ``os.wait4``, in a small launcher process: see :func:`run_child`), and
 ratios are taken against an anchor timed in the same round, so that a slower
 moment of a shared machine hits both alike.
@@ -31,6 +32,13 @@ def reshadow_cmd() -> list[str]:
         "reshadow", path=str(Path(sys.executable).parent)
     )
     return [exe] if exe else [sys.executable, "-m", "oiio_plugins"]
+
+
+def oiiotool() -> str | None:
+    """``oiiotool`` on PATH, else beside this Python; None where neither has it."""
+    return shutil.which("oiiotool") or shutil.which(
+        "oiiotool", path=str(Path(sys.executable).parent)
+    )
 
 
 def bench_env() -> dict:
