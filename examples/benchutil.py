@@ -42,9 +42,12 @@ def oiiotool() -> str | None:
 
 
 def bench_env() -> dict:
-    """The environment with this checkout first on PYTHONPATH."""
+    """The environment with this checkout first on PYTHONPATH, bytecode on."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")])
+    # As installed: bytecode cached after the first run (pip compiles it at
+    # install), not every module compiled again in every timed process
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     return env
 
 
