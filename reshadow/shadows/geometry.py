@@ -318,7 +318,13 @@ def ray_caster(caster: Caster, image, settings: ShadowSettings, *, labels=None):
         return ShadowCaster(caster.obj, engine=settings.engine, camera=cam)
     from dataclasses import replace
 
-    rebuilt = build_caster(image, replace(settings, method="raycast"), labels=labels)
+    from .knobs import KNOBS
+
+    # The same reconstruction for the ray cast: the other method's own knobs
+    # (steps, thickness ...) have no meaning there
+    own = {k.name: None for k in KNOBS if k.method == settings.method}
+    ray = replace(settings, method="raycast", **own)
+    rebuilt = build_caster(image, ray, labels=labels)
     return None if rebuilt.is_empty else rebuilt.obj
 
 

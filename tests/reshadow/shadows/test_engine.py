@@ -766,3 +766,14 @@ def test_a_domes_share_escapes_the_channel_remedy():
     np.testing.assert_allclose(out[0, :, 0], [1.0, 0.0], atol=1e-7)
     with pytest.raises(ValueError, match="`remedied` must have 2"):
         apply_shadow(c, maps, remedied=[True], **kw)
+
+
+@pytest.mark.parametrize(
+    "knobs", [dict(method="screenspace", steps=32), dict(method="shadowmap", bias=2.0)]
+)
+def test_a_dome_with_a_backend_knob_set_is_cast_by_rays(knobs):
+    # The sky's rays need a ray caster; the method's own knob given by the
+    # user (steps, resolution) has no meaning there and must not refuse it
+    ball, plane = _dome_ball()
+    _, plane2 = reshadow_pair(ball, plane, mutual=False, **knobs)
+    assert (plane2.rgba[..., :3] < plane.rgba[..., :3] - 1e-4).any()
