@@ -138,32 +138,34 @@ static inline float f32_up(double x)
     return (double)r < x ? nextafterf(r, INFINITY) : r;
 }
 
-/* hf_count(faces, px, py, f, gx, gy, cell, pad, boxes, counts, cmin, cmax):
- * one pass over the triangles. boxes[j] = (x0, x1, y0, y1), the leaf cells
- * (inclusive, clamped to the grid of counts' width gw x gh) of triangle j's
- * projected box widened by pad; counts[c, k] = the triangles of chunk c
- * binned in cell k (counts zeroed by the caller); cmin, cmax[c, k] = the
- * range of f over those triangles' vertices (float32, rounded outwards;
- * empty: +inf, -inf). gw, gh are passed as arguments. */
+/* hf_count(faces, px, py, f, gx, gy, cell, pad, gw, gh, fpad, boxes, trng,
+ * counts, cmin, cmax): one pass over the triangles. boxes[j] = (x0, x1, y0,
+ * y1), the leaf cells (inclusive, clamped to the gw x gh grid) of triangle
+ * j's projected box widened by pad; trng[j] = the range of f over its
+ * vertices widened by fpad (float32, rounded outwards); counts[c, k] = the
+ * triangles of chunk c binned in cell k (counts zeroed by the caller);
+ * cmin, cmax[c, k] = the union of those triangles' ranges (empty: +inf,
+ * -inf). */
 PyObject *k_hf_count(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_count";
-    PyObject *ob[8];
-    double gx, gy, cell, pad;
+    PyObject *ob[9];
+    double gx, gy, cell, pad, fpad;
     Py_ssize_t gw, gh;
-    Arr a[8] = {0};
+    Arr a[9] = {0};
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOOOddddnnOOOO:hf_count", &ob[0], &ob[1],
+    if (!PyArg_ParseTuple(args, "OOOOddddnndOOOOO:hf_count", &ob[0], &ob[1],
                           &ob[2], &ob[3], &gx, &gy, &cell, &pad, &gw, &gh,
-                          &ob[4], &ob[5], &ob[6], &ob[7]))
+                          &fpad, &ob[4], &ob[8], &ob[5], &ob[6], &ob[7]))
         return NULL;
     const Py_ssize_t s3[] = {ANY, 3}, s1[] = {ANY}, sc[] = {ANY, gw * gh};
     if (arr_get(ob[0], fn, "faces", E_I64, 0, 2, s3, &a[0]) < 0 ||
         arr_get(ob[1], fn, "px", E_F64, 0, 1, s1, &a[1]) < 0)
         goto done;
     Py_ssize_t nf = LEN(a[0], 0), nv = LEN(a[1], 0);
-    const Py_ssize_t sv[] = {nv}, sb[] = {nf, 4};
+    const Py_ssize_t sv[] = {nv}, sb[] = {nf, 4}, st[] = {nf, 2};
     if (arr_get(ob[2], fn, "py", E_F64, 0, 1, sv, &a[2]) < 0 ||
+        arr_get(ob[8], fn, "trng", E_F32, 1, 2, st, &a[8]) < 0 ||
         arr_get(ob[3], fn, "f", E_F64, 0, 1, sv, &a[3]) < 0 ||
         arr_get(ob[4], fn, "boxes", E_I32, 1, 2, sb, &a[4]) < 0 ||
         arr_get(ob[5], fn, "counts", E_I32, 1, 2, sc, &a[5]) < 0)
@@ -177,6 +179,7 @@ PyObject *k_hf_count(PyObject *self, PyObject *args)
     const double *f = DATA(a[3], double);
     int32_t *boxes = DATA(a[4], int32_t), *counts = DATA(a[5], int32_t);
     float *cmin = DATA(a[6], float), *cmax = DATA(a[7], float);
+    float *trng = DATA(a[8], float);
     const Py_ssize_t nc = LEN(a[5], 0), ncell = gw * gh;
     const Py_ssize_t per = nc > 0 ? (nf + nc - 1) / nc : 0;
     int oob = 0;
@@ -200,6 +203,8 @@ PyObject *k_hf_count(PyObject *self, PyObject *args)
                 boxes[4 * j + 1] = -1;
                 boxes[4 * j + 2] = 0;
                 boxes[4 * j + 3] = -1;
+                trng[2 * j] = INFINITY;
+                trng[2 * j + 1] = -INFINITY;
                 continue;
             }
             double xmin = dmin(px[ia], dmin(px[ib], px[ic])) - pad;
@@ -218,9 +223,13 @@ PyObject *k_hf_count(PyObject *self, PyObject *args)
             boxes[4 * j + 1] = (int32_t)x1;
             boxes[4 * j + 2] = (int32_t)y0;
             boxes[4 * j + 3] = (int32_t)y1;
-            /* The triangle's depth (affine) lies between its vertices' */
-            float lo = f32_down(dmin(f[ia], dmin(f[ib], f[ic])));
-            float hi = f32_up(dmax(f[ia], dmax(f[ib], f[ic])));
+            /* The triangle's depth (affine) lies between its vertices';
+             * fpad covers the rounding of a ray's depth where it meets it
+             * (_constants.HEIGHTFIELD_PAD_REL) */
+            float lo = f32_down(dmin(f[ia], dmin(f[ib], f[ic])) - fpad);
+            float hi = f32_up(dmax(f[ia], dmax(f[ib], f[ic])) + fpad);
+            trng[2 * j] = lo;
+            trng[2 * j + 1] = hi;
             for (Py_ssize_t yy = y0; yy <= y1; yy++) {
                 for (Py_ssize_t xx = x0; xx <= x1; xx++) {
                     Py_ssize_t k = yy * gw + xx;
@@ -238,27 +247,24 @@ PyObject *k_hf_count(PyObject *self, PyObject *args)
     }
     RETURN_NONE(ret);
 done:
-    arr_release(a, 8);
+    arr_release(a, 9);
     return ret;
 }
 
-/* hf_fill(boxes, gw, counts, cmin, cmax, fpad, start, items, fmin, fmax):
- * the CSR fill of hf_count's boxes: counts (chunks, cells) becomes each
- * chunk's write cursor (chunk c writes cell k's entries after those of
- * chunks < c: increasing ids in every cell), and leaf cell k's depth range
- * fmin[k], fmax[k] = the chunks' ranges merged, widened by fpad (empty:
- * +inf, -inf). */
+/* hf_fill(boxes, gw, counts, cmin, cmax, start, items, fmin, fmax): the
+ * CSR fill of hf_count's boxes: counts (chunks, cells) becomes each chunk's
+ * write cursor (chunk c writes cell k's entries after those of chunks < c:
+ * increasing ids in every cell), and leaf cell k's depth range fmin[k],
+ * fmax[k] = the chunks' ranges merged (empty: +inf, -inf). */
 PyObject *k_hf_fill(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_fill";
     PyObject *ob[8];
     Py_ssize_t gw;
-    double fpad;
     Arr a[8] = {0};
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OnOOOdOOOO:hf_fill", &ob[0], &gw, &ob[1],
-                          &ob[2], &ob[3], &fpad, &ob[4], &ob[5], &ob[6],
-                          &ob[7]))
+    if (!PyArg_ParseTuple(args, "OnOOOOOOO:hf_fill", &ob[0], &gw, &ob[1],
+                          &ob[2], &ob[3], &ob[4], &ob[5], &ob[6], &ob[7]))
         return NULL;
     const Py_ssize_t sb[] = {ANY, 4}, s2[] = {ANY, ANY}, s1[] = {ANY};
     if (arr_get(ob[0], fn, "boxes", E_I32, 0, 2, sb, &a[0]) < 0 ||
@@ -303,10 +309,6 @@ PyObject *k_hf_fill(PyObject *self, PyObject *args)
             acc += n;
             lo = dmin(lo, cmin[c * ncell + k]);
             hi = dmax(hi, cmax[c * ncell + k]);
-        }
-        if (lo <= hi) {
-            lo -= fpad;
-            hi += fpad;
         }
         fmin[k] = lo;
         fmax[k] = hi;
@@ -401,6 +403,7 @@ typedef struct {
     const double *fmin, *fmax;
     const int64_t *start;
     const int32_t *items;
+    const float *trng;
     int nlev;
 } Scene;
 
@@ -520,6 +523,54 @@ static inline double hit(const Scene *s, int64_t j, const Shear *h,
     return (t > 0.0 && t < tmax) ? t : -1.0;
 }
 
+/* The smallest pyramid node (*lev, *nx, *ny) whose screen box holds the
+ * ray's screen positions over [sa, sb] (rebased parameter) widened by the
+ * pad; left at the root unless the positions at both ends are known. Both
+ * ends have hw > 0 (in front), so the segment between them projects to the
+ * segment between their pixels: its box is theirs. The ray's part outside
+ * the leaf cells has nothing to meet (every triangle's padded box is
+ * inside them), so the box is clamped to the grid. Starting there instead
+ * of at the root visits every leaf the root's walk would: only the nodes
+ * above it, which hold the whole segment, are skipped. */
+static inline void start_node(const Scene *s, const double *r, double sa,
+                              double sb, int *lev, int64_t *nx, int64_t *ny)
+{
+    double wa = r[4] + r[5] * sa, wb = r[4] + r[5] * sb;
+    if (!(wa > 0.0) || !(wb > 0.0))
+        return;
+    double xa = (r[0] + r[1] * sa) / wa, xb = (r[0] + r[1] * sb) / wb;
+    double ya = (r[2] + r[3] * sa) / wa, yb = (r[2] + r[3] * sb) / wb;
+    /* The pad covers the rounding of these divisions (its own reason,
+     * _constants.HEIGHTFIELD_PAD_PX): twice it, so that the node's padded
+     * span still holds the segment with a pad to spare */
+    const double m = 2.0 * s->pad;
+    double x0 = (dmin(xa, xb) - m - s->gx) / s->cell;
+    double x1 = (dmax(xa, xb) + m - s->gx) / s->cell;
+    double y0 = (dmin(ya, yb) - m - s->gy) / s->cell;
+    double y1 = (dmax(ya, yb) + m - s->gy) / s->cell;
+    if (!(isfinite(x0) && isfinite(x1) && isfinite(y0) && isfinite(y1)))
+        return;
+    const double w = (double)s->dims[0], h = (double)s->dims[1];
+    /* Clamped in floating point first: the casts below stay in range */
+    x0 = dmin(dmax(floor(x0), 0.0), w - 1.0);
+    x1 = dmin(dmax(floor(x1), 0.0), w - 1.0);
+    y0 = dmin(dmax(floor(y0), 0.0), h - 1.0);
+    y1 = dmin(dmax(floor(y1), 0.0), h - 1.0);
+    const int64_t cx0 = (int64_t)x0, cx1 = (int64_t)x1;
+    const int64_t cy0 = (int64_t)y0, cy1 = (int64_t)y1;
+    /* The level where both corners fall in one node: above the highest bit
+     * in which their cell coordinates differ */
+    uint64_t diff = (uint64_t)((cx0 ^ cx1) | (cy0 ^ cy1));
+    int l = 0;
+    while (diff >> l)
+        l++;
+    if (l > s->nlev - 1)
+        return;
+    *lev = l;
+    *nx = cx0 >> l;
+    *ny = cy0 >> l;
+}
+
 /* The first hit of ray (o, d) in (0, tmax) into *tbest, *pbest (left as
  * they are if none: inf, -1), any hit if any_hit. */
 static void trace(const Scene *s, const double *o, const double *d,
@@ -554,23 +605,30 @@ static void trace(const Scene *s, const double *o, const double *d,
     double r[8], t0, t1, base;
     if (!setup(o, d, tmax, s, s->fmin[top], s->fmax[top], r, &t0, &t1, &base))
         return;
-    /* The root node (the whole grid); every node on the stack has passed its
-     * screen and depth test, with its span in the rebased parameter t -
-     * base */
+    /* The first node: the smallest that holds the ray's whole screen
+     * segment (the root if that cannot be told); every node on the stack
+     * has passed its screen and depth test, with its span in the rebased
+     * parameter t - base */
     const double cell = s->cell, pad = s->pad, gx = s->gx, gy = s->gy;
-    double size = cell * (double)((int64_t)1 << (nlev - 1));
     double sa = t0 - base, sb = t1 - base;
-    node_span(r, gx - pad, gx + size + pad, gy - pad, gy + size + pad, &sa,
+    int lev0 = nlev - 1;
+    int64_t nx0 = 0, ny0 = 0;
+    start_node(s, r, sa, sb, &lev0, &nx0, &ny0);
+    const double size = cell * (double)((int64_t)1 << lev0);
+    const double xa0 = gx + nx0 * size, ya0 = gy + ny0 * size;
+    node_span(r, xa0 - pad, xa0 + size + pad, ya0 - pad, ya0 + size + pad, &sa,
               &sb);
-    if (!(sa <= sb) || !overlaps(r, sa, sb, s->fmin[top], s->fmax[top]))
+    const int64_t k0 = s->off[lev0] + ny0 * s->dims[2 * lev0] + nx0;
+    if (!(sa <= sb) || !overlaps(r, sa, sb, s->fmin[k0], s->fmax[k0]))
         return;
     double best = INFINITY;
     int64_t prim = -1;
     int st_l[STACK];
     int64_t st_x[STACK], st_y[STACK];
     double st_a[STACK], st_b[STACK];
-    st_l[0] = nlev - 1;
-    st_x[0] = st_y[0] = 0;
+    st_l[0] = lev0;
+    st_x[0] = nx0;
+    st_y[0] = ny0;
     st_a[0] = sa;
     st_b[0] = sb;
     int sp = 1;
@@ -584,8 +642,16 @@ static void trace(const Scene *s, const double *o, const double *d,
             continue;
         if (lev == 0) {
             const int64_t k = s->off[0] + iy * s->dims[0] + ix;
+            /* The ray's depth over the leaf: a triangle whose (padded)
+             * depth range it misses cannot be met here, and where the ray
+             * does meet it, the point is in a leaf whose span holds it,
+             * where this test passes */
+            const double fa = r[6] + r[7] * sa, fb = r[6] + r[7] * sb;
+            const double rlo = dmin(fa, fb), rhi = dmax(fa, fb);
             for (int64_t e = s->start[k]; e < s->start[k + 1]; e++) {
                 const int64_t j = s->items[e];
+                if (s->trng[2 * j + 1] < rlo || s->trng[2 * j] > rhi)
+                    continue;
                 double t = hit(s, j, &h, tmax);
                 if (t >= 0.0 && (t < best || (t == best && j < prim))) {
                     best = t;
@@ -603,18 +669,33 @@ static void trace(const Scene *s, const double *o, const double *d,
         int64_t cxs[4], cys[4];
         const int64_t w1 = s->dims[2 * (lev - 1)], h1 = s->dims[2 * lev - 1];
         const double half = cell * (double)((int64_t)1 << (lev - 1));
+        /* The children's spans: [sa, sb] already holds the node's padded
+         * box, whose sides are the children's outer sides (the same
+         * integers plus the same pad: the same clips), so only the two
+         * middle lines, each side's padded copy, clip them: 4 divisions
+         * per node, not 16, and the same spans bit for bit */
+        const double xm = gx + (2 * ix + 1) * half, ym = gy + (2 * iy + 1) * half;
+        double xs[2][2], ys[2][2];
+        xs[0][0] = xs[1][0] = ys[0][0] = ys[1][0] = sa;
+        xs[0][1] = xs[1][1] = ys[0][1] = ys[1][1] = sb;
+        clip((xm + pad) * r[4] - r[0], (xm + pad) * r[5] - r[1], &xs[0][0],
+             &xs[0][1]);
+        clip(r[0] - (xm - pad) * r[4], r[1] - (xm - pad) * r[5], &xs[1][0],
+             &xs[1][1]);
+        clip((ym + pad) * r[4] - r[2], (ym + pad) * r[5] - r[3], &ys[0][0],
+             &ys[0][1]);
+        clip(r[2] - (ym - pad) * r[4], r[3] - (ym - pad) * r[5], &ys[1][0],
+             &ys[1][1]);
         for (int dy = 0; dy < 2; dy++) {
             const int64_t cy = 2 * iy + dy;
-            if (cy >= h1)
+            if (cy >= h1 || !(ys[dy][0] <= ys[dy][1]))
                 continue;
             for (int dx = 0; dx < 2; dx++) {
                 const int64_t cx = 2 * ix + dx;
                 if (cx >= w1)
                     continue;
-                const double xa = gx + cx * half, ya = gy + cy * half;
-                double a2 = sa, b2 = sb;
-                node_span(r, xa - pad, xa + half + pad, ya - pad,
-                          ya + half + pad, &a2, &b2);
+                const double a2 = dmax(xs[dx][0], ys[dy][0]);
+                const double b2 = dmin(xs[dx][1], ys[dy][1]);
                 if (!(a2 <= b2))
                     continue;
                 const int64_t kk = s->off[lev - 1] + cy * w1 + cx;
@@ -653,8 +734,8 @@ found:
 }
 
 /* Parse the scene arguments (v, faces, P, lo, hi, gx, gy, cell, pad, off,
- * dims, fmin, fmax, start, items) of ob / the doubles into s; a[0..9]
- * receive the buffers. */
+ * dims, fmin, fmax, start, items, trng) of ob / the doubles into s;
+ * a[0..11] receive the buffers. */
 static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
                      double cell, double pad, Arr *a, Scene *s)
 {
@@ -671,6 +752,8 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
         arr_get(ob[8], fn, "fmax", E_F64, 0, 1, s1, &a[8]) < 0 ||
         arr_get(ob[9], fn, "start", E_I64, 0, 1, s1, &a[9]) < 0 ||
         arr_get(ob[10], fn, "items", E_I32, 0, 1, s1, &a[10]) < 0 ||
+        arr_get(ob[11], fn, "trng", E_F32, 0, 2, sd, &a[11]) < 0 ||
+        arr_dim(&a[11], fn, "trng", 0, LEN(a[1], 0)) < 0 ||
         arr_dim(&a[6], fn, "dims", 0, LEN(a[5], 0)) < 0 ||
         arr_dim(&a[8], fn, "fmax", 0, LEN(a[7], 0)) < 0)
         return -1;
@@ -690,6 +773,7 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
     s->fmax = DATA(a[8], double);
     s->start = DATA(a[9], int64_t);
     s->items = DATA(a[10], int32_t);
+    s->trng = DATA(a[11], float);
     s->gx = gx;
     s->gy = gy;
     s->cell = cell;
@@ -710,35 +794,36 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
 #define BLOCK 256
 
 /* hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, fmax,
- * start, items, o, d, tmax, out): out[i] = the segment o[i] + t d[i], 0 <
+ * start, items, trng, o, d, tmax, out): out[i] = the segment o[i] + t d[i], 0 <
  * t < tmax[i], hits a triangle. */
 PyObject *k_hf_occluded(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_occluded";
-    PyObject *ob[15];
+    PyObject *ob[16];
     double gx, gy, cell, pad;
-    Arr a[15] = {0};
+    Arr a[16] = {0};
     PyObject *ret = NULL;
     Scene s;
-    if (!PyArg_ParseTuple(args, "OOOOOddddOOOOOOOOOO:hf_occluded", &ob[0],
+    if (!PyArg_ParseTuple(args, "OOOOOddddOOOOOOOOOOO:hf_occluded", &ob[0],
                           &ob[1], &ob[2], &ob[3], &ob[4], &gx, &gy, &cell,
                           &pad, &ob[5], &ob[6], &ob[7], &ob[8], &ob[9],
-                          &ob[10], &ob[11], &ob[12], &ob[13], &ob[14]))
+                          &ob[10], &ob[11], &ob[12], &ob[13], &ob[14],
+                          &ob[15]))
         return NULL;
     if (get_scene(fn, ob, gx, gy, cell, pad, a, &s) < 0)
         goto done;
     const Py_ssize_t s3[] = {ANY, 3};
-    if (arr_get(ob[11], fn, "o", E_F64, 0, 2, s3, &a[11]) < 0)
+    if (arr_get(ob[12], fn, "o", E_F64, 0, 2, s3, &a[12]) < 0)
         goto done;
-    const Py_ssize_t n = LEN(a[11], 0);
+    const Py_ssize_t n = LEN(a[12], 0);
     const Py_ssize_t sn3[] = {n, 3}, sn[] = {n};
-    if (arr_get(ob[12], fn, "d", E_F64, 0, 2, sn3, &a[12]) < 0 ||
-        arr_get(ob[13], fn, "tmax", E_F64, 0, 1, sn, &a[13]) < 0 ||
-        arr_get(ob[14], fn, "out", E_BOOL, 1, 1, sn, &a[14]) < 0)
+    if (arr_get(ob[13], fn, "d", E_F64, 0, 2, sn3, &a[13]) < 0 ||
+        arr_get(ob[14], fn, "tmax", E_F64, 0, 1, sn, &a[14]) < 0 ||
+        arr_get(ob[15], fn, "out", E_BOOL, 1, 1, sn, &a[15]) < 0)
         goto done;
-    const double *o = DATA(a[11], double), *d = DATA(a[12], double);
-    const double *tm = DATA(a[13], double);
-    char *out = DATA(a[14], char);
+    const double *o = DATA(a[12], double), *d = DATA(a[13], double);
+    const double *tm = DATA(a[14], double);
+    char *out = DATA(a[15], char);
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(dynamic, BLOCK) if (n > BLOCK)
     for (Py_ssize_t i = 0; i < n; i++) {
@@ -750,40 +835,41 @@ PyObject *k_hf_occluded(PyObject *self, PyObject *args)
     Py_END_ALLOW_THREADS
     RETURN_NONE(ret);
 done:
-    arr_release(a, 15);
+    arr_release(a, 16);
     return ret;
 }
 
 /* hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin,
- * fmax, start, items, o, d, t, prim): t[i], prim[i] = distance and
+ * fmax, start, items, trng, o, d, t, prim): t[i], prim[i] = distance and
  * triangle of the first hit (left as they are if none). */
 PyObject *k_hf_intersect(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_intersect";
-    PyObject *ob[15];
+    PyObject *ob[16];
     double gx, gy, cell, pad;
-    Arr a[15] = {0};
+    Arr a[16] = {0};
     PyObject *ret = NULL;
     Scene s;
-    if (!PyArg_ParseTuple(args, "OOOOOddddOOOOOOOOOO:hf_intersect", &ob[0],
+    if (!PyArg_ParseTuple(args, "OOOOOddddOOOOOOOOOOO:hf_intersect", &ob[0],
                           &ob[1], &ob[2], &ob[3], &ob[4], &gx, &gy, &cell,
                           &pad, &ob[5], &ob[6], &ob[7], &ob[8], &ob[9],
-                          &ob[10], &ob[11], &ob[12], &ob[13], &ob[14]))
+                          &ob[10], &ob[11], &ob[12], &ob[13], &ob[14],
+                          &ob[15]))
         return NULL;
     if (get_scene(fn, ob, gx, gy, cell, pad, a, &s) < 0)
         goto done;
     const Py_ssize_t s3[] = {ANY, 3};
-    if (arr_get(ob[11], fn, "o", E_F64, 0, 2, s3, &a[11]) < 0)
+    if (arr_get(ob[12], fn, "o", E_F64, 0, 2, s3, &a[12]) < 0)
         goto done;
-    const Py_ssize_t n = LEN(a[11], 0);
+    const Py_ssize_t n = LEN(a[12], 0);
     const Py_ssize_t sn3[] = {n, 3}, sn[] = {n};
-    if (arr_get(ob[12], fn, "d", E_F64, 0, 2, sn3, &a[12]) < 0 ||
-        arr_get(ob[13], fn, "t", E_F64, 1, 1, sn, &a[13]) < 0 ||
-        arr_get(ob[14], fn, "prim", E_I64, 1, 1, sn, &a[14]) < 0)
+    if (arr_get(ob[13], fn, "d", E_F64, 0, 2, sn3, &a[13]) < 0 ||
+        arr_get(ob[14], fn, "t", E_F64, 1, 1, sn, &a[14]) < 0 ||
+        arr_get(ob[15], fn, "prim", E_I64, 1, 1, sn, &a[15]) < 0)
         goto done;
-    const double *o = DATA(a[11], double), *d = DATA(a[12], double);
-    double *t = DATA(a[13], double);
-    int64_t *prim = DATA(a[14], int64_t);
+    const double *o = DATA(a[12], double), *d = DATA(a[13], double);
+    double *t = DATA(a[14], double);
+    int64_t *prim = DATA(a[15], int64_t);
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(dynamic, BLOCK) if (n > BLOCK)
     for (Py_ssize_t i = 0; i < n; i++)
@@ -791,6 +877,6 @@ PyObject *k_hf_intersect(PyObject *self, PyObject *args)
     Py_END_ALLOW_THREADS
     RETURN_NONE(ret);
 done:
-    arr_release(a, 15);
+    arr_release(a, 16);
     return ret;
 }

@@ -34,20 +34,23 @@ static PyMethodDef methods[] = {
     K(jitter_points, "jitter_points(flat, o, d, centre, nrm, kmax, out)"),
     K(hf_project, "hf_project(v, P, px, py, f, stats)"),
     K(hf_count,
-      "hf_count(faces, px, py, f, gx, gy, cell, pad, gw, gh, boxes, counts, "
-      "cmin, cmax)"),
+      "hf_count(faces, px, py, f, gx, gy, cell, pad, gw, gh, fpad, boxes, "
+      "trng, counts, cmin, cmax)"),
     K(hf_fill,
-      "hf_fill(boxes, gw, counts, cmin, cmax, fpad, start, items, fmin, "
-      "fmax)"),
+      "hf_fill(boxes, gw, counts, cmin, cmax, start, items, fmin, fmax)"),
     K(hf_pyramid, "hf_pyramid(fmin, fmax, off, dims)"),
     K(hf_occluded,
       "hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, o, d, tmax, out)"),
+      "fmax, start, items, trng, o, d, tmax, out)"),
     K(hf_intersect,
       "hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, o, d, t, prim)"),
+      "fmax, start, items, trng, o, d, t, prim)"),
     K(pair_excess, "pair_excess(d, axis, out)"),
     K(pixel_field, "pixel_field(d, ex, axis, out)"),
+    K(upsample_fraction,
+      "upsample_fraction(depth, ys, xs, step, coarse, depth_rel, spread, out, "
+      "need)"),
+    K(block_depth, "block_depth(z, f, labels, out, lab)"),
     {NULL, NULL, 0, NULL},
 };
 

@@ -122,16 +122,19 @@ class HeightfieldScene:
         frame = -(-camera.width // CELL) * -(-camera.height // CELL)
         if gw * gh > MAX_GRID_FRAMES * frame:
             raise ValueError("the projected mesh spans too many frames")
-        # One pass over the triangles: each one's cells, counted per chunk
-        # of contiguous ids (one per thread: no atomics) with the chunk's
+        fpad = HEIGHTFIELD_PAD_REL * float(max(abs(st[4]), abs(st[5])) + st[5] - st[4])
+        # One pass over the triangles: each one's cells and depth range
+        # (kept for the queries' per-triangle test), counted per chunk of
+        # contiguous ids (one per thread: no atomics) with the chunk's
         # per-cell depth ranges; the CSR fill reuses the cells
         chunks = max(1, min(_threads(), 16))
         boxes = np.empty((self.n_triangles, 4), np.int32)
+        trng = np.empty((self.n_triangles, 2), np.float32)
         counts = np.zeros((chunks, gw * gh), np.int32)
         cmin = np.empty((chunks, gw * gh), np.float32)
         cmax = np.empty((chunks, gw * gh), np.float32)
-        _native.hf_count(faces, px, py, f, gx, gy, CELL, pad, gw, gh, boxes,
-                         counts, cmin, cmax)  # fmt: skip
+        _native.hf_count(faces, px, py, f, gx, gy, CELL, pad, gw, gh, fpad,
+                         boxes, trng, counts, cmin, cmax)  # fmt: skip
         del px, py
         start = np.zeros(gw * gh + 1, np.int64)
         np.cumsum(counts.sum(0, dtype=np.int64), out=start[1:])
@@ -145,9 +148,7 @@ class HeightfieldScene:
         off[1:] = np.cumsum([w * h for w, h in dims])[:-1]
         total = int(off[-1]) + 1
         fmin, fmax = np.empty(total), np.empty(total)
-        fpad = HEIGHTFIELD_PAD_REL * float(max(abs(st[4]), abs(st[5])) + st[5] - st[4])
-        _native.hf_fill(boxes, gw, counts, cmin, cmax, fpad, start, items, fmin,
-                        fmax)  # fmt: skip
+        _native.hf_fill(boxes, gw, counts, cmin, cmax, start, items, fmin, fmax)
         del boxes, counts, cmin, cmax
         dims = np.array(dims, np.int64)
         _native.hf_pyramid(fmin, fmax, off, dims)
@@ -161,7 +162,7 @@ class HeightfieldScene:
         self._off = off
         self._dims = dims
         self._fmin, self._fmax = fmin, fmax
-        self._start, self._items = start, items
+        self._start, self._items, self._trng = start, items, trng
         count("bvh_builds")
         count("bvh_triangles", self.n_triangles)
 
@@ -170,6 +171,7 @@ class HeightfieldScene:
         return (
             self._v, self._faces, self._P, self._lo, self._hi, gx, gy, cell, pad,
             self._off, self._dims, self._fmin, self._fmax, self._start, self._items,
+            self._trng,
         )  # fmt: skip
 
     def occluded(self, origins, directions, tmax=None) -> np.ndarray:
