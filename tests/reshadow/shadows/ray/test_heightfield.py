@@ -306,3 +306,50 @@ def test_empty_and_degenerate_rays(renders):
     o = np.tile(mid, (3, 1))
     d = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
     assert caster.occluded(o, d, np.array([1.0, 0.0, -1.0])).tolist() == [False] * 3
+
+
+#: The child process of test_default_reshadow_loads_no_numba: the CLI run in
+#: process (its fast exit patched out), then what it loaded.
+_CLI_CHILD = """
+import os, sys
+os._exit = lambda code: None
+from oiio_plugins.cli import main
+try:
+    code = main(sys.argv[1:])
+except SystemExit as e:
+    code = e.code
+print(code, 'numba' in sys.modules,
+      'reshadow.shadows.ray._heightfield' in sys.modules)
+"""
+
+
+def test_default_reshadow_loads_no_numba(tmp_path):
+    # A default reshadow of files that need no segmentation casts its rays
+    # with the heightfield backend (compiled C): the process never imports
+    # numba, whose import and kernels cost every process a compiler's start
+    import subprocess
+    import sys
+
+    from reshadow.io import write_depth_image
+    from reshadow.testing import load_scene
+    from reshadow.testing.render import render
+    from reshadow.testing.scene import EXAMPLE_SCENES
+
+    scene = load_scene(EXAMPLE_SCENES / "ball_over_plane.toml")
+    paths = []
+    for name, kw in (("a", {"layers": ["ball"]}), ("b", {})):
+        img = render(scene, width=96, height=72, supersample=1, **kw)
+        img.lights = [light for light in img.lights if light.type != "dome"]
+        paths.append(str(tmp_path / f"{name}.exr"))
+        write_depth_image(img, paths[-1])
+    out = tmp_path / "c.exr"
+    args = [*paths, "--reshadow", "--zcomposite", "-o", str(out)]
+    res = subprocess.run(
+        [sys.executable, "-c", _CLI_CHILD, *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["0", "False", "True"], res.stdout + res.stderr
+    assert out.exists()
