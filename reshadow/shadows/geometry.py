@@ -149,7 +149,7 @@ def downsample_depth(depth, camera, factor: int, *, labels=None):
     z = np.asarray(depth, np.float32)
     if f == 1:
         return z, camera, labels
-    from .backends._kernels import block_depth
+    from .backends._native_kernels import block_depth
 
     h, w = z.shape
     hh, ww = -(-h // f), -(-w // f)

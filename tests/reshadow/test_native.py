@@ -223,3 +223,133 @@ def test_jump_fields_take_an_axis_and_refuse_others():
         native.pixel_field(d, d, 0, out)  # axis 0 needs (5, 5)
     with pytest.raises(TypeError, match="d"):
         native.pair_excess(d.astype(np.float64), 1, out)
+
+
+# --------------------------------------------------------------------------
+# The draft preset's kernels (subsampled receivers, depth downsampling)
+
+
+def test_upsample_fraction_checks_its_arguments():
+    from reshadow.shadows.backends.raycast import _samples
+
+    depth = np.full((5, 7), 4.0)
+    ys, xs = _samples(5, 2), _samples(7, 2)
+    coarse = np.zeros((2, ys.size, xs.size))
+    out = np.empty((2, 5, 7), np.float32)
+    need = np.empty((5, 7), bool)
+    args = [depth, ys, xs, 2, coarse, 0.02, 0.25, out, need]
+
+    def call(**kw):
+        names = "depth ys xs step coarse rel spread out need".split()
+        pairs = zip(names, args, strict=True)
+        native.upsample_fraction(*[kw.get(n, a) for n, a in pairs])
+
+    call()
+    assert not need.any() and (out == 0).all()
+    with pytest.raises(TypeError, match=r"`depth` must be float32 or float64"):
+        call(depth=depth.astype(np.int64))
+    with pytest.raises(TypeError, match=r"`ys` must be int64"):
+        call(ys=ys.astype(np.int32))
+    with pytest.raises(TypeError, match=r"`coarse` must be float64"):
+        call(coarse=coarse.astype(np.float32))
+    with pytest.raises(TypeError, match=r"`out` must be float32"):
+        call(out=out.astype(np.float64))
+    with pytest.raises(TypeError, match=r"`need` must be bool"):
+        call(need=need.view(np.uint8))
+    with pytest.raises(ValueError, match=r"`depth` must have 2 dimension"):
+        call(depth=depth[None])
+    with pytest.raises(ValueError, match=r"`coarse` has length 3 along axis 2"):
+        call(coarse=coarse[:, :, :3])
+    with pytest.raises(ValueError, match=r"`out` has length 1 along axis 0"):
+        call(out=out[:1])
+    with pytest.raises(ValueError, match=r"`need` has length 4 along axis 1"):
+        call(need=np.empty((5, 4), bool))
+    with pytest.raises(ValueError, match=r"`step` must be >= 1"):
+        call(step=0)
+    with pytest.raises(IndexError, match=r"`xs` holds an index out of range"):
+        call(xs=xs + 1)
+
+
+def test_block_depth_checks_its_arguments():
+    z = np.full((5, 7), 2.0, np.float32)
+    labels = np.zeros((0, 0), np.int64)
+    out = np.empty((3, 4), np.float32)
+    lab = np.empty((3, 4), np.int64)
+    native.block_depth(z, 2, labels, out, lab)
+    # blocks past the image's edge: half covered keeps depth, a quarter not
+    assert (out[:2] == 2.0).all() and (out[:, :3] == 2.0).all()
+    assert out[2, 3] == np.inf and (lab == 0).all()
+    with pytest.raises(TypeError, match=r"block_depth: `z` must be float32"):
+        native.block_depth(z.astype(np.float64), 2, labels, out, lab)
+    with pytest.raises(TypeError, match=r"`labels` must be int64"):
+        native.block_depth(z, 2, labels.astype(np.int32), out, lab)
+    with pytest.raises(TypeError, match=r"`lab` must be int64"):
+        native.block_depth(z, 2, labels, out, lab.astype(np.float64))
+    with pytest.raises(ValueError, match=r"`labels` has length 6 along axis 1"):
+        native.block_depth(z, 2, np.zeros((5, 6), np.int64), out, lab)
+    with pytest.raises(ValueError, match=r"`lab` has length 2 along axis 0"):
+        native.block_depth(z, 2, labels, out, lab[:2])
+    with pytest.raises(ValueError, match=r"`z` must have 2 dimension"):
+        native.block_depth(z[0], 2, labels, out, lab)
+    with pytest.raises(ValueError, match=r"`f` must be >= 1"):
+        native.block_depth(z, 0, labels, out, lab)
+
+
+def test_block_depth_is_the_harmonic_mean_of_the_label_of_the_nearest():
+    from reshadow.shadows.backends._native_kernels import block_depth
+
+    z = np.array([[2, 4, np.inf], [1, 8, 3]], np.float32)
+    labels = np.array([[1, 2, 0], [2, 2, 1]])
+    out = np.empty((1, 2), np.float32)
+    lab = np.empty((1, 2), np.int64)
+    block_depth(z, 2, labels, out, lab)
+    # block 0: nearest 1 (label 2) -> pixels 4, 1, 8; block 1: a quarter
+    # covered (pixels beyond the image have no depth)
+    h = np.float32(1) / np.float32([4, 1, 8])
+    assert out[0, 0] == np.float32(3 / h.astype(np.float64).sum())
+    assert out[0, 1] == np.inf
+    assert lab.tolist() == [[2, 1]]
+
+
+def test_upsample_fraction_mixes_on_a_plane_and_marks_edges():
+    from reshadow.shadows.backends._native_kernels import upsample_fraction
+    from reshadow.shadows.backends.raycast import _samples
+
+    h, w, step = 9, 9, 4
+    depth = np.full((h, w), 5.0, np.float32)
+    depth[0, 8] = np.inf
+    ys, xs = _samples(h, step), _samples(w, step)
+    coarse = np.array([[[0.0, 0.1, 0.2], [0.1, 0.2, 0.3], [0.2, 0.3, 0.4]]])
+    out = np.empty((1, h, w), np.float32)
+    need = np.empty((h, w), bool)
+    upsample_fraction(depth, ys, xs, step, coarse, 0.02, 0.25, out, need)
+    assert np.isnan(out[0, 0, 8]) and not need[0, 8]
+    # the cell beside the missing sample is marked, the others are bilinear
+    assert need[1:4, 5:8].all() and not need[4:, :].any()
+    rr, cc = np.mgrid[4:9, 0:9]
+    np.testing.assert_allclose(out[0, 4:], (rr + cc) / 40, rtol=0, atol=1e-7)
+
+
+def test_draft_reshadow_loads_no_numba():
+    # the draft preset's kernels (receiver subsampling, depth downsampling)
+    # are C: a draft reshadow pays no JIT start-up
+    code = (
+        "import sys\n"
+        "import reshadow.shadows\n"
+        "from reshadow.testing import load_scene\n"
+        "from reshadow.testing.render import render\n"
+        "from reshadow.testing.scene import EXAMPLE_SCENES\n"
+        "scene = load_scene(EXAMPLE_SCENES / 'ball_over_plane.toml')\n"
+        "a, b = (render(scene, layers=[n], width=64, height=48, supersample=1)\n"
+        "        for n in ('ball', 'plane'))\n"
+        "for x in (a, b):\n"
+        "    x.lights = [l for l in x.lights if l.type != 'dome']\n"
+        "reshadow.shadows.reshadow_pair(a, b, quality='draft')\n"
+        "print('numba' in sys.modules)\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "False"

@@ -220,7 +220,7 @@ def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine):
     from ..._constants import RECEIVER_DEPTH_REL, RECEIVER_SPREAD
     from ..caster import ShadowCaster, shadow_fraction
     from ..lights import light_shares
-    from ._kernels import upsample_fraction
+    from ._native_kernels import upsample_fraction
 
     lights = list(lights)
     h, w = grid.shape
