@@ -430,12 +430,16 @@ static inline void node_span(const double *r, double x0, double x1, double y0,
     clip(y1 * r[4] - r[2], y1 * r[5] - r[3], t0, t1);
 }
 
-/* The ray's depth over [t0, t1] (affine: between the ends) meets [lo, hi]. */
-static inline int overlaps(const double *r, double t0, double t1, double lo,
-                           double hi)
+/* [*t0, *t1] restricted to where the ray's depth (affine in t) is in [lo,
+ * hi]; empty (t0 > t1) where it misses. The ranges are widened by the depth
+ * pad (_constants.HEIGHTFIELD_PAD_REL), far above the rounding of these
+ * clips, so a point where the ray meets a triangle stays inside the spans
+ * of every node that holds it. */
+static inline void depth_clip(const double *r, double lo, double hi,
+                              double *t0, double *t1)
 {
-    double fa = r[6] + r[7] * t0, fb = r[6] + r[7] * t1;
-    return dmin(fa, fb) <= hi && dmax(fa, fb) >= lo;
+    clip(r[6] - lo, r[7], t0, t1);
+    clip(hi - r[6], -r[7], t0, t1);
 }
 
 /* Clip the ray to the mesh's box and depth range [flo, fhi]; fill r.
@@ -619,7 +623,8 @@ static void trace(const Scene *s, const double *o, const double *d,
     node_span(r, xa0 - pad, xa0 + size + pad, ya0 - pad, ya0 + size + pad, &sa,
               &sb);
     const int64_t k0 = s->off[lev0] + ny0 * s->dims[2 * lev0] + nx0;
-    if (!(sa <= sb) || !overlaps(r, sa, sb, s->fmin[k0], s->fmax[k0]))
+    depth_clip(r, s->fmin[k0], s->fmax[k0], &sa, &sb);
+    if (!(sa <= sb))
         return;
     double best = INFINITY;
     int64_t prim = -1;
@@ -694,12 +699,13 @@ static void trace(const Scene *s, const double *o, const double *d,
                 const int64_t cx = 2 * ix + dx;
                 if (cx >= w1)
                     continue;
-                const double a2 = dmax(xs[dx][0], ys[dy][0]);
-                const double b2 = dmin(xs[dx][1], ys[dy][1]);
+                double a2 = dmax(xs[dx][0], ys[dy][0]);
+                double b2 = dmin(xs[dx][1], ys[dy][1]);
                 if (!(a2 <= b2))
                     continue;
                 const int64_t kk = s->off[lev - 1] + cy * w1 + cx;
-                if (!overlaps(r, a2, b2, s->fmin[kk], s->fmax[kk]))
+                depth_clip(r, s->fmin[kk], s->fmax[kk], &a2, &b2);
+                if (!(a2 <= b2))
                     continue;
                 /* insertion by entry, farthest first */
                 int m = n;
