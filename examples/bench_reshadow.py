@@ -17,6 +17,12 @@ from 540p to 4K (each size in its own process).
     python examples/bench_reshadow.py            # 540p, 1080p, 4K
     python examples/bench_reshadow.py --quick    # 540p, 1080p
     python examples/bench_reshadow.py --size 1080 --engine embree
+    python examples/bench_reshadow.py --size 1080 --heightfield
+
+``--heightfield`` times only the heightfield backend against the floor, in
+this process, interleaved run by run: its build and one occlusion query per
+pixel, Embree's build and the same query (median, min and max of
+--repeat runs; the hits of each, which must agree but for ties).
 """
 
 from __future__ import annotations
@@ -65,7 +71,7 @@ def run_size(size, repeat, engine):
     def tick(name, t0):
         times.setdefault(name, []).append(time.perf_counter() - t0)
 
-    # Warm-up: compiles/loads the numba kernels once
+    # Warm-up: loads the backends' compiled kernels once
     small = reconstruct(zc[:8, :8], cam.with_size(8, 8))
     small_cam = cam.with_size(8, 8)
     ShadowCaster(small, engine=engine, camera=small_cam)
@@ -137,14 +143,65 @@ def run_size(size, repeat, engine):
     )  # fmt: skip
 
 
+def run_heightfield(size, repeat):
+    """Heightfield build + query vs Embree's (the floor), interleaved."""
+    from reshadow.shadows.caster import ShadowCaster
+    from reshadow.shadows.ray import get_backend
+    from reshadow.shadows.ray._heightfield import build as hf_build
+    from reshadow.surface import reconstruct
+
+    w, h = SIZES[size]
+    cam, zc, zr, light = scene(w, h)
+    mesh = reconstruct(zc, cam)
+    origin = ShadowCaster(mesh, engine="embree_direct", camera=cam).origin
+    v32 = (mesh.vertices - origin).astype(np.float32)
+    p = (cam.points(zr).reshape(-1, 3) - origin).astype(np.float32)
+    dvec = np.asarray(light.position, np.float32) - origin.astype(np.float32) - p
+    dist = np.linalg.norm(dvec, axis=1)
+    dvec /= dist[:, None]
+    direct = get_backend("embree_direct")
+    times: dict[str, list[float]] = {}
+    hits = {}
+    for _ in range(repeat):
+        for name in ("heightfield", "embree"):
+            t0 = time.perf_counter()
+            if name == "heightfield":
+                sc = hf_build(v32, mesh.faces, camera=cam, origin=origin)
+            else:
+                sc = direct.build(v32, mesh.faces)
+            t1 = time.perf_counter()
+            if name == "heightfield":
+                res = sc.occluded(p, dvec, dist)
+            else:
+                res = sc.occluded(p, dvec, dist, watertight=False)
+            t2 = time.perf_counter()
+            times.setdefault(f"{name}_build", []).append(t1 - t0)
+            times.setdefault(f"{name}_query", []).append(t2 - t1)
+            hits[name] = int(np.count_nonzero(res))
+            del sc
+    print(f"{w}x{h}, {len(mesh.faces):,} triangles, {len(p):,} rays; "
+          f"{repeat} runs, seconds (median, min-max)")  # fmt: skip
+    for k, v in times.items():
+        print(f"{k:18s} {np.median(v):.3f}  {min(v):.3f}-{max(v):.3f}")
+    print("hits " + ", ".join(f"{k} {v:,}" for k, v in hits.items()))
+    return 0
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="skip 4K")
     ap.add_argument("--size", type=int, choices=sorted(SIZES), help="one size")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--engine", default="auto")
+    ap.add_argument(
+        "--heightfield", action="store_true",
+        help="only the heightfield backend vs the floor (build + query), "
+        "in process (one size: --size, default 1080)",
+    )  # fmt: skip
     ap.add_argument("--json", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.heightfield:
+        return run_heightfield(args.size or 1080, args.repeat)
     if args.size and args.json:
         print(json.dumps(run_size(args.size, args.repeat, args.engine)))
         return 0
