@@ -138,10 +138,10 @@ static inline float f32_up(double x)
     return (double)r < x ? nextafterf(r, INFINITY) : r;
 }
 
-/* hf_count(faces, px, py, f, gx, gy, cell, pad, gw, gh, fpad, boxes, trng,
+/* hf_count(faces, px, py, f, gx, gy, cell, gw, gh, fpad, boxes, trng,
  * counts, cmin, cmax): one pass over the triangles. boxes[j] = (x0, x1, y0,
- * y1), the leaf cells (inclusive, clamped to the gw x gh grid) of triangle
- * j's projected box widened by pad; trng[j] = the range of f over its
+ * y1), the leaf cells (inclusive, clamped to the gw x gh grid) that cover
+ * triangle j's projected box; trng[j] = the range of f over its
  * vertices widened by fpad (float32, rounded outwards); counts[c, k] = the
  * triangles of chunk c binned in cell k (counts zeroed by the caller);
  * cmin, cmax[c, k] = the union of those triangles' ranges (empty: +inf,
@@ -150,12 +150,12 @@ PyObject *k_hf_count(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_count";
     PyObject *ob[9];
-    double gx, gy, cell, pad, fpad;
+    double gx, gy, cell, fpad;
     Py_ssize_t gw, gh;
     Arr a[9] = {0};
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOOOddddnndOOOOO:hf_count", &ob[0], &ob[1],
-                          &ob[2], &ob[3], &gx, &gy, &cell, &pad, &gw, &gh,
+    if (!PyArg_ParseTuple(args, "OOOOdddnndOOOOO:hf_count", &ob[0], &ob[1],
+                          &ob[2], &ob[3], &gx, &gy, &cell, &gw, &gh,
                           &fpad, &ob[4], &ob[8], &ob[5], &ob[6], &ob[7]))
         return NULL;
     const Py_ssize_t s3[] = {ANY, 3}, s1[] = {ANY}, sc[] = {ANY, gw * gh};
@@ -207,14 +207,24 @@ PyObject *k_hf_count(PyObject *self, PyObject *args)
                 trng[2 * j + 1] = -INFINITY;
                 continue;
             }
-            double xmin = dmin(px[ia], dmin(px[ib], px[ic])) - pad;
-            double xmax = dmax(px[ia], dmax(px[ib], px[ic])) + pad;
-            double ymin = dmin(py[ia], dmin(py[ib], py[ic])) - pad;
-            double ymax = dmax(py[ia], dmax(py[ib], py[ic])) + pad;
+            /* The cells whose closed boxes cover the projected box: from
+             * the one holding its low end to the last one starting below
+             * its high end (a box ending on a cell side stays out of the
+             * next cell, as about half the reconstruction's vertices, on
+             * pixel corners, would put it). What rounding moves lies far
+             * inside the pad that widens every cell's box in the
+             * traversal, so a ray still visits a listed cell wherever it
+             * meets the triangle. */
+            double xmin = dmin(px[ia], dmin(px[ib], px[ic]));
+            double xmax = dmax(px[ia], dmax(px[ib], px[ic]));
+            double ymin = dmin(py[ia], dmin(py[ib], py[ic]));
+            double ymax = dmax(py[ia], dmax(py[ib], py[ic]));
             Py_ssize_t x0 = (Py_ssize_t)floor((xmin - gx) / cell);
-            Py_ssize_t x1 = (Py_ssize_t)floor((xmax - gx) / cell);
+            Py_ssize_t x1 = (Py_ssize_t)ceil((xmax - gx) / cell) - 1;
             Py_ssize_t y0 = (Py_ssize_t)floor((ymin - gy) / cell);
-            Py_ssize_t y1 = (Py_ssize_t)floor((ymax - gy) / cell);
+            Py_ssize_t y1 = (Py_ssize_t)ceil((ymax - gy) / cell) - 1;
+            x1 = x1 < x0 ? x0 : x1;
+            y1 = y1 < y0 ? y0 : y1;
             x0 = x0 < 0 ? 0 : x0;
             y0 = y0 < 0 ? 0 : y0;
             x1 = x1 > gw - 1 ? gw - 1 : x1;

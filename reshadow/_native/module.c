@@ -34,8 +34,8 @@ static PyMethodDef methods[] = {
     K(jitter_points, "jitter_points(flat, o, d, centre, nrm, kmax, out)"),
     K(hf_project, "hf_project(v, P, px, py, f, stats)"),
     K(hf_count,
-      "hf_count(faces, px, py, f, gx, gy, cell, pad, gw, gh, fpad, boxes, "
-      "trng, counts, cmin, cmax)"),
+      "hf_count(faces, px, py, f, gx, gy, cell, gw, gh, fpad, boxes, trng, "
+      "counts, cmin, cmax)"),
     K(hf_fill,
       "hf_fill(boxes, gw, counts, cmin, cmax, start, items, fmin, fmax)"),
     K(hf_pyramid, "hf_pyramid(fmin, fmax, off, dims)"),

@@ -133,8 +133,8 @@ class HeightfieldScene:
         counts = np.zeros((chunks, gw * gh), np.int32)
         cmin = np.empty((chunks, gw * gh), np.float32)
         cmax = np.empty((chunks, gw * gh), np.float32)
-        _native.hf_count(faces, px, py, f, gx, gy, CELL, pad, gw, gh, fpad,
-                         boxes, trng, counts, cmin, cmax)  # fmt: skip
+        _native.hf_count(faces, px, py, f, gx, gy, CELL, gw, gh, fpad, boxes,
+                         trng, counts, cmin, cmax)  # fmt: skip
         del px, py
         start = np.zeros(gw * gh + 1, np.int64)
         np.cumsum(counts.sum(0, dtype=np.int64), out=start[1:])
