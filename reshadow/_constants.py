@@ -165,9 +165,9 @@ MAX_MEMORY_FALLBACK = 8 * 10**9
 MAX_FRAMES = 10**6
 
 #: Screen-space margin (pixels) of the heightfield ray backend
-#: (reshadow.shadows.ray._heightfield): each triangle is binned by its
-#: projected box widened by this, and a ray's part inside a grid cell is
-#: taken over the cell widened by this, so that float64 rounding of the
+#: (reshadow.shadows.ray._heightfield): each triangle is binned in the cells
+#: its projected box covers, and a ray's part inside a grid cell is taken
+#: over the cell widened by this, so that float64 rounding of the
 #: projections (~1e-16 relative, ~1e-12 px at 8K) never drops a triangle a
 #: ray meets from the cells it visits. 1e-3 px is far above that rounding
 #: and far below a cell (1-4 px): it adds no measurable work.

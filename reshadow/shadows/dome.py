@@ -31,13 +31,21 @@ from .._instrument import count
 
 __all__ = ["dome_occlusion"]
 
+#: Neighbouring sky samples (blocked fraction and own visibility) that
+#: differ by more than this are not interpolated: the pixels between cast
+#: their own rays. With 16 directions a pixel the fractions move in steps of
+#: 1/16, and each pixel's pattern is turned at random: neighbours on one
+#: smooth surface differ by a few steps; an object's outline seen against
+#: the sky differs by far more.
+SKY_SPREAD = 0.25
+
 #: Receiver points per batch of directions: bounds the temporaries (the
 #: directions of a batch, ``samples`` x 3 float64 per point, ~100 MB).
 CHUNK_RAYS = 1 << 22
 
 
 def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None,
-                   needed=None):  # fmt: skip
+                   needed=None, density: int = 1):  # fmt: skip
     """Blocked fraction of a dome and the sky the receiver saw, per point.
 
     Parameters
@@ -65,6 +73,12 @@ def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None,
         sky). Elsewhere the own rays are cast only where the caster hides
         some of the sky, and ``V_own`` reads 1 where they are not. None:
         everywhere.
+    density : int, optional
+        n > 1 (a grid of `points` only): cast from every n-th pixel of each
+        row and column; a pixel between takes the bilinear mix of the
+        samples around it where they lie on its surface and agree within
+        :data:`SKY_SPREAD`, else its own rays (the sky's occlusion changes
+        slowly across a surface; its edges are cast exactly).
 
     Returns
     -------
@@ -85,7 +99,12 @@ def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None,
     """
     from .radiometry import hemisphere_directions
 
+    if int(density) != density or density < 1:
+        raise ValueError(f"`density` must be an integer >= 1, got {density}")
     pts = np.asarray(points, np.float64)
+    if density > 1 and pts.ndim == 3:
+        return _sparse(pts, normals, caster, own, samples=samples, offset=offset,
+                       needed=needed, step=int(density))  # fmt: skip
     shape = pts.shape[:-1]
     flat = pts.reshape(-1, 3)
     nrm = np.asarray(normals, np.float64).reshape(-1, 3)
@@ -128,6 +147,39 @@ def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None,
     visible[~good] = np.nan
     return (blocked.reshape(shape).astype(np.float32),
             visible.reshape(shape).astype(np.float32))  # fmt: skip
+
+
+def _sparse(pts, normals, caster, own, *, samples, offset, needed, step):
+    """:func:`dome_occlusion` from every `step`-th pixel and the edges between."""
+    from .._constants import RECEIVER_DEPTH_REL
+    from .backends._native_kernels import upsample_fraction
+    from .backends.raycast import _samples
+
+    h, w = pts.shape[:2]
+    nrm = np.asarray(normals, np.float64)
+    off = None if offset is None else np.broadcast_to(
+        np.asarray(offset, np.float64), (h, w))  # fmt: skip
+    want = None if needed is None else np.asarray(needed, bool)
+
+    def at(rows, cols):
+        return dome_occlusion(
+            pts[rows, cols], nrm[rows, cols], caster, own, samples=samples,
+            offset=None if off is None else off[rows, cols],
+            needed=None if want is None else want[rows, cols],
+        )  # fmt: skip
+
+    ys, xs = _samples(h, step), _samples(w, step)
+    rows, cols = (g.ravel() for g in np.meshgrid(ys, xs, indexing="ij"))
+    coarse = np.stack(at(rows, cols)).reshape(2, ys.size, xs.size)
+    out = np.empty((2, h, w), np.float32)
+    need = np.empty((h, w), bool)
+    # camera-space z: one surface's is smooth, a depth edge's jumps
+    upsample_fraction(pts[..., 2], ys, xs, step, coarse, RECEIVER_DEPTH_REL,
+                      SKY_SPREAD, out, need)  # fmt: skip
+    rows, cols = np.nonzero(need)
+    if rows.size:
+        out[:, rows, cols] = np.stack(at(rows, cols))
+    return out[0], out[1]
 
 
 def _below_plane(p, nrm, caster) -> np.ndarray:

@@ -364,6 +364,7 @@ def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False
     blocked, sky = dome_occlusion(
         pts, nrm, other, own, samples=settings.samples,
         offset=receiver.zstep or None, needed=needed,
+        density=settings.sky_density,
     )  # fmt: skip
     out = np.array(fractions, np.float32)
     out[rows] = blocked

@@ -80,6 +80,7 @@ class ShadowSettings:
     method: str = _D["method"]
     samples: int = _D["samples"]
     density: int = _D["density"]
+    sky_density: int = _D["sky_density"]
     decimate: float = _D["decimate"]
     supersample: int = _D["supersample"]
     antialias: int = _D["antialias"]

@@ -28,7 +28,7 @@ __all__ = ["get_backend", "available_backends", "BACKENDS", "NEEDS_CAMERA"]
 BACKENDS = {
     # Screen grid of the caster's camera + min-max pyramid, exact float64
     # watertight triangle tests: no BVH build (needs the camera)
-    "heightfield": ("reshadow.shadows.ray._heightfield", "numba"),
+    "heightfield": ("reshadow.shadows.ray._heightfield", "_reshadow_native"),
     # Embree 4 through ctypes + numba: zero-copy geometry, compiled ray loop
     # (build ~3x and queries ~2x faster than embreex at 1080p: see
     # examples/bench_reshadow.py); needs embreex for the library itself

@@ -146,7 +146,8 @@ def test_the_dome_is_sampled_only_when_its_share_is_known():
     # strength, where a dome has no share)
     box, ground = box_on_ground([Light("dome", intensity=0.4)])
     with _instrument.counting() as c:
-        _, ground2 = reshadow_pair(box, ground, mutual=False, samples=8)
+        _, ground2 = reshadow_pair(box, ground, mutual=False, samples=8,
+                                   sky_density=1)  # fmt: skip
     # every ground pixel sees the box above its plane: 8 rays to it; the
     # ground's own rays only where one of those hit (the pixels darkened:
     # a flat ground hides none of its own sky)
@@ -172,3 +173,21 @@ def test_no_ray_goes_to_a_caster_below_the_tangent_plane():
     assert c["shadow_queries"] == 8  # the first point's only
     assert b[0, 1] == 0.0 and v[0, 1] == 1.0
     assert b[0, 0] > 0.3
+
+
+def test_a_sparse_sky_is_the_dense_one_from_fewer_rays():
+    # From every 4th pixel and the edges between: the same darkening within
+    # the rays' own noise, and far fewer rays
+    dome = Light("dome", intensity=0.4)
+    box, ground = box_on_ground([dome])
+    out, rays = {}, {}
+    for n in (1, 4):
+        with _instrument.counting() as c:
+            _, out[n] = reshadow_pair(box, ground, mutual=False, samples=64,
+                                      sky_density=n)  # fmt: skip
+        rays[n] = c["shadow_queries"]
+    dark = {n: 1.0 - out[n].rgba[..., 0] / ground.rgba[..., 0] for n in out}
+    seen = ground.has_depth & ~box.has_depth
+    assert dark[1][seen].max() > 0.1
+    assert np.abs(dark[4] - dark[1])[seen].mean() < 0.01
+    assert rays[4] < 0.75 * rays[1]  # at 48 x 36 the edges are much of it
