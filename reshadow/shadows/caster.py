@@ -59,6 +59,8 @@ class ShadowCaster:
     ----------
     backend : str
         The backend the scene was built with ('' when the mesh is empty).
+    bounds : ndarray of shape (2, 3) or None
+        The mesh's bounding box in camera space (None when empty).
     """
 
     def __init__(self, mesh, *, engine: str = "auto", camera=None):
@@ -71,10 +73,12 @@ class ShadowCaster:
         self.backend = ""
         self._scene = None
         self.origin = np.zeros(3)
+        self.bounds = None
         if mesh.is_empty:
             return
         # Local frame: the centre of the bounding box (why: module docstring)
-        lo, hi = mesh.bounds
+        self.bounds = mesh.bounds
+        lo, hi = self.bounds
         self.origin = 0.5 * (lo + hi)
         local = mesh.vertices - self.origin
         if engine in ("auto", "heightfield") and camera is not None:

@@ -185,7 +185,7 @@ def _sparse(pts, normals, caster, own, *, samples, offset, needed, step):
 def _below_plane(p, nrm, caster) -> np.ndarray:
     """True where the caster's bounding box lies wholly below each point's
     tangent plane (p, nrm: (n, 3)); False where the normal is unknown."""
-    lo, hi = caster.mesh.bounds
+    lo, hi = caster.bounds
     centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     # The box's farthest reach along n: n . centre + |n| . half
     with np.errstate(invalid="ignore"):

@@ -48,7 +48,8 @@ class Mesh:
             return None
         used = np.zeros(len(self.vertices), bool)
         used[self.faces.ravel()] = True
-        v = self.vertices[used]
+        # A reconstruction uses every vertex it keeps: no gathered copy then
+        v = self.vertices if used.all() else self.vertices[used]
         return np.stack([v.min(axis=0), v.max(axis=0)])
 
     @property
