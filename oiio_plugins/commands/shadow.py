@@ -138,6 +138,11 @@ def _unlit_files(op, images) -> bool:
         if not img.is_direct_read or img.scene is not None or img.layer is not None:
             return False
         spec = img.header()
+        parts = spec.getattribute("oiio:subimages") or 1
+        if not str(img.path).lower().endswith(".exr") or parts != 1:
+            # TIFF keeps the lights in its description, a multi-part EXR on
+            # any part: the reader knows where to look
+            return False
         if spec.getattribute("worldToCamera") is None:
             return False  # the full path says that reshadowing needs a camera
         text = spec.getattribute("reshadow:lights")
@@ -183,6 +188,7 @@ _NOT_FOR_MAPS = ("strength", "double", "mutual")
 )
 def _reshadow(op, a_img, b_img):
     names = f"{a_img.name}, {b_img.name}"
+    settings = _settings(op)  # the modifiers are checked whatever the files
     if _unlit_files(op, (a_img, b_img)):
         # Nothing to cast: the files stay unread for the composite to stream
         _say(op, f"no lights in {names} or the modifiers: passed through unchanged")
@@ -191,7 +197,6 @@ def _reshadow(op, a_img, b_img):
 
     a, b = a_img.depth(), b_img.depth()
     _require_view(a, b)
-    settings = _settings(op)
     lights, replaced, added = _lights(op, (a, b))
     if not (lights if lights is not None else a.lights or b.lights):
         _say(op, f"no lights in {names} or the modifiers: passed through unchanged")

@@ -307,6 +307,14 @@ PyObject *k_hf_fill(PyObject *self, PyObject *args)
                      nitems, (long long)start[ncell]);
         goto done;
     }
+    /* The write cursors are int32 (one per chunk and cell): refuse a grid
+     * whose cell lists hold more entries than they can count */
+    if (start[ncell] > INT32_MAX) {
+        PyErr_Format(PyExc_MemoryError,
+                     "%s: %lld cell-list entries exceed the grid's int32 "
+                     "cursors", fn, (long long)start[ncell]);
+        goto done;
+    }
     const Py_ssize_t per = nc > 0 ? (nf + nc - 1) / nc : 0;
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(static) if (ncell > PAR_MIN)

@@ -167,6 +167,9 @@ def refine_edges(fractions, receiver, z, backend, caster, lights, *, n: int,
     offsets = subsample_offsets(n)
     pts = np.stack([subpixel_points(cam, z, centre, nrm, off, (rows, cols))
                     for off in offsets])  # (S, K, 3)  # fmt: skip
+    # The sub-samples are cast exactly: a receiver-density pass would take
+    # the (S, K) stack of them for an image and interpolate across it
+    knobs = {k: v for k, v in knobs.items() if k != "receiver_density"}
     extra = {}
     params = inspect.signature(backend.fraction).parameters
     if "normals" in params:

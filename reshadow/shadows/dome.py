@@ -176,6 +176,10 @@ def _sparse(pts, normals, caster, own, *, samples, offset, needed, step):
     # camera-space z: one surface's is smooth, a depth edge's jumps
     upsample_fraction(pts[..., 2], ys, xs, step, coarse, RECEIVER_DEPTH_REL,
                       SKY_SPREAD, out, need)  # fmt: skip
+    if want is not None:
+        # A sample that was not needed reads V_own = 1 without casting: a
+        # needed pixel between such samples casts its own rays
+        need |= want & np.isfinite(pts[..., 2])
     rows, cols = np.nonzero(need)
     if rows.size:
         out[:, rows, cols] = np.stack(at(rows, cols))

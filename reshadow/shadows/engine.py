@@ -357,9 +357,14 @@ def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False
     from .shares import receiver_frame
 
     rest = [i for i in range(len(fractions)) if i not in rows]
-    with np.errstate(invalid="ignore"):
-        needed = np.zeros(receiver.shape, bool) if not (shares and rest) else (
-            np.asarray(fractions)[rest] > 0).any(0)  # fmt: skip
+    if shares and rest and (settings.filter != "none" or settings.double == "selfmap"):
+        # A filter spreads the darkening, a self map darkens where the other
+        # caster does not: the shares are wanted beyond the blocked pixels
+        needed = None
+    else:
+        with np.errstate(invalid="ignore"):
+            needed = np.zeros(receiver.shape, bool) if not (shares and rest) else (
+                np.asarray(fractions)[rest] > 0).any(0)  # fmt: skip
     pts, nrm = receiver_frame(receiver)
     blocked, sky = dome_occlusion(
         pts, nrm, other, own, samples=settings.samples,

@@ -206,6 +206,30 @@ def test_unlit_files_are_composited_as_without_reshadow(scene_files, tmp_path):
     assert np.array_equal(read_depth_image(out).rgba, plain.rgba)
 
 
+def test_the_unread_pass_through_takes_only_unlit_single_part_exr(
+    scene_files, tmp_path, capsys
+):
+    # A TIFF keeps its lights in its description, not in a header attribute
+    # of its own: it is read and reshadowed, not passed through
+    a = read_depth_image(scene_files["ball"])
+    b = read_depth_image(scene_files["plane"])
+    write_depth_image(a, tmp_path / "a.tif")
+    write_depth_image(b, tmp_path / "b.tif")
+    ta, tb = str(tmp_path / "a.tif"), str(tmp_path / "b.tif")
+    plain = composite_of(ta, tb, tmp_path=tmp_path, name="plain.exr")
+    out = tmp_path / "out.exr"
+    assert main(["-v", ta, tb, "--reshadow", "--zcomposite", "-o", str(out)]) == 0
+    assert "no lights" not in capsys.readouterr().out
+    assert not np.array_equal(read_depth_image(out).rgba, plain.rgba)
+    # unlit files still have their modifiers checked
+    ua = _unlit(scene_files["ball"], tmp_path / "ua.exr")
+    ub = _unlit(scene_files["plane"], tmp_path / "ub.exr")
+    argv = [ua, ub, "--reshadow:method=raycast:steps=4", "--zcomposite",
+            "-o", str(tmp_path / "x.exr")]  # fmt: skip
+    assert main(argv) == 1
+    assert "steps" in capsys.readouterr().err
+
+
 def test_light_modifier_adds_and_lights_replaces(scene_files, tmp_path):
     a = _unlit(scene_files["ball"], tmp_path / "a.exr")
     b = _unlit(scene_files["plane"], tmp_path / "b.exr")
@@ -377,7 +401,8 @@ def test_receiver_density_modifier_casts_fewer_rays(scene_files, tmp_path):
 
     ball, plane = scene_files["ball"], scene_files["plane"]
     work = []
-    for mods in ("", ":receiver_density=3"):
+    # one ray a pixel in both, so that only the receiver pass differs
+    for mods in (":antialias=1", ":antialias=1:receiver_density=3"):
         out = tmp_path / f"r{len(work)}.exr"
         with _instrument.counting() as c:
             assert main([ball, plane, f"--reshadow{mods}", "-o", str(out)]) == 0

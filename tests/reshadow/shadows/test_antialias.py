@@ -90,3 +90,22 @@ def test_edge_pixels_take_the_supersampled_value_the_rest_keep_theirs(
     partial = (got > 0) & (got < 1)
     assert not ((one > 0) & (one < 1)).any()
     assert partial.sum() > 0.1 * edges.sum()
+
+
+def test_edge_sub_samples_are_cast_exactly_under_receiver_density(ball_and_plane):
+    # The draft preset's receiver_density must not treat the (sub-samples,
+    # edge pixels) stack as an image and interpolate across it
+    from reshadow.shadows.engine import blocked_fractions
+    from reshadow.shadows.geometry import build_caster
+    from reshadow.shadows.settings import resolve
+
+    ball, plane = ball_and_plane
+    lights = [lt.transformed(ball.camera.world_to_camera) for lt in ball.lights]
+    s = resolve(antialias=3)
+    caster = build_caster(ball, s, labels=None)
+    one = blocked_fractions(plane, caster, lights, resolve(antialias=1))
+    edges = antialias.edge_pixels(one)
+    want = blocked_fractions(plane, caster, lights, s)
+    draft = resolve(antialias=3, receiver_density=2)
+    got = blocked_fractions(plane, caster, lights, draft)
+    np.testing.assert_array_equal(got[:, edges], want[:, edges])

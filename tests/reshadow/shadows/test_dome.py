@@ -191,3 +191,32 @@ def test_a_sparse_sky_is_the_dense_one_from_fewer_rays():
     assert dark[1][seen].max() > 0.1
     assert np.abs(dark[4] - dark[1])[seen].mean() < 0.01
     assert rays[4] < 0.75 * rays[1]  # at 48 x 36 the edges are much of it
+
+
+class _AllHit:
+    """A caster whose every ray hits (the whole sky hidden)."""
+
+    is_empty = False
+    origin = np.zeros(3)
+    bounds = np.array([[-1e3, -1e3, -1e3], [1e3, 1e3, 1e3]])
+
+    def scene_occluded(self, o, d, t):
+        return np.ones(len(o), bool)
+
+
+def test_a_sparse_sky_casts_every_pixel_it_is_needed_at():
+    # A sample pixel that was not needed reads V_own = 1 without casting: a
+    # needed pixel between two such samples must cast its own rays
+    h = w = 8
+    pts = np.zeros((h, w, 3))
+    pts[..., 0] = np.arange(w) * 0.01
+    pts[..., 1] = np.arange(h)[:, None] * 0.01
+    pts[..., 2] = 5.0
+    nrm = np.zeros((h, w, 3))
+    nrm[..., 2] = -1.0
+    needed = np.zeros((h, w), bool)
+    needed[1, 1] = True
+    for n in (1, 4):
+        _, v = dome_occlusion(pts, nrm, None, _AllHit(), samples=4, needed=needed,
+                              density=n)  # fmt: skip
+        assert v[1, 1] == 0.0  # its own geometry hides all of its sky
