@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -10,6 +11,11 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
+
+#: The checkout first on the path: the script then runs this tree's package,
+#: not an installed copy (which has no examples/scenes beside it)
+_ENV = dict(os.environ, PYTHONPATH=os.pathsep.join(
+    [str(REPO), os.environ.get("PYTHONPATH", "")]))  # fmt: skip
 SCRIPT = REPO / "examples" / "accuracy_vs_time.py"
 sys.path.insert(0, str(REPO / "examples"))
 
@@ -25,7 +31,7 @@ def test_quick_presets_have_whole_command_and_in_process_rows(tmp_path):
     cmd = [sys.executable, str(SCRIPT), "--quick", "--update-presets"]
     cmd += ["--scenes", "soft_light", "--width", "24", "--repeat", "1"]
     cmd += ["--command-repeat", "1", "--no-memory", "--out", str(tmp_path)]
-    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, env=_ENV)
     assert proc.returncode == 0, proc.stderr
     text = (tmp_path / "accuracy_vs_time.md").read_text()
     head = next(line for line in text.splitlines() if "whole command (s)" in line)
@@ -57,7 +63,7 @@ def test_no_commands_leaves_the_command_columns_out(tmp_path):
     cmd = [sys.executable, str(SCRIPT), "--quick", "--update-presets"]
     cmd += ["--scenes", "soft_light", "--width", "16", "--repeat", "1"]
     cmd += ["--no-commands", "--no-memory", "--out", str(tmp_path)]
-    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, env=_ENV)
     assert proc.returncode == 0, proc.stderr
     text = (tmp_path / "accuracy_vs_time.md").read_text()
     assert "whole command (s)" not in text and "| in process (s) |" in text

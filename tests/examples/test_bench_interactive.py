@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -10,6 +11,11 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[2]
+
+#: The checkout first on the path: the script then runs this tree's package,
+#: not an installed copy (which has no examples/scenes beside it)
+_ENV = dict(os.environ, PYTHONPATH=os.pathsep.join(
+    [str(REPO), os.environ.get("PYTHONPATH", "")]))  # fmt: skip
 SCRIPT = REPO / "examples" / "bench_interactive.py"
 sys.path.insert(0, str(REPO / "examples"))
 
@@ -34,7 +40,7 @@ def test_quick_run_writes_each_row_asked_for_with_ious_in_0_1(tmp_path):
     cmd += ["--scenes", "ball_over_plane", "--lights", "point"]
     cmd += ["--commands", ",".join(COMMANDS), "--runstats", "draft"]
     cmd += ["--work", str(tmp_path / "work"), "--out", str(out)]
-    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, env=_ENV)
     assert proc.returncode == 0, proc.stderr
     table = (out / "bench_interactive_ball_over_plane_64x36.md").read_text()
     assert table in proc.stdout  # printed as written
@@ -62,7 +68,7 @@ def test_quick_run_writes_each_row_asked_for_with_ious_in_0_1(tmp_path):
 def test_unknown_command_key_is_refused():
     proc = subprocess.run(
         [sys.executable, str(SCRIPT), "--commands", "oiiotool,nope"],
-        cwd=REPO, capture_output=True, text=True,
+        cwd=REPO, capture_output=True, text=True, env=_ENV,
     )  # fmt: skip
     assert proc.returncode == 2
     assert "nope" in proc.stderr
