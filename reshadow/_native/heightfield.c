@@ -817,6 +817,30 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
 /* Rays per parallel work item: enough to hide the scheduling cost. */
 #define BLOCK 256
 
+/* The arguments both queries share: the scene's (a[0..11]) and the rays'
+ * origins and directions (a[12], a[13], n of them); ob[14], ob[15] are
+ * left for the query's own. 0, or -1 with an exception set. */
+static int query_args(PyObject *args, const char *fn, PyObject **ob, Arr *a,
+                      Scene *s, Py_ssize_t *n)
+{
+    char format[64];
+    double gx, gy, cell, pad;
+    snprintf(format, sizeof format, "OOOOOddddOOOOOOOOOOO:%s", fn);
+    if (!PyArg_ParseTuple(args, format, &ob[0], &ob[1], &ob[2], &ob[3], &ob[4],
+                          &gx, &gy, &cell, &pad, &ob[5], &ob[6], &ob[7], &ob[8],
+                          &ob[9], &ob[10], &ob[11], &ob[12], &ob[13], &ob[14],
+                          &ob[15]))
+        return -1;
+    if (get_scene(fn, ob, gx, gy, cell, pad, a, s) < 0)
+        return -1;
+    const Py_ssize_t s3[] = {ANY, 3};
+    if (arr_get(ob[12], fn, "o", E_F64, 0, 2, s3, &a[12]) < 0)
+        return -1;
+    *n = LEN(a[12], 0);
+    const Py_ssize_t sn3[] = {*n, 3};
+    return arr_get(ob[13], fn, "d", E_F64, 0, 2, sn3, &a[13]);
+}
+
 /* hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, fmax,
  * start, items, trng, o, d, tmax, out): out[i] = the segment o[i] + t d[i], 0 <
  * t < tmax[i], hits a triangle. */
@@ -824,25 +848,14 @@ PyObject *k_hf_occluded(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_occluded";
     PyObject *ob[16];
-    double gx, gy, cell, pad;
     Arr a[16] = {0};
     PyObject *ret = NULL;
     Scene s;
-    if (!PyArg_ParseTuple(args, "OOOOOddddOOOOOOOOOOO:hf_occluded", &ob[0],
-                          &ob[1], &ob[2], &ob[3], &ob[4], &gx, &gy, &cell,
-                          &pad, &ob[5], &ob[6], &ob[7], &ob[8], &ob[9],
-                          &ob[10], &ob[11], &ob[12], &ob[13], &ob[14],
-                          &ob[15]))
-        return NULL;
-    if (get_scene(fn, ob, gx, gy, cell, pad, a, &s) < 0)
+    Py_ssize_t n;
+    if (query_args(args, fn, ob, a, &s, &n) < 0)
         goto done;
-    const Py_ssize_t s3[] = {ANY, 3};
-    if (arr_get(ob[12], fn, "o", E_F64, 0, 2, s3, &a[12]) < 0)
-        goto done;
-    const Py_ssize_t n = LEN(a[12], 0);
-    const Py_ssize_t sn3[] = {n, 3}, sn[] = {n};
-    if (arr_get(ob[13], fn, "d", E_F64, 0, 2, sn3, &a[13]) < 0 ||
-        arr_get(ob[14], fn, "tmax", E_F64, 0, 1, sn, &a[14]) < 0 ||
+    const Py_ssize_t sn[] = {n};
+    if (arr_get(ob[14], fn, "tmax", E_F64, 0, 1, sn, &a[14]) < 0 ||
         arr_get(ob[15], fn, "out", E_BOOL, 1, 1, sn, &a[15]) < 0)
         goto done;
     const double *o = DATA(a[12], double), *d = DATA(a[13], double);
@@ -870,25 +883,14 @@ PyObject *k_hf_intersect(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_intersect";
     PyObject *ob[16];
-    double gx, gy, cell, pad;
     Arr a[16] = {0};
     PyObject *ret = NULL;
     Scene s;
-    if (!PyArg_ParseTuple(args, "OOOOOddddOOOOOOOOOOO:hf_intersect", &ob[0],
-                          &ob[1], &ob[2], &ob[3], &ob[4], &gx, &gy, &cell,
-                          &pad, &ob[5], &ob[6], &ob[7], &ob[8], &ob[9],
-                          &ob[10], &ob[11], &ob[12], &ob[13], &ob[14],
-                          &ob[15]))
-        return NULL;
-    if (get_scene(fn, ob, gx, gy, cell, pad, a, &s) < 0)
+    Py_ssize_t n;
+    if (query_args(args, fn, ob, a, &s, &n) < 0)
         goto done;
-    const Py_ssize_t s3[] = {ANY, 3};
-    if (arr_get(ob[12], fn, "o", E_F64, 0, 2, s3, &a[12]) < 0)
-        goto done;
-    const Py_ssize_t n = LEN(a[12], 0);
-    const Py_ssize_t sn3[] = {n, 3}, sn[] = {n};
-    if (arr_get(ob[13], fn, "d", E_F64, 0, 2, sn3, &a[13]) < 0 ||
-        arr_get(ob[14], fn, "t", E_F64, 1, 1, sn, &a[14]) < 0 ||
+    const Py_ssize_t sn[] = {n};
+    if (arr_get(ob[14], fn, "t", E_F64, 1, 1, sn, &a[14]) < 0 ||
         arr_get(ob[15], fn, "prim", E_I64, 1, 1, sn, &a[15]) < 0)
         goto done;
     const double *o = DATA(a[12], double), *d = DATA(a[13], double);
