@@ -17,6 +17,16 @@ from reshadow.camera import COMPILED_RAYS_MIN, Camera
 from reshadow.surface import _kernels
 
 
+def _fresh_python(code: str) -> str:
+    """What `code` prints, run in a fresh interpreter on this test's path."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env
+    )
+    assert proc.returncode == 0, proc.stderr
+    return proc.stdout.strip()
+
+
 def _rays(n, seed=0):
     rng = np.random.default_rng(seed)
     o = rng.normal(size=(n, 3))
@@ -196,12 +206,7 @@ def test_default_path_loads_no_numba():
         "assert np.isfinite(p).all()\n"
         "print('numba' in sys.modules)\n"
     )
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    proc = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, env=env
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "False"
+    assert _fresh_python(code) == "False"
     assert 320 * 240 >= COMPILED_RAYS_MIN  # so the points came from the C loop
 
 
@@ -347,9 +352,4 @@ def test_draft_reshadow_loads_no_numba():
         "reshadow.shadows.reshadow_pair(a, b, quality='draft')\n"
         "print('numba' in sys.modules)\n"
     )
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
-    proc = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, env=env
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "False"
+    assert _fresh_python(code) == "False"
