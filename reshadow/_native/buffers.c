@@ -121,3 +121,28 @@ void index_error(const char *fn, const char *name)
     PyErr_Format(PyExc_IndexError, "%s: an index of `%s` is out of range", fn,
                  name);
 }
+
+int pixel_query_args(PyObject *args, const char *fn, Arr *a, int *planar,
+                     Py_ssize_t *h, Py_ssize_t *w, Py_ssize_t *n)
+{
+    PyObject *o[6];
+    char format[64];
+    snprintf(format, sizeof format, "OOOpOOO:%s", fn);
+    if (!PyArg_ParseTuple(args, format, &o[0], &o[1], &o[2], planar, &o[3],
+                          &o[4], &o[5]))
+        return -1;
+    const Py_ssize_t s2[] = {ANY, ANY}, s1[] = {ANY};
+    if (arr_get(o[0], fn, "depth", E_F64, 0, 2, s2, &a[0]) < 0 ||
+        arr_get(o[3], fn, "rows", E_I64, 0, 1, s1, &a[3]) < 0)
+        return -1;
+    *h = LEN(a[0], 0);
+    *w = LEN(a[0], 1);
+    *n = LEN(a[3], 0);
+    const Py_ssize_t sp[] = {*h * *w, 3}, sn[] = {*n}, sn3[] = {*n, 3};
+    if (arr_get(o[1], fn, "origin", E_F64, 0, 2, sp, &a[1]) < 0 ||
+        arr_get(o[2], fn, "direction", E_F64, 0, 2, sp, &a[2]) < 0 ||
+        arr_get(o[4], fn, "cols", E_I64, 0, 1, sn, &a[4]) < 0 ||
+        arr_get(o[5], fn, "out", E_F64, 1, 2, sn3, &a[5]) < 0)
+        return -1;
+    return 0;
+}

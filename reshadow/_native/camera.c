@@ -115,23 +115,11 @@ done:
 PyObject *k_points_at(PyObject *self, PyObject *args)
 {
     static const char *fn = "points_at";
-    PyObject *o[6];
     int planar;
     Arr a[6] = {0};
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOOpOOO:points_at", &o[0], &o[1], &o[2],
-                          &planar, &o[3], &o[4], &o[5]))
-        return NULL;
-    const Py_ssize_t s2[] = {ANY, ANY}, s1[] = {ANY};
-    if (arr_get(o[0], fn, "depth", E_F64, 0, 2, s2, &a[0]) < 0 ||
-        arr_get(o[3], fn, "rows", E_I64, 0, 1, s1, &a[3]) < 0)
-        goto done;
-    Py_ssize_t h = LEN(a[0], 0), w = LEN(a[0], 1), n = LEN(a[3], 0);
-    const Py_ssize_t sp[] = {h * w, 3}, sn[] = {n}, sn3[] = {n, 3};
-    if (arr_get(o[1], fn, "origin", E_F64, 0, 2, sp, &a[1]) < 0 ||
-        arr_get(o[2], fn, "direction", E_F64, 0, 2, sp, &a[2]) < 0 ||
-        arr_get(o[4], fn, "cols", E_I64, 0, 1, sn, &a[4]) < 0 ||
-        arr_get(o[5], fn, "out", E_F64, 1, 2, sn3, &a[5]) < 0)
+    Py_ssize_t h, w, n;
+    if (pixel_query_args(args, fn, a, &planar, &h, &w, &n) < 0)
         goto done;
     const double *z = DATA(a[0], double), *org = DATA(a[1], double);
     const double *dir = DATA(a[2], double);

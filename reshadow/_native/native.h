@@ -35,6 +35,13 @@ int arr_get(PyObject *obj, const char *fn, const char *name, enum elem el,
 int arr_dim(const Arr *a, const char *fn, const char *name, int axis,
             Py_ssize_t n);
 
+/* The arguments of a per-pixel query of a depth image, (depth, origin,
+ * direction, planar, rows, cols, out), into a[0..5] (a[3] rows, a[4] cols,
+ * a[5] out (n, 3)): depth (h, w) float64, origin and direction (h * w, 3),
+ * rows and cols (n,) int64. 0, or -1 with an exception set. */
+int pixel_query_args(PyObject *args, const char *fn, Arr *a, int *planar,
+                     Py_ssize_t *h, Py_ssize_t *w, Py_ssize_t *n);
+
 /* Release every held buffer of `arrs`. */
 void arr_release(Arr *arrs, int n);
 
