@@ -159,7 +159,7 @@ PyObject *k_hf_count(PyObject *self, PyObject *args)
                           &fpad, &ob[4], &ob[8], &ob[5], &ob[6], &ob[7]))
         return NULL;
     const Py_ssize_t s3[] = {ANY, 3}, s1[] = {ANY}, sc[] = {ANY, gw * gh};
-    if (arr_get(ob[0], fn, "faces", E_I64, 0, 2, s3, &a[0]) < 0 ||
+    if (arr_get(ob[0], fn, "faces", E_I32, 0, 2, s3, &a[0]) < 0 ||
         arr_get(ob[1], fn, "px", E_F64, 0, 1, s1, &a[1]) < 0)
         goto done;
     Py_ssize_t nf = LEN(a[0], 0), nv = LEN(a[1], 0);
@@ -174,7 +174,7 @@ PyObject *k_hf_count(PyObject *self, PyObject *args)
     if (arr_get(ob[6], fn, "cmin", E_F32, 1, 2, sr, &a[6]) < 0 ||
         arr_get(ob[7], fn, "cmax", E_F32, 1, 2, sr, &a[7]) < 0)
         goto done;
-    const int64_t *faces = DATA(a[0], int64_t);
+    const int32_t *faces = DATA(a[0], int32_t);
     const double *px = DATA(a[1], double), *py = DATA(a[2], double);
     const double *f = DATA(a[3], double);
     int32_t *boxes = DATA(a[4], int32_t), *counts = DATA(a[5], int32_t);
@@ -414,7 +414,7 @@ done:
 /* The scene as the traversal reads it. */
 typedef struct {
     const float *v;
-    const int64_t *faces;
+    const int32_t *faces;
     const double *P, *lo, *hi;
     double gx, gy, cell, pad;
     const int64_t *off, *dims;
@@ -522,9 +522,9 @@ typedef struct {
 static inline double hit(const Scene *s, int64_t j, const Shear *h,
                          double tmax)
 {
-    const float *va = s->v + 3 * s->faces[3 * j];
-    const float *vb = s->v + 3 * s->faces[3 * j + 1];
-    const float *vc = s->v + 3 * s->faces[3 * j + 2];
+    const float *va = s->v + 3 * (Py_ssize_t)s->faces[3 * j];
+    const float *vb = s->v + 3 * (Py_ssize_t)s->faces[3 * j + 1];
+    const float *vc = s->v + 3 * (Py_ssize_t)s->faces[3 * j + 2];
     double az = va[h->kz] - h->oz, bz = vb[h->kz] - h->oz;
     double cz = vc[h->kz] - h->oz;
     double ax = (va[h->kx] - h->ox) - h->sx * az;
@@ -766,7 +766,7 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
     const Py_ssize_t s3[] = {ANY, 3}, s44[] = {4, 4}, s1[] = {ANY};
     const Py_ssize_t sd[] = {ANY, 2}, sx[] = {3};
     if (arr_get(ob[0], fn, "v", E_F32, 0, 2, s3, &a[0]) < 0 ||
-        arr_get(ob[1], fn, "faces", E_I64, 0, 2, s3, &a[1]) < 0 ||
+        arr_get(ob[1], fn, "faces", E_I32, 0, 2, s3, &a[1]) < 0 ||
         arr_get(ob[2], fn, "P", E_F64, 0, 2, s44, &a[2]) < 0 ||
         arr_get(ob[3], fn, "lo", E_F64, 0, 1, sx, &a[3]) < 0 ||
         arr_get(ob[4], fn, "hi", E_F64, 0, 1, sx, &a[4]) < 0 ||
@@ -787,7 +787,7 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
         return -1;
     }
     s->v = DATA(a[0], float);
-    s->faces = DATA(a[1], int64_t);
+    s->faces = DATA(a[1], int32_t);
     s->P = DATA(a[2], double);
     s->lo = DATA(a[3], double);
     s->hi = DATA(a[4], double);

@@ -14,6 +14,11 @@ static PyMethodDef methods[] = {
     K(ndc_rays, "ndc_rays(u, v, k0, ku, kv, wc, c, offset, origin, direction)"),
     K(points, "points(depth, origin, direction, planar, out)"),
     K(points_at, "points_at(depth, origin, direction, planar, rows, cols, out)"),
+    K(centre_front,
+      "centre_front(points, valid, labels, rel, keep, cid, mid) -> (vertices, "
+      "faces)"),
+    K(boundary_edges, "boundary_edges(cid, mid, sel) -> edges"),
+    K(face_bounds, "face_bounds(vertices, faces, out)"),
     K(keep_triangles, "keep_triangles(vertices, cid, mid, ok, rel, keep)"),
     K(gather_faces, "gather_faces(cid, mid, keep, out)"),
     K(compact, "compact(nv, faces, used, out)"),

@@ -15,6 +15,9 @@ import _reshadow_native as _native
 import numpy as np
 
 __all__ = [
+    "centre_front",
+    "boundary_edges",
+    "face_bounds",
     "keep_triangles",
     "gather_faces",
     "compact",
@@ -40,6 +43,55 @@ def _i64(x):
 
 def _bool(x):
     return np.ascontiguousarray(x, np.bool_)
+
+
+def centre_front(points, valid, labels, rel):
+    """The front surface of a centre-sampled grid, every vertex in use.
+
+    Each valid pixel's four triangles join its corners k, k + 1 and its
+    middle point; a corner vertex is the mean of the valid pixels around
+    it of the pixel's label (`labels` None: one label), and a triangle is
+    kept when its doubled area exceeds ``rel`` times its longest edge
+    squared. Vertices are numbered corners first (row-major, slot by slot),
+    then middle points, and only those a kept triangle uses.
+
+    Returns
+    -------
+    vertices : (V, 3) float64
+    faces : (F, 3) int32, cell by cell, k = 0..3
+    cid : (h, w, 4) int64, mid : (h, w) int64
+        Each pixel's corner and middle vertex ids (-1: unused).
+    keep : (h, w, 4) bool
+    """
+    valid = _bool(valid)
+    h, w = valid.shape
+    keep = np.empty((h, w, 4), np.bool_)
+    cid = np.empty((h, w, 4), np.int64)
+    mid = np.empty((h, w), np.int64)
+    lab = None if labels is None else _i64(labels)
+    vb, fb = _native.centre_front(_f64(points), valid, lab, float(rel), keep,
+                                  cid, mid)  # fmt: skip
+    vertices = np.frombuffer(vb, np.float64).reshape(-1, 3)
+    faces = np.frombuffer(fb, np.int32).reshape(-1, 3)
+    return vertices, faces, cid, mid, keep
+
+
+def boundary_edges(cid, mid, sel):
+    """Edges (n, 2) of the selected triangles (sel (h, w, 4)) that no other
+    selected triangle shares: outer edges k = 0..3 unmatched across the
+    cell's side, then the spokes into each corner k (triangle k without
+    triangle k - 1, then k - 1 without k), row-major within each kind.
+    """
+    eb = _native.boundary_edges(_i64(cid), _i64(mid), _bool(sel))
+    return np.frombuffer(eb, np.int64).reshape(-1, 2)
+
+
+def face_bounds(vertices, faces):
+    """(2, 3) minimum and maximum corner of the vertices the faces use
+    (``faces`` (F, 3) int32; +inf / -inf rows when there is none)."""
+    out = np.empty((2, 3))
+    _native.face_bounds(_f64(vertices), np.ascontiguousarray(faces, np.int32), out)
+    return out
 
 
 def keep_triangles(vertices, cid, mid, ok, rel, keep):
@@ -166,6 +218,13 @@ def corner_ids(valid, owner, remap, cid):
     _native.corner_ids(_bool(valid), _i64(owner), _i64(remap), cid)
 
 
-def finite_rows(p, out):
-    """out[i] = all three coordinates of point p[i] are finite."""
-    _native.finite_rows(_f64(p), out)
+def finite_rows(p, out=None):
+    """out[i] = all three coordinates of point p[i] are finite.
+
+    `p` (..., 3); `out` (n,) bool, or None: a new array of p's leading
+    shape, returned.
+    """
+    p = _f64(p)
+    ret = np.empty(p.shape[:-1], np.bool_) if out is None else out
+    _native.finite_rows(p.reshape(-1, 3), ret.reshape(-1))
+    return ret

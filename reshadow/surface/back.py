@@ -23,7 +23,6 @@ from .._constants import (
     FLAT_FACET_COS,
     MIRROR_BORDER_FRACTION,
 )
-from .front import _shift
 
 log = logging.getLogger(__name__)
 _NONE, _MIRROR, _SLAB = 0, 1, 2
@@ -44,39 +43,6 @@ class _Back:
     mode: np.ndarray  # _NONE, _MIRROR or _SLAB
     slabs: dict  # segment -> (normals, centre, lo, hi) for _SLAB
     centres: np.ndarray  # mirror centre (pinhole cameras), NaN: the plane
-
-
-def _boundary_edges(tri, keep):
-    """Front-surface edges used by one kept triangle only: (n, 2) vertex ids.
-
-    Found on the cell grid (no edge sort): an outer edge is shared with the
-    neighbouring cell's opposite triangle when that one is kept with the same
-    two vertices; a spoke to the middle vertex with the cell's previous or
-    next triangle.
-    """
-    edges = []
-    # Outer edge k of cell (r, c) against edge k + 2 of the cell across it
-    across = {0: (-1, 0), 1: (0, 1), 2: (1, 0), 3: (0, -1)}
-    for k, (dr, dc) in across.items():
-        j = (k + 2) % 4
-        nb_tri = _shift(tri[..., j, :2], dr, dc, -1)
-        nb_keep = _shift(keep[..., j], dr, dc, False)
-        shared = (
-            nb_keep
-            & (nb_tri[..., 0] == tri[..., k, 1])
-            & (nb_tri[..., 1] == tri[..., k, 0])
-        )
-        b = keep[..., k] & ~shared
-        edges.append(tri[..., k, :2][b])
-    # Spoke into corner k: edge (mid -> corner k) of triangle k, shared with
-    # edge (corner k -> mid) of triangle k - 1
-    for k in range(4):
-        p = (k - 1) % 4
-        b = keep[..., k] & ~keep[..., p]
-        edges.append(np.stack([tri[..., k, 2][b], tri[..., k, 0][b]], -1))
-        b = keep[..., p] & ~keep[..., k]
-        edges.append(np.stack([tri[..., p, 1][b], tri[..., p, 2][b]], -1))
-    return np.concatenate(edges) if edges else np.zeros((0, 2), np.int64)
 
 
 def _twins(depth_pts, valid, seg, back, camera, seen=None, thickness=None,
@@ -333,14 +299,20 @@ def _vertex_zback(p, vseg, zback, pixel_seg, camera):
         return np.where(wsum > 0, acc / wsum, np.nan)
 
 
-def _complete_back(vertices, tri, keep, cell_seg, bk, camera, zback=None,
+def _complete_back(vertices, cid, mid, keep, cell_seg, bk, camera, zback=None,
                    pixel_seg=None):  # fmt: skip
-    """Append back faces and silhouette stitches for the twin segments."""
+    """Append back faces and silhouette stitches for the twin segments.
+
+    `cid` (h, w, 4), `mid` (h, w): the cells' corner and middle vertex ids;
+    `keep` (h, w, 4): their kept triangles (corners k, k + 1, middle).
+    """
+    from ._kernels import boundary_edges, gather_faces
+
     twin, zs, planes = bk.twin, bk.zs, bk.planes
     sel = keep & twin[cell_seg][..., None]
     if not sel.any():
         return vertices, np.zeros((0, 3), np.int64)
-    front = tri[sel]
+    front = gather_faces(cid, mid, sel)
     mark = np.zeros(len(vertices), bool)
     mark[front.ravel()] = True
     used = np.flatnonzero(mark)
@@ -398,7 +370,7 @@ def _complete_back(vertices, tri, keep, cell_seg, bk, camera, zback=None,
     # blocks nothing the front does not, and would double the BVH's work
     back = back[(back != front[:, ::-1]).any(1)]
     # Stitch: quad between each boundary edge (a, b) and its twin (a', b')
-    e = _boundary_edges(tri, sel)
+    e = boundary_edges(cid, mid, sel)
     a, b = e[:, 0], e[:, 1]
     at, bt = twin_id[a], twin_id[b]
     stitch = np.concatenate([np.stack([b, a, at], 1), np.stack([b, at, bt], 1)])

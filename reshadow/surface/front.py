@@ -240,16 +240,6 @@ def _corner_grid(points, valid, labels, camera, extrapolate):
     return vertices, out_cid, out_mid, out_ok
 
 
-def _tri(cid, mid):
-    """Vertex ids (h, w, 4, 3) of the four triangles of every cell."""
-    tri = np.empty(cid.shape + (3,), np.int64)
-    for k in range(4):
-        tri[..., k, 0] = cid[..., k]
-        tri[..., k, 1] = cid[..., (k + 1) % 4]
-        tri[..., k, 2] = mid
-    return tri
-
-
 def _faces(vertices, cid, mid, ok):
     """Which of the four triangles of each cell are kept, (h, w, 4) bool.
 
@@ -308,4 +298,5 @@ def _compact(vertices, faces):
     from ._kernels import compact
 
     used, remap = compact(len(vertices), np.ascontiguousarray(faces, np.int64))
-    return vertices[used], remap
+    # A reconstruction mostly uses every vertex it made: no gathered copy then
+    return (vertices if used.all() else vertices[used]), remap

@@ -46,11 +46,9 @@ class Mesh:
         """(2, 3) array of the minimum and maximum corner; None when empty."""
         if self.is_empty:
             return None
-        used = np.zeros(len(self.vertices), bool)
-        used[self.faces.ravel()] = True
-        # A reconstruction uses every vertex it keeps: no gathered copy then
-        v = self.vertices if used.all() else self.vertices[used]
-        return np.stack([v.min(axis=0), v.max(axis=0)])
+        from ._kernels import face_bounds
+
+        return face_bounds(self.vertices, self.faces)
 
     @property
     def face_normals(self) -> np.ndarray:

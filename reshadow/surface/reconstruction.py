@@ -61,8 +61,10 @@ from typing import Literal
 
 import numpy as np
 
+from .._constants import DEGENERATE_AREA_REL
 from .._instrument import count
 from .._validation import check_depth, validate_method
+from ._kernels import centre_front, finite_rows
 from .back import _complete_back, _twins
 from .front import (
     _CORNERS,
@@ -73,7 +75,6 @@ from .front import (
     _corner_grid,
     _faces,
     _gather,
-    _tri,
     segments,
 )
 from .mesh import Mesh
@@ -191,11 +192,33 @@ def reconstruct(
     seen = _check_grid(seen, z.shape, "seen", "bool")
     # World coordinate retrieval (thesis 4.1.1), in camera space
     points = camera.points(z.astype(np.float64))
-    valid = np.isfinite(z) & np.isfinite(points).all(-1)
+    valid = np.isfinite(z) & finite_rows(points)
     if mask is not None:
         valid &= mask
+    window = _window(valid) if camera.sampling == "center" else None
+    if window is not None:
+        # An object filling part of the frame costs its own pixels only: the
+        # same surface from the window round it, 2 pixels wider (so that
+        # only the image's own border counts as border for `back`), in the
+        # window's camera (the same camera space)
+        r0, r1, c0, c1 = window
+        win = np.s_[r0:r1, c0:c1]
+        z, points, valid = z[win], points[win], valid[win]
+        mask, labels, seen, zback = (
+            None if a is None else np.asarray(a)[win]
+            for a in (mask, labels, seen, zback)
+        )
+        camera = _crop_camera(camera, r0, r1, c0, c1)
     # Surface construction (4.1.2): corner/middle vertices per cell
-    if camera.sampling == "center":
+    compacted = False
+    if camera.sampling == "center" and not extrapolate:
+        # One pass per pixel, every vertex in use (the same mesh as the
+        # grid below after compaction)
+        vertices, faces, cid, mid, keep = centre_front(
+            points, valid, labels, DEGENERATE_AREA_REL
+        )
+        layers, keeps, cell_valid, compacted = [(cid, mid, valid)], [keep], valid, True
+    elif camera.sampling == "center":
         vertices, cid, mid, ok = _centre_grid(
             points, valid, labels, camera, extrapolate, z
         )
@@ -209,10 +232,11 @@ def reconstruct(
         )
         layers = list(zip(cids, mids, oks, strict=True))
         cell_valid = None
-    keeps = [_faces(vertices, cid, mid, ok) for cid, mid, ok in layers]
-    faces = np.concatenate(
-        [_gather(c, m, k) for (c, m, _), k in zip(layers, keeps, strict=True)]
-    )
+    if not compacted:
+        keeps = [_faces(vertices, cid, mid, ok) for cid, mid, ok in layers]
+        faces = np.concatenate(
+            [_gather(c, m, k) for (c, m, _), k in zip(layers, keeps, strict=True)]
+        )
     zb_planar = None
     if zback is not None and back != "none":
         zb_planar = planar_zback(zback, z, camera)
@@ -220,28 +244,28 @@ def reconstruct(
         seg = segments(valid, labels)
         bk = _twins(points, valid, seg, back, camera, seen, thickness, zb_planar)
         if bk is not None:
-            vertices, faces, layers = _compact_grid(vertices, faces, layers)
+            if not compacted:
+                vertices, faces, layers = _compact_grid(vertices, faces, layers)
             extra = []
             for (cid, mid, _), keep in zip(layers, keeps, strict=True):
-                tri = _tri(cid, mid)
                 if cell_valid is not None:
                     cell_seg = seg
                 else:
                     # A cell's valid corners are 8-adjacent: one segment
+                    hc, wc = mid.shape
                     cs = np.stack(
-                        [
-                            seg[dr : dr + tri.shape[0], dc : dc + tri.shape[1]]
-                            for dr, dc in _CORNERS
-                        ],
+                        [seg[dr : dr + hc, dc : dc + wc] for dr, dc in _CORNERS],
                         -1,
                     )
                     cell_seg = cs.max(-1)
                 vertices, f = _complete_back(
-                    vertices, tri, keep, cell_seg, bk, camera, zb_planar, seg
+                    vertices, cid, mid, keep, cell_seg, bk, camera, zb_planar, seg
                 )
                 extra.append(f)
             faces = np.concatenate([faces] + extra)
-    vertices, faces = _compact(vertices, faces)
+            compacted = False  # a twin may have lost its faces as degenerate
+    if not compacted:
+        vertices, faces = _compact(vertices, faces)
     count("triangles", len(faces))
     mesh = Mesh(vertices, faces)
     if hidden == "extend":
@@ -249,6 +273,21 @@ def reconstruct(
         if extra:
             mesh = Mesh.concatenate([mesh, *extra])
     return mesh
+
+
+def _window(valid) -> tuple[int, int, int, int] | None:
+    """Rows [r0, r1) and columns [c0, c1) round the valid pixels, 2 pixels
+    wider within the image; None when that is the whole image or empty."""
+    rows = np.flatnonzero(valid.any(1))
+    if len(rows) == 0:
+        return None
+    cols = np.flatnonzero(valid.any(0))
+    h, w = valid.shape
+    r0, r1 = max(int(rows[0]) - 2, 0), min(int(rows[-1]) + 3, h)
+    c0, c1 = max(int(cols[0]) - 2, 0), min(int(cols[-1]) + 3, w)
+    if (r0, r1, c0, c1) == (0, h, 0, w):
+        return None
+    return r0, r1, c0, c1
 
 
 def planar_zback(zback, z, camera) -> np.ndarray:

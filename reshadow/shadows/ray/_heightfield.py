@@ -79,7 +79,7 @@ class HeightfieldScene:
     """
 
     def __init__(self, vertices, faces, *, camera, origin=None):
-        faces = np.ascontiguousarray(np.asarray(faces).reshape(-1, 3), np.int64)
+        faces = np.ascontiguousarray(np.asarray(faces).reshape(-1, 3), np.int32)
         # float32, as Embree stores them (module docstring); the kernels read
         # them exactly into float64
         v = np.ascontiguousarray(np.asarray(vertices).reshape(-1, 3), np.float32)
