@@ -179,3 +179,18 @@ HEIGHTFIELD_PAD_PX = 1e-3
 #: millions of times that and still far below the float32 resolution
 #: (~1e-7) of the vertices themselves.
 HEIGHTFIELD_PAD_REL = 1e-9
+
+#: Screen margin (pixels) and relative depth and box margin of the proxy
+#: that tells which rays may meet a caster before its mesh is built
+#: (reshadow.shadows.ray._proxy). The proxy is computed from the float64
+#: points; the mesh it stands for is rounded to float32 (~6e-8 relative)
+#: when built. 1e-5 relative and 0.05 px are far above that rounding and
+#: still tight: a ray they let through that misses costs one more query.
+PROXY_PAD_PX = 0.05
+PROXY_PAD_REL = 1e-5
+
+#: Casters with fewer depth pixels than this are reconstructed at once
+#: rather than deferred behind a proxy (reshadow.shadows.geometry): their
+#: surface costs about what the proxy's own pass does (256 x 256 pixels:
+#: tens of milliseconds), and an empty surface is then known up front.
+DEFER_MIN_PIXELS = 1 << 16

@@ -423,6 +423,9 @@ typedef struct {
     const int32_t *items;
     const float *trng;
     int nlev;
+    /* A proxy (hf_proxy): its leaves bound geometry not built yet; a ray
+     * whose depth range meets a non-empty leaf may hit it */
+    int proxy;
 } Scene;
 
 /* [*t0, *t1] restricted to a + b t >= 0 (empty: t0 > t1). */
@@ -663,6 +666,13 @@ static void trace(const Scene *s, const double *o, const double *d,
         sb = st_b[sp];
         if (sa + base >= best)
             continue;
+        if (lev == 0 && s->proxy) {
+            /* The leaf passed its depth test: its range is not empty and
+             * the ray's depth over the leaf meets it */
+            best = sa + base;
+            prim = 0;
+            goto found;
+        }
         if (lev == 0) {
             const int64_t k = s->off[0] + iy * s->dims[0] + ix;
             /* The ray's depth over the leaf: a triangle whose (padded)
@@ -803,6 +813,7 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
     s->cell = cell;
     s->pad = pad;
     s->nlev = (int)nl;
+    s->proxy = 0;
     /* The sizes the traversal relies on: the pyramid inside fmin, one
      * leaf-level CSR row per cell */
     const int64_t *off = s->off, *dims = s->dims;
@@ -844,9 +855,24 @@ static int query_args(PyObject *args, const char *fn, PyObject **ob, Arr *a,
 /* hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, fmax,
  * start, items, trng, o, d, tmax, out): out[i] = the segment o[i] + t d[i], 0 <
  * t < tmax[i], hits a triangle. */
+static PyObject *occluded(PyObject *args, const char *fn, int proxy);
+
 PyObject *k_hf_occluded(PyObject *self, PyObject *args)
 {
-    static const char *fn = "hf_occluded";
+    return occluded(args, "hf_occluded", 0);
+}
+
+/* hf_maybe(...): hf_occluded's arguments for a proxy scene (hf_proxy's
+ * leaves; v, faces and trng empty, start all zero): out[i] = the segment
+ * meets a leaf whose depth range it enters, so it may hit the geometry the
+ * proxy bounds; False: it cannot. */
+PyObject *k_hf_maybe(PyObject *self, PyObject *args)
+{
+    return occluded(args, "hf_maybe", 1);
+}
+
+static PyObject *occluded(PyObject *args, const char *fn, int proxy)
+{
     PyObject *ob[16];
     Arr a[16] = {0};
     PyObject *ret = NULL;
@@ -854,6 +880,7 @@ PyObject *k_hf_occluded(PyObject *self, PyObject *args)
     Py_ssize_t n;
     if (query_args(args, fn, ob, a, &s, &n) < 0)
         goto done;
+    s.proxy = proxy;
     const Py_ssize_t sn[] = {n};
     if (arr_get(ob[14], fn, "tmax", E_F64, 0, 1, sn, &a[14]) < 0 ||
         arr_get(ob[15], fn, "out", E_BOOL, 1, 1, sn, &a[15]) < 0)
@@ -904,5 +931,156 @@ PyObject *k_hf_intersect(PyObject *self, PyObject *args)
     RETURN_NONE(ret);
 done:
     arr_release(a, 16);
+    return ret;
+}
+
+/* ------------------------------------------------------------------ proxy */
+
+/* hf_proxy(points, valid, rays_o, rays_d, zdeep, P, gx, gy, cell, gw, gh,
+ * pad, fpad, fmin, fmax, box): the leaf depth ranges of a proxy for the
+ * reconstruction of a centre-sampled depth image not built yet.
+ *
+ * points (h, w, 3) camera space, valid (h, w); rays_o, rays_d (h * w, 3)
+ * the pixels' rays; zdeep the planar depth no back vertex passes (NaN: no
+ * back). P maps camera-space points to (hx, hy, hw, f) as the scene's.
+ * Every triangle a pixel gives (front, back, stitches) has its vertices on
+ * the rays of the valid pixels of its 3 x 3 neighbourhood (a corner vertex
+ * is a mean of their points, its twin on its own ray), between their
+ * nearest point and their points at zdeep: its screen box is inside the
+ * neighbourhood's pixel centres and, f being affine, its depth range
+ * inside the range of f over those points. Leaf k gets the union of the
+ * ranges of the pixels whose box (widened by 2 pad) meets it, widened by
+ * fpad; fmin > fmax where none does. box (6,) = min, max corner of the
+ * points (deep ones included). */
+PyObject *k_hf_proxy(PyObject *self, PyObject *args)
+{
+    static const char *fn = "hf_proxy";
+    PyObject *ob[9];
+    double zdeep, gx, gy, cell, pad, fpad;
+    Py_ssize_t gw, gh;
+    Arr a[9] = {0};
+    PyObject *ret = NULL;
+    double *pf = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOdOdddnnddOOO:hf_proxy", &ob[0], &ob[1],
+                          &ob[2], &ob[3], &zdeep, &ob[4], &gx, &gy, &cell,
+                          &gw, &gh, &pad, &fpad, &ob[5], &ob[6], &ob[7]))
+        return NULL;
+    const Py_ssize_t s2[] = {ANY, ANY}, s44[] = {4, 4}, s6[] = {6};
+    if (arr_get(ob[1], fn, "valid", E_BOOL, 0, 2, s2, &a[1]) < 0)
+        goto done;
+    Py_ssize_t h = LEN(a[1], 0), w = LEN(a[1], 1), n = h * w;
+    const Py_ssize_t sp[] = {h, w, 3}, sr[] = {n, 3}, sc[] = {gw * gh};
+    if (arr_get(ob[0], fn, "points", E_F64, 0, 3, sp, &a[0]) < 0 ||
+        arr_get(ob[2], fn, "rays_o", E_F64, 0, 2, sr, &a[2]) < 0 ||
+        arr_get(ob[3], fn, "rays_d", E_F64, 0, 2, sr, &a[3]) < 0 ||
+        arr_get(ob[4], fn, "P", E_F64, 0, 2, s44, &a[4]) < 0 ||
+        arr_get(ob[5], fn, "fmin", E_F64, 1, 1, sc, &a[5]) < 0 ||
+        arr_get(ob[6], fn, "fmax", E_F64, 1, 1, sc, &a[6]) < 0 ||
+        arr_get(ob[7], fn, "box", E_F64, 1, 1, s6, &a[7]) < 0)
+        goto done;
+    const double *pts = DATA(a[0], double), *ro = DATA(a[2], double);
+    const double *rd = DATA(a[3], double), *P = DATA(a[4], double);
+    const unsigned char *valid = DATA(a[1], unsigned char);
+    double *fmin = DATA(a[5], double), *fmax = DATA(a[6], double);
+    double *box = DATA(a[7], double);
+    /* pf[2 i], pf[2 i + 1]: f at pixel i's point and at its deep point */
+    pf = malloc((n > 0 ? 2 * n : 1) * sizeof *pf);
+    if (pf == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const int deep = !isnan(zdeep);
+    double acc[6] = {INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY,
+                     -INFINITY};
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel if (n > PAR_MIN)
+    {
+        double loc[6] = {INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY,
+                         -INFINITY};
+#pragma omp for schedule(static)
+        for (Py_ssize_t i = 0; i < n; i++) {
+            if (!valid[i])
+                continue;
+            double q[2][3];
+            int nq = 1;
+            for (int k = 0; k < 3; k++)
+                q[0][k] = pts[3 * i + k];
+            pf[2 * i + 1] = -INFINITY;
+            if (deep && zdeep > q[0][2]) {
+                /* The pixel's ray at planar depth zdeep */
+                const double *o = ro + 3 * i, *d = rd + 3 * i;
+                double t = (zdeep - o[2]) / d[2];
+                for (int k = 0; k < 3; k++)
+                    q[1][k] = o[k] + t * d[k];
+                nq = isfinite(q[1][0] + q[1][1] + q[1][2]) ? 2 : 1;
+            }
+            for (int m = 0; m < nq; m++) {
+                double f = q[m][0] * P[3] + q[m][1] * P[7] + q[m][2] * P[11] +
+                           P[15];
+                pf[2 * i + m] = f;
+                for (int k = 0; k < 3; k++) {
+                    loc[k] = dmin(loc[k], q[m][k]);
+                    loc[3 + k] = dmax(loc[3 + k], q[m][k]);
+                }
+            }
+        }
+#pragma omp critical(hf_proxy)
+        for (int k = 0; k < 3; k++) {
+            acc[k] = dmin(acc[k], loc[k]);
+            acc[3 + k] = dmax(acc[3 + k], loc[3 + k]);
+        }
+    }
+    /* Leaf (i, j) covers pixel x in [gx + i cell, gx + (i + 1) cell]; pixel
+     * column c's box is [c - 0.5, c + 1.5] in pixel units (its neighbours'
+     * centres) widened by 2 pad */
+    const double m = 2.0 * pad;
+#pragma omp parallel for schedule(static) if (gw * gh > PAR_MIN)
+    for (Py_ssize_t k = 0; k < gw * gh; k++) {
+        Py_ssize_t ci = k % gw, cj = k / gw;
+        double x0 = gx + ci * cell, x1 = x0 + cell;
+        double y0 = gy + cj * cell, y1 = y0 + cell;
+        Py_ssize_t c0 = (Py_ssize_t)ceil(x0 - 1.5 - m);
+        Py_ssize_t c1 = (Py_ssize_t)floor(x1 + 0.5 + m);
+        Py_ssize_t r0 = (Py_ssize_t)ceil(y0 - 1.5 - m);
+        Py_ssize_t r1 = (Py_ssize_t)floor(y1 + 0.5 + m);
+        c0 = c0 < 0 ? 0 : c0;
+        r0 = r0 < 0 ? 0 : r0;
+        c1 = c1 > w - 1 ? w - 1 : c1;
+        r1 = r1 > h - 1 ? h - 1 : r1;
+        double lo = INFINITY, hi = -INFINITY;
+        /* Pixels whose box meets the leaf, and their neighbourhoods: the
+         * points of rows r0 - 1 .. r1 + 1, columns c0 - 1 .. c1 + 1 */
+        Py_ssize_t ra = r0 - 1 < 0 ? 0 : r0 - 1, rb = r1 + 1 > h - 1 ? h - 1 : r1 + 1;
+        Py_ssize_t ca = c0 - 1 < 0 ? 0 : c0 - 1, cb = c1 + 1 > w - 1 ? w - 1 : c1 + 1;
+        int any = 0;
+        for (Py_ssize_t r = r0; r <= r1 && !any; r++)
+            for (Py_ssize_t c = c0; c <= c1; c++)
+                if (valid[r * w + c]) {
+                    any = 1;
+                    break;
+                }
+        if (any) {
+            for (Py_ssize_t r = ra; r <= rb; r++) {
+                for (Py_ssize_t c = ca; c <= cb; c++) {
+                    Py_ssize_t i = r * w + c;
+                    if (!valid[i])
+                        continue;
+                    lo = dmin(lo, pf[2 * i]);
+                    hi = dmax(hi, dmax(pf[2 * i], pf[2 * i + 1]));
+                }
+            }
+            lo -= fpad;
+            hi += fpad;
+        }
+        fmin[k] = lo;
+        fmax[k] = hi;
+    }
+    Py_END_ALLOW_THREADS
+    for (int k = 0; k < 6; k++)
+        box[k] = acc[k];
+    RETURN_NONE(ret);
+done:
+    free(pf);
+    arr_release(a, 9);
     return ret;
 }

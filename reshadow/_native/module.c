@@ -47,6 +47,12 @@ static PyMethodDef methods[] = {
     K(hf_occluded,
       "hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
       "fmax, start, items, trng, o, d, tmax, out)"),
+    K(hf_maybe,
+      "hf_maybe(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
+      "fmax, start, items, trng, o, d, tmax, out)"),
+    K(hf_proxy,
+      "hf_proxy(points, valid, rays_o, rays_d, zdeep, P, gx, gy, cell, gw, "
+      "gh, pad, fpad, fmin, fmax, box)"),
     K(hf_intersect,
       "hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
       "fmax, start, items, trng, o, d, t, prim)"),

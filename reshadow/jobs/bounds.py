@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._constants import CULL_MARGIN_REL, FLAT_FACET_COS
+from .._constants import CULL_MARGIN_REL
 from .._instrument import count
 from .._validation import validate_method
 
@@ -110,22 +110,11 @@ def caster_bounds(image, *, back: str = "mirror", margin: int = 1) -> np.ndarray
         zlo, zhi = max(zlo - image.zstep, 0.0), zhi + image.zstep
     if back != "none":
         from ..shadows.geometry import ZBACK, thickness
+        from ..surface import back_limit, planar_zback
 
-        # A mirror about a plane moved back by at most the segment's depth
-        # range (reshadow.surface: the pinhole's outline correction), a flat
-        # facet by its thickness, a back the file gives as deep as it says
-        deep = 4.0 * zhi - 3.0 * zlo
-        t = thickness(image)
-        if t:
-            deep = max(deep, zhi + t / FLAT_FACET_COS)
         zb = image.channels.get(ZBACK)
-        if zb is not None:
-            from ..surface import planar_zback
-
-            zbp = planar_zback(zb, image.z, cam)
-            if np.isfinite(zbp).any():
-                deep = max(deep, float(np.nanmax(zbp)))
-        zhi = deep
+        zbp = None if zb is None else planar_zback(zb, image.z, cam)
+        zhi = back_limit(zlo, zhi, thickness=thickness(image), zback=zbp)
     rows = np.flatnonzero(good.any(1))
     cols = np.flatnonzero(good.any(0))
     # Pixel rectangle in NDC, `margin` pixels wider than the footprints

@@ -45,8 +45,11 @@ class ShadowCaster:
 
     Parameters
     ----------
-    mesh : Mesh
-        The caster's surface in camera space (:func:`reshadow.surface.reconstruct`).
+    mesh : Mesh or callable
+        The caster's surface in camera space (:func:`reshadow.surface.reconstruct`),
+        or a function of no arguments that builds it: it is then called
+        when the first ray that `proxy` lets through is cast, and never if
+        none is (a caster no shadow ray reaches costs nothing to build).
     engine : {'auto', 'heightfield', 'embree_direct', 'embree'}, optional
         Ray backend (:func:`reshadow.shadows.ray.get_backend`). 'auto' takes
         'heightfield' when `camera` is given and every vertex is in front of
@@ -54,32 +57,56 @@ class ShadowCaster:
     camera : Camera, optional
         The camera `mesh` was reconstructed in (the downsampled one at a
         ``density`` > 1): the heightfield backend needs it.
+    proxy : ProxyScene, optional
+        With a callable `mesh`: which rays may meet it
+        (:class:`reshadow.shadows.ray._proxy.ProxyScene`); its box and
+        origin are the caster's.
 
     Attributes
     ----------
     backend : str
-        The backend the scene was built with ('' when the mesh is empty).
+        The backend the scene was built with ('' when the mesh is empty or
+        not built yet).
     bounds : ndarray of shape (2, 3) or None
-        The mesh's bounding box in camera space (None when empty).
+        A box holding the mesh in camera space (None when empty): the
+        mesh's own, or the proxy's while the mesh is deferred.
     """
 
-    def __init__(self, mesh, *, engine: str = "auto", camera=None):
-        from .ray import BACKENDS, get_backend
+    def __init__(self, mesh, *, engine: str = "auto", camera=None, proxy=None):
+        from .ray import BACKENDS
 
         validate_method(engine, ("auto", *BACKENDS), "engine")
-        self.mesh = mesh
         self.engine = engine
         self.camera = camera
         self.backend = ""
         self._scene = None
+        self._make = None
+        self._proxy = None
         self.origin = np.zeros(3)
         self.bounds = None
+        if callable(mesh):
+            if proxy is None:
+                raise TypeError("a deferred caster mesh needs its `proxy`")
+            self._mesh = None
+            if not proxy.is_empty:
+                self._make, self._proxy = mesh, proxy
+                self.bounds, self.origin = proxy.bounds, proxy.origin
+            return
+        self._mesh = mesh
         if mesh.is_empty:
             return
         # Local frame: the centre of the bounding box (why: module docstring)
         self.bounds = mesh.bounds
         lo, hi = self.bounds
         self.origin = 0.5 * (lo + hi)
+        self._build(mesh)
+
+    def _build(self, mesh) -> None:
+        from .ray import get_backend
+
+        if mesh.is_empty:
+            return
+        engine, camera = self.engine, self.camera
         local = mesh.vertices - self.origin
         if engine in ("auto", "heightfield") and camera is not None:
             from .ray import _heightfield
@@ -100,22 +127,54 @@ class ShadowCaster:
         self._scene = get_backend(engine).build(local, mesh.faces)
 
     @property
+    def mesh(self):
+        """The caster's surface (built now if it was deferred)."""
+        self._realize()
+        return self._mesh
+
+    def _realize(self) -> None:
+        if self._make is None:
+            if self._mesh is None:
+                from ..surface import Mesh
+
+                self._mesh = Mesh.empty()
+            return
+        make, self._make = self._make, None
+        self._mesh = make()
+        count("deferred_caster_builds")
+        self._build(self._mesh)
+
+    @property
     def is_empty(self) -> bool:
         """True when the caster has no triangles (it shadows nothing)."""
-        return self._scene is None
+        return self._scene is None and self._make is None
 
     def scene_occluded(self, origins, directions, tmax) -> np.ndarray:
         """Hit test of rays whose origins are already in the local frame."""
-        if self._scene is None or len(origins) == 0:
-            return np.zeros(len(origins), bool)
+        n = len(origins)
+        if self.is_empty or n == 0:
+            return np.zeros(n, bool)
+        if self._make is not None:
+            # Built only for a ray that may meet it; this batch's other rays
+            # cannot
+            may = self._proxy.maybe(origins, directions, tmax)
+            count("deferred_caster_rays", n)
+            if not may.any():
+                return np.zeros(n, bool)
+            self._realize()
+            out = np.zeros(n, bool)
+            if self._scene is not None:
+                t = np.inf if tmax is None else tmax
+                t = np.broadcast_to(np.asarray(t, np.float64), (n,))
+                out[may] = self._scene.occluded(origins[may], directions[may], t[may])
+            return out
         return self._scene.occluded(origins, directions, tmax)
 
     def occluded(self, origins, directions, tmax) -> np.ndarray:
         """Hit test of rays given in camera space (origins float64 (n, 3))."""
-        n = len(origins)
-        if self._scene is None or n == 0:
-            return np.zeros(n, bool)
-        return self._scene.occluded(origins - self.origin, directions, tmax)
+        return self.scene_occluded(
+            np.asarray(origins, np.float64) - self.origin, directions, tmax
+        )
 
 
 def grid_normals(points) -> np.ndarray:

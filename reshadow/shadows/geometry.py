@@ -279,10 +279,22 @@ def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
     zback = image.channels.get(ZBACK)
     if zback is not None:
         zback, _, _ = downsample_depth(zback, cam0, settings.density, labels=labels)
-    mesh = reconstruct(
-        z, cam, labels=lab, back=settings.back, hidden=settings.hidden,
-        extrapolate=settings.extrapolate, zback=zback, thickness=thickness(image),
-    )  # fmt: skip
+
+    def build():
+        return reconstruct(
+            z, cam, labels=lab, back=settings.back, hidden=settings.hidden,
+            extrapolate=settings.extrapolate, zback=zback,
+            thickness=thickness(image),
+        )  # fmt: skip
+
+    if _deferrable(settings, cam) and np.count_nonzero(np.isfinite(z)) >= _defer_min():
+        # Built when a shadow ray may meet it, if ever
+        from .caster import ShadowCaster
+
+        proxy = _proxy(z, cam, zback, thickness(image), settings.back)
+        obj = ShadowCaster(build, engine=settings.engine, camera=cam, proxy=proxy)
+        return Caster(image.name, settings.method, obj, proxy.is_empty)
+    mesh = build()
     if settings.decimate:
         mesh = _decimate(mesh, settings.decimate)
     obj = mesh
@@ -291,6 +303,44 @@ def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
 
         obj = ShadowCaster(mesh, engine=settings.engine, camera=cam)
     return Caster(image.name, settings.method, obj, mesh.is_empty)
+
+
+def _deferrable(settings: ShadowSettings, cam) -> bool:
+    """Whether the caster's mesh can wait for a ray: a ray cast through the
+    heightfield of a centre-sampled front (and back) reconstruction, the
+    surface :class:`~reshadow.shadows.ray._proxy.ProxyScene` bounds."""
+    return (
+        settings.method == "raycast"
+        and settings.engine in ("auto", "heightfield")
+        and cam.sampling == "center"
+        and not settings.extrapolate
+        and settings.hidden == "none"
+        and not settings.decimate
+    )
+
+
+def _defer_min() -> int:
+    from .. import _constants
+
+    return _constants.DEFER_MIN_PIXELS
+
+
+def _proxy(z, cam, zback, thick, back):
+    """The :class:`ProxyScene` of the reconstruction :func:`build_caster`
+    defers."""
+    from ..surface import back_limit, planar_zback
+    from .ray._proxy import ProxyScene
+
+    z = np.asarray(z, np.float64)
+    points = cam.points(z)
+    valid = np.isfinite(z) & np.isfinite(points).all(-1)
+    zdeep = None
+    if back != "none" and valid.any():
+        zs = points[..., 2][valid]
+        zbp = None if zback is None else planar_zback(zback, z, cam)
+        zdeep = back_limit(float(zs.min()), float(zs.max()), thickness=thick,
+                           zback=zbp)  # fmt: skip
+    return ProxyScene(points, valid, cam, zdeep=zdeep)
 
 
 def ray_caster(caster: Caster, image, settings: ShadowSettings, *, labels=None):

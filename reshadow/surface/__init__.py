@@ -21,6 +21,7 @@ _LAZY = {
     "Mesh": "reshadow.surface.mesh",
     "reconstruct": "reshadow.surface.reconstruction",
     "planar_zback": "reshadow.surface.reconstruction",
+    "back_limit": "reshadow.surface.reconstruction",
     "BACKS": "reshadow.surface.reconstruction",
     "HIDDEN": "reshadow.surface.reconstruction",
     "segments": "reshadow.surface.front",

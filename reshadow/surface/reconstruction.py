@@ -61,7 +61,7 @@ from typing import Literal
 
 import numpy as np
 
-from .._constants import DEGENERATE_AREA_REL
+from .._constants import DEGENERATE_AREA_REL, FLAT_FACET_COS
 from .._instrument import count
 from .._validation import check_depth, validate_method
 from ._kernels import centre_front, finite_rows
@@ -79,7 +79,7 @@ from .front import (
 )
 from .mesh import Mesh
 
-__all__ = ["reconstruct", "planar_zback", "BACKS", "HIDDEN"]
+__all__ = ["reconstruct", "planar_zback", "back_limit", "BACKS", "HIDDEN"]
 
 
 #: Back-surface completions of :func:`reconstruct`.
@@ -273,6 +273,26 @@ def reconstruct(
         if extra:
             mesh = Mesh.concatenate([mesh, *extra])
     return mesh
+
+
+def back_limit(zmin: float, zmax: float, *, thickness=None, zback=None) -> float:
+    """Planar depth that no back vertex of a reconstruction passes.
+
+    A segment's back stops at ``2 (zmax + shift) - zmin`` of its own points,
+    the shift at most its depth range (the pinhole's outline correction):
+    within ``4 zmax - 3 zmin`` of the image's; a flat facet given a
+    thickness t at ``zmax + t / FLAT_FACET_COS``; a back the file gives
+    (the planar ``Zback``, NaN where unknown) as deep as it says. `zmin`,
+    `zmax`: the planar depth range of the reconstructed points.
+    """
+    deep = 4.0 * zmax - 3.0 * zmin
+    if thickness:
+        deep = max(deep, zmax + thickness / FLAT_FACET_COS)
+    if zback is not None:
+        zb = np.asarray(zback, np.float64)
+        if np.isfinite(zb).any():
+            deep = max(deep, float(np.nanmax(zb)))
+    return deep
 
 
 def _window(valid) -> tuple[int, int, int, int] | None:

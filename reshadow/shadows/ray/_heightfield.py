@@ -41,7 +41,7 @@ import numpy as np
 from ..._constants import HEIGHTFIELD_PAD_PX, HEIGHTFIELD_PAD_REL
 from ..._instrument import count
 
-__all__ = ["build", "HeightfieldScene", "CELL"]
+__all__ = ["build", "HeightfieldScene", "CELL", "screen_matrix", "pyramid"]
 
 #: Leaf cell size in pixels. A reconstructed pixel is four triangles about
 #: a pixel across: 2 x 2 cells list ~30 of them, few enough that the exact
@@ -87,26 +87,7 @@ class HeightfieldScene:
         if self.n_triangles == 0:
             return
         origin = np.zeros(3) if origin is None else np.asarray(origin, np.float64)
-        c = np.asarray(camera.camera_to_ndc, np.float64)
-        # Rows x, y (pixels, homogeneous), w and the depth f of a local point
-        # p: [p, 1] @ P; the origin folded into the constant row
-        m = np.empty((4, 4))
-        m[:3, 0] = c[:3, 0] * camera.width
-        m[:3, 1] = c[:3, 1] * camera.height
-        m[:3, 2] = c[:3, 3]
-        m[3, :3] = origin @ m[:3, :3] + np.array(
-            [c[3, 0] * camera.width, c[3, 1] * camera.height, c[3, 3]]
-        )
-        if camera.is_perspective:
-            # w: affine, > 0 in front, the depth along the pixel rays
-            m[:, 3] = m[:, 2]
-        else:
-            # Orthographic: w is constant; the depth along the view axis
-            # (the rays' common direction) is what separates the surfaces
-            g = np.cross(c[:3, 0], c[:3, 1])
-            g /= np.linalg.norm(g)
-            m[:3, 3] = g
-            m[3, 3] = origin @ g
+        m = screen_matrix(camera, origin)
         self._P = m
         n = len(v)
         px, py, f = np.empty(n), np.empty(n), np.empty(n)
@@ -139,18 +120,11 @@ class HeightfieldScene:
         start = np.zeros(gw * gh + 1, np.int64)
         np.cumsum(counts.sum(0, dtype=np.int64), out=start[1:])
         items = np.empty(int(start[-1]), np.int32)
-        # Pyramid levels up to one node
-        dims = [(gw, gh)]
-        while dims[-1] != (1, 1):
-            w0, h0 = dims[-1]
-            dims.append(((w0 + 1) // 2, (h0 + 1) // 2))
-        off = np.zeros(len(dims), np.int64)
-        off[1:] = np.cumsum([w * h for w, h in dims])[:-1]
+        off, dims = pyramid(gw, gh)
         total = int(off[-1]) + 1
         fmin, fmax = np.empty(total), np.empty(total)
         _native.hf_fill(boxes, gw, counts, cmin, cmax, start, items, fmin, fmax)
         del boxes, counts, cmin, cmax
-        dims = np.array(dims, np.int64)
         _native.hf_pyramid(fmin, fmax, off, dims)
         lo, hi = st[6:9].copy(), st[9:12].copy()
         bpad = HEIGHTFIELD_PAD_REL * float(
@@ -220,6 +194,44 @@ class HeightfieldScene:
         count("rays", n)
         _native.hf_intersect(*self._args(), o, d, t, prim)
         return t.astype(np.float32), prim
+
+
+def screen_matrix(camera, origin) -> np.ndarray:
+    """P (4, 4): a local-frame point p (camera space minus `origin`) maps to
+    (hx, hy, hw, f) = [p, 1] @ P: pixel coordinates hx / hw, hy / hw, hw > 0
+    in front, f the affine depth (hw under perspective)."""
+    c = np.asarray(camera.camera_to_ndc, np.float64)
+    # Rows x, y (pixels, homogeneous), w and the depth f of a local point
+    # p: [p, 1] @ P; the origin folded into the constant row
+    m = np.empty((4, 4))
+    m[:3, 0] = c[:3, 0] * camera.width
+    m[:3, 1] = c[:3, 1] * camera.height
+    m[:3, 2] = c[:3, 3]
+    m[3, :3] = origin @ m[:3, :3] + np.array(
+        [c[3, 0] * camera.width, c[3, 1] * camera.height, c[3, 3]]
+    )
+    if camera.is_perspective:
+        # w: affine, > 0 in front, the depth along the pixel rays
+        m[:, 3] = m[:, 2]
+    else:
+        # Orthographic: w is constant; the depth along the view axis
+        # (the rays' common direction) is what separates the surfaces
+        g = np.cross(c[:3, 0], c[:3, 1])
+        g /= np.linalg.norm(g)
+        m[:3, 3] = g
+        m[3, 3] = origin @ g
+    return m
+
+
+def pyramid(gw: int, gh: int) -> tuple[np.ndarray, np.ndarray]:
+    """(off, dims) of a min-max pyramid over gw x gh leaves, up to one node."""
+    dims = [(gw, gh)]
+    while dims[-1] != (1, 1):
+        w0, h0 = dims[-1]
+        dims.append(((w0 + 1) // 2, (h0 + 1) // 2))
+    off = np.zeros(len(dims), np.int64)
+    off[1:] = np.cumsum([w * h for w, h in dims])[:-1]
+    return off, np.array(dims, np.int64)
 
 
 def _threads() -> int:

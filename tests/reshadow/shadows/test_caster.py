@@ -339,3 +339,76 @@ def test_area_light_behind_the_surface_takes_the_plain_mean():
     up = np.array([[[0.0, 1.0, 0.0]]])
     got = shadow_fraction(p, Mesh(v, f), [light], samples=16, normals=up)
     assert got[0, 0] == 1.0
+
+
+# ---------------------------------------------------------------------------
+# deferred casters: the mesh is built when a ray may meet it
+
+
+def _ball_over_ground(w=48, h=36):
+    cam = Camera.look_at((0, 3, 9), (0, 1, 0), fov=45, width=w, height=h)
+    o, d = cam.rays()
+    wd = cam.to_world(o + d) - cam.to_world(o)
+    eye = cam.to_world(np.zeros(3))
+    # A unit sphere at (0, 2.5, 0), its bottom 1.5 over the ground: the
+    # nearer root along each pixel ray
+    c = np.array([0.0, 2.5, 0.0])
+    b = ((eye - c) * wd).sum(-1)
+    q = b * b - (wd * wd).sum(-1) * (((eye - c) ** 2).sum() - 1.0)
+    with np.errstate(invalid="ignore"):
+        t = (-b - np.sqrt(q)) / (wd * wd).sum(-1)
+    ball = np.where(q > 0, t * d[..., 2], np.inf)
+    return cam, ball, ground(cam)
+
+
+def _deferred(z, cam, back="auto"):
+    from reshadow.shadows.geometry import _proxy
+
+    proxy = _proxy(z, cam, None, None, back)
+    return ShadowCaster(lambda: reconstruct(z, cam, back=back), camera=cam, proxy=proxy)
+
+
+@pytest.mark.parametrize("which", ["ball", "ground"])
+def test_a_deferred_caster_answers_every_ray_as_its_built_scene(which):
+    cam, ball, floor = _ball_over_ground()
+    z = ball if which == "ball" else floor
+    caster = _deferred(z, cam)
+    rng = np.random.default_rng(3)
+    pts = cam.points(np.where(np.isfinite(ball), ball, floor))
+    pts = pts[np.isfinite(pts).all(-1)]
+    o = pts[rng.integers(0, len(pts), 5000)] + rng.normal(0, 0.02, (5000, 3))
+    d = rng.normal(size=(5000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    t = rng.uniform(0.1, 10.0, 5000)
+    first = caster.occluded(o, d, t)  # through the proxy, then built
+    assert caster.backend == "heightfield"
+    full = caster._scene.occluded(o - caster.origin, d, t)
+    np.testing.assert_array_equal(first, full)
+    assert full.any() and not full.all()
+
+
+def test_a_caster_no_ray_reaches_is_never_built():
+    # Shadow rays from the ball up to a light above it pass nowhere near the
+    # ground under it: the ground's surface is never reconstructed (a ball
+    # resting on it would have rays start within the proxy's few pixels of
+    # the ground, which then may hit: the proxy is conservative)
+    cam, ball, floor = _ball_over_ground()
+    caster = _deferred(floor, cam)
+    up = (np.array([0.0, 8.0, 0.0, 1.0]) @ cam.world_to_camera)[:3]
+    light = Light("point", position=tuple(float(x) for x in up))
+    with _instrument.counting() as work:
+        frac = shadow_fraction(cam.points(ball), caster, [light])
+    assert work.get("deferred_caster_rays", 0) > 0
+    assert work.get("deferred_caster_builds", 0) == 0
+    assert np.nanmax(frac) == 0.0
+    # The ball itself does shadow the ground: built on the first batch
+    ballc = _deferred(ball, cam)
+    with _instrument.counting() as work:
+        frac = shadow_fraction(cam.points(floor), ballc, [light])
+    assert work["deferred_caster_builds"] == 1 and np.nanmax(frac) == 1.0
+
+
+def test_a_deferred_caster_needs_its_proxy():
+    cam, ball, _ = _ball_over_ground()
+    with pytest.raises(TypeError, match="proxy"):
+        ShadowCaster(lambda: reconstruct(ball, cam), camera=cam)

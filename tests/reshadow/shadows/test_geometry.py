@@ -73,3 +73,26 @@ def test_reshadow_with_segment_ids_uses_the_ids(layers):
     # and the labels matter: one surface over the jump shadows differently
     joined = reshadow_pair(caster, plane, segment="none")
     assert not np.array_equal(got[1].channels["shadow"], joined[1].channels["shadow"])
+
+
+@pytest.mark.parametrize("quality", ["draft", "default"])
+def test_deferred_casters_shadow_as_built_ones(layers, monkeypatch, quality):
+    # A caster is built when a shadow ray may meet it (every caster here is
+    # big enough to defer once the threshold is 0); the shadows are those of
+    # casters built up front
+    from reshadow import _constants
+    from reshadow._instrument import counting
+    from reshadow.shadows import reshadow_pair
+
+    caster, plane = layers
+    monkeypatch.setattr(_constants, "DEFER_MIN_PIXELS", 10**9)
+    a0, b0 = reshadow_pair(caster, plane, quality=quality)
+    monkeypatch.setattr(_constants, "DEFER_MIN_PIXELS", 0)
+    with counting() as work:
+        a1, b1 = reshadow_pair(caster, plane, quality=quality)
+    assert work["deferred_caster_rays"] > 0
+    for x, y in ((a0, a1), (b0, b1)):
+        # Only the local frame's origin differs (the proxy's box centre, not
+        # the mesh's): rays through edges may round to the other side
+        differ = np.abs(x.rgba - y.rgba).max(-1) > 1e-6
+        assert differ.mean() <= 0.002, differ.sum()
