@@ -19,6 +19,12 @@ static PyMethodDef methods[] = {
       "faces)"),
     K(boundary_edges, "boundary_edges(cid, mid, sel) -> edges"),
     K(face_bounds, "face_bounds(vertices, faces, out)"),
+    K(back_rays,
+      "back_rays(vertices, front, fseg, nseg, c, k0, ku, kv, planes, zs, "
+      "centres) -> (used, vseg, d, zb)"),
+    K(back_faces,
+      "back_faces(vertices, used, d, zb, zlim, front, edges, move_rel, rel) "
+      "-> (twins, faces)"),
     K(keep_triangles, "keep_triangles(vertices, cid, mid, ok, rel, keep)"),
     K(gather_faces, "gather_faces(cid, mid, keep, out)"),
     K(compact, "compact(nv, faces, used, out)"),

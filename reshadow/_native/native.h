@@ -86,6 +86,8 @@ PyObject *k_keep_triangles(PyObject *self, PyObject *args);
 PyObject *k_centre_front(PyObject *self, PyObject *args);
 PyObject *k_boundary_edges(PyObject *self, PyObject *args);
 PyObject *k_face_bounds(PyObject *self, PyObject *args);
+PyObject *k_back_rays(PyObject *self, PyObject *args);
+PyObject *k_back_faces(PyObject *self, PyObject *args);
 PyObject *k_hf_maybe(PyObject *self, PyObject *args);
 PyObject *k_hf_proxy(PyObject *self, PyObject *args);
 PyObject *k_gather_faces(PyObject *self, PyObject *args);

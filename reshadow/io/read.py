@@ -247,6 +247,30 @@ def _find_z(names: list[str], source: str, z_channel: int = -1) -> int | None:
     return None
 
 
+def _pixels(buf, fmt, source: str, file: str | None):
+    """All of `buf`'s pixels (h * w * channels, `fmt`), None if unreadable.
+
+    From `file` by an ImageInput when given: one read of the whole image,
+    which costs about half of ImageBuf's tile-cache path for a 1080p EXR.
+    """
+    if file is None:
+        raw = buf.get_pixels(fmt)
+        _check(buf, source)
+        return raw
+    oiio = _oiio()
+    inp = oiio.ImageInput.open(file)
+    if inp is None:
+        raise OIIOError(f"{source}: {oiio.geterror() or 'cannot open'}")
+    try:
+        raw = inp.read_image(0, 0, 0, buf.spec().nchannels, fmt)
+        if raw is None or inp.has_error:
+            raise OIIOError(f"{source}: {inp.geterror() or 'could not read pixels'}")
+    finally:
+        inp.close()
+    oiio.geterror()  # the read's own messages are reported above
+    return raw
+
+
 def from_imagebuf(
     buf,
     *,
@@ -254,6 +278,7 @@ def from_imagebuf(
     zeroisinf: bool = False,
     depth_buf=None,
     max_pixels: int | None = None,
+    file: str | None = None,
 ) -> DepthImage:
     """Convert an ImageBuf to a DepthImage, validating it by the contract.
 
@@ -268,6 +293,9 @@ def from_imagebuf(
         A depth-only image (one channel) given beside an RGBA image.
     max_pixels : int, optional
         Refuse images larger than this before reading pixels.
+    file : str, optional
+        The file `buf` was opened on and has not read yet (its first
+        subimage): its pixels are then read straight from the file.
 
     Raises
     ------
@@ -283,6 +311,7 @@ def from_imagebuf(
     if spec.deep:
         buf = _flatten_deep(buf, source)
         spec = buf.spec()
+        file = None
     limit = MAX_PIXELS_DEFAULT if max_pixels is None else int(max_pixels)
     w, h = spec.width, spec.height
     if w <= 0 or h <= 0 or spec.nchannels <= 0:
@@ -310,8 +339,7 @@ def from_imagebuf(
         oiio.INT16,
         oiio.INT32,
     )
-    raw = buf.get_pixels(fmt if is_int else oiio.FLOAT)
-    _check(buf, source)
+    raw = _pixels(buf, fmt if is_int else oiio.FLOAT, source, file)
     if raw is None:
         raise OIIOError(f"{source}: could not read pixels")
     raw = raw.reshape(h, w, spec.nchannels)
@@ -828,5 +856,6 @@ def read_depth_image(
         if not dbuf.init_spec(str(depth_path), 0, 0) or dbuf.has_error:
             raise OIIOError(f"{depth_path}: cannot read: {dbuf.geterror()}")
     return from_imagebuf(
-        buf, source=path, zeroisinf=zeroisinf, depth_buf=dbuf, max_pixels=max_pixels
-    )
+        buf, source=path, zeroisinf=zeroisinf, depth_buf=dbuf, max_pixels=max_pixels,
+        file=path,
+    )  # fmt: skip

@@ -17,6 +17,8 @@ import numpy as np
 __all__ = [
     "centre_front",
     "boundary_edges",
+    "back_rays",
+    "back_faces",
     "face_bounds",
     "keep_triangles",
     "gather_faces",
@@ -84,6 +86,51 @@ def boundary_edges(cid, mid, sel):
     """
     eb = _native.boundary_edges(_i64(cid), _i64(mid), _bool(sel))
     return np.frombuffer(eb, np.int64).reshape(-1, 2)
+
+
+def back_rays(vertices, front, fseg, bk, camera):
+    """The vertices `front` (F, 3) uses, for their back twins.
+
+    `fseg` (F,): each face's segment; `bk`: the segments' completion
+    (:class:`reshadow.surface.back._Back`). Returns ``(used, vseg, d, zb)``:
+    the used vertex ids (ascending), their segments, the unit directions
+    (n, 3) of their own pixel rays in `camera`, and the mirror's planar
+    depth of each twin (twice the silhouette's depth on the ray less the
+    vertex's own).
+    """
+    c = np.asarray(camera.camera_to_ndc, np.float64)
+    a, b, wc = c[:3, 0], c[:3, 1], c[:3, 3]
+    # The affine direction of Camera.ndc_rays
+    k0, ku, kv = np.cross(a, b), np.cross(b, wc), -np.cross(a, wc)
+    nseg = len(bk.twin) - 1
+    bu, bs, bd, bz = _native.back_rays(
+        _f64(vertices), _i64(front), _i64(fseg), nseg, _f64(c), _f64(k0),
+        _f64(ku), _f64(kv), _f64(bk.planes), _f64(bk.zs), _f64(bk.centres),
+    )  # fmt: skip
+    return (
+        np.frombuffer(bu, np.int64), np.frombuffer(bs, np.int64),
+        np.frombuffer(bd, np.float64).reshape(-1, 3), np.frombuffer(bz, np.float64),
+    )  # fmt: skip
+
+
+def back_faces(vertices, used, d, zb, zlim, front, edges, move_rel, rel):
+    """Twins (k, 3) and faces (m, 3) of a back completion.
+
+    Each used vertex moves along its ray `d` to the planar depth `zb`,
+    clamped between its own depth and ``max(zlim, its depth)``; one that
+    moves by no more than ``move_rel`` times its largest coordinate is its
+    own twin, the others are appended (twins) after the vertices. The faces:
+    the `front` faces reversed on the twins (but those on unmoved vertices
+    only), then the stitch quads ``(b, a, a'), (b, a', b')`` of every
+    silhouette edge (a, b) of `edges` (n, 2), degenerate ones (``rel``)
+    dropped.
+    """
+    bq, bf = _native.back_faces(
+        _f64(vertices), _i64(used), _f64(d), _f64(zb), _f64(zlim), _i64(front),
+        _i64(edges).reshape(-1, 2), float(move_rel), float(rel),
+    )  # fmt: skip
+    return (np.frombuffer(bq, np.float64).reshape(-1, 3),
+            np.frombuffer(bf, np.int64).reshape(-1, 3))  # fmt: skip
 
 
 def face_bounds(vertices, faces):

@@ -306,79 +306,36 @@ def _complete_back(vertices, cid, mid, keep, cell_seg, bk, camera, zback=None,
     `cid` (h, w, 4), `mid` (h, w): the cells' corner and middle vertex ids;
     `keep` (h, w, 4): their kept triangles (corners k, k + 1, middle).
     """
-    from ._kernels import boundary_edges, gather_faces
+    from ._kernels import back_faces, back_rays, boundary_edges, gather_faces
 
-    twin, zs, planes = bk.twin, bk.zs, bk.planes
-    sel = keep & twin[cell_seg][..., None]
+    sel = keep & bk.twin[cell_seg][..., None]
     if not sel.any():
         return vertices, np.zeros((0, 3), np.int64)
     front = gather_faces(cid, mid, sel)
-    mark = np.zeros(len(vertices), bool)
-    mark[front.ravel()] = True
-    used = np.flatnonzero(mark)
-    # Segment of each used vertex (8-connected segments never share one)
-    vseg = np.zeros(len(vertices), np.int64)
-    segs = np.broadcast_to(cell_seg[..., None], sel.shape)[sel]
-    vseg[front] = segs[:, None]
-    p = vertices[used]
-    o, d = camera.ndc_rays(camera.project(p))
-    # Silhouette depth on each vertex's ray: where it meets the segment's
-    # silhouette plane; the deepest silhouette pixel where the ray runs
-    # (nearly) inside that plane or no plane was fitted
-    pl = planes[vseg[used]]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        nd = (pl[:, :3] * d).sum(1)
-        ts = (pl[:, 3] - (pl[:, :3] * o).sum(1)) / nd
-        zsil = o[:, 2] + ts * d[:, 2]
-    fallback = zs[vseg[used]]
-    bad = ~np.isfinite(zsil) | (np.abs(nd) < 1e-3)
-    zsil = np.where(bad, fallback, zsil)
-    # Pinhole: the mirror point on each ray is the mirror centre's
-    # projection on it (_twins)
-    cen = bk.centres[vseg[used]]
-    at_centre = np.isfinite(cen).all(1)
-    zmid = o[:, 2] + ((cen - o) * d).sum(1) * d[:, 2]
-    zsil = np.where(at_centre, zmid, zsil)
-    zb = 2.0 * zsil - p[:, 2]
+    fseg = np.broadcast_to(cell_seg[..., None], sel.shape)[sel]
+    # Each used vertex's segment (8-connected segments never share one), its
+    # pixel ray and the mirror's depth on it: the silhouette plane's, the
+    # mirror centre's projection on the ray for pinholes (_twins)
+    used, vs, d, zb = back_rays(vertices, front, fseg, bk, camera)
     # Facet segments: where each vertex's ray leaves its segment's slabs
-    vs = vseg[used]
+    p = None
     for k, (normals, centre, lo, hi) in bk.slabs.items():
         on = vs == k
         if on.any():
+            p = vertices[used] if p is None else p
             zb[on] = _slab_depth(p[on], d[on], normals, centre, lo, hi)
     if zback is not None:
         # Where the file gives the back depth, it replaces every guess: the
         # deepest known back of the pixels around the vertex in its segment
+        p = vertices[used] if p is None else p
         known = _vertex_zback(p, vs, zback, pixel_seg, camera)
         zb = np.where(np.isfinite(known), known, zb)
-    zb = np.clip(zb, p[:, 2], np.maximum(bk.zlim[vs], p[:, 2]))
-    # Move each vertex along its own pixel ray to the mirrored planar depth
-    with np.errstate(invalid="ignore", divide="ignore"):
-        q = p + d * ((zb - p[:, 2]) / d[:, 2])[:, None]
-    bad = ~np.isfinite(q).all(1)
-    q[bad] = p[bad]
-    # A vertex the mirror leaves in place (on the silhouette) is its own twin:
-    # front and back then share it and the closed mesh has no slit
-    # (moves within rounding of the plane fit are no move: a flat object)
-    moved = zb - p[:, 2] > BACK_MOVE_REL * np.abs(p).max(1)
-    twin_id = np.full(len(vertices), -1, np.int64)
-    twin_id[used] = used
-    twin_id[used[moved]] = len(vertices) + np.arange(int(moved.sum()))
-    q = q[moved]
-    back = twin_id[front][:, ::-1]
-    # A back face on unmoved vertices only is its front face reversed: it
-    # blocks nothing the front does not, and would double the BVH's work
-    back = back[(back != front[:, ::-1]).any(1)]
-    # Stitch: quad between each boundary edge (a, b) and its twin (a', b')
-    e = boundary_edges(cid, mid, sel)
-    a, b = e[:, 0], e[:, 1]
-    at, bt = twin_id[a], twin_id[b]
-    stitch = np.concatenate([np.stack([b, a, at], 1), np.stack([b, at, bt], 1)])
-    faces = np.ascontiguousarray(np.concatenate([back, stitch]))
-    allv = np.concatenate([vertices, q])
-    # Drop stitches that collapsed (front and back meet at the silhouette)
-    from ._kernels import nondegenerate
-
-    good = np.empty(len(faces), bool)
-    nondegenerate(allv, faces, DEGENERATE_AREA_REL, good)
-    return allv, faces[good]
+    # Each vertex moves along its own pixel ray to its depth, within its
+    # segment's limit; the back faces and the stitches of the silhouette
+    # (the quads between each boundary edge and its twin), degenerate ones
+    # dropped (front and back meet at the silhouette)
+    twins, faces = back_faces(
+        vertices, used, d, zb, bk.zlim[vs], front, boundary_edges(cid, mid, sel),
+        BACK_MOVE_REL, DEGENERATE_AREA_REL,
+    )  # fmt: skip
+    return np.concatenate([vertices, twins]), faces
