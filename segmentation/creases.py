@@ -9,7 +9,7 @@ from typing import Literal
 
 import numpy as np
 
-from .canny_depth import EdgeClass, _excess, _Jumps, _shifted
+from .canny_depth import EdgeClass, _Jumps
 
 __all__ = ["classify_edges", "DEFAULT_CREASE_ANGLE"]
 
@@ -51,24 +51,9 @@ def _turn_excess(points: np.ndarray, usable: np.ndarray, axis: int) -> np.ndarra
     but gradually), a crease turns at one place. Degrees, at pixel k; 0
     where any of the pixels k-1 .. k+2 is not `usable`.
     """
-    p = points if axis == 1 else points.transpose(1, 0, 2)
-    ok = usable if axis == 1 else usable.T
-    h, w = ok.shape
-    turn = np.full((h, max(w - 1, 0)), np.nan, np.float32)
-    if w >= 4:
-        t = p[:, 1:] - p[:, :-1]
-        a, b = t[:, : w - 3], t[:, 2:]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cos = np.einsum("ijk,ijk->ij", a, b) / (
-                np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
-            )
-        ang = np.degrees(np.arccos(np.clip(cos, -1, 1)))
-        good = ok[:, : w - 3] & ok[:, 1 : w - 2] & ok[:, 2 : w - 1] & ok[:, 3:]
-        turn[:, 1 : w - 2] = np.where(good, ang, np.nan)
-    ex = _excess(turn, *_shifted(turn, 1, 2))
-    out = np.zeros((h, w), np.float32)
-    out[:, : w - 1] = ex
-    return out if axis == 1 else out.T
+    from ._segment_kernels import turn_excess
+
+    return turn_excess(points, usable, axis)
 
 
 def _crease_pixels(points: np.ndarray, usable: np.ndarray, angle: float) -> np.ndarray:

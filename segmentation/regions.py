@@ -121,8 +121,7 @@ def _assign_jump_pixels(labels: np.ndarray, jumps: _Jumps) -> np.ndarray:
 
 def _merge_small(labels: np.ndarray, ld: np.ndarray, min_size: int) -> np.ndarray:
     """Merge regions under `min_size` pixels into their nearest-depth neighbour."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    from ._segment_kernels import label_components
 
     # No depth is +inf: gaps to it are inf (or NaN, dropped by lexsort last)
     ld = np.where(np.isfinite(ld), ld, np.inf)
@@ -158,8 +157,7 @@ def _merge_small(labels: np.ndarray, ld: np.ndarray, min_size: int) -> np.ndarra
         first[1:] = a[1:] != a[:-1]
         a, b = a[first], b[first]
         # Chains (small into small) resolve to the largest region of each group
-        g = coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
-        _, comp = connected_components(g, directed=False)
+        comp = label_components(a, b, n)
         order = np.lexsort((-sizes, comp))
         head = np.ones(n, bool)
         head[1:] = comp[order][1:] != comp[order][:-1]
@@ -319,8 +317,7 @@ def depth_ratio_labels(depth, *, ratio: float = DEFAULT_RATIO) -> np.ndarray:
     >>> depth_ratio_labels(z, ratio=1.05).tolist()
     [[1, 1, 2, 2]]
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    from ._segment_kernels import label_components
 
     ratio = float(ratio)
     if not (np.isfinite(ratio) and ratio > 1):
@@ -337,8 +334,7 @@ def depth_ratio_labels(depth, *, ratio: float = DEFAULT_RATIO) -> np.ndarray:
     jy = np.abs(ld[1:] - ld[:-1]) <= t
     rows = np.concatenate([idx[:, :-1][jx], idx[:-1][jy]])
     cols = np.concatenate([idx[:, 1:][jx], idx[1:][jy]])
-    g = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(h * w, h * w))
-    _, comp = connected_components(g, directed=False)
+    comp = label_components(rows, cols, h * w)
     labels = np.where(valid, comp.reshape(h, w) + 1, 0)
     return _renumber(labels)
 
