@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["turn_excess", "label_components"]
+__all__ = ["turn_excess", "crease_pixels", "label_components"]
 
 
 def turn_excess(points, usable, axis: int) -> np.ndarray:
@@ -34,6 +34,35 @@ def turn_excess(points, usable, axis: int) -> np.ndarray:
     ok = np.ascontiguousarray(usable, bool)
     out = np.empty(ok.shape, np.float32)
     _reshadow_native.turn_excess(p, ok, int(axis), out)
+    return out
+
+
+def crease_pixels(points, usable, angle: float) -> np.ndarray:
+    """Usable pixels whose turn excess along an axis is a crease.
+
+    Parameters
+    ----------
+    points : array_like of float64, shape (M, N, 3)
+        Camera-space points of the pixels.
+    usable : array_like of bool, shape (M, N)
+        Pixels that may take part in a turn (those whose points are not
+        finite are left out as well).
+    angle : float
+        Degrees of turn excess (:func:`turn_excess`) that make a crease.
+
+    Returns
+    -------
+    creases : ndarray of bool, shape (M, N)
+        Usable pixels with finite points whose excess along the rows or the
+        columns exceeds `angle` and is a maximum along that axis: larger
+        than the excess before, at least the one after (0 past the border).
+    """
+    import _reshadow_native
+
+    p = np.ascontiguousarray(points, np.float64)
+    ok = np.ascontiguousarray(usable, bool)
+    out = np.empty(ok.shape, bool)
+    _reshadow_native.crease_pixels(p, ok, float(angle), out)
     return out
 
 

@@ -57,22 +57,15 @@ def _turn_excess(points: np.ndarray, usable: np.ndarray, axis: int) -> np.ndarra
 
 
 def _crease_pixels(points: np.ndarray, usable: np.ndarray, angle: float) -> np.ndarray:
-    """Pixels whose turn excess along an axis exceeds `angle` degrees.
+    """Usable pixels whose turn excess along an axis exceeds `angle` degrees.
 
     Thinned to one pixel by non-maximum suppression along that axis (the
-    strict-before / non-strict-after rule of OpenCV's Canny).
+    strict-before / non-strict-after rule of OpenCV's Canny); pixels whose
+    points are not finite are not usable.
     """
-    out = np.zeros(usable.shape, bool)
-    for axis in (0, 1):
-        s = _turn_excess(points, usable, axis)
-        before = np.zeros_like(s)
-        after = np.zeros_like(s)
-        if axis == 1:
-            before[:, 1:], after[:, :-1] = s[:, :-1], s[:, 1:]
-        else:
-            before[1:], after[:-1] = s[:-1], s[1:]
-        out |= (s > angle) & (s > before) & (s >= after)
-    return out
+    from ._segment_kernels import crease_pixels
+
+    return crease_pixels(points, usable, angle)
 
 
 def classify_edges(
@@ -120,18 +113,29 @@ def classify_edges(
     >>> classify_edges(z)[2].tolist()
     [0, 0, 1, 2, 0, 0]
     """
-    import cv2
+    angle = _check_angle(crease_angle)
+    jumps = _Jumps(depth, low=low, high=high, sigma=sigma, method=method, rgb=rgb)
+    return _classes(jumps, camera, angle)
 
+
+def _check_angle(crease_angle) -> float:
     angle = DEFAULT_CREASE_ANGLE if crease_angle is None else float(crease_angle)
     if not (0 < angle < 180):
         raise ValueError(f"`crease_angle` must be in (0, 180) degrees, got {angle}")
-    jumps = _Jumps(depth, low=low, high=high, sigma=sigma, method=method, rgb=rgb)
+    return angle
+
+
+def _classes(jumps: _Jumps, camera, angle: float) -> np.ndarray:
+    """The edge classes of :func:`classify_edges` from its jumps."""
+    import cv2
+
     valid = jumps.valid
     out = np.zeros(jumps.shape, np.uint8)
     # Creases: the turn of the camera's points, away from jumps and holes
     pts = _camera_points(jumps.z, camera)
-    usable = valid & ~jumps.jump_pixels & np.isfinite(pts).all(-1)
-    out[_crease_pixels(pts, usable, angle) & usable] = EdgeClass.HIGH_CURVATURE
+    out[_crease_pixels(pts, valid & ~jumps.jump_pixels, angle)] = (
+        EdgeClass.HIGH_CURVATURE
+    )
     # Pixels next to no depth (8-neighbourhood)
     holes = cv2.dilate((~valid).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     out[holes & valid] = EdgeClass.NAN_BOUNDARY

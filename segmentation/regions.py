@@ -454,14 +454,29 @@ def segment_for_reshadow(
     by = validate_method(by, SOURCES, "by")
     if reuse and SEGMENT_ID in image.channels:
         return labels_from_channel(image.channels[SEGMENT_ID], image.z)
+    return _labels_by(image, by, segment_depth(image.z, camera=image.camera, **kw))
+
+
+def _labels_by(image, by: str, depth_labels: np.ndarray) -> np.ndarray:
+    """The labels of source `by` (validated) given the depth regions."""
     if by == "auto":
         from .cryptomatte import has_cryptomatte
 
         by = AUTO_WITH_IDS if has_cryptomatte(image) else "depth"
-    depth_labels = segment_depth(image.z, camera=image.camera, **kw)
     if by == "depth":
         return depth_labels
     return _ids_labels(image, depth_labels, split=by == "both")
+
+
+#: The keywords of add_segment_channels that shape the jumps.
+_JUMP_KW = ("low", "high", "sigma", "rgb")
+
+
+def _one_jumps(kw: dict) -> bool:
+    """True if the labels and the classes of `kw` come from the same jumps:
+    the Canny method and only add_segment_channels' own keywords."""
+    known = {*_JUMP_KW, "min_size", "method", "ratio", "crease_angle"}
+    return set(kw) <= known and kw.get("method", "canny") == "canny"
 
 
 def add_segment_channels(image, *, labels=None, classes=None, by="depth", **kw):
@@ -499,6 +514,15 @@ def add_segment_channels(image, *, labels=None, classes=None, by="depth", **kw):
             edge_kw["high"] = (DEFAULT_RATIO if r is None else float(r)) - 1.0
             edge_kw["low"] = edge_kw["high"]
     seg_kw = {k: v for k, v in kw.items() if k != "crease_angle"}
+    if labels is None and classes is None and _one_jumps(kw):
+        # Labels and classes from the same jumps: found once
+        from .creases import _check_angle, _classes
+
+        angle = _check_angle(kw.get("crease_angle"))
+        by = validate_method(by, SOURCES, "by")
+        jumps = _Jumps(image.z, **{k: kw.get(k) for k in _JUMP_KW}, method="canny")
+        labels = _labels_by(image, by, _regions(jumps, kw.get("min_size")))
+        classes = _classes(jumps, image.camera, angle)
     if labels is None:
         labels = segment_for_reshadow(image, reuse=False, by=by, **seg_kw)
     if classes is None:

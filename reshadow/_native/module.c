@@ -48,6 +48,7 @@ static PyMethodDef methods[] = {
     K(pair_excess, "pair_excess(d, axis, out)"),
     K(pixel_field, "pixel_field(d, ex, axis, out)"),
     K(turn_excess, "turn_excess(points, usable, axis, out)"),
+    K(crease_pixels, "crease_pixels(points, usable, angle, out)"),
     K(label_components, "label_components(a, b, out)"),
     K(upsample_fraction,
       "upsample_fraction(depth, ys, xs, step, coarse, depth_rel, spread, out, "

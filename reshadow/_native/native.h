@@ -104,6 +104,7 @@ PyObject *k_hf_intersect(PyObject *self, PyObject *args);
 PyObject *k_pair_excess(PyObject *self, PyObject *args);
 PyObject *k_pixel_field(PyObject *self, PyObject *args);
 PyObject *k_turn_excess(PyObject *self, PyObject *args);
+PyObject *k_crease_pixels(PyObject *self, PyObject *args);
 PyObject *k_label_components(PyObject *self, PyObject *args);
 PyObject *k_upsample_fraction(PyObject *self, PyObject *args);
 PyObject *k_block_depth(PyObject *self, PyObject *args);

@@ -1,7 +1,8 @@
 /* Creases and region merging of segmentation: the surface's turn along an
- * image axis (segmentation.creases._turn_excess) and the components of the
- * small-region merge graph (segmentation.regions._merge_small), with the
- * arithmetic of the numpy forms they replace. */
+ * image axis and the creases it makes (segmentation.creases._turn_excess,
+ * _crease_pixels), and the components of the small-region merge graph
+ * (segmentation.regions._merge_small), with the arithmetic of the numpy
+ * forms they replace. */
 #include "native.h"
 
 #include <stdlib.h>
@@ -40,15 +41,80 @@ static inline float side_excess(float v, float b, float f)
     return isnan(ex) ? 0.0f : ex;
 }
 
+/* The turns of one axis into turn (h, w): at pixel k of a line (a row for
+ * axis 1, a column for axis 0) the angle between the tangents P[k] - P[k-1]
+ * and P[k+2] - P[k+1], NaN unless pixels k-1 .. k+2 are usable, rounded to
+ * float32 as numpy stores it. Both axes run row by row (a column's
+ * neighbours are the rows above and below), so every pass reads memory in
+ * order. */
+static void axis_turns(const double *p, const unsigned char *ok, Py_ssize_t h,
+                       Py_ssize_t w, int axis, float *turn)
+{
+    const Py_ssize_t n = axis == 1 ? w : h, step = axis == 1 ? 1 : w;
+#pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
+    for (Py_ssize_t r = 0; r < h; r++) {
+        for (Py_ssize_t c = 0; c < w; c++) {
+            const Py_ssize_t k = axis == 1 ? c : r, here = r * w + c;
+            turn[here] = NAN;
+            if (k < 1 || k + 2 >= n)
+                continue;
+            const Py_ssize_t i0 = here - step;
+            if (!(ok[i0] && ok[here] && ok[here + step] && ok[here + 2 * step]))
+                continue;
+            double ta[3], tb[3];
+            for (int j = 0; j < 3; j++) {
+                ta[j] = p[3 * here + j] - p[3 * i0 + j];
+                tb[j] = p[3 * (here + 2 * step) + j] - p[3 * (here + step) + j];
+            }
+            turn[here] = (float)tangent_angle(ta, tb);
+        }
+    }
+}
+
+/* The excess of each turn of one axis over the turns two pixels before and
+ * after it along that axis (a line's n - 1 turns, one per tangent: the last
+ * pixel of a line gets 0), from axis_turns' field. */
+static void axis_excess(const float *turn, Py_ssize_t h, Py_ssize_t w, int axis,
+                        float *out)
+{
+    const Py_ssize_t n = axis == 1 ? w : h, step = axis == 1 ? 1 : w;
+#pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
+    for (Py_ssize_t r = 0; r < h; r++) {
+        for (Py_ssize_t c = 0; c < w; c++) {
+            const Py_ssize_t k = axis == 1 ? c : r, here = r * w + c;
+            float v = 0.0f;
+            if (k < n - 1 && !isnan(turn[here])) {
+                float b = k >= 2 ? turn[here - 2 * step] : NAN;
+                float f = k + 2 < n - 1 ? turn[here + 2 * step] : NAN;
+                v = side_excess(turn[here], b, f);
+            }
+            out[here] = v;
+        }
+    }
+}
+
+/* The points (h, w, 3), usable (h, w) and a float32 output (h, w) of a
+ * turn kernel, into a[0], a[1], a[2] (the output's element type `out_el`).
+ * 0, or -1 with an exception set. */
+static int turn_args(PyObject **ob, const char *fn, enum elem out_el, Arr *a,
+                     Py_ssize_t *h, Py_ssize_t *w)
+{
+    const Py_ssize_t any2[] = {ANY, ANY};
+    if (arr_get(ob[1], fn, "usable", E_BOOL, 0, 2, any2, &a[1]) < 0)
+        return -1;
+    *h = LEN(a[1], 0);
+    *w = LEN(a[1], 1);
+    const Py_ssize_t sp[] = {*h, *w, 3}, shw[] = {*h, *w};
+    if (arr_get(ob[0], fn, "points", E_F64, 0, 3, sp, &a[0]) < 0 ||
+        arr_get(ob[2], fn, "out", out_el, 1, 2, shw, &a[2]) < 0)
+        return -1;
+    return 0;
+}
+
 /* turn_excess(points, usable, axis, out): how much more the surface turns
  * at each pixel than two pixels to either side along `axis` (1: rows, 0:
- * columns). points float64 (h, w, 3), usable bool (h, w), out float32
- * (h, w). The turn at pixel k of a line is the angle between the tangents
- * P[k] - P[k-1] and P[k+2] - P[k+1] (NaN unless pixels k-1 .. k+2 are
- * usable; rounded to float32 as numpy stores it), its excess that turn less
- * the larger of the turns at k - 2 and k + 2; the last pixel of a line is
- * 0. Each line (a row, or a column) is one task with its own turn buffer:
- * the excess needs the turns two pixels ahead. */
+ * columns), degrees (axis_turns, axis_excess). points float64 (h, w, 3),
+ * usable bool (h, w), out float32 (h, w). */
 PyObject *k_turn_excess(PyObject *self, PyObject *args)
 {
     static const char *fn = "turn_excess";
@@ -56,7 +122,7 @@ PyObject *k_turn_excess(PyObject *self, PyObject *args)
     int axis;
     Arr a[3] = {0};
     PyObject *ret = NULL;
-    int nomem = 0;
+    Py_ssize_t h, w;
     if (!PyArg_ParseTuple(args, "OOiO:turn_excess", &ob[0], &ob[1], &axis,
                           &ob[2]))
         return NULL;
@@ -65,69 +131,83 @@ PyObject *k_turn_excess(PyObject *self, PyObject *args)
                      axis);
         return NULL;
     }
-    const Py_ssize_t any2[] = {ANY, ANY};
-    if (arr_get(ob[1], fn, "usable", E_BOOL, 0, 2, any2, &a[1]) < 0)
+    if (turn_args(ob, fn, E_F32, a, &h, &w) < 0)
         goto done;
-    const Py_ssize_t h = LEN(a[1], 0), w = LEN(a[1], 1);
-    const Py_ssize_t sp[] = {h, w, 3}, shw[] = {h, w};
-    if (arr_get(ob[0], fn, "points", E_F64, 0, 3, sp, &a[0]) < 0 ||
-        arr_get(ob[2], fn, "out", E_F32, 1, 2, shw, &a[2]) < 0)
-        goto done;
-    const double *p = DATA(a[0], double);
-    const unsigned char *ok = DATA(a[1], unsigned char);
-    float *out = DATA(a[2], float);
-    /* a line runs along `axis`: n pixels `step` apart; lines start `gap`
-     * apart */
-    const Py_ssize_t lines = axis == 1 ? h : w, n = axis == 1 ? w : h;
-    const Py_ssize_t step = axis == 1 ? 1 : w, gap = axis == 1 ? w : 1;
-    Py_BEGIN_ALLOW_THREADS
-#pragma omp parallel if (h * w > PAR_MIN)
-    {
-        float *turn = malloc((size_t)(n > 0 ? n : 1) * sizeof(float));
-        if (turn == NULL) {
-#pragma omp atomic write
-            nomem = 1;
-        }
-#pragma omp for schedule(static)
-        for (Py_ssize_t l = 0; l < lines; l++) {
-            if (turn == NULL)
-                continue;
-            const Py_ssize_t base = l * gap;
-            for (Py_ssize_t k = 0; k < n; k++) {
-                turn[k] = NAN;
-                if (k < 1 || k + 2 >= n)
-                    continue;
-                const Py_ssize_t i0 = base + (k - 1) * step;
-                if (!(ok[i0] && ok[i0 + step] && ok[i0 + 2 * step] &&
-                      ok[i0 + 3 * step]))
-                    continue;
-                double ta[3], tb[3];
-                for (int c = 0; c < 3; c++) {
-                    ta[c] = p[3 * (i0 + step) + c] - p[3 * i0 + c];
-                    tb[c] = p[3 * (i0 + 3 * step) + c] -
-                            p[3 * (i0 + 2 * step) + c];
-                }
-                turn[k] = (float)tangent_angle(ta, tb);
-            }
-            /* the turn field has n - 1 entries (one per tangent); the
-             * last pixel of the line gets 0 */
-            for (Py_ssize_t k = 0; k < n; k++) {
-                float v = 0.0f;
-                if (k < n - 1) {
-                    float b = k >= 2 ? turn[k - 2] : NAN;
-                    float f = k + 2 < n - 1 ? turn[k + 2] : NAN;
-                    v = isnan(turn[k]) ? 0.0f : side_excess(turn[k], b, f);
-                }
-                out[base + k * step] = v;
-            }
-        }
-        free(turn);
-    }
-    Py_END_ALLOW_THREADS
-    if (nomem) {
+    float *turn = malloc((size_t)(h * w > 0 ? h * w : 1) * sizeof(float));
+    if (turn == NULL) {
         PyErr_NoMemory();
         goto done;
     }
+    const double *p = DATA(a[0], double);
+    const unsigned char *ok = DATA(a[1], unsigned char);
+    Py_BEGIN_ALLOW_THREADS
+    axis_turns(p, ok, h, w, axis, turn);
+    axis_excess(turn, h, w, axis, DATA(a[2], float));
+    Py_END_ALLOW_THREADS
+    free(turn);
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 3);
+    return ret;
+}
+
+/* crease_pixels(points, usable, angle, out): the usable pixels with finite
+ * points whose turn excess along an axis (turn_excess) exceeds `angle`
+ * degrees and is a maximum along that axis: larger than the excess before
+ * it, at least the one after it (OpenCV Canny's non-maximum rule; 0 past
+ * the border). out bool (h, w). `angle` is compared in float32, as numpy
+ * compares a float32 array with a Python float. */
+PyObject *k_crease_pixels(PyObject *self, PyObject *args)
+{
+    static const char *fn = "crease_pixels";
+    PyObject *ob[3];
+    double angle_d;
+    Arr a[3] = {0};
+    PyObject *ret = NULL;
+    Py_ssize_t h, w;
+    if (!PyArg_ParseTuple(args, "OOdO:crease_pixels", &ob[0], &ob[1], &angle_d,
+                          &ob[2]))
+        return NULL;
+    if (turn_args(ob, fn, E_BOOL, a, &h, &w) < 0)
+        goto done;
+    const size_t npx = (size_t)(h * w > 0 ? h * w : 1);
+    /* usable with finite points; the turns, then the excesses, per axis */
+    unsigned char *ok = malloc(npx);
+    float *turn = malloc(npx * sizeof(float));
+    float *ex0 = malloc(npx * sizeof(float)), *ex1 = malloc(npx * sizeof(float));
+    if (ok == NULL || turn == NULL || ex0 == NULL || ex1 == NULL) {
+        free(ok), free(turn), free(ex0), free(ex1);
+        PyErr_NoMemory();
+        goto done;
+    }
+    const double *p = DATA(a[0], double);
+    const unsigned char *usable = DATA(a[1], unsigned char);
+    unsigned char *out = DATA(a[2], unsigned char);
+    const float angle = (float)angle_d;
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
+    for (Py_ssize_t i = 0; i < h * w; i++)
+        ok[i] = usable[i] && isfinite(p[3 * i]) && isfinite(p[3 * i + 1]) &&
+                isfinite(p[3 * i + 2]);
+    axis_turns(p, ok, h, w, 0, turn);
+    axis_excess(turn, h, w, 0, ex0);
+    axis_turns(p, ok, h, w, 1, turn);
+    axis_excess(turn, h, w, 1, ex1);
+#pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
+    for (Py_ssize_t r = 0; r < h; r++) {
+        for (Py_ssize_t c = 0; c < w; c++) {
+            const Py_ssize_t i = r * w + c;
+            const float s0 = ex0[i], s1 = ex1[i];
+            const float b0 = r > 0 ? ex0[i - w] : 0.0f;
+            const float f0 = r + 1 < h ? ex0[i + w] : 0.0f;
+            const float b1 = c > 0 ? ex1[i - 1] : 0.0f;
+            const float f1 = c + 1 < w ? ex1[i + 1] : 0.0f;
+            out[i] = ok[i] && ((s0 > angle && s0 > b0 && s0 >= f0) ||
+                               (s1 > angle && s1 > b1 && s1 >= f1));
+        }
+    }
+    Py_END_ALLOW_THREADS
+    free(ok), free(turn), free(ex0), free(ex1);
     RETURN_NONE(ret);
 done:
     arr_release(a, 3);

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from _seg_scenes import eye_camera, raycast, sphere_on_plane
@@ -259,3 +263,43 @@ def test_segment_for_reshadow_by_ids_and_both():
     assert np.array_equal(segment_for_reshadow(img, min_size=0), depth)
     with pytest.raises(ValueError, match="`by` must be one of 'auto', 'depth'"):
         segment_for_reshadow(img, by="canny")
+
+
+@pytest.mark.parametrize("kw", [{}, {"low": 0.01, "crease_angle": 10.0, "min_size": 9}])
+def test_channels_match_the_labels_and_classes_found_apart(kw):
+    # add_segment_channels finds the jumps once for both channels: the same
+    # labels and classes as segment_for_reshadow and classify_edges apart
+    from segmentation import classify_edges
+
+    cam, z, _ = sphere_on_plane()
+    z = z.copy()
+    z[:3, :5] = np.inf
+    img = DepthImage(None, z, cam)
+    out = add_segment_channels(img, **kw)
+    seg_kw = {k: v for k, v in kw.items() if k != "crease_angle"}
+    edge_kw = {k: v for k, v in kw.items() if k != "min_size"}
+    np.testing.assert_array_equal(
+        out.channels[SEGMENT_ID], segment_for_reshadow(img, reuse=False, **seg_kw)
+    )
+    np.testing.assert_array_equal(
+        out.channels[SEGMENT_EDGE], classify_edges(z, camera=cam, **edge_kw)
+    )
+
+
+def test_segmenting_imports_neither_scipy_nor_numba():
+    # in a fresh interpreter: each costs a command a large part of a second
+    code = (
+        "import sys, numpy as np\n"
+        "from reshadow.image import DepthImage\n"
+        "from segmentation import add_segment_channels\n"
+        "z = np.full((40, 60), 10.0, np.float32); z[10:30, 10:30] = 2.0\n"
+        "z[0, :3] = np.inf\n"
+        "add_segment_channels(DepthImage(None, z, None))\n"
+        "print(sorted(m for m in ('scipy', 'numba') if m in sys.modules))"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"

@@ -8,7 +8,7 @@ one pixel, node numbers out of range).
 import numpy as np
 import pytest
 
-from segmentation._segment_kernels import label_components, turn_excess
+from segmentation._segment_kernels import crease_pixels, label_components, turn_excess
 from segmentation.canny_depth import _excess, _shifted
 
 
@@ -34,6 +34,22 @@ def _turn_excess_numpy(points, usable, axis):
     return out if axis == 1 else out.T
 
 
+def _crease_pixels_numpy(points, usable, angle):
+    """The numpy form of creases._crease_pixels: NMS of each axis's excess."""
+    usable = usable & np.isfinite(points).all(-1)
+    out = np.zeros(usable.shape, bool)
+    for axis in (0, 1):
+        s = _turn_excess_numpy(points, usable, axis)
+        before = np.zeros_like(s)
+        after = np.zeros_like(s)
+        if axis == 1:
+            before[:, 1:], after[:, :-1] = s[:, :-1], s[:, 1:]
+        else:
+            before[1:], after[:-1] = s[:-1], s[1:]
+        out |= (s > angle) & (s > before) & (s >= after)
+    return out & usable
+
+
 def _surface(h, w, seed=0):
     """Points of a bumpy surface with creases, holes and repeated points."""
     rng = np.random.default_rng(seed)
@@ -54,6 +70,26 @@ def test_turn_excess_matches_numpy(axis, shape):
     fast = turn_excess(pts, usable, axis)
     assert fast.dtype == np.float32 and fast.shape == shape
     np.testing.assert_array_equal(fast, _turn_excess_numpy(pts, usable, axis))
+
+
+@pytest.mark.parametrize("angle", [0.5, 20.0, 20.1])
+@pytest.mark.parametrize("shape", [(40, 53), (7, 4), (3, 9), (1, 1), (0, 4)])
+def test_crease_pixels_match_numpy(shape, angle):
+    pts, usable = _surface(*shape, seed=3)
+    fast = crease_pixels(pts, usable, angle)
+    assert fast.dtype == bool and fast.shape == shape
+    np.testing.assert_array_equal(fast, _crease_pixels_numpy(pts, usable, angle))
+
+
+def test_crease_pixels_finds_the_ridge_not_the_nan():
+    h, w = 6, 12
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    pts = np.stack([x, y, 10 + np.abs(x - 5)], axis=-1)
+    everywhere = np.ones((h, w), bool)
+    out = crease_pixels(pts, everywhere, 20.0)
+    assert out.any(axis=1).all() and not out[:, :3].any() and not out[:, 8:].any()
+    pts[:] = np.nan  # no finite point: nothing usable
+    assert not crease_pixels(pts, everywhere, 20.0).any()
 
 
 def test_turn_excess_sees_a_crease():
@@ -84,8 +120,17 @@ def test_turn_excess_edges(axis):
     )
 
 
-def test_turn_excess_checks_its_arguments():
+def test_turn_kernels_check_their_arguments():
     import _reshadow_native as native
+
+    with pytest.raises(TypeError, match="`out` must be bool"):
+        native.crease_pixels(
+            np.zeros((4, 5, 3)), np.ones((4, 5), bool), 20.0, np.empty((4, 5))
+        )
+    with pytest.raises(TypeError, match="`usable` must be bool"):
+        native.crease_pixels(
+            np.zeros((4, 5, 3)), np.ones((4, 5)), 20.0, np.empty((4, 5), bool)
+        )
 
     pts = np.zeros((4, 5, 3))
     with pytest.raises(ValueError, match="`axis` must be 0 or 1"):
