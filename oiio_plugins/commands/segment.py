@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from .._options import CommandError, Option
 from .._registry import command
-from .._runtime import check_buf, oiio
+from .._runtime import Image, check_buf, oiio
 
 _SECTION = "Segmentation"
 
@@ -136,6 +136,7 @@ def _rgb(op, image):
 )
 def _segment(op, img):
     from reshadow.errors import CryptomatteError
+    from reshadow.io import DepthImageStrips
     from segmentation import add_segment_channels
 
     image = img.depth()
@@ -148,9 +149,17 @@ def _segment(op, img):
     if rgb is not None:
         kw["rgb"] = rgb
     try:
-        return add_segment_channels(image, by=op.options.get_str("by"), **kw)
+        out = add_segment_channels(image, by=op.options.get_str("by"), **kw)
     except CryptomatteError as exc:
         raise CommandError(str(exc)) from None
+    # Written strip by strip (each compressed while the next is assembled)
+    # unless a later command needs the whole ImageBuf
+    return Image(
+        depth=out,
+        source=DepthImageStrips(out),
+        name=f"segment({img.name})",
+        max_pixels=op.ctx.settings["maxpixels"],
+    )
 
 
 @command(

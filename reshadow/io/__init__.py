@@ -50,6 +50,7 @@ _LAZY = {
     "write_depth_image": "reshadow.io.write",
     "write_preview_png": "reshadow.io.write",
     "to_imagebuf": "reshadow.io.write",
+    "DepthImageStrips": "reshadow.io.write",
     "atomic_write": "reshadow.io.atomic",
     "atomic_write_strips": "reshadow.io.atomic",
     "depth_sidecar": "reshadow.io.quantized",

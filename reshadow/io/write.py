@@ -20,7 +20,7 @@ from ._common import _check, _oiio, filename
 from .atomic import _discard, _write_buf, atomic_write, commit, temporary_file
 from .quantized import depth_sidecar, quantize_depth
 
-__all__ = ["write_depth_image", "write_preview_png", "to_imagebuf"]
+__all__ = ["write_depth_image", "write_preview_png", "to_imagebuf", "DepthImageStrips"]
 
 
 # --------------------------------------------------------------------------
@@ -45,6 +45,41 @@ def _contract_attrs(img: DepthImage, extra: dict) -> dict:
     if img.lights:
         out["reshadow:lights"] = lights_to_json(img.lights)
     return out
+
+
+def _spec(img: DepthImage, names: list[str], fmt, attrs: dict, fileformat: str):
+    """The header of `img` written with channels `names` of type `fmt`: the
+    source file's attributes, then the contract's (and `attrs`)."""
+    oiio = _oiio()
+    h, w = img.shape
+    spec = oiio.ImageSpec(w, h, len(names), fmt)
+    spec.channelnames = tuple(names)
+    spec.alpha_channel = 3
+    spec.z_channel = 4
+    # Header attributes carried from the source file first, then the contract's
+    for name, type_str, value in img.attributes:
+        _set_attr(spec, name, type_str, value)
+    attrs = _contract_attrs(img, attrs)
+    for name, value in attrs.items():
+        if name in ("worldToCamera", "worldToNDC"):
+            if fileformat == "png":
+                spec.attribute(name, " ".join(repr(x) for x in value))
+            else:
+                spec.attribute(name, oiio.TypeDesc("matrix"), tuple(value))
+        elif isinstance(value, str):
+            spec.attribute(name, value)
+        elif isinstance(value, int):
+            spec.attribute(name, str(value) if fileformat == "png" else value)
+        else:
+            spec.attribute(
+                name, repr(float(value)) if fileformat == "png" else float(value)
+            )
+    if fileformat in ("tif", "tiff"):
+        # TIFF keeps neither channel names nor custom attributes: JSON header
+        spec.attribute(
+            "ImageDescription", json.dumps({"reshadow": {**attrs, "channels": names}})
+        )
+    return spec
 
 
 def to_imagebuf(
@@ -107,33 +142,7 @@ def to_imagebuf(
         for k, n in enumerate(extra_names):
             data[..., 5 + k] = img.channels[n]
         fmt = oiio.FLOAT
-    spec = oiio.ImageSpec(w, h, len(names), fmt)
-    spec.channelnames = tuple(names)
-    spec.alpha_channel = 3
-    spec.z_channel = 4
-    # Header attributes carried from the source file first, then the contract's
-    for name, type_str, value in img.attributes:
-        _set_attr(spec, name, type_str, value)
-    attrs = _contract_attrs(img, attrs)
-    for name, value in attrs.items():
-        if name in ("worldToCamera", "worldToNDC"):
-            if fileformat == "png":
-                spec.attribute(name, " ".join(repr(x) for x in value))
-            else:
-                spec.attribute(name, oiio.TypeDesc("matrix"), tuple(value))
-        elif isinstance(value, str):
-            spec.attribute(name, value)
-        elif isinstance(value, int):
-            spec.attribute(name, str(value) if fileformat == "png" else value)
-        else:
-            spec.attribute(
-                name, repr(float(value)) if fileformat == "png" else float(value)
-            )
-    if fileformat in ("tif", "tiff"):
-        # TIFF keeps neither channel names nor custom attributes: JSON header
-        spec.attribute(
-            "ImageDescription", json.dumps({"reshadow": {**attrs, "channels": names}})
-        )
+    spec = _spec(img, names, fmt, attrs, fileformat)
     buf = oiio.ImageBuf(spec)
     _check(buf, "creating image")
     if not buf.set_pixels(oiio.ROI(), np.ascontiguousarray(data)):
@@ -143,6 +152,61 @@ def to_imagebuf(
             tuple([oiio.HALF] * 4 + [oiio.FLOAT] + [oiio.HALF] * len(extra_names))
         )
     return buf
+
+
+#: Rows of one strip of :class:`DepthImageStrips` (a multiple of the 16-row
+#: chunks of zip-compressed EXR).
+_STRIP_ROWS = 128
+
+
+class DepthImageStrips:
+    """A DepthImage as the float32 pixels of :func:`to_imagebuf`, strip by strip.
+
+    A writer can compress each strip while the next one is assembled
+    (:func:`reshadow.io.atomic_write_strips`), and no image-sized
+    interleaved copy is made: the result of a command that computed a
+    DepthImage goes to an EXR file as :func:`to_imagebuf` would give it.
+
+    Parameters
+    ----------
+    img : DepthImage
+    rows : int, optional
+        Rows per strip (a multiple of 16); by default 128.
+
+    Attributes
+    ----------
+    spec : ImageSpec
+        The header :func:`to_imagebuf` gives `img` (float channels R, G, B,
+        A, Z and the extra channels, in their order).
+    """
+
+    def __init__(self, img: DepthImage, *, rows: int | None = None):
+        rows = _STRIP_ROWS if rows is None else int(rows)
+        if rows < 16 or rows % 16:
+            raise ValueError(f"`rows` must be a multiple of 16, got {rows}")
+        self.img = img
+        self.rows = rows
+        self.names = ["R", "G", "B", "A", "Z", *img.channels]
+        self.spec = _spec(img, self.names, _oiio().FLOAT, {}, "exr")
+
+    def strips(self):
+        """Yield ``(y0, y1, pixels)``: rows y0..y1, top to bottom, float32
+        arrays of shape (y1 - y0, W, nchannels) (fresh for each strip)."""
+        img = self.img
+        h, w = img.shape
+        extra = [img.channels[n] for n in self.names[5:]]
+        for y0 in range(0, h, self.rows):
+            y1 = min(h, y0 + self.rows)
+            px = np.empty((y1 - y0, w, len(self.names)), np.float32)
+            px[..., :4] = img.rgba[y0:y1]
+            px[..., 4] = img.z[y0:y1]
+            for k, c in enumerate(extra):
+                px[..., 5 + k] = c[y0:y1]
+            yield y0, y1, px
+
+    def to_buf(self):
+        """All of it as an ImageBuf: :func:`to_imagebuf` of the image."""
+        return to_imagebuf(self.img)
 
 
 def write_depth_image(

@@ -266,3 +266,34 @@ def test_writes_are_bit_identical_between_runs(image, tmp_path):
     time.sleep(1.1)  # OIIO's time stamp has a resolution of one second
     write_depth_image(image, tmp_path / "b.exr")
     assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()
+
+
+@pytest.mark.parametrize("rows", [16, 128])
+def test_depth_image_strips_write_what_to_imagebuf_holds(image, tmp_path, rows):
+    from reshadow.io import (
+        DepthImageStrips,
+        atomic_write,
+        atomic_write_strips,
+        to_imagebuf,
+    )
+
+    src = DepthImageStrips(image, rows=rows)
+    buf = to_imagebuf(image)
+    assert src.spec.serialize() == buf.spec().serialize()
+    assert src.to_buf().spec().serialize() == buf.spec().serialize()
+    strips = list(src.strips())
+    assert [y0 for y0, _, _ in strips] == list(range(0, image.shape[0], rows))
+    got = np.concatenate([px for _, _, px in strips])
+    np.testing.assert_array_equal(got, buf.get_pixels(oiio.FLOAT))
+    # the same file, byte for byte, as the whole ImageBuf written at once
+    a, b = tmp_path / "a.exr", tmp_path / "b.exr"
+    atomic_write(buf, a)
+    atomic_write_strips(src.spec, src.strips(), b)
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_depth_image_strips_rows_are_whole_exr_chunks(image):
+    from reshadow.io import DepthImageStrips
+
+    with pytest.raises(ValueError, match="multiple of 16"):
+        DepthImageStrips(image, rows=20)
