@@ -253,8 +253,12 @@ class Camera:
         dx, dy = (0.0, 0.0) if offsets is None else offsets
         u = (np.arange(self.width) + shift + dx) / self.width
         v = (np.arange(self.height) + shift + dy) / self.height
-        uu, vv = np.meshgrid(u, v)
-        return np.stack([uu, vv], axis=-1)
+        # Filled in place: meshgrid's two copies and their stack would pass
+        # over the image three times
+        ndc = np.empty((self.height, self.width, 2))
+        ndc[..., 0] = u[None, :]
+        ndc[..., 1] = v[:, None]
+        return ndc
 
     def ndc_rays(self, ndc) -> tuple[np.ndarray, np.ndarray]:
         """Camera-space rays through NDC points.
