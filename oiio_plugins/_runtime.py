@@ -199,16 +199,31 @@ class Image:
     def depth(self):
         """The image as a DepthImage, validated by the contract."""
         if self._depth is None:
-            from reshadow.io import from_imagebuf, read_depth_image
+            from reshadow.io import from_imagebuf, read_depth_image, reads_as_imagebuf
 
             if self.path is not None and self._buf is None:
-                self._depth = read_depth_image(
-                    self.path,
-                    zeroisinf=self.zeroisinf,
-                    depth_path=self.depth_path,
-                    layer=self.layer,
-                    max_pixels=self.max_pixels,
-                )
+                if (
+                    self._reader is not None
+                    and self.depth_path is None
+                    and self.layer is None
+                    and reads_as_imagebuf(self.path)
+                ):
+                    # the ImageBuf being read in the background (start_read)
+                    # is the file's DepthImage: converted, not read again
+                    self._depth = from_imagebuf(
+                        self.buf,
+                        source=self.path,
+                        zeroisinf=self.zeroisinf,
+                        max_pixels=self.max_pixels,
+                    )
+                else:
+                    self._depth = read_depth_image(
+                        self.path,
+                        zeroisinf=self.zeroisinf,
+                        depth_path=self.depth_path,
+                        layer=self.layer,
+                        max_pixels=self.max_pixels,
+                    )
                 if self.scene is not None:
                     self._depth = _with_shot(self._depth, *self.scene)
             else:

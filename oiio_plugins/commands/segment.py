@@ -135,9 +135,16 @@ def _rgb(op, image):
     ),
 )
 def _segment(op, img):
+    # the file is read in the background while numpy, OpenCV and the
+    # segmentation load
+    img.start_read()
+    import cv2  # noqa: F401 - loaded here, while the pixels are read
+
+    import reshadow.io.read  # noqa: F401
+    import segmentation.creases  # noqa: F401
     from reshadow.errors import CryptomatteError
-    from reshadow.io import DepthImageStrips
-    from segmentation import add_segment_channels
+    from reshadow.io.write import DepthImageStrips
+    from segmentation.regions import add_segment_channels
 
     image = img.depth()
     kw = _kwargs(op)

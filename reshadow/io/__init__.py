@@ -46,6 +46,7 @@ from reshadow._lazy import attributes
 _LAZY = {
     "read_depth_image": "reshadow.io.read",
     "from_imagebuf": "reshadow.io.read",
+    "reads_as_imagebuf": "reshadow.io.read",
     "Z_NAMES": "reshadow.io.read",
     "write_depth_image": "reshadow.io.write",
     "write_preview_png": "reshadow.io.write",

@@ -745,6 +745,28 @@ def _layer_imagebuf(path: str, parts, roles: dict):
     return out
 
 
+def _plain_parts(parts) -> bool:
+    """True for one part with a depth channel and no view-layer channels."""
+    names = parts[0][2]
+    bare = ("R", "G", "B", "A", *Z_NAMES)
+    return (
+        len(parts) == 1
+        and any(n in Z_NAMES for n in names)
+        and not any(n not in bare and (_role(n) or "?")[0] == "" for n in names)
+    )
+
+
+def reads_as_imagebuf(path) -> bool:
+    """True if :func:`read_depth_image` of `path` (no `layer`, no
+    `depth_path`) is :func:`from_imagebuf` of the file's ImageBuf.
+
+    So it is for a single-part file with a depth channel and no renderer
+    view layers: a caller that already reads the file into an ImageBuf (in
+    a background thread) can convert that one instead of reading again.
+    """
+    return _plain_parts(_parts(filename(path)))
+
+
 def read_depth_image(
     path,
     *,
@@ -798,14 +820,7 @@ def read_depth_image(
         raise DepthImageError(f"{path}: empty file")
     if depth_path is None:
         parts = _parts(path)
-        names = parts[0][2]
-        bare = ("R", "G", "B", "A", *Z_NAMES)
-        plain = (
-            len(parts) == 1
-            and any(n in Z_NAMES for n in names)
-            and not any(n not in bare and (_role(n) or "?")[0] == "" for n in names)
-        )
-        if layer is not None or not plain:
+        if layer is not None or not _plain_parts(parts):
             layers = _layers(path, parts)
             if layer is not None or layers or len(parts) > 1:
                 name = _pick_layer(path, layers, layer, parts)

@@ -742,3 +742,33 @@ def test_only_the_librarys_warnings_are_said(tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err
     assert "reshadow WARNING: -i : x.exr: something to know" in err
     assert "unclosed file" not in err
+
+
+@pytest.mark.parametrize("blender", [False, True])
+def test_depth_of_an_image_read_in_the_background_is_the_files(tmp_path, blender):
+    # start_read's ImageBuf converts to the DepthImage read_depth_image gives
+    # (a multi-part render is read as before)
+    from oiio_plugins._runtime import Image
+    from reshadow.image import DepthImage
+    from reshadow.io import write_depth_image
+
+    if blender:
+        path = str(Path(__file__).resolve().parents[1] / "data" / "blender")
+        path = sorted(Path(path).glob("*.exr"))[0]
+    else:
+        z = np.linspace(1, 3, 30, dtype=np.float32).reshape(5, 6)
+        z[0, 0] = np.inf
+        img = DepthImage(np.full((5, 6, 4), 0.25, np.float32), z, None)
+        img.channels["id"] = np.arange(30, dtype=np.float32).reshape(5, 6)
+        path = tmp_path / "a.exr"
+        write_depth_image(img, path)
+    want = read_depth_image(path)
+    image = Image.from_file(str(path))
+    image.start_read()
+    got = image.depth()
+    np.testing.assert_array_equal(got.z, want.z)
+    np.testing.assert_array_equal(got.rgba, want.rgba)
+    assert list(got.channels) == list(want.channels)
+    for k, v in want.channels.items():
+        np.testing.assert_array_equal(got.channels[k], v)
+    assert got.attributes == want.attributes

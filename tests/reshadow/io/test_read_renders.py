@@ -196,3 +196,13 @@ def test_contract_single_part_unchanged(tmp_path, image):
     assert set(back.channels) == set(image.channels)
     again = read_depth_image(tmp_path / "c.exr", layer="")
     np.testing.assert_array_equal(again.z, image.z)
+
+
+def test_reads_as_imagebuf_only_for_plain_single_part_files(tmp_path):
+    from reshadow.image import DepthImage
+    from reshadow.io import reads_as_imagebuf
+
+    assert not reads_as_imagebuf(RENDERS[0])  # multi-part, view layers
+    z = np.full((4, 5), 2.0, np.float32)
+    write_depth_image(DepthImage(None, z, None), tmp_path / "plain.exr")
+    assert reads_as_imagebuf(tmp_path / "plain.exr")
