@@ -9,7 +9,7 @@ from typing import Literal
 
 import numpy as np
 
-from .canny_depth import EdgeClass, _excess, _Jumps, _shifted
+from .canny_depth import EdgeClass, _Jumps
 
 __all__ = ["classify_edges", "DEFAULT_CREASE_ANGLE"]
 
@@ -51,43 +51,21 @@ def _turn_excess(points: np.ndarray, usable: np.ndarray, axis: int) -> np.ndarra
     but gradually), a crease turns at one place. Degrees, at pixel k; 0
     where any of the pixels k-1 .. k+2 is not `usable`.
     """
-    p = points if axis == 1 else points.transpose(1, 0, 2)
-    ok = usable if axis == 1 else usable.T
-    h, w = ok.shape
-    turn = np.full((h, max(w - 1, 0)), np.nan, np.float32)
-    if w >= 4:
-        t = p[:, 1:] - p[:, :-1]
-        a, b = t[:, : w - 3], t[:, 2:]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cos = np.einsum("ijk,ijk->ij", a, b) / (
-                np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)
-            )
-        ang = np.degrees(np.arccos(np.clip(cos, -1, 1)))
-        good = ok[:, : w - 3] & ok[:, 1 : w - 2] & ok[:, 2 : w - 1] & ok[:, 3:]
-        turn[:, 1 : w - 2] = np.where(good, ang, np.nan)
-    ex = _excess(turn, *_shifted(turn, 1, 2))
-    out = np.zeros((h, w), np.float32)
-    out[:, : w - 1] = ex
-    return out if axis == 1 else out.T
+    from ._segment_kernels import turn_excess
+
+    return turn_excess(points, usable, axis)
 
 
 def _crease_pixels(points: np.ndarray, usable: np.ndarray, angle: float) -> np.ndarray:
-    """Pixels whose turn excess along an axis exceeds `angle` degrees.
+    """Usable pixels whose turn excess along an axis exceeds `angle` degrees.
 
     Thinned to one pixel by non-maximum suppression along that axis (the
-    strict-before / non-strict-after rule of OpenCV's Canny).
+    strict-before / non-strict-after rule of OpenCV's Canny); pixels whose
+    points are not finite are not usable.
     """
-    out = np.zeros(usable.shape, bool)
-    for axis in (0, 1):
-        s = _turn_excess(points, usable, axis)
-        before = np.zeros_like(s)
-        after = np.zeros_like(s)
-        if axis == 1:
-            before[:, 1:], after[:, :-1] = s[:, :-1], s[:, 1:]
-        else:
-            before[1:], after[:-1] = s[:-1], s[1:]
-        out |= (s > angle) & (s > before) & (s >= after)
-    return out
+    from ._segment_kernels import crease_pixels
+
+    return crease_pixels(points, usable, angle)
 
 
 def classify_edges(
@@ -135,18 +113,29 @@ def classify_edges(
     >>> classify_edges(z)[2].tolist()
     [0, 0, 1, 2, 0, 0]
     """
-    import cv2
+    angle = _check_angle(crease_angle)
+    jumps = _Jumps(depth, low=low, high=high, sigma=sigma, method=method, rgb=rgb)
+    return _classes(jumps, camera, angle)
 
+
+def _check_angle(crease_angle) -> float:
     angle = DEFAULT_CREASE_ANGLE if crease_angle is None else float(crease_angle)
     if not (0 < angle < 180):
         raise ValueError(f"`crease_angle` must be in (0, 180) degrees, got {angle}")
-    jumps = _Jumps(depth, low=low, high=high, sigma=sigma, method=method, rgb=rgb)
+    return angle
+
+
+def _classes(jumps: _Jumps, camera, angle: float) -> np.ndarray:
+    """The edge classes of :func:`classify_edges` from its jumps."""
+    import cv2
+
     valid = jumps.valid
     out = np.zeros(jumps.shape, np.uint8)
     # Creases: the turn of the camera's points, away from jumps and holes
     pts = _camera_points(jumps.z, camera)
-    usable = valid & ~jumps.jump_pixels & np.isfinite(pts).all(-1)
-    out[_crease_pixels(pts, usable, angle) & usable] = EdgeClass.HIGH_CURVATURE
+    out[_crease_pixels(pts, valid & ~jumps.jump_pixels, angle)] = (
+        EdgeClass.HIGH_CURVATURE
+    )
     # Pixels next to no depth (8-neighbourhood)
     holes = cv2.dilate((~valid).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     out[holes & valid] = EdgeClass.NAN_BOUNDARY
