@@ -120,7 +120,13 @@ def _push_result(ctx: Context, result, step: Step, inputs: list) -> None:
     label = step.command.display.lstrip("-")
     for item in items:
         if not isinstance(item, Image):
-            kw = {"depth": item} if hasattr(item, "rgba") else {"buf": item}
+            kw = {"buf": item}
+            if hasattr(item, "rgba"):
+                from reshadow.io.write import DepthImageStrips
+
+                # A DepthImage goes to an EXR strip by strip (each compressed
+                # while the next is assembled); other consumers convert it
+                kw = {"depth": item, "source": DepthImageStrips(item)}
             name = f"{label}({', '.join(i.name for i in inputs)})"
             item = Image(name=name, max_pixels=ctx.settings["maxpixels"], **kw)
         ctx.stack.append(item)

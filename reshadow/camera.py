@@ -21,6 +21,7 @@ column, so it also works for writers that leave that column degenerate
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field, replace
 from typing import Literal
 
@@ -43,6 +44,19 @@ __all__ = [
     "require_same_view",
     "subsample_offsets",
 ]
+
+
+class _Rays:
+    """Pixel rays (origin, direction) of a view, shared by equal cameras."""
+
+    __slots__ = ("origin", "direction", "__weakref__")
+
+    def __init__(self, origin, direction):
+        self.origin, self.direction = origin, direction
+
+
+#: View -> its pixel rays, while a camera of that view keeps them.
+_SHARED_RAYS: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
 
 Sampling = Literal["center", "corner"]
 DepthMode = Literal["planar", "ray"]
@@ -328,11 +342,21 @@ class Camera:
         if offsets is not None:
             return self.ndc_rays(self.pixel_ndc(offsets))
         if "rays" not in self._cache:
-            o, d = self.ndc_rays(self.pixel_ndc())
-            o.flags.writeable = False
-            d.flags.writeable = False
-            self._cache["rays"] = (o, d)
-        return self._cache["rays"]
+            # Layers of one view each carry their own Camera: the rays are
+            # shared by every camera equal to this one while one of them
+            # lives (a weak table: they go with the last such camera)
+            key = (self.world_to_camera.tobytes(), self.world_to_ndc.tobytes(),
+                   self.width, self.height, self.sampling)  # fmt: skip
+            shared = _SHARED_RAYS.get(key)
+            if shared is None:
+                o, d = self.ndc_rays(self.pixel_ndc())
+                o.flags.writeable = False
+                d.flags.writeable = False
+                shared = _Rays(o, d)
+                _SHARED_RAYS[key] = shared
+            self._cache["rays"] = shared
+        shared = self._cache["rays"]
+        return shared.origin, shared.direction
 
     @property
     def is_perspective(self) -> bool:

@@ -68,8 +68,8 @@ class ShadowCaster:
         The backend the scene was built with ('' when the mesh is empty or
         not built yet).
     bounds : ndarray of shape (2, 3) or None
-        A box holding the mesh in camera space (None when empty): the
-        mesh's own, or the proxy's while the mesh is deferred.
+        The mesh's bounding box in camera space (None when empty); a
+        deferred mesh is built when it is asked for.
     """
 
     def __init__(self, mesh, *, engine: str = "auto", camera=None, proxy=None):
@@ -83,23 +83,30 @@ class ShadowCaster:
         self._make = None
         self._proxy = None
         self.origin = np.zeros(3)
-        self.bounds = None
+        self._bounds = None
         if callable(mesh):
             if proxy is None:
                 raise TypeError("a deferred caster mesh needs its `proxy`")
             self._mesh = None
             if not proxy.is_empty:
+                # The local frame is the proxy's, which holds the mesh
                 self._make, self._proxy = mesh, proxy
-                self.bounds, self.origin = proxy.bounds, proxy.origin
+                self.origin = proxy.origin
             return
         self._mesh = mesh
         if mesh.is_empty:
             return
         # Local frame: the centre of the bounding box (why: module docstring)
-        self.bounds = mesh.bounds
-        lo, hi = self.bounds
+        self._bounds = mesh.bounds
+        lo, hi = self._bounds
         self.origin = 0.5 * (lo + hi)
         self._build(mesh)
+
+    @property
+    def bounds(self):
+        """The mesh's box (2, 3) in camera space, None when empty."""
+        self._realize()
+        return self._bounds
 
     def _build(self, mesh) -> None:
         from .ray import get_backend
@@ -142,6 +149,8 @@ class ShadowCaster:
         make, self._make = self._make, None
         self._mesh = make()
         count("deferred_caster_builds")
+        if not self._mesh.is_empty:
+            self._bounds = self._mesh.bounds
         self._build(self._mesh)
 
     @property

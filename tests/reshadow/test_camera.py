@@ -214,3 +214,27 @@ def test_orthographic_world_to_ndc_is_not_singular():
     # x, y scaled into [0, 1], w = 1 for every depth: no perspective divide
     w2n = np.array([[0.1, 0, 0, 0], [0, -0.1, 0, 0], [0, 0, 0, 0], [0.5, 0.5, 0, 1.0]])
     assert not Camera(np.eye(4), w2n, 4, 4).is_perspective
+
+
+def test_equal_cameras_share_their_pixel_rays_while_one_lives():
+    import gc
+
+    from reshadow import camera as camera_module
+
+    a = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=7, height=5)
+    b = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=7, height=5)
+    c = Camera.look_at((0, 0, 0), (0, 0, 1), fov=41, width=7, height=5)
+    oa, da = a.rays()
+    ob, db = b.rays()
+    assert ob is oa and db is da  # computed once for the view
+    oc, _ = c.rays()
+    assert oc is not oa and not np.array_equal(c.rays()[1], da)
+    assert not oa.flags.writeable
+    # the same rays as a camera computing its own
+    o, d = a.ndc_rays(a.pixel_ndc())
+    np.testing.assert_array_equal(oa, o)
+    np.testing.assert_array_equal(da, d)
+    n = len(camera_module._SHARED_RAYS)
+    del a, b, oa, da, ob, db
+    gc.collect()
+    assert len(camera_module._SHARED_RAYS) == n - 1  # gone with its cameras
