@@ -871,6 +871,14 @@ PyObject *k_hf_maybe(PyObject *self, PyObject *args)
     return occluded(args, "hf_maybe", 1);
 }
 
+/* hf_any_maybe(...): hf_maybe's arguments; True if any ray may hit, found
+ * with the walk stopping at the first such ray (out then marks the rays
+ * found so far: at least one). */
+PyObject *k_hf_any_maybe(PyObject *self, PyObject *args)
+{
+    return occluded(args, "hf_any_maybe", 2);
+}
+
 static PyObject *occluded(PyObject *args, const char *fn, int proxy)
 {
     PyObject *ob[16];
@@ -880,7 +888,8 @@ static PyObject *occluded(PyObject *args, const char *fn, int proxy)
     Py_ssize_t n;
     if (query_args(args, fn, ob, a, &s, &n) < 0)
         goto done;
-    s.proxy = proxy;
+    s.proxy = proxy != 0;
+    const int any = proxy == 2;
     const Py_ssize_t sn[] = {n};
     if (arr_get(ob[14], fn, "tmax", E_F64, 0, 1, sn, &a[14]) < 0 ||
         arr_get(ob[15], fn, "out", E_BOOL, 1, 1, sn, &a[15]) < 0)
@@ -888,16 +897,33 @@ static PyObject *occluded(PyObject *args, const char *fn, int proxy)
     const double *o = DATA(a[12], double), *d = DATA(a[13], double);
     const double *tm = DATA(a[14], double);
     char *out = DATA(a[15], char);
+    int found = 0;
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(dynamic, BLOCK) if (n > BLOCK)
     for (Py_ssize_t i = 0; i < n; i++) {
+        if (any) {
+            int stop;
+#pragma omp atomic read
+            stop = found;
+            if (stop) {
+                out[i] = 0;
+                continue;
+            }
+        }
         double t = INFINITY;
         int64_t j = -1;
         trace(&s, o + 3 * i, d + 3 * i, tm[i], 1, &t, &j);
         out[i] = j >= 0;
+        if (any && j >= 0) {
+#pragma omp atomic write
+            found = 1;
+        }
     }
     Py_END_ALLOW_THREADS
-    RETURN_NONE(ret);
+    if (any)
+        ret = PyBool_FromLong(found);
+    else
+        RETURN_NONE(ret);
 done:
     arr_release(a, 16);
     return ret;

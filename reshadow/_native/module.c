@@ -56,6 +56,9 @@ static PyMethodDef methods[] = {
     K(hf_maybe,
       "hf_maybe(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
       "fmax, start, items, trng, o, d, tmax, out)"),
+    K(hf_any_maybe,
+      "hf_any_maybe(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
+      "fmax, start, items, trng, o, d, tmax, out) -> bool"),
     K(hf_proxy,
       "hf_proxy(points, valid, rays_o, rays_d, zdeep, P, gx, gy, cell, gw, "
       "gh, pad, fpad, fmin, fmax, box)"),

@@ -89,6 +89,7 @@ PyObject *k_face_bounds(PyObject *self, PyObject *args);
 PyObject *k_back_rays(PyObject *self, PyObject *args);
 PyObject *k_back_faces(PyObject *self, PyObject *args);
 PyObject *k_hf_maybe(PyObject *self, PyObject *args);
+PyObject *k_hf_any_maybe(PyObject *self, PyObject *args);
 PyObject *k_hf_proxy(PyObject *self, PyObject *args);
 PyObject *k_gather_faces(PyObject *self, PyObject *args);
 PyObject *k_compact(PyObject *self, PyObject *args);

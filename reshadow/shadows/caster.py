@@ -164,19 +164,15 @@ class ShadowCaster:
         if self.is_empty or n == 0:
             return np.zeros(n, bool)
         if self._make is not None:
-            # Built only for a ray that may meet it; this batch's other rays
-            # cannot
-            may = self._proxy.maybe(origins, directions, tmax)
+            # Built for the first ray that may meet it; then every ray is
+            # the built scene's (its pyramid rejects a miss as fast as the
+            # proxy's)
             count("deferred_caster_rays", n)
-            if not may.any():
+            if not self._proxy.any_maybe(origins, directions, tmax):
                 return np.zeros(n, bool)
             self._realize()
-            out = np.zeros(n, bool)
-            if self._scene is not None:
-                t = np.inf if tmax is None else tmax
-                t = np.broadcast_to(np.asarray(t, np.float64), (n,))
-                out[may] = self._scene.occluded(origins[may], directions[may], t[may])
-            return out
+            if self._scene is None:
+                return np.zeros(n, bool)
         return self._scene.occluded(origins, directions, tmax)
 
     def occluded(self, origins, directions, tmax) -> np.ndarray:

@@ -329,11 +329,12 @@ def _proxy(z, cam, zback, thick, back):
     """The :class:`ProxyScene` of the reconstruction :func:`build_caster`
     defers."""
     from ..surface import back_limit, planar_zback
+    from ..surface._kernels import finite_rows
     from .ray._proxy import ProxyScene
 
     z = np.asarray(z, np.float64)
     points = cam.points(z)
-    valid = np.isfinite(z) & np.isfinite(points).all(-1)
+    valid = np.isfinite(z) & finite_rows(points)
     zdeep = None
     if back != "none" and valid.any():
         zs = points[..., 2][valid]

@@ -118,6 +118,19 @@ class ProxyScene:
         """True when nothing is reconstructed: no ray may hit."""
         return self.bounds is None
 
+    def any_maybe(self, origins, directions, tmax=None) -> bool:
+        """Whether any of the segments may meet the reconstruction (the walk
+        stops at the first that may: :meth:`maybe`'s answer, sooner)."""
+        o = _rays(origins)
+        d = _rays(directions)
+        n = len(o)
+        if self.is_empty or n == 0:
+            return False
+        if tmax is None:
+            tmax = np.inf
+        t = np.broadcast_to(np.asarray(tmax, np.float32), (n,)).astype(np.float64)
+        return bool(_native.hf_any_maybe(*self._args, o, d, t, np.zeros(n, bool)))
+
     def maybe(self, origins, directions, tmax=None) -> np.ndarray:
         """False where the segment origin + t * direction, 0 < t < tmax,
         cannot meet the reconstruction; True where it may.

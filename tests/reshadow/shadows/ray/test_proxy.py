@@ -86,3 +86,18 @@ def test_a_ray_behind_a_wall_without_back_cannot_hit_it():
     deep = ProxyScene(cam.points(z), np.isfinite(z), cam, zdeep=8.0,
                       origin=np.zeros(3))  # fmt: skip
     assert deep.maybe(o, d, 6.0).all()
+
+
+@pytest.mark.parametrize("kind", ["ball", "slope"])
+def test_any_maybe_is_whether_some_ray_may(kind):
+    cam, z = _scene(kind)
+    proxy = ProxyScene(cam.points(z), np.isfinite(z), cam, zdeep=None)
+    o, d, t = _rays(cam, z, 3000, 11)
+    may = proxy.maybe(o - proxy.origin, d, t)
+    assert may.any() and not may.all()
+    assert proxy.any_maybe(o - proxy.origin, d, t)
+    assert not proxy.any_maybe(o[~may] - proxy.origin, d[~may], t[~may])
+    # a single ray that may, among many that cannot
+    k = np.flatnonzero(may)[0]
+    pick = np.r_[np.flatnonzero(~may), k]
+    assert proxy.any_maybe(o[pick] - proxy.origin, d[pick], t[pick])
