@@ -29,8 +29,15 @@ one warm-up run of each):
 * ``reshadow A' B' --reshadow --zcomposite -o C`` on copies of A and B whose
   headers hold no light
 
+and, asked for by ``--commands``, two of one input:
+
+* ``reshadow A -o C`` (copy) and ``reshadow A --segment -o C`` (segment):
+  the depth-edge segmentation's cost over the copy is the median of the
+  rounds' differences
+
 ``--commands KEY,...`` times only those (keys: oiiotool, zcomposite,
-draft, plain, final, nolights; oiiotool, the anchor, always runs).
+draft, plain, final, nolights, copy, segment; by default all but the last
+two; oiiotool, the anchor, always runs).
 
 Reported per command: the median wall time; the median (and quartiles) of
 its time over oiiotool's *in the same round*, a paired ratio, steadier on a
@@ -87,7 +94,13 @@ COMMANDS = {
         ["--reshadow", "--zcomposite"],
         True,
     ),
+    # One input: a plain copy, and the depth-edge segmentation on top of it
+    "copy": ("`reshadow A -o C`", [], None),
+    "segment": ("`reshadow A --segment -o C`", ["--segment"], None),
 }
+
+#: The commands run unless --commands says (copy and segment: on request).
+DEFAULT_COMMANDS = ("oiiotool", "zcomposite", "draft", "plain", "final", "nolights")
 
 
 def render_inputs(name: str, width: int, height: int, cache: Path) -> Path:
@@ -155,11 +168,12 @@ def commands(
             else (str(paths["A"]), str(paths["B"]))
         )
         c = str(work / f"C_{key}.exr")
-        out[key] = (
-            [tool, a, b, "--zover", "-o", c]
-            if args is None
-            else [*rs, a, b, *args, "-o", c]
-        )
+        if args is None:
+            out[key] = [tool, a, b, "--zover", "-o", c]
+        elif bare is None:  # one input
+            out[key] = [*rs, a, *args, "-o", c]
+        else:
+            out[key] = [*rs, a, b, *args, "-o", c]
     return out
 
 
@@ -219,10 +233,11 @@ def bench(name, width, height, args, tool, env) -> str:
         "|---|---:|---:|---:|---:|",
     ]
     for key, values in times.items():
-        label, cmd_args, _ = COMMANDS[key]
+        label, cmd_args, bare = COMMANDS[key]
         q1, q2, q3 = quartiles([v / a for v, a in zip(values, anchor, strict=True)])
         mem = f"{statistics.median(rss[key]) / 2**20:.0f} MB" if rss[key] else "—"
-        if cmd_args is not None and any(x.startswith("--reshadow") for x in cmd_args):
+        lit = cmd_args is not None and bare is False
+        if lit and any(x.startswith("--reshadow") for x in cmd_args):
             iou = shadow_iou_of(work / f"C_{key}.exr", renders, args.lights)
             iou_text = f"{iou:.3f}"
         else:
@@ -231,6 +246,11 @@ def bench(name, width, height, args, tool, env) -> str:
             f"| {label} | {statistics.median(values):.3f} | {q2:.2f} "
             f"({q1:.2f}–{q3:.2f}) | {mem} | {iou_text} |"
         )
+    if "segment" in times and "copy" in times:
+        _, gap, _ = quartiles([s - c for s, c in zip(times["segment"], times["copy"],
+                                                     strict=True)])  # fmt: skip
+        lines += ["", f"`--segment` over the copy: {gap:.3f} s (median of the "
+                      "rounds' differences)."]  # fmt: skip
     lines += [
         "",
         f"oiiotool's median: {statistics.median(anchor):.3f} s; machine: "
@@ -262,7 +282,7 @@ def main(argv=None) -> int:
     )
     ap.add_argument(
         "--commands",
-        default=",".join(COMMANDS),
+        default=",".join(DEFAULT_COMMANDS),
         help="command keys to time, comma-separated (oiiotool always runs)",
     )
     ap.add_argument(

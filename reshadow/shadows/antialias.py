@@ -48,7 +48,8 @@ def subpixel_points(camera, z, centre, nrm, off, pixels=None) -> np.ndarray:
     z : ndarray of shape (M, N)
         The receiver's depth (camera convention).
     centre, nrm : ndarray of shape (M, N, 3)
-        Each pixel's point and unit normal.
+        Each pixel's point and unit normal; with `pixels`, also (K, 3): those
+        of the pixels only.
     off : (float, float)
         (dx, dy) in pixels, within [-0.5, 0.5].
     pixels : (rows, cols) of int arrays, optional
@@ -76,7 +77,9 @@ def subpixel_points(camera, z, centre, nrm, off, pixels=None) -> np.ndarray:
         ndc = np.stack([(cols + shift + off[0]) / camera.width,
                         (rows + shift + off[1]) / camera.height], axis=-1)  # fmt: skip
         o, d = camera.ndc_rays(ndc)
-        zz, cc, nn = z[rows, cols], centre[rows, cols], nrm[rows, cols]
+        zz = z[rows, cols]
+        cc = centre if centre.ndim == 2 else centre[rows, cols]
+        nn = nrm if nrm.ndim == 2 else nrm[rows, cols]
     shape = o.shape
     o, d, cc, nn = (np.ascontiguousarray(x, np.float64).reshape(-1, 3)
                     for x in (o, d, cc, nn))  # fmt: skip
@@ -156,14 +159,18 @@ def refine_edges(fractions, receiver, z, backend, caster, lights, *, n: int,
     fractions : ndarray of shape (L, M, N)
     """
     from ..camera import subsample_offsets
-    from .caster import grid_normals
+    from .backends.raycast import _DepthGrid
 
     rows, cols = np.nonzero(edge_pixels(fractions))
     if rows.size == 0:
         return fractions
     cam = receiver.camera
-    centre = cam.points(z)
-    nrm = ray["normals"] if "normals" in ray else grid_normals(centre)
+    # The edge pixels' points and normals only (the grid's, from the depth)
+    grid = _DepthGrid(z, cam)
+    centre = grid.points_at(rows, cols)
+    nrm = (
+        ray["normals"][rows, cols] if "normals" in ray else grid.normals_at(rows, cols)
+    )
     offsets = subsample_offsets(n)
     pts = np.stack([subpixel_points(cam, z, centre, nrm, off, (rows, cols))
                     for off in offsets])  # (S, K, 3)  # fmt: skip
@@ -173,7 +180,7 @@ def refine_edges(fractions, receiver, z, backend, caster, lights, *, n: int,
     extra = {}
     params = inspect.signature(backend.fraction).parameters
     if "normals" in params:
-        extra["normals"] = np.broadcast_to(nrm[rows, cols], pts.shape)
+        extra["normals"] = np.broadcast_to(nrm, pts.shape)
     if "offset" in ray:
         extra["offset"] = np.broadcast_to(ray["offset"][rows, cols], pts.shape[:2])
     f = backend.fraction(pts, caster, lights, samples=samples, per_light=True,
