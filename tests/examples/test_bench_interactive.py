@@ -22,14 +22,17 @@ sys.path.insert(0, str(REPO / "examples"))
 from benchutil import oiiotool  # noqa: E402
 
 #: The commands timed (keys of the script's COMMANDS) and their rows' labels:
-#: the anchor, one reshadowing command reading the lights, and the one that
-#: reads files without lights
+#: the anchor, one reshadowing command reading the lights, the one that
+#: reads files without lights (no shadow to score), and the one-input copy
+#: and segmentation
 COMMANDS = {
     "oiiotool": "`oiiotool A B --zover -o C`",
     "draft": "`reshadow A B --reshadow:quality=draft --zcomposite -o C`",
     "nolights": "`reshadow A' B' --reshadow --zcomposite -o C`",
+    "copy": "`reshadow A -o C`",
+    "segment": "`reshadow A --segment -o C`",
 }
-RESHADOWING = ("draft", "nolights")
+RESHADOWING = ("draft",)
 
 
 @pytest.mark.slow
@@ -59,6 +62,7 @@ def test_quick_run_writes_each_row_asked_for_with_ious_in_0_1(tmp_path):
         else:
             assert iou == "—"
     assert "oiiotool's median:" in table
+    assert re.search(r"`--segment` over the copy: -?\d+\.\d{3} s", table)
     # One --runstats block, of the command asked for
     assert table.count("reshadow runtime statistics:") == 1
     block = table.split("`--runstats` of one run")[1]
