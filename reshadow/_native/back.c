@@ -151,23 +151,6 @@ done:
     return ret;
 }
 
-/* Triangle (o, a, b) is finite and its doubled area exceeds rel * (longest
- * edge)^2, edges relative to o (surface.c's test). */
-static inline int proper_pts(const double *po, const double *pa,
-                             const double *pb, double rel)
-{
-    double ux = pa[0] - po[0], uy = pa[1] - po[1], uz = pa[2] - po[2];
-    double vx = pb[0] - po[0], vy = pb[1] - po[1], vz = pb[2] - po[2];
-    double cx = uy * vz - uz * vy;
-    double cy = uz * vx - ux * vz;
-    double cz = ux * vy - uy * vx;
-    double area2 = sqrt(cx * cx + cy * cy + cz * cz);
-    double e = pymax(ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz);
-    double dx = ux - vx, dy = uy - vy, dz = uz - vz;
-    e = pymax(e, dx * dx + dy * dy + dz * dz);
-    return area2 > rel * e && isfinite(area2 + e);
-}
-
 /* back_faces(vertices, used, d, zb, zlim, front, edges, move_rel, rel) ->
  * (twins, faces): used (n,) ascending vertex ids with their rays' unit
  * directions d (n, 3), twin planar depths zb (n,) and depth limits zlim
@@ -303,7 +286,7 @@ PyObject *k_back_faces(PyObject *self, PyObject *args)
                 int64_t i = cand[3 * f + k];
                 pt[k] = i < nv ? v + 3 * i : q + 3 * (i - nv);
             }
-            keep[f] = (unsigned char)proper_pts(pt[0], pt[1], pt[2], rel);
+            keep[f] = (unsigned char)proper_triangle(pt[0], pt[1], pt[2], rel);
         }
         for (Py_ssize_t f = 0; f < nc; f++)
             nk += keep[f];

@@ -79,23 +79,6 @@ static void corner_point(const Grid *g, Py_ssize_t i, Py_ssize_t j,
     out[2] = sz / n;
 }
 
-/* Triangle (o, a, b) is finite and its doubled area exceeds rel * (longest
- * edge)^2, edges relative to o (the test of surface.c's keep_triangles). */
-static inline int proper3(const double *po, const double *pa, const double *pb,
-                          double rel)
-{
-    double ux = pa[0] - po[0], uy = pa[1] - po[1], uz = pa[2] - po[2];
-    double vx = pb[0] - po[0], vy = pb[1] - po[1], vz = pb[2] - po[2];
-    double cx = uy * vz - uz * vy;
-    double cy = uz * vx - ux * vz;
-    double cz = ux * vy - uy * vx;
-    double area2 = sqrt(cx * cx + cy * cy + cz * cz);
-    double e = pymax(ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz);
-    double dx = ux - vx, dy = uy - vy, dz = uz - vz;
-    e = pymax(e, dx * dx + dy * dy + dz * dz);
-    return area2 > rel * e && isfinite(area2 + e);
-}
-
 /* Exclusive prefix sum of n counts in place; returns the total. */
 static int64_t prefix(int64_t *a, Py_ssize_t n)
 {
@@ -175,7 +158,7 @@ PyObject *k_centre_front(PyObject *self, PyObject *args)
                 corner_point(&g, r + SR[k], c + SC[k], p, cp[k]);
             int any = 0;
             for (int k = 0; k < 4; k++) {
-                kp[k] = (unsigned char)proper3(g.pts + 3 * p, cp[k],
+                kp[k] = (unsigned char)proper_triangle(g.pts + 3 * p, cp[k],
                                                cp[(k + 1) % 4], rel);
                 rowf[r] += kp[k];
                 any |= kp[k];

@@ -74,6 +74,25 @@ static inline void point_at(double z, const double *origin,
         out[k] = origin[k] + t * direction[k];
 }
 
+/* Triangle (o, a, b) is finite and its doubled area exceeds rel * (longest
+ * edge)^2: the reconstruction's degeneracy test. Edges are taken relative
+ * to o: exact differences even far from the origin. */
+static inline int proper_triangle(const double *po, const double *pa,
+                                  const double *pb, double rel)
+{
+    double ux = pa[0] - po[0], uy = pa[1] - po[1], uz = pa[2] - po[2];
+    double vx = pb[0] - po[0], vy = pb[1] - po[1], vz = pb[2] - po[2];
+    double cx = uy * vz - uz * vy;
+    double cy = uz * vx - ux * vz;
+    double cz = ux * vy - uy * vx;
+    double area2 = sqrt(cx * cx + cy * cy + cz * cz);
+    double e = pymax(ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz);
+    double dx = ux - vx, dy = uy - vy, dz = uz - vz;
+    e = pymax(e, dx * dx + dy * dy + dz * dz);
+    /* NaN/inf compare false: non-finite triangles are dropped too */
+    return area2 > rel * e && isfinite(area2 + e);
+}
+
 /* Loops over fewer items run on the calling thread: waking the OpenMP
  * team costs more than such a loop's work. */
 #define PAR_MIN 2048

@@ -3,24 +3,11 @@
 
 #include <stdlib.h>
 
-/* Triangle (o, a, b) of `v` (n, 3) is finite and its doubled area exceeds
- * rel * (longest edge)^2. Edges are taken relative to vertex o: exact
- * differences even far from the origin. */
+/* proper_triangle on vertices o, a, b of `v` (n, 3). */
 static inline int proper(const double *v, int64_t o, int64_t a, int64_t b,
                          double rel)
 {
-    const double *po = v + 3 * o, *pa = v + 3 * a, *pb = v + 3 * b;
-    double ux = pa[0] - po[0], uy = pa[1] - po[1], uz = pa[2] - po[2];
-    double vx = pb[0] - po[0], vy = pb[1] - po[1], vz = pb[2] - po[2];
-    double cx = uy * vz - uz * vy;
-    double cy = uz * vx - ux * vz;
-    double cz = ux * vy - uy * vx;
-    double area2 = sqrt(cx * cx + cy * cy + cz * cz);
-    double e = pymax(ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz);
-    double dx = ux - vx, dy = uy - vy, dz = uz - vz;
-    e = pymax(e, dx * dx + dy * dy + dz * dz);
-    /* NaN/inf compare false: non-finite triangles are dropped too */
-    return area2 > rel * e && isfinite(area2 + e);
+    return proper_triangle(v + 3 * o, v + 3 * a, v + 3 * b, rel);
 }
 
 /* keep_triangles(vertices, cid, mid, ok, rel, keep): keep[r, c, k] =
