@@ -53,16 +53,7 @@ PyObject *k_pair_excess(PyObject *self, PyObject *args)
             float f = at + 1 < len ? dr[k + step] : NAN;
             b = side_slope(b, av);
             f = side_slope(f, av);
-            if (isnan(b))
-                b = f;
-            if (isnan(f))
-                f = b;
-            /* Python's max(b, f) for the non-NaN case */
-            float side = isnan(b) ? f : (isnan(f) ? b : (f > b ? f : b));
-            if (isnan(side))
-                side = 0.0f;
-            float ex = fabsf(av) - side;
-            o[k] = isnan(ex) ? 0.0f : ex;
+            o[k] = side_excess(fabsf(av), b, f);
         }
     }
     Py_END_ALLOW_THREADS

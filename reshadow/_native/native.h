@@ -93,6 +93,21 @@ static inline int proper_triangle(const double *po, const double *pa,
     return area2 > rel * e && isfinite(area2 + e);
 }
 
+/* segmentation.canny_depth's _excess rule: v less the larger of its two sides, a NaN side standing
+ * in as the other, both NaN counting 0, a NaN result 0. */
+static inline float side_excess(float v, float b, float f)
+{
+    if (isnan(b))
+        b = f;
+    if (isnan(f))
+        f = b;
+    float side = isnan(b) ? f : (isnan(f) ? b : (f > b ? f : b));
+    if (isnan(side))
+        side = 0.0f;
+    float ex = v - side;
+    return isnan(ex) ? 0.0f : ex;
+}
+
 /* Loops over fewer items run on the calling thread: waking the OpenMP
  * team costs more than such a loop's work. */
 #define PAR_MIN 2048

@@ -26,20 +26,6 @@ static inline double tangent_angle(const double *a, const double *b)
     return acos(c) * DEG;
 }
 
-/* _excess's rule: v less the larger of its two sides, a NaN side standing
- * in as the other, both NaN counting 0, a NaN result 0. */
-static inline float side_excess(float v, float b, float f)
-{
-    if (isnan(b))
-        b = f;
-    if (isnan(f))
-        f = b;
-    float side = isnan(b) ? f : (isnan(f) ? b : (f > b ? f : b));
-    if (isnan(side))
-        side = 0.0f;
-    float ex = v - side;
-    return isnan(ex) ? 0.0f : ex;
-}
 
 /* The turns of one axis into turn (h, w): at pixel k of a line (a row for
  * axis 1, a column for axis 0) the angle between the tangents P[k] - P[k-1]
