@@ -10,9 +10,21 @@ from reshadow.shadows.ray._proxy import ProxyScene
 from reshadow.surface import reconstruct
 
 
+def _ortho(w, h):
+    w2n = np.zeros((4, 4))
+    w2n[0, 0], w2n[1, 1], w2n[3, 0], w2n[3, 1], w2n[3, 3] = 0.1, -0.1, 0.5, 0.5, 1
+    w2n[2, 2] = 1
+    return Camera(np.eye(4), w2n, w, h)
+
+
 def _scene(kind, h=24, w=32):
     cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50, width=w, height=h)
     yy, xx = np.mgrid[0:h, 0:w]
+    if kind == "orthographic":
+        # A bumpy surface with a block standing out, seen along the z axis
+        z = 5.0 + np.sin(xx / 3.0) * np.cos(yy / 2.5)
+        z[8:14, 10:18] = 2.0
+        return _ortho(w, h), z
     if kind == "ball":
         # A sphere's front over a far wall: a back completion and a jump
         r2 = (xx - w / 2) ** 2 + (yy - h / 2) ** 2
@@ -44,7 +56,7 @@ def _rays(cam, z, n, seed):
     return o, d, t
 
 
-@pytest.mark.parametrize("kind", ["ball", "slope", "random"])
+@pytest.mark.parametrize("kind", ["ball", "slope", "random", "orthographic"])
 @pytest.mark.parametrize("back", ["none", "auto", "mirror"])
 def test_every_hit_passes_the_proxy(kind, back):
     cam, z = _scene(kind)
@@ -101,3 +113,21 @@ def test_any_maybe_is_whether_some_ray_may(kind):
     k = np.flatnonzero(may)[0]
     pick = np.r_[np.flatnonzero(~may), k]
     assert proxy.any_maybe(o[pick] - proxy.origin, d[pick], t[pick])
+
+
+def test_extreme_depths_keep_the_proxy_finite_and_conservative():
+    # float32's largest depths, whose back limit passes float32: the proxy
+    # stays finite and rays through the object still may hit
+    from reshadow.surface import back_limit
+
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50, width=16, height=12)
+    z = np.full((12, 16), np.inf, np.float32)
+    z[4:8, 4:10] = 3e38
+    z[5, 5] = 1.0
+    pts = cam.points(z.astype(np.float64))
+    zs = pts[..., 2][np.isfinite(z)]
+    zdeep = back_limit(float(zs.min()), float(zs.max()))
+    proxy = ProxyScene(pts, np.isfinite(z), cam, zdeep=zdeep, origin=np.zeros(3))
+    assert np.isfinite(proxy.bounds).all()
+    d = cam.ndc_rays(np.array([[5.5 / 16, 5.5 / 12]]))[1]
+    assert proxy.maybe(np.zeros((1, 3)), d, 2.0).all()
