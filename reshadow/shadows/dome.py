@@ -178,12 +178,33 @@ def _sparse(pts, normals, caster, own, *, samples, offset, needed, step):
                       SKY_SPREAD, out, need)  # fmt: skip
     if want is not None:
         # A sample that was not needed reads V_own = 1 without casting: a
-        # needed pixel between such samples casts its own rays
-        need |= want & np.isfinite(pts[..., 2])
+        # needed pixel that takes its mix from such a sample casts its own
+        # rays (the four samples of its cell, as upsample_fraction picks
+        # them); one among needed samples takes their mix like any other
+        need |= want & np.isfinite(pts[..., 2]) & ~_cells_all(want, ys, xs, step)
     rows, cols = np.nonzero(need)
     if rows.size:
         out[:, rows, cols] = np.stack(at(rows, cols))
     return out[0], out[1]
+
+
+def _cells_all(mask, ys, xs, step) -> np.ndarray:
+    """(M, N) bool: each pixel's four surrounding samples (rows `ys`,
+    columns `xs`, every `step`-th) all hold `mask`."""
+
+    def corners(n, samples):
+        i = np.arange(n)
+        if len(samples) < 2:
+            z = np.zeros(n, np.int64)
+            return z, z
+        k0 = np.minimum(i // step, len(samples) - 2)
+        return k0, k0 + 1
+
+    at = mask[np.ix_(ys, xs)]
+    r0, r1 = corners(mask.shape[0], ys)
+    c0, c1 = corners(mask.shape[1], xs)
+    return (at[np.ix_(r0, c0)] & at[np.ix_(r0, c1)] & at[np.ix_(r1, c0)]
+            & at[np.ix_(r1, c1)])  # fmt: skip
 
 
 def _below_plane(p, nrm, caster) -> np.ndarray:

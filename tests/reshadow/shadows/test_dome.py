@@ -220,3 +220,53 @@ def test_a_sparse_sky_casts_every_pixel_it_is_needed_at():
         _, v = dome_occlusion(pts, nrm, None, _AllHit(), samples=4, needed=needed,
                               density=n)  # fmt: skip
         assert v[1, 1] == 0.0  # its own geometry hides all of its sky
+
+
+class _CountingAllHit(_AllHit):
+    """_AllHit that counts the rays cast at it."""
+
+    def __init__(self):
+        self.rays = 0
+
+    def scene_occluded(self, o, d, t):
+        self.rays += len(o)
+        return super().scene_occluded(o, d, t)
+
+
+def test_needed_pixels_among_needed_samples_take_their_mix():
+    # Needed everywhere: the samples' own rays are cast and the pixels
+    # between take their mix (no ray of their own where the mix is smooth);
+    # a needed pixel beside an unneeded sample casts (previous test)
+    h = w = 9
+    pts = np.zeros((h, w, 3))
+    pts[..., 0] = np.arange(w) * 0.01
+    pts[..., 1] = np.arange(h)[:, None] * 0.01
+    pts[..., 2] = 5.0
+    nrm = np.zeros((h, w, 3))
+    nrm[..., 2] = -1.0
+    needed = np.ones((h, w), bool)
+    rays = {}
+    for n in (1, 4):
+        own = _CountingAllHit()
+        _, v = dome_occlusion(pts, nrm, None, own, samples=4, needed=needed,
+                              density=n)  # fmt: skip
+        assert (v == 0.0).all()  # the samples' V_own, not an uncast 1
+        rays[n] = own.rays
+    # the 3 x 3 samples of a 9 x 9 image, not its 81 pixels
+    assert rays[4] == 9 * 4 and rays[1] == h * w * 4
+    # one unneeded sample: the needed pixels of its four cells cast their own
+    # rays (rows and columns 0..7 of 17, the pixels whose cells have it as a
+    # corner: 63 besides it), the others take the mix
+    h = w = 17
+    pts = np.zeros((h, w, 3))
+    pts[..., 0] = np.arange(w) * 0.01
+    pts[..., 1] = np.arange(h)[:, None] * 0.01
+    pts[..., 2] = 5.0
+    nrm = np.zeros((h, w, 3))
+    nrm[..., 2] = -1.0
+    needed = np.ones((h, w), bool)
+    needed[4, 4] = False
+    own = _CountingAllHit()
+    _, v = dome_occlusion(pts, nrm, None, own, samples=4, needed=needed, density=4)
+    assert (v[needed] == 0.0).all()
+    assert own.rays == (24 + 63) * 4  # the needed samples, then the 63
