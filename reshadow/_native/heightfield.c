@@ -974,7 +974,8 @@ done:
  * is a mean of their points, its twin on its own ray), between their
  * nearest point and their points at zdeep: its screen box is inside the
  * neighbourhood's pixel centres and, f being affine, its depth range
- * inside the range of f over those points. Leaf k gets the union of the
+ * inside the range of f over those points (both ends: f may grow or fall
+ * with depth). Leaf k gets the union of the
  * ranges of the pixels whose box (widened by 2 pad) meets it, widened by
  * fpad; fmin > fmax where none does. box (6,) = min, max corner of the
  * points (deep ones included). */
@@ -1031,7 +1032,6 @@ PyObject *k_hf_proxy(PyObject *self, PyObject *args)
             int nq = 1;
             for (int k = 0; k < 3; k++)
                 q[0][k] = pts[3 * i + k];
-            pf[2 * i + 1] = -INFINITY;
             if (deep && zdeep > q[0][2]) {
                 /* The pixel's ray at planar depth zdeep */
                 const double *o = ro + 3 * i, *d = rd + 3 * i;
@@ -1040,10 +1040,13 @@ PyObject *k_hf_proxy(PyObject *self, PyObject *args)
                     q[1][k] = o[k] + t * d[k];
                 nq = isfinite(q[1][0] + q[1][1] + q[1][2]) ? 2 : 1;
             }
+            /* Without a deep point the pixel's range is its point's f */
             for (int m = 0; m < nq; m++) {
                 double f = q[m][0] * P[3] + q[m][1] * P[7] + q[m][2] * P[11] +
                            P[15];
                 pf[2 * i + m] = f;
+                if (nq == 1)
+                    pf[2 * i + 1] = f;
                 for (int k = 0; k < 3; k++) {
                     loc[k] = dmin(loc[k], q[m][k]);
                     loc[3 + k] = dmax(loc[3 + k], q[m][k]);
@@ -1091,7 +1094,10 @@ PyObject *k_hf_proxy(PyObject *self, PyObject *args)
                     Py_ssize_t i = r * w + c;
                     if (!valid[i])
                         continue;
-                    lo = dmin(lo, pf[2 * i]);
+                    /* f may fall with depth (orthographic: f = -z under
+                     * the contract's y-down NDC): both ends bound both
+                     * sides */
+                    lo = dmin(lo, dmin(pf[2 * i], pf[2 * i + 1]));
                     hi = dmax(hi, dmax(pf[2 * i], pf[2 * i + 1]));
                 }
             }

@@ -209,8 +209,13 @@ def _cells_all(mask, ys, xs, step) -> np.ndarray:
 
 def _below_plane(p, nrm, caster) -> np.ndarray:
     """True where the caster's bounding box lies wholly below each point's
-    tangent plane (p, nrm: (n, 3)); False where the normal is unknown."""
-    lo, hi = caster.bounds
+    tangent plane (p, nrm: (n, 3)); False where the normal is unknown. A
+    caster that turned out to have no surface (a deferred one: its box is
+    known once built) is below every plane."""
+    box = caster.bounds
+    if box is None:
+        return np.ones(len(p), bool)
+    lo, hi = box
     centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     # The box's farthest reach along n: n . centre + |n| . half
     with np.errstate(invalid="ignore"):

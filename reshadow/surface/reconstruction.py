@@ -195,6 +195,8 @@ def reconstruct(
     valid = np.isfinite(z) & finite_rows(points)
     if mask is not None:
         valid &= mask
+    if zback is not None and np.shape(zback) != z.shape:
+        raise ValueError(f"`zback` has shape {np.shape(zback)}, expected {z.shape}")
     window = _window(valid) if camera.sampling == "center" else None
     if window is not None:
         # An object filling part of the frame costs its own pixels only: the

@@ -412,3 +412,20 @@ def test_a_deferred_caster_needs_its_proxy():
     cam, ball, _ = _ball_over_ground()
     with pytest.raises(TypeError, match="proxy"):
         ShadowCaster(lambda: reconstruct(ball, cam), camera=cam)
+
+
+def test_a_deferred_caster_with_no_surface_hides_no_sky():
+    # Isolated pixels: every triangle degenerate, so the built mesh is empty
+    # though the proxy is not; a dome's occlusion asks for the caster's box
+    from reshadow.shadows.dome import dome_occlusion
+
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50, width=32, height=32)
+    z = np.full((32, 32), np.inf)
+    z[::2, ::2] = 5.0
+    assert reconstruct(z, cam).is_empty
+    caster = _deferred(z, cam, back="none")
+    p = np.array([[[0.0, 0.0, 4.0]]])
+    n = np.array([[[0.0, 0.0, -1.0]]])
+    blocked, seen = dome_occlusion(p, n, caster, None, samples=4)
+    assert blocked[0, 0] == 0.0 and seen[0, 0] == 1.0
+    assert caster.is_empty and caster.bounds is None

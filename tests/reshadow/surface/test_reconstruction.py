@@ -375,6 +375,12 @@ def test_zback_shape_is_checked():
     z = np.full((24, 24), 4.0)
     with pytest.raises(ValueError, match="`zback` has shape"):
         reconstruct(z, c, back="auto", zback=np.ones((3, 3)))
+    # also when the object covers part of the frame (reconstructed in the
+    # window round it: the check comes before the crop)
+    z[:8] = np.inf
+    for bad in (np.ones((30, 40)), np.ones(24)):
+        with pytest.raises(ValueError, match="`zback` has shape"):
+            reconstruct(z, c, back="auto", zback=bad)
 
 
 def test_auto_leaves_oblique_flat_facet_flat():

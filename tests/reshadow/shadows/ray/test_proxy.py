@@ -20,6 +20,13 @@ def _ortho(w, h):
 def _scene(kind, h=24, w=32):
     cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50, width=w, height=h)
     yy, xx = np.mgrid[0:h, 0:w]
+    if kind == "orthographic ball":
+        # A sphere cap over nothing, seen along the z axis: its mirrored back
+        # lies where f (= -z under the contract's y-down NDC) is smallest
+        r2 = (xx - w / 2) ** 2 + (yy - h / 2) ** 2
+        rr = (h / 3) ** 2
+        z = np.where(r2 < rr, 4.0 - 0.1 * np.sqrt(np.maximum(rr - r2, 0)), np.inf)
+        return _ortho(w, h), z
     if kind == "orthographic":
         # A bumpy surface with a block standing out, seen along the z axis
         z = 5.0 + np.sin(xx / 3.0) * np.cos(yy / 2.5)
@@ -56,7 +63,9 @@ def _rays(cam, z, n, seed):
     return o, d, t
 
 
-@pytest.mark.parametrize("kind", ["ball", "slope", "random", "orthographic"])
+@pytest.mark.parametrize(
+    "kind", ["ball", "slope", "random", "orthographic", "orthographic ball"]
+)
 @pytest.mark.parametrize("back", ["none", "auto", "mirror"])
 def test_every_hit_passes_the_proxy(kind, back):
     cam, z = _scene(kind)
