@@ -204,16 +204,22 @@ class _AllHit:
         return np.ones(len(o), bool)
 
 
-def test_a_sparse_sky_casts_every_pixel_it_is_needed_at():
-    # A sample pixel that was not needed reads V_own = 1 without casting: a
-    # needed pixel between two such samples must cast its own rays
-    h = w = 8
+def _facing_grid(h, w):
+    """Points (h, w, 3) of a small plane at z = 5 facing the camera, normals."""
     pts = np.zeros((h, w, 3))
     pts[..., 0] = np.arange(w) * 0.01
     pts[..., 1] = np.arange(h)[:, None] * 0.01
     pts[..., 2] = 5.0
     nrm = np.zeros((h, w, 3))
     nrm[..., 2] = -1.0
+    return pts, nrm
+
+
+def test_a_sparse_sky_casts_every_pixel_it_is_needed_at():
+    # A sample pixel that was not needed reads V_own = 1 without casting: a
+    # needed pixel between two such samples must cast its own rays
+    h = w = 8
+    pts, nrm = _facing_grid(h, w)
     needed = np.zeros((h, w), bool)
     needed[1, 1] = True
     for n in (1, 4):
@@ -238,12 +244,7 @@ def test_needed_pixels_among_needed_samples_take_their_mix():
     # between take their mix (no ray of their own where the mix is smooth);
     # a needed pixel beside an unneeded sample casts (previous test)
     h = w = 9
-    pts = np.zeros((h, w, 3))
-    pts[..., 0] = np.arange(w) * 0.01
-    pts[..., 1] = np.arange(h)[:, None] * 0.01
-    pts[..., 2] = 5.0
-    nrm = np.zeros((h, w, 3))
-    nrm[..., 2] = -1.0
+    pts, nrm = _facing_grid(h, w)
     needed = np.ones((h, w), bool)
     rays = {}
     for n in (1, 4):
@@ -258,12 +259,7 @@ def test_needed_pixels_among_needed_samples_take_their_mix():
     # rays (rows and columns 0..7 of 17, the pixels whose cells have it as a
     # corner: 63 besides it), the others take the mix
     h = w = 17
-    pts = np.zeros((h, w, 3))
-    pts[..., 0] = np.arange(w) * 0.01
-    pts[..., 1] = np.arange(h)[:, None] * 0.01
-    pts[..., 2] = 5.0
-    nrm = np.zeros((h, w, 3))
-    nrm[..., 2] = -1.0
+    pts, nrm = _facing_grid(h, w)
     needed = np.ones((h, w), bool)
     needed[4, 4] = False
     own = _CountingAllHit()
