@@ -25,11 +25,8 @@ PyObject *k_pair_excess(PyObject *self, PyObject *args)
     PyObject *ret = NULL;
     if (!PyArg_ParseTuple(args, "OiO:pair_excess", &ob[0], &axis, &ob[1]))
         return NULL;
-    if (axis != 0 && axis != 1) {
-        PyErr_Format(PyExc_ValueError, "%s: `axis` must be 0 or 1, got %d", fn,
-                     axis);
+    if (check_axis(fn, axis) < 0)
         return NULL;
-    }
     const Py_ssize_t any2[] = {ANY, ANY};
     if (arr_get(ob[0], fn, "d", E_F32, 0, 2, any2, &a[0]) < 0)
         goto done;
@@ -85,11 +82,8 @@ PyObject *k_pixel_field(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(args, "OOiO:pixel_field", &ob[0], &ob[1], &axis,
                           &ob[2]))
         return NULL;
-    if (axis != 0 && axis != 1) {
-        PyErr_Format(PyExc_ValueError, "%s: `axis` must be 0 or 1, got %d", fn,
-                     axis);
+    if (check_axis(fn, axis) < 0)
         return NULL;
-    }
     const Py_ssize_t any2[] = {ANY, ANY};
     if (arr_get(ob[1], fn, "ex", E_F32, 0, 2, any2, &a[1]) < 0)
         goto done;

@@ -108,6 +108,15 @@ static inline float side_excess(float v, float b, float f)
     return isnan(ex) ? 0.0f : ex;
 }
 
+/* 0 if `axis` is 0 or 1, else -1 with ValueError set (kernel `fn`). */
+static inline int check_axis(const char *fn, int axis)
+{
+    if (axis == 0 || axis == 1)
+        return 0;
+    PyErr_Format(PyExc_ValueError, "%s: `axis` must be 0 or 1, got %d", fn, axis);
+    return -1;
+}
+
 /* Loops over fewer items run on the calling thread: waking the OpenMP
  * team costs more than such a loop's work. */
 #define PAR_MIN 2048

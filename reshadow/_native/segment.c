@@ -112,11 +112,8 @@ PyObject *k_turn_excess(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(args, "OOiO:turn_excess", &ob[0], &ob[1], &axis,
                           &ob[2]))
         return NULL;
-    if (axis != 0 && axis != 1) {
-        PyErr_Format(PyExc_ValueError, "%s: `axis` must be 0 or 1, got %d", fn,
-                     axis);
+    if (check_axis(fn, axis) < 0)
         return NULL;
-    }
     if (turn_args(ob, fn, E_F32, a, &h, &w) < 0)
         goto done;
     float *turn = malloc((size_t)(h * w > 0 ? h * w : 1) * sizeof(float));
