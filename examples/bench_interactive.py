@@ -13,9 +13,10 @@ its two layers each alone (``A.exr``, ``B.exr``: ``yard_1080p``'s first two
 layers, ``ball_over_plane``'s ball and plane) and the full render; they are
 kept in ``--work DIR`` (default a temporary directory) and reused by the
 next run with the same DIR: a 1920x1080 render takes about a minute, a
-3840x2160 one four times that. ``--lights point`` keeps only the scenes'
-non-dome lights in the files' headers (the "one point light" command set);
-by default the headers hold the scene's own lights.
+3840x2160 one four times that. ``--lights point`` renders the scene with
+its non-dome lights only (the "one point light" command set: layers and
+full render alike, so the shadow IoU scores against the scene the files
+describe); by default the scene's own lights.
 
 Then, as separate processes (start-up, reading, shadowing, compositing and
 writing included), interleaved round by round (``--repeat N`` rounds, after
@@ -103,27 +104,40 @@ COMMANDS = {
 DEFAULT_COMMANDS = ("oiiotool", "zcomposite", "draft", "plain", "final", "nolights")
 
 
-def render_inputs(name: str, width: int, height: int, cache: Path) -> Path:
+def render_inputs(name: str, width: int, height: int, cache: Path,
+                  lights: str = "scene") -> Path:  # fmt: skip
     """The renders of scene `name` at width x height, in `cache` (kept).
 
-    ``<cache>/<name>_<W>x<H>/``: ``A.exr`` and ``B.exr`` (each layer alone)
-    and ``full.exr``, with the scene's lights; a file already there is reused.
+    ``<cache>/<name>_<W>x<H>/`` (``..._nodome/`` for `lights` 'point': the
+    scene without its dome lights): ``A.exr`` and ``B.exr`` (each layer
+    alone) and ``full.exr``; a file already there is reused.
     """
+    import dataclasses
+
     from reshadow.io import write_depth_image
     from reshadow.testing import load_scene
     from reshadow.testing.render import render
     from reshadow.testing.scene import EXAMPLE_SCENES
 
     scene = load_scene(EXAMPLE_SCENES / f"{name}.toml")
+    suffix = ""
+    if lights == "point":
+        keep = [i for i, lt in enumerate(scene.lights) if lt.type != "dome"]
+        scene = dataclasses.replace(
+            scene,
+            lights=[scene.lights[i] for i in keep],
+            light_samples=tuple(scene.light_samples[i] for i in keep),
+        )
+        suffix = "_nodome"
     la, lb = LAYERS.get(name, tuple(scene.layers[:2]))
-    d = cache / f"{name}_{width}x{height}"
+    d = cache / f"{name}_{width}x{height}{suffix}"
     d.mkdir(parents=True, exist_ok=True)
     kw = dict(width=width, height=height, supersample=1)
     for file, layers in (("A.exr", [la]), ("B.exr", [lb]), ("full.exr", None)):
         path = d / file
         if path.exists():
             continue
-        print(f"  rendering {name} {width}x{height} {file}", flush=True)
+        print(f"  rendering {name} {width}x{height}{suffix} {file}", flush=True)
         img = (
             render(scene, **kw)
             if layers is None
@@ -133,19 +147,14 @@ def render_inputs(name: str, width: int, height: int, cache: Path) -> Path:
     return d
 
 
-def _keep(lights, which: str):
-    return [lt for lt in lights if lt.type != "dome"] if which == "point" else lights
-
-
-def bench_inputs(renders: Path, which: str, work: Path) -> dict[str, Path]:
-    """The files the commands read: A, B (lights `which`), A0, B0 (no light)."""
+def bench_inputs(renders: Path, work: Path) -> dict[str, Path]:
+    """The files the commands read: A, B (the renders'), A0, B0 (no light)."""
     from reshadow.io import read_depth_image, write_depth_image
 
     work.mkdir(parents=True, exist_ok=True)
     paths = {}
     for key in ("A", "B"):
         img = read_depth_image(renders / f"{key}.exr")
-        img.lights = _keep(img.lights, which)
         paths[key] = work / f"{key}.exr"
         write_depth_image(img, paths[key])
         img.lights = []
@@ -177,13 +186,12 @@ def commands(
     return out
 
 
-def shadow_iou_of(output: Path, renders: Path, which: str) -> float:
+def shadow_iou_of(output: Path, renders: Path) -> float:
     """Shadow IoU of a command's composite against the full render.
 
     As ``examples/plain_command_accuracy.py`` scores the plain command: the
     new shadows of the composite and of the full render against the plain
-    composite of the layers (:func:`reshadow.testing.metrics.new_shadow_masks`),
-    the full render's lights being those the commands' files hold.
+    composite of the layers (:func:`reshadow.testing.metrics.new_shadow_masks`).
     """
     from reshadow.composite import zcomposite
     from reshadow.io import read_depth_image
@@ -192,7 +200,6 @@ def shadow_iou_of(output: Path, renders: Path, which: str) -> float:
     a = read_depth_image(renders / "A.exr")
     b = read_depth_image(renders / "B.exr")
     full = read_depth_image(renders / "full.exr")
-    full.lights = _keep(full.lights, which)
     base, _ = zcomposite(a.rgba, a.z, b.rgba, b.z)
     ours, truth = new_shadow_masks(full, (a, b), read_depth_image(output).rgba, base)
     return shadow_iou(ours, truth)
@@ -205,9 +212,9 @@ def runstats(cmd: list[str], env: dict) -> str:
 
 def bench(name, width, height, args, tool, env) -> str:
     """Run one scene at one size; the Markdown it reports."""
-    renders = render_inputs(name, width, height, args.work)
+    renders = render_inputs(name, width, height, args.work, args.lights)
     work = args.work / f"{name}_{width}x{height}_{args.lights}"
-    paths = bench_inputs(renders, args.lights, work)
+    paths = bench_inputs(renders, work)
     cases = commands(paths, work, tool, args.commands)
     for cmd in cases.values():  # warm caches (files, numba's kernel cache)
         run_child(cmd, env)
@@ -222,10 +229,10 @@ def bench(name, width, height, args, tool, env) -> str:
         print(f"  {name} {width}x{height}: round {r + 1}/{args.repeat}", flush=True)
     stats = {k: runstats(cmd, env) for k, cmd in cases.items() if k in args.runstats}
     anchor = times["oiiotool"]
-    lights = "non-dome lights only" if args.lights == "point" else "the scene's lights"
+    lights = "without its dome" if args.lights == "point" else "its own lights"
     lines = [
         f"`python examples/bench_interactive.py`: {name}, {width}x{height} "
-        f"(reference renderer, supersample=1; headers: {lights}), "
+        f"(reference renderer, supersample=1; the scene {lights}), "
         f"{args.repeat} interleaved rounds",
         "",
         "| command | whole (median s) | × oiiotool (median, quartiles) "
@@ -238,7 +245,7 @@ def bench(name, width, height, args, tool, env) -> str:
         mem = f"{statistics.median(rss[key]) / 2**20:.0f} MB" if rss[key] else "—"
         lit = cmd_args is not None and bare is False
         if lit and any(x.startswith("--reshadow") for x in cmd_args):
-            iou = shadow_iou_of(work / f"C_{key}.exr", renders, args.lights)
+            iou = shadow_iou_of(work / f"C_{key}.exr", renders)
             iou_text = f"{iou:.3f}"
         else:
             iou_text = "—"
