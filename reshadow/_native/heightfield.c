@@ -422,6 +422,8 @@ typedef struct {
     const int64_t *start;
     const int32_t *items;
     const float *trng;
+    /* The nodes' slabs (hf_slabs: nx, ny, nz, lo, hi); NULL: none */
+    const double *sl;
     int nlev;
     /* A proxy (hf_proxy): its leaves bound geometry not built yet; a ray
      * whose depth range meets a non-empty leaf may hit it */
@@ -463,14 +465,29 @@ static inline void depth_clip(const double *r, double lo, double hi,
     clip(hi - r[6], -r[7], t0, t1);
 }
 
+/* [*t0, *t1] restricted to the slab of node k (hf_slabs), where the ray's
+ * point bo + t d (rebased parameter) has n . x in [lo, hi]: affine in t, as
+ * the depth. A node with no slab (n = 0, infinite bounds) cuts nothing. */
+static inline void slab_clip(const Scene *s, int64_t k, const double *bo,
+                             const double *d, double *t0, double *t1)
+{
+    if (s->sl == NULL)
+        return;
+    const double *q = s->sl + 5 * k;
+    const double a = q[0] * bo[0] + q[1] * bo[1] + q[2] * bo[2];
+    const double b = q[0] * d[0] + q[1] * d[1] + q[2] * d[2];
+    clip(a - q[3], b, t0, t1);
+    clip(q[4] - a, -b, t0, t1);
+}
+
 /* Clip the ray to the mesh's box and depth range [flo, fhi]; fill r.
  * Returns 0 if nothing is left, else 1 with [*t0, *t1] the clipped part of
  * (0, tmax) in the ray's parameter and r holding the rows of P along the
  * ray rebased at the box entry *base: row m at t is r[2m] + r[2m + 1] (t -
- * base). */
+ * base); bo the ray's point there (local frame). */
 static int setup(const double *o, const double *d, double tmax,
                  const Scene *s, double flo, double fhi, double *r,
-                 double *t0p, double *t1p, double *base)
+                 double *t0p, double *t1p, double *base, double *bo)
 {
     double t0 = 0.0, t1 = tmax;
     for (int k = 0; k < 3; k++) {
@@ -493,6 +510,9 @@ static int setup(const double *o, const double *d, double tmax,
     /* Rebase at the clipped start: the rows' constant terms are then of the
      * size of the mesh's own coordinates, whatever the origin's distance */
     double bx = o[0] + t0 * d[0], by = o[1] + t0 * d[1], bz = o[2] + t0 * d[2];
+    bo[0] = bx;
+    bo[1] = by;
+    bo[2] = bz;
     const double *P = s->P;
     for (int m = 0; m < 4; m++) {
         r[2 * m] = bx * P[m] + by * P[4 + m] + bz * P[8 + m] + P[12 + m];
@@ -627,8 +647,9 @@ static void trace(const Scene *s, const double *o, const double *d,
     h.oy = o[h.ky];
     h.oz = o[kz];
     const int64_t top = s->off[nlev - 1];
-    double r[8], t0, t1, base;
-    if (!setup(o, d, tmax, s, s->fmin[top], s->fmax[top], r, &t0, &t1, &base))
+    double r[8], t0, t1, base, bo[3];
+    if (!setup(o, d, tmax, s, s->fmin[top], s->fmax[top], r, &t0, &t1, &base,
+               bo))
         return;
     /* The first node: the smallest that holds the ray's whole screen
      * segment (the root if that cannot be told); every node on the stack
@@ -645,6 +666,7 @@ static void trace(const Scene *s, const double *o, const double *d,
               &sb);
     const int64_t k0 = s->off[lev0] + ny0 * s->dims[2 * lev0] + nx0;
     depth_clip(r, s->fmin[k0], s->fmax[k0], &sa, &sb);
+    slab_clip(s, k0, bo, d, &sa, &sb);
     if (!(sa <= sb))
         return;
     double best = INFINITY;
@@ -733,6 +755,7 @@ static void trace(const Scene *s, const double *o, const double *d,
                     continue;
                 const int64_t kk = s->off[lev - 1] + cy * w1 + cx;
                 depth_clip(r, s->fmin[kk], s->fmax[kk], &a2, &b2);
+                slab_clip(s, kk, bo, d, &a2, &b2);
                 if (!(a2 <= b2))
                     continue;
                 /* insertion by entry, farthest first */
@@ -768,13 +791,14 @@ found:
 }
 
 /* Parse the scene arguments (v, faces, P, lo, hi, gx, gy, cell, pad, off,
- * dims, fmin, fmax, start, items, trng) of ob / the doubles into s;
- * a[0..11] receive the buffers. */
+ * dims, fmin, fmax, start, items, trng, sl) of ob / the doubles into s;
+ * a[0..12] receive the buffers. sl: the nodes' slabs (nodes, 5), or no
+ * rows for none (a proxy's). */
 static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
                      double cell, double pad, Arr *a, Scene *s)
 {
     const Py_ssize_t s3[] = {ANY, 3}, s44[] = {4, 4}, s1[] = {ANY};
-    const Py_ssize_t sd[] = {ANY, 2}, sx[] = {3};
+    const Py_ssize_t sd[] = {ANY, 2}, sx[] = {3}, s5[] = {ANY, 5};
     if (arr_get(ob[0], fn, "v", E_F32, 0, 2, s3, &a[0]) < 0 ||
         arr_get(ob[1], fn, "faces", E_I32, 0, 2, s3, &a[1]) < 0 ||
         arr_get(ob[2], fn, "P", E_F64, 0, 2, s44, &a[2]) < 0 ||
@@ -787,6 +811,7 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
         arr_get(ob[9], fn, "start", E_I64, 0, 1, s1, &a[9]) < 0 ||
         arr_get(ob[10], fn, "items", E_I32, 0, 1, s1, &a[10]) < 0 ||
         arr_get(ob[11], fn, "trng", E_F32, 0, 2, sd, &a[11]) < 0 ||
+        arr_get(ob[12], fn, "sl", E_F64, 0, 2, s5, &a[12]) < 0 ||
         arr_dim(&a[11], fn, "trng", 0, LEN(a[1], 0)) < 0 ||
         arr_dim(&a[6], fn, "dims", 0, LEN(a[5], 0)) < 0 ||
         arr_dim(&a[8], fn, "fmax", 0, LEN(a[7], 0)) < 0)
@@ -808,6 +833,7 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
     s->start = DATA(a[9], int64_t);
     s->items = DATA(a[10], int32_t);
     s->trng = DATA(a[11], float);
+    s->sl = LEN(a[12], 0) > 0 ? DATA(a[12], double) : NULL;
     s->gx = gx;
     s->gy = gy;
     s->cell = cell;
@@ -818,7 +844,8 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
      * leaf-level CSR row per cell */
     const int64_t *off = s->off, *dims = s->dims;
     if (off[nl - 1] + 1 > LEN(a[7], 0) ||
-        LEN(a[9], 0) != dims[0] * dims[1] + 1 || off[0] != 0) {
+        LEN(a[9], 0) != dims[0] * dims[1] + 1 || off[0] != 0 ||
+        (s->sl != NULL && LEN(a[12], 0) < LEN(a[7], 0))) {
         PyErr_Format(PyExc_ValueError, "%s: inconsistent grid arrays", fn);
         return -1;
     }
@@ -828,32 +855,32 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
 /* Rays per parallel work item: enough to hide the scheduling cost. */
 #define BLOCK 256
 
-/* The arguments both queries share: the scene's (a[0..11]) and the rays'
- * origins and directions (a[12], a[13], n of them); ob[14], ob[15] are
+/* The arguments both queries share: the scene's (a[0..12]) and the rays'
+ * origins and directions (a[13], a[14], n of them); ob[15], ob[16] are
  * left for the query's own. 0, or -1 with an exception set. */
 static int query_args(PyObject *args, const char *fn, PyObject **ob, Arr *a,
                       Scene *s, Py_ssize_t *n)
 {
     char format[64];
     double gx, gy, cell, pad;
-    snprintf(format, sizeof format, "OOOOOddddOOOOOOOOOOO:%s", fn);
+    snprintf(format, sizeof format, "OOOOOddddOOOOOOOOOOOO:%s", fn);
     if (!PyArg_ParseTuple(args, format, &ob[0], &ob[1], &ob[2], &ob[3], &ob[4],
                           &gx, &gy, &cell, &pad, &ob[5], &ob[6], &ob[7], &ob[8],
                           &ob[9], &ob[10], &ob[11], &ob[12], &ob[13], &ob[14],
-                          &ob[15]))
+                          &ob[15], &ob[16]))
         return -1;
     if (get_scene(fn, ob, gx, gy, cell, pad, a, s) < 0)
         return -1;
     const Py_ssize_t s3[] = {ANY, 3};
-    if (arr_get(ob[12], fn, "o", E_F64, 0, 2, s3, &a[12]) < 0)
+    if (arr_get(ob[13], fn, "o", E_F64, 0, 2, s3, &a[13]) < 0)
         return -1;
-    *n = LEN(a[12], 0);
+    *n = LEN(a[13], 0);
     const Py_ssize_t sn3[] = {*n, 3};
-    return arr_get(ob[13], fn, "d", E_F64, 0, 2, sn3, &a[13]);
+    return arr_get(ob[14], fn, "d", E_F64, 0, 2, sn3, &a[14]);
 }
 
 /* hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, fmax,
- * start, items, trng, o, d, tmax, out): out[i] = the segment o[i] + t d[i], 0 <
+ * start, items, trng, sl, o, d, tmax, out): out[i] = the segment o[i] + t d[i], 0 <
  * t < tmax[i], hits a triangle. */
 static PyObject *occluded(PyObject *args, const char *fn, int proxy);
 
@@ -881,8 +908,8 @@ PyObject *k_hf_any_maybe(PyObject *self, PyObject *args)
 
 static PyObject *occluded(PyObject *args, const char *fn, int proxy)
 {
-    PyObject *ob[16];
-    Arr a[16] = {0};
+    PyObject *ob[17];
+    Arr a[17] = {0};
     PyObject *ret = NULL;
     Scene s;
     Py_ssize_t n;
@@ -891,12 +918,12 @@ static PyObject *occluded(PyObject *args, const char *fn, int proxy)
     s.proxy = proxy != 0;
     const int any = proxy == 2;
     const Py_ssize_t sn[] = {n};
-    if (arr_get(ob[14], fn, "tmax", E_F64, 0, 1, sn, &a[14]) < 0 ||
-        arr_get(ob[15], fn, "out", E_BOOL, 1, 1, sn, &a[15]) < 0)
+    if (arr_get(ob[15], fn, "tmax", E_F64, 0, 1, sn, &a[15]) < 0 ||
+        arr_get(ob[16], fn, "out", E_BOOL, 1, 1, sn, &a[16]) < 0)
         goto done;
-    const double *o = DATA(a[12], double), *d = DATA(a[13], double);
-    const double *tm = DATA(a[14], double);
-    char *out = DATA(a[15], char);
+    const double *o = DATA(a[13], double), *d = DATA(a[14], double);
+    const double *tm = DATA(a[15], double);
+    char *out = DATA(a[16], char);
     int found = 0;
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(dynamic, BLOCK) if (n > BLOCK)
@@ -925,30 +952,30 @@ static PyObject *occluded(PyObject *args, const char *fn, int proxy)
     else
         RETURN_NONE(ret);
 done:
-    arr_release(a, 16);
+    arr_release(a, 17);
     return ret;
 }
 
 /* hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin,
- * fmax, start, items, trng, o, d, t, prim): t[i], prim[i] = distance and
+ * fmax, start, items, trng, sl, o, d, t, prim): t[i], prim[i] = distance and
  * triangle of the first hit (left as they are if none). */
 PyObject *k_hf_intersect(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_intersect";
-    PyObject *ob[16];
-    Arr a[16] = {0};
+    PyObject *ob[17];
+    Arr a[17] = {0};
     PyObject *ret = NULL;
     Scene s;
     Py_ssize_t n;
     if (query_args(args, fn, ob, a, &s, &n) < 0)
         goto done;
     const Py_ssize_t sn[] = {n};
-    if (arr_get(ob[14], fn, "t", E_F64, 1, 1, sn, &a[14]) < 0 ||
-        arr_get(ob[15], fn, "prim", E_I64, 1, 1, sn, &a[15]) < 0)
+    if (arr_get(ob[15], fn, "t", E_F64, 1, 1, sn, &a[15]) < 0 ||
+        arr_get(ob[16], fn, "prim", E_I64, 1, 1, sn, &a[16]) < 0)
         goto done;
-    const double *o = DATA(a[12], double), *d = DATA(a[13], double);
-    double *t = DATA(a[14], double);
-    int64_t *prim = DATA(a[15], int64_t);
+    const double *o = DATA(a[13], double), *d = DATA(a[14], double);
+    double *t = DATA(a[15], double);
+    int64_t *prim = DATA(a[16], int64_t);
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(dynamic, BLOCK) if (n > BLOCK)
     for (Py_ssize_t i = 0; i < n; i++)
@@ -956,7 +983,7 @@ PyObject *k_hf_intersect(PyObject *self, PyObject *args)
     Py_END_ALLOW_THREADS
     RETURN_NONE(ret);
 done:
-    arr_release(a, 16);
+    arr_release(a, 17);
     return ret;
 }
 

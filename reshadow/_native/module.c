@@ -50,21 +50,22 @@ static PyMethodDef methods[] = {
     K(hf_fill,
       "hf_fill(boxes, gw, counts, cmin, cmax, start, items, fmin, fmax)"),
     K(hf_pyramid, "hf_pyramid(fmin, fmax, off, dims)"),
+    K(hf_slabs, "hf_slabs(v, faces, start, items, off, dims, spad, sl)"),
     K(hf_occluded,
       "hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, trng, o, d, tmax, out)"),
+      "fmax, start, items, trng, sl, o, d, tmax, out)"),
     K(hf_maybe,
       "hf_maybe(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, trng, o, d, tmax, out)"),
+      "fmax, start, items, trng, sl, o, d, tmax, out)"),
     K(hf_any_maybe,
       "hf_any_maybe(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, trng, o, d, tmax, out) -> bool"),
+      "fmax, start, items, trng, sl, o, d, tmax, out) -> bool"),
     K(hf_proxy,
       "hf_proxy(points, valid, rays_o, rays_d, zdeep, P, gx, gy, cell, gw, "
       "gh, pad, fpad, fmin, fmax, box)"),
     K(hf_intersect,
       "hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, trng, o, d, t, prim)"),
+      "fmax, start, items, trng, sl, o, d, t, prim)"),
     K(pair_excess, "pair_excess(d, axis, out)"),
     K(pixel_field, "pixel_field(d, ex, axis, out)"),
     K(turn_excess, "turn_excess(points, usable, axis, out)"),

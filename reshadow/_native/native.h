@@ -150,6 +150,7 @@ PyObject *k_hf_project(PyObject *self, PyObject *args);
 PyObject *k_hf_count(PyObject *self, PyObject *args);
 PyObject *k_hf_fill(PyObject *self, PyObject *args);
 PyObject *k_hf_pyramid(PyObject *self, PyObject *args);
+PyObject *k_hf_slabs(PyObject *self, PyObject *args);
 PyObject *k_hf_occluded(PyObject *self, PyObject *args);
 PyObject *k_hf_intersect(PyObject *self, PyObject *args);
 PyObject *k_pair_excess(PyObject *self, PyObject *args);

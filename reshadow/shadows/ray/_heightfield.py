@@ -12,7 +12,13 @@ bounds larger regions.
 A ray is clipped to the mesh's box and depth range, then walked down the
 pyramid (a max-mipmap / Hi-Z traversal: Tevs, Ihrke & Seidel 2008; McGuire
 & Mara 2014): a node is skipped when the ray's depth, over the part of the
-ray inside the node's screen box, misses the node's range. Under
+ray inside the node's screen box, misses the node's range, or when the ray
+misses the node's slab: the range of its vertices along the principal
+normal of its triangles (``reshadow/_native/slabs.c``, built for the first
+query of rays without an end). The depth range bounds a node along the
+view axis only, loose on a floor seen at a grazing angle; the slab is as
+thin as the surface is flat, so a ray rising off a floor or a wall (a
+dome's sky rays) leaves the walk at the first node it rises out of. Under
 perspective the screen position along a ray is a ratio of affine functions
 of the ray parameter, so "inside the box" is four linear conditions on t,
 solved exactly, and the depth is affine in t: no interpolation in screen
@@ -131,6 +137,8 @@ class HeightfieldScene:
             max(np.abs(lo).max(), np.abs(hi).max()) + (hi - lo).max()
         )
         self._lo, self._hi = lo - bpad, hi + bpad
+        self._bpad = bpad
+        self._sl = _NO_SLABS
         self._v, self._faces = v, faces
         self._grid = (gx, gy, CELL, pad)
         self._off = off
@@ -140,12 +148,24 @@ class HeightfieldScene:
         count("bvh_builds")
         count("bvh_triangles", self.n_triangles)
 
+    def _with_slabs(self) -> None:
+        """Each node's slab along its surface's normal (padded as the box),
+        built at the first query of rays without an end: a segment to a
+        light is short, and the depth ranges cut it about as well; a ray
+        to the sky crosses the screen, and the slabs save it most of its
+        walk, for one more pass over the cell lists."""
+        if self._sl is _NO_SLABS:
+            sl = np.empty((len(self._fmin), 5))
+            _native.hf_slabs(self._v, self._faces, self._start, self._items,
+                             self._off, self._dims, self._bpad, sl)  # fmt: skip
+            self._sl = sl
+
     def _args(self):
         gx, gy, cell, pad = self._grid
         return (
             self._v, self._faces, self._P, self._lo, self._hi, gx, gy, cell, pad,
             self._off, self._dims, self._fmin, self._fmax, self._start, self._items,
-            self._trng,
+            self._trng, self._sl,
         )  # fmt: skip
 
     def occluded(self, origins, directions, tmax=None) -> np.ndarray:
@@ -171,6 +191,8 @@ class HeightfieldScene:
         if tmax is None:
             tmax = np.inf
         t = np.broadcast_to(np.asarray(tmax, np.float32), (n,)).astype(np.float64)
+        if np.isinf(t).any():
+            self._with_slabs()
         count("rays", n)
         _native.hf_occluded(*self._args(), o, d, t, out)
         return out
@@ -191,9 +213,16 @@ class HeightfieldScene:
         prim = np.full(n, -1, np.int64)
         if self.n_triangles == 0 or n == 0:
             return t.astype(np.float32), prim
+        self._with_slabs()
         count("rays", n)
         _native.hf_intersect(*self._args(), o, d, t, prim)
         return t.astype(np.float32), prim
+
+
+#: The slabs of a scene whose queries have not needed them (no rows: the
+#: kernels skip the test)
+_NO_SLABS = np.zeros((0, 5))
+_NO_SLABS.flags.writeable = False
 
 
 def screen_matrix(camera, origin) -> np.ndarray:

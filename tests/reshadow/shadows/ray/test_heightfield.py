@@ -145,6 +145,20 @@ def _ray_sets(mesh, cam, full, rng):
         # Off the surface towards the light, as the ray cast pushes them
         o = p + d * (1e-4 * np.abs(p).max(1, keepdims=True) + 1e-6)
         out[name] = (o, d, dist * (1 - 2e-4))
+    # A dome's sky rays: unbounded, about each surface point's normal, from
+    # just off the surface (the slabs' case: rays rising off a floor)
+    from reshadow.shadows.caster import grid_normals
+    from reshadow.shadows.radiometry import hemisphere_directions
+
+    gp = full.camera.points(full.z)
+    gn = grid_normals(gp).reshape(-1, 3)
+    gp = gp.reshape(-1, 3)
+    ok = np.isfinite(gp).all(1) & np.isfinite(gn).all(1)
+    pick = rng.choice(np.flatnonzero(ok), min(n // 4, ok.sum()), replace=False)
+    sd = hemisphere_directions(gn[pick], 4, seed=1)  # (4, n, 3)
+    sp = gp[pick] + gn[pick] * 1e-4 * np.abs(gp[pick]).max(1)[:, None]
+    sp = np.broadcast_to(sp, sd.shape).reshape(-1, 3)
+    out["sky"] = (sp, sd.reshape(-1, 3), np.full(len(sp), np.inf))
     ld = np.array([0.3, 1.0, -0.4])
     o = p + ld / np.linalg.norm(ld) * 1e-4 * np.abs(p).max(1, keepdims=True)
     out["directional"] = (o, np.tile(ld, (len(p), 1)), np.full(len(p), np.inf))
@@ -250,6 +264,97 @@ def test_intersect_agrees_with_embree(case, renders, rng):
     # extent of the ray's coordinates
     scale = np.abs(o[same]).max(1) + t0[same]
     assert np.all(np.abs(t1[same] - t0[same]) <= 1e-5 * scale)
+
+
+@pytest.mark.parametrize("case", ["ball", "back_auto", "labels", "orthographic"])
+def test_every_node_slab_holds_its_vertices(case, renders):
+    # Each pyramid node's slab (normal n, [lo, hi]) holds n . x of every
+    # vertex of every triangle listed in a leaf below it
+    mesh, cam = _mesh(case, renders)
+    scene = ShadowCaster(mesh, engine="heightfield", camera=cam)._scene
+    scene._with_slabs()
+    sl, off, dims = scene._sl, scene._off, scene._dims
+    v = scene._v.astype(np.float64)
+    start, items, faces = scene._start, scene._items, scene._faces
+    gw, gh = dims[0]
+    leaf_of = np.repeat(np.arange(gw * gh), np.diff(start))
+    lx, ly = leaf_of % gw, leaf_of // gw
+    x = v[faces[items]]  # (entries, 3, 3)
+    unit = np.linalg.norm(sl[:, :3], axis=1)
+    assert np.all((np.abs(unit - 1) < 1e-12) | (unit == 0))
+    for lev in range(len(off)):
+        w = dims[lev][0]
+        node = off[lev] + (ly >> lev) * w + (lx >> lev)
+        q = sl[node]
+        t = np.einsum("eij,ej->ei", x, q[:, :3])
+        assert np.all(t >= q[:, 3:4]) and np.all(t <= q[:, 4:5]), lev
+    # Not vacuous: the leaves' slabs are finite, and without a back (whose
+    # leaves hold the front and the back: a slab as thick as the object)
+    # thin, a few pixels' patch of a smooth surface
+    leaves = sl[np.unique(leaf_of)]
+    assert np.isfinite(leaves[:, 3:]).all()
+    if case != "back_auto":
+        size = np.ptp(v, axis=0).max()
+        assert np.median(leaves[:, 4] - leaves[:, 3]) < 0.05 * size
+
+
+@pytest.mark.parametrize("case", ["ball", "back_auto", "hole", "orthographic"])
+def test_slabs_change_no_answer(case, renders, rng):
+    # The same rays with and without the slabs: the same hits, bit for bit
+    # (they only skip nodes no hit is in); rays with an end build none
+    from reshadow.shadows.ray._heightfield import _NO_SLABS
+
+    mesh, cam = _mesh(case, renders)
+    caster = ShadowCaster(mesh, engine="heightfield", camera=cam)
+    scene = caster._scene
+    hits = 0
+    for name, (o, d, t) in _ray_sets(mesh, cam, renders[1], rng).items():
+        o = o - caster.origin
+        d = d / np.linalg.norm(d, axis=1, keepdims=True)
+        t = np.where(np.isfinite(t), t, 1e30)  # an end: no slabs built
+        plain = scene.occluded(o, d, t)
+        assert scene._sl is _NO_SLABS
+        scene._with_slabs()
+        assert len(scene._sl) == len(scene._fmin)
+        assert np.array_equal(scene.occluded(o, d, t), plain), name
+        first = scene.intersect(o, d)
+        scene._sl = np.zeros((0, 5))  # none, and not rebuilt
+        assert all(np.array_equal(a, b) for a, b in
+                   zip(scene.intersect(o, d), first, strict=True)), name  # fmt: skip
+        scene._sl = _NO_SLABS
+        hits += int(plain.sum())
+    assert hits > 0
+
+
+def test_the_slabs_of_a_floor_at_a_grazing_angle_are_thin():
+    # Camera space (+y up): a floor at y = -1 seen from the origin at a
+    # grazing angle; its depth range is wide, its slabs as thin as float32
+    # leaves it, and rays rising off it hit nothing (as Embree answers)
+    cam = Camera.look_at((0, 0, 0), (0, -0.2, 1), fov=60, width=64, height=48)
+    o, d = cam.rays()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(d[..., 1] < 0, -1.0 / d[..., 1], np.nan)
+    p = o + d * t[..., None]
+    z = p[..., 2] if cam.depth == "planar" else t
+    mesh = reconstruct(np.where(t > 0, z, np.nan), cam)
+    hf = ShadowCaster(mesh, engine="heightfield", camera=cam)
+    em = ShadowCaster(mesh, engine="embree_direct")
+    rng = np.random.default_rng(3)
+    # Triangle centroids (a ray through a vertex is a tie for Embree)
+    tri = mesh.vertices[mesh.faces[rng.choice(len(mesh.faces), 2000)]]
+    pts = tri.mean(1) + [0.0, 1e-4, 0.0]
+    dirs = rng.normal(size=(len(pts), 3))
+    dirs[:, 1] = np.abs(dirs[:, 1]) + 0.05
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    inf = np.full(len(pts), np.inf)
+    assert not hf.occluded(pts, dirs, inf).any()
+    assert not em.occluded(pts, dirs, inf).any()
+    sl = hf._scene._sl  # built by that query: its rays have no end
+    assert abs(abs(sl[-1, 1]) - 1.0) < 1e-6  # the root's normal: the floor's
+    assert sl[-1, 4] - sl[-1, 3] < 1e-5
+    down = np.tile([0.0, -1.0, 0.0], (len(pts), 1))
+    assert np.array_equal(hf.occluded(pts, down, inf), em.occluded(pts, down, inf))
+    assert hf.occluded(pts, down, inf).all()
 
 
 def test_no_gaps_at_shared_vertices_without_a_retry():
