@@ -220,7 +220,7 @@ def apply_shadow_at(rgba, shadow_map, at, *, share=None, shadow=None,
     at = np.asarray(at, bool)
     if at.shape != (h, w):
         raise ValueError(f"`at` must have shape {(h, w)}, got {at.shape}")
-    new = _old_shadow(shadow, (h, w)).astype(np.float32)
+    new = _old_shadow(shadow, (h, w), np.float32)
     rows, cols = np.nonzero(at)
     if not rows.size:
         return img, new
@@ -239,15 +239,22 @@ def apply_shadow_at(rgba, shadow_map, at, *, share=None, shadow=None,
     return img, new
 
 
-def _old_shadow(shadow, shape) -> np.ndarray:
-    """The ``shadow`` channel as :func:`apply_shadow` reads it: float64 in
-    0 .. 1 (NaN and -inf 0, +inf 1); zeros where there is none."""
+def _old_shadow(shadow, shape, dtype=np.float64) -> np.ndarray:
+    """The ``shadow`` channel as :func:`apply_shadow` reads it: in 0 .. 1
+    (NaN and -inf 0, +inf 1), as `dtype`; zeros where there is none.
+
+    float32 gives the float64 result's values rounded (the clip's bounds
+    are exact in both, and a float64 beyond float32's range rounds to an
+    infinity that maps to the same bound), in one fresh array.
+    """
     if shadow is None:
-        return np.zeros(shape)
-    old = np.asarray(shadow, np.float64)
+        return np.zeros(shape, dtype)
+    with np.errstate(over="ignore"):  # float64 past float32's range: inf
+        old = np.array(shadow, dtype)  # a copy: the fixes below are in place
     if old.shape != tuple(shape):
         raise ValueError(f"`shadow` must have shape {tuple(shape)}, got {old.shape}")
-    return np.clip(np.nan_to_num(old, nan=0.0, posinf=1.0, neginf=0.0), 0, 1)
+    np.nan_to_num(old, copy=False, nan=0.0, posinf=1.0, neginf=0.0)
+    return np.clip(old, 0, 1, out=old)
 
 
 def _weigh(wts, black, img):

@@ -157,6 +157,27 @@ def test_not_the_same_view_is_an_error(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("bad", ["a", "b", "both"])
+def test_a_truncated_input_is_named_a_first(scene_files, tmp_path, capsys, bad):
+    # One line names the truncated file (A when both are), no traceback,
+    # no output
+    paths = {}
+    for key, name in (("a", "ball"), ("b", "plane")):
+        data = Path(scene_files[name]).read_bytes()
+        paths[key] = tmp_path / f"{key}.exr"
+        cut = bad in (key, "both")
+        paths[key].write_bytes(data[: len(data) // 2] if cut else data)
+    out = tmp_path / "out.exr"
+    args = [str(paths["a"]), str(paths["b"]), "--reshadow", "--zcomposite"]
+    assert main([*args, "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    named, other = ("a", "b") if bad != "b" else ("b", "a")
+    line = err.splitlines()[0]
+    assert line.startswith("reshadow ERROR: -reshadow : ") and "Traceback" not in err
+    assert str(paths[named]) in line and str(paths[other]) not in line
+    assert not out.exists()
+
+
 def _unlit(src, dst):
     img = read_depth_image(src)
     img.lights = []

@@ -138,3 +138,21 @@ def test_a_receiver_without_shadow_comes_back_unchanged(
     rgba, shadow = _dense(receiver, frac, lights, s, own=own)
     np.testing.assert_array_equal(out.rgba, rgba)
     np.testing.assert_array_equal(out.channels["shadow"], shadow)
+
+
+def test_apply_at_reads_the_old_shadow_as_apply_shadow_does():
+    # apply_shadow_at reads the shadow channel in float32 for the whole
+    # image: the same values as apply_shadow's float64 reading, rounded,
+    # for NaN, infinities, values out of 0 .. 1 and past float32's range
+    from reshadow.shadows.apply import apply_shadow_at
+
+    old = np.array([[np.nan, np.inf, -np.inf, 1e300, -1e300, 0.3, 2.0, -0.5]])
+    rgba = np.ones((1, 8, 4), np.float32)
+    lit = np.ones((1, 1, 8))
+    at = np.zeros((1, 8), bool)
+    at[0, 5] = True
+    _, new_at = apply_shadow_at(rgba, lit, at, shadow=old)
+    _, new = apply_shadow(rgba, lit, shadow=old)
+    assert new_at.dtype == np.float32
+    assert np.array_equal(new_at, new.astype(np.float32))
+    assert new_at.tolist() == [[0.0, 1.0, 0.0, 1.0, 0.0, np.float32(0.3), 1.0, 0.0]]
