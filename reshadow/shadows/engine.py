@@ -244,11 +244,16 @@ class ImageCasters:
 
     @cached_property
     def built(self) -> Caster:
-        return build_caster(self.image, self.settings, labels=self.labels)
+        # The labels when the mesh is built: a deferred caster no ray
+        # reaches is never segmented
+        return build_caster(self.image, self.settings, labels=self._labels)
 
     @cached_property
     def rays(self):
-        return ray_caster(self.built, self.image, self.settings, labels=self.labels)
+        return ray_caster(self.built, self.image, self.settings, labels=self._labels)
+
+    def _labels(self):
+        return self.labels
 
 
 def shade_receiver(

@@ -255,8 +255,11 @@ def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
     image : DepthImage
         With a camera.
     settings : ShadowSettings
-    labels : ndarray of int, shape (M, N), optional
-        From :func:`caster_labels`.
+    labels : ndarray of int, shape (M, N), or callable, optional
+        From :func:`caster_labels`; a callable returning them is called
+        only when they are needed: a deferred caster that no ray reaches
+        never segments its image (at ``density`` 1, where the labels
+        change the mesh but not the depth the proxy bounds).
 
     Returns
     -------
@@ -265,6 +268,11 @@ def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
     from .backends import METHODS
 
     cam0 = image.require_camera("casting shadows")
+    if callable(labels) and settings.density != 1:
+        labels = labels()  # the blocks' depths follow the regions
+    later = labels if callable(labels) else None
+    if later is not None:
+        labels = None  # at density 1 the depth is the same without them
     z, cam, lab = downsample_depth(
         geometry_depth(image), cam0, settings.density, labels=labels
     )
@@ -282,7 +290,8 @@ def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
 
     def build():
         return reconstruct(
-            z, cam, labels=lab, back=settings.back, hidden=settings.hidden,
+            z, cam, labels=lab if later is None else later(),
+            back=settings.back, hidden=settings.hidden,
             extrapolate=settings.extrapolate, zback=zback,
             thickness=thickness(image),
         )  # fmt: skip
@@ -350,7 +359,8 @@ def ray_caster(caster: Caster, image, settings: ShadowSettings, *, labels=None):
 
     The ray cast's own; a shadow map's mesh in a BVH; a screen-space
     caster (depth only) rebuilt for the ray cast from `image` with the same
-    `settings` and `labels`. None when the caster is empty.
+    `settings` and `labels` (an array, or a callable returning it, called
+    for the rebuild only). None when the caster is empty.
     """
     from .caster import ShadowCaster
 
@@ -375,7 +385,7 @@ def ray_caster(caster: Caster, image, settings: ShadowSettings, *, labels=None):
     # (steps, thickness ...) have no meaning there
     own = {k.name: None for k in KNOBS if k.method == settings.method}
     ray = replace(settings, method="raycast", **own)
-    rebuilt = build_caster(image, ray, labels=labels)
+    rebuilt = build_caster(image, ray, labels=labels() if callable(labels) else labels)
     return None if rebuilt.is_empty else rebuilt.obj
 
 

@@ -96,3 +96,32 @@ def test_deferred_casters_shadow_as_built_ones(layers, monkeypatch, quality):
         # the mesh's): rays through edges may round to the other side
         differ = np.abs(x.rgba - y.rgba).max(-1) > 1e-6
         assert differ.mean() <= 0.002, differ.sum()
+
+
+def test_a_caster_no_ray_reaches_is_never_segmented(layers, monkeypatch):
+    # The plane under the spheres casts no shadow on them: deferred, it is
+    # never built, and its image never segmented; the spheres, which the
+    # plane's shadow rays reach, are (their labels split the two spheres)
+    from reshadow import _constants
+    from reshadow.shadows import engine, reshadow_pair
+
+    caster, plane = layers
+    segmented = []
+    real = engine.caster_labels
+
+    def spy(image, *args, **kwargs):
+        segmented.append(image is caster)
+        return real(image, *args, **kwargs)
+
+    monkeypatch.setattr(engine, "caster_labels", spy)
+    monkeypatch.setattr(_constants, "DEFER_MIN_PIXELS", 0)
+    a1, b1 = reshadow_pair(caster, plane)
+    assert segmented == [True]
+    # The same shadows as with both segmented up front (nothing deferred)
+    monkeypatch.setattr(_constants, "DEFER_MIN_PIXELS", 10**9)
+    segmented.clear()
+    a0, b0 = reshadow_pair(caster, plane)
+    assert sorted(segmented) == [False, True]
+    for x, y in ((a0, a1), (b0, b1)):
+        differ = np.abs(x.rgba - y.rgba).max(-1) > 1e-6
+        assert differ.mean() <= 0.002, differ.sum()
