@@ -667,7 +667,13 @@ def console_main() -> None:
     that teardown. A non-daemon thread still running, or a stream that
     cannot be flushed (a closed pipe), takes the interpreter's normal exit
     instead, with its usual waiting and messages.
+
+    The process's allocator is tuned for image-sized arrays first
+    (:mod:`oiio_plugins._malloc`).
     """
+    from ._malloc import tune_allocator
+
+    tune_allocator()
     rc = main()
     _quick_exit(rc)
 

@@ -1,0 +1,72 @@
+"""The ``reshadow`` process's allocator, tuned for image-sized arrays.
+
+A command allocates and frees arrays of one image's size (tens of MB at
+1080p) over and over. glibc serves every block over its mmap threshold
+(128 KB, rising after frees to at most 32 MB) with a fresh mapping and
+unmaps it on free, so each new array is zeroed page by page by the kernel
+again, in system time on the command's critical path. With the
+threshold at glibc's maximum, and freed memory kept for reuse (neither
+returned at each free nor trimmed until 1 GB lies free at the heap's top),
+arrays up to 32 MB come from memory the process already has.
+
+Only the command line does this, in its own process (``console_main``):
+the Python API leaves its host's allocator alone. A user who sets glibc's
+own ``MALLOC_*`` variables or ``GLIBC_TUNABLES`` keeps them.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+__all__ = ["tune_allocator"]
+
+#: mallopt parameters (glibc's malloc.h)
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
+
+#: glibc's largest mmap threshold on 64-bit systems (DEFAULT_MMAP_THRESHOLD_MAX)
+_MMAP_THRESHOLD_MAX = 32 << 20
+
+#: Free memory at the heap's top kept rather than returned to the system
+_TRIM_THRESHOLD = 1 << 30
+
+#: Extra memory asked for each time the heap grows (fewer, larger requests)
+_TOP_PAD = 64 << 20
+
+_USER_SETTINGS = (
+    "GLIBC_TUNABLES", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_",
+    "MALLOC_TOP_PAD_", "MALLOC_MMAP_MAX_",
+)  # fmt: skip
+
+
+def tune_allocator() -> bool:
+    """Set glibc's thresholds for image-sized arrays (module docstring).
+
+    Returns
+    -------
+    bool
+        True if they were set: False on a C library without glibc's
+        ``mallopt``, or where the user set the allocator's own variables.
+    """
+    if not sys.platform.startswith("linux") or any(
+        k in os.environ for k in _USER_SETTINGS
+    ):
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None)
+        mallopt = libc.mallopt
+        libc.gnu_get_libc_version  # noqa: B018 - glibc's own symbol: not musl
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+    mallopt.restype = ctypes.c_int
+    return all(
+        mallopt(param, value) == 1
+        for param, value in (
+            (_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_MAX),
+            (_M_TRIM_THRESHOLD, _TRIM_THRESHOLD),
+            (_M_TOP_PAD, _TOP_PAD),
+        )
+    )
