@@ -5,9 +5,10 @@ A command allocates and frees arrays of one image's size (tens of MB at
 (128 KB, rising after frees to at most 32 MB) with a fresh mapping and
 unmaps it on free, so each new array is zeroed page by page by the kernel
 again, in system time on the command's critical path. With the
-threshold at glibc's maximum, and freed memory kept for reuse (neither
-returned at each free nor trimmed until 1 GB lies free at the heap's top),
-arrays up to 32 MB come from memory the process already has.
+threshold above a 4K image's largest arrays (256 MB, or glibc's
+documented maximum, 32 MB, where a C library refuses more), and freed
+memory kept for reuse (not trimmed until 1 GB lies free at the heap's
+top), those arrays come from memory the process already has.
 
 Only the command line does this, in its own process (``console_main``):
 the Python API leaves its host's allocator alone. A user who sets glibc's
@@ -24,8 +25,10 @@ __all__ = ["tune_allocator"]
 #: mallopt parameters (glibc's malloc.h)
 _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
 
-#: glibc's largest mmap threshold on 64-bit systems (DEFAULT_MMAP_THRESHOLD_MAX)
-_MMAP_THRESHOLD_MAX = 32 << 20
+#: mmap thresholds tried in turn: above a 4K image's (H, W, 3) float64
+#: arrays (200 MB), then glibc's documented maximum on 64-bit systems
+#: (DEFAULT_MMAP_THRESHOLD_MAX), which every glibc takes
+_MMAP_THRESHOLDS = (256 << 20, 32 << 20)
 
 #: Free memory at the heap's top kept rather than returned to the system
 _TRIM_THRESHOLD = 1 << 30
@@ -62,11 +65,8 @@ def tune_allocator() -> bool:
         return False
     mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
     mallopt.restype = ctypes.c_int
-    return all(
-        mallopt(param, value) == 1
-        for param, value in (
-            (_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_MAX),
-            (_M_TRIM_THRESHOLD, _TRIM_THRESHOLD),
-            (_M_TOP_PAD, _TOP_PAD),
-        )
-    )
+    # mallopt returns 1 when it takes a value
+    threshold = any(mallopt(_M_MMAP_THRESHOLD, v) == 1 for v in _MMAP_THRESHOLDS)
+    trim = mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD) == 1
+    pad = mallopt(_M_TOP_PAD, _TOP_PAD) == 1
+    return threshold and trim and pad
