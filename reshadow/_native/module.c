@@ -43,6 +43,7 @@ static PyMethodDef methods[] = {
       "shadow_rays(p, origin, target, direction, nrm, off, rel, absolute, "
       "graze, o, d, t)"),
     K(jitter_points, "jitter_points(flat, o, d, centre, nrm, kmax, out)"),
+    K(blend, "blend(A, za, B, zb, zeroisinf, out_rgba, out_z)"),
     K(hf_project, "hf_project(v, P, px, py, f, stats)"),
     K(hf_count,
       "hf_count(faces, px, py, f, gx, gy, cell, gw, gh, fpad, boxes, trng, "

@@ -417,7 +417,37 @@ def _sparse(A, za, B, zb, mode, rtol, atol, k, shift, zeroisinf, out_rgba, out_z
         aa, za, ab, zb, idx, A[r, c], B[r, c], mode, rtol, atol, k, shift, zeroisinf
     )
     count("composite_exact_pixels", idx.size)
+    if out_rgba is None:
+        out_rgba = np.empty(A.shape, cdtype)
+    if out_z is None:
+        out_z = np.empty((h, w), zdtype)
+    f32 = np.dtype(np.float32)
+    if (not want_beta and cdtype == f32 and zdtype == f32
+            and all(x.dtype == f32 and x.flags.c_contiguous
+                    for x in (A, za, B, zb, out_rgba, out_z))):  # fmt: skip
+        # The same float32 arithmetic in one compiled pass per pixel
+        from ._native_kernels import blend
+
+        blend(A, za, B, zb, zeroisinf, out_rgba, out_z)
+        beta = None
+    else:
+        beta = _point_blend(A, za, B, zb, zeroisinf, out_rgba, out_z, want_beta,
+                            cdtype, zdtype)  # fmt: skip
+    # scatter the exact pixels back
+    out_rgba[r, c] = rgba_i
+    out_z[r, c] = z_i
+    if want_beta:
+        beta[r, c] = beta_i
+    return out_rgba, out_z, beta
+
+
+def _point_blend(A, za, B, zb, zeroisinf, out_rgba, out_z, want_beta, cdtype,
+                 zdtype):  # fmt: skip
+    """The point-test composite of every pixel into `out_rgba`, `out_z` (the
+    exact pixels are written over it); beta (float64, 1 where A is in
+    front) when `want_beta`, else None."""
     h, w = za.shape
+    aa, ab = A[..., 3], B[..., 3]
     with np.errstate(invalid="ignore"):
         front = za <= zb  # exact away from ties, NaN and zeroisinf zeros
     beta = front.astype(np.float64) if want_beta else None
@@ -436,12 +466,7 @@ def _sparse(A, za, B, zb, mode, rtol, atol, k, shift, zeroisinf, out_rgba, out_z
     )
     if zeroisinf:
         zo[zo == np.inf] = 0
-    if out_z is None:
-        out_z = zo
-    else:
-        out_z[...] = zo
-    if out_rgba is None:
-        out_rgba = np.empty(A.shape, cdtype)
+    out_z[...] = zo
     # in bands of rows: the product stays in cache, and no image-sized
     # temporary is allocated (each costs its page faults)
     band = max(1, (1 << 18) // (4 * w))
@@ -457,9 +482,4 @@ def _sparse(A, za, B, zb, mode, rtol, atol, k, shift, zeroisinf, out_rgba, out_z
         np.copyto(out_rgba[r0:r1], A[r0:r1], where=fb[r0:r1, :, None] == 0)
         np.copyto(out_rgba[r0:r1], B[r0:r1], where=fa[r0:r1, :, None] == 0)
     del tmp
-    # scatter the exact pixels back
-    out_rgba[r, c] = rgba_i
-    out_z[r, c] = z_i
-    if want_beta:
-        beta[r, c] = beta_i
-    return out_rgba, out_z, beta
+    return beta

@@ -885,3 +885,40 @@ def test_block_max_is_reduceat(shape, axis):
     x[0, -1] = np.nan  # propagates
     want = np.maximum.reduceat(x, np.arange(0, shape[axis], _sparse._TILE), axis=axis)
     np.testing.assert_array_equal(_sparse._block_max(x, _sparse._TILE, axis), want)
+
+
+@pytest.mark.parametrize("zeroisinf", [False, True])
+def test_compiled_point_blend_is_the_numpy_one_bit_for_bit(zeroisinf):
+    # The sparse engine's point-test pass in C: the same float32 values as
+    # its numpy form, for alphas out of 0 .. 1, NaN, -0, infinities, ties
+    from reshadow.composite._native_kernels import blend
+    from reshadow.composite._sparse import _point_blend
+
+    rng = np.random.default_rng(7)
+    h, w = 37, 53
+    special = np.array([np.nan, np.inf, -np.inf, -0.0, 0.0, 1.0, -0.5, 1.5, 3e38],
+                       np.float32)  # fmt: skip
+
+    def layer():
+        x = rng.uniform(-0.2, 1.2, (h, w, 4)).astype(np.float32)
+        pick = rng.random((h, w, 4)) < 0.15
+        x[pick] = rng.choice(special, pick.sum())
+        return x
+
+    def depth():
+        z = rng.uniform(1, 3, (h, w)).astype(np.float32)
+        pick = rng.random((h, w)) < 0.2
+        z[pick] = rng.choice(np.array([np.nan, np.inf, 0.0, 2.0], np.float32),
+                             pick.sum())  # fmt: skip
+        return z
+
+    A, B, za, zb = layer(), layer(), depth(), depth()
+    zb[::3, ::4] = za[::3, ::4]  # ties
+    f32 = np.dtype(np.float32)
+    ref = np.empty_like(A), np.empty_like(za)
+    with np.errstate(over="ignore"):  # 3e38 + 3e38: inf in both
+        _point_blend(A, za, B, zb, zeroisinf, *ref, False, f32, f32)
+    got = np.empty_like(A), np.empty_like(za)
+    blend(A, za, B, zb, zeroisinf, *got)
+    for x, y in zip(got, ref, strict=True):
+        assert np.array_equal(x.view(np.uint32), y.view(np.uint32))
