@@ -146,8 +146,10 @@ class ShadowCaster:
 
                 self._mesh = Mesh.empty()
             return
-        make, self._make = self._make, None
-        self._mesh = make()
+        # Forgotten once it succeeds: a build that raises raises again at
+        # the next query (never read as a caster with nothing in it)
+        self._mesh = self._make()
+        self._make = None
         count("deferred_caster_builds")
         if not self._mesh.is_empty:
             self._bounds = self._mesh.bounds

@@ -39,7 +39,14 @@ from functools import cached_property
 import numpy as np
 
 from .antialias import refine_edges, subpixel_points
-from .geometry import Caster, build_caster, caster_labels, geometry_depth, ray_caster
+from .geometry import (
+    Caster,
+    build_caster,
+    caster_labels,
+    geometry_depth,
+    labels_never_fail,
+    ray_caster,
+)
 from .settings import ShadowSettings, resolve
 from .shading import darkening_mode, full_shadow_strength, shade, shadow_maps
 
@@ -244,15 +251,21 @@ class ImageCasters:
 
     @cached_property
     def built(self) -> Caster:
-        # The labels when the mesh is built: a deferred caster no ray
-        # reaches is never segmented
-        return build_caster(self.image, self.settings, labels=self._labels)
+        return build_caster(self.image, self.settings, labels=self._labels_for_build)
 
     @cached_property
     def rays(self):
-        return ray_caster(self.built, self.image, self.settings, labels=self._labels)
+        return ray_caster(
+            self.built, self.image, self.settings, labels=self._labels_for_build
+        )
 
-    def _labels(self):
+    @property
+    def _labels_for_build(self):
+        # Labels that cannot fail wait for the mesh's build (a deferred
+        # caster no ray reaches is never segmented); others are made now,
+        # so that their errors are reported whatever the rays do
+        if self._given is None and labels_never_fail(self.image, self.settings):
+            return lambda: self.labels
         return self.labels
 
 

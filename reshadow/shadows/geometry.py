@@ -105,6 +105,26 @@ def caster_labels(image, settings: ShadowSettings, labels=None, *, cull=True):
     return segment_for_reshadow(image, by=str(settings.segment))
 
 
+def labels_never_fail(image, settings: ShadowSettings) -> bool:
+    """Whether :func:`caster_labels` cannot raise for `image`: its depth
+    segmentation alone ('depth', or 'auto' on an image without Cryptomatte
+    or a ``segment.id`` channel), or none. Only such labels wait for the
+    mesh's build (:func:`build_caster`): an invalid setting is reported up
+    front whether or not a ray ever reaches the caster."""
+    from segmentation import SEGMENT_ID
+
+    segment = str(settings.segment)
+    if segment == "none":
+        return True
+    if SEGMENT_ID in image.channels or segment not in ("depth", "auto"):
+        return False
+    if segment == "auto":
+        from segmentation.cryptomatte import has_cryptomatte
+
+        return not has_cryptomatte(image)
+    return True
+
+
 def one_region(image) -> np.ndarray:
     """The labels segmentation gives an image without depth jumps: one."""
     return (np.isfinite(image.z) & (image.z > 0)).astype(np.int32)

@@ -429,3 +429,25 @@ def test_a_deferred_caster_with_no_surface_hides_no_sky():
     blocked, seen = dome_occlusion(p, n, caster, None, samples=4)
     assert blocked[0, 0] == 0.0 and seen[0, 0] == 1.0
     assert caster.is_empty and caster.bounds is None
+
+
+def test_a_deferred_build_that_fails_fails_at_every_query():
+    # The first ray that may meet the caster builds it; a build that raises
+    # raises again at the next query, never leaving a caster read as empty
+    from reshadow.shadows.geometry import _proxy
+
+    cam, ball, floor = _ball_over_ground()
+    calls = []
+
+    def make():
+        calls.append(1)
+        raise RuntimeError("segmentation failed")
+
+    caster = ShadowCaster(make, camera=cam, proxy=_proxy(ball, cam, None, None, "auto"))
+    # From in front of the ball's surface into it (the eye is the origin)
+    p = cam.points(ball)
+    p = p[np.isfinite(p).all(-1)][:500]
+    for _ in range(2):
+        with pytest.raises(RuntimeError, match="segmentation failed"):
+            caster.occluded(0.9 * p, p, np.ones(len(p)))
+    assert len(calls) == 2 and not caster.is_empty

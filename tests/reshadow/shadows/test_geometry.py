@@ -103,9 +103,13 @@ def test_a_caster_no_ray_reaches_is_never_segmented(layers, monkeypatch):
     # never built, and its image never segmented; the spheres, which the
     # plane's shadow rays reach, are (their labels split the two spheres)
     from reshadow import _constants
+    from reshadow.image import DepthImage
     from reshadow.shadows import engine, reshadow_pair
 
     caster, plane = layers
+    # Without its Cryptomatte: 'auto' segments it by depth alone, which
+    # cannot fail (labels that may fail are made up front)
+    plane = DepthImage(plane.rgba, plane.z, plane.camera, plane.lights)
     segmented = []
     real = engine.caster_labels
 
@@ -125,3 +129,21 @@ def test_a_caster_no_ray_reaches_is_never_segmented(layers, monkeypatch):
     for x, y in ((a0, a1), (b0, b1)):
         differ = np.abs(x.rgba - y.rgba).max(-1) > 1e-6
         assert differ.mean() <= 0.002, differ.sum()
+
+
+def test_segment_ids_without_cryptomatte_fails_up_front(layers, monkeypatch):
+    # Labels that may fail are made up front, not when a deferred mesh is
+    # built: segment='ids' on spheres without Cryptomatte (a depth jump
+    # between them) is reported though no ray reaches them (a light under
+    # the plane, no backs: the plane's rays go down, away from the spheres)
+    from reshadow import _constants
+    from reshadow.image import DepthImage
+    from reshadow.shadows import reshadow_pair
+    from reshadow.shadows.lights import Light
+
+    caster, plane = layers
+    bare = DepthImage(caster.rgba, caster.z, caster.camera, caster.lights)
+    light = Light("point", position=(0.0, -5.0, 0.0))  # world space
+    monkeypatch.setattr(_constants, "DEFER_MIN_PIXELS", 0)
+    with pytest.raises(CryptomatteError):
+        reshadow_pair(bare, plane, segment="ids", lights=[light], back="none")
