@@ -245,7 +245,8 @@ def _old_shadow(shadow, shape, dtype=np.float64) -> np.ndarray:
 
     float32 gives the float64 result's values rounded (the clip's bounds
     are exact in both, and a float64 beyond float32's range rounds to an
-    infinity that maps to the same bound), in one fresh array.
+    infinity that maps to the same bound; a negative float64 below
+    float32's smallest denormal reads -0 instead of 0), in one fresh array.
     """
     if shadow is None:
         return np.zeros(shape, dtype)
