@@ -29,7 +29,7 @@ import numpy as np
 from .._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL
 from .._instrument import count
 
-__all__ = ["dome_occlusion"]
+__all__ = ["dome_occlusion", "sky_step"]
 
 #: Neighbouring sky samples (blocked fraction and own visibility) that
 #: differ by more than this are not interpolated: the pixels between cast
@@ -38,6 +38,28 @@ __all__ = ["dome_occlusion"]
 #: smooth surface differ by a few steps; an object's outline seen against
 #: the sky differs by far more.
 SKY_SPREAD = 0.25
+
+#: Pixels of an image's longer side per step of its sparse sky, and the
+#: steps allowed (:func:`sky_step`)
+SKY_STEP_PIXELS = 240
+SKY_STEPS = (4, 8)
+
+
+def sky_step(shape) -> int:
+    """The sky's sampling step for an image of `shape` (rows, columns): one
+    step per :data:`SKY_STEP_PIXELS` of its longer side, within
+    :data:`SKY_STEPS`.
+
+    The samples' mix averages the noise of each pixel's few directions, and
+    the occlusion and depth edges between are cast anyway: a step too fine
+    keeps the noise, one too coarse misses small occlusions between
+    samples. The steps were chosen by the PSNR of dome scenes at several
+    sizes against their full renders (README, "Shadows of the right
+    amount").
+    """
+    n = round(max(int(shape[0]), int(shape[1])) / SKY_STEP_PIXELS)
+    return int(min(max(n, SKY_STEPS[0]), SKY_STEPS[1]))
+
 
 #: Receiver points per batch of directions: bounds the temporaries (the
 #: directions of a batch, ``samples`` x 3 float64 per point, ~100 MB).

@@ -371,7 +371,7 @@ def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False
     is needed where the dome is blocked and, when it enters the lights'
     radiometric `shares`, where another light is: elsewhere nothing darkens.
     """
-    from .dome import dome_occlusion
+    from .dome import dome_occlusion, sky_step
     from .shares import receiver_frame
 
     rest = [i for i in range(len(fractions)) if i not in rows]
@@ -387,7 +387,7 @@ def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False
     blocked, sky = dome_occlusion(
         pts, nrm, other, own, samples=settings.samples,
         offset=receiver.zstep or None, needed=needed,
-        density=settings.sky_density,
+        density=settings.sky_density or sky_step(receiver.shape),
     )  # fmt: skip
     out = np.array(fractions, np.float32)
     out[rows] = blocked

@@ -85,7 +85,8 @@ class Knob:
     lo, hi : float or None
         Inclusive bounds of a number.
     default
-        The ``default`` preset's value; None: the backend's own default.
+        The ``default`` preset's value; None: the backend's own default (a
+        knob of every backend: derived from the images where it is used).
     method : str or None
         The backend whose own knob this is (None: every backend).
     """
@@ -162,8 +163,9 @@ KNOBS = (
          lo=1, hi=4096),
     Knob("density", "int", 1, "reconstruct the caster from every n-th pixel",
          lo=1, hi=64),
-    Knob("sky_density", "int", 4, "cast a dome's sky from every n-th receiver "
-         "pixel and the depth and occlusion edges between", lo=1, hi=16),
+    Knob("sky_density", "int", None, "cast a dome's sky from every n-th "
+         "receiver pixel and the depth and occlusion edges between (default: "
+         "from the image's size, 4 to 8)", lo=1, hi=16),
     Knob("decimate", "float", 0.0, "then remove this fraction of the "
          "caster's triangles (needs fast-simplification)", lo=0.0, hi=0.99),
     Knob("supersample", "int", 1, "n x n receiver points per pixel "

@@ -80,7 +80,7 @@ class ShadowSettings:
     method: str = _D["method"]
     samples: int = _D["samples"]
     density: int = _D["density"]
-    sky_density: int = _D["sky_density"]
+    sky_density: int | None = _D["sky_density"]
     decimate: float = _D["decimate"]
     supersample: int = _D["supersample"]
     antialias: int = _D["antialias"]
@@ -113,7 +113,7 @@ class ShadowSettings:
         for knob in KNOBS:
             value = getattr(self, knob.name)
             if value is None:
-                if knob.method is None:
+                if knob.method is None and knob.default is not None:
                     raise SettingsError(f"`{knob.name}` must be given")
                 continue
             if knob.method not in (None, self.method):

@@ -266,3 +266,22 @@ def test_needed_pixels_among_needed_samples_take_their_mix():
     _, v = dome_occlusion(pts, nrm, None, own, samples=4, needed=needed, density=4)
     assert (v[needed] == 0.0).all()
     assert own.rays == (24 + 63) * 4  # the needed samples, then the 63
+
+
+def test_the_sky_step_follows_the_image_size():
+    # sky_density=None: every 4th pixel for small images, every 8th from
+    # 1080p; reshadow_pair casts what the step gives, and an explicit
+    # sky_density wins
+    from reshadow.shadows.dome import sky_step
+
+    sizes = ((240, 320), (540, 960), (720, 1280), (1080, 1920), (2160, 3840),
+             (1920, 1080))  # fmt: skip
+    assert [sky_step(s) for s in sizes] == [4, 4, 5, 8, 8, 8]
+    dome = Light("dome", intensity=0.4)
+    box, ground = box_on_ground([dome])
+    rays = {}
+    for n in (None, 4, 8):
+        with _instrument.counting() as c:
+            reshadow_pair(box, ground, mutual=False, samples=8, sky_density=n)
+        rays[n] = c["shadow_queries"]
+    assert rays[None] == rays[sky_step(ground.shape)] and rays[4] != rays[8]
