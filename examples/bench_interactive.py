@@ -36,17 +36,19 @@ and, asked for by ``--commands``, two of one input:
   the depth-edge segmentation's cost over the copy is the median of the
   rounds' differences
 
-``--commands KEY,...`` times only those (keys: oiiotool, zcomposite,
-draft, plain, final, nolights, copy, segment; by default all but the last
-two; oiiotool, the anchor, always runs).
+``--modifiers :knob=value...`` is appended to every ``--reshadow`` (a
+knob against the default). ``--commands KEY,...`` times only those (keys:
+oiiotool, zcomposite, draft, plain, final, nolights, copy, segment; by
+default all but the last two; oiiotool, the anchor, always runs).
 
 Reported per command: the median wall time; the median (and quartiles) of
 its time over oiiotool's *in the same round*, a paired ratio, steadier on a
 shared machine than a ratio of medians; the peak resident memory of the
 process (its ``ru_maxrss``, median over the rounds); and, for the
 reshadowing commands, the shadow IoU of the composite's new shadows against
-the full render's (``reshadow.testing.metrics``, scored as
-``examples/plain_command_accuracy.py`` scores the plain command). One more
+the full render's (scored as ``examples/plain_command_accuracy.py`` scores
+the plain command) and the composite's PSNR against the full render
+(``reshadow.testing.metrics``). One more
 run of each reshadow command with ``--runstats`` gives where its time goes
 (``--runstats KEY,...``: of those only; ``none``: of none).
 
@@ -164,13 +166,20 @@ def bench_inputs(renders: Path, work: Path) -> dict[str, Path]:
 
 
 def commands(
-    paths: dict[str, Path], work: Path, tool: str, keys=tuple(COMMANDS)
+    paths: dict[str, Path],
+    work: Path,
+    tool: str,
+    keys=tuple(COMMANDS),
+    modifiers: str = "",
 ) -> dict[str, list[str]]:
-    """Command key -> argv of `keys`; each writes ``<work>/C_<key>.exr``."""
+    """Command key -> argv of `keys`; each writes ``<work>/C_<key>.exr``;
+    `modifiers` (``:knob=value...``) appended to every ``--reshadow``."""
     rs = reshadow_cmd()
     out = {}
     for key in keys:
         _, args, bare = COMMANDS[key]
+        if args is not None and modifiers:
+            args = [x + modifiers if x.startswith("--reshadow") else x for x in args]
         a, b = (
             (str(paths["A0"]), str(paths["B0"]))
             if bare
@@ -186,23 +195,26 @@ def commands(
     return out
 
 
-def shadow_iou_of(output: Path, renders: Path) -> float:
-    """Shadow IoU of a command's composite against the full render.
+def scores_of(output: Path, renders: Path) -> tuple[float, float]:
+    """(shadow IoU, PSNR) of a command's composite against the full render.
 
-    As ``examples/plain_command_accuracy.py`` scores the plain command: the
+    The IoU as ``examples/plain_command_accuracy.py`` scores the plain command: the
     new shadows of the composite and of the full render against the plain
-    composite of the layers (:func:`reshadow.testing.metrics.new_shadow_masks`).
+    composite of the layers (:func:`reshadow.testing.metrics.new_shadow_masks`);
+    and the composite's PSNR against the full render
+    (:func:`reshadow.testing.metrics.psnr`), how dark the shadows are.
     """
     from reshadow.composite import zcomposite
     from reshadow.io import read_depth_image
-    from reshadow.testing.metrics import new_shadow_masks, shadow_iou
+    from reshadow.testing.metrics import new_shadow_masks, psnr, shadow_iou
 
     a = read_depth_image(renders / "A.exr")
     b = read_depth_image(renders / "B.exr")
     full = read_depth_image(renders / "full.exr")
     base, _ = zcomposite(a.rgba, a.z, b.rgba, b.z)
-    ours, truth = new_shadow_masks(full, (a, b), read_depth_image(output).rgba, base)
-    return shadow_iou(ours, truth)
+    rgba = read_depth_image(output).rgba
+    ours, truth = new_shadow_masks(full, (a, b), rgba, base)
+    return shadow_iou(ours, truth), psnr(rgba, full.rgba)
 
 
 def runstats(cmd: list[str], env: dict) -> str:
@@ -215,7 +227,7 @@ def bench(name, width, height, args, tool, env) -> str:
     renders = render_inputs(name, width, height, args.work, args.lights)
     work = args.work / f"{name}_{width}x{height}_{args.lights}"
     paths = bench_inputs(renders, work)
-    cases = commands(paths, work, tool, args.commands)
+    cases = commands(paths, work, tool, args.commands, args.modifiers)
     for cmd in cases.values():  # warm caches (files, numba's kernel cache)
         run_child(cmd, env)
     times: dict[str, list[float]] = {k: [] for k in cases}
@@ -233,11 +245,12 @@ def bench(name, width, height, args, tool, env) -> str:
     lines = [
         f"`python examples/bench_interactive.py`: {name}, {width}x{height} "
         f"(reference renderer, supersample=1; the scene {lights}), "
-        f"{args.repeat} interleaved rounds",
+        f"{args.repeat} interleaved rounds"
+        + (f", --reshadow{args.modifiers}" if args.modifiers else ""),
         "",
         "| command | whole (median s) | × oiiotool (median, quartiles) "
-        "| peak memory | shadow IoU |",
-        "|---|---:|---:|---:|---:|",
+        "| peak memory | shadow IoU | PSNR |",
+        "|---|---:|---:|---:|---:|---:|",
     ]
     for key, values in times.items():
         label, cmd_args, bare = COMMANDS[key]
@@ -245,10 +258,10 @@ def bench(name, width, height, args, tool, env) -> str:
         mem = f"{statistics.median(rss[key]) / 2**20:.0f} MB" if rss[key] else "—"
         lit = cmd_args is not None and bare is False
         if lit and any(x.startswith("--reshadow") for x in cmd_args):
-            iou = shadow_iou_of(work / f"C_{key}.exr", renders)
-            iou_text = f"{iou:.3f}"
+            iou, db = scores_of(work / f"C_{key}.exr", renders)
+            iou_text = f"{iou:.3f} | {db:.2f} dB"
         else:
-            iou_text = "—"
+            iou_text = "— | —"
         lines.append(
             f"| {label} | {statistics.median(values):.3f} | {q2:.2f} "
             f"({q1:.2f}–{q3:.2f}) | {mem} | {iou_text} |"
@@ -282,6 +295,9 @@ def main(argv=None) -> int:
     ap.add_argument("--sizes", "--size", default=None, help="default 1920x1080")
     ap.add_argument("--repeat", type=int, default=None, help="default 5")
     ap.add_argument("--lights", choices=("scene", "point"), default="scene")
+    ap.add_argument(
+        "--modifiers", default="", help="appended to every --reshadow (:knob=value)"
+    )
     ap.add_argument("--work", type=Path, default=None, help="cache of the renders")
     ap.add_argument("--out", type=Path, default=HERE / "out")
     ap.add_argument(

@@ -21,6 +21,10 @@ of the dome scene (plain | thesis 0.5 | auto | full render)::
     python examples/shadow_amount.py
     python examples/shadow_amount.py --scenes dome_ball \
         --figure examples/figures/dome.png
+    python examples/shadow_amount.py --scenes dome_ball --modifiers :sky_density=8
+
+``--modifiers`` is appended to the auto and light-group commands'
+``--reshadow`` (knobs to compare against the default).
 """
 
 from __future__ import annotations
@@ -43,8 +47,10 @@ def _reshadow(*args) -> None:
     subprocess.run(cmd, check=True, capture_output=True)
 
 
-def run_scene(name: str, width: int, supersample: int, work: Path) -> dict:
-    """PSNR of each way of darkening against the full render of `name`."""
+def run_scene(name: str, width: int, supersample: int, work: Path,
+              modifiers: str = "") -> dict:  # fmt: skip
+    """PSNR of each way of darkening against the full render of `name`
+    (`modifiers` appended to the reshadow commands' ``--reshadow``)."""
     from reshadow.composite import zcomposite
     from reshadow.io import read_depth_image, without_light_groups, write_depth_image
     from reshadow.shadows import reshadow_pair
@@ -69,8 +75,8 @@ def run_scene(name: str, width: int, supersample: int, work: Path) -> dict:
     runs = {
         "plain": (files["a0"], files["b0"], "--zcomposite"),
         "thesis": (files["a0"], files["b0"], "--reshadow:strength=0.5", "--zcomposite"),
-        "auto": (files["a0"], files["b0"], "--reshadow", "--zcomposite"),
-        "groups": (files["a"], files["b"], "--reshadow", "--zcomposite"),
+        "auto": (files["a0"], files["b0"], "--reshadow" + modifiers, "--zcomposite"),
+        "groups": (files["a"], files["b"], "--reshadow" + modifiers, "--zcomposite"),
     }
     images = {}
     for key, args in runs.items():
@@ -106,10 +112,12 @@ def main(argv=None) -> int:
     ap.add_argument("--supersample", type=int, default=2)
     ap.add_argument("--scenes", default=",".join(SCENES))
     ap.add_argument("--figure", type=Path, help="picture of the first scene")
+    ap.add_argument("--modifiers", default="", help="e.g. :sky_density=8")
     args = ap.parse_args(argv)
     lines = [
         f"`python examples/shadow_amount.py` ({args.width} px wide, "
-        f"{args.supersample}x{args.supersample} supersampling): PSNR in dB "
+        f"{args.supersample}x{args.supersample} supersampling"
+        f"{', --reshadow' + args.modifiers if args.modifiers else ''}): PSNR in dB "
         "against the full render; each command a process of its own, the "
         "best constant strength in process",
         "",
@@ -120,7 +128,8 @@ def main(argv=None) -> int:
     rows = {}
     with tempfile.TemporaryDirectory() as d:
         for name in args.scenes.split(","):
-            r = rows[name] = run_scene(name, args.width, args.supersample, Path(d))
+            r = rows[name] = run_scene(name, args.width, args.supersample, Path(d),
+                                       args.modifiers)  # fmt: skip
             lines.append(
                 f"| {name} | {r['plain']:.1f} | {r['thesis']:.1f} | "
                 f"{r['best']:.1f} ({r['best_strength']:.2f}) | {r['auto']:.1f} "
