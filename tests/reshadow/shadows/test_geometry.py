@@ -91,9 +91,13 @@ def test_deferred_casters_shadow_as_built_ones(layers, monkeypatch, quality):
     with counting() as work:
         a1, b1 = reshadow_pair(caster, plane, quality=quality)
     assert work["deferred_caster_rays"] > 0
-    for x, y in ((a0, a1), (b0, b1)):
-        # Only the local frame's origin differs (the proxy's box centre, not
-        # the mesh's): rays through edges may round to the other side
+    _assert_same_shadows((a0, b0), (a1, b1))
+
+
+def _assert_same_shadows(built, deferred):
+    # Only the local frame's origin differs (the proxy's box centre, not
+    # the mesh's): rays through edges may round to the other side
+    for x, y in zip(built, deferred, strict=True):
         differ = np.abs(x.rgba - y.rgba).max(-1) > 1e-6
         assert differ.mean() <= 0.002, differ.sum()
 
@@ -126,9 +130,7 @@ def test_a_caster_no_ray_reaches_is_never_segmented(layers, monkeypatch):
     segmented.clear()
     a0, b0 = reshadow_pair(caster, plane)
     assert sorted(segmented) == [False, True]
-    for x, y in ((a0, a1), (b0, b1)):
-        differ = np.abs(x.rgba - y.rgba).max(-1) > 1e-6
-        assert differ.mean() <= 0.002, differ.sum()
+    _assert_same_shadows((a0, b0), (a1, b1))
 
 
 def test_segment_ids_without_cryptomatte_fails_up_front(layers, monkeypatch):
