@@ -38,11 +38,13 @@ RESHADOWING = ("draft",)
 @pytest.mark.slow
 @pytest.mark.skipif(oiiotool() is None, reason="oiiotool is not installed")
 def test_quick_run_writes_each_row_asked_for_with_ious_in_0_1(tmp_path):
+    # --modifiers reach the reshadow commands (named in the table's title)
     out = tmp_path / "out"
     cmd = [sys.executable, str(SCRIPT), "--quick", "--sizes", "64x36"]
     cmd += ["--scenes", "ball_over_plane", "--lights", "point"]
     cmd += ["--commands", ",".join(COMMANDS), "--runstats", "draft"]
     cmd += ["--work", str(tmp_path / "work"), "--out", str(out)]
+    cmd += ["--modifiers", ":samples=2"]
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, env=_ENV)
     assert proc.returncode == 0, proc.stderr
     table = (out / "bench_interactive_ball_over_plane_64x36.md").read_text()
@@ -52,16 +54,18 @@ def test_quick_run_writes_each_row_asked_for_with_ious_in_0_1(tmp_path):
     for (key, label), row in zip(COMMANDS.items(), rows, strict=True):
         assert row.startswith(f"| {label}"), (label, row)
         cells = [c.strip() for c in row.strip("|").split("|")]
-        assert len(cells) == 5
+        assert len(cells) == 6
         assert float(cells[1]) > 0
         assert re.fullmatch(r"\d+\.\d\d \(\d+\.\d\d–\d+\.\d\d\)", cells[2])
         assert re.fullmatch(r"\d+ MB", cells[3]), row
-        iou = cells[4]
+        iou, db = cells[4], cells[5]
         if key in RESHADOWING:
             assert 0.0 <= float(iou) <= 1.0, row
+            assert re.fullmatch(r"\d+\.\d\d dB", db) and float(db[:-3]) > 10, row
         else:
-            assert iou == "—"
+            assert iou == db == "—"
     assert "oiiotool's median:" in table
+    assert "interleaved rounds, --reshadow:samples=2" in table.splitlines()[0]
     assert re.search(r"`--segment` over the copy: -?\d+\.\d{3} s", table)
     # One --runstats block, of the command asked for
     assert table.count("reshadow runtime statistics:") == 1
