@@ -161,9 +161,19 @@ def hemisphere_directions(normals, samples: int, *, seed: int = 0) -> np.ndarray
     s = np.where(nz >= 0, 1.0, -1.0)
     a = -1.0 / (s + nz)
     b = nx * ny * a
-    t1 = np.stack([1 + s * nx * nx * a, s * b, -s * nx], -1)
-    t2 = np.stack([b, s + ny * ny * a, -ny], -1)
-    return x[..., None] * t1 + y[..., None] * t2 + z[..., None] * nrm
+    t1 = (1 + s * nx * nx * a, s * b, -s * nx)
+    t2 = (b, s + ny * ny * a, -ny)
+    # x t1 + y t2 + z n, one component at a time into the output: the same
+    # products and sums, in the same order, without (samples, M, 3)
+    # temporaries
+    out = np.empty((k, m, 3))
+    part = np.empty((k, m))
+    for c in range(3):
+        oc = out[..., c]
+        np.multiply(x, t1[c], out=oc)
+        oc += np.multiply(y, t2[c], out=part)
+        oc += np.multiply(z, nrm[:, c], out=part)
+    return out
 
 
 def _cos(n, lv) -> np.ndarray:
