@@ -225,8 +225,13 @@ def _cells_all(mask, ys, xs, step) -> np.ndarray:
     at = mask[np.ix_(ys, xs)]
     r0, r1 = corners(mask.shape[0], ys)
     c0, c1 = corners(mask.shape[1], xs)
-    return (at[np.ix_(r0, c0)] & at[np.ix_(r0, c1)] & at[np.ix_(r1, c0)]
-            & at[np.ix_(r1, c1)])  # fmt: skip
+    if len(ys) < 2 or len(xs) < 2:
+        return (at[np.ix_(r0, c0)] & at[np.ix_(r0, c1)] & at[np.ix_(r1, c0)]
+                & at[np.ix_(r1, c1)])  # fmt: skip
+    # Each cell's four samples once on the coarse grid, then one gather of
+    # the pixels' cells (r1 = r0 + 1, c1 = c0 + 1 here)
+    cell = at[:-1, :-1] & at[:-1, 1:] & at[1:, :-1] & at[1:, 1:]
+    return cell[np.ix_(r0, c0)]
 
 
 def _below_plane(p, nrm, caster) -> np.ndarray:

@@ -285,3 +285,29 @@ def test_the_sky_step_follows_the_image_size():
             reshadow_pair(box, ground, mutual=False, samples=8, sky_density=n)
         rays[n] = c["shadow_queries"]
     assert rays[None] == rays[sky_step(ground.shape)] and rays[4] != rays[8]
+
+
+@pytest.mark.parametrize("shape", [(37, 53), (9, 1), (1, 9), (3, 3)])
+@pytest.mark.parametrize("step", [1, 2, 4, 8])
+def test_cells_all_is_each_pixels_four_samples(shape, step):
+    # Pixel by pixel: the samples of its cell (rows k, k + 1 of the sample
+    # rows with k = min(y // step, rows - 2), columns alike) all hold
+    from reshadow.shadows.backends.raycast import _samples
+    from reshadow.shadows.dome import _cells_all
+
+    rng = np.random.default_rng(step)
+    mask = rng.random(shape) < 0.8
+    ys, xs = _samples(shape[0], step), _samples(shape[1], step)
+    got = _cells_all(mask, ys, xs, step)
+
+    def pair(i, samples):
+        if len(samples) < 2:
+            return samples[0], samples[0]
+        k = min(i // step, len(samples) - 2)
+        return samples[k], samples[k + 1]
+
+    for y in range(shape[0]):
+        for x in range(shape[1]):
+            (a, b), (c, d) = pair(y, ys), pair(x, xs)
+            want = mask[a, c] and mask[a, d] and mask[b, c] and mask[b, d]
+            assert got[y, x] == want, (y, x)
