@@ -74,7 +74,7 @@ static PyMethodDef methods[] = {
     K(label_components, "label_components(a, b, out)"),
     K(upsample_fraction,
       "upsample_fraction(depth, ys, xs, step, coarse, depth_rel, spread, out, "
-      "need)"),
+      "need, todo)"),
     K(block_depth, "block_depth(z, f, labels, out, lab)"),
     {NULL, NULL, 0, NULL},
 };

@@ -70,20 +70,21 @@ static int check_samples(const Arr *a, const char *fn, const char *name,
 }
 
 /* upsample_fraction(depth, ys, xs, step, coarse, depth_rel, spread, out,
- * need): depth float32 or float64 (h, w), ys and xs int64 sample indices,
- * coarse float64 (L, ys.size, xs.size), out float32 (L, h, w), need bool
- * (h, w). The Python entry point documents the rule. */
+ * need, todo): depth float32 or float64 (h, w), ys and xs int64 sample
+ * indices, coarse float64 (L, ys.size, xs.size), out float32 (L, h, w),
+ * need bool (h, w), todo bool (h, w) or (0, 0) for every pixel. The Python
+ * entry point documents the rule. */
 PyObject *k_upsample_fraction(PyObject *self, PyObject *args)
 {
     static const char *fn = "upsample_fraction";
-    PyObject *ob[6];
+    PyObject *ob[7];
     long long step_in;
     double depth_rel, spread;
-    Arr a[6] = {0};
+    Arr a[7] = {0};
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOOLOddOO:upsample_fraction", &ob[0], &ob[1],
+    if (!PyArg_ParseTuple(args, "OOOLOddOOO:upsample_fraction", &ob[0], &ob[1],
                           &ob[2], &step_in, &ob[3], &depth_rel, &spread,
-                          &ob[4], &ob[5]))
+                          &ob[4], &ob[5], &ob[6]))
         return NULL;
     if (step_in < 1) {
         PyErr_Format(PyExc_ValueError, "%s: `step` must be >= 1, got %lld", fn,
@@ -121,6 +122,16 @@ PyObject *k_upsample_fraction(PyObject *self, PyObject *args)
     if (arr_get(ob[4], fn, "out", E_F32, 1, 3, oshape, &a[4]) < 0 ||
         arr_get(ob[5], fn, "need", E_BOOL, 1, 2, nshape, &a[5]) < 0)
         goto done;
+    /* todo: the pixels to compute, or no rows for all of them */
+    const Py_ssize_t any2b[] = {ANY, ANY};
+    if (arr_get(ob[6], fn, "todo", E_BOOL, 0, 2, any2b, &a[6]) < 0)
+        goto done;
+    const int all = LEN(a[6], 0) == 0;
+    if (!all && (LEN(a[6], 0) != h || LEN(a[6], 1) != w)) {
+        PyErr_Format(PyExc_ValueError, "%s: `todo` must have shape (%zd, %zd)",
+                     fn, h, w);
+        goto done;
+    }
     if (h > 0 && w > 0 &&
         (check_samples(&a[1], fn, "ys", h) < 0 ||
          check_samples(&a[2], fn, "xs", w) < 0))
@@ -130,6 +141,9 @@ PyObject *k_upsample_fraction(PyObject *self, PyObject *args)
     const double *coarse = DATA(a[3], double);
     float *out = DATA(a[4], float);
     unsigned char *need = DATA(a[5], unsigned char);
+    /* May be `need` itself: each pixel's entry is read before it is
+     * written */
+    const unsigned char *todo = all ? NULL : DATA(a[6], unsigned char);
     const Py_ssize_t plane = h * w, cplane = ny * nx;
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
@@ -139,6 +153,8 @@ PyObject *k_upsample_fraction(PyObject *self, PyObject *args)
         cell(ys, ny, step, r, &i0, &i1, &ty);
         for (Py_ssize_t c = 0; c < w; c++) {
             const Py_ssize_t p = r * w + c;
+            if (todo != NULL && !todo[p])
+                continue;
             need[p] = 0;
             const double d = depth_at(depth, f32, p);
             if (!isfinite(d)) {
@@ -189,7 +205,7 @@ PyObject *k_upsample_fraction(PyObject *self, PyObject *args)
     Py_END_ALLOW_THREADS
     RETURN_NONE(ret);
 done:
-    arr_release(a, 6);
+    arr_release(a, 7);
     return ret;
 }
 

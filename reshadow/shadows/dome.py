@@ -99,7 +99,8 @@ def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None,
         n > 1 (a grid of `points` only): cast from every n-th pixel of each
         row and column; a pixel between takes the bilinear mix of the
         samples around it where they lie on its surface and agree within
-        :data:`SKY_SPREAD`, else its own rays (the sky's occlusion changes
+        :data:`SKY_SPREAD`, else that of a finer lattice's, else its own
+        rays (:mod:`reshadow.shadows.sparse`: the sky's occlusion changes
         slowly across a surface; its edges are cast exactly).
 
     Returns
@@ -172,10 +173,10 @@ def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None,
 
 
 def _sparse(pts, normals, caster, own, *, samples, offset, needed, step):
-    """:func:`dome_occlusion` from every `step`-th pixel and the edges between."""
+    """:func:`dome_occlusion` from every `step`-th pixel, refined where the
+    samples disagree (:func:`reshadow.shadows.sparse.refine`)."""
     from .._constants import RECEIVER_DEPTH_REL
-    from .backends._native_kernels import upsample_fraction
-    from .backends.raycast import _samples
+    from .sparse import refine
 
     h, w = pts.shape[:2]
     nrm = np.asarray(normals, np.float64)
@@ -184,29 +185,27 @@ def _sparse(pts, normals, caster, own, *, samples, offset, needed, step):
     want = None if needed is None else np.asarray(needed, bool)
 
     def at(rows, cols):
-        return dome_occlusion(
+        return np.stack(dome_occlusion(
             pts[rows, cols], nrm[rows, cols], caster, own, samples=samples,
             offset=None if off is None else off[rows, cols],
             needed=None if want is None else want[rows, cols],
-        )  # fmt: skip
+        ))  # fmt: skip
 
-    ys, xs = _samples(h, step), _samples(w, step)
-    rows, cols = (g.ravel() for g in np.meshgrid(ys, xs, indexing="ij"))
-    coarse = np.stack(at(rows, cols)).reshape(2, ys.size, xs.size)
-    out = np.empty((2, h, w), np.float32)
-    need = np.empty((h, w), bool)
-    # camera-space z: one surface's is smooth, a depth edge's jumps
-    upsample_fraction(pts[..., 2], ys, xs, step, coarse, RECEIVER_DEPTH_REL,
-                      SKY_SPREAD, out, need)  # fmt: skip
+    also = None
     if want is not None:
-        # A sample that was not needed reads V_own = 1 without casting: a
-        # needed pixel that takes its mix from such a sample casts its own
-        # rays (the four samples of its cell, as upsample_fraction picks
-        # them); one among needed samples takes their mix like any other
-        need |= want & np.isfinite(pts[..., 2]) & ~_cells_all(want, ys, xs, step)
-    rows, cols = np.nonzero(need)
-    if rows.size:
-        out[:, rows, cols] = np.stack(at(rows, cols))
+        wanted = want & np.isfinite(pts[..., 2])
+
+        def also(ys, xs, s):
+            # A sample that was not needed reads V_own = 1 without casting:
+            # a needed pixel that would take its mix from such a sample
+            # does not (the four samples of its cell, as the upsampling
+            # picks them); one among needed samples takes their mix like
+            # any other
+            return wanted & ~_cells_all(want, ys, xs, s)
+
+    # camera-space z: one surface's is smooth, a depth edge's jumps
+    out = refine(pts[..., 2], step, at, layers=2, spread=SKY_SPREAD,
+                 depth_rel=RECEIVER_DEPTH_REL, also=also)  # fmt: skip
     return out[0], out[1]
 
 

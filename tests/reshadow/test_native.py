@@ -235,17 +235,17 @@ def test_jump_fields_take_an_axis_and_refuse_others():
 
 
 def test_upsample_fraction_checks_its_arguments():
-    from reshadow.shadows.backends.raycast import _samples
+    from reshadow.shadows.sparse import lattice as _samples
 
     depth = np.full((5, 7), 4.0)
     ys, xs = _samples(5, 2), _samples(7, 2)
     coarse = np.zeros((2, ys.size, xs.size))
     out = np.empty((2, 5, 7), np.float32)
     need = np.empty((5, 7), bool)
-    args = [depth, ys, xs, 2, coarse, 0.02, 0.25, out, need]
+    args = [depth, ys, xs, 2, coarse, 0.02, 0.25, out, need, np.zeros((0, 0), bool)]
 
     def call(**kw):
-        names = "depth ys xs step coarse rel spread out need".split()
+        names = "depth ys xs step coarse rel spread out need todo".split()
         pairs = zip(names, args, strict=True)
         native.upsample_fraction(*[kw.get(n, a) for n, a in pairs])
 
@@ -269,6 +269,10 @@ def test_upsample_fraction_checks_its_arguments():
         call(out=out[:1])
     with pytest.raises(ValueError, match=r"`need` has length 4 along axis 1"):
         call(need=np.empty((5, 4), bool))
+    with pytest.raises(ValueError, match=r"`todo` must have shape \(5, 7\)"):
+        call(todo=np.ones((5, 4), bool))
+    with pytest.raises(TypeError, match=r"`todo` must be bool"):
+        call(todo=np.ones((5, 7), np.uint8))
     with pytest.raises(ValueError, match=r"`step` must be >= 1"):
         call(step=0)
     with pytest.raises(IndexError, match=r"`xs` holds an index out of range"):
@@ -318,7 +322,7 @@ def test_block_depth_is_the_harmonic_mean_of_the_label_of_the_nearest():
 
 def test_upsample_fraction_mixes_on_a_plane_and_marks_edges():
     from reshadow.shadows.backends._native_kernels import upsample_fraction
-    from reshadow.shadows.backends.raycast import _samples
+    from reshadow.shadows.sparse import lattice as _samples
 
     h, w, step = 9, 9, 4
     depth = np.full((h, w), 5.0, np.float32)
@@ -333,6 +337,15 @@ def test_upsample_fraction_mixes_on_a_plane_and_marks_edges():
     assert need[1:4, 5:8].all() and not need[4:, :].any()
     rr, cc = np.mgrid[4:9, 0:9]
     np.testing.assert_allclose(out[0, 4:], (rr + cc) / 40, rtol=0, atol=1e-7)
+    # With `todo` (here `need` itself) only its pixels are computed: they
+    # leave it where they take the mix; the others keep `out` and `need`
+    todo = np.zeros((h, w), bool)
+    todo[5:7, 1:3] = todo[1, 5] = True
+    keep = out.copy()
+    out[0, 5:7, 1:3] = -1.0
+    upsample_fraction(depth, ys, xs, step, coarse, 0.02, 0.25, out, todo, todo)
+    assert todo[1, 5] and todo.sum() == 1
+    np.testing.assert_array_equal(out, keep)
 
 
 def test_draft_reshadow_loads_no_numba():

@@ -14,7 +14,8 @@ import numpy as np
 __all__ = ["upsample_fraction", "block_depth"]
 
 
-def upsample_fraction(depth, ys, xs, step, coarse, depth_rel, spread, out, need):
+def upsample_fraction(depth, ys, xs, step, coarse, depth_rel, spread, out, need,
+                      todo=None):  # fmt: skip
     """Blocked fractions of a receiver grid from a subsampled grid's.
 
     `depth` (h, w) is the receivers' depth (not finite: no receiver; float32
@@ -26,7 +27,9 @@ def upsample_fraction(depth, ys, xs, step, coarse, depth_rel, spread, out, need)
     and their fractions differ by at most `spread` for every light.
     Elsewhere (a depth edge, a shadow edge) ``need`` is set and `out` left
     for the caller to compute exactly. Samples' own pixels take their values
-    unchanged. `out` is float32 (L, h, w), `need` bool (h, w).
+    unchanged. `out` is float32 (L, h, w), `need` bool (h, w). With `todo`
+    (bool (h, w); may be `need` itself) only its pixels are computed: the
+    others' `out` and `need` are left as they are.
     """
     depth = np.asarray(depth)
     if depth.dtype != np.float32:
@@ -35,8 +38,12 @@ def upsample_fraction(depth, ys, xs, step, coarse, depth_rel, spread, out, need)
         np.ascontiguousarray(depth), np.ascontiguousarray(ys, np.int64),
         np.ascontiguousarray(xs, np.int64), int(step),
         np.ascontiguousarray(coarse, np.float64), float(depth_rel),
-        float(spread), out, need,
+        float(spread), out, need, _ALL if todo is None else todo,
     )  # fmt: skip
+
+
+#: `todo` of every pixel (no rows)
+_ALL = np.zeros((0, 0), bool)
 
 
 def block_depth(z, f, labels, out, lab):

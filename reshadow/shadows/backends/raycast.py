@@ -53,11 +53,12 @@ def fraction(
         As :func:`reshadow.shadows.caster.shadow_fraction`.
     receiver_density : int, optional
         n > 1: rays from every n-th pixel of each row and column of the
-        grid (and the last) only, and from the pixels between where the
-        samples around them do not agree: a depth edge between them
-        (``RECEIVER_DEPTH_REL``) or a shadow edge (their fractions differ
-        by more than ``RECEIVER_SPREAD``); the other pixels take the
-        samples' bilinear mix. Sampled and re-cast pixels get exactly the
+        grid (and the last) only; the pixels between take the samples'
+        bilinear mix where they agree, else try the next finer lattice
+        (:mod:`reshadow.shadows.sparse`), and cast their own rays where no
+        lattice does: next to a depth edge (``RECEIVER_DEPTH_REL``) or a
+        shadow edge (fractions differing by more than
+        ``RECEIVER_SPREAD``). Sampled and re-cast pixels get exactly the
         values of n = 1; a shadow narrower than n pixels that falls between
         samples is missed. Needs a grid of points (M, N, 3).
 
@@ -93,12 +94,6 @@ def _count_queries(first, lights, samples) -> None:
     """Count one query per receiver point with depth and light sample."""
     n = int(np.isfinite(first).sum()) if lights else 0
     count("shadow_queries", n * sum(samples if lt.is_area else 1 for lt in lights))
-
-
-def _samples(n: int, step: int) -> np.ndarray:
-    """Every `step`-th index of range(n), and the last."""
-    idx = np.arange(0, n, step)
-    return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
 
 
 class _PointGrid:
@@ -216,11 +211,12 @@ def fraction_of_depth(
 
 
 def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine):
-    """:func:`fraction` from every `step`-th receiver and the edges between."""
+    """:func:`fraction` from every `step`-th receiver, refined where the
+    samples disagree (:func:`reshadow.shadows.sparse.refine`)."""
     from ..._constants import RECEIVER_DEPTH_REL, RECEIVER_SPREAD
     from ..caster import ShadowCaster, shadow_fraction
     from ..lights import light_shares
-    from ._native_kernels import upsample_fraction
+    from ..sparse import refine
 
     lights = list(lights)
     h, w = grid.shape
@@ -238,21 +234,10 @@ def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine):
             _count_queries(f[0], lights, samples)
         return f
 
-    # 1. Rays from the sample pixels
-    ys, xs = _samples(h, step), _samples(w, step)
-    rows, cols = (g.ravel() for g in np.meshgrid(ys, xs, indexing="ij"))
-    coarse = exact(rows, cols).reshape(len(lights), ys.size, xs.size)
-    # 2. Mixes between samples that agree; the rest marked
-    out = np.empty((len(lights), h, w), np.float32)
-    need = np.empty((h, w), bool)
-    upsample_fraction(
-        grid.depth, ys, xs, step, coarse, RECEIVER_DEPTH_REL, RECEIVER_SPREAD,
-        out, need,
-    )  # fmt: skip
-    # 3. Rays from the marked pixels
-    rows, cols = np.nonzero(need)
-    if rows.size:
-        out[:, rows, cols] = exact(rows, cols)
+    # Rays from the lattice's pixels, mixes between samples that agree,
+    # rays from the pixels at the edges between
+    out = refine(grid.depth, step, exact, layers=len(lights),
+                 spread=RECEIVER_SPREAD, depth_rel=RECEIVER_DEPTH_REL)  # fmt: skip
     if per_light:
         return out
     if not lights:

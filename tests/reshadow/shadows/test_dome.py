@@ -255,9 +255,11 @@ def test_needed_pixels_among_needed_samples_take_their_mix():
         rays[n] = own.rays
     # the 3 x 3 samples of a 9 x 9 image, not its 81 pixels
     assert rays[4] == 9 * 4 and rays[1] == h * w * 4
-    # one unneeded sample: the needed pixels of its four cells cast their own
-    # rays (rows and columns 0..7 of 17, the pixels whose cells have it as a
-    # corner: 63 besides it), the others take the mix
+    # one unneeded sample: the needed pixels of its four cells (rows and
+    # columns 0..7 of 17) take no mix from it. They try the lattice of step
+    # 2: its 16 new samples in rows and columns 0..8; there the pixels whose
+    # cells have it as a corner (rows and columns 2..5) still take no mix,
+    # and cast their own rays: 12 (3 of the 15 are samples already cast)
     h = w = 17
     pts, nrm = _facing_grid(h, w)
     needed = np.ones((h, w), bool)
@@ -265,7 +267,7 @@ def test_needed_pixels_among_needed_samples_take_their_mix():
     own = _CountingAllHit()
     _, v = dome_occlusion(pts, nrm, None, own, samples=4, needed=needed, density=4)
     assert (v[needed] == 0.0).all()
-    assert own.rays == (24 + 63) * 4  # the needed samples, then the 63
+    assert own.rays == (24 + 16 + 12) * 4
 
 
 def test_the_sky_step_follows_the_image_size():
@@ -292,8 +294,8 @@ def test_the_sky_step_follows_the_image_size():
 def test_cells_all_is_each_pixels_four_samples(shape, step):
     # Pixel by pixel: the samples of its cell (rows k, k + 1 of the sample
     # rows with k = min(y // step, rows - 2), columns alike) all hold
-    from reshadow.shadows.backends.raycast import _samples
     from reshadow.shadows.dome import _cells_all
+    from reshadow.shadows.sparse import lattice as _samples
 
     rng = np.random.default_rng(step)
     mask = rng.random(shape) < 0.8

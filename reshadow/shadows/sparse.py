@@ -1,0 +1,156 @@
+"""Sparse receivers: values cast from a lattice of pixels, refined where
+the lattice's samples disagree.
+
+Both sparse passes use it: the lights' blocked fractions from every n-th
+receiver pixel (``receiver_density``, :mod:`reshadow.shadows.backends.raycast`)
+and a dome's sky (``sky_density``, :mod:`reshadow.shadows.dome`). A pixel
+takes the bilinear mix of the samples of its lattice cell where they lie on
+its surface and agree
+(:func:`~reshadow.shadows.backends._native_kernels.upsample_fraction`). The
+pixels of a cell whose samples do not try the lattice of the next finer
+step that divides this one (8, 4, 2, then each pixel), whose new samples
+are cast only in the cells that failed: a smooth change across a surface
+(the sky a nearby wall hides, a wide penumbra) is resolved with samples a
+few pixels apart, and only the pixels next to an edge (a depth edge, a hard
+shadow's edge, a contact line) cast rays of their own.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+__all__ = ["lattice", "finer_step", "refine"]
+
+
+def lattice(n: int, step: int) -> np.ndarray:
+    """Every `step`-th index of range(n), and the last."""
+    idx = np.arange(0, n, step)
+    return idx if idx[-1] == n - 1 else np.append(idx, n - 1)
+
+
+def finer_step(step: int) -> int:
+    """The next lattice step below `step` whose lattice holds `step`'s:
+    `step` over its smallest prime factor (8 -> 4, 6 -> 3, 5 -> 1)."""
+    for p in range(2, int(step**0.5) + 1):
+        if step % p == 0:
+            return step // p
+    return 1
+
+
+def _cell_corners(idx, n_samples, step):
+    """Lattice indices (k0, k1) of the cells holding pixel indices `idx`,
+    as the upsampling kernel picks them."""
+    if n_samples < 2:
+        z = np.zeros(len(idx), np.int64)
+        return z, z
+    k0 = np.minimum(idx // step, n_samples - 2)
+    return k0, k0 + 1
+
+
+def refine(
+    depth,
+    step: int,
+    sample: Callable,
+    *,
+    layers: int,
+    spread: float,
+    depth_rel: float,
+    also: Callable | None = None,
+) -> np.ndarray:
+    """Values of every receiver pixel from a lattice of samples, refined.
+
+    Parameters
+    ----------
+    depth : ndarray of shape (M, N)
+        The receivers' camera-space depth (not finite: no receiver): a
+        surface's is smooth, a depth edge's jumps.
+    step : int
+        The coarsest lattice's step (>= 1).
+    sample : callable
+        ``sample(rows, cols)`` -> (layers, n) values at those pixels, as
+        the dense pass gives them.
+    layers : int
+        Values per pixel.
+    spread, depth_rel : float
+        The samples of a cell agree when their values differ by at most
+        `spread` in every layer and each lies within `depth_rel` per pixel
+        of separation of the pixel's own depth.
+    also : callable, optional
+        ``also(ys, xs, step)`` -> (M, N) bool: pixels that must not take the
+        mix of that lattice (rows `ys`, columns `xs`) whatever their
+        samples say.
+
+    Returns
+    -------
+    ndarray of float32, shape (layers, M, N)
+        A sample pixel, and a pixel no lattice resolves, has exactly its
+        own `sample` value; NaN where `depth` is not finite.
+    """
+    from .backends._native_kernels import upsample_fraction
+
+    z = np.asarray(depth)
+    # Contiguous once, in the precision the kernel compares in, not at
+    # every lattice
+    z = np.ascontiguousarray(z if z.dtype == np.float32 else z.astype(np.float64))
+    h, w = z.shape
+    out = np.empty((layers, h, w), np.float32)
+    # Every value cast so far (each lattice holds the coarser ones'):
+    # pixel-indexed, so that a finer lattice reads its known samples back
+    val = np.full((layers, h, w), np.nan, np.float32)
+    known = np.zeros((h, w), bool)
+    todo = None  # the pixels still unresolved; None: all
+    s = int(step)
+    while s > 1:
+        ys, xs = lattice(h, s), lattice(w, s)
+        if todo is None:
+            want = np.ones((ys.size, xs.size), bool)
+        else:
+            # The corners of the cells of the unresolved pixels only
+            want = np.zeros((ys.size, xs.size), bool)
+            r, c = np.nonzero(todo)
+            r0, r1 = _cell_corners(r, ys.size, s)
+            c0, c1 = _cell_corners(c, xs.size, s)
+            for a in (r0, r1):
+                for b in (c0, c1):
+                    want[a, b] = True
+        grid = np.ix_(ys, xs)
+        new = want & ~known[grid]
+        if todo is not None:
+            new &= np.isfinite(z[grid])  # a corner without depth: NaN
+        i, j = np.nonzero(new)
+        if i.size:
+            rows, cols = ys[i], xs[j]
+            val[:, rows, cols] = sample(rows, cols)
+            known[rows, cols] = True
+        coarse = val[(slice(None), *grid)]
+        if todo is None:
+            todo = np.empty((h, w), bool)
+            upsample_fraction(z, ys, xs, s, coarse, depth_rel, spread, out, todo)
+            if also is not None:
+                todo |= also(ys, xs, s)
+        else:
+            # The unresolved pixels only: those that take this lattice's
+            # mix leave `todo`
+            kept = None if also is None else also(ys, xs, s) & todo
+            upsample_fraction(z, ys, xs, s, coarse, depth_rel, spread, out, todo,
+                              todo)  # fmt: skip
+            if kept is not None:
+                todo |= kept
+        if not todo.any():
+            return out
+        s = finer_step(s)
+    if todo is None:
+        todo = np.isfinite(z)
+    # The pixels no lattice resolved: their own values (known: cast as a
+    # sample already)
+    cast = todo & ~known
+    rows, cols = np.nonzero(cast)
+    if rows.size:
+        out[:, rows, cols] = sample(rows, cols)
+    rest = todo & known
+    out[:, rest] = val[:, rest]
+    if step == 1:
+        out[:, ~np.isfinite(z)] = np.nan
+    return out
