@@ -136,6 +136,10 @@ def apply_shadow(
     if (double != "selfmap" and wts.ndim == 1 and remedied is None
             and h * w >= COMPILED_PIXELS_MIN):  # fmt: skip
         return _apply_compiled(img, maps, wts, shadow, strength, double)
+    if (double != "selfmap" and wts.ndim == 4 and maps.dtype == np.float32
+            and h * w >= COMPILED_PIXELS_MIN):  # fmt: skip
+        free = None if remedied is None or double != "channel" else ~sel
+        return _apply_channels(img, maps, wts, shadow, strength, double, free)
     maps = maps.astype(np.float64, copy=False)
     # Blackness per light: 1 - S, no depth = lit
     black = np.where(np.isfinite(maps), 1.0 - np.clip(maps, 0.0, 1.0), 0.0)
@@ -307,6 +311,28 @@ def _apply_compiled(img, maps, wts, shadow, strength, double):
     darken(np.ascontiguousarray(img).reshape(-1, 4),
            np.ascontiguousarray(maps).reshape(len(maps), -1), wts, old,
            float(strength), double == "channel", out, new)  # fmt: skip
+    return out.reshape(h, w, 4), new.reshape(h, w)
+
+
+def _apply_channels(img, maps, wts, shadow, strength, double, free):
+    """apply_shadow's per-channel arithmetic (shares (L, M, N, 3)) in one
+    compiled pass per pixel, the same float64 operations in the same order
+    (C, ``_reshadow_native.shade_channels``); `free`: the lights the
+    'channel' remedy leaves alone (None: none)."""
+    import _reshadow_native
+
+    h, w = img.shape[:2]
+    n = h * w
+    old = np.zeros(0) if shadow is None else _old_shadow(shadow, (h, w)).reshape(-1)
+    out = np.empty((n, 4), np.float32)
+    new = np.empty(n, np.float32)
+    _reshadow_native.shade_channels(
+        np.ascontiguousarray(img).reshape(-1, 4),
+        np.ascontiguousarray(maps).reshape(len(maps), -1),
+        np.ascontiguousarray(wts, np.float64).reshape(len(maps), n, 3),
+        np.zeros(0, bool) if free is None else np.ascontiguousarray(free, bool),
+        old, float(strength), double == "channel", out, new,
+    )  # fmt: skip
     return out.reshape(h, w, 4), new.reshape(h, w)
 
 

@@ -777,3 +777,36 @@ def test_a_dome_with_a_backend_knob_set_is_cast_by_rays(knobs):
     ball, plane = _dome_ball()
     _, plane2 = reshadow_pair(ball, plane, mutual=False, **knobs)
     assert (plane2.rgba[..., :3] < plane.rgba[..., :3] - 1e-4).any()
+
+
+@pytest.mark.parametrize("double", ["channel", "none"])
+@pytest.mark.parametrize("free", [None, [True, False, False], [False, True, True]])
+def test_compiled_per_channel_apply_is_numpy_bit_for_bit(double, free, monkeypatch):
+    # Per-pixel, per-channel shares (a radiometric darkening, a dome's free
+    # part among them): the compiled pass gives the numpy form's image and
+    # shadow channel bit for bit, NaN, negative and out-of-range values
+    # included
+    import reshadow.shadows.apply as rs
+
+    rng = np.random.default_rng(5)
+    h, w, n = 1, 70000, 3
+    rgba = rng.uniform(-0.1, 1.5, (h, w, 4)).astype(np.float32)
+    rgba[0, :50, 0] = np.nan
+    rgba[0, 50:100, :3] = 0.0
+    maps = rng.uniform(-0.2, 1.2, (n, h, w)).astype(np.float32)
+    maps[:, :, 100:120] = np.nan
+    maps[:, :, 120:140] = 1.0
+    old = rng.uniform(-0.5, 1.5, (h, w)).astype(np.float32)
+    old[0, 200:210], old[0, 210:220], old[0, 220:230] = np.nan, np.inf, -np.inf
+    share = rng.random((n, h, w, 3))
+    share /= share.sum(0)
+    assert h * w >= rs.COMPILED_PIXELS_MIN
+    kw = dict(strength=0.9, share=share, shadow=old, double=double, remedied=(
+        None if free is None else [not f for f in free]))  # fmt: skip
+    fast = rs.apply_shadow(rgba, maps, **kw)
+    monkeypatch.setattr(rs, "COMPILED_PIXELS_MIN", 10**12)
+    slow = rs.apply_shadow(rgba, maps, **kw)
+    for f, s in zip(fast, slow, strict=True):
+        assert f.dtype == s.dtype == np.float32
+        np.testing.assert_array_equal(f, s)
+    assert not np.allclose(fast[0], rgba, equal_nan=True)
