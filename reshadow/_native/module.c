@@ -45,7 +45,8 @@ static PyMethodDef methods[] = {
     K(jitter_points, "jitter_points(flat, o, d, centre, nrm, kmax, out)"),
     K(blend, "blend(A, za, B, zb, zeroisinf, out_rgba, out_z)"),
     K(shade_channels,
-      "shade_channels(img, maps, wts, free, old, strength, channel, out, new)"),
+      "shade_channels(img, idx, maps, wts, free, old, strength, channel, out, "
+      "new)"),
     K(hf_project, "hf_project(v, P, px, py, f, stats)"),
     K(hf_count,
       "hf_count(faces, px, py, f, gx, gy, cell, gw, gh, fpad, boxes, trng, "

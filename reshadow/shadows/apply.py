@@ -136,10 +136,15 @@ def apply_shadow(
     if (double != "selfmap" and wts.ndim == 1 and remedied is None
             and h * w >= COMPILED_PIXELS_MIN):  # fmt: skip
         return _apply_compiled(img, maps, wts, shadow, strength, double)
-    if (double != "selfmap" and wts.ndim == 4 and maps.dtype == np.float32
-            and h * w >= COMPILED_PIXELS_MIN):  # fmt: skip
+    if (
+        wts.ndim == 4
+        and h * w >= COMPILED_PIXELS_MIN
+        and _channels_compiled(maps, shadow, double)
+    ):
         free = None if remedied is None or double != "channel" else ~sel
-        return _apply_channels(img, maps, wts, shadow, strength, double, free)
+        out, new = img.copy(), _old_shadow(shadow, (h, w), np.float32)
+        _apply_channels(img, maps, wts, new, strength, double, free, out, new)
+        return out, new
     maps = maps.astype(np.float64, copy=False)
     # Blackness per light: 1 - S, no depth = lit
     black = np.where(np.isfinite(maps), 1.0 - np.clip(maps, 0.0, 1.0), 0.0)
@@ -229,6 +234,11 @@ def apply_shadow_at(rgba, shadow_map, at, *, share=None, shadow=None,
     if not rows.size:
         return img, new
     maps = _as_maps(shadow_map, (h, w), "shadow_map", keep_float=True)
+    double = kwargs.get("double", "channel")
+    if (np.ndim(share) == 3 and self_map is None and rows.size >= COMPILED_PIXELS_MIN
+            and _channels_compiled(maps, shadow, double)):  # fmt: skip
+        # In place, without gathering the pixels first
+        return _channels_at(img, maps, share, new, rows * w + cols, **kwargs)
     if np.ndim(share) > 1:
         # The pixels as one image row: (L, K, ...) -> (L, 1, K, ...)
         share = np.expand_dims(np.asarray(share), 1)
@@ -240,6 +250,28 @@ def apply_shadow_at(rgba, shadow_map, at, *, share=None, shadow=None,
     )  # fmt: skip
     img[rows, cols] = sub[0]
     new[rows, cols] = sub_new[0]
+    return img, new
+
+
+def _channels_at(img, maps, share, new, idx, *, strength=0.5, double="channel",
+                 remedied=None):  # fmt: skip
+    """apply_shadow_at's pixels through :func:`_apply_channels`, in place
+    on `img` (a copy) and `new` (the old shadow channel), with apply_shadow's
+    checks of `share`, `strength` and `remedied`."""
+    double = validate_method(double, DOUBLE_MODES, "double")
+    n = len(maps)
+    wts = np.asarray(share, np.float64)
+    if wts.shape != (n, idx.size, 3):
+        raise ValueError(
+            f"per-pixel `share` must have shape {(n, idx.size, 3)}, got {wts.shape}"
+        )
+    if not 0.0 <= float(strength) <= 1.0:
+        raise ValueError(f"`strength` must be in [0, 1], got {strength}")
+    sel = np.ones(n, bool) if remedied is None else np.asarray(remedied, bool)
+    if sel.shape != (n,):
+        raise ValueError(f"`remedied` must have {n} values, got {sel.size}")
+    free = None if sel.all() or double != "channel" else ~sel
+    _apply_channels(img, maps, wts, new, strength, double, free, img, new, idx)
     return img, new
 
 
@@ -314,26 +346,37 @@ def _apply_compiled(img, maps, wts, shadow, strength, double):
     return out.reshape(h, w, 4), new.reshape(h, w)
 
 
-def _apply_channels(img, maps, wts, shadow, strength, double, free):
-    """apply_shadow's per-channel arithmetic (shares (L, M, N, 3)) in one
+def _channels_compiled(maps, shadow, double) -> bool:
+    """Whether :func:`_apply_channels` gives apply_shadow's numpy values:
+    float32 maps, a float32 shadow channel (or none; its float32 reading is
+    then exact) and a remedy other than 'selfmap'."""
+    return (
+        double != "selfmap"
+        and maps.dtype == np.float32
+        and (shadow is None or np.asarray(shadow).dtype == np.float32)
+    )
+
+
+def _apply_channels(img, maps, wts, old, strength, double, free, out, new, idx=None):
+    """apply_shadow's per-channel arithmetic (shares (L, ..., 3) of the
+    pixels `idx` of the flattened image, every pixel when None) in one
     compiled pass per pixel, the same float64 operations in the same order
-    (C, ``_reshadow_native.shade_channels``); `free`: the lights the
+    (``_reshadow_native.shade_channels``), into `out` (h, w, 4) and `new`
+    (h, w), which may be `img` and `old` (the shadow channel as
+    :func:`_old_shadow` reads it in float32). `free`: the lights the
     'channel' remedy leaves alone (None: none)."""
     import _reshadow_native
 
-    h, w = img.shape[:2]
-    n = h * w
-    old = np.zeros(0) if shadow is None else _old_shadow(shadow, (h, w)).reshape(-1)
-    out = np.empty((n, 4), np.float32)
-    new = np.empty(n, np.float32)
+    n = out.shape[0] * out.shape[1]
     _reshadow_native.shade_channels(
         np.ascontiguousarray(img).reshape(-1, 4),
-        np.ascontiguousarray(maps).reshape(len(maps), -1),
-        np.ascontiguousarray(wts, np.float64).reshape(len(maps), n, 3),
+        np.zeros(0, np.int64) if idx is None else np.ascontiguousarray(idx, np.int64),
+        np.ascontiguousarray(maps).reshape(len(maps), n),
+        np.ascontiguousarray(wts, np.float64).reshape(len(maps), -1, 3),
         np.zeros(0, bool) if free is None else np.ascontiguousarray(free, bool),
-        old, float(strength), double == "channel", out, new,
+        old.reshape(-1), float(strength), double == "channel",
+        out.reshape(-1, 4), new.reshape(-1),
     )  # fmt: skip
-    return out.reshape(h, w, 4), new.reshape(h, w)
 
 
 def _as_maps(m, shape, name, keep_float=False) -> np.ndarray:

@@ -810,3 +810,32 @@ def test_compiled_per_channel_apply_is_numpy_bit_for_bit(double, free, monkeypat
         assert f.dtype == s.dtype == np.float32
         np.testing.assert_array_equal(f, s)
     assert not np.allclose(fast[0], rgba, equal_nan=True)
+
+
+@pytest.mark.parametrize("remedied", [None, [True, False]])
+def test_compiled_apply_at_the_shadowed_pixels_is_numpy_bit_for_bit(
+    remedied, monkeypatch
+):
+    # apply_shadow_at's compiled pass reads and writes the pixels in place:
+    # the same image and shadow channel as its numpy form
+    import reshadow.shadows.apply as rs
+
+    rng = np.random.default_rng(8)
+    h, w, n = 300, 300, 2
+    rgba = rng.uniform(0, 1.2, (h, w, 4)).astype(np.float32)
+    maps = rng.uniform(-0.1, 1.3, (n, h, w)).astype(np.float32)
+    maps[:, :40] = 1.0  # lit: not in `at`
+    at = (maps < 1).any(0)
+    maps[0, 100, :] = np.nan
+    old = rng.uniform(-0.5, 1.5, (h, w)).astype(np.float32)
+    old[200, :] = np.nan
+    share = rng.random((n, int(at.sum()), 3))
+    share /= share.sum(0)
+    assert at.sum() >= rs.COMPILED_PIXELS_MIN
+    kw = dict(strength=0.8, share=share, shadow=old, remedied=remedied)
+    fast = rs.apply_shadow_at(rgba, maps, at, **kw)
+    monkeypatch.setattr(rs, "COMPILED_PIXELS_MIN", 10**12)
+    slow = rs.apply_shadow_at(rgba, maps, at, **kw)
+    for f, s in zip(fast, slow, strict=True):
+        np.testing.assert_array_equal(f, s)
+    assert not np.array_equal(fast[0], rgba)
