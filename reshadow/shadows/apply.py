@@ -224,7 +224,9 @@ def apply_shadow_at(rgba, shadow_map, at, *, share=None, shadow=None,
     rgba, shadow : ndarray of float32
         As :func:`apply_shadow`.
     """
-    img = check_rgba(rgba).astype(np.float32)
+    # C-ordered whatever the input's layout: the compiled pass writes
+    # through flat views
+    img = check_rgba(rgba).astype(np.float32, order="C")
     h, w = img.shape[:2]
     at = np.asarray(at, bool)
     if at.shape != (h, w):
@@ -287,7 +289,9 @@ def _old_shadow(shadow, shape, dtype=np.float64) -> np.ndarray:
     if shadow is None:
         return np.zeros(shape, dtype)
     with np.errstate(over="ignore"):  # float64 past float32's range: inf
-        old = np.array(shadow, dtype)  # a copy: the fixes below are in place
+        # a copy (the fixes below are in place), C-ordered whatever the
+        # input's layout: the compiled pass writes through flat views
+        old = np.array(shadow, dtype, order="C")
     if old.shape != tuple(shape):
         raise ValueError(f"`shadow` must have shape {tuple(shape)}, got {old.shape}")
     np.nan_to_num(old, copy=False, nan=0.0, posinf=1.0, neginf=0.0)
@@ -367,6 +371,11 @@ def _apply_channels(img, maps, wts, old, strength, double, free, out, new, idx=N
     'channel' remedy leaves alone (None: none)."""
     import _reshadow_native
 
+    if not (out.flags.c_contiguous and new.flags.c_contiguous):
+        # flat views of them are what the pass writes
+        raise ValueError("`out` and `new` must be C-contiguous")
+    if idx is not None and len(idx) == 0:
+        return  # no pixel (an empty index array would mean all of them)
     n = out.shape[0] * out.shape[1]
     _reshadow_native.shade_channels(
         np.ascontiguousarray(img).reshape(-1, 4),

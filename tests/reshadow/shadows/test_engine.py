@@ -803,7 +803,7 @@ def test_compiled_per_channel_apply_is_numpy_bit_for_bit(double, free, monkeypat
     assert h * w >= rs.COMPILED_PIXELS_MIN
     kw = dict(strength=0.9, share=share, shadow=old, double=double, remedied=(
         None if free is None else [not f for f in free]))  # fmt: skip
-    fast = rs.apply_shadow(rgba, maps, **kw)
+    fast = _compiled_run(rs, monkeypatch, lambda: rs.apply_shadow(rgba, maps, **kw))
     monkeypatch.setattr(rs, "COMPILED_PIXELS_MIN", 10**12)
     slow = rs.apply_shadow(rgba, maps, **kw)
     for f, s in zip(fast, slow, strict=True):
@@ -812,12 +812,31 @@ def test_compiled_per_channel_apply_is_numpy_bit_for_bit(double, free, monkeypat
     assert not np.allclose(fast[0], rgba, equal_nan=True)
 
 
+def _compiled_run(rs, monkeypatch, run):
+    """run()'s result, checking that it took the compiled per-channel pass."""
+    calls = []
+    compiled = rs._apply_channels
+
+    def spy(*a, **k):
+        calls.append(1)
+        return compiled(*a, **k)
+
+    monkeypatch.setattr(rs, "_apply_channels", spy)
+    out = run()
+    monkeypatch.setattr(rs, "_apply_channels", compiled)
+    assert calls, "the compiled pass did not run"
+    return out
+
+
+@pytest.mark.parametrize("order", ["C", "F"])
 @pytest.mark.parametrize("remedied", [None, [True, False]])
 def test_compiled_apply_at_the_shadowed_pixels_is_numpy_bit_for_bit(
-    remedied, monkeypatch
+    remedied, order, monkeypatch
 ):
     # apply_shadow_at's compiled pass reads and writes the pixels in place:
-    # the same image and shadow channel as its numpy form
+    # the same image and shadow channel as its numpy form, whatever the
+    # inputs' memory layout (a transposed image and shadow channel are
+    # regressions: the pass once wrote into a copy of them)
     import reshadow.shadows.apply as rs
 
     rng = np.random.default_rng(8)
@@ -832,10 +851,25 @@ def test_compiled_apply_at_the_shadowed_pixels_is_numpy_bit_for_bit(
     share = rng.random((n, int(at.sum()), 3))
     share /= share.sum(0)
     assert at.sum() >= rs.COMPILED_PIXELS_MIN
+    if order == "F":
+        rgba, old = np.asfortranarray(rgba), np.asfortranarray(old)
     kw = dict(strength=0.8, share=share, shadow=old, remedied=remedied)
-    fast = rs.apply_shadow_at(rgba, maps, at, **kw)
+    fast = _compiled_run(
+        rs, monkeypatch, lambda: rs.apply_shadow_at(rgba, maps, at, **kw)
+    )
+    whole = _compiled_run(rs, monkeypatch, lambda: rs.apply_shadow(
+        rgba, maps, share=_spread(share, at), shadow=old, strength=0.8,
+        remedied=remedied))  # fmt: skip
     monkeypatch.setattr(rs, "COMPILED_PIXELS_MIN", 10**12)
     slow = rs.apply_shadow_at(rgba, maps, at, **kw)
-    for f, s in zip(fast, slow, strict=True):
+    for f, s, g in zip(fast, slow, whole, strict=True):
         np.testing.assert_array_equal(f, s)
+        np.testing.assert_array_equal(g, s)
     assert not np.array_equal(fast[0], rgba)
+
+
+def _spread(share, at):
+    """(L, K, 3) shares of the pixels of `at` as (L, M, N, 3), 0 elsewhere."""
+    out = np.zeros((share.shape[0], *at.shape, 3))
+    out[:, at] = share
+    return out
