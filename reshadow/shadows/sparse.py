@@ -39,6 +39,23 @@ def finer_step(step: int) -> int:
     return 1
 
 
+class _LatticeIndex:
+    """Positions of the pixel indices of :func:`lattice` (n, step) in it."""
+
+    def __init__(self, n: int, step: int):
+        self.n, self.step = n, step
+        self.size = lattice(n, step).size if n else 0
+
+    def on(self, idx) -> np.ndarray:
+        """Whether each index is on the lattice."""
+        return (idx % self.step == 0) | (idx == self.n - 1)
+
+    def of(self, idx) -> np.ndarray:
+        """The lattice positions of indices on it (the last index is the
+        lattice's last entry, whether or not a multiple of the step)."""
+        return np.where(idx == self.n - 1, self.size - 1, idx // self.step)
+
+
 def _cell_corners(idx, n_samples, step):
     """Lattice indices (k0, k1) of the cells holding pixel indices `idx`,
     as the upsampling kernel picks them."""
@@ -96,10 +113,15 @@ def refine(
     z = np.ascontiguousarray(z if z.dtype == np.float32 else z.astype(np.float64))
     h, w = z.shape
     out = np.empty((layers, h, w), np.float32)
-    # Every value cast so far (each lattice holds the coarser ones'):
-    # pixel-indexed, so that a finer lattice reads its known samples back
-    val = np.full((layers, h, w), np.nan, np.float32)
-    known = np.zeros((h, w), bool)
+    # Every value cast so far, on the finest lattice of the steps to come
+    # (each lattice holds the coarser ones'): a finer lattice reads its
+    # known samples back, in a quarter of the image's size or less
+    fine = int(step)
+    while fine > 1 and finer_step(fine) > 1:
+        fine = finer_step(fine)
+    fy, fx = _LatticeIndex(h, fine), _LatticeIndex(w, fine)
+    val = np.full((layers, fy.size, fx.size), np.nan, np.float32)
+    known = np.zeros((fy.size, fx.size), bool)
     todo = None  # the pixels still unresolved; None: all
     s = int(step)
     while s > 1:
@@ -115,15 +137,16 @@ def refine(
             for a in (r0, r1):
                 for b in (c0, c1):
                     want[a, b] = True
-        grid = np.ix_(ys, xs)
+        grid = np.ix_(fy.of(ys), fx.of(xs))
         new = want & ~known[grid]
         if todo is not None:
-            new &= np.isfinite(z[grid])  # a corner without depth: NaN
+            new &= np.isfinite(z[np.ix_(ys, xs)])  # a corner without depth: NaN
         i, j = np.nonzero(new)
         if i.size:
             rows, cols = ys[i], xs[j]
-            val[:, rows, cols] = sample(rows, cols)
-            known[rows, cols] = True
+            at = fy.of(rows), fx.of(cols)
+            val[(slice(None), *at)] = sample(rows, cols)
+            known[at] = True
         coarse = val[(slice(None), *grid)]
         if todo is None:
             todo = np.empty((h, w), bool)
@@ -143,14 +166,15 @@ def refine(
         s = finer_step(s)
     if todo is None:
         todo = np.isfinite(z)
-    # The pixels no lattice resolved: their own values (known: cast as a
-    # sample already)
-    cast = todo & ~known
-    rows, cols = np.nonzero(cast)
-    if rows.size:
-        out[:, rows, cols] = sample(rows, cols)
-    rest = todo & known
-    out[:, rest] = val[:, rest]
+    # The pixels no lattice resolved: their own values, read back where
+    # they were cast as a sample already
+    rows, cols = np.nonzero(todo)
+    got = fy.on(rows) & fx.on(cols)
+    got[got] = known[fy.of(rows[got]), fx.of(cols[got])]
+    if got.any():
+        out[:, rows[got], cols[got]] = val[:, fy.of(rows[got]), fx.of(cols[got])]
+    if not got.all():
+        out[:, rows[~got], cols[~got]] = sample(rows[~got], cols[~got])
     if step == 1:
         out[:, ~np.isfinite(z)] = np.nan
     return out
