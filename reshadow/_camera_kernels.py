@@ -12,7 +12,7 @@ C-contiguous float64 arrays.
 import _reshadow_native as _native
 import numpy as np
 
-__all__ = ["ndc_rays", "points", "points_at"]
+__all__ = ["ndc_rays", "pixel_rays", "points", "points_at"]
 
 
 def _f64(x):
@@ -28,10 +28,21 @@ def ndc_rays(u, v, k0, ku, kv, wc, c, offset, origin, direction):
 
     k0, ku, kv: the affine direction's vectors; wc, c: the camera-to-NDC
     matrix's W column and the matrix (4, 4); offset: False for a pinhole at
-    the origin (origins stay 0).
+    the origin (`origin`, zeros on entry, is then not written).
     """
     _native.ndc_rays(_f64(u), _f64(v), _f64(k0), _f64(ku), _f64(kv), _f64(wc),
                      _f64(c), bool(offset), origin, direction)  # fmt: skip
+
+
+def pixel_rays(width, height, shift, dx, dy, k0, ku, kv, wc, c, offset, origin,
+               direction):  # fmt: skip
+    """:func:`ndc_rays` of every pixel's sample point of a `width` x `height`
+    image, row by row, each NDC made as Camera.pixel_ndc makes it
+    (``((col + shift) + dx) / width`` ...); origin (zeros on entry, as
+    :func:`ndc_rays`'), direction (h * w, 3)."""
+    _native.pixel_rays(int(width), int(height), float(shift), float(dx),
+                       float(dy), _f64(k0), _f64(ku), _f64(kv), _f64(wc), _f64(c),
+                       bool(offset), origin, direction)  # fmt: skip
 
 
 def points(depth, origin, direction, planar, out):

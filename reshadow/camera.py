@@ -290,24 +290,18 @@ class Camera:
         """
         ndc = np.asarray(ndc, np.float64)
         u, v = ndc[..., 0], ndc[..., 1]
-        c = self.camera_to_ndc
-        # Planes X - u W = 0 and Y - v W = 0 in camera space (n.p + d = 0),
-        # n1 = A - u Wc, n2 = B - v Wc. Their cross product is bilinear in
-        # (u, v) and Wc x Wc = 0, so the direction is affine in (u, v):
-        # A x B + u (B x Wc) - v (A x Wc): three constant vectors, no per-pixel
-        # cross products.
+        c, k0, ku, kv = self._ray_terms()
         a, b, wc = c[:3, 0], c[:3, 1], c[:3, 3]
-        k0, ku, kv = np.cross(a, b), np.cross(b, wc), -np.cross(a, wc)
         if u.size >= COMPILED_RAYS_MIN:
             # Many rays: the same arithmetic compiled, one pass per ray
             from ._camera_kernels import ndc_rays
 
-            offset = bool(c[3, 0] != 0 or c[3, 1] != 0 or c[3, 3] != 0)
-            origin = np.empty((u.size, 3))
+            # zeros: the kernel writes the origins of an offset camera only
+            origin = np.zeros((u.size, 3))
             direction = np.empty((u.size, 3))
             ndc_rays(np.ascontiguousarray(u).ravel(), np.ascontiguousarray(v).ravel(),
                      k0, ku, kv, np.ascontiguousarray(wc), np.ascontiguousarray(c),
-                     offset, origin, direction)  # fmt: skip
+                     self._offset_rays(), origin, direction)  # fmt: skip
             return origin.reshape(*u.shape, 3), direction.reshape(*u.shape, 3)
         direction = np.empty((*u.shape, 3))
         for i in range(3):
@@ -333,6 +327,44 @@ class Camera:
             origin[det == 0] = 0.0
         return origin, direction
 
+    def _ray_terms(self):
+        """(camera_to_ndc, k0, ku, kv) of :meth:`ndc_rays`.
+
+        Planes X - u W = 0 and Y - v W = 0 in camera space (n.p + d = 0),
+        n1 = A - u Wc, n2 = B - v Wc. Their cross product is bilinear in
+        (u, v) and Wc x Wc = 0, so the direction is affine in (u, v):
+        A x B + u (B x Wc) - v (A x Wc): three constant vectors, no
+        per-pixel cross products.
+        """
+        c = self.camera_to_ndc
+        a, b, wc = c[:3, 0], c[:3, 1], c[:3, 3]
+        return c, np.cross(a, b), np.cross(b, wc), -np.cross(a, wc)
+
+    def _offset_rays(self) -> bool:
+        """False for a pinhole at the origin (every ray's origin is 0)."""
+        c = self.camera_to_ndc
+        return bool(c[3, 0] != 0 or c[3, 1] != 0 or c[3, 3] != 0)
+
+    def _pixel_rays(self, offsets=None) -> tuple[np.ndarray, np.ndarray]:
+        """``ndc_rays(pixel_ndc(offsets))``; for many pixels in one compiled
+        pass that makes each pixel's NDC as it goes (no NDC arrays), the
+        same values bit for bit."""
+        if self.width * self.height < COMPILED_RAYS_MIN:
+            return self.ndc_rays(self.pixel_ndc(offsets))
+        from ._camera_kernels import pixel_rays
+
+        c, k0, ku, kv = self._ray_terms()
+        shift = 0.5 if self.sampling == "center" else 0.0
+        dx, dy = (0.0, 0.0) if offsets is None else offsets
+        n = self.width * self.height
+        # zeros: the kernel writes the origins of an offset camera only (a
+        # pinhole's stay the zeros it is given, pages never written)
+        origin, direction = np.zeros((n, 3)), np.empty((n, 3))
+        pixel_rays(self.width, self.height, shift, float(dx), float(dy), k0, ku, kv,
+                   c[:3, 3], c, self._offset_rays(), origin, direction)  # fmt: skip
+        shape = (self.height, self.width, 3)
+        return origin.reshape(shape), direction.reshape(shape)
+
     def rays(self, offsets=None) -> tuple[np.ndarray, np.ndarray]:
         """Camera-space ray (origin, unit direction) of every pixel, (H, W, 3).
 
@@ -340,7 +372,7 @@ class Camera:
         returned read-only: every reconstruction and shadow pass needs them.
         """
         if offsets is not None:
-            return self.ndc_rays(self.pixel_ndc(offsets))
+            return self._pixel_rays(offsets)
         if "rays" not in self._cache:
             # Layers of one view each carry their own Camera: the rays are
             # shared by every camera equal to this one while one of them
@@ -349,7 +381,7 @@ class Camera:
                    self.width, self.height, self.sampling)  # fmt: skip
             shared = _SHARED_RAYS.get(key)
             if shared is None:
-                o, d = self.ndc_rays(self.pixel_ndc())
+                o, d = self._pixel_rays()
                 o.flags.writeable = False
                 d.flags.writeable = False
                 shared = _Rays(o, d)

@@ -1,8 +1,45 @@
 /* Per-pixel rays and points of reshadow.camera.Camera (ndc_rays, points). */
 #include "native.h"
 
+/* The ray through NDC (u, v): its unit direction (towards increasing W)
+ * into dir[0..2] and, for a camera that is not a pinhole at the origin
+ * (offset), its point on z = 0 into org[0..2]; the numpy form's arithmetic
+ * in its order. Without offset org is not written: the caller's zeros stay
+ * (zeroed memory that is never written costs no page of its own). */
+static inline void ray_of(double ui, double vi, const double *k0,
+                          const double *ku, const double *kv,
+                          const double *wc, const double *c, int offset,
+                          double *org, double *dir)
+{
+    double dx = k0[0] + ui * ku[0] + vi * kv[0];
+    double dy = k0[1] + ui * ku[1] + vi * kv[1];
+    double dz = k0[2] + ui * ku[2] + vi * kv[2];
+    double front = dx * wc[0] + dy * wc[1];
+    front += dz * wc[2];
+    double s = copysign(sqrt(dx * dx + dy * dy + dz * dz), front);
+    dir[0] = dx / s;
+    dir[1] = dy / s;
+    dir[2] = dz / s;
+    if (offset) {
+        double ox = 0.0, oy = 0.0;
+        double d1 = c[12] - ui * c[15];
+        double d2 = c[13] - vi * c[15];
+        double n1x = c[0] - ui * wc[0], n1y = c[4] - ui * wc[1];
+        double n2x = c[1] - vi * wc[0], n2y = c[5] - vi * wc[1];
+        double det = n1x * n2y - n1y * n2x;
+        if (det != 0) {
+            ox = (-d1 * n2y + d2 * n1y) / det;
+            oy = (-d2 * n1x + d1 * n2x) / det;
+        }
+        org[0] = ox;
+        org[1] = oy;
+        org[2] = 0.0;
+    }
+}
+
 /* ndc_rays(u, v, k0, ku, kv, wc, c, offset, origin, direction):
- * rays through NDC (u[i], v[i]) into origin (n, 3), direction (n, 3).
+ * rays through NDC (u[i], v[i]) into origin (n, 3, zeros on entry: written
+ * only with offset), direction (n, 3).
  * k0, ku, kv: the affine direction's vectors; wc, c: the camera-to-NDC
  * matrix's W column (3,) and the matrix (4, 4); offset: false for a pinhole
  * at the origin (origins stay 0). */
@@ -36,40 +73,66 @@ PyObject *k_ndc_rays(PyObject *self, PyObject *args)
     const double *c = DATA(a[6], double);
     double *org = DATA(a[7], double), *dir = DATA(a[8], double);
     Py_BEGIN_ALLOW_THREADS
-    const double a0 = c[0], a1 = c[4], b0 = c[1], b1 = c[5];
-    const double c30 = c[12], c31 = c[13], c33 = c[15];
 #pragma omp parallel for schedule(static) if (n > PAR_MIN)
-    for (Py_ssize_t i = 0; i < n; i++) {
-        double ui = u[i], vi = v[i];
-        double dx = k0[0] + ui * ku[0] + vi * kv[0];
-        double dy = k0[1] + ui * ku[1] + vi * kv[1];
-        double dz = k0[2] + ui * ku[2] + vi * kv[2];
-        double front = dx * wc[0] + dy * wc[1];
-        front += dz * wc[2];
-        double s = copysign(sqrt(dx * dx + dy * dy + dz * dz), front);
-        dir[3 * i] = dx / s;
-        dir[3 * i + 1] = dy / s;
-        dir[3 * i + 2] = dz / s;
-        double ox = 0.0, oy = 0.0;
-        if (offset) {
-            double d1 = c30 - ui * c33;
-            double d2 = c31 - vi * c33;
-            double n1x = a0 - ui * wc[0], n1y = a1 - ui * wc[1];
-            double n2x = b0 - vi * wc[0], n2y = b1 - vi * wc[1];
-            double det = n1x * n2y - n1y * n2x;
-            if (det != 0) {
-                ox = (-d1 * n2y + d2 * n1y) / det;
-                oy = (-d2 * n1x + d1 * n2x) / det;
-            }
-        }
-        org[3 * i] = ox;
-        org[3 * i + 1] = oy;
-        org[3 * i + 2] = 0.0;
-    }
+    for (Py_ssize_t i = 0; i < n; i++)
+        ray_of(u[i], v[i], k0, ku, kv, wc, c, offset, org + 3 * i, dir + 3 * i);
     Py_END_ALLOW_THREADS
     RETURN_NONE(ret);
 done:
     arr_release(a, 9);
+    return ret;
+}
+
+/* pixel_rays(width, height, shift, dx, dy, k0, ku, kv, wc, c, offset,
+ * origin, direction): ndc_rays of every pixel's sample point, row by row,
+ * without the NDC arrays: u = ((col + shift) + dx) / width and v = ((row
+ * + shift) + dy) / height, the sums of Camera.pixel_ndc in their order.
+ * origin (zeros on entry, as ndc_rays'), direction (height * width, 3). */
+PyObject *k_pixel_rays(PyObject *self, PyObject *args)
+{
+    static const char *fn = "pixel_rays";
+    PyObject *o[7];
+    Py_ssize_t w, h;
+    double shift, sx, sy;
+    int offset;
+    Arr a[7] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "nndddOOOOOpOO:pixel_rays", &w, &h, &shift, &sx,
+                          &sy, &o[0], &o[1], &o[2], &o[3], &o[4], &offset, &o[5],
+                          &o[6]))
+        return NULL;
+    if (w < 1 || h < 1) {
+        PyErr_Format(PyExc_ValueError, "%s: a %zd x %zd image", fn, w, h);
+        return NULL;
+    }
+    const Py_ssize_t s3[] = {3}, s44[] = {4, 4}, sn3[] = {w * h, 3};
+    if (arr_get(o[0], fn, "k0", E_F64, 0, 1, s3, &a[0]) < 0 ||
+        arr_get(o[1], fn, "ku", E_F64, 0, 1, s3, &a[1]) < 0 ||
+        arr_get(o[2], fn, "kv", E_F64, 0, 1, s3, &a[2]) < 0 ||
+        arr_get(o[3], fn, "wc", E_F64, 0, 1, s3, &a[3]) < 0 ||
+        arr_get(o[4], fn, "c", E_F64, 0, 2, s44, &a[4]) < 0 ||
+        arr_get(o[5], fn, "origin", E_F64, 1, 2, sn3, &a[5]) < 0 ||
+        arr_get(o[6], fn, "direction", E_F64, 1, 2, sn3, &a[6]) < 0)
+        goto done;
+    const double *k0 = DATA(a[0], double), *ku = DATA(a[1], double);
+    const double *kv = DATA(a[2], double), *wc = DATA(a[3], double);
+    const double *c = DATA(a[4], double);
+    double *org = DATA(a[5], double), *dir = DATA(a[6], double);
+    const double fw = (double)w, fh = (double)h;
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (w * h > PAR_MIN)
+    for (Py_ssize_t r = 0; r < h; r++) {
+        const double vi = ((double)r + shift + sy) / fh;
+        for (Py_ssize_t q = 0; q < w; q++) {
+            const Py_ssize_t i = r * w + q;
+            ray_of(((double)q + shift + sx) / fw, vi, k0, ku, kv, wc, c, offset,
+                   org + 3 * i, dir + 3 * i);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 7);
     return ret;
 }
 

@@ -12,6 +12,8 @@
 
 static PyMethodDef methods[] = {
     K(ndc_rays, "ndc_rays(u, v, k0, ku, kv, wc, c, offset, origin, direction)"),
+    K(pixel_rays, "pixel_rays(width, height, shift, dx, dy, k0, ku, kv, wc, c, "
+                  "offset, origin, direction)"),
     K(points, "points(depth, origin, direction, planar, out)"),
     K(points_at, "points_at(depth, origin, direction, planar, rows, cols, out)"),
     K(centre_front,

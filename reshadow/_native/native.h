@@ -123,6 +123,7 @@ static inline int check_axis(const char *fn, int axis)
 
 /* Kernels: module-level functions, one per Python kernel. */
 PyObject *k_ndc_rays(PyObject *self, PyObject *args);
+PyObject *k_pixel_rays(PyObject *self, PyObject *args);
 PyObject *k_points(PyObject *self, PyObject *args);
 PyObject *k_points_at(PyObject *self, PyObject *args);
 PyObject *k_keep_triangles(PyObject *self, PyObject *args);

@@ -187,6 +187,31 @@ def test_compiled_rays_match_numpy(kind, monkeypatch):
         assert np.abs(o).max() > 0
 
 
+@pytest.mark.parametrize("kind", ["pinhole", "shifted", "orthographic", "corner"])
+@pytest.mark.parametrize("offsets", [None, (0.25, -1 / 6)])
+def test_pixel_rays_are_the_rays_of_the_pixels_ndc_bit_for_bit(kind, offsets):
+    # The compiled pass makes each pixel's NDC as pixel_ndc does: the rays
+    # of ndc_rays(pixel_ndc()) bit for bit, without the NDC arrays
+    import reshadow.camera as camera_mod
+
+    w, h = 300, 230
+    if kind == "orthographic":
+        cam = _ortho(w, h)
+    else:
+        sampling = "corner" if kind == "corner" else "center"
+        cam = Camera.look_at((1, 2, 5), (0, 0, 0), fov=50, width=w, height=h,
+                             sampling=sampling)  # fmt: skip
+        if kind == "shifted":
+            c2n = cam.camera_to_ndc.astype(np.float32).astype(np.float64)
+            cam = Camera(np.eye(4), c2n, w, h)
+    assert w * h >= camera_mod.COMPILED_RAYS_MIN
+    o, d = cam._pixel_rays(offsets)
+    o_ref, d_ref = cam.ndc_rays(cam.pixel_ndc(offsets))
+    np.testing.assert_array_equal(d, d_ref)
+    np.testing.assert_array_equal(o, o_ref)
+    assert o.shape == d.shape == (h, w, 3)
+
+
 def test_subsample_offsets():
     np.testing.assert_array_equal(subsample_offsets(1), [[0.0, 0.0]])
     off = subsample_offsets(4)
