@@ -123,7 +123,8 @@ def _footprint(points: np.ndarray) -> np.ndarray:
     return d
 
 
-def blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSettings):
+def blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSettings,
+                      *, frame=None):  # fmt: skip
     """Per-light blocked fraction of a receiver's pixels, (L, M, N) float32.
 
     0 lit .. 1 blocked; NaN where the receiver has no depth.
@@ -138,6 +139,10 @@ def blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSettings
         here (NaN where the receiver has no depth); :func:`shade_receiver`
         fills them with the sky the caster hides (:mod:`reshadow.shadows.dome`).
     settings : ShadowSettings
+    frame : callable, optional
+        ``frame()`` -> the receiver's points and normals
+        (:func:`~reshadow.shadows.shares.receiver_frame`'s), made once for its
+        passes (:func:`shade_receiver`); None: each pass makes its own.
     """
     lights = list(lights)
     cast = [i for i, light in enumerate(lights) if light.casts_shadows]
@@ -145,16 +150,17 @@ def blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSettings
         out = np.zeros((len(lights), *receiver.shape), np.float32)
         if cast:
             f = _blocked_fractions(receiver, caster, [lights[i] for i in cast],
-                                   settings)  # fmt: skip
+                                   settings, frame)  # fmt: skip
             out[cast] = f
             out[:, np.isnan(f[0])] = np.nan
         else:
             out[:, ~receiver.has_depth] = np.nan
         return out
-    return _blocked_fractions(receiver, caster, lights, settings)
+    return _blocked_fractions(receiver, caster, lights, settings, frame)
 
 
-def _blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSettings):
+def _blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSettings,
+                       frame=None):  # fmt: skip
     from .backends import METHODS
 
     backend = METHODS[settings.method]
@@ -167,16 +173,13 @@ def _blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSetting
     lights = list(lights)
     of_depth = getattr(backend, "fraction_of_depth", None)
     n = settings.supersample
-    if (
-        n == 1
-        and not ray
-        and of_depth is not None
-        and set(knobs) <= set(inspect.signature(of_depth).parameters)
-    ):
+    params = set() if of_depth is None else set(inspect.signature(of_depth).parameters)
+    if n == 1 and not ray and of_depth is not None and set(knobs) <= params:
         # the backend makes the receivers' points itself (only those it needs)
+        extra = {"frame": frame} if frame is not None and "frame" in params else {}
         f = of_depth(
             z, cam, caster.obj, lights, samples=settings.samples, per_light=True,
-            **knobs,
+            **knobs, **extra,
         )  # fmt: skip
     else:
         f = _supersampled(backend, receiver, z, caster, lights, settings, knobs, ray)
@@ -326,14 +329,17 @@ def shade_receiver(
             caster.built.name, receiver.name,
         )  # fmt: skip
         return receiver
+    # The receiver's points and normals, made once for the passes that read
+    # them (the lights' rays from every pixel, a dome's sky)
+    frame = _Frame(receiver)
     if len(idx) == len(lights):
-        frac = blocked_fractions(receiver, caster.built, lights, s)
+        frac = blocked_fractions(receiver, caster.built, lights, s, frame=frame)
     else:
         frac = np.zeros((len(lights), *receiver.shape), np.float32)
         frac[:, ~receiver.has_depth] = np.nan
         if idx:
             frac[idx] = blocked_fractions(
-                receiver, caster.built, [lights[i] for i in idx], s
+                receiver, caster.built, [lights[i] for i in idx], s, frame=frame
             )
     if own is None:
         own = ImageCasters(receiver, s)
@@ -343,7 +349,8 @@ def shade_receiver(
         # every light's, whatever is traced
         mine = own.built
         own_frac = (np.zeros_like(frac) if mine.is_empty
-                    else blocked_fractions(receiver, mine, lights, s))  # fmt: skip
+                    else blocked_fractions(receiver, mine, lights, s,
+                                           frame=frame))  # fmt: skip
     how = darkening_mode(receiver, lights, s)
     sky = None
     if (
@@ -356,13 +363,31 @@ def shade_receiver(
         # dome's included: computed whenever any light is traced
         other = caster.rays if domes else None
         frac, sky = _with_domes(receiver, frac, domes, other, own.rays, s,
-                                shares=how[0] == "radiometry")  # fmt: skip
+                                shares=how[0] == "radiometry", frame=frame)  # fmt: skip
+    del frame  # not kept through the shading: its arrays are the image's size
     if stats is not None:
         stats["shadow_s"] = stats.get("shadow_s", 0.0) + time.perf_counter() - t
     return shade(receiver, frac, lights, s, own=own_frac, sky=sky, mode=how)
 
 
-def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False):
+class _Frame:
+    """A receiver's points and normals
+    (:func:`~reshadow.shadows.shares.receiver_frame`), made at the first
+    call and kept for the next."""
+
+    def __init__(self, receiver):
+        self._receiver, self._frame = receiver, None
+
+    def __call__(self):
+        if self._frame is None:
+            from .shares import receiver_frame
+
+            self._frame = receiver_frame(self._receiver)
+        return self._frame
+
+
+def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False,
+                frame=None):  # fmt: skip
     """`fractions` with the dome rows `rows` their blocked part of the sky,
     and the sky the receiver's own geometry leaves it.
 
@@ -383,7 +408,7 @@ def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False
         with np.errstate(invalid="ignore"):
             needed = np.zeros(receiver.shape, bool) if not (shares and rest) else (
                 np.asarray(fractions)[rest] > 0).any(0)  # fmt: skip
-    pts, nrm = receiver_frame(receiver)
+    pts, nrm = receiver_frame(receiver) if frame is None else frame()
     blocked, sky = dome_occlusion(
         pts, nrm, other, own, samples=settings.samples,
         offset=receiver.zstep or None, needed=needed,

@@ -176,6 +176,7 @@ def fraction_of_depth(
     per_light: bool = False,
     engine: str = "auto",
     receiver_density: int = 1,
+    frame=None,
 ) -> np.ndarray:
     """:func:`fraction` of the receivers of a depth image.
 
@@ -190,6 +191,11 @@ def fraction_of_depth(
     camera : Camera
     caster, lights, samples, per_light, engine, receiver_density
         As :func:`fraction`.
+    frame : callable, optional
+        ``frame()`` -> the receivers' points and normals, (M, N, 3) each,
+        as ``camera.points(depth)`` and their grid normals give them (made
+        once for every pass of a receiver that needs them: a dome's sky
+        reads them too); used with `receiver_density` 1. None: made here.
 
     Returns
     -------
@@ -200,10 +206,9 @@ def fraction_of_depth(
             f"`receiver_density` must be an integer >= 1, got {receiver_density}"
         )
     if receiver_density == 1:
-        return fraction(
-            camera.points(depth), caster, lights, samples=samples,
-            per_light=per_light, engine=engine,
-        )  # fmt: skip
+        pts, nrm = (camera.points(depth), "auto") if frame is None else frame()
+        return fraction(pts, caster, lights, samples=samples, per_light=per_light,
+                        engine=engine, normals=nrm)  # fmt: skip
     return _sparse_fraction(
         _DepthGrid(depth, camera), caster, lights, int(receiver_density),
         samples=samples, per_light=per_light, engine=engine,

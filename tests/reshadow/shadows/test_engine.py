@@ -873,3 +873,26 @@ def _spread(share, at):
     out = np.zeros((share.shape[0], *at.shape, 3))
     out[:, at] = share
     return out
+
+
+def test_each_receiver_s_normals_are_made_once(monkeypatch):
+    # The lights' rays from every pixel and a dome's sky read the same
+    # points and normals of a receiver: made once for both passes
+    import reshadow.shadows.caster as caster_mod
+
+    render = pytest.importorskip("reshadow.testing.render")
+    kw = dict(width=96, height=72, supersample=1)
+    path = SCENES / "dome_ball.toml"
+    a, b = (render.render(path, layers=[n], **kw) for n in ("ball", "plane"))
+    assert {light.type for light in a.lights} >= {"dome", "point"}
+    calls = []
+    grid_normals = caster_mod.grid_normals
+
+    def counted(points):
+        if np.ndim(points) == 3 and np.shape(points)[:2] == a.shape:
+            calls.append(1)
+        return grid_normals(points)
+
+    monkeypatch.setattr(caster_mod, "grid_normals", counted)
+    reshadow_pair(a, b)
+    assert len(calls) == 2  # one per receiver
