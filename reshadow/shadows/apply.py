@@ -111,8 +111,7 @@ def apply_shadow(
     double = validate_method(double, DOUBLE_MODES, "double")
     img = check_rgba(rgba).astype(np.float32)
     h, w = img.shape[:2]
-    if not 0.0 <= float(strength) <= 1.0:
-        raise ValueError(f"`strength` must be in [0, 1], got {strength}")
+    _check_strength(strength)
     maps = _as_maps(shadow_map, (h, w), "shadow_map", keep_float=True)
     n = maps.shape[0]
     if share is None:
@@ -128,9 +127,7 @@ def apply_shadow(
         wts = np.asarray(share, np.float64).reshape(-1)
         if wts.shape != (n,):
             raise ValueError(f"`share` must have {n} values, got {wts.size}")
-    sel = np.ones(n, bool) if remedied is None else np.asarray(remedied, bool)
-    if sel.shape != (n,):
-        raise ValueError(f"`remedied` must have {n} values, got {sel.size}")
+    sel = _remedied(remedied, n)
     if sel.all():
         remedied = None
     if (double != "selfmap" and wts.ndim == 1 and remedied is None
@@ -267,14 +264,24 @@ def _channels_at(img, maps, share, new, idx, *, strength=0.5, double="channel",
         raise ValueError(
             f"per-pixel `share` must have shape {(n, idx.size, 3)}, got {wts.shape}"
         )
-    if not 0.0 <= float(strength) <= 1.0:
-        raise ValueError(f"`strength` must be in [0, 1], got {strength}")
-    sel = np.ones(n, bool) if remedied is None else np.asarray(remedied, bool)
-    if sel.shape != (n,):
-        raise ValueError(f"`remedied` must have {n} values, got {sel.size}")
+    _check_strength(strength)
+    sel = _remedied(remedied, n)
     free = None if sel.all() or double != "channel" else ~sel
     _apply_channels(img, maps, wts, new, strength, double, free, img, new, idx)
     return img, new
+
+
+def _check_strength(strength) -> None:
+    if not 0.0 <= float(strength) <= 1.0:
+        raise ValueError(f"`strength` must be in [0, 1], got {strength}")
+
+
+def _remedied(remedied, n) -> np.ndarray:
+    """(n,) bool: the lights the 'channel' remedy reduces (all for None)."""
+    sel = np.ones(n, bool) if remedied is None else np.asarray(remedied, bool)
+    if sel.shape != (n,):
+        raise ValueError(f"`remedied` must have {n} values, got {sel.size}")
+    return sel
 
 
 def _old_shadow(shadow, shape, dtype=np.float64) -> np.ndarray:
