@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pair_excess", "pixel_field"]
+__all__ = ["pair_excess", "pixel_field", "largest_jump"]
 
 
 def pair_excess(d, axis: int) -> np.ndarray:
@@ -38,3 +38,11 @@ def pixel_field(d, ex, axis: int) -> np.ndarray:
     out = np.empty(shape, np.float32)
     _reshadow_native.pixel_field(d, ex, int(axis), out)
     return out
+
+
+def largest_jump(ld) -> float:
+    """The largest pair excess over both axes of log depth `ld` (float32
+    (M, N), NaN where no depth): at least 0."""
+    import _reshadow_native
+
+    return _reshadow_native.largest_jump(np.ascontiguousarray(ld, np.float32))

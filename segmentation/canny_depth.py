@@ -47,6 +47,7 @@ __all__ = [
     "EdgeClass",
     "depth_edges",
     "jump_excess",
+    "largest_jump",
     "DEFAULT_LOW",
     "DEFAULT_HIGH",
     "GRADIENT_SCALE",
@@ -248,6 +249,27 @@ def jump_excess(
     dx = ld[:, 1:] - ld[:, :-1]
     dy = ld[1:, :] - ld[:-1, :]
     return dx, _pair_excess(dx, 1), dy, _pair_excess(dy, 0)
+
+
+def largest_jump(depth) -> float:
+    """The largest excess of :func:`jump_excess` over both axes (at least 0).
+
+    Without sigma: rendered depth's. The same value as the maximum of
+    ``jump_excess(depth)``'s ``ex`` and ``ey`` (and 0), from one compiled
+    pass over the log depth that makes no difference or excess array (the
+    whole-image test of :func:`reshadow.shadows.geometry.has_depth_jumps`
+    runs on every layer a reshadow reads).
+    """
+    z = check_depth(depth)
+    ld, _ = _log_depth(z)
+    if ld.size >= COMPILED_MIN:
+        from ._canny_kernels import largest_jump as kernel
+
+        return kernel(ld)
+    dx = ld[:, 1:] - ld[:, :-1]
+    dy = ld[1:, :] - ld[:-1, :]
+    ex, ey = _pair_excess(dx, 1), _pair_excess(dy, 0)
+    return float(max(ex.max(initial=0.0), ey.max(initial=0.0), 0.0))
 
 
 def _pixel_field(d: np.ndarray, ex: np.ndarray, axis: int) -> np.ndarray:

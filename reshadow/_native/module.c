@@ -74,6 +74,8 @@ static PyMethodDef methods[] = {
       "fmax, start, items, trng, sl, o, d, t, prim)"),
     K(pair_excess, "pair_excess(d, axis, out)"),
     K(pixel_field, "pixel_field(d, ex, axis, out)"),
+    K(largest_jump, "largest_jump(ld) -> float"),
+    K(several_components, "several_components(valid, connectivity) -> bool"),
     K(turn_excess, "turn_excess(points, usable, axis, out)"),
     K(crease_pixels, "crease_pixels(points, usable, angle, out)"),
     K(label_components, "label_components(a, b, out)"),

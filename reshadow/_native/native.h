@@ -158,6 +158,8 @@ PyObject *k_hf_occluded(PyObject *self, PyObject *args);
 PyObject *k_hf_intersect(PyObject *self, PyObject *args);
 PyObject *k_pair_excess(PyObject *self, PyObject *args);
 PyObject *k_pixel_field(PyObject *self, PyObject *args);
+PyObject *k_largest_jump(PyObject *self, PyObject *args);
+PyObject *k_several_components(PyObject *self, PyObject *args);
 PyObject *k_turn_excess(PyObject *self, PyObject *args);
 PyObject *k_crease_pixels(PyObject *self, PyObject *args);
 PyObject *k_label_components(PyObject *self, PyObject *args);

@@ -54,26 +54,19 @@ def has_depth_jumps(image) -> bool:
     int16 rounding of the gradient. Segmentation then gives every pixel one
     label.
     """
-    from segmentation import DEFAULT_HIGH, jump_excess
+    from segmentation import DEFAULT_HIGH, largest_jump
 
-    from ..surface._kernels import label_segments
+    from ..surface._kernels import several_components
 
     z = np.asarray(image.z)
     valid = np.isfinite(z) & (z > 0)
     if not valid.any():
         return False
-    if not valid.all():
-        # 4-connected, as segmentation's regions (a compiled pass: no cv2
-        # to load for a layer that needs no segmentation)
-        ids = np.empty(valid.shape, np.int32)
-        label_segments(valid, np.zeros(valid.shape, np.int64), ids, connectivity=4)
-        if ids.max() > 1:
-            return True
-    _, ex, _, ey = jump_excess(z)
-    big = max(
-        float(np.nanmax(ex)) if ex.size else 0.0,
-        float(np.nanmax(ey)) if ey.size else 0.0,
-    )
+    # 4-connected, as segmentation's regions (compiled passes: no cv2 to
+    # load for a layer that needs no segmentation)
+    if not valid.all() and several_components(valid, connectivity=4):
+        return True
+    big = largest_jump(z)
     return bool(big * np.sqrt(2.0) >= 0.9 * float(np.log1p(DEFAULT_HIGH)))
 
 

@@ -230,7 +230,9 @@ PRESETS = {
         strength=THESIS_STRENGTH,
         antialias=1,
     ),
-    "draft": dict(samples=4, density=4, receiver_density=2),
+    # A caster of every 4th pixel places a shadow's outline to within its
+    # blocks: sub-pixel rays on that outline buy no accuracy (antialias=1)
+    "draft": dict(samples=4, density=4, receiver_density=2, antialias=1),
     "default": dict(),
     "final": dict(samples=32, supersample=2, antialias=4),
 }

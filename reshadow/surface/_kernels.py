@@ -249,6 +249,13 @@ def label_segments(valid, labels, out, connectivity: int = 8):
     _native.label_segments(_bool(valid), _i64(labels), out, int(connectivity))
 
 
+def several_components(valid, connectivity: int = 8) -> bool:
+    """Whether `valid` holds more than one 8- or 4-connected component (the
+    components of :func:`label_segments` without labels), from its rows'
+    runs: no label per pixel is made."""
+    return _native.several_components(_bool(valid), int(connectivity))
+
+
 def nondegenerate(vertices, faces, rel, out):
     """out[f]: face f is finite and its doubled area exceeds rel * edge^2."""
     _native.nondegenerate(_f64(vertices), _i64(faces), float(rel), out)

@@ -175,6 +175,28 @@ def test_label_segments_match_connected_components_on_one_label():
     np.testing.assert_array_equal(out, want)  # both number in scan order
 
 
+@pytest.mark.parametrize("connectivity", [4, 8])
+def test_several_components_is_label_segments_finding_two(connectivity):
+    rng = np.random.default_rng(5)
+    seen = set()
+    for fill in np.linspace(0.05, 0.95, 40):
+        h, w = rng.integers(1, 30, 2)
+        valid = rng.random((h, w)) < fill
+        out = np.empty(valid.shape, np.int32)
+        _kernels.label_segments(
+            valid, np.zeros(valid.shape, np.int64), out, connectivity=connectivity
+        )
+        want = bool(out.max(initial=0) > 1)
+        assert _kernels.several_components(valid, connectivity) == want
+        seen.add(want)
+    assert seen == {True, False}
+    # runs that meet only at a corner: one component when 8-connected
+    diag = np.eye(4, dtype=bool)
+    assert _kernels.several_components(diag, 4)
+    assert not _kernels.several_components(diag, 8)
+    assert not _kernels.several_components(np.zeros((3, 3), bool), 4)
+
+
 def test_compact_renumbers_over_used_vertices():
     faces = np.array([[5, 2, 7], [7, 2, 9]])
     used, out = _kernels.compact(10, faces)

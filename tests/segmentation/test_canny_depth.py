@@ -7,6 +7,7 @@ import pytest
 from _seg_scenes import eye_camera, raycast, sphere_on_plane
 from _strategies import depths_with_sentinels
 from hypothesis import given, settings
+from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from reshadow.camera import Camera
@@ -317,3 +318,38 @@ def test_compiled_jump_fields_match_numpy(axis, monkeypatch):
     np.testing.assert_array_equal(fast, slow)
     np.testing.assert_array_equal(fast_field, slow_field)
     assert (fast > 0.1).sum() > 100
+
+
+def _largest_of_jump_excess(z) -> float:
+    _, ex, _, ey = jump_excess(z)
+    return float(max(ex.max(initial=0.0), ey.max(initial=0.0), 0.0))
+
+
+@pytest.mark.parametrize("shape", [(300, 301), (1, 70000), (70000, 1), (2, 40000)])
+def test_largest_jump_is_the_largest_of_jump_excess(shape, monkeypatch):
+    # The compiled pass over the log depth gives the maximum of the excess
+    # arrays bit for bit: sentinels, zero depth, lines of one pixel included
+    import segmentation.canny_depth as cd
+    from segmentation import largest_jump
+
+    rng = np.random.default_rng(11)
+    z = np.cumsum(rng.uniform(0.0, 0.02, shape), axis=-1).astype(np.float32) + 2.0
+    for value, frac in ((np.nan, 0.03), (np.inf, 0.03), (0.0, 0.01), (1e-30, 0.01)):
+        z[rng.random(shape) < frac] = value
+    assert z.size >= cd.COMPILED_MIN
+    want = _largest_of_jump_excess(z)
+    assert largest_jump(z) == want
+    assert largest_jump(z.astype(np.float64)) == want
+    monkeypatch.setattr(cd, "COMPILED_MIN", 10**12)
+    assert largest_jump(z) == want  # the numpy form below the size
+
+
+@settings(max_examples=60, deadline=None)
+@given(hnp.arrays(np.float32, st.tuples(st.integers(1, 9), st.integers(1, 9)),
+                  elements=depths_with_sentinels(1e3)))  # fmt: skip
+def test_largest_jump_matches_jump_excess_on_any_depth(z):
+    from segmentation import largest_jump
+
+    # Tiled past the compiled size: the kernel's lines, ends and sentinels
+    big = np.tile(z, (1 + (1 << 16) // z.size, 1))
+    assert largest_jump(big) == _largest_of_jump_excess(big)
