@@ -103,6 +103,7 @@ class Image:
         self.primary = "depth" if depth is not None and buf is None else "buf"
         self._header = None
         self._reader = None
+        self._making = None  # the DepthImage being made in the background
 
     # construction ---------------------------------------------------------
     @classmethod
@@ -196,8 +197,29 @@ class Image:
             raise OIIOError(f"{self.path}: cannot read: {message}")
         return buf
 
+    def start_depth(self) -> None:
+        """Start making :meth:`depth` in a background thread.
+
+        OpenImageIO releases the GIL while it reads: a command that needs
+        several inputs' pixels reads one while it imports and reads another.
+        :meth:`depth` waits for it and raises its error, if any, in the
+        caller's thread. Nothing happens unless the file is still unread.
+        """
+        if self._depth is not None or self._making is not None or self.path is None:
+            return
+        if self._buf is not None or self._reader is not None:
+            return  # the pixels are read, or being read, as an ImageBuf
+        self.header()  # a bad header fails here, in the caller's thread
+        self._making = _InThread(self._make_depth, f"read {self.path}")
+
     def depth(self):
         """The image as a DepthImage, validated by the contract."""
+        making, self._making = self._making, None
+        if making is not None:
+            making.result()
+        return self._make_depth()
+
+    def _make_depth(self):
         if self._depth is None:
             from reshadow.io import from_imagebuf, read_depth_image, reads_as_imagebuf
 
@@ -284,6 +306,29 @@ def _check_header(path: str, spec, max_pixels: int | None) -> None:
     nbytes = 4.0 * (w * h * c + fw * fh * max(c, 5))
     shown = f"{w}x{h}" if (fw, fh) == (w, h) else f"{w}x{h} in {fw}x{fh}"
     _budget.check_memory(nbytes, f"{path}: {shown} pixels of {c} channels")
+
+
+class _InThread:
+    """``fn()`` run in a thread of its own; :meth:`result` waits for it and
+    returns its value or raises its exception."""
+
+    def __init__(self, fn, name: str):
+        self._fn = fn
+        self._value = self._error = None
+        self._thread = threading.Thread(target=self._run, name=name)
+        self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            self._value = self._fn()
+        except BaseException as exc:  # raised by result(), in the caller's thread
+            self._error = exc
+
+    def result(self):
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value
 
 
 class _Reader:

@@ -193,6 +193,7 @@ def _reshadow(op, a_img, b_img):
         # Nothing to cast: the files stay unread for the composite to stream
         _say(op, f"no lights in {names} or the modifiers: passed through unchanged")
         return a_img, b_img
+    b_img.start_depth()  # read while the engine loads and A is read
     from reshadow.shadows.engine import reshadow_pair
 
     a, b = a_img.depth(), b_img.depth()
@@ -241,6 +242,7 @@ def _shadowmap(op, recv_img, cast_img):
     from reshadow.shadows.engine import cast_shadow_maps
     from reshadow.shadows.lights import light_shares
 
+    cast_img.start_depth()  # read while the receiver is
     recv, caster = recv_img.depth(), cast_img.depth()
     _require_view(recv, caster)
     settings = _settings(op)

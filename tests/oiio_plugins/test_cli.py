@@ -772,3 +772,48 @@ def test_depth_of_an_image_read_in_the_background_is_the_files(tmp_path, blender
     for k, v in want.channels.items():
         np.testing.assert_array_equal(got.channels[k], v)
     assert got.attributes == want.attributes
+
+
+def test_start_depth_reads_in_another_thread_and_raises_in_the_callers(
+    tmp_path, monkeypatch
+):
+    # The DepthImage is the file's, made in a background thread; a bad file's
+    # error reaches depth(), in the thread that asks for it
+    import threading
+
+    import reshadow.io
+    from oiio_plugins._runtime import Image
+    from reshadow.errors import ReshadowError
+    from reshadow.image import DepthImage
+    from reshadow.io import write_depth_image
+
+    z = np.linspace(1, 3, 30, dtype=np.float32).reshape(5, 6)
+    path = tmp_path / "a.exr"
+    write_depth_image(DepthImage(np.full((5, 6, 4), 0.5, np.float32), z, None), path)
+    threads = []
+    real = reshadow.io.read_depth_image
+
+    def spy(*args, **kw):
+        threads.append(threading.current_thread())
+        return real(*args, **kw)
+
+    monkeypatch.setattr(reshadow.io, "read_depth_image", spy)
+    image = Image.from_file(str(path))
+    image.start_depth()
+    got = image.depth()
+    assert threads and threads[0] is not threading.current_thread()
+    np.testing.assert_array_equal(got.z, real(path).z)
+    assert image.depth() is got  # made once
+
+    # The header reads (from_file), the pixels do not
+    rng = np.random.default_rng(0)
+    big = rng.uniform(1, 3, (200, 300)).astype(np.float32)
+    full = tmp_path / "full.exr"
+    write_depth_image(DepthImage(None, big, None), full)
+    data = full.read_bytes()
+    cut = tmp_path / "cut.exr"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    bad = Image.from_file(str(cut))
+    bad.start_depth()
+    with pytest.raises(ReshadowError, match="cut.exr"):
+        bad.depth()
