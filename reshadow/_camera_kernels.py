@@ -12,7 +12,7 @@ C-contiguous float64 arrays.
 import _reshadow_native as _native
 import numpy as np
 
-__all__ = ["ndc_rays", "pixel_rays", "points", "points_at"]
+__all__ = ["ndc_rays", "pixel_rays", "points", "points_at", "extent_along"]
 
 
 def _f64(x):
@@ -61,3 +61,15 @@ def points_at(depth, origin, direction, planar, rows, cols, out):
     """
     _native.points_at(_f64(depth), _f64(origin), _f64(direction), bool(planar),
                       _i64(rows), _i64(cols), out)  # fmt: skip
+
+
+def extent_along(depth, origin, direction, planar, axis, zdeep=None):
+    """(smallest, largest axis . p, largest |coordinate|) over the finite
+    points at depth[i] (n,) on rays i (origin, direction (n, 3)), and with
+    `zdeep` their rays' points at camera-space z = zdeep; (inf, -inf, 0)
+    when there is none."""
+    out = np.empty(3)
+    _native.extent_along(_f64(depth), _f64(origin), _f64(direction), bool(planar),
+                         _f64(axis), np.nan if zdeep is None else float(zdeep),
+                         out)  # fmt: skip
+    return float(out[0]), float(out[1]), float(out[2])

@@ -210,3 +210,69 @@ done:
     arr_release(a, 6);
     return ret;
 }
+
+/* extent_along(depth, origin, direction, planar, axis, zdeep, out): over
+ * the points at depth[i] (n,) on rays i (origin, direction (n, 3)) that are
+ * finite, and with a finite zdeep their rays' points at camera-space z =
+ * zdeep, out (3,) = the smallest and largest axis . p and the largest
+ * |coordinate| (inf, -inf, 0 when there is none). One pass, no points
+ * stored. */
+PyObject *k_extent_along(PyObject *self, PyObject *args)
+{
+    static const char *fn = "extent_along";
+    PyObject *o[5];
+    int planar;
+    double zdeep;
+    Arr a[5] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOOpOdO:extent_along", &o[0], &o[1], &o[2],
+                          &planar, &o[3], &zdeep, &o[4]))
+        return NULL;
+    const Py_ssize_t s1[] = {ANY}, s3[] = {3};
+    if (arr_get(o[0], fn, "depth", E_F64, 0, 1, s1, &a[0]) < 0)
+        goto done;
+    Py_ssize_t n = LEN(a[0], 0);
+    const Py_ssize_t sn3[] = {n, 3};
+    if (arr_get(o[1], fn, "origin", E_F64, 0, 2, sn3, &a[1]) < 0 ||
+        arr_get(o[2], fn, "direction", E_F64, 0, 2, sn3, &a[2]) < 0 ||
+        arr_get(o[3], fn, "axis", E_F64, 0, 1, s3, &a[3]) < 0 ||
+        arr_get(o[4], fn, "out", E_F64, 1, 1, s3, &a[4]) < 0)
+        goto done;
+    const double *z = DATA(a[0], double), *org = DATA(a[1], double);
+    const double *dir = DATA(a[2], double), *ax = DATA(a[3], double);
+    double *out = DATA(a[4], double);
+    const int deep = isfinite(zdeep);
+    double lo = INFINITY, hi = -INFINITY, big = 0.0;
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (n > PAR_MIN) \
+    reduction(min : lo) reduction(max : hi, big)
+    for (Py_ssize_t i = 0; i < n; i++) {
+        double p[3];
+        point_at(z[i], org + 3 * i, dir + 3 * i, planar, p);
+        if (!(isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2])))
+            continue;
+        for (int m = 0; m < 1 + deep; m++) {
+            if (m == 1) {
+                const double *oi = org + 3 * i, *di = dir + 3 * i;
+                double t = (zdeep - oi[2]) / di[2];
+                for (int k = 0; k < 3; k++)
+                    p[k] = oi[k] + t * di[k];
+                if (!(isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2])))
+                    continue;
+            }
+            double v = ax[0] * p[0] + ax[1] * p[1] + ax[2] * p[2];
+            lo = v < lo ? v : lo;
+            hi = v > hi ? v : hi;
+            for (int k = 0; k < 3; k++)
+                big = fabs(p[k]) > big ? fabs(p[k]) : big;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    out[0] = lo;
+    out[1] = hi;
+    out[2] = big;
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 5);
+    return ret;
+}

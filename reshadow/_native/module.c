@@ -72,6 +72,8 @@ static PyMethodDef methods[] = {
     K(hf_intersect,
       "hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
       "fmax, start, items, trng, sl, o, d, t, prim)"),
+    K(extent_along,
+      "extent_along(depth, origin, direction, planar, axis, zdeep, out)"),
     K(pair_excess, "pair_excess(d, axis, out)"),
     K(pixel_field, "pixel_field(d, ex, axis, out)"),
     K(largest_jump, "largest_jump(ld) -> float"),

@@ -159,6 +159,7 @@ PyObject *k_hf_intersect(PyObject *self, PyObject *args);
 PyObject *k_pair_excess(PyObject *self, PyObject *args);
 PyObject *k_pixel_field(PyObject *self, PyObject *args);
 PyObject *k_largest_jump(PyObject *self, PyObject *args);
+PyObject *k_extent_along(PyObject *self, PyObject *args);
 PyObject *k_several_components(PyObject *self, PyObject *args);
 PyObject *k_turn_excess(PyObject *self, PyObject *args);
 PyObject *k_crease_pixels(PyObject *self, PyObject *args);

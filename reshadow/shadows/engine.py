@@ -34,6 +34,7 @@ from __future__ import annotations
 import inspect
 import logging
 import time
+from dataclasses import replace
 from functools import cached_property
 
 import numpy as np
@@ -317,7 +318,10 @@ def shade_receiver(
     DepthImage
         A copy with darkened colour and updated ``shadow`` channel; the
         receiver itself (the reason logged at INFO level) when `caster` has
-        no surface.
+        no surface. When a plane keeps the receiver and the lights from the
+        caster (:mod:`reshadow.shadows.reach`), no ray is cast: what they
+        would give, the colour as it is (the receiver itself where its
+        ``shadow`` channel reads as it stands).
     """
     lights = list(lights)
     s = settings
@@ -329,6 +333,19 @@ def shade_receiver(
             caster.built.name, receiver.name,
         )  # fmt: skip
         return receiver
+    how = darkening_mode(receiver, lights, s)
+    # A dome's sky darkens where its shares are known (the caster hides
+    # sky from any side): then the rays are cast
+    sky_used = how[0] in ("groups", "radiometry") and any(
+        lights[i].type == "dome" for i in idx
+    )
+    if idx and not sky_used and _out_of_reach(receiver, caster.built,
+                                              [lights[i] for i in idx], s):  # fmt: skip
+        log.info(
+            "reshadow: no shadow ray from %s to its lights can meet %s: %s unchanged",
+            receiver.name, caster.built.name, receiver.name,
+        )  # fmt: skip
+        return _unshadowed(receiver)
     # The receiver's points and normals, made once for the passes that read
     # them (the lights' rays from every pixel, a dome's sky)
     frame = _Frame(receiver)
@@ -351,7 +368,6 @@ def shade_receiver(
         own_frac = (np.zeros_like(frac) if mine.is_empty
                     else blocked_fractions(receiver, mine, lights, s,
                                            frame=frame))  # fmt: skip
-    how = darkening_mode(receiver, lights, s)
     sky = None
     if (
         idx
@@ -368,6 +384,40 @@ def shade_receiver(
     if stats is not None:
         stats["shadow_s"] = stats.get("shadow_s", 0.0) + time.perf_counter() - t
     return shade(receiver, frac, lights, s, own=own_frac, sky=sky, mode=how)
+
+
+def _unshadowed(receiver):
+    """What :func:`shade` gives a receiver no light is blocked from: its
+    colour, and its ``shadow`` channel as the shading reads it (zeros where
+    it has none); the receiver itself when that is its channel already."""
+    from .apply import old_shadow
+
+    have = receiver.channels.get("shadow")
+    read = old_shadow(have, receiver.shape, np.float32)
+    if have is not None and have.dtype == np.float32 and np.array_equal(have, read):
+        return receiver
+    return replace(receiver, channels={**receiver.channels, "shadow": read})
+
+
+def _out_of_reach(receiver, caster: Caster, lights, settings: ShadowSettings) -> bool:
+    """Whether a plane keeps the receiver and `lights` from `caster`
+    (:func:`~reshadow.shadows.reach.cannot_shadow`): then no exact ray from
+    a pixel's centre meets it, every blocked fraction is 0 and nothing
+    darkens (a dome's row too where its sky is not used). Not for sub-pixel
+    receiver points (``supersample``), a self map (the receiver darkens
+    itself) or the approximate backends."""
+    if (
+        caster.reach is None
+        or settings.method != "raycast"
+        or settings.supersample != 1
+        or settings.double == "selfmap"
+    ):
+        return False
+    lights = [light for light in lights if light.casts_shadows]
+    from .reach import cannot_shadow
+
+    return cannot_shadow(caster.reach, geometry_depth(receiver), receiver.camera,
+                         lights, offset=receiver.zstep or 0.0)  # fmt: skip
 
 
 class _Frame:

@@ -252,12 +252,16 @@ class Caster:
         What the backend's ``fraction`` takes.
     is_empty : bool
         It has no surface: it shadows nothing.
+    reach : Reach or None
+        Its extent along its flattest axis, for the test that no shadow ray
+        can meet it (:mod:`reshadow.shadows.reach`); None: not known.
     """
 
     name: str
     method: str
     obj: object
     is_empty: bool
+    reach: object = None
 
 
 def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
@@ -313,9 +317,11 @@ def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
         # Built when a shadow ray may meet it, if ever
         from .caster import ShadowCaster
 
-        proxy = _proxy(z, cam, zback, thickness(image), settings.back)
+        proxy, reach = _proxy(z, cam, zback, thickness(image), settings.back)
         obj = ShadowCaster(build, engine=settings.engine, camera=cam, proxy=proxy)
-        return Caster(image.name, settings.method, obj, proxy.is_empty)
+        return Caster(image.name, settings.method, obj, proxy.is_empty, reach)
+    from .reach import caster_reach
+
     mesh = build()
     if settings.decimate:
         mesh = _decimate(mesh, settings.decimate)
@@ -324,7 +330,8 @@ def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
         from .caster import ShadowCaster
 
         obj = ShadowCaster(mesh, engine=settings.engine, camera=cam)
-    return Caster(image.name, settings.method, obj, mesh.is_empty)
+    return Caster(image.name, settings.method, obj, mesh.is_empty,
+                  None if mesh.is_empty else caster_reach(mesh.vertices))  # fmt: skip
 
 
 def _deferrable(settings: ShadowSettings, cam) -> bool:
@@ -349,10 +356,13 @@ def _defer_min() -> int:
 
 def _proxy(z, cam, zback, thick, back):
     """The :class:`ProxyScene` of the reconstruction :func:`build_caster`
-    defers."""
+    defers, and its :class:`~reshadow.shadows.reach.Reach` (from the points
+    and their points at the back's limit, which every vertex's hull is
+    within: the proxy's own bound)."""
     from ..surface import back_limit, planar_zback
     from ..surface._kernels import finite_rows
     from .ray._proxy import ProxyScene
+    from .reach import depth_reach
 
     z = np.asarray(z, np.float64)
     points = cam.points(z)
@@ -363,7 +373,8 @@ def _proxy(z, cam, zback, thick, back):
         zbp = None if zback is None else planar_zback(zback, z, cam)
         zdeep = back_limit(float(zs.min()), float(zs.max()), thickness=thick,
                            zback=zbp)  # fmt: skip
-    return ProxyScene(points, valid, cam, zdeep=zdeep)
+    reach = depth_reach(np.where(valid, z, np.nan), cam, zdeep=zdeep)
+    return ProxyScene(points, valid, cam, zdeep=zdeep), reach
 
 
 def ray_caster(caster: Caster, image, settings: ShadowSettings, *, labels=None):

@@ -364,7 +364,7 @@ def _ball_over_ground(w=48, h=36):
 def _deferred(z, cam, back="auto"):
     from reshadow.shadows.geometry import _proxy
 
-    proxy = _proxy(z, cam, None, None, back)
+    proxy, _ = _proxy(z, cam, None, None, back)
     return ShadowCaster(lambda: reconstruct(z, cam, back=back), camera=cam, proxy=proxy)
 
 
@@ -443,7 +443,9 @@ def test_a_deferred_build_that_fails_fails_at_every_query():
         calls.append(1)
         raise RuntimeError("segmentation failed")
 
-    caster = ShadowCaster(make, camera=cam, proxy=_proxy(ball, cam, None, None, "auto"))
+    caster = ShadowCaster(
+        make, camera=cam, proxy=_proxy(ball, cam, None, None, "auto")[0]
+    )
     # From in front of the ball's surface into it (the eye is the origin)
     p = cam.points(ball)
     p = p[np.isfinite(p).all(-1)][:500]

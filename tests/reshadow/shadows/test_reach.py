@@ -1,0 +1,154 @@
+"""reshadow.shadows.reach: a plane between a caster and a receiver's rays."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reshadow.camera import Camera
+from reshadow.image import DepthImage
+from reshadow.shadows import engine, reshadow_pair
+from reshadow.shadows.engine import blocked_fractions
+from reshadow.shadows.geometry import build_caster
+from reshadow.shadows.lights import Light
+from reshadow.shadows.reach import cannot_shadow, caster_reach, depth_reach
+from reshadow.shadows.settings import resolve
+
+
+def _box_over_ground(lift, *, eye=(0.0, 6.0, 6.0), tilt=0.0, lights=()):
+    """(box, ground): a unit-wide box whose bottom is `lift` over the ground
+    through the origin (normal (sin tilt, cos tilt, 0)), two images."""
+    camera = Camera.look_at(eye, (0.0, 0.0, 0.0), fov=60, width=40, height=30)
+    o, d = camera.rays()
+    w = camera.to_world(o + d) - camera.to_world(o)
+    e = camera.to_world(np.zeros(3))
+    up = np.array([np.sin(tilt), np.cos(tilt), 0.0])
+    lo = np.array([-0.5, 0.0, -0.5]) + lift * up
+    hi = lo + np.array([1.0, 1.0, 1.0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0, t1 = (lo - e) / w, (hi - e) / w
+        near = np.minimum(t0, t1).max(-1)
+        far = np.maximum(t0, t1).min(-1)
+        tg = -(e @ up) / (w @ up)
+    tb = np.where((far >= near) & (near > 0), near, np.inf)
+    tg = np.where(tg > 0, tg, np.inf)
+    rgba = np.full((*tb.shape, 4), 0.7, np.float32)
+    rgba[..., 3] = 1.0
+    box = DepthImage(rgba, (tb * d[..., 2]).astype(np.float32), camera,
+                     lights=list(lights))  # fmt: skip
+    ground = DepthImage(rgba.copy(), (tg * d[..., 2]).astype(np.float32), camera,
+                        lights=list(lights))  # fmt: skip
+    return box, ground
+
+
+def _in_camera(image, *lights):
+    return [lt.transformed(image.camera.world_to_camera) for lt in lights]
+
+
+@pytest.mark.parametrize("zdeep", [False, True])
+def test_a_ground_cannot_shadow_a_box_over_it_from_lights_above(zdeep):
+    box, ground = _box_over_ground(0.3)
+    z = ground.z.astype(np.float64)
+    deep = float(np.nanmax(z[np.isfinite(z)])) * 2 if zdeep else None
+    reach = depth_reach(z, ground.camera, zdeep=deep)
+
+    def test(*lights):
+        return cannot_shadow(reach, box.z, box.camera, _in_camera(box, *lights))
+
+    assert test(Light("point", position=(1.0, 5.0, 0.0)))
+    assert test(Light("directional", direction=(0.3, -1.0, 0.2)))
+    assert test(Light("sphere", position=(0.0, 4.0, 1.0), radius=0.5))
+    assert test(Light("rect", position=(0.0, 4.0, 0.0), u=(1, 0, 0), v=(0, 0, 1)))
+    # A light under the ground, a sun from below, a sphere through it
+    assert not test(Light("point", position=(1.0, -1.0, 0.0)))
+    assert not test(Light("directional", direction=(0.0, 1.0, 0.2)))
+    assert not test(Light("sphere", position=(3.0, 0.2, 0.0), radius=0.5))
+    # Two lights: one below is enough to cast
+    assert not test(
+        Light("point", position=(0, 5, 0)), Light("point", position=(0, -2, 0))
+    )
+
+
+def test_a_box_on_the_ground_is_not_out_of_reach():
+    box, ground = _box_over_ground(0.0)
+    reach = depth_reach(ground.z, ground.camera)
+    light = _in_camera(box, Light("point", position=(1.0, 5.0, 0.0)))
+    assert not cannot_shadow(reach, box.z, box.camera, light)
+
+
+def test_the_reach_of_a_mesh_is_its_vertices():
+    rng = np.random.default_rng(2)
+    v = rng.normal(size=(500, 3)) * [3.0, 0.01, 2.0]  # flat in y
+    r = caster_reach(v)
+    assert abs(abs(r.normal[1]) - 1.0) < 1e-3
+    along = v @ r.normal
+    assert r.low == along.min() and r.high == along.max()
+    assert caster_reach(np.full((4, 3), np.nan)) is None
+
+
+def test_an_empty_receiver_is_out_of_reach_and_no_lights_too():
+    box, ground = _box_over_ground(0.3)
+    reach = depth_reach(ground.z, ground.camera)
+    light = _in_camera(box, Light("point", position=(1.0, 5.0, 0.0)))
+    empty = np.full(box.z.shape, np.inf)
+    assert cannot_shadow(reach, empty, box.camera, light)
+    assert cannot_shadow(reach, box.z, box.camera, [])
+
+
+def test_out_of_reach_is_never_wrong():
+    # Wherever the test says no ray can meet the caster, the exact rays of
+    # the plain settings meet nothing; it says so for some of the scenes
+    rng = np.random.default_rng(4)
+    s = resolve()
+    said = []
+    for _ in range(24):
+        lift = float(rng.choice([0.0, 0.01, 0.05, 0.3, 1.0]))
+        tilt = float(rng.uniform(-0.3, 0.3))
+        pos = rng.uniform(-3, 3, 3) + [0.0, float(rng.choice([-1.0, 0.5, 4.0])), 0.0]
+        kind = rng.choice(["point", "directional", "sphere"])
+        if kind == "directional":
+            light = Light("directional", direction=rng.normal(size=3))
+        elif kind == "sphere":
+            light = Light("sphere", position=pos, radius=float(rng.uniform(0.1, 1)))
+        else:
+            light = Light("point", position=pos)
+        box, ground = _box_over_ground(lift, tilt=tilt)
+        lights = _in_camera(box, light)
+        caster = build_caster(ground, s)
+        if caster.reach is None:
+            continue
+        out = cannot_shadow(caster.reach, box.z, box.camera, lights)
+        said.append(out)
+        if out:
+            f = blocked_fractions(box, caster, lights, s)
+            assert np.nan_to_num(f, nan=0.0).max() == 0.0
+    assert any(said) and not all(said)
+
+
+@pytest.mark.parametrize("shadow", [False, True])
+def test_reshadow_pair_leaves_an_unreachable_receiver_as_the_rays_would(
+    monkeypatch, shadow
+):
+    # The box over the ground is given what its rays give (none is cast for
+    # it): its colour, and its shadow channel as the shading reads it
+    from reshadow._instrument import counting
+
+    light = Light("point", position=(1.0, 5.0, 0.5), intensity=30.0)
+    box, ground = _box_over_ground(0.3, lights=[light])
+    if shadow:
+        box.channels["shadow"] = np.full(box.shape, 0.25, np.float32)
+    with counting() as c:
+        got_box, got_ground = reshadow_pair(box, ground)
+    culled = c["shadow_queries"]
+    assert (got_box is box) == shadow  # itself where its channel reads as it is
+    assert not np.array_equal(got_ground.rgba, ground.rgba)  # the box shadows
+    monkeypatch.setattr(engine, "_out_of_reach", lambda *a: False)
+    with counting() as c:
+        want_box, want_ground = reshadow_pair(box, ground)
+    assert c["shadow_queries"] > culled
+    np.testing.assert_array_equal(got_box.rgba, want_box.rgba)
+    np.testing.assert_array_equal(got_box.rgba, box.rgba)
+    np.testing.assert_array_equal(
+        got_box.channels["shadow"], want_box.channels["shadow"]
+    )
+    np.testing.assert_array_equal(got_ground.rgba, want_ground.rgba)
