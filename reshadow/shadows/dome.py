@@ -227,10 +227,14 @@ def _cells_all(mask, ys, xs, step) -> np.ndarray:
     if len(ys) < 2 or len(xs) < 2:
         return (at[np.ix_(r0, c0)] & at[np.ix_(r0, c1)] & at[np.ix_(r1, c0)]
                 & at[np.ix_(r1, c1)])  # fmt: skip
-    # Each cell's four samples once on the coarse grid, then one gather of
-    # the pixels' cells (r1 = r0 + 1, c1 = c0 + 1 here)
+    # Each cell's four samples once on the coarse grid, then each cell
+    # repeated over its pixels (r1 = r0 + 1, c1 = c0 + 1 here; r0 and c0
+    # run up by one a cell, so two contiguous repeats make the gather
+    # cell[np.ix_(r0, c0)])
     cell = at[:-1, :-1] & at[:-1, 1:] & at[1:, :-1] & at[1:, 1:]
-    return cell[np.ix_(r0, c0)]
+    rows = np.bincount(r0, minlength=cell.shape[0])
+    cols = np.bincount(c0, minlength=cell.shape[1])
+    return np.repeat(np.repeat(cell, rows, axis=0), cols, axis=1)
 
 
 def _below_plane(p, nrm, caster) -> np.ndarray:
