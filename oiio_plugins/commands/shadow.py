@@ -210,8 +210,12 @@ def _reshadow(op, a_img, b_img):
     out = []
     for img, res in ((a_img, a2), (b_img, b2)):
         if res is img.depth():
-            out.append(img)  # unchanged: keeps its file and formats
-            continue
+            if replaced is None and not added:
+                out.append(img)  # unchanged: keeps its file and formats
+                continue
+            from dataclasses import replace
+
+            res = replace(res)  # the modifiers' lights on a copy, not the input
         res = _with_lights(res, replaced, added)
         out.append(
             Image(depth=res, name=f"reshadow({img.name})", max_pixels=img.max_pixels)

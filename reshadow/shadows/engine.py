@@ -34,7 +34,6 @@ from __future__ import annotations
 import inspect
 import logging
 import time
-from dataclasses import replace
 from functools import cached_property
 
 import numpy as np
@@ -319,9 +318,8 @@ def shade_receiver(
         A copy with darkened colour and updated ``shadow`` channel; the
         receiver itself (the reason logged at INFO level) when `caster` has
         no surface. When a plane keeps the receiver and the lights from the
-        caster (:mod:`reshadow.shadows.reach`), no ray is cast: what they
-        would give, the colour as it is (the receiver itself where its
-        ``shadow`` channel reads as it stands).
+        caster (:mod:`reshadow.shadows.reach`), no ray is cast: every light
+        is shaded as untraced, which is what its rays would give.
     """
     lights = list(lights)
     s = settings
@@ -334,18 +332,18 @@ def shade_receiver(
         )  # fmt: skip
         return receiver
     how = darkening_mode(receiver, lights, s)
-    # A dome's sky darkens where its shares are known (the caster hides
-    # sky from any side): then the rays are cast
+    # A dome's sky counts where the shares are known (the caster hides sky
+    # from any side): then the rays are cast
     sky_used = how[0] in ("groups", "radiometry") and any(
-        lights[i].type == "dome" for i in idx
+        light.type == "dome" for light in lights
     )
     if idx and not sky_used and _out_of_reach(receiver, caster.built,
                                               [lights[i] for i in idx], s):  # fmt: skip
         log.info(
-            "reshadow: no shadow ray from %s to its lights can meet %s: %s unchanged",
-            receiver.name, caster.built.name, receiver.name,
+            "reshadow: no shadow ray from %s to its lights can meet %s: none cast",
+            receiver.name, caster.built.name,
         )  # fmt: skip
-        return _unshadowed(receiver)
+        idx = []  # every light reaches every pixel: what the rays would give
     # The receiver's points and normals, made once for the passes that read
     # them (the lights' rays from every pixel, a dome's sky)
     frame = _Frame(receiver)
@@ -384,19 +382,6 @@ def shade_receiver(
     if stats is not None:
         stats["shadow_s"] = stats.get("shadow_s", 0.0) + time.perf_counter() - t
     return shade(receiver, frac, lights, s, own=own_frac, sky=sky, mode=how)
-
-
-def _unshadowed(receiver):
-    """What :func:`shade` gives a receiver no light is blocked from: its
-    colour, and its ``shadow`` channel as the shading reads it (zeros where
-    it has none); the receiver itself when that is its channel already."""
-    from .apply import old_shadow
-
-    have = receiver.channels.get("shadow")
-    read = old_shadow(have, receiver.shape, np.float32)
-    if have is not None and have.dtype == np.float32 and np.array_equal(have, read):
-        return receiver
-    return replace(receiver, channels={**receiver.channels, "shadow": read})
 
 
 def _out_of_reach(receiver, caster: Caster, lights, settings: ShadowSettings) -> bool:

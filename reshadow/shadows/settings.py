@@ -24,7 +24,8 @@ them):
   it;
 * ``draft``: exact rays on a caster reconstructed from every 4th pixel, cast
   from every 2nd receiver pixel and from the pixels between them at depth
-  and shadow edges, 4 samples per area light;
+  and shadow edges, 4 samples per area light, one ray a pixel on shadow
+  edges (the caster's blocks place the outline no closer);
 * ``default``: exact rays on the full-resolution caster, 16 samples per area
   light, 3 x 3 rays in the pixels a shadow's edge crosses
   (:mod:`reshadow.shadows.antialias`): what the plain command,

@@ -552,3 +552,26 @@ def test_reshadow_bad_segment_is_a_one_line_error(crypto_files, tmp_path, capsys
     line = capsys.readouterr().err.splitlines()[0]
     assert line.startswith("reshadow ERROR: -reshadow : ")
     assert "plain.exr: no Cryptomatte layers" in line
+
+
+def test_a_receiver_left_as_it_is_still_takes_the_modifiers_lights(
+    scene_files, tmp_path, capsys
+):
+    # The ball is shaded by no ray (the plane cannot shadow it; an empty
+    # caster has nothing): its output still carries the light the command
+    # line gave, as a shaded image does
+    src = read_depth_image(scene_files["ball"])
+    ball = _unlit(scene_files["ball"], tmp_path / "ball.exr")
+    plane = _unlit(scene_files["plane"], tmp_path / "plane.exr")
+    empty = str(tmp_path / "empty.exr")
+    write_depth_image(DepthImage(None, np.full(src.shape, np.inf), src.camera), empty)
+    pos = [float(x) for x in np.asarray(src.lights[0].position) + [0.0, 5.0, 0.0]]
+    light = json.dumps({"type": "point", "position": pos}).replace(" ", "")
+    for caster, said in ((plane, "none cast"), (empty, "no depth")):
+        out = tmp_path / "out.exr"
+        argv = ["-v", caster, ball, f"--reshadow:light={light}", "-o", str(out)]
+        assert main(argv) == 0
+        assert said in capsys.readouterr().out
+        got = read_depth_image(out)
+        assert len(got.lights) == 1 and np.allclose(got.lights[0].position, pos)
+        np.testing.assert_array_equal(got.rgba, read_depth_image(ball).rgba)

@@ -95,28 +95,37 @@ def test_an_empty_receiver_is_out_of_reach_and_no_lights_too():
     assert cannot_shadow(reach, box.z, box.camera, [])
 
 
-def test_out_of_reach_is_never_wrong():
-    # Wherever the test says no ray can meet the caster, the exact rays of
-    # the plain settings meet nothing; it says so for some of the scenes
+@pytest.mark.parametrize("deferred", [False, True])
+def test_out_of_reach_is_never_wrong(monkeypatch, deferred):
+    # Wherever the test says no ray can meet the caster, the exact rays meet
+    # nothing; it says so for some of the scenes. Deferred: the reach of the
+    # pixels and their back's limit, before the mesh is built
+    from reshadow import _constants
+
+    if deferred:
+        monkeypatch.setattr(_constants, "DEFER_MIN_PIXELS", 1)
     rng = np.random.default_rng(4)
-    s = resolve()
     said = []
-    for _ in range(24):
+    for k in range(24):
+        quality, back = ("draft", "default")[k % 2], ("auto", "none")[k % 3 > 0]
+        s = resolve(quality=quality, back=back)
         lift = float(rng.choice([0.0, 0.01, 0.05, 0.3, 1.0]))
         tilt = float(rng.uniform(-0.3, 0.3))
         pos = rng.uniform(-3, 3, 3) + [0.0, float(rng.choice([-1.0, 0.5, 4.0])), 0.0]
-        kind = rng.choice(["point", "directional", "sphere"])
+        kind = rng.choice(["point", "directional", "sphere", "rect"])
         if kind == "directional":
             light = Light("directional", direction=rng.normal(size=3))
         elif kind == "sphere":
             light = Light("sphere", position=pos, radius=float(rng.uniform(0.1, 1)))
+        elif kind == "rect":
+            light = Light("rect", position=pos, u=(1.0, 0.2, 0.0), v=(0.0, 0.3, 1.0))
         else:
             light = Light("point", position=pos)
         box, ground = _box_over_ground(lift, tilt=tilt)
         lights = _in_camera(box, light)
         caster = build_caster(ground, s)
-        if caster.reach is None:
-            continue
+        assert caster.reach is not None
+        assert (caster.obj._make is not None) == deferred  # not built yet
         out = cannot_shadow(caster.reach, box.z, box.camera, lights)
         said.append(out)
         if out:
@@ -125,30 +134,37 @@ def test_out_of_reach_is_never_wrong():
     assert any(said) and not all(said)
 
 
-@pytest.mark.parametrize("shadow", [False, True])
-def test_reshadow_pair_leaves_an_unreachable_receiver_as_the_rays_would(
-    monkeypatch, shadow
+@pytest.mark.parametrize("mode", ["radiometry", "groups", "explicit", "thesis"])
+def test_an_unreachable_receiver_is_shaded_as_its_rays_would_shade_it(
+    monkeypatch, mode
 ):
-    # The box over the ground is given what its rays give (none is cast for
-    # it): its colour, and its shadow channel as the shading reads it
+    # The box over the ground casts no ray, and comes out bit for bit as
+    # its rays (all unblocked) would leave it, whatever the darkening:
+    # the shadow channel, light groups (a negative one clipped as the
+    # shading clips it) and all
     from reshadow._instrument import counting
 
-    light = Light("point", position=(1.0, 5.0, 0.5), intensity=30.0)
+    kw = {"intensity": 30.0} if mode in ("radiometry", "groups") else {}
+    light = Light("point", position=(1.0, 5.0, 0.5), name="key", **kw)
     box, ground = _box_over_ground(0.3, lights=[light])
-    if shadow:
-        box.channels["shadow"] = np.full(box.shape, 0.25, np.float32)
+    box.channels["shadow"] = np.full(box.shape, -0.0, np.float32)
+    if mode == "groups":
+        for c in "RGB":
+            box.channels[f"key.{c}"] = box.rgba[..., 0] * 0.5
+        box.channels["key.R"][0, 0] = -0.01
+    knobs = {"strength": 0.7} if mode == "explicit" else {}
+    if mode == "thesis":
+        knobs = {"quality": "thesis"}
     with counting() as c:
-        got_box, got_ground = reshadow_pair(box, ground)
+        got_box, got_ground = reshadow_pair(box, ground, **knobs)
     culled = c["shadow_queries"]
-    assert (got_box is box) == shadow  # itself where its channel reads as it is
-    assert not np.array_equal(got_ground.rgba, ground.rgba)  # the box shadows
     monkeypatch.setattr(engine, "_out_of_reach", lambda *a: False)
     with counting() as c:
-        want_box, want_ground = reshadow_pair(box, ground)
-    assert c["shadow_queries"] > culled
-    np.testing.assert_array_equal(got_box.rgba, want_box.rgba)
-    np.testing.assert_array_equal(got_box.rgba, box.rgba)
-    np.testing.assert_array_equal(
-        got_box.channels["shadow"], want_box.channels["shadow"]
-    )
-    np.testing.assert_array_equal(got_ground.rgba, want_ground.rgba)
+        want_box, want_ground = reshadow_pair(box, ground, **knobs)
+    assert c["shadow_queries"] > culled  # the box's rays were not cast
+    assert not np.array_equal(got_ground.rgba, ground.rgba)  # the box shadows
+    assert sorted(got_box.channels) == sorted(want_box.channels)
+    for k, v in want_box.channels.items():
+        assert got_box.channels[k].tobytes() == v.tobytes(), k
+    assert got_box.rgba.tobytes() == want_box.rgba.tobytes()
+    assert got_ground.rgba.tobytes() == want_ground.rgba.tobytes()
