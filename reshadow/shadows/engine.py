@@ -152,9 +152,9 @@ def blocked_fractions(receiver, caster: Caster, lights, settings: ShadowSettings
             f = _blocked_fractions(receiver, caster, [lights[i] for i in cast],
                                    settings, frame)  # fmt: skip
             out[cast] = f
-            out[:, np.isnan(f[0])] = np.nan
+            np.copyto(out, np.nan, where=np.isnan(f[0]))  # every row
         else:
-            out[:, ~receiver.has_depth] = np.nan
+            np.copyto(out, np.nan, where=~receiver.has_depth)
         return out
     return _blocked_fractions(receiver, caster, lights, settings, frame)
 
@@ -351,7 +351,8 @@ def shade_receiver(
         frac = blocked_fractions(receiver, caster.built, lights, s, frame=frame)
     else:
         frac = np.zeros((len(lights), *receiver.shape), np.float32)
-        frac[:, ~receiver.has_depth] = np.nan
+        # NaN where no depth, every row (a broadcast mask: no gathered index)
+        np.copyto(frac, np.nan, where=~receiver.has_depth)
         if idx:
             frac[idx] = blocked_fractions(
                 receiver, caster.built, [lights[i] for i in idx], s, frame=frame
