@@ -6,10 +6,9 @@ import logging
 
 import numpy as np
 import pytest
+from _box_scene import box_and_ground
 
 from reshadow import _instrument
-from reshadow.camera import Camera
-from reshadow.image import DepthImage
 from reshadow.shadows import reshadow_pair
 from reshadow.shadows.caster import ShadowCaster
 from reshadow.shadows.dome import dome_occlusion
@@ -94,27 +93,7 @@ def test_no_depth_or_no_normal():
 
 def box_on_ground(lights, half=0.5, height=1.0):
     """(box, ground): a box standing on the ground y = 0, two images."""
-    camera = Camera.look_at((0.0, 6.0, 6.0), (0.0, 0.0, 0.0), fov=60, width=48,
-                            height=36)  # fmt: skip
-    o, d = camera.rays()
-    w = camera.to_world(o + d) - camera.to_world(o)
-    eye = camera.to_world(np.zeros(3))
-    lo = np.array([-half, 0.0, -half])
-    hi = np.array([half, height, half])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t0, t1 = (lo - eye) / w, (hi - eye) / w
-        near = np.minimum(t0, t1).max(-1)
-        far = np.maximum(t0, t1).min(-1)
-        tg = -eye[1] / w[..., 1]
-    tb = np.where((far >= near) & (near > 0), near, np.inf)
-    tg = np.where(tg > 0, tg, np.inf)
-    rgba = np.full((*tb.shape, 4), 0.7, np.float32)
-    rgba[..., 3] = 1.0
-    box = DepthImage(rgba, (tb * d[..., 2]).astype(np.float32), camera,
-                     lights=list(lights))  # fmt: skip
-    ground = DepthImage(rgba.copy(), (tg * d[..., 2]).astype(np.float32), camera,
-                        lights=list(lights))  # fmt: skip
-    return box, ground
+    return box_and_ground(lights, half=half, height=height)
 
 
 def test_contact_darkening_near_a_box_and_none_far_away(caplog):

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _box_scene import box_and_ground
 
-from reshadow.camera import Camera
-from reshadow.image import DepthImage
 from reshadow.shadows import engine, reshadow_pair
 from reshadow.shadows.engine import blocked_fractions
 from reshadow.shadows.geometry import build_caster
@@ -15,30 +14,9 @@ from reshadow.shadows.reach import cannot_shadow, caster_reach, depth_reach
 from reshadow.shadows.settings import resolve
 
 
-def _box_over_ground(lift, *, eye=(0.0, 6.0, 6.0), tilt=0.0, lights=()):
-    """(box, ground): a unit-wide box whose bottom is `lift` over the ground
-    through the origin (normal (sin tilt, cos tilt, 0)), two images."""
-    camera = Camera.look_at(eye, (0.0, 0.0, 0.0), fov=60, width=40, height=30)
-    o, d = camera.rays()
-    w = camera.to_world(o + d) - camera.to_world(o)
-    e = camera.to_world(np.zeros(3))
-    up = np.array([np.sin(tilt), np.cos(tilt), 0.0])
-    lo = np.array([-0.5, 0.0, -0.5]) + lift * up
-    hi = lo + np.array([1.0, 1.0, 1.0])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t0, t1 = (lo - e) / w, (hi - e) / w
-        near = np.minimum(t0, t1).max(-1)
-        far = np.maximum(t0, t1).min(-1)
-        tg = -(e @ up) / (w @ up)
-    tb = np.where((far >= near) & (near > 0), near, np.inf)
-    tg = np.where(tg > 0, tg, np.inf)
-    rgba = np.full((*tb.shape, 4), 0.7, np.float32)
-    rgba[..., 3] = 1.0
-    box = DepthImage(rgba, (tb * d[..., 2]).astype(np.float32), camera,
-                     lights=list(lights))  # fmt: skip
-    ground = DepthImage(rgba.copy(), (tg * d[..., 2]).astype(np.float32), camera,
-                        lights=list(lights))  # fmt: skip
-    return box, ground
+def _box_over_ground(lift, *, tilt=0.0, lights=()):
+    """(box, ground): a unit box whose bottom is `lift` over the ground."""
+    return box_and_ground(lights, lift=lift, tilt=tilt, size=(40, 30))
 
 
 def _in_camera(image, *lights):
