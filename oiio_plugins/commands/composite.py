@@ -97,6 +97,8 @@ def _zcomposite(op, *images):
         return Image(name=name, source=source, max_pixels=op.ctx.settings["maxpixels"])
     from oiio_plugins.imagebufalgo import zcomposite_images
 
+    for img in images[1:]:
+        img.start_depth()  # read while the first is (each error in order)
     layers = [img.depth() for img in images]
     result = layers[0]
     for layer in layers[1:]:

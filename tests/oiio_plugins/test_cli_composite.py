@@ -443,3 +443,37 @@ def test_no_error_exit_goes_on_with_the_composites_inputs(
     assert main(["--no-error-exit", a, neg, "--zcomposite", "-o", str(out)]) == 1
     assert capsys.readouterr().err.count("reshadow ERROR:") == 1
     np.testing.assert_array_equal(read_pixels(out), read_pixels(neg))
+
+
+@pytest.mark.parametrize("bad", ["a", "b", "both"])
+def test_zcomposite_of_images_with_extra_channels_names_the_bad_input(
+    tmp_path, camera, capsys, bad
+):
+    # Images with channels beyond RGBAZ composite as depth images, the
+    # second read while the first is: one line names the truncated file
+    # (the first when both are), no output
+    from reshadow.image import DepthImage
+    from reshadow.io import write_depth_image
+
+    rng = np.random.default_rng(1)
+    h, w = 120, 160
+    paths = {}
+    for key in ("a", "b"):
+        z = rng.uniform(2, 6, (h, w)).astype(np.float32)
+        img = DepthImage(np.full((h, w, 4), 0.5, np.float32), z, None)
+        img.channels["id"] = rng.random((h, w)).astype(np.float32)
+        full = tmp_path / f"{key}_full.exr"
+        write_depth_image(img, full)
+        data = full.read_bytes()
+        paths[key] = tmp_path / f"{key}.exr"
+        cut = bad in (key, "both")
+        paths[key].write_bytes(data[: len(data) * 2 // 3] if cut else data)
+    out = tmp_path / "c.exr"
+    argv = [str(paths["a"]), str(paths["b"]), "--zcomposite", "-o", str(out)]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    named, other = ("a", "b") if bad != "b" else ("b", "a")
+    line = err.splitlines()[0]
+    assert line.startswith("reshadow ERROR: -zcomposite : ") and "Traceback" not in err
+    assert str(paths[named]) in line and str(paths[other]) not in line
+    assert not out.exists()
