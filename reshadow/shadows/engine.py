@@ -337,8 +337,11 @@ def shade_receiver(
     sky_used = how[0] in ("groups", "radiometry") and any(
         light.type == "dome" for light in lights
     )
-    if idx and not sky_used and _out_of_reach(receiver, caster.built,
-                                              [lights[i] for i in idx], s):  # fmt: skip
+    from . import reach
+
+    traced_lights = [lights[i] for i in idx]
+    if idx and not sky_used and reach.out_of_reach(receiver, caster.built,
+                                                   traced_lights, s):  # fmt: skip
         log.info(
             "reshadow: no shadow ray from %s to its lights can meet %s: none cast",
             receiver.name, caster.built.name,
@@ -383,27 +386,6 @@ def shade_receiver(
     if stats is not None:
         stats["shadow_s"] = stats.get("shadow_s", 0.0) + time.perf_counter() - t
     return shade(receiver, frac, lights, s, own=own_frac, sky=sky, mode=how)
-
-
-def _out_of_reach(receiver, caster: Caster, lights, settings: ShadowSettings) -> bool:
-    """Whether a plane keeps the receiver and `lights` from `caster`
-    (:func:`~reshadow.shadows.reach.cannot_shadow`): then no exact ray from
-    a pixel's centre meets it, every blocked fraction is 0 and nothing
-    darkens (a dome's row too where its sky is not used). Not for sub-pixel
-    receiver points (``supersample``), a self map (the receiver darkens
-    itself) or the approximate backends."""
-    if (
-        caster.reach is None
-        or settings.method != "raycast"
-        or settings.supersample != 1
-        or settings.double == "selfmap"
-    ):
-        return False
-    lights = [light for light in lights if light.casts_shadows]
-    from .reach import cannot_shadow
-
-    return cannot_shadow(caster.reach, geometry_depth(receiver), receiver.camera,
-                         lights, offset=receiver.zstep or 0.0)  # fmt: skip
 
 
 class _Frame:

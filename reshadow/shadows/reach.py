@@ -28,7 +28,7 @@ import numpy as np
 
 from .._constants import CULL_MARGIN_REL, RAY_OFFSET_ABS
 
-__all__ = ["Reach", "caster_reach", "depth_reach", "cannot_shadow"]
+__all__ = ["Reach", "caster_reach", "depth_reach", "cannot_shadow", "out_of_reach"]
 
 #: Points the caster's flattest axis is estimated from, at most: the axis
 #: only picks the direction tried; the extents along it use every point.
@@ -170,3 +170,24 @@ def cannot_shadow(reach: Reach, depth, camera, lights, *, offset: float = 0.0) -
         ):
             return True
     return False
+
+
+def out_of_reach(receiver, caster, lights, settings) -> bool:
+    """Whether a plane keeps `receiver` (a DepthImage) and `lights` from
+    `caster` (a :class:`~reshadow.shadows.geometry.Caster`): then no exact
+    ray from a pixel's centre meets it, every blocked fraction is 0 and
+    nothing darkens (a dome's row too, where its sky is not used). Not for
+    sub-pixel receiver points (``supersample``), a self map (the receiver
+    darkens itself) or the approximate backends: False there."""
+    if (
+        caster.reach is None
+        or settings.method != "raycast"
+        or settings.supersample != 1
+        or settings.double == "selfmap"
+    ):
+        return False
+    from .geometry import geometry_depth
+
+    lights = [light for light in lights if light.casts_shadows]
+    return cannot_shadow(caster.reach, geometry_depth(receiver), receiver.camera,
+                         lights, offset=receiver.zstep or 0.0)  # fmt: skip

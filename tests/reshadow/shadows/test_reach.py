@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from _box_scene import box_and_ground
 
-from reshadow.shadows import engine, reshadow_pair
+from reshadow.shadows import reach, reshadow_pair
 from reshadow.shadows.engine import blocked_fractions
 from reshadow.shadows.geometry import build_caster
 from reshadow.shadows.lights import Light
@@ -136,7 +136,7 @@ def test_an_unreachable_receiver_is_shaded_as_its_rays_would_shade_it(
     with counting() as c:
         got_box, got_ground = reshadow_pair(box, ground, **knobs)
     culled = c["shadow_queries"]
-    monkeypatch.setattr(engine, "_out_of_reach", lambda *a: False)
+    monkeypatch.setattr(reach, "out_of_reach", lambda *a: False)
     with counting() as c:
         want_box, want_ground = reshadow_pair(box, ground, **knobs)
     assert c["shadow_queries"] > culled  # the box's rays were not cast
