@@ -332,16 +332,15 @@ def shade_receiver(
         )  # fmt: skip
         return receiver
     how = darkening_mode(receiver, lights, s)
-    # A dome's sky counts where the shares are known (the caster hides sky
-    # from any side): then the rays are cast
-    sky_used = how[0] in ("groups", "radiometry") and any(
-        light.type == "dome" for light in lights
-    )
     from . import reach
 
-    traced_lights = [lights[i] for i in idx]
-    if idx and not sky_used and reach.out_of_reach(receiver, caster.built,
-                                                   traced_lights, s):  # fmt: skip
+    # A dome's sky counts where the shares are known (the caster hides sky
+    # from any side): then the rays are cast
+    counts = how[0] in ("groups", "radiometry")
+    dome_sky = counts and any(lt.type == "dome" for lt in lights)
+    cast = [lights[i] for i in idx]
+    z = lambda: geometry_depth(receiver)  # noqa: E731 - made only if tested
+    if idx and not dome_sky and reach.out_of_reach(z, receiver, caster.built, cast, s):
         log.info(
             "reshadow: no shadow ray from %s to its lights can meet %s: none cast",
             receiver.name, caster.built.name,
@@ -371,11 +370,7 @@ def shade_receiver(
                     else blocked_fractions(receiver, mine, lights, s,
                                            frame=frame))  # fmt: skip
     sky = None
-    if (
-        idx
-        and how[0] in ("groups", "radiometry")
-        and any(light.type == "dome" for light in lights)
-    ):
+    if idx and dome_sky:
         domes = [i for i in idx if lights[i].type == "dome"]
         # The sky the receiver saw counts in every light's share, a culled
         # dome's included: computed whenever any light is traced

@@ -172,13 +172,17 @@ def cannot_shadow(reach: Reach, depth, camera, lights, *, offset: float = 0.0) -
     return False
 
 
-def out_of_reach(receiver, caster, lights, settings) -> bool:
-    """Whether a plane keeps `receiver` (a DepthImage) and `lights` from
-    `caster` (a :class:`~reshadow.shadows.geometry.Caster`): then no exact
-    ray from a pixel's centre meets it, every blocked fraction is 0 and
-    nothing darkens (a dome's row too, where its sky is not used). Not for
-    sub-pixel receiver points (``supersample``), a self map (the receiver
-    darkens itself) or the approximate backends: False there."""
+def out_of_reach(depth, receiver, caster, lights, settings) -> bool:
+    """Whether a plane keeps `receiver` (a DepthImage whose rays start at
+    `depth`, its geometry depth) and `lights` from `caster` (a
+    :class:`~reshadow.shadows.geometry.Caster`): then no exact ray from a
+    pixel's centre meets it, every blocked fraction is 0 and nothing
+    darkens (a dome's row too, where its sky is not used). Not for sub-pixel
+    receiver points (``supersample``), a self map (the receiver darkens
+    itself) or the approximate backends: False there.
+
+    `depth` may be a callable returning it, called only when the test is
+    made."""
     if (
         caster.reach is None
         or settings.method != "raycast"
@@ -186,8 +190,7 @@ def out_of_reach(receiver, caster, lights, settings) -> bool:
         or settings.double == "selfmap"
     ):
         return False
-    from .geometry import geometry_depth
-
     lights = [light for light in lights if light.casts_shadows]
-    return cannot_shadow(caster.reach, geometry_depth(receiver), receiver.camera,
-                         lights, offset=receiver.zstep or 0.0)  # fmt: skip
+    z = depth() if callable(depth) else depth
+    return cannot_shadow(caster.reach, z, receiver.camera, lights,
+                         offset=receiver.zstep or 0.0)  # fmt: skip
