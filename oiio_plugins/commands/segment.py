@@ -135,9 +135,9 @@ def _rgb(op, image):
     ),
 )
 def _segment(op, img):
-    # the file is read in the background while numpy, OpenCV and the
-    # segmentation load
-    img.start_read()
+    # the file is read into its depth image in the background (one
+    # ImageInput read) while numpy, OpenCV and the segmentation load
+    img.start_depth()
     import cv2  # noqa: F401 - loaded here, while the pixels are read
 
     import reshadow.io.read  # noqa: F401

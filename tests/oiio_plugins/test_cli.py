@@ -817,3 +817,43 @@ def test_start_depth_reads_in_another_thread_and_raises_in_the_callers(
     bad.start_depth()
     with pytest.raises(ReshadowError, match="cut.exr"):
         bad.depth()
+
+
+def test_segment_reads_its_input_in_the_background_and_names_a_bad_one(
+    tmp_path, capsys, monkeypatch
+):
+    # --segment makes its depth image while its modules load: the labels of
+    # the file's own depth image; a truncated file is one line, no output
+    from oiio_plugins._runtime import Image
+    from reshadow.image import DepthImage
+    from reshadow.io import write_depth_image
+    from segmentation import segment_depth
+
+    started = []
+    real = Image.start_depth
+
+    def spy(self):
+        started.append(self.path)
+        return real(self)
+
+    monkeypatch.setattr(Image, "start_depth", spy)
+    h, w = 120, 160
+    z = np.full((h, w), 5.0, np.float32)
+    z[30:90, 40:120] = 2.0  # a box in front of a wall: two regions
+    src = tmp_path / "a.exr"
+    write_depth_image(DepthImage(np.full((h, w, 4), 0.5, np.float32), z, None), src)
+    out = tmp_path / "s.exr"
+    assert main([str(src), "--segment", "-o", str(out)]) == 0
+    assert started == [str(src)]
+    labels = read_depth_image(out).channels["segment.id"]
+    np.testing.assert_array_equal(labels, segment_depth(z))
+    assert len(np.unique(labels)) >= 2
+    data = src.read_bytes()
+    cut = tmp_path / "cut.exr"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    bad = tmp_path / "bad.exr"
+    assert main([str(cut), "--segment", "-o", str(bad)]) == 1
+    err = capsys.readouterr().err
+    line = err.splitlines()[0]
+    assert line.startswith("reshadow ERROR: -segment : ") and str(cut) in line
+    assert "Traceback" not in err and not bad.exists()
