@@ -211,12 +211,8 @@ PyObject *k_several_components(PyObject *self, PyObject *args)
     Py_ssize_t *c0 = NULL, *c1 = NULL, *first = NULL, *parent = NULL;
     if (!PyArg_ParseTuple(args, "Oi:several_components", &ob, &connectivity))
         return NULL;
-    if (connectivity != 4 && connectivity != 8) {
-        PyErr_Format(PyExc_ValueError,
-                     "%s: `connectivity` must be 4 or 8, got %d", fn,
-                     connectivity);
+    if (check_connectivity(fn, connectivity) < 0)
         return NULL;
-    }
     const Py_ssize_t any2[] = {ANY, ANY};
     if (arr_get(ob, fn, "valid", E_BOOL, 0, 2, any2, &a[0]) < 0)
         goto done;

@@ -127,12 +127,8 @@ PyObject *k_label_segments(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(args, "OOO|i:label_segments", &o[0], &o[1], &o[2],
                           &connectivity))
         return NULL;
-    if (connectivity != 4 && connectivity != 8) {
-        PyErr_Format(PyExc_ValueError,
-                     "%s: `connectivity` must be 4 or 8, got %d", fn,
-                     connectivity);
+    if (check_connectivity(fn, connectivity) < 0)
         return NULL;
-    }
     const Py_ssize_t s2[] = {ANY, ANY};
     if (arr_get(o[0], fn, "valid", E_BOOL, 0, 2, s2, &a[0]) < 0)
         goto done;

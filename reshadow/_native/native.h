@@ -117,6 +117,16 @@ static inline int check_axis(const char *fn, int axis)
     return -1;
 }
 
+/* 0 if `connectivity` is 4 or 8, else -1 with ValueError set. */
+static inline int check_connectivity(const char *fn, int connectivity)
+{
+    if (connectivity == 4 || connectivity == 8)
+        return 0;
+    PyErr_Format(PyExc_ValueError, "%s: `connectivity` must be 4 or 8, got %d",
+                 fn, connectivity);
+    return -1;
+}
+
 /* Loops over fewer items run on the calling thread: waking the OpenMP
  * team costs more than such a loop's work. */
 #define PAR_MIN 2048

@@ -195,6 +195,8 @@ def test_several_components_is_label_segments_finding_two(connectivity):
     assert _kernels.several_components(diag, 4)
     assert not _kernels.several_components(diag, 8)
     assert not _kernels.several_components(np.zeros((3, 3), bool), 4)
+    with pytest.raises(ValueError, match="`connectivity` must be 4 or 8, got 6"):
+        _kernels.several_components(diag, 6)
 
 
 def test_compact_renumbers_over_used_vertices():
