@@ -261,26 +261,31 @@ done:
     return ret;
 }
 
-/* hf_fill(boxes, gw, counts, cmin, cmax, start, items, fmin, fmax): the
- * CSR fill of hf_count's boxes: counts (chunks, cells) becomes each chunk's
- * write cursor (chunk c writes cell k's entries after those of chunks < c:
- * increasing ids in every cell), and leaf cell k's depth range fmin[k],
+/* hf_fill(boxes, trng, gw, counts, cmin, cmax, start, items, irng, fmin,
+ * fmax): the CSR fill of hf_count's boxes: counts (chunks, cells) becomes
+ * each chunk's write cursor (chunk c writes cell k's entries after those of
+ * chunks < c: increasing ids in every cell), irng[e] = trng[items[e]] (the
+ * entry's depth range beside it), and leaf cell k's depth range fmin[k],
  * fmax[k] = the chunks' ranges merged (empty: +inf, -inf). */
 PyObject *k_hf_fill(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_fill";
-    PyObject *ob[8];
+    PyObject *ob[10];
     Py_ssize_t gw;
-    Arr a[8] = {0};
+    Arr a[10] = {0};
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OnOOOOOOO:hf_fill", &ob[0], &gw, &ob[1],
-                          &ob[2], &ob[3], &ob[4], &ob[5], &ob[6], &ob[7]))
+    if (!PyArg_ParseTuple(args, "OOnOOOOOOOO:hf_fill", &ob[0], &ob[8], &gw,
+                          &ob[1], &ob[2], &ob[3], &ob[4], &ob[5], &ob[9],
+                          &ob[6], &ob[7]))
         return NULL;
     const Py_ssize_t sb[] = {ANY, 4}, s2[] = {ANY, ANY}, s1[] = {ANY};
     if (arr_get(ob[0], fn, "boxes", E_I32, 0, 2, sb, &a[0]) < 0 ||
         arr_get(ob[1], fn, "counts", E_I32, 1, 2, s2, &a[1]) < 0)
         goto done;
     const Py_ssize_t nf = LEN(a[0], 0), nc = LEN(a[1], 0);
+    const Py_ssize_t st2[] = {nf, 2};
+    if (arr_get(ob[8], fn, "trng", E_F32, 0, 2, st2, &a[8]) < 0)
+        goto done;
     const Py_ssize_t ncell = LEN(a[1], 1);
     const Py_ssize_t sr[] = {nc, ncell}, ss[] = {ncell + 1};
     if (arr_get(ob[2], fn, "cmin", E_F32, 0, 2, sr, &a[2]) < 0 ||
@@ -290,6 +295,9 @@ PyObject *k_hf_fill(PyObject *self, PyObject *args)
         arr_get(ob[6], fn, "fmin", E_F64, 1, 1, s1, &a[6]) < 0 ||
         arr_get(ob[7], fn, "fmax", E_F64, 1, 1, s1, &a[7]) < 0)
         goto done;
+    const Py_ssize_t si2[] = {LEN(a[5], 0), 2};
+    if (arr_get(ob[9], fn, "irng", E_F32, 1, 2, si2, &a[9]) < 0)
+        goto done;
     if (LEN(a[6], 0) < ncell || LEN(a[7], 0) < ncell) {
         PyErr_Format(PyExc_ValueError, "%s: `fmin`, `fmax` shorter than the "
                      "grid", fn);
@@ -297,6 +305,8 @@ PyObject *k_hf_fill(PyObject *self, PyObject *args)
     }
     const int32_t *boxes = DATA(a[0], int32_t);
     int32_t *counts = DATA(a[1], int32_t), *items = DATA(a[5], int32_t);
+    const float *trng = DATA(a[8], float);
+    float *irng = DATA(a[9], float);
     const float *cmin = DATA(a[2], float), *cmax = DATA(a[3], float);
     const int64_t *start = DATA(a[4], int64_t);
     double *fmin = DATA(a[6], double), *fmax = DATA(a[7], double);
@@ -337,15 +347,20 @@ PyObject *k_hf_fill(PyObject *self, PyObject *args)
         Py_ssize_t j1 = (c + 1) * per < nf ? (c + 1) * per : nf;
         for (Py_ssize_t j = c * per; j < j1; j++) {
             const int32_t *b = boxes + 4 * j;
+            const float lo = trng[2 * j], hi = trng[2 * j + 1];
             for (Py_ssize_t yy = b[2]; yy <= b[3]; yy++)
-                for (Py_ssize_t xx = b[0]; xx <= b[1]; xx++)
-                    items[cur[yy * gw + xx]++] = (int32_t)j;
+                for (Py_ssize_t xx = b[0]; xx <= b[1]; xx++) {
+                    const int32_t e = cur[yy * gw + xx]++;
+                    items[e] = (int32_t)j;
+                    irng[2 * e] = lo;
+                    irng[2 * e + 1] = hi;
+                }
         }
     }
     Py_END_ALLOW_THREADS
     RETURN_NONE(ret);
 done:
-    arr_release(a, 8);
+    arr_release(a, 10);
     return ret;
 }
 
@@ -421,7 +436,9 @@ typedef struct {
     const double *fmin, *fmax;
     const int64_t *start;
     const int32_t *items;
-    const float *trng;
+    /* Each cell-list entry's triangle depth range (lo, hi), beside its
+     * triangle id: the leaf test reads them in order, not the triangle's */
+    const float *irng;
     /* The nodes' slabs (hf_slabs: nx, ny, nz, lo, hi); NULL: none */
     const double *sl;
     int nlev;
@@ -704,9 +721,9 @@ static void trace(const Scene *s, const double *o, const double *d,
             const double fa = r[6] + r[7] * sa, fb = r[6] + r[7] * sb;
             const double rlo = dmin(fa, fb), rhi = dmax(fa, fb);
             for (int64_t e = s->start[k]; e < s->start[k + 1]; e++) {
-                const int64_t j = s->items[e];
-                if (s->trng[2 * j + 1] < rlo || s->trng[2 * j] > rhi)
+                if (s->irng[2 * e + 1] < rlo || s->irng[2 * e] > rhi)
                     continue;
+                const int64_t j = s->items[e];
                 double t = hit(s, j, &h, tmax);
                 if (t >= 0.0 && (t < best || (t == best && j < prim))) {
                     best = t;
@@ -791,7 +808,7 @@ found:
 }
 
 /* Parse the scene arguments (v, faces, P, lo, hi, gx, gy, cell, pad, off,
- * dims, fmin, fmax, start, items, trng, sl) of ob / the doubles into s;
+ * dims, fmin, fmax, start, items, irng, sl) of ob / the doubles into s;
  * a[0..12] receive the buffers. sl: the nodes' slabs (nodes, 5), or no
  * rows for none (a proxy's). */
 static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
@@ -810,9 +827,9 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
         arr_get(ob[8], fn, "fmax", E_F64, 0, 1, s1, &a[8]) < 0 ||
         arr_get(ob[9], fn, "start", E_I64, 0, 1, s1, &a[9]) < 0 ||
         arr_get(ob[10], fn, "items", E_I32, 0, 1, s1, &a[10]) < 0 ||
-        arr_get(ob[11], fn, "trng", E_F32, 0, 2, sd, &a[11]) < 0 ||
+        arr_get(ob[11], fn, "irng", E_F32, 0, 2, sd, &a[11]) < 0 ||
         arr_get(ob[12], fn, "sl", E_F64, 0, 2, s5, &a[12]) < 0 ||
-        arr_dim(&a[11], fn, "trng", 0, LEN(a[1], 0)) < 0 ||
+        arr_dim(&a[11], fn, "irng", 0, LEN(a[10], 0)) < 0 ||
         arr_dim(&a[6], fn, "dims", 0, LEN(a[5], 0)) < 0 ||
         arr_dim(&a[8], fn, "fmax", 0, LEN(a[7], 0)) < 0)
         return -1;
@@ -832,7 +849,7 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
     s->fmax = DATA(a[8], double);
     s->start = DATA(a[9], int64_t);
     s->items = DATA(a[10], int32_t);
-    s->trng = DATA(a[11], float);
+    s->irng = DATA(a[11], float);
     s->sl = LEN(a[12], 0) > 0 ? DATA(a[12], double) : NULL;
     s->gx = gx;
     s->gy = gy;
@@ -880,7 +897,7 @@ static int query_args(PyObject *args, const char *fn, PyObject **ob, Arr *a,
 }
 
 /* hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, fmax,
- * start, items, trng, sl, o, d, tmax, out): out[i] = the segment o[i] + t d[i], 0 <
+ * start, items, irng, sl, o, d, tmax, out): out[i] = the segment o[i] + t d[i], 0 <
  * t < tmax[i], hits a triangle. */
 static PyObject *occluded(PyObject *args, const char *fn, int proxy);
 
@@ -890,7 +907,7 @@ PyObject *k_hf_occluded(PyObject *self, PyObject *args)
 }
 
 /* hf_maybe(...): hf_occluded's arguments for a proxy scene (hf_proxy's
- * leaves; v, faces and trng empty, start all zero): out[i] = the segment
+ * leaves; v, faces, items and irng empty, start all zero): out[i] = the segment
  * meets a leaf whose depth range it enters, so it may hit the geometry the
  * proxy bounds; False: it cannot. */
 PyObject *k_hf_maybe(PyObject *self, PyObject *args)
@@ -957,7 +974,7 @@ done:
 }
 
 /* hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin,
- * fmax, start, items, trng, sl, o, d, t, prim): t[i], prim[i] = distance and
+ * fmax, start, items, irng, sl, o, d, t, prim): t[i], prim[i] = distance and
  * triangle of the first hit (left as they are if none). */
 PyObject *k_hf_intersect(PyObject *self, PyObject *args)
 {

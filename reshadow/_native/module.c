@@ -14,6 +14,8 @@ static PyMethodDef methods[] = {
     K(ndc_rays, "ndc_rays(u, v, k0, ku, kv, wc, c, offset, origin, direction)"),
     K(pixel_rays, "pixel_rays(width, height, shift, dx, dy, k0, ku, kv, wc, c, "
                   "offset, origin, direction)"),
+    K(pixel_points, "pixel_points(width, height, shift, dx, dy, k0, ku, kv, wc, "
+                    "c, offset, depth, planar, out)"),
     K(points, "points(depth, origin, direction, planar, out)"),
     K(points_at, "points_at(depth, origin, direction, planar, rows, cols, out)"),
     K(centre_front,
@@ -54,24 +56,25 @@ static PyMethodDef methods[] = {
       "hf_count(faces, px, py, f, gx, gy, cell, gw, gh, fpad, boxes, trng, "
       "counts, cmin, cmax)"),
     K(hf_fill,
-      "hf_fill(boxes, gw, counts, cmin, cmax, start, items, fmin, fmax)"),
+      "hf_fill(boxes, trng, gw, counts, cmin, cmax, start, items, irng, fmin, "
+      "fmax)"),
     K(hf_pyramid, "hf_pyramid(fmin, fmax, off, dims)"),
     K(hf_slabs, "hf_slabs(v, faces, start, items, off, dims, spad, sl)"),
     K(hf_occluded,
       "hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, trng, sl, o, d, tmax, out)"),
+      "fmax, start, items, irng, sl, o, d, tmax, out)"),
     K(hf_maybe,
       "hf_maybe(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, trng, sl, o, d, tmax, out)"),
+      "fmax, start, items, irng, sl, o, d, tmax, out)"),
     K(hf_any_maybe,
       "hf_any_maybe(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, trng, sl, o, d, tmax, out) -> bool"),
+      "fmax, start, items, irng, sl, o, d, tmax, out) -> bool"),
     K(hf_proxy,
       "hf_proxy(points, valid, rays_o, rays_d, zdeep, P, gx, gy, cell, gw, "
       "gh, pad, fpad, fmin, fmax, box)"),
     K(hf_intersect,
       "hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, trng, sl, o, d, t, prim)"),
+      "fmax, start, items, irng, sl, o, d, t, prim)"),
     K(extent_along,
       "extent_along(depth, origin, direction, planar, axis, zdeep, out)"),
     K(pair_excess, "pair_excess(d, axis, out)"),

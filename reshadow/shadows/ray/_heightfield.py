@@ -111,7 +111,7 @@ class HeightfieldScene:
             raise ValueError("the projected mesh spans too many frames")
         fpad = HEIGHTFIELD_PAD_REL * float(max(abs(st[4]), abs(st[5])) + st[5] - st[4])
         # One pass over the triangles: each one's cells and depth range
-        # (kept for the queries' per-triangle test), counted per chunk of
+        # (copied beside its cell-list entries), counted per chunk of
         # contiguous ids (one per thread: no atomics) with the chunk's
         # per-cell depth ranges; the CSR fill reuses the cells
         chunks = max(1, min(_threads(), 16))
@@ -126,11 +126,15 @@ class HeightfieldScene:
         start = np.zeros(gw * gh + 1, np.int64)
         np.cumsum(counts.sum(0, dtype=np.int64), out=start[1:])
         items = np.empty(int(start[-1]), np.int32)
+        # Each entry's depth range beside its id: a leaf's test then reads
+        # its entries in order, not each triangle's range at random
+        irng = np.empty((len(items), 2), np.float32)
         off, dims = pyramid(gw, gh)
         total = int(off[-1]) + 1
         fmin, fmax = np.empty(total), np.empty(total)
-        _native.hf_fill(boxes, gw, counts, cmin, cmax, start, items, fmin, fmax)
-        del boxes, counts, cmin, cmax
+        _native.hf_fill(boxes, trng, gw, counts, cmin, cmax, start, items, irng,
+                        fmin, fmax)  # fmt: skip
+        del boxes, trng, counts, cmin, cmax
         _native.hf_pyramid(fmin, fmax, off, dims)
         lo, hi = st[6:9].copy(), st[9:12].copy()
         bpad = HEIGHTFIELD_PAD_REL * float(
@@ -144,7 +148,7 @@ class HeightfieldScene:
         self._off = off
         self._dims = dims
         self._fmin, self._fmax = fmin, fmax
-        self._start, self._items, self._trng = start, items, trng
+        self._start, self._items, self._irng = start, items, irng
         count("bvh_builds")
         count("bvh_triangles", self.n_triangles)
 
@@ -165,7 +169,7 @@ class HeightfieldScene:
         return (
             self._v, self._faces, self._P, self._lo, self._hi, gx, gy, cell, pad,
             self._off, self._dims, self._fmin, self._fmax, self._start, self._items,
-            self._trng, self._sl,
+            self._irng, self._sl,
         )  # fmt: skip
 
     def occluded(self, origins, directions, tmax=None) -> np.ndarray:
