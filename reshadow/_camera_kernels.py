@@ -12,7 +12,8 @@ C-contiguous float64 arrays.
 import _reshadow_native as _native
 import numpy as np
 
-__all__ = ["ndc_rays", "pixel_rays", "points", "points_at", "extent_along"]
+__all__ = ["ndc_rays", "pixel_rays", "pixel_points", "points", "points_at",
+           "extent_along"]  # fmt: skip
 
 
 def _f64(x):
@@ -43,6 +44,15 @@ def pixel_rays(width, height, shift, dx, dy, k0, ku, kv, wc, c, offset, origin,
     _native.pixel_rays(int(width), int(height), float(shift), float(dx),
                        float(dy), _f64(k0), _f64(ku), _f64(kv), _f64(wc), _f64(c),
                        bool(offset), origin, direction)  # fmt: skip
+
+
+def pixel_points(width, height, shift, dx, dy, k0, ku, kv, wc, c, offset, depth,
+                 planar, out):  # fmt: skip
+    """:func:`points` of `depth` (h * w,) on the rays :func:`pixel_rays`
+    makes, each made and used in one pass (no ray arrays); out (h * w, 3)."""
+    _native.pixel_points(int(width), int(height), float(shift), float(dx),
+                         float(dy), _f64(k0), _f64(ku), _f64(kv), _f64(wc), _f64(c),
+                         bool(offset), _f64(depth), bool(planar), out)  # fmt: skip
 
 
 def points(depth, origin, direction, planar, out):

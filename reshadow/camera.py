@@ -31,9 +31,10 @@ from ._constants import SAME_VIEW_RTOL
 from ._validation import validate_method
 from .errors import ViewMismatchError
 
-#: Rays from which :meth:`Camera.ndc_rays` runs compiled (numba): below, the
-#: numpy passes cost less than importing numba and loading the kernel in a
-#: fresh process (~0.3 s); 2^16 is a 256 x 256 image.
+#: Rays from which :meth:`Camera.ndc_rays` and :meth:`Camera.points` run
+#: compiled (``reshadow/_native/camera.c``, the same values bit for bit):
+#: below, the numpy passes are the reference form the tests compare with;
+#: 2^16 is a 256 x 256 image.
 COMPILED_RAYS_MIN = 1 << 16
 
 __all__ = [
@@ -373,22 +374,34 @@ class Camera:
         """
         if offsets is not None:
             return self._pixel_rays(offsets)
-        if "rays" not in self._cache:
-            # Layers of one view each carry their own Camera: the rays are
-            # shared by every camera equal to this one while one of them
-            # lives (a weak table: they go with the last such camera)
-            key = (self.world_to_camera.tobytes(), self.world_to_ndc.tobytes(),
-                   self.width, self.height, self.sampling)  # fmt: skip
-            shared = _SHARED_RAYS.get(key)
-            if shared is None:
-                o, d = self._pixel_rays()
-                o.flags.writeable = False
-                d.flags.writeable = False
-                shared = _Rays(o, d)
-                _SHARED_RAYS[key] = shared
+        shared = self._shared_rays()
+        if shared is None:
+            o, d = self._pixel_rays()
+            o.flags.writeable = False
+            d.flags.writeable = False
+            shared = _Rays(o, d)
+            _SHARED_RAYS[self._rays_key()] = shared
             self._cache["rays"] = shared
-        shared = self._cache["rays"]
         return shared.origin, shared.direction
+
+    def _rays_key(self) -> tuple:
+        return (self.world_to_camera.tobytes(), self.world_to_ndc.tobytes(),
+                self.width, self.height, self.sampling)  # fmt: skip
+
+    def _shared_rays(self):
+        """The pixel-centre rays made already for this camera or one equal
+        to it, or None.
+
+        Layers of one view each carry their own Camera: the rays are shared
+        by every camera equal to this one while one of them lives (a weak
+        table: they go with the last such camera).
+        """
+        if "rays" not in self._cache:
+            shared = _SHARED_RAYS.get(self._rays_key())
+            if shared is None:
+                return None
+            self._cache["rays"] = shared
+        return self._cache["rays"]
 
     @property
     def is_perspective(self) -> bool:
@@ -420,16 +433,31 @@ class Camera:
                 f"`depth` has shape {depth.shape}, expected {self.shape} "
                 "for this camera"
             )
-        origin, direction = self.rays(offsets)
-        if depth.size >= COMPILED_RAYS_MIN:
+        shared = self._shared_rays() if offsets is None else None
+        if shared is not None and depth.size >= COMPILED_RAYS_MIN:
             from ._camera_kernels import points
 
             out = np.empty((depth.size, 3))
             points(np.ascontiguousarray(depth).ravel(),
-                   np.ascontiguousarray(origin).reshape(-1, 3),
-                   np.ascontiguousarray(direction).reshape(-1, 3),
+                   shared.origin.reshape(-1, 3), shared.direction.reshape(-1, 3),
                    self.depth == "planar", out)  # fmt: skip
             return out.reshape(*depth.shape, 3)
+        if depth.size >= COMPILED_RAYS_MIN:
+            from ._camera_kernels import pixel_points
+
+            # No rays made yet: each pixel's ray made and used in one pass
+            # (the values of rays() bit for bit), without the two (H, W, 3)
+            # ray arrays
+            c, k0, ku, kv = self._ray_terms()
+            shift = 0.5 if self.sampling == "center" else 0.0
+            dx, dy = (0.0, 0.0) if offsets is None else offsets
+            out = np.empty((depth.size, 3))
+            pixel_points(self.width, self.height, shift, float(dx), float(dy), k0, ku,
+                         kv, c[:3, 3], c, self._offset_rays(),
+                         np.ascontiguousarray(depth).ravel(), self.depth == "planar",
+                         out)  # fmt: skip
+            return out.reshape(*depth.shape, 3)
+        origin, direction = self.rays(offsets)
         if self.depth == "ray":
             t = depth
         else:

@@ -136,6 +136,63 @@ done:
     return ret;
 }
 
+/* pixel_points(width, height, shift, dx, dy, k0, ku, kv, wc, c, offset,
+ * depth, planar, out): points(depth, *pixel_rays(...)) in one pass, each
+ * pixel's ray made as pixel_rays makes it and dropped once its point is
+ * out: the same values bit for bit, without the rays' two (h * w, 3)
+ * arrays. depth (height * width,), out (height * width, 3). */
+PyObject *k_pixel_points(PyObject *self, PyObject *args)
+{
+    static const char *fn = "pixel_points";
+    PyObject *o[7];
+    Py_ssize_t w, h;
+    double shift, sx, sy;
+    int offset, planar;
+    Arr a[7] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "nndddOOOOOpOpO:pixel_points", &w, &h, &shift,
+                          &sx, &sy, &o[0], &o[1], &o[2], &o[3], &o[4], &offset,
+                          &o[5], &planar, &o[6]))
+        return NULL;
+    if (w < 1 || h < 1) {
+        PyErr_Format(PyExc_ValueError, "%s: a %zd x %zd image", fn, w, h);
+        return NULL;
+    }
+    const Py_ssize_t s3[] = {3}, s44[] = {4, 4}, sn[] = {w * h};
+    const Py_ssize_t sn3[] = {w * h, 3};
+    if (arr_get(o[0], fn, "k0", E_F64, 0, 1, s3, &a[0]) < 0 ||
+        arr_get(o[1], fn, "ku", E_F64, 0, 1, s3, &a[1]) < 0 ||
+        arr_get(o[2], fn, "kv", E_F64, 0, 1, s3, &a[2]) < 0 ||
+        arr_get(o[3], fn, "wc", E_F64, 0, 1, s3, &a[3]) < 0 ||
+        arr_get(o[4], fn, "c", E_F64, 0, 2, s44, &a[4]) < 0 ||
+        arr_get(o[5], fn, "depth", E_F64, 0, 1, sn, &a[5]) < 0 ||
+        arr_get(o[6], fn, "out", E_F64, 1, 2, sn3, &a[6]) < 0)
+        goto done;
+    const double *k0 = DATA(a[0], double), *ku = DATA(a[1], double);
+    const double *kv = DATA(a[2], double), *wc = DATA(a[3], double);
+    const double *c = DATA(a[4], double), *z = DATA(a[5], double);
+    double *out = DATA(a[6], double);
+    const double fw = (double)w, fh = (double)h;
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (w * h > PAR_MIN)
+    for (Py_ssize_t r = 0; r < h; r++) {
+        const double vi = ((double)r + shift + sy) / fh;
+        for (Py_ssize_t q = 0; q < w; q++) {
+            const Py_ssize_t i = r * w + q;
+            /* the zeros pixel_rays' caller gives it, as its origin */
+            double org[3] = {0.0, 0.0, 0.0}, dir[3];
+            ray_of(((double)q + shift + sx) / fw, vi, k0, ku, kv, wc, c, offset,
+                   org, dir);
+            point_at(z[i], org, dir, planar, out + 3 * i);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 7);
+    return ret;
+}
+
 /* points(depth, origin, direction, planar, out): out[i] = the point at
  * depth[i] (n,) on ray i (origin, direction (n, 3)); NaN where the depth is
  * not finite. */

@@ -134,6 +134,7 @@ static inline int check_connectivity(const char *fn, int connectivity)
 /* Kernels: module-level functions, one per Python kernel. */
 PyObject *k_ndc_rays(PyObject *self, PyObject *args);
 PyObject *k_pixel_rays(PyObject *self, PyObject *args);
+PyObject *k_pixel_points(PyObject *self, PyObject *args);
 PyObject *k_points(PyObject *self, PyObject *args);
 PyObject *k_points_at(PyObject *self, PyObject *args);
 PyObject *k_keep_triangles(PyObject *self, PyObject *args);

@@ -163,8 +163,8 @@ def _ortho(w, h):
 
 @pytest.mark.parametrize("kind", ["pinhole", "shifted", "orthographic"])
 def test_compiled_rays_match_numpy(kind, monkeypatch):
-    # Above COMPILED_RAYS_MIN rays ndc_rays runs a numba kernel: same rays
-    # as the numpy passes, to a rounding
+    # Above COMPILED_RAYS_MIN rays ndc_rays runs compiled: same rays as the
+    # numpy passes, to a rounding
     import reshadow.camera as camera_mod
 
     w, h = 320, 240
@@ -210,6 +210,42 @@ def test_pixel_rays_are_the_rays_of_the_pixels_ndc_bit_for_bit(kind, offsets):
     np.testing.assert_array_equal(d, d_ref)
     np.testing.assert_array_equal(o, o_ref)
     assert o.shape == d.shape == (h, w, 3)
+
+
+@pytest.mark.parametrize("kind", ["pinhole", "shifted", "orthographic", "corner"])
+@pytest.mark.parametrize("offsets", [None, (0.25, -1 / 6)])
+@pytest.mark.parametrize("depth", ["planar", "ray"])
+def test_points_without_rays_are_those_on_the_rays_bit_for_bit(kind, offsets, depth):
+    # A camera whose rays were not made computes each pixel's ray as it
+    # goes, and keeps none: the points on rays() bit for bit
+    import reshadow.camera as camera_mod
+
+    w, h = 300, 230
+    if kind == "orthographic":
+        cam = Camera(np.eye(4), _ortho(w, h).world_to_ndc, w, h, depth=depth)
+    else:
+        sampling = "corner" if kind == "corner" else "center"
+        cam = Camera.look_at((1, 2, 5), (0, 0, 0), fov=50, width=w, height=h,
+                             sampling=sampling, depth=depth)  # fmt: skip
+        if kind == "shifted":
+            c2n = cam.camera_to_ndc.astype(np.float32).astype(np.float64)
+            cam = Camera(np.eye(4), c2n, w, h, depth=depth)
+    rng = np.random.default_rng(3)
+    z = rng.uniform(2.0, 9.0, (h, w))
+    z[rng.random((h, w)) < 0.1] = np.inf
+    z[0, :3] = np.nan
+    assert w * h >= camera_mod.COMPILED_RAYS_MIN
+    camera_mod._SHARED_RAYS.clear()
+    p = cam.points(z, offsets=offsets)
+    assert "rays" not in cam._cache and not camera_mod._SHARED_RAYS
+    o, d = cam.rays(offsets)
+    t = z if cam.depth == "ray" else (z - o[..., 2]) / d[..., 2]
+    with np.errstate(invalid="ignore"):
+        ref = o + t[..., None] * d
+    ref[~np.isfinite(z)] = np.nan
+    np.testing.assert_array_equal(p, ref)
+    # With the rays made, the points read them: the same values
+    np.testing.assert_array_equal(cam.points(z, offsets=offsets), p)
 
 
 def test_subsample_offsets():
