@@ -424,6 +424,163 @@ done:
     return ret;
 }
 
+/* Entries of a leaf whose gap hf_gaps looks for (a longer list gets none:
+ * its split would need a buffer of its own) */
+#define GAP_MAX_ENTRIES 512
+
+/* hf_gaps(start, irng, off, dims, fmin, fmax, gap): each node's depth gap.
+ *
+ * A node's depth range [fmin, fmax] bounds its triangles along the view
+ * axis; a surface and the completed back behind it (a solid's front and
+ * back) leave most of it empty, and a ray inside the solid (one from a
+ * receiver hidden under the caster) passes that range at every node on
+ * its way out. gap[k] = (glo, ghi), glo < ghi: no triangle of node k has
+ * depth strictly between glo and ghi, so the node's triangles lie in
+ * [fmin, glo] and [ghi, fmax]; glo >= ghi: no gap.
+ *
+ * A leaf's gap splits its entries (increasing ids: the front surface's
+ * before the back's) at the point where the first ones all lie below the
+ * others, or all above them, by the widest margin. A parent's is the
+ * widest empty interval between its children's covered intervals. Every
+ * bound comes from the entries' own (padded) ranges: a ray meets a
+ * triangle of the node only at a depth the bound keeps. */
+PyObject *k_hf_gaps(PyObject *self, PyObject *args)
+{
+    static const char *fn = "hf_gaps";
+    PyObject *ob[7];
+    Arr a[7] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOOO:hf_gaps", &ob[0], &ob[1], &ob[2],
+                          &ob[3], &ob[4], &ob[5], &ob[6]))
+        return NULL;
+    const Py_ssize_t s1[] = {ANY}, sd[] = {ANY, 2};
+    if (arr_get(ob[0], fn, "start", E_I64, 0, 1, s1, &a[0]) < 0 ||
+        arr_get(ob[1], fn, "irng", E_F32, 0, 2, sd, &a[1]) < 0 ||
+        arr_get(ob[2], fn, "off", E_I64, 0, 1, s1, &a[2]) < 0 ||
+        arr_get(ob[3], fn, "dims", E_I64, 0, 2, sd, &a[3]) < 0 ||
+        arr_dim(&a[3], fn, "dims", 0, LEN(a[2], 0)) < 0 ||
+        arr_get(ob[4], fn, "fmin", E_F64, 0, 1, s1, &a[4]) < 0)
+        goto done;
+    const Py_ssize_t nn = LEN(a[4], 0);
+    const Py_ssize_t sn[] = {nn}, sg[] = {nn, 2};
+    if (arr_get(ob[5], fn, "fmax", E_F64, 0, 1, sn, &a[5]) < 0 ||
+        arr_get(ob[6], fn, "gap", E_F64, 1, 2, sg, &a[6]) < 0)
+        goto done;
+    const int64_t *start = DATA(a[0], int64_t), *off = DATA(a[2], int64_t);
+    const int64_t *dims = DATA(a[3], int64_t);
+    const float *irng = DATA(a[1], float);
+    const double *fmin = DATA(a[4], double), *fmax = DATA(a[5], double);
+    double *gap = DATA(a[6], double);
+    const Py_ssize_t nl = LEN(a[2], 0);
+    if (nl < 1 || off[0] != 0 || LEN(a[0], 0) != dims[0] * dims[1] + 1 ||
+        off[nl - 1] + dims[2 * nl - 2] * dims[2 * nl - 1] > nn ||
+        start[LEN(a[0], 0) - 1] != LEN(a[1], 0)) {
+        PyErr_Format(PyExc_ValueError, "%s: inconsistent grid arrays", fn);
+        goto done;
+    }
+    const int64_t ncell = dims[0] * dims[1];
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(dynamic, 1024) if (ncell > PAR_MIN)
+    for (int64_t k = 0; k < ncell; k++) {
+        const int64_t e0 = start[k], n = start[k + 1] - e0;
+        double glo = 0.0, ghi = 0.0, best = 0.0;
+        if (n >= 2 && n <= GAP_MAX_ENTRIES) {
+            /* suf_lo[i], suf_hi[i]: min lo and max hi of entries i.. */
+            float suf_lo[GAP_MAX_ENTRIES], suf_hi[GAP_MAX_ENTRIES];
+            const float *q = irng + 2 * e0;
+            suf_lo[n - 1] = q[2 * (n - 1)];
+            suf_hi[n - 1] = q[2 * (n - 1) + 1];
+            for (int64_t i = n - 2; i >= 0; i--) {
+                suf_lo[i] = q[2 * i] < suf_lo[i + 1] ? q[2 * i] : suf_lo[i + 1];
+                suf_hi[i] = q[2 * i + 1] > suf_hi[i + 1] ? q[2 * i + 1]
+                                                         : suf_hi[i + 1];
+            }
+            float pre_lo = q[0], pre_hi = q[1];
+            for (int64_t i = 1; i < n; i++) {
+                /* entries ..i-1 below entries i.., or above them */
+                double below = (double)suf_lo[i] - (double)pre_hi;
+                double above = (double)pre_lo - (double)suf_hi[i];
+                if (below > best) {
+                    best = below;
+                    glo = pre_hi;
+                    ghi = suf_lo[i];
+                }
+                if (above > best) {
+                    best = above;
+                    glo = suf_hi[i];
+                    ghi = pre_lo;
+                }
+                pre_lo = q[2 * i] < pre_lo ? q[2 * i] : pre_lo;
+                pre_hi = q[2 * i + 1] > pre_hi ? q[2 * i + 1] : pre_hi;
+            }
+        }
+        gap[2 * k] = glo;
+        gap[2 * k + 1] = best > 0.0 ? ghi : glo;
+    }
+    for (Py_ssize_t lev = 1; lev < nl; lev++) {
+        const int64_t o0 = off[lev - 1], w0 = dims[2 * lev - 2],
+                      h0 = dims[2 * lev - 1];
+        const int64_t o1 = off[lev], w1 = dims[2 * lev], h1 = dims[2 * lev + 1];
+#pragma omp parallel for schedule(static) if (w1 * h1 > PAR_MIN)
+        for (int64_t k = 0; k < w1 * h1; k++) {
+            const int64_t iy = k / w1, ix = k % w1;
+            /* The children's covered intervals, sorted by their low end */
+            double lo[8], hi[8];
+            int m = 0;
+            for (int dy = 0; dy < 2; dy++) {
+                const int64_t y = 2 * iy + dy;
+                if (y >= h0)
+                    continue;
+                for (int dx = 0; dx < 2; dx++) {
+                    const int64_t x = 2 * ix + dx;
+                    if (x >= w0)
+                        continue;
+                    const int64_t c = o0 + y * w0 + x;
+                    if (!(fmin[c] <= fmax[c]))
+                        continue;
+                    double part[2][2] = {{fmin[c], fmax[c]}, {0.0, -1.0}};
+                    if (gap[2 * c] < gap[2 * c + 1]) {
+                        part[0][1] = gap[2 * c];
+                        part[1][0] = gap[2 * c + 1];
+                        part[1][1] = fmax[c];
+                    }
+                    for (int p = 0; p < 2; p++) {
+                        if (!(part[p][0] <= part[p][1]))
+                            continue;
+                        int i = m++;
+                        while (i > 0 && lo[i - 1] > part[p][0]) {
+                            lo[i] = lo[i - 1];
+                            hi[i] = hi[i - 1];
+                            i--;
+                        }
+                        lo[i] = part[p][0];
+                        hi[i] = part[p][1];
+                    }
+                }
+            }
+            double glo = 0.0, ghi = 0.0, best = 0.0;
+            if (m > 0) {
+                double reach = hi[0];
+                for (int i = 1; i < m; i++) {
+                    if (lo[i] - reach > best) {
+                        best = lo[i] - reach;
+                        glo = reach;
+                        ghi = lo[i];
+                    }
+                    reach = dmax(reach, hi[i]);
+                }
+            }
+            gap[2 * (o1 + k)] = glo;
+            gap[2 * (o1 + k) + 1] = best > 0.0 ? ghi : glo;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 7);
+    return ret;
+}
+
 /* ---------------------------------------------------------------- queries */
 
 /* The scene as the traversal reads it. */
@@ -441,6 +598,8 @@ typedef struct {
     const float *irng;
     /* The nodes' slabs (hf_slabs: nx, ny, nz, lo, hi); NULL: none */
     const double *sl;
+    /* The nodes' depth gaps (hf_gaps: glo, ghi); NULL: none */
+    const double *gap;
     int nlev;
     /* A proxy (hf_proxy): its leaves bound geometry not built yet; a ray
      * whose depth range meets a non-empty leaf may hit it */
@@ -480,6 +639,33 @@ static inline void depth_clip(const double *r, double lo, double hi,
 {
     clip(r[6] - lo, r[7], t0, t1);
     clip(hi - r[6], -r[7], t0, t1);
+}
+
+/* [*t0, *t1] restricted to where the ray's depth meets node k's range,
+ * less its gap (hf_gaps): the hull of the parts in [fmin, glo] and [ghi,
+ * fmax]; without a gap, depth_clip's span bit for bit. */
+static inline void range_clip(const Scene *s, int64_t k, const double *r,
+                              double *t0, double *t1)
+{
+    const double *g = s->gap == NULL ? NULL : s->gap + 2 * k;
+    if (g == NULL || !(g[0] < g[1])) {
+        depth_clip(r, s->fmin[k], s->fmax[k], t0, t1);
+        return;
+    }
+    double a0 = *t0, a1 = *t1, b0 = *t0, b1 = *t1;
+    depth_clip(r, s->fmin[k], g[0], &a0, &a1);
+    depth_clip(r, g[1], s->fmax[k], &b0, &b1);
+    const int ka = a0 <= a1, kb = b0 <= b1;
+    if (ka && kb) {
+        *t0 = dmin(a0, b0);
+        *t1 = dmax(a1, b1);
+    } else if (ka) {
+        *t0 = a0;
+        *t1 = a1;
+    } else {
+        *t0 = b0;
+        *t1 = b1;
+    }
 }
 
 /* [*t0, *t1] restricted to the slab of node k (hf_slabs), where the ray's
@@ -682,7 +868,7 @@ static void trace(const Scene *s, const double *o, const double *d,
     node_span(r, xa0 - pad, xa0 + size + pad, ya0 - pad, ya0 + size + pad, &sa,
               &sb);
     const int64_t k0 = s->off[lev0] + ny0 * s->dims[2 * lev0] + nx0;
-    depth_clip(r, s->fmin[k0], s->fmax[k0], &sa, &sb);
+    range_clip(s, k0, r, &sa, &sb);
     slab_clip(s, k0, bo, d, &sa, &sb);
     if (!(sa <= sb))
         return;
@@ -771,7 +957,7 @@ static void trace(const Scene *s, const double *o, const double *d,
                 if (!(a2 <= b2))
                     continue;
                 const int64_t kk = s->off[lev - 1] + cy * w1 + cx;
-                depth_clip(r, s->fmin[kk], s->fmax[kk], &a2, &b2);
+                range_clip(s, kk, r, &a2, &b2);
                 slab_clip(s, kk, bo, d, &a2, &b2);
                 if (!(a2 <= b2))
                     continue;
@@ -808,9 +994,9 @@ found:
 }
 
 /* Parse the scene arguments (v, faces, P, lo, hi, gx, gy, cell, pad, off,
- * dims, fmin, fmax, start, items, irng, sl) of ob / the doubles into s;
- * a[0..12] receive the buffers. sl: the nodes' slabs (nodes, 5), or no
- * rows for none (a proxy's). */
+ * dims, fmin, fmax, start, items, irng, sl, gap) of ob / the doubles into
+ * s; a[0..13] receive the buffers. sl: the nodes' slabs (nodes, 5), gap:
+ * their depth gaps (nodes, 2); no rows for none (a proxy's). */
 static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
                      double cell, double pad, Arr *a, Scene *s)
 {
@@ -829,6 +1015,7 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
         arr_get(ob[10], fn, "items", E_I32, 0, 1, s1, &a[10]) < 0 ||
         arr_get(ob[11], fn, "irng", E_F32, 0, 2, sd, &a[11]) < 0 ||
         arr_get(ob[12], fn, "sl", E_F64, 0, 2, s5, &a[12]) < 0 ||
+        arr_get(ob[13], fn, "gap", E_F64, 0, 2, sd, &a[13]) < 0 ||
         arr_dim(&a[11], fn, "irng", 0, LEN(a[10], 0)) < 0 ||
         arr_dim(&a[6], fn, "dims", 0, LEN(a[5], 0)) < 0 ||
         arr_dim(&a[8], fn, "fmax", 0, LEN(a[7], 0)) < 0)
@@ -851,6 +1038,7 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
     s->items = DATA(a[10], int32_t);
     s->irng = DATA(a[11], float);
     s->sl = LEN(a[12], 0) > 0 ? DATA(a[12], double) : NULL;
+    s->gap = LEN(a[13], 0) > 0 ? DATA(a[13], double) : NULL;
     s->gx = gx;
     s->gy = gy;
     s->cell = cell;
@@ -862,7 +1050,8 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
     const int64_t *off = s->off, *dims = s->dims;
     if (off[nl - 1] + 1 > LEN(a[7], 0) ||
         LEN(a[9], 0) != dims[0] * dims[1] + 1 || off[0] != 0 ||
-        (s->sl != NULL && LEN(a[12], 0) < LEN(a[7], 0))) {
+        (s->sl != NULL && LEN(a[12], 0) < LEN(a[7], 0)) ||
+        (s->gap != NULL && LEN(a[13], 0) < LEN(a[7], 0))) {
         PyErr_Format(PyExc_ValueError, "%s: inconsistent grid arrays", fn);
         return -1;
     }
@@ -872,32 +1061,32 @@ static int get_scene(const char *fn, PyObject **ob, double gx, double gy,
 /* Rays per parallel work item: enough to hide the scheduling cost. */
 #define BLOCK 256
 
-/* The arguments both queries share: the scene's (a[0..12]) and the rays'
- * origins and directions (a[13], a[14], n of them); ob[15], ob[16] are
+/* The arguments both queries share: the scene's (a[0..13]) and the rays'
+ * origins and directions (a[14], a[15], n of them); ob[16], ob[17] are
  * left for the query's own. 0, or -1 with an exception set. */
 static int query_args(PyObject *args, const char *fn, PyObject **ob, Arr *a,
                       Scene *s, Py_ssize_t *n)
 {
     char format[64];
     double gx, gy, cell, pad;
-    snprintf(format, sizeof format, "OOOOOddddOOOOOOOOOOOO:%s", fn);
+    snprintf(format, sizeof format, "OOOOOddddOOOOOOOOOOOOO:%s", fn);
     if (!PyArg_ParseTuple(args, format, &ob[0], &ob[1], &ob[2], &ob[3], &ob[4],
                           &gx, &gy, &cell, &pad, &ob[5], &ob[6], &ob[7], &ob[8],
                           &ob[9], &ob[10], &ob[11], &ob[12], &ob[13], &ob[14],
-                          &ob[15], &ob[16]))
+                          &ob[15], &ob[16], &ob[17]))
         return -1;
     if (get_scene(fn, ob, gx, gy, cell, pad, a, s) < 0)
         return -1;
     const Py_ssize_t s3[] = {ANY, 3};
-    if (arr_get(ob[13], fn, "o", E_F64, 0, 2, s3, &a[13]) < 0)
+    if (arr_get(ob[14], fn, "o", E_F64, 0, 2, s3, &a[14]) < 0)
         return -1;
-    *n = LEN(a[13], 0);
+    *n = LEN(a[14], 0);
     const Py_ssize_t sn3[] = {*n, 3};
-    return arr_get(ob[14], fn, "d", E_F64, 0, 2, sn3, &a[14]);
+    return arr_get(ob[15], fn, "d", E_F64, 0, 2, sn3, &a[15]);
 }
 
 /* hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, fmax,
- * start, items, irng, sl, o, d, tmax, out): out[i] = the segment o[i] + t d[i], 0 <
+ * start, items, irng, sl, gap, o, d, tmax, out): out[i] = the segment o[i] + t d[i], 0 <
  * t < tmax[i], hits a triangle. */
 static PyObject *occluded(PyObject *args, const char *fn, int proxy);
 
@@ -925,8 +1114,8 @@ PyObject *k_hf_any_maybe(PyObject *self, PyObject *args)
 
 static PyObject *occluded(PyObject *args, const char *fn, int proxy)
 {
-    PyObject *ob[17];
-    Arr a[17] = {0};
+    PyObject *ob[18];
+    Arr a[18] = {0};
     PyObject *ret = NULL;
     Scene s;
     Py_ssize_t n;
@@ -935,12 +1124,12 @@ static PyObject *occluded(PyObject *args, const char *fn, int proxy)
     s.proxy = proxy != 0;
     const int any = proxy == 2;
     const Py_ssize_t sn[] = {n};
-    if (arr_get(ob[15], fn, "tmax", E_F64, 0, 1, sn, &a[15]) < 0 ||
-        arr_get(ob[16], fn, "out", E_BOOL, 1, 1, sn, &a[16]) < 0)
+    if (arr_get(ob[16], fn, "tmax", E_F64, 0, 1, sn, &a[16]) < 0 ||
+        arr_get(ob[17], fn, "out", E_BOOL, 1, 1, sn, &a[17]) < 0)
         goto done;
-    const double *o = DATA(a[13], double), *d = DATA(a[14], double);
-    const double *tm = DATA(a[15], double);
-    char *out = DATA(a[16], char);
+    const double *o = DATA(a[14], double), *d = DATA(a[15], double);
+    const double *tm = DATA(a[16], double);
+    char *out = DATA(a[17], char);
     int found = 0;
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(dynamic, BLOCK) if (n > BLOCK)
@@ -969,30 +1158,30 @@ static PyObject *occluded(PyObject *args, const char *fn, int proxy)
     else
         RETURN_NONE(ret);
 done:
-    arr_release(a, 17);
+    arr_release(a, 18);
     return ret;
 }
 
 /* hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin,
- * fmax, start, items, irng, sl, o, d, t, prim): t[i], prim[i] = distance and
+ * fmax, start, items, irng, sl, gap, o, d, t, prim): t[i], prim[i] = distance and
  * triangle of the first hit (left as they are if none). */
 PyObject *k_hf_intersect(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_intersect";
-    PyObject *ob[17];
-    Arr a[17] = {0};
+    PyObject *ob[18];
+    Arr a[18] = {0};
     PyObject *ret = NULL;
     Scene s;
     Py_ssize_t n;
     if (query_args(args, fn, ob, a, &s, &n) < 0)
         goto done;
     const Py_ssize_t sn[] = {n};
-    if (arr_get(ob[15], fn, "t", E_F64, 1, 1, sn, &a[15]) < 0 ||
-        arr_get(ob[16], fn, "prim", E_I64, 1, 1, sn, &a[16]) < 0)
+    if (arr_get(ob[16], fn, "t", E_F64, 1, 1, sn, &a[16]) < 0 ||
+        arr_get(ob[17], fn, "prim", E_I64, 1, 1, sn, &a[17]) < 0)
         goto done;
-    const double *o = DATA(a[13], double), *d = DATA(a[14], double);
-    double *t = DATA(a[15], double);
-    int64_t *prim = DATA(a[16], int64_t);
+    const double *o = DATA(a[14], double), *d = DATA(a[15], double);
+    double *t = DATA(a[16], double);
+    int64_t *prim = DATA(a[17], int64_t);
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(dynamic, BLOCK) if (n > BLOCK)
     for (Py_ssize_t i = 0; i < n; i++)
@@ -1000,7 +1189,7 @@ PyObject *k_hf_intersect(PyObject *self, PyObject *args)
     Py_END_ALLOW_THREADS
     RETURN_NONE(ret);
 done:
-    arr_release(a, 17);
+    arr_release(a, 18);
     return ret;
 }
 

@@ -60,21 +60,22 @@ static PyMethodDef methods[] = {
       "fmax)"),
     K(hf_pyramid, "hf_pyramid(fmin, fmax, off, dims)"),
     K(hf_slabs, "hf_slabs(v, faces, start, items, off, dims, spad, sl)"),
+    K(hf_gaps, "hf_gaps(start, irng, off, dims, fmin, fmax, gap)"),
     K(hf_occluded,
       "hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, irng, sl, o, d, tmax, out)"),
+      "fmax, start, items, irng, sl, gap, o, d, tmax, out)"),
     K(hf_maybe,
       "hf_maybe(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, irng, sl, o, d, tmax, out)"),
+      "fmax, start, items, irng, sl, gap, o, d, tmax, out)"),
     K(hf_any_maybe,
       "hf_any_maybe(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, irng, sl, o, d, tmax, out) -> bool"),
+      "fmax, start, items, irng, sl, gap, o, d, tmax, out) -> bool"),
     K(hf_proxy,
       "hf_proxy(points, valid, rays_o, rays_d, zdeep, P, gx, gy, cell, gw, "
       "gh, pad, fpad, fmin, fmax, box)"),
     K(hf_intersect,
       "hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
-      "fmax, start, items, irng, sl, o, d, t, prim)"),
+      "fmax, start, items, irng, sl, gap, o, d, t, prim)"),
     K(extent_along,
       "extent_along(depth, origin, direction, planar, axis, zdeep, out)"),
     K(pair_excess, "pair_excess(d, axis, out)"),

@@ -164,6 +164,7 @@ PyObject *k_hf_project(PyObject *self, PyObject *args);
 PyObject *k_hf_count(PyObject *self, PyObject *args);
 PyObject *k_hf_fill(PyObject *self, PyObject *args);
 PyObject *k_hf_pyramid(PyObject *self, PyObject *args);
+PyObject *k_hf_gaps(PyObject *self, PyObject *args);
 PyObject *k_hf_slabs(PyObject *self, PyObject *args);
 PyObject *k_hf_occluded(PyObject *self, PyObject *args);
 PyObject *k_hf_intersect(PyObject *self, PyObject *args);

@@ -18,7 +18,11 @@ normal of its triangles (``reshadow/_native/slabs.c``, built for the first
 query of rays without an end). The depth range bounds a node along the
 view axis only, loose on a floor seen at a grazing angle; the slab is as
 thin as the surface is flat, so a ray rising off a floor or a wall (a
-dome's sky rays) leaves the walk at the first node it rises out of. Under
+dome's sky rays) leaves the walk at the first node it rises out of. A node
+also keeps its depth gap (``hf_gaps``): the widest depth interval between
+its triangles that none of them reaches, the space between a solid's
+front and its completed back, which a ray inside the solid (from a
+receiver the caster hides) passes at every node on its way out. Under
 perspective the screen position along a ray is a ratio of affine functions
 of the ray parameter, so "inside the box" is four linear conditions on t,
 solved exactly, and the depth is affine in t: no interpolation in screen
@@ -136,6 +140,13 @@ class HeightfieldScene:
                         fmin, fmax)  # fmt: skip
         del boxes, trng, counts, cmin, cmax
         _native.hf_pyramid(fmin, fmax, off, dims)
+        # Each node's depth gap: a solid's front and completed back leave
+        # most of its depth range empty, and a ray inside the solid (from
+        # a receiver the caster hides) would pass every node on its way out
+        gap = np.empty((total, 2))
+        _native.hf_gaps(start, irng, off, dims, fmin, fmax, gap)
+        if not (gap[:, 0] < gap[:, 1]).any():
+            gap = _NO_GAPS  # one surface: no node has one, none is read
         lo, hi = st[6:9].copy(), st[9:12].copy()
         bpad = HEIGHTFIELD_PAD_REL * float(
             max(np.abs(lo).max(), np.abs(hi).max()) + (hi - lo).max()
@@ -147,7 +158,7 @@ class HeightfieldScene:
         self._grid = (gx, gy, CELL, pad)
         self._off = off
         self._dims = dims
-        self._fmin, self._fmax = fmin, fmax
+        self._fmin, self._fmax, self._gap = fmin, fmax, gap
         self._start, self._items, self._irng = start, items, irng
         count("bvh_builds")
         count("bvh_triangles", self.n_triangles)
@@ -169,7 +180,7 @@ class HeightfieldScene:
         return (
             self._v, self._faces, self._P, self._lo, self._hi, gx, gy, cell, pad,
             self._off, self._dims, self._fmin, self._fmax, self._start, self._items,
-            self._irng, self._sl,
+            self._irng, self._sl, self._gap,
         )  # fmt: skip
 
     def occluded(self, origins, directions, tmax=None) -> np.ndarray:
@@ -227,6 +238,10 @@ class HeightfieldScene:
 #: kernels skip the test)
 _NO_SLABS = np.zeros((0, 5))
 _NO_SLABS.flags.writeable = False
+
+#: The depth gaps of a scene none of whose nodes has one (no rows)
+_NO_GAPS = np.zeros((0, 2))
+_NO_GAPS.flags.writeable = False
 
 
 def screen_matrix(camera, origin) -> np.ndarray:

@@ -110,7 +110,7 @@ class ProxyScene:
             screen_matrix(camera, self.origin), self.bounds[0] - self.origin,
             self.bounds[1] - self.origin, gx, gy, float(CELL), pad, off, dims,
             fmin, fmax, np.zeros(gw * gh + 1, np.int64), np.zeros(0, np.int32),
-            np.zeros((0, 2), np.float32), np.zeros((0, 5)),
+            np.zeros((0, 2), np.float32), np.zeros((0, 5)), np.zeros((0, 2)),
         )  # fmt: skip
 
     @property

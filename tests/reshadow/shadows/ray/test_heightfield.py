@@ -15,6 +15,9 @@ plain float64 Moeller-Trumbore test of every triangle (:func:`_reference`):
   centres pass exactly through the fan vertices, and where a vertex is on
   the mesh's border (a silhouette, a segment's or a hole's edge) its fan is
   open and the ray grazes it;
+* ties at the origin: rays that meet a triangle within ``TIE_T_REL`` of
+  where they start (a ray from behind a surface that starts on its
+  completed back), closer than float32 can place the origin;
 * Embree's float32 errors on sliver triangles (the thin triangles of a fan
   that spans a depth edge, area ~1e-7 of their squared edge): there float32
   cannot tell the triangle's side, and the float64 reference agrees with
@@ -47,6 +50,11 @@ DIFF_REL = 5e-3
 #: its edges (or its vertices) is a tie: far above float32's relative 6e-8
 #: at the reconstruction's triangles, which are a pixel across.
 TIE_BARY = 1e-4
+
+#: A ray that meets a triangle within this distance of its origin, relative
+#: to the origin's largest coordinate, starts on it to float32's rounding
+#: (relative 6e-8), where either answer is right: a tie too.
+TIE_T_REL = 1e-6
 
 #: Largest share of rays whose nearest triangle may differ in `intersect`.
 TIES_REL = 1e-3
@@ -168,6 +176,17 @@ def _ray_sets(mesh, cam, full, rng):
     jitter = rng.normal(size=(n, 3)) * 1e-3 * np.linalg.norm(ext)
     o = v + rng.normal(size=(n, 3)) * np.linalg.norm(ext)
     out["at_vertices"] = (o, v + jitter - o, np.full(n, 2.0))
+    # From just behind the render's visible surface, along its pixels'
+    # rays: inside the ball where its back is completed (receivers a caster
+    # hides: the case of the nodes' depth gaps)
+    _, fd = full.camera.rays()
+    fp = full.camera.points(full.z).reshape(-1, 3)
+    ok = np.flatnonzero(np.isfinite(fp).all(1))
+    pick = rng.choice(ok, min(n // 4, len(ok)), replace=False)
+    step = 0.02 * np.abs(fp[pick]).max(1)[:, None]
+    behind = fp[pick] + fd.reshape(-1, 3)[pick] * step
+    out["behind_surface"] = (behind, rng.normal(size=behind.shape),
+                             np.full(len(behind), np.inf))  # fmt: skip
     # From the eye (or the ortho ray's start) through every pixel centre:
     # exactly through the fan vertices (ties for Embree, module docstring)
     eo, ed = cam.rays()
@@ -186,7 +205,8 @@ def _reference(v, f, o, d, tmax):
     """(hit, tie) of one ray by Moeller-Trumbore in float64 over every face.
 
     `tie`: the ray crosses some triangle's plane in (0, tmax) within
-    ``TIE_BARY`` of the triangle's edges.
+    ``TIE_BARY`` of the triangle's edges, or meets a triangle within
+    ``TIE_T_REL`` of its origin.
     """
     a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
     e1, e2 = b - a, c - a
@@ -202,7 +222,9 @@ def _reference(v, f, o, d, tmax):
     ok = (t > 0) & (t < tmax) & (det != 0)
     margin = np.minimum(np.minimum(u, w), 1.0 - u - w)
     hit = bool((ok & (margin >= 0)).any())
-    tie = bool((ok & (np.abs(margin) <= TIE_BARY)).any())
+    tie = bool((ok & (np.abs(margin) <= TIE_BARY)).any()) or bool(
+        (ok & (margin >= 0) & (t < TIE_T_REL * np.abs(o).max())).any()
+    )
     return hit, tie
 
 
@@ -296,6 +318,68 @@ def test_every_node_slab_holds_its_vertices(case, renders):
     if case != "back_auto":
         size = np.ptp(v, axis=0).max()
         assert np.median(leaves[:, 4] - leaves[:, 3]) < 0.05 * size
+
+
+@pytest.mark.parametrize("case", ["ball", "back_auto", "labels", "orthographic"])
+def test_no_triangle_lies_in_a_node_depth_gap(case, renders):
+    # Each pyramid node's gap (glo, ghi) holds no depth of any triangle
+    # listed in a leaf below it: every entry's range is in [fmin, glo] or
+    # [ghi, fmax]
+    mesh, cam = _mesh(case, renders)
+    scene = ShadowCaster(mesh, engine="heightfield", camera=cam)._scene
+    gap, off, dims = scene._gap, scene._off, scene._dims
+    start, irng = scene._start, scene._irng.astype(np.float64)
+    gw, gh = dims[0]
+    leaf_of = np.repeat(np.arange(gw * gh), np.diff(start))
+    lx, ly = leaf_of % gw, leaf_of // gw
+    gapped = 0
+    for lev in range(len(off)):
+        w = dims[lev][0]
+        node = off[lev] + (ly >> lev) * w + (lx >> lev)
+        assert np.all(irng[:, 0] >= scene._fmin[node])
+        assert np.all(irng[:, 1] <= scene._fmax[node])
+        if len(gap) == 0:
+            continue
+        g = gap[node]
+        has = g[:, 0] < g[:, 1]
+        inside = (irng[:, 1] > g[:, 0]) & (irng[:, 0] < g[:, 1])
+        assert not np.any(has & inside), lev
+        gapped += int(has.sum())
+    # Not vacuous: a completed back leaves a gap behind the front of the
+    # ball's leaves but those on its outline (half of them, a ball a few
+    # pixels across); a single surface leaves none
+    if case == "back_auto":
+        leaves = np.unique(leaf_of)
+        assert np.mean(gap[leaves, 0] < gap[leaves, 1]) > 0.25
+    if case == "orthographic":
+        assert gapped == 0
+
+
+@pytest.mark.parametrize("case", ["back_auto", "back_mirror", "labels", "hidden"])
+def test_gaps_change_no_answer(case, renders, rng):
+    # The same rays with and without the nodes' depth gaps: the same hits,
+    # bit for bit (they only skip nodes no hit is in)
+    from reshadow.shadows.ray._heightfield import _NO_GAPS
+
+    mesh, cam = _mesh(case, renders)
+    caster = ShadowCaster(mesh, engine="heightfield", camera=cam)
+    scene = caster._scene
+    gap = scene._gap
+    assert len(gap) and np.any(gap[:, 0] < gap[:, 1])
+    hits = 0
+    for name, (o, d, t) in _ray_sets(mesh, cam, renders[1], rng).items():
+        o = o - caster.origin
+        d = d / np.linalg.norm(d, axis=1, keepdims=True)
+        scene._gap = gap
+        with_gaps = scene.occluded(o, d, t), scene.intersect(o, d)
+        scene._gap = _NO_GAPS
+        without = scene.occluded(o, d, t), scene.intersect(o, d)
+        assert np.array_equal(with_gaps[0], without[0]), name
+        assert all(np.array_equal(a, b) for a, b in
+                   zip(with_gaps[1], without[1], strict=True)), name  # fmt: skip
+        hits += int(with_gaps[0].sum())
+    scene._gap = gap
+    assert hits > 0
 
 
 @pytest.mark.parametrize("case", ["ball", "back_auto", "hole", "orthographic"])
