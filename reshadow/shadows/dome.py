@@ -65,6 +65,14 @@ def sky_step(shape) -> int:
 #: directions of a batch, ``samples`` x 3 float64 per point, ~100 MB).
 CHUNK_RAYS = 1 << 22
 
+#: Tiles a side of the grid the sky's points are cast in the order of
+#: (:func:`coherent_order`): a few pixels a tile at 1080p, the keys 16 bits.
+ORDER_TILES = 256
+
+#: Rays per query of a batch (a tile of points, all their directions): the
+#: query's own copies of them stay a few MB.
+SKY_BATCH_RAYS = 1 << 16
+
 
 def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None,
                    needed=None, density: int = 1):  # fmt: skip
@@ -287,7 +295,35 @@ def _hits(c, p, nrm, dirs, off) -> np.ndarray:
         eps = np.fmax(eps, off)
     o = (local + eps[:, None] * nrm).astype(np.float32)
     hits = np.empty((k, n), bool)
-    for j in range(k):
-        hits[j] = c.scene_occluded(o, dirs[j].astype(np.float32), np.inf)
+    # Each ray's answer is its own: they are cast in an order that keeps
+    # the walks of consecutive rays in the same cells (every direction of
+    # a point together, the points tile by tile), not one direction of
+    # every point after another
+    order = coherent_order(p)
+    step = max(1, SKY_BATCH_RAYS // k)
+    for c0 in range(0, n, step):
+        sel = order[c0 : c0 + step]
+        d = np.ascontiguousarray(dirs[:, sel].swapaxes(0, 1), np.float32)
+        hit = c.scene_occluded(np.repeat(o[sel], k, axis=0), d.reshape(-1, 3), np.inf)
+        hits[:, sel] = hit.reshape(len(sel), k).T
     count("shadow_queries", k * n)
     return hits
+
+
+def coherent_order(p) -> np.ndarray:
+    """An order of points p (n, 3) that keeps neighbours in the view
+    together: tile by tile of a :data:`ORDER_TILES` x :data:`ORDER_TILES`
+    grid over their view directions (x / z, y / z), in their own order
+    within a tile."""
+    n = len(p)
+    if n < 2:
+        return np.arange(n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = p[:, :2] / np.abs(p[:, 2:3])
+    uv = np.where(np.isfinite(uv), uv, 0.0)
+    lo, hi = uv.min(0), uv.max(0)
+    g = ORDER_TILES
+    scale = g / np.where(hi > lo, hi - lo, 1.0)
+    q = np.minimum(((uv - lo) * scale).astype(np.int32), g - 1)
+    # uint16 keys: numpy's stable sort of them is a radix sort, O(n)
+    return np.argsort((q[:, 1] * g + q[:, 0]).astype(np.uint16), kind="stable")

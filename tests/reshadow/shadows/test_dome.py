@@ -292,3 +292,63 @@ def test_cells_all_is_each_pixels_four_samples(shape, step):
             (a, b), (c, d) = pair(y, ys), pair(x, xs)
             want = mask[a, c] and mask[a, d] and mask[b, c] and mask[b, d]
             assert got[y, x] == want, (y, x)
+
+
+def test_sky_rays_in_any_order_answer_as_one_direction_after_another():
+    # The sky's rays are cast point tile by point tile, every direction of a
+    # point together, in batches: each ray's answer is the one it gets when
+    # every point's j-th direction is cast together, j after j
+    from reshadow.shadows import dome as dome_mod
+    from reshadow.shadows.radiometry import hemisphere_directions
+
+    rng = np.random.default_rng(5)
+    box = cube(1.5)
+    # In front of the camera, the points round it: a spread of view
+    # directions, and rays that hit it and rays that miss
+    c = ShadowCaster(Mesh(box.vertices + [0.0, 0.0, 8.0], box.faces))
+    p = rng.uniform(-3.0, 3.0, (3000, 3)) + [0.0, 0.0, 8.0]
+    inside = (np.abs(p - [0.0, 0.0, 8.0]) < 1.6).all(1)
+    p = p[~inside]
+    nrm = rng.normal(size=p.shape)
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    dirs = hemisphere_directions(nrm, 8, seed=2)
+    local = p - c.origin
+    eps = dome_mod.RAY_OFFSET_REL * np.abs(local).max(-1) + dome_mod.RAY_OFFSET_ABS
+    o = (local + eps[:, None] * nrm).astype(np.float32)
+    want = np.stack(
+        [c.scene_occluded(o, dirs[j].astype(np.float32), np.inf) for j in range(8)]
+    )
+    assert 0.05 < want.mean() < 0.95
+    for batch in (dome_mod.SKY_BATCH_RAYS, 8 * 7):  # one query; several
+        old = dome_mod.SKY_BATCH_RAYS
+        dome_mod.SKY_BATCH_RAYS = batch
+        try:
+            got = dome_mod._hits(c, p, nrm, dirs, None)
+        finally:
+            dome_mod.SKY_BATCH_RAYS = old
+        np.testing.assert_array_equal(got, want)
+
+
+def test_coherent_order_is_a_permutation_that_keeps_tiles_together():
+    from reshadow.shadows.dome import ORDER_TILES, coherent_order
+
+    rng = np.random.default_rng(6)
+    # A grid of view directions, shuffled: the order gives each tile's
+    # points one run, tiles row by row, and keeps a tile's points in the
+    # order given
+    g = 2 * ORDER_TILES
+    u, v = np.meshgrid(np.arange(g) + 0.5, np.arange(g) + 0.5)
+    p = np.stack([u.ravel(), v.ravel(), np.full(g * g, float(g))], -1)
+    p = p[rng.permutation(len(p))]
+    order = coherent_order(p)
+    np.testing.assert_array_equal(np.sort(order), np.arange(len(p)))
+    tile = np.floor(p[order, 1] / 2) * ORDER_TILES + np.floor(p[order, 0] / 2)
+    assert np.all(np.diff(tile) >= 0)
+    runs = np.split(order, np.flatnonzero(np.diff(tile)) + 1)
+    assert len(runs) == ORDER_TILES**2
+    assert all(np.all(np.diff(r) > 0) for r in runs)
+    # Points without a finite direction, and a single point
+    q = p[:5].copy()
+    q[1, 2] = 0.0
+    assert sorted(coherent_order(q)) == list(range(5))
+    assert coherent_order(p[:1]).tolist() == [0]
