@@ -44,8 +44,8 @@ static PyMethodDef methods[] = {
     K(corner_ids, "corner_ids(valid, owner, remap, cid)"),
     K(finite_rows, "finite_rows(p, out)"),
     K(shadow_rays,
-      "shadow_rays(p, origin, target, direction, nrm, off, rel, absolute, "
-      "graze, o, d, t)"),
+      "shadow_rays(p, idx, origin, target, direction, nrm, off, rel, "
+      "absolute, graze, o, d, t)"),
     K(jitter_points, "jitter_points(flat, o, d, centre, nrm, kmax, out)"),
     K(blend, "blend(A, za, B, zb, zeroisinf, out_rgba, out_z)"),
     K(shade_channels,

@@ -2,15 +2,16 @@
  * points (reshadow.shadows.antialias). */
 #include "native.h"
 
-/* shadow_rays(p, origin, target, direction, nrm, off, rel, absolute, graze,
- *             o, d, t):
- * float32 rays from points p (n, 3) towards one light sample. target (3,)
+/* shadow_rays(p, idx, origin, target, direction, nrm, off, rel, absolute,
+ *             graze, o, d, t):
+ * float32 rays from points p[idx[i]] (p (m, 3); idx (n,) int64, or (0,):
+ * the n = m points in order) towards one light sample. target (3,)
  * is a point light's position, or direction (3,) the way to a directional
  * light (target then NaN). Origins are taken relative to origin (the
  * caster's local frame) and pushed off the receiver by
  * rel * |p|_inf + absolute (or off[i] where larger; off (n,) or (0,)),
- * along the normal turned to the light when nrm[i] is finite (nrm (n, 3)
- * or (0, 3)), else along the ray; a light within graze (cosine) of the
+ * along the normal turned to the light when nrm[i] is finite (nrm (m, 3)
+ * or (0, 3), off (m,) or (0,), indexed as p), else along the ray; a light within graze (cosine) of the
  * receiver's plane counts as on the normal's side (the side the camera
  * sees). A ray to a point light aims from the pushed origin at the light
  * itself and stops short of it by twice the push. t <= 0 marks a ray not
@@ -18,18 +19,21 @@
 PyObject *k_shadow_rays(PyObject *self, PyObject *args)
 {
     static const char *fn = "shadow_rays";
-    PyObject *ob[9];
+    PyObject *ob[10];
     double rel, absolute, graze;
-    Arr a[9] = {0};
+    Arr a[10] = {0};
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOOOOOdddOOO:shadow_rays", &ob[0], &ob[1],
-                          &ob[2], &ob[3], &ob[4], &ob[5], &rel, &absolute,
-                          &graze, &ob[6], &ob[7], &ob[8]))
+    if (!PyArg_ParseTuple(args, "OOOOOOOdddOOO:shadow_rays", &ob[0], &ob[9],
+                          &ob[1], &ob[2], &ob[3], &ob[4], &ob[5], &rel,
+                          &absolute, &graze, &ob[6], &ob[7], &ob[8]))
         return NULL;
     const Py_ssize_t sp[] = {ANY, 3}, s3[] = {3}, s1[] = {ANY};
-    if (arr_get(ob[0], fn, "p", E_F64, 0, 2, sp, &a[0]) < 0)
+    if (arr_get(ob[0], fn, "p", E_F64, 0, 2, sp, &a[0]) < 0 ||
+        arr_get(ob[9], fn, "idx", E_I64, 0, 1, s1, &a[9]) < 0)
         goto done;
-    Py_ssize_t n = LEN(a[0], 0);
+    const Py_ssize_t m = LEN(a[0], 0);
+    const int64_t *idx = LEN(a[9], 0) ? DATA(a[9], int64_t) : NULL;
+    Py_ssize_t n = idx ? LEN(a[9], 0) : m;
     const Py_ssize_t sn[] = {n}, sn3[] = {n, 3};
     if (arr_get(ob[1], fn, "origin", E_F64, 0, 1, s3, &a[1]) < 0 ||
         arr_get(ob[2], fn, "target", E_F64, 0, 1, s3, &a[2]) < 0 ||
@@ -41,10 +45,18 @@ PyObject *k_shadow_rays(PyObject *self, PyObject *args)
         arr_get(ob[8], fn, "t", E_F32, 1, 1, sn, &a[8]) < 0)
         goto done;
     /* nrm and off: one entry per point, or none at all */
-    if (LEN(a[4], 0) != 0 && arr_dim(&a[4], fn, "nrm", 0, n) < 0)
+    if (LEN(a[4], 0) != 0 && arr_dim(&a[4], fn, "nrm", 0, m) < 0)
         goto done;
-    if (LEN(a[5], 0) != 0 && arr_dim(&a[5], fn, "off", 0, n) < 0)
+    if (LEN(a[5], 0) != 0 && arr_dim(&a[5], fn, "off", 0, m) < 0)
         goto done;
+    int bad = 0;
+    if (idx)
+        for (Py_ssize_t i = 0; i < n; i++)
+            bad |= idx[i] < 0 || idx[i] >= m;
+    if (bad) {
+        index_error(fn, "idx");
+        goto done;
+    }
     const double *p = DATA(a[0], double), *org = DATA(a[1], double);
     const double *tg = DATA(a[2], double), *dv = DATA(a[3], double);
     const double *nrm = DATA(a[4], double), *off = DATA(a[5], double);
@@ -55,12 +67,13 @@ PyObject *k_shadow_rays(PyObject *self, PyObject *args)
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(static) if (n > PAR_MIN)
     for (Py_ssize_t i = 0; i < n; i++) {
-        const double *pi = p + 3 * i;
+        const Py_ssize_t q = idx ? idx[i] : i;
+        const double *pi = p + 3 * q;
         double lx = pi[0] - org[0], ly = pi[1] - org[1], lz = pi[2] - org[2];
         double eps =
             rel * pymax(pymax(fabs(lx), fabs(ly)), fabs(lz)) + absolute;
-        if (has_off && isfinite(off[i]) && off[i] > eps)
-            eps = off[i];
+        if (has_off && isfinite(off[q]) && off[q] > eps)
+            eps = off[q];
         double dist = INFINITY, dx, dy, dz;
         if (directional) {
             dx = dv[0];
@@ -78,8 +91,8 @@ PyObject *k_shadow_rays(PyObject *self, PyObject *args)
             }
         }
         double sx = dx, sy = dy, sz = dz;
-        if (has_nrm && isfinite(nrm[3 * i])) {
-            const double *ni = nrm + 3 * i;
+        if (has_nrm && isfinite(nrm[3 * q])) {
+            const double *ni = nrm + 3 * q;
             double side = ni[0] * dx + ni[1] * dy + ni[2] * dz;
             double sg = side < -graze ? -1.0 : 1.0;
             sx = sg * ni[0];
@@ -119,7 +132,7 @@ PyObject *k_shadow_rays(PyObject *self, PyObject *args)
     Py_END_ALLOW_THREADS
     RETURN_NONE(ret);
 done:
-    arr_release(a, 9);
+    arr_release(a, 10);
     return ret;
 }
 

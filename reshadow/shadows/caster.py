@@ -314,9 +314,13 @@ def shadow_fraction(
         off = np.broadcast_to(np.asarray(offset, np.float64), shape).reshape(-1)
     every = bool(good.all())
     # Every point has depth (a receiver filling the frame): chunks are
-    # slices, no gathered copies
+    # slices; else the ray set-up reads the points with depth by index (no
+    # gathered copies)
     idx = None if every else np.flatnonzero(good)
     n = len(good) if every else len(idx)
+    flat = np.ascontiguousarray(flat)
+    if nrm is not None:
+        nrm = np.ascontiguousarray(nrm)
     count("shadow_points", n * len(lights))
     if not caster.is_empty and n:
         for li, light in enumerate(lights):
@@ -324,12 +328,19 @@ def shadow_fraction(
                 continue  # a dome: no shadow here (its row stays 0)
             targets, direction = _light_rays(light, int(samples))
             for s in range(0, n, CHUNK):
-                sel = slice(s, s + CHUNK) if every else idx[s : s + CHUNK]
-                out[li, sel] = _blocked(
-                    caster, flat[sel], targets, direction,
-                    None if nrm is None else nrm[sel],
-                    None if off is None else off[sel], light=light,
-                )  # fmt: skip
+                if every:
+                    sel = slice(s, s + CHUNK)
+                    out[li, sel] = _blocked(
+                        caster, flat[sel], targets, direction,
+                        None if nrm is None else nrm[sel],
+                        None if off is None else off[sel], light=light,
+                    )  # fmt: skip
+                else:
+                    sel = idx[s : s + CHUNK]
+                    out[li, sel] = _blocked(
+                        caster, flat, targets, direction, nrm, off, light=light,
+                        at=sel,
+                    )  # fmt: skip
     out[:, ~good] = np.nan
     out = out.reshape((len(lights),) + shape)
     if per_light:
@@ -342,8 +353,12 @@ def shadow_fraction(
     return np.tensordot(w, out, axes=1).astype(np.float32)
 
 
-def _blocked(caster, p, targets, direction, nrm, off, *, light=None) -> np.ndarray:
+def _blocked(caster, p, targets, direction, nrm, off, *, light=None,
+             at=None) -> np.ndarray:  # fmt: skip
     """Blocked fraction for points p (n, 3) from one light's samples.
+
+    `at` (k,): for the points p[at] only (and their `nrm`, `off`), read by
+    index.
 
     With several samples of an area `light`, each sample's ray counts by its
     irradiance at the point (:func:`reshadow.shadows.radiometry.sample_weights`,
@@ -357,10 +372,17 @@ def _blocked(caster, p, targets, direction, nrm, off, *, light=None) -> np.ndarr
     if light is not None and light.is_area and targets is not None and len(targets) > 1:
         from .radiometry import sample_weights
 
+        if at is not None:
+            # The weights take the points themselves: gathered once here
+            p = p[at]
+            nrm = None if nrm is None else nrm[at]
+            off = None if off is None else off[at]
+            at = None
+
         normals = np.full((len(p), 3), np.nan) if nrm is None else nrm
         wts = sample_weights(light, p, normals, len(targets))
 
-    n = len(p)
+    n = len(p) if at is None else len(at)
     p = np.ascontiguousarray(p, np.float64)
     nrm = np.zeros((0, 3)) if nrm is None else np.ascontiguousarray(nrm, np.float64)
     off = np.zeros(0) if off is None else np.ascontiguousarray(off, np.float64)
@@ -378,7 +400,7 @@ def _blocked(caster, p, targets, direction, nrm, off, *, light=None) -> np.ndarr
         # docstring), direction, extent; t <= 0: light at the point (lit)
         shadow_rays(
             p, caster.origin, target, dvec, nrm, off,
-            RAY_OFFSET_REL, RAY_OFFSET_ABS, GRAZING_SIDE_COS, o, d, t,
+            RAY_OFFSET_REL, RAY_OFFSET_ABS, GRAZING_SIDE_COS, o, d, t, idx=at,
         )  # fmt: skip
         ok = t > 0
         if ok.all():

@@ -203,7 +203,8 @@ def grid_normals_of_depth(depth, origin, direction, planar, rows, cols, out):
     )  # fmt: skip
 
 
-def shadow_rays(p, origin, target, direction, nrm, off, rel, absolute, graze, o, d, t):
+def shadow_rays(p, origin, target, direction, nrm, off, rel, absolute, graze, o, d, t,
+                idx=None):  # fmt: skip
     """float32 rays from points p (n, 3) towards one light sample.
 
     `target` (3,) is a point light's position, or `direction` (3,) the way
@@ -216,10 +217,12 @@ def shadow_rays(p, origin, target, direction, nrm, off, rel, absolute, graze, o,
     from the pushed origin at the light itself and stops short of it by
     twice the push. t <= 0 marks a ray not to cast (the light at the point).
     `nrm` (n, 3) and `off` (n,) may be empty (none); o, d (n, 3) and t (n,)
-    are float32 outputs.
+    are float32 outputs. With `idx` (k,), the rays of points p[idx] (and
+    their `nrm`, `off`) only, o, d (k, 3) and t (k,): no gathered copies.
     """
     _native.shadow_rays(
-        _f64(p), _f64(origin), _f64(target), _f64(direction),
+        _f64(p), np.zeros(0, np.int64) if idx is None else _i64(idx),
+        _f64(origin), _f64(target), _f64(direction),
         _f64(nrm).reshape(-1, 3), _f64(off).reshape(-1),
         float(rel), float(absolute), float(graze), o, d, t,
     )  # fmt: skip

@@ -272,10 +272,17 @@ def test_eight_lights_at_once(camera, plane_depth):
 
 
 @pytest.mark.parametrize("holes", [False, True])
-def test_receivers_cast_in_slices_match_the_gathered_path(holes):
-    # A receiver without holes is cast in slices, one with holes through
-    # gathered copies: the same fractions, NaN exactly where a coordinate
-    # is not finite (one more point without depth forces the gathered path)
+@pytest.mark.parametrize(
+    "light",
+    [Light("point", position=(0.5, 0.0, 0.0)),
+     Light("sphere", position=(0.5, 0.0, 0.0), radius=0.3)],
+    ids=["point", "sphere"],
+)  # fmt: skip
+def test_receivers_cast_in_slices_match_the_indexed_path(holes, light):
+    # A receiver without holes is cast in slices, one with holes through the
+    # points with depth read by index (an area light's weights through
+    # gathered copies): the same fractions, NaN exactly where a coordinate
+    # is not finite (one more point without depth forces the indexed path)
     h, w = 260, 260
     yy, xx = np.mgrid[0:h, 0:w]
     pts = np.stack([(xx - w / 2) / 40.0, (yy - h / 2) / 40.0, np.full((h, w), 6.0)], -1)
@@ -286,14 +293,42 @@ def test_receivers_cast_in_slices_match_the_gathered_path(holes):
         np.array([[-1, -1, 4], [1, -1, 4], [1, 1, 4], [-1, 1, 4]], float),
         np.array([[0, 1, 2], [0, 2, 3]], np.int32),
     )
-    light = [Light("point", position=(0.5, 0.0, 0.0))]
-    got = shadow_fraction(pts, square, light, normals=None)
-    extra = np.concatenate([pts.reshape(-1, 3), [[np.nan, 0.0, 6.0]]])
-    gathered = shadow_fraction(extra, square, light, normals=None)
-    np.testing.assert_array_equal(got.ravel(), gathered[:-1])
-    assert np.isnan(gathered[-1])
-    assert np.isnan(got).sum() == (10 * 10 + w if holes else 0)
-    assert 0.1 < np.nanmean(got) < 0.9
+    nrm = np.broadcast_to([0.0, 0.0, -1.0], pts.shape)
+    off = np.full((h, w), 1e-3)
+    for normals, offset in ((None, None), (nrm, off)):
+        got = shadow_fraction(pts, square, [light], samples=8, normals=normals,
+                              offset=offset)  # fmt: skip
+        extra = np.concatenate([pts.reshape(-1, 3), [[np.nan, 0.0, 6.0]]])
+        gathered = shadow_fraction(
+            extra, square, [light], samples=8,
+            normals=None if normals is None else np.concatenate(
+                [nrm.reshape(-1, 3), [[0.0, 0.0, -1.0]]]),
+            offset=None if offset is None else np.append(off.ravel(), 1e-3),
+        )  # fmt: skip
+        np.testing.assert_array_equal(got.ravel(), gathered[:-1])
+        assert np.isnan(gathered[-1])
+        assert np.isnan(got).sum() == (10 * 10 + w if holes else 0)
+        assert 0.1 < np.nanmean(got) < 0.9
+
+
+def test_shadow_rays_by_index_are_those_of_the_gathered_points():
+    from reshadow.surface._kernels import shadow_rays
+
+    rng = np.random.default_rng(4)
+    p = rng.normal(size=(500, 3))
+    nrm = rng.normal(size=(500, 3))
+    off = rng.uniform(0, 1e-2, 500)
+    at = rng.integers(0, 500, 200)
+    args = (np.zeros(3), np.array([1.0, 5.0, 2.0]), np.full(3, np.nan))
+    out = [tuple(np.empty(s, np.float32) for s in ((200, 3), (200, 3), (200,)))
+           for _ in range(2)]  # fmt: skip
+    shadow_rays(p, *args, nrm, off, 1e-4, 1e-6, 0.01, *out[0], idx=at)
+    shadow_rays(p[at], *args, nrm[at], off[at], 1e-4, 1e-6, 0.01, *out[1])
+    for a, b in zip(*out, strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(IndexError, match="idx"):
+        shadow_rays(p, *args, nrm, off, 1e-4, 1e-6, 0.01, *out[0],
+                    idx=np.array([0, 500] + [1] * 198))  # fmt: skip
 
 
 # --- area lights: each sample counts by its irradiance ------------------------
