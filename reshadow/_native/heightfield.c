@@ -1078,16 +1078,17 @@ static int query_args(PyObject *args, const char *fn, PyObject **ob, Arr *a,
     if (get_scene(fn, ob, gx, gy, cell, pad, a, s) < 0)
         return -1;
     const Py_ssize_t s3[] = {ANY, 3};
-    if (arr_get(ob[14], fn, "o", E_F64, 0, 2, s3, &a[14]) < 0)
+    if (arr_get(ob[14], fn, "o", E_F32, 0, 2, s3, &a[14]) < 0)
         return -1;
     *n = LEN(a[14], 0);
     const Py_ssize_t sn3[] = {*n, 3};
-    return arr_get(ob[15], fn, "d", E_F64, 0, 2, sn3, &a[15]);
+    return arr_get(ob[15], fn, "d", E_F32, 0, 2, sn3, &a[15]);
 }
 
 /* hf_occluded(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, fmax,
- * start, items, irng, sl, gap, o, d, tmax, out): out[i] = the segment o[i] + t d[i], 0 <
- * t < tmax[i], hits a triangle. */
+ * start, items, irng, sl, gap, o, d, tmax, out): out[i] = the segment o[i] +
+ * t d[i], 0 < t < tmax[i], hits a triangle; o, d (n, 3) and tmax (n,)
+ * float32, as Embree takes them. */
 static PyObject *occluded(PyObject *args, const char *fn, int proxy);
 
 PyObject *k_hf_occluded(PyObject *self, PyObject *args)
@@ -1124,11 +1125,11 @@ static PyObject *occluded(PyObject *args, const char *fn, int proxy)
     s.proxy = proxy != 0;
     const int any = proxy == 2;
     const Py_ssize_t sn[] = {n};
-    if (arr_get(ob[16], fn, "tmax", E_F64, 0, 1, sn, &a[16]) < 0 ||
+    if (arr_get(ob[16], fn, "tmax", E_F32, 0, 1, sn, &a[16]) < 0 ||
         arr_get(ob[17], fn, "out", E_BOOL, 1, 1, sn, &a[17]) < 0)
         goto done;
-    const double *o = DATA(a[14], double), *d = DATA(a[15], double);
-    const double *tm = DATA(a[16], double);
+    const float *o = DATA(a[14], float), *d = DATA(a[15], float);
+    const float *tm = DATA(a[16], float);
     char *out = DATA(a[17], char);
     int found = 0;
     Py_BEGIN_ALLOW_THREADS
@@ -1145,7 +1146,10 @@ static PyObject *occluded(PyObject *args, const char *fn, int proxy)
         }
         double t = INFINITY;
         int64_t j = -1;
-        trace(&s, o + 3 * i, d + 3 * i, tm[i], 1, &t, &j);
+        /* float32 rays, read exactly into float64 */
+        const double oi[3] = {o[3 * i], o[3 * i + 1], o[3 * i + 2]};
+        const double di[3] = {d[3 * i], d[3 * i + 1], d[3 * i + 2]};
+        trace(&s, oi, di, tm[i], 1, &t, &j);
         out[i] = j >= 0;
         if (any && j >= 0) {
 #pragma omp atomic write
@@ -1179,13 +1183,16 @@ PyObject *k_hf_intersect(PyObject *self, PyObject *args)
     if (arr_get(ob[16], fn, "t", E_F64, 1, 1, sn, &a[16]) < 0 ||
         arr_get(ob[17], fn, "prim", E_I64, 1, 1, sn, &a[17]) < 0)
         goto done;
-    const double *o = DATA(a[14], double), *d = DATA(a[15], double);
+    const float *o = DATA(a[14], float), *d = DATA(a[15], float);
     double *t = DATA(a[16], double);
     int64_t *prim = DATA(a[17], int64_t);
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(dynamic, BLOCK) if (n > BLOCK)
-    for (Py_ssize_t i = 0; i < n; i++)
-        trace(&s, o + 3 * i, d + 3 * i, INFINITY, 0, &t[i], &prim[i]);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double oi[3] = {o[3 * i], o[3 * i + 1], o[3 * i + 2]};
+        const double di[3] = {d[3 * i], d[3 * i + 1], d[3 * i + 2]};
+        trace(&s, oi, di, INFINITY, 0, &t[i], &prim[i]);
+    }
     Py_END_ALLOW_THREADS
     RETURN_NONE(ret);
 done:

@@ -205,7 +205,7 @@ class HeightfieldScene:
             return out
         if tmax is None:
             tmax = np.inf
-        t = np.broadcast_to(np.asarray(tmax, np.float32), (n,)).astype(np.float64)
+        t = np.ascontiguousarray(np.broadcast_to(np.asarray(tmax, np.float32), (n,)))
         if np.isinf(t).any():
             self._with_slabs()
         count("rays", n)
@@ -291,9 +291,9 @@ def _threads() -> int:
 
 
 def _rays(a) -> np.ndarray:
-    """(n, 3) float64 of float32-rounded values, contiguous."""
-    a = np.asarray(a, np.float32).reshape(-1, 3)
-    return np.ascontiguousarray(a, np.float64)
+    """(n, 3) float32, contiguous (no copy of such an array): the kernels
+    read each ray exactly into float64."""
+    return np.ascontiguousarray(np.asarray(a, np.float32).reshape(-1, 3))
 
 
 def build(vertices, faces, *, camera, origin=None) -> HeightfieldScene | None:

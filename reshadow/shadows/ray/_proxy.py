@@ -128,7 +128,7 @@ class ProxyScene:
             return False
         if tmax is None:
             tmax = np.inf
-        t = np.broadcast_to(np.asarray(tmax, np.float32), (n,)).astype(np.float64)
+        t = np.ascontiguousarray(np.broadcast_to(np.asarray(tmax, np.float32), (n,)))
         return bool(_native.hf_any_maybe(*self._args, o, d, t, np.zeros(n, bool)))
 
     def maybe(self, origins, directions, tmax=None) -> np.ndarray:
@@ -150,6 +150,6 @@ class ProxyScene:
             return out
         if tmax is None:
             tmax = np.inf
-        t = np.broadcast_to(np.asarray(tmax, np.float32), (n,)).astype(np.float64)
+        t = np.ascontiguousarray(np.broadcast_to(np.asarray(tmax, np.float32), (n,)))
         _native.hf_maybe(*self._args, o, d, t, out)
         return out
