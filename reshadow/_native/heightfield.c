@@ -479,6 +479,19 @@ PyObject *k_hf_gaps(PyObject *self, PyObject *args)
         goto done;
     }
     const int64_t ncell = dims[0] * dims[1];
+    /* Every level inside the arrays, and the cell lists in order: the
+     * passes below index by them */
+    for (Py_ssize_t l = 0; l < nl; l++)
+        if (off[l] < 0 || off[l] + dims[2 * l] * dims[2 * l + 1] > nn) {
+            PyErr_Format(PyExc_ValueError, "%s: inconsistent grid arrays", fn);
+            goto done;
+        }
+    for (int64_t k = 0; k < ncell; k++)
+        if (start[k] < 0 || start[k] > start[k + 1]) {
+            PyErr_Format(PyExc_ValueError, "%s: `start` is not a CSR row index",
+                         fn);
+            goto done;
+        }
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(dynamic, 1024) if (ncell > PAR_MIN)
     for (int64_t k = 0; k < ncell; k++) {
@@ -1097,9 +1110,9 @@ PyObject *k_hf_occluded(PyObject *self, PyObject *args)
 }
 
 /* hf_maybe(...): hf_occluded's arguments for a proxy scene (hf_proxy's
- * leaves; v, faces, items and irng empty, start all zero): out[i] = the segment
- * meets a leaf whose depth range it enters, so it may hit the geometry the
- * proxy bounds; False: it cannot. */
+ * leaves; v, faces, items, irng, sl and gap empty, start all zero): out[i]
+ * = the segment meets a leaf whose depth range it enters, so it may hit
+ * the geometry the proxy bounds; False: it cannot. */
 PyObject *k_hf_maybe(PyObject *self, PyObject *args)
 {
     return occluded(args, "hf_maybe", 1);

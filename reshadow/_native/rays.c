@@ -9,11 +9,11 @@
  * is a point light's position, or direction (3,) the way to a directional
  * light (target then NaN). Origins are taken relative to origin (the
  * caster's local frame) and pushed off the receiver by
- * rel * |p|_inf + absolute (or off[i] where larger; off (n,) or (0,)),
- * along the normal turned to the light when nrm[i] is finite (nrm (m, 3)
- * or (0, 3), off (m,) or (0,), indexed as p), else along the ray; a light within graze (cosine) of the
- * receiver's plane counts as on the normal's side (the side the camera
- * sees). A ray to a point light aims from the pushed origin at the light
+ * rel * |p|_inf + absolute (or off[idx[i]] where larger), along the
+ * normal turned to the light when nrm[idx[i]] is finite, else along the
+ * ray (nrm (m, 3) and off (m,), indexed as p, or empty: none); a light
+ * within graze (cosine) of the receiver's plane counts as on the normal's
+ * side (the side the camera sees). A ray to a point light aims from the pushed origin at the light
  * itself and stops short of it by twice the push. t <= 0 marks a ray not
  * to cast (the light at the point). */
 PyObject *k_shadow_rays(PyObject *self, PyObject *args)

@@ -292,7 +292,7 @@ def shadow_fraction(
         caster = ShadowCaster(caster, engine=engine)
     shape = pts.shape[:-1]
     flat = pts.reshape(-1, 3)
-    # Points with depth, in one compiled pass (the rays below load numba)
+    # Points with depth, in one compiled pass
     from ..surface._kernels import finite_rows
 
     good = np.empty(flat.shape[0], bool)
@@ -318,9 +318,13 @@ def shadow_fraction(
     # gathered copies)
     idx = None if every else np.flatnonzero(good)
     n = len(good) if every else len(idx)
+    # Contiguous once (a scalar offset is a broadcast view until here), not
+    # at every chunk
     flat = np.ascontiguousarray(flat)
     if nrm is not None:
         nrm = np.ascontiguousarray(nrm)
+    if off is not None:
+        off = np.ascontiguousarray(off)
     count("shadow_points", n * len(lights))
     if not caster.is_empty and n:
         for li, light in enumerate(lights):

@@ -318,9 +318,11 @@ def coherent_order(p) -> np.ndarray:
     n = len(p)
     if n < 2:
         return np.arange(n)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         uv = p[:, :2] / np.abs(p[:, 2:3])
-    uv = np.where(np.isfinite(uv), uv, 0.0)
+    # Finite and bounded: the scaled spans below stay finite (a point on
+    # the eye's plane has no view direction to speak of)
+    uv = np.clip(np.where(np.isfinite(uv), uv, 0.0), -1e6, 1e6)
     lo, hi = uv.min(0), uv.max(0)
     g = ORDER_TILES
     scale = g / np.where(hi > lo, hi - lo, 1.0)

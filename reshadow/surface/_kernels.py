@@ -220,6 +220,8 @@ def shadow_rays(p, origin, target, direction, nrm, off, rel, absolute, graze, o,
     are float32 outputs. With `idx` (k,), the rays of points p[idx] (and
     their `nrm`, `off`) only, o, d (k, 3) and t (k,): no gathered copies.
     """
+    if idx is not None and len(idx) == 0:
+        return  # no ray (an empty index would read as every point)
     _native.shadow_rays(
         _f64(p), np.zeros(0, np.int64) if idx is None else _i64(idx),
         _f64(origin), _f64(target), _f64(direction),

@@ -326,6 +326,10 @@ def test_shadow_rays_by_index_are_those_of_the_gathered_points():
     shadow_rays(p[at], *args, nrm[at], off[at], 1e-4, 1e-6, 0.01, *out[1])
     for a, b in zip(*out, strict=True):
         np.testing.assert_array_equal(a, b)
+    # No index: no ray (not every point), the outputs left as they are
+    o, d, t = (np.full(s, 7.0, np.float32) for s in ((200, 3), (200, 3), (200,)))
+    shadow_rays(p, *args, nrm, off, 1e-4, 1e-6, 0.01, o[:0], d[:0], t[:0],
+                idx=np.zeros(0, np.int64))  # fmt: skip
     with pytest.raises(IndexError, match="idx"):
         shadow_rays(p, *args, nrm, off, 1e-4, 1e-6, 0.01, *out[0],
                     idx=np.array([0, 500] + [1] * 198))  # fmt: skip

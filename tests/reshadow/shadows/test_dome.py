@@ -352,3 +352,8 @@ def test_coherent_order_is_a_permutation_that_keeps_tiles_together():
     q[1, 2] = 0.0
     assert sorted(coherent_order(q)) == list(range(5))
     assert coherent_order(p[:1]).tolist() == [0]
+    # A view direction too large to scale (a point all but on the eye's
+    # plane): still a permutation, and no warning (tests run with warnings
+    # as errors)
+    q[2] = [1e300, -1e300, 1e-300]
+    assert sorted(coherent_order(q)) == list(range(5))
