@@ -83,52 +83,77 @@ done:
     return ret;
 }
 
-/* pixel_rays(width, height, shift, dx, dy, k0, ku, kv, wc, c, offset,
- * origin, direction): ndc_rays of every pixel's sample point, row by row,
- * without the NDC arrays: u = ((col + shift) + dx) / width and v = ((row
- * + shift) + dy) / height, the sums of Camera.pixel_ndc in their order.
- * origin (zeros on entry, as ndc_rays'), direction (height * width, 3). */
-PyObject *k_pixel_rays(PyObject *self, PyObject *args)
-{
-    static const char *fn = "pixel_rays";
-    PyObject *o[7];
+/* The camera terms of a pass over every pixel (pixel_rays, pixel_points):
+ * the image's size, the sample's shift and offsets (dx, dy), and the
+ * affine direction's vectors, the W column and the camera-to-NDC matrix. */
+typedef struct {
     Py_ssize_t w, h;
     double shift, sx, sy;
     int offset;
-    Arr a[7] = {0};
-    PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "nndddOOOOOpOO:pixel_rays", &w, &h, &shift, &sx,
-                          &sy, &o[0], &o[1], &o[2], &o[3], &o[4], &offset, &o[5],
-                          &o[6]))
-        return NULL;
-    if (w < 1 || h < 1) {
-        PyErr_Format(PyExc_ValueError, "%s: a %zd x %zd image", fn, w, h);
-        return NULL;
+    const double *k0, *ku, *kv, *wc, *c;
+} PixelTerms;
+
+/* t's arrays from o[0..4] (k0, ku, kv, wc (3,), c (4, 4)) into a[0..4],
+ * once the scalars are in t. 0, or -1 with an exception set. */
+static int pixel_terms(PyObject **o, const char *fn, Arr *a, PixelTerms *t)
+{
+    if (t->w < 1 || t->h < 1) {
+        PyErr_Format(PyExc_ValueError, "%s: a %zd x %zd image", fn, t->w, t->h);
+        return -1;
     }
-    const Py_ssize_t s3[] = {3}, s44[] = {4, 4}, sn3[] = {w * h, 3};
+    const Py_ssize_t s3[] = {3}, s44[] = {4, 4};
     if (arr_get(o[0], fn, "k0", E_F64, 0, 1, s3, &a[0]) < 0 ||
         arr_get(o[1], fn, "ku", E_F64, 0, 1, s3, &a[1]) < 0 ||
         arr_get(o[2], fn, "kv", E_F64, 0, 1, s3, &a[2]) < 0 ||
         arr_get(o[3], fn, "wc", E_F64, 0, 1, s3, &a[3]) < 0 ||
-        arr_get(o[4], fn, "c", E_F64, 0, 2, s44, &a[4]) < 0 ||
-        arr_get(o[5], fn, "origin", E_F64, 1, 2, sn3, &a[5]) < 0 ||
+        arr_get(o[4], fn, "c", E_F64, 0, 2, s44, &a[4]) < 0)
+        return -1;
+    t->k0 = DATA(a[0], double);
+    t->ku = DATA(a[1], double);
+    t->kv = DATA(a[2], double);
+    t->wc = DATA(a[3], double);
+    t->c = DATA(a[4], double);
+    return 0;
+}
+
+/* The ray of pixel (r, q): u = ((q + shift) + dx) / width and v = ((r +
+ * shift) + dy) / height, the sums of Camera.pixel_ndc in their order. */
+static inline void pixel_terms_ray(const PixelTerms *t, Py_ssize_t r,
+                                   Py_ssize_t q, double *org, double *dir)
+{
+    ray_of(((double)q + t->shift + t->sx) / (double)t->w,
+           ((double)r + t->shift + t->sy) / (double)t->h, t->k0, t->ku, t->kv,
+           t->wc, t->c, t->offset, org, dir);
+}
+
+/* pixel_rays(width, height, shift, dx, dy, k0, ku, kv, wc, c, offset,
+ * origin, direction): ndc_rays of every pixel's sample point, row by row,
+ * without the NDC arrays (pixel_terms_ray). origin (zeros on entry, as
+ * ndc_rays'), direction (height * width, 3). */
+PyObject *k_pixel_rays(PyObject *self, PyObject *args)
+{
+    static const char *fn = "pixel_rays";
+    PyObject *o[7];
+    PixelTerms t;
+    Arr a[7] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "nndddOOOOOpOO:pixel_rays", &t.w, &t.h,
+                          &t.shift, &t.sx, &t.sy, &o[0], &o[1], &o[2], &o[3],
+                          &o[4], &t.offset, &o[5], &o[6]))
+        return NULL;
+    if (pixel_terms(o, fn, a, &t) < 0)
+        goto done;
+    const Py_ssize_t sn3[] = {t.w * t.h, 3};
+    if (arr_get(o[5], fn, "origin", E_F64, 1, 2, sn3, &a[5]) < 0 ||
         arr_get(o[6], fn, "direction", E_F64, 1, 2, sn3, &a[6]) < 0)
         goto done;
-    const double *k0 = DATA(a[0], double), *ku = DATA(a[1], double);
-    const double *kv = DATA(a[2], double), *wc = DATA(a[3], double);
-    const double *c = DATA(a[4], double);
     double *org = DATA(a[5], double), *dir = DATA(a[6], double);
-    const double fw = (double)w, fh = (double)h;
     Py_BEGIN_ALLOW_THREADS
-#pragma omp parallel for schedule(static) if (w * h > PAR_MIN)
-    for (Py_ssize_t r = 0; r < h; r++) {
-        const double vi = ((double)r + shift + sy) / fh;
-        for (Py_ssize_t q = 0; q < w; q++) {
-            const Py_ssize_t i = r * w + q;
-            ray_of(((double)q + shift + sx) / fw, vi, k0, ku, kv, wc, c, offset,
-                   org + 3 * i, dir + 3 * i);
-        }
-    }
+#pragma omp parallel for schedule(static) if (t.w * t.h > PAR_MIN)
+    for (Py_ssize_t r = 0; r < t.h; r++)
+        for (Py_ssize_t q = 0; q < t.w; q++)
+            pixel_terms_ray(&t, r, q, org + 3 * (r * t.w + q),
+                            dir + 3 * (r * t.w + q));
     Py_END_ALLOW_THREADS
     RETURN_NONE(ret);
 done:
@@ -145,44 +170,30 @@ PyObject *k_pixel_points(PyObject *self, PyObject *args)
 {
     static const char *fn = "pixel_points";
     PyObject *o[7];
-    Py_ssize_t w, h;
-    double shift, sx, sy;
-    int offset, planar;
+    PixelTerms t;
+    int planar;
     Arr a[7] = {0};
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "nndddOOOOOpOpO:pixel_points", &w, &h, &shift,
-                          &sx, &sy, &o[0], &o[1], &o[2], &o[3], &o[4], &offset,
-                          &o[5], &planar, &o[6]))
+    if (!PyArg_ParseTuple(args, "nndddOOOOOpOpO:pixel_points", &t.w, &t.h,
+                          &t.shift, &t.sx, &t.sy, &o[0], &o[1], &o[2], &o[3],
+                          &o[4], &t.offset, &o[5], &planar, &o[6]))
         return NULL;
-    if (w < 1 || h < 1) {
-        PyErr_Format(PyExc_ValueError, "%s: a %zd x %zd image", fn, w, h);
-        return NULL;
-    }
-    const Py_ssize_t s3[] = {3}, s44[] = {4, 4}, sn[] = {w * h};
-    const Py_ssize_t sn3[] = {w * h, 3};
-    if (arr_get(o[0], fn, "k0", E_F64, 0, 1, s3, &a[0]) < 0 ||
-        arr_get(o[1], fn, "ku", E_F64, 0, 1, s3, &a[1]) < 0 ||
-        arr_get(o[2], fn, "kv", E_F64, 0, 1, s3, &a[2]) < 0 ||
-        arr_get(o[3], fn, "wc", E_F64, 0, 1, s3, &a[3]) < 0 ||
-        arr_get(o[4], fn, "c", E_F64, 0, 2, s44, &a[4]) < 0 ||
-        arr_get(o[5], fn, "depth", E_F64, 0, 1, sn, &a[5]) < 0 ||
+    if (pixel_terms(o, fn, a, &t) < 0)
+        goto done;
+    const Py_ssize_t sn[] = {t.w * t.h}, sn3[] = {t.w * t.h, 3};
+    if (arr_get(o[5], fn, "depth", E_F64, 0, 1, sn, &a[5]) < 0 ||
         arr_get(o[6], fn, "out", E_F64, 1, 2, sn3, &a[6]) < 0)
         goto done;
-    const double *k0 = DATA(a[0], double), *ku = DATA(a[1], double);
-    const double *kv = DATA(a[2], double), *wc = DATA(a[3], double);
-    const double *c = DATA(a[4], double), *z = DATA(a[5], double);
+    const double *z = DATA(a[5], double);
     double *out = DATA(a[6], double);
-    const double fw = (double)w, fh = (double)h;
     Py_BEGIN_ALLOW_THREADS
-#pragma omp parallel for schedule(static) if (w * h > PAR_MIN)
-    for (Py_ssize_t r = 0; r < h; r++) {
-        const double vi = ((double)r + shift + sy) / fh;
-        for (Py_ssize_t q = 0; q < w; q++) {
-            const Py_ssize_t i = r * w + q;
+#pragma omp parallel for schedule(static) if (t.w * t.h > PAR_MIN)
+    for (Py_ssize_t r = 0; r < t.h; r++) {
+        for (Py_ssize_t q = 0; q < t.w; q++) {
+            const Py_ssize_t i = r * t.w + q;
             /* the zeros pixel_rays' caller gives it, as its origin */
             double org[3] = {0.0, 0.0, 0.0}, dir[3];
-            ray_of(((double)q + shift + sx) / fw, vi, k0, ku, kv, wc, c, offset,
-                   org, dir);
+            pixel_terms_ray(&t, r, q, org, dir);
             point_at(z[i], org, dir, planar, out + 3 * i);
         }
     }
