@@ -278,6 +278,14 @@ def _child_env() -> dict:
     return env
 
 
+def _default_signals() -> None:
+    """The child's SIGINT and SIGTERM at their defaults: a runner that
+    starts the tests in the background (a shell's ``&``) leaves SIGINT
+    ignored, and a process that starts with it ignored keeps it so."""
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, signal.SIG_DFL)
+
+
 def _stop(proc, sig, *, timeout=120) -> tuple[int, str]:
     proc.send_signal(sig)
     try:
@@ -321,6 +329,7 @@ def test_signal_during_reshadow_is_one_line_and_leaves_nothing(
         stderr=subprocess.PIPE,
         text=True,
         env=_child_env(),
+        preexec_fn=_default_signals,
     )
     # -v prints each command as it starts: the signal lands in --reshadow
     for line in proc.stdout:
@@ -363,6 +372,7 @@ def test_signal_mid_write_removes_the_temporary(files, tmp_path, sig, rc):
         stderr=subprocess.PIPE,
         text=True,
         env=_child_env(),
+        preexec_fn=_default_signals,
     )
     assert proc.stdout.readline() == "written\n"
     assert [p.name.startswith(".c.") for p in out.iterdir()] == [True]
