@@ -126,9 +126,7 @@ def refine(
     s = int(step)
     while s > 1:
         ys, xs = lattice(h, s), lattice(w, s)
-        if todo is None:
-            want = np.ones((ys.size, xs.size), bool)
-        else:
+        if todo is not None:
             # The corners of the cells of the unresolved pixels only
             want = np.zeros((ys.size, xs.size), bool)
             r, c = np.nonzero(todo)
@@ -138,15 +136,23 @@ def refine(
                 for b in (c0, c1):
                     want[a, b] = True
         grid = np.ix_(fy.of(ys), fx.of(xs))
-        new = want & ~known[grid]
-        if todo is not None:
+        if todo is None:
+            # The first lattice: every sample, row by row (np.nonzero's
+            # order), its indices repeated and tiled, not searched for
+            gy, gx = grid[0].ravel(), grid[1].ravel()
+            rows, cols = np.repeat(ys, xs.size), np.tile(xs, ys.size)
+            val[:, gy[:, None], gx[None, :]] = sample(rows, cols).reshape(
+                layers, ys.size, xs.size)  # fmt: skip
+            known[gy[:, None], gx[None, :]] = True
+        else:
+            new = want & ~known[grid]
             new &= np.isfinite(z[np.ix_(ys, xs)])  # a corner without depth: NaN
-        i, j = np.nonzero(new)
-        if i.size:
-            rows, cols = ys[i], xs[j]
-            at = fy.of(rows), fx.of(cols)
-            val[(slice(None), *at)] = sample(rows, cols)
-            known[at] = True
+            i, j = np.nonzero(new)
+            if i.size:
+                rows, cols = ys[i], xs[j]
+                at = fy.of(rows), fx.of(cols)
+                val[(slice(None), *at)] = sample(rows, cols)
+                known[at] = True
         coarse = val[(slice(None), *grid)]
         if todo is None:
             todo = np.empty((h, w), bool)
