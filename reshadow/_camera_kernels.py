@@ -13,7 +13,7 @@ import _reshadow_native as _native
 import numpy as np
 
 __all__ = ["ndc_rays", "pixel_rays", "pixel_points", "points", "points_at",
-           "extent_along"]  # fmt: skip
+           "kernel_rays", "extent_along"]  # fmt: skip
 
 
 def _f64(x):
@@ -64,22 +64,29 @@ def points(depth, origin, direction, planar, out):
     _native.points(_f64(depth), _f64(origin), _f64(direction), bool(planar), out)
 
 
-def points_at(depth, origin, direction, planar, rows, cols, out):
+def points_at(depth, rays, planar, rows, cols, out):
     """:func:`points` at pixels (rows[m], cols[m]) of `depth` (h, w) only.
 
-    `origin`, `direction` (h * w, 3), row-major; out (n, 3).
+    `rays`: the pixels' rays, :meth:`reshadow.camera.Camera.ray_source`'s
+    (or its (origin, direction) arrays, (h * w, 3) row-major); out (n, 3).
     """
-    _native.points_at(_f64(depth), _f64(origin), _f64(direction), bool(planar),
-                      _i64(rows), _i64(cols), out)  # fmt: skip
+    _native.points_at(_f64(depth), kernel_rays(rays), bool(planar), _i64(rows),
+                      _i64(cols), out)  # fmt: skip
 
 
-def extent_along(depth, origin, direction, planar, axis, zdeep=None):
+def extent_along(depth, rays, planar, axis, zdeep=None):
     """(smallest, largest axis . p, largest |coordinate|) over the finite
-    points at depth[i] (n,) on rays i (origin, direction (n, 3)), and with
-    `zdeep` their rays' points at camera-space z = zdeep; (inf, -inf, 0)
-    when there is none."""
+    points at `depth` (h, w) on the pixels' `rays` (as :func:`points_at`'s),
+    and with `zdeep` their rays' points at camera-space z = zdeep; (inf,
+    -inf, 0) when there is none."""
     out = np.empty(3)
-    _native.extent_along(_f64(depth), _f64(origin), _f64(direction), bool(planar),
-                         _f64(axis), np.nan if zdeep is None else float(zdeep),
-                         out)  # fmt: skip
+    _native.extent_along(_f64(depth), kernel_rays(rays), bool(planar), _f64(axis),
+                         np.nan if zdeep is None else float(zdeep), out)  # fmt: skip
     return float(out[0]), float(out[1]), float(out[2])
+
+
+def kernel_rays(rays) -> tuple:
+    """`rays` as the kernels read them: arrays float64 and C-ordered."""
+    if len(rays) == 2:
+        return tuple(_f64(a).reshape(-1, 3) for a in rays)
+    return tuple(rays)

@@ -10,6 +10,7 @@ static const char *elem_name(enum elem el)
     case E_F32: return "float32";
     case E_I64: return "int64";
     case E_I32: return "int32";
+    case E_I16: return "int16";
     default: return "bool";
     }
 }
@@ -35,6 +36,7 @@ static int format_is(const char *f, Py_ssize_t size, enum elem el)
     /* int64 is 'l' or 'q' depending on the platform's long */
     case E_I64: return (*f == 'l' || *f == 'q') && size == 8;
     case E_I32: return (*f == 'i' || *f == 'l') && size == 4;
+    case E_I16: return *f == 'h' && size == 2;
     default: return *f == '?' && size == 1;
     }
 }
@@ -122,27 +124,86 @@ void index_error(const char *fn, const char *name)
                  name);
 }
 
-int pixel_query_args(PyObject *args, const char *fn, Arr *a, int *planar,
-                     Py_ssize_t *h, Py_ssize_t *w, Py_ssize_t *n)
+int pixel_query_args(PyObject *args, const char *fn, Arr *a, PixelRays *rays,
+                     int *planar, Py_ssize_t *h, Py_ssize_t *w, Py_ssize_t *n)
 {
-    PyObject *o[6];
+    PyObject *o[5];
     char format[64];
-    snprintf(format, sizeof format, "OOOpOOO:%s", fn);
-    if (!PyArg_ParseTuple(args, format, &o[0], &o[1], &o[2], planar, &o[3],
-                          &o[4], &o[5]))
+    snprintf(format, sizeof format, "OOpOOO:%s", fn);
+    if (!PyArg_ParseTuple(args, format, &o[0], &o[1], planar, &o[2], &o[3],
+                          &o[4]))
         return -1;
     const Py_ssize_t s2[] = {ANY, ANY}, s1[] = {ANY};
     if (arr_get(o[0], fn, "depth", E_F64, 0, 2, s2, &a[0]) < 0 ||
-        arr_get(o[3], fn, "rows", E_I64, 0, 1, s1, &a[3]) < 0)
+        arr_get(o[2], fn, "rows", E_I64, 0, 1, s1, &a[1]) < 0)
         return -1;
     *h = LEN(a[0], 0);
     *w = LEN(a[0], 1);
-    *n = LEN(a[3], 0);
-    const Py_ssize_t sp[] = {*h * *w, 3}, sn[] = {*n}, sn3[] = {*n, 3};
-    if (arr_get(o[1], fn, "origin", E_F64, 0, 2, sp, &a[1]) < 0 ||
-        arr_get(o[2], fn, "direction", E_F64, 0, 2, sp, &a[2]) < 0 ||
-        arr_get(o[4], fn, "cols", E_I64, 0, 1, sn, &a[4]) < 0 ||
-        arr_get(o[5], fn, "out", E_F64, 1, 2, sn3, &a[5]) < 0)
+    *n = LEN(a[1], 0);
+    const Py_ssize_t sn[] = {*n}, sn3[] = {*n, 3};
+    if (pixel_rays_get(o[1], fn, *h, *w, a + 4, rays) < 0 ||
+        arr_get(o[3], fn, "cols", E_I64, 0, 1, sn, &a[2]) < 0 ||
+        arr_get(o[4], fn, "out", E_F64, 1, 2, sn3, &a[3]) < 0)
         return -1;
     return 0;
+}
+
+/* t's arrays from o[0..4] (k0, ku, kv, wc (3,), c (4, 4)) into a[0..4],
+ * once the scalars are in t. 0, or -1 with an exception set. */
+int pixel_terms(PyObject **o, const char *fn, Arr *a, PixelTerms *t)
+{
+    if (t->w < 1 || t->h < 1) {
+        PyErr_Format(PyExc_ValueError, "%s: a %zd x %zd image", fn, t->w, t->h);
+        return -1;
+    }
+    const Py_ssize_t s3[] = {3}, s44[] = {4, 4};
+    if (arr_get(o[0], fn, "k0", E_F64, 0, 1, s3, &a[0]) < 0 ||
+        arr_get(o[1], fn, "ku", E_F64, 0, 1, s3, &a[1]) < 0 ||
+        arr_get(o[2], fn, "kv", E_F64, 0, 1, s3, &a[2]) < 0 ||
+        arr_get(o[3], fn, "wc", E_F64, 0, 1, s3, &a[3]) < 0 ||
+        arr_get(o[4], fn, "c", E_F64, 0, 2, s44, &a[4]) < 0)
+        return -1;
+    t->k0 = DATA(a[0], double);
+    t->ku = DATA(a[1], double);
+    t->kv = DATA(a[2], double);
+    t->wc = DATA(a[3], double);
+    t->c = DATA(a[4], double);
+    return 0;
+}
+
+int pixel_rays_get(PyObject *ob, const char *fn, Py_ssize_t h, Py_ssize_t w,
+                   Arr *a, PixelRays *r)
+{
+    if (!PyTuple_Check(ob) ||
+        (PyTuple_GET_SIZE(ob) != 2 && PyTuple_GET_SIZE(ob) != 11)) {
+        PyErr_Format(PyExc_TypeError,
+                     "%s: `rays` must be (origin, direction) or a camera's "
+                     "11 ray terms", fn);
+        return -1;
+    }
+    if (PyTuple_GET_SIZE(ob) == 2) {
+        const Py_ssize_t sp[] = {h * w, 3};
+        if (arr_get(PyTuple_GET_ITEM(ob, 0), fn, "origin", E_F64, 0, 2, sp,
+                    &a[0]) < 0 ||
+            arr_get(PyTuple_GET_ITEM(ob, 1), fn, "direction", E_F64, 0, 2, sp,
+                    &a[1]) < 0)
+            return -1;
+        r->o = DATA(a[0], double);
+        r->d = DATA(a[1], double);
+        return 0;
+    }
+    PixelTerms *t = &r->t;
+    r->o = r->d = NULL;
+    PyObject *terms[5];
+    if (!PyArg_ParseTuple(ob, "nndddOOOOOp", &t->w, &t->h, &t->shift, &t->sx,
+                          &t->sy, &terms[0], &terms[1], &terms[2], &terms[3],
+                          &terms[4], &t->offset))
+        return -1;
+    if (t->w != w || t->h != h) {
+        PyErr_Format(PyExc_ValueError,
+                     "%s: the rays' camera is %zd x %zd, expected %zd x %zd",
+                     fn, t->w, t->h, w, h);
+        return -1;
+    }
+    return pixel_terms(terms, fn, a, t);
 }

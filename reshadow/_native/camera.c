@@ -1,42 +1,6 @@
 /* Per-pixel rays and points of reshadow.camera.Camera (ndc_rays, points). */
 #include "native.h"
 
-/* The ray through NDC (u, v): its unit direction (towards increasing W)
- * into dir[0..2] and, for a camera that is not a pinhole at the origin
- * (offset), its point on z = 0 into org[0..2]; the numpy form's arithmetic
- * in its order. Without offset org is not written: the caller's zeros stay
- * (zeroed memory that is never written costs no page of its own). */
-static inline void ray_of(double ui, double vi, const double *k0,
-                          const double *ku, const double *kv,
-                          const double *wc, const double *c, int offset,
-                          double *org, double *dir)
-{
-    double dx = k0[0] + ui * ku[0] + vi * kv[0];
-    double dy = k0[1] + ui * ku[1] + vi * kv[1];
-    double dz = k0[2] + ui * ku[2] + vi * kv[2];
-    double front = dx * wc[0] + dy * wc[1];
-    front += dz * wc[2];
-    double s = copysign(sqrt(dx * dx + dy * dy + dz * dz), front);
-    dir[0] = dx / s;
-    dir[1] = dy / s;
-    dir[2] = dz / s;
-    if (offset) {
-        double ox = 0.0, oy = 0.0;
-        double d1 = c[12] - ui * c[15];
-        double d2 = c[13] - vi * c[15];
-        double n1x = c[0] - ui * wc[0], n1y = c[4] - ui * wc[1];
-        double n2x = c[1] - vi * wc[0], n2y = c[5] - vi * wc[1];
-        double det = n1x * n2y - n1y * n2x;
-        if (det != 0) {
-            ox = (-d1 * n2y + d2 * n1y) / det;
-            oy = (-d2 * n1x + d1 * n2x) / det;
-        }
-        org[0] = ox;
-        org[1] = oy;
-        org[2] = 0.0;
-    }
-}
-
 /* ndc_rays(u, v, k0, ku, kv, wc, c, offset, origin, direction):
  * rays through NDC (u[i], v[i]) into origin (n, 3, zeros on entry: written
  * only with offset), direction (n, 3).
@@ -81,49 +45,6 @@ PyObject *k_ndc_rays(PyObject *self, PyObject *args)
 done:
     arr_release(a, 9);
     return ret;
-}
-
-/* The camera terms of a pass over every pixel (pixel_rays, pixel_points):
- * the image's size, the sample's shift and offsets (dx, dy), and the
- * affine direction's vectors, the W column and the camera-to-NDC matrix. */
-typedef struct {
-    Py_ssize_t w, h;
-    double shift, sx, sy;
-    int offset;
-    const double *k0, *ku, *kv, *wc, *c;
-} PixelTerms;
-
-/* t's arrays from o[0..4] (k0, ku, kv, wc (3,), c (4, 4)) into a[0..4],
- * once the scalars are in t. 0, or -1 with an exception set. */
-static int pixel_terms(PyObject **o, const char *fn, Arr *a, PixelTerms *t)
-{
-    if (t->w < 1 || t->h < 1) {
-        PyErr_Format(PyExc_ValueError, "%s: a %zd x %zd image", fn, t->w, t->h);
-        return -1;
-    }
-    const Py_ssize_t s3[] = {3}, s44[] = {4, 4};
-    if (arr_get(o[0], fn, "k0", E_F64, 0, 1, s3, &a[0]) < 0 ||
-        arr_get(o[1], fn, "ku", E_F64, 0, 1, s3, &a[1]) < 0 ||
-        arr_get(o[2], fn, "kv", E_F64, 0, 1, s3, &a[2]) < 0 ||
-        arr_get(o[3], fn, "wc", E_F64, 0, 1, s3, &a[3]) < 0 ||
-        arr_get(o[4], fn, "c", E_F64, 0, 2, s44, &a[4]) < 0)
-        return -1;
-    t->k0 = DATA(a[0], double);
-    t->ku = DATA(a[1], double);
-    t->kv = DATA(a[2], double);
-    t->wc = DATA(a[3], double);
-    t->c = DATA(a[4], double);
-    return 0;
-}
-
-/* The ray of pixel (r, q): u = ((q + shift) + dx) / width and v = ((r +
- * shift) + dy) / height, the sums of Camera.pixel_ndc in their order. */
-static inline void pixel_terms_ray(const PixelTerms *t, Py_ssize_t r,
-                                   Py_ssize_t q, double *org, double *dir)
-{
-    ray_of(((double)q + t->shift + t->sx) / (double)t->w,
-           ((double)r + t->shift + t->sy) / (double)t->h, t->k0, t->ku, t->kv,
-           t->wc, t->c, t->offset, org, dir);
 }
 
 /* pixel_rays(width, height, shift, dx, dy, k0, ku, kv, wc, c, offset,
@@ -240,22 +161,22 @@ done:
     return ret;
 }
 
-/* points_at(depth, origin, direction, planar, rows, cols, out): the points
- * of pixels (rows[m], cols[m]) of depth (h, w) into out (n, 3); origin and
- * direction (h * w, 3), row-major. */
+/* points_at(depth, rays, planar, rows, cols, out): the points of pixels
+ * (rows[m], cols[m]) of depth (h, w) into out (n, 3); rays: the pixels'
+ * (pixel_rays_get). */
 PyObject *k_points_at(PyObject *self, PyObject *args)
 {
     static const char *fn = "points_at";
     int planar;
-    Arr a[6] = {0};
+    Arr a[9] = {0};
+    PixelRays rays;
     PyObject *ret = NULL;
     Py_ssize_t h, w, n;
-    if (pixel_query_args(args, fn, a, &planar, &h, &w, &n) < 0)
+    if (pixel_query_args(args, fn, a, &rays, &planar, &h, &w, &n) < 0)
         goto done;
-    const double *z = DATA(a[0], double), *org = DATA(a[1], double);
-    const double *dir = DATA(a[2], double);
-    const int64_t *rows = DATA(a[3], int64_t), *cols = DATA(a[4], int64_t);
-    double *out = DATA(a[5], double);
+    const double *z = DATA(a[0], double);
+    const int64_t *rows = DATA(a[1], int64_t), *cols = DATA(a[2], int64_t);
+    double *out = DATA(a[3], double);
     int bad = 0;
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(static) if (n > PAR_MIN) reduction(| : bad)
@@ -266,7 +187,9 @@ PyObject *k_points_at(PyObject *self, PyObject *args)
             continue;
         }
         Py_ssize_t i = r * w + cc;
-        point_at(z[i], org + 3 * i, dir + 3 * i, planar, out + 3 * m);
+        double org[3], dir[3];
+        pixel_ray(&rays, i, org, dir);
+        point_at(z[i], org, dir, planar, out + 3 * m);
     }
     Py_END_ALLOW_THREADS
     if (bad) {
@@ -275,53 +198,52 @@ PyObject *k_points_at(PyObject *self, PyObject *args)
     }
     RETURN_NONE(ret);
 done:
-    arr_release(a, 6);
+    arr_release(a, 9);
     return ret;
 }
 
-/* extent_along(depth, origin, direction, planar, axis, zdeep, out): over
- * the points at depth[i] (n,) on rays i (origin, direction (n, 3)) that are
- * finite, and with a finite zdeep their rays' points at camera-space z =
- * zdeep, out (3,) = the smallest and largest axis . p and the largest
- * |coordinate| (inf, -inf, 0 when there is none). One pass, no points
- * stored. */
+/* extent_along(depth, rays, planar, axis, zdeep, out): over the points
+ * at depth (h, w) on the pixels' rays (pixel_rays_get) that are finite,
+ * and with a finite zdeep their rays' points at camera-space z = zdeep,
+ * out (3,) = the smallest and largest axis . p and the largest |coordinate|
+ * (inf, -inf, 0 when there is none). One pass, no points stored. */
 PyObject *k_extent_along(PyObject *self, PyObject *args)
 {
     static const char *fn = "extent_along";
-    PyObject *o[5];
+    PyObject *o[4];
     int planar;
     double zdeep;
-    Arr a[5] = {0};
+    Arr a[8] = {0};
+    PixelRays rays;
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOOpOdO:extent_along", &o[0], &o[1], &o[2],
-                          &planar, &o[3], &zdeep, &o[4]))
+    if (!PyArg_ParseTuple(args, "OOpOdO:extent_along", &o[0], &o[1], &planar,
+                          &o[2], &zdeep, &o[3]))
         return NULL;
-    const Py_ssize_t s1[] = {ANY}, s3[] = {3};
-    if (arr_get(o[0], fn, "depth", E_F64, 0, 1, s1, &a[0]) < 0)
+    const Py_ssize_t s2[] = {ANY, ANY}, s3[] = {3};
+    if (arr_get(o[0], fn, "depth", E_F64, 0, 2, s2, &a[0]) < 0)
         goto done;
-    Py_ssize_t n = LEN(a[0], 0);
-    const Py_ssize_t sn3[] = {n, 3};
-    if (arr_get(o[1], fn, "origin", E_F64, 0, 2, sn3, &a[1]) < 0 ||
-        arr_get(o[2], fn, "direction", E_F64, 0, 2, sn3, &a[2]) < 0 ||
-        arr_get(o[3], fn, "axis", E_F64, 0, 1, s3, &a[3]) < 0 ||
-        arr_get(o[4], fn, "out", E_F64, 1, 1, s3, &a[4]) < 0)
+    const Py_ssize_t n = LEN(a[0], 0) * LEN(a[0], 1);
+    if (pixel_rays_get(o[1], fn, LEN(a[0], 0), LEN(a[0], 1), a + 3, &rays) < 0 ||
+        arr_get(o[2], fn, "axis", E_F64, 0, 1, s3, &a[1]) < 0 ||
+        arr_get(o[3], fn, "out", E_F64, 1, 1, s3, &a[2]) < 0)
         goto done;
-    const double *z = DATA(a[0], double), *org = DATA(a[1], double);
-    const double *dir = DATA(a[2], double), *ax = DATA(a[3], double);
-    double *out = DATA(a[4], double);
+    const double *z = DATA(a[0], double), *ax = DATA(a[1], double);
+    double *out = DATA(a[2], double);
     const int deep = isfinite(zdeep);
     double lo = INFINITY, hi = -INFINITY, big = 0.0;
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(static) if (n > PAR_MIN) \
     reduction(min : lo) reduction(max : hi, big)
     for (Py_ssize_t i = 0; i < n; i++) {
-        double p[3];
-        point_at(z[i], org + 3 * i, dir + 3 * i, planar, p);
+        if (!isfinite(z[i]))
+            continue; /* point_at's NaN point */
+        double p[3], oi[3], di[3];
+        pixel_ray(&rays, i, oi, di);
+        point_at(z[i], oi, di, planar, p);
         if (!(isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2])))
             continue;
         for (int m = 0; m < 1 + deep; m++) {
             if (m == 1) {
-                const double *oi = org + 3 * i, *di = dir + 3 * i;
                 double t = (zdeep - oi[2]) / di[2];
                 for (int k = 0; k < 3; k++)
                     p[k] = oi[k] + t * di[k];
@@ -341,6 +263,6 @@ PyObject *k_extent_along(PyObject *self, PyObject *args)
     out[2] = big;
     RETURN_NONE(ret);
 done:
-    arr_release(a, 5);
+    arr_release(a, 8);
     return ret;
 }

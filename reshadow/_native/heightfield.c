@@ -1215,12 +1215,12 @@ done:
 
 /* ------------------------------------------------------------------ proxy */
 
-/* hf_proxy(points, valid, rays_o, rays_d, zdeep, P, gx, gy, cell, gw, gh,
+/* hf_proxy(points, valid, rays, zdeep, P, gx, gy, cell, gw, gh,
  * pad, fpad, fmin, fmax, box): the leaf depth ranges of a proxy for the
  * reconstruction of a centre-sampled depth image not built yet.
  *
- * points (h, w, 3) camera space, valid (h, w); rays_o, rays_d (h * w, 3)
- * the pixels' rays; zdeep the planar depth no back vertex passes (NaN: no
+ * points (h, w, 3) camera space, valid (h, w); rays the pixels' rays
+ * (pixel_rays_get); zdeep the planar depth no back vertex passes (NaN: no
  * back). P maps camera-space points to (hx, hy, hw, f) as the scene's.
  * Every triangle a pixel gives (front, back, stitches) has its vertices on
  * the rays of the valid pixels of its 3 x 3 neighbourhood (a corner vertex
@@ -1235,34 +1235,33 @@ done:
 PyObject *k_hf_proxy(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_proxy";
-    PyObject *ob[9];
+    PyObject *ob[8];
     double zdeep, gx, gy, cell, pad, fpad;
     Py_ssize_t gw, gh;
-    Arr a[9] = {0};
+    Arr a[12] = {0};
+    PixelRays rays;
     PyObject *ret = NULL;
     double *pf = NULL;
-    if (!PyArg_ParseTuple(args, "OOOOdOdddnnddOOO:hf_proxy", &ob[0], &ob[1],
-                          &ob[2], &ob[3], &zdeep, &ob[4], &gx, &gy, &cell,
-                          &gw, &gh, &pad, &fpad, &ob[5], &ob[6], &ob[7]))
+    if (!PyArg_ParseTuple(args, "OOOdOdddnnddOOO:hf_proxy", &ob[0], &ob[1],
+                          &ob[2], &zdeep, &ob[3], &gx, &gy, &cell, &gw, &gh,
+                          &pad, &fpad, &ob[4], &ob[5], &ob[6]))
         return NULL;
     const Py_ssize_t s2[] = {ANY, ANY}, s44[] = {4, 4}, s6[] = {6};
     if (arr_get(ob[1], fn, "valid", E_BOOL, 0, 2, s2, &a[1]) < 0)
         goto done;
     Py_ssize_t h = LEN(a[1], 0), w = LEN(a[1], 1), n = h * w;
-    const Py_ssize_t sp[] = {h, w, 3}, sr[] = {n, 3}, sc[] = {gw * gh};
+    const Py_ssize_t sp[] = {h, w, 3}, sc[] = {gw * gh};
     if (arr_get(ob[0], fn, "points", E_F64, 0, 3, sp, &a[0]) < 0 ||
-        arr_get(ob[2], fn, "rays_o", E_F64, 0, 2, sr, &a[2]) < 0 ||
-        arr_get(ob[3], fn, "rays_d", E_F64, 0, 2, sr, &a[3]) < 0 ||
-        arr_get(ob[4], fn, "P", E_F64, 0, 2, s44, &a[4]) < 0 ||
-        arr_get(ob[5], fn, "fmin", E_F64, 1, 1, sc, &a[5]) < 0 ||
-        arr_get(ob[6], fn, "fmax", E_F64, 1, 1, sc, &a[6]) < 0 ||
-        arr_get(ob[7], fn, "box", E_F64, 1, 1, s6, &a[7]) < 0)
+        pixel_rays_get(ob[2], fn, h, w, a + 7, &rays) < 0 ||
+        arr_get(ob[3], fn, "P", E_F64, 0, 2, s44, &a[4]) < 0 ||
+        arr_get(ob[4], fn, "fmin", E_F64, 1, 1, sc, &a[5]) < 0 ||
+        arr_get(ob[5], fn, "fmax", E_F64, 1, 1, sc, &a[6]) < 0 ||
+        arr_get(ob[6], fn, "box", E_F64, 1, 1, s6, &a[2]) < 0)
         goto done;
-    const double *pts = DATA(a[0], double), *ro = DATA(a[2], double);
-    const double *rd = DATA(a[3], double), *P = DATA(a[4], double);
+    const double *pts = DATA(a[0], double), *P = DATA(a[4], double);
     const unsigned char *valid = DATA(a[1], unsigned char);
     double *fmin = DATA(a[5], double), *fmax = DATA(a[6], double);
-    double *box = DATA(a[7], double);
+    double *box = DATA(a[2], double);
     /* pf[2 i], pf[2 i + 1]: f at pixel i's point and at its deep point */
     pf = malloc((n > 0 ? 2 * n : 1) * sizeof *pf);
     if (pf == NULL) {
@@ -1287,7 +1286,8 @@ PyObject *k_hf_proxy(PyObject *self, PyObject *args)
                 q[0][k] = pts[3 * i + k];
             if (deep && zdeep > q[0][2]) {
                 /* The pixel's ray at planar depth zdeep */
-                const double *o = ro + 3 * i, *d = rd + 3 * i;
+                double o[3], d[3];
+                pixel_ray(&rays, i, o, d);
                 double t = (zdeep - o[2]) / d[2];
                 for (int k = 0; k < 3; k++)
                     q[1][k] = o[k] + t * d[k];
@@ -1366,6 +1366,6 @@ PyObject *k_hf_proxy(PyObject *self, PyObject *args)
     RETURN_NONE(ret);
 done:
     free(pf);
-    arr_release(a, 9);
+    arr_release(a, 12);
     return ret;
 }

@@ -13,7 +13,7 @@
 #include <stdint.h>
 
 /* Element types a kernel accepts. */
-enum elem { E_F64, E_F32, E_I64, E_I32, E_BOOL };
+enum elem { E_F64, E_F32, E_I64, E_I32, E_I16, E_BOOL };
 
 /* One array argument: the buffer and what the checks need to name it. */
 typedef struct {
@@ -34,13 +34,6 @@ int arr_get(PyObject *obj, const char *fn, const char *name, enum elem el,
 /* ValueError unless axis `axis` of `a` has length `n`. */
 int arr_dim(const Arr *a, const char *fn, const char *name, int axis,
             Py_ssize_t n);
-
-/* The arguments of a per-pixel query of a depth image, (depth, origin,
- * direction, planar, rows, cols, out), into a[0..5] (a[3] rows, a[4] cols,
- * a[5] out (n, 3)): depth (h, w) float64, origin and direction (h * w, 3),
- * rows and cols (n,) int64. 0, or -1 with an exception set. */
-int pixel_query_args(PyObject *args, const char *fn, Arr *a, int *planar,
-                     Py_ssize_t *h, Py_ssize_t *w, Py_ssize_t *n);
 
 /* Release every held buffer of `arrs`. */
 void arr_release(Arr *arrs, int n);
@@ -73,6 +66,104 @@ static inline void point_at(double z, const double *origin,
     for (int k = 0; k < 3; k++)
         out[k] = origin[k] + t * direction[k];
 }
+
+/* The ray through NDC (u, v): its unit direction (towards increasing W)
+ * into dir[0..2] and, for a camera that is not a pinhole at the origin
+ * (offset), its point on z = 0 into org[0..2]; the numpy form's arithmetic
+ * in its order. Without offset org is not written: the caller's zeros stay
+ * (zeroed memory that is never written costs no page of its own). */
+static inline void ray_of(double ui, double vi, const double *k0,
+                          const double *ku, const double *kv,
+                          const double *wc, const double *c, int offset,
+                          double *org, double *dir)
+{
+    double dx = k0[0] + ui * ku[0] + vi * kv[0];
+    double dy = k0[1] + ui * ku[1] + vi * kv[1];
+    double dz = k0[2] + ui * ku[2] + vi * kv[2];
+    double front = dx * wc[0] + dy * wc[1];
+    front += dz * wc[2];
+    double s = copysign(sqrt(dx * dx + dy * dy + dz * dz), front);
+    dir[0] = dx / s;
+    dir[1] = dy / s;
+    dir[2] = dz / s;
+    if (offset) {
+        double ox = 0.0, oy = 0.0;
+        double d1 = c[12] - ui * c[15];
+        double d2 = c[13] - vi * c[15];
+        double n1x = c[0] - ui * wc[0], n1y = c[4] - ui * wc[1];
+        double n2x = c[1] - vi * wc[0], n2y = c[5] - vi * wc[1];
+        double det = n1x * n2y - n1y * n2x;
+        if (det != 0) {
+            ox = (-d1 * n2y + d2 * n1y) / det;
+            oy = (-d2 * n1x + d1 * n2x) / det;
+        }
+        org[0] = ox;
+        org[1] = oy;
+        org[2] = 0.0;
+    }
+}
+
+/* The camera terms of a pass over every pixel (pixel_rays, pixel_points):
+ * the image's size, the sample's shift and offsets (dx, dy), and the
+ * affine direction's vectors, the W column and the camera-to-NDC matrix. */
+typedef struct {
+    Py_ssize_t w, h;
+    double shift, sx, sy;
+    int offset;
+    const double *k0, *ku, *kv, *wc, *c;
+} PixelTerms;
+
+/* t's arrays from o[0..4] (k0, ku, kv, wc (3,), c (4, 4)) into a[0..4],
+ * once the scalars are in t. 0, or -1 with an exception set. */
+int pixel_terms(PyObject **o, const char *fn, Arr *a, PixelTerms *t);
+
+/* The ray of pixel (r, q): u = ((q + shift) + dx) / width and v = ((r +
+ * shift) + dy) / height, the sums of Camera.pixel_ndc in their order. */
+static inline void pixel_terms_ray(const PixelTerms *t, Py_ssize_t r,
+                                   Py_ssize_t q, double *org, double *dir)
+{
+    ray_of(((double)q + t->shift + t->sx) / (double)t->w,
+           ((double)r + t->shift + t->sy) / (double)t->h, t->k0, t->ku, t->kv,
+           t->wc, t->c, t->offset, org, dir);
+}
+
+/* A source of pixel-centre rays: the rays' arrays (o, d: (h * w, 3)), or,
+ * with o NULL, the camera's terms t, each ray made as pixel_rays makes it
+ * (the same values bit for bit, without the two arrays). */
+typedef struct {
+    const double *o, *d;
+    PixelTerms t;
+} PixelRays;
+
+/* pixel_rays_get(ob, fn, h, w, a, r): r from `rays` ob, a tuple: (origin,
+ * direction), arrays (h * w, 3), into a[0..1]; or (width, height, shift,
+ * dx, dy, k0, ku, kv, wc, c, offset), pixel_rays' terms for an h x w
+ * image, into a[0..4]. a has 5 slots. 0, or -1 with an exception set. */
+int pixel_rays_get(PyObject *ob, const char *fn, Py_ssize_t h, Py_ssize_t w,
+                   Arr *a, PixelRays *r);
+
+/* Pixel i's ray (row-major) from r: org, dir (3,) each. */
+static inline void pixel_ray(const PixelRays *r, Py_ssize_t i, double *org,
+                             double *dir)
+{
+    if (r->o != NULL) {
+        for (int k = 0; k < 3; k++) {
+            org[k] = r->o[3 * i + k];
+            dir[k] = r->d[3 * i + k];
+        }
+        return;
+    }
+    /* the zeros pixel_rays' caller gives it, as its origin */
+    org[0] = org[1] = org[2] = 0.0;
+    pixel_terms_ray(&r->t, i / r->t.w, i % r->t.w, org, dir);
+}
+
+/* The arguments of a per-pixel query of a depth image, (depth, rays,
+ * planar, rows, cols, out): a[0] depth (h, w) float64, a[1] rows and a[2]
+ * cols (n,) int64, a[3] out (n, 3), a[4..8] the rays (pixel_rays_get). 0,
+ * or -1 with an exception set. */
+int pixel_query_args(PyObject *args, const char *fn, Arr *a, PixelRays *rays,
+                     int *planar, Py_ssize_t *h, Py_ssize_t *w, Py_ssize_t *n);
 
 /* Triangle (o, a, b) is finite and its doubled area exceeds rel * (longest
  * edge)^2: the reconstruction's degeneracy test. Edges are taken relative
@@ -171,6 +262,8 @@ PyObject *k_hf_intersect(PyObject *self, PyObject *args);
 PyObject *k_pair_excess(PyObject *self, PyObject *args);
 PyObject *k_pixel_field(PyObject *self, PyObject *args);
 PyObject *k_largest_jump(PyObject *self, PyObject *args);
+PyObject *k_jump_fields(PyObject *self, PyObject *args);
+PyObject *k_near_far(PyObject *self, PyObject *args);
 PyObject *k_extent_along(PyObject *self, PyObject *args);
 PyObject *k_several_components(PyObject *self, PyObject *args);
 PyObject *k_turn_excess(PyObject *self, PyObject *args);

@@ -120,24 +120,24 @@ done:
     return ret;
 }
 
-/* grid_normals_of_depth(depth, origin, direction, planar, rows, cols, out):
+/* grid_normals_of_depth(depth, rays, planar, rows, cols, out):
  * grid_normals_at of the camera's point grid of depth (h, w), whose points
- * are computed for each pixel's 3 x 3 neighbourhood only (origin, direction
- * (h * w, 3): the pixel rays). A neighbour outside the image counts as one
+ * are computed for each pixel's 3 x 3 neighbourhood only (rays: the
+ * pixels', pixel_rays_get). A neighbour outside the image counts as one
  * without depth, as at the full grid's border: the same normals. */
 PyObject *k_grid_normals_of_depth(PyObject *self, PyObject *args)
 {
     static const char *fn = "grid_normals_of_depth";
     int planar;
-    Arr a[6] = {0};
+    Arr a[9] = {0};
+    PixelRays rays;
     PyObject *ret = NULL;
     Py_ssize_t h, w, n;
-    if (pixel_query_args(args, fn, a, &planar, &h, &w, &n) < 0)
+    if (pixel_query_args(args, fn, a, &rays, &planar, &h, &w, &n) < 0)
         goto done;
-    const double *z = DATA(a[0], double), *org = DATA(a[1], double);
-    const double *dir = DATA(a[2], double);
-    const int64_t *rows = DATA(a[3], int64_t), *cols = DATA(a[4], int64_t);
-    double *out = DATA(a[5], double);
+    const double *z = DATA(a[0], double);
+    const int64_t *rows = DATA(a[1], int64_t), *cols = DATA(a[2], int64_t);
+    double *out = DATA(a[3], double);
     int bad = 0;
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(static) if (n > PAR_MIN) reduction(| : bad)
@@ -152,10 +152,14 @@ PyObject *k_grid_normals_of_depth(PyObject *self, PyObject *args)
             for (int db = 0; db < 3; db++) {
                 int64_t rr = r + da - 1, cc = c + db - 1;
                 double *q = patch + 3 * (3 * da + db);
-                if (rr >= 0 && rr < h && cc >= 0 && cc < w) {
+                if (rr >= 0 && rr < h && cc >= 0 && cc < w &&
+                    isfinite(z[rr * w + cc])) {
                     Py_ssize_t i = rr * w + cc;
-                    point_at(z[i], org + 3 * i, dir + 3 * i, planar, q);
+                    double org[3], dir[3];
+                    pixel_ray(&rays, i, org, dir);
+                    point_at(z[i], org, dir, planar, q);
                 } else {
+                    /* outside, or no depth: point_at's NaN point */
                     q[0] = q[1] = q[2] = NAN;
                 }
             }
@@ -168,6 +172,6 @@ PyObject *k_grid_normals_of_depth(PyObject *self, PyObject *args)
     else
         RETURN_NONE(ret);
 done:
-    arr_release(a, 6);
+    arr_release(a, 9);
     return ret;
 }

@@ -82,22 +82,21 @@ def depth_reach(depth, camera, *, zdeep=None) -> Reach | None:
     """The :class:`Reach` of a depth image's reconstruction before it is
     built: its pixels' points and, with `zdeep` (the back's limit, camera
     space z), their rays' points there. None when no pixel has a point."""
-    from .._camera_kernels import extent_along
+    from .._camera_kernels import extent_along, points_at
 
-    z = np.ascontiguousarray(depth, np.float64).reshape(-1)
-    o, d = camera.rays()
-    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    z = np.ascontiguousarray(depth, np.float64)
+    rays = camera.ray_source()
     planar = camera.depth == "planar"
     # The axis from a strided subset of the points (it only picks the
     # direction tried; the extents below take every point)
     k = max(1, z.size // _AXIS_POINTS)
-    zs, os_, ds = z[::k, None], o[::k], d[::k]
-    with np.errstate(invalid="ignore"):
-        t = (zs - os_[:, 2:]) / ds[:, 2:] if planar else zs
-        n = _flattest(os_ + t * ds)
+    flat = np.arange(0, z.size, k)
+    pts = np.empty((flat.size, 3))
+    points_at(z, rays, planar, flat // z.shape[1], flat % z.shape[1], pts)
+    n = _flattest(pts)
     if n is None:
         return None
-    lo, hi, big = extent_along(z, o, d, planar, n, zdeep)
+    lo, hi, big = extent_along(z, rays, planar, n, zdeep)
     if not hi >= lo:
         return None
     return Reach(n, lo, hi, big)
@@ -150,10 +149,9 @@ def cannot_shadow(reach: Reach, depth, camera, lights, *, offset: float = 0.0) -
         return False
     from .._camera_kernels import extent_along
 
-    o, d = camera.rays()
-    z = np.ascontiguousarray(depth, np.float64).reshape(-1)
-    lo, hi, big = extent_along(z, o.reshape(-1, 3), d.reshape(-1, 3),
-                               camera.depth == "planar", reach.normal)  # fmt: skip
+    z = np.ascontiguousarray(depth, np.float64)
+    lo, hi, big = extent_along(z, camera.ray_source(), camera.depth == "planar",
+                               reach.normal)  # fmt: skip
     if not hi >= lo:
         return True  # no receiver point: no ray
     # The usual origin offset is RAY_OFFSET_REL of a coordinate, far inside

@@ -53,12 +53,12 @@ def receiver_frame(receiver, at=None) -> tuple[np.ndarray, np.ndarray]:
     z = np.ascontiguousarray(depth, np.float64)
     if z.shape != cam.shape:
         raise ValueError(f"`depth` has shape {z.shape}, expected {cam.shape}")
-    o, d = (np.ascontiguousarray(a).reshape(-1, 3) for a in cam.rays())
-    planar = cam.depth == "planar"
     rows, cols = (np.ascontiguousarray(a, np.intp) for a in at)
+    rays = cam.ray_source(reads=9 * rows.size)
+    planar = cam.depth == "planar"
     pts, nrm = np.empty((rows.size, 3)), np.empty((rows.size, 3))
-    points_at(z, o, d, planar, rows, cols, pts)
-    grid_normals_of_depth(z, o, d, planar, rows, cols, nrm)
+    points_at(z, rays, planar, rows, cols, pts)
+    grid_normals_of_depth(z, rays, planar, rows, cols, nrm)
     return pts, nrm
 
 

@@ -189,18 +189,20 @@ def grid_normals_at(p, rows, cols, out):
     _native.grid_normals_at(_f64(p), _i64(rows), _i64(cols), out)
 
 
-def grid_normals_of_depth(depth, origin, direction, planar, rows, cols, out):
+def grid_normals_of_depth(depth, rays, planar, rows, cols, out):
     """:func:`grid_normals_at` of the camera's point grid of `depth`, whose
     points are computed for each pixel's 3 x 3 neighbourhood only.
 
-    `origin`, `direction` (h * w, 3): the camera's pixel rays. A neighbour
+    `rays`: the camera's pixel rays, as
+    :func:`reshadow._camera_kernels.points_at` takes them. A neighbour
     outside the image counts as one without depth, as at the full grid's
     border: the same normals.
     """
+    from .._camera_kernels import kernel_rays
+
     _native.grid_normals_of_depth(
-        _f64(depth), _f64(origin), _f64(direction), bool(planar),
-        _i64(rows), _i64(cols), out,
-    )  # fmt: skip
+        _f64(depth), kernel_rays(rays), bool(planar), _i64(rows), _i64(cols), out
+    )
 
 
 def shadow_rays(p, origin, target, direction, nrm, off, rel, absolute, graze, o, d, t,

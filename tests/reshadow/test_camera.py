@@ -212,6 +212,20 @@ def test_pixel_rays_are_the_rays_of_the_pixels_ndc_bit_for_bit(kind, offsets):
     assert o.shape == d.shape == (h, w, 3)
 
 
+def _camera_of_kind(kind, w, h, depth="planar"):
+    """A pinhole, one whose matrix went through float32 (offset rays), an
+    orthographic camera or a corner-sampled pinhole, w x h."""
+    if kind == "orthographic":
+        return Camera(np.eye(4), _ortho(w, h).world_to_ndc, w, h, depth=depth)
+    sampling = "corner" if kind == "corner" else "center"
+    cam = Camera.look_at((1, 2, 5), (0, 0, 0), fov=50, width=w, height=h,
+                         sampling=sampling, depth=depth)  # fmt: skip
+    if kind == "shifted":
+        c2n = cam.camera_to_ndc.astype(np.float32).astype(np.float64)
+        cam = Camera(np.eye(4), c2n, w, h, depth=depth)
+    return cam
+
+
 @pytest.mark.parametrize("kind", ["pinhole", "shifted", "orthographic", "corner"])
 @pytest.mark.parametrize("offsets", [None, (0.25, -1 / 6)])
 @pytest.mark.parametrize("depth", ["planar", "ray"])
@@ -221,15 +235,7 @@ def test_points_without_rays_are_those_on_the_rays_bit_for_bit(kind, offsets, de
     import reshadow.camera as camera_mod
 
     w, h = 300, 230
-    if kind == "orthographic":
-        cam = Camera(np.eye(4), _ortho(w, h).world_to_ndc, w, h, depth=depth)
-    else:
-        sampling = "corner" if kind == "corner" else "center"
-        cam = Camera.look_at((1, 2, 5), (0, 0, 0), fov=50, width=w, height=h,
-                             sampling=sampling, depth=depth)  # fmt: skip
-        if kind == "shifted":
-            c2n = cam.camera_to_ndc.astype(np.float32).astype(np.float64)
-            cam = Camera(np.eye(4), c2n, w, h, depth=depth)
+    cam = _camera_of_kind(kind, w, h, depth)
     rng = np.random.default_rng(3)
     z = rng.uniform(2.0, 9.0, (h, w))
     z[rng.random((h, w)) < 0.1] = np.inf
@@ -246,6 +252,83 @@ def test_points_without_rays_are_those_on_the_rays_bit_for_bit(kind, offsets, de
     np.testing.assert_array_equal(p, ref)
     # With the rays made, the points read them: the same values
     np.testing.assert_array_equal(cam.points(z, offsets=offsets), p)
+
+
+@pytest.mark.parametrize("kind", ["pinhole", "shifted", "orthographic", "corner"])
+@pytest.mark.parametrize("depth", ["planar", "ray"])
+def test_kernels_give_the_same_answers_from_a_cameras_ray_terms(kind, depth):
+    # ray_source() before the rays are made is the camera's terms: each
+    # kernel makes a pixel's ray as it reads it, the same values bit for bit
+    import reshadow.camera as camera_mod
+    from reshadow._camera_kernels import extent_along, points_at
+    from reshadow.surface._kernels import grid_normals_of_depth
+
+    w, h = 300, 230
+    cam = _camera_of_kind(kind, w, h, depth)
+    rng = np.random.default_rng(5)
+    z = rng.uniform(2.0, 9.0, (h, w))
+    z[rng.random((h, w)) < 0.1] = np.inf
+    z[0, :3] = np.nan
+    rows, cols = (g.ravel() for g in np.indices(z.shape))
+    planar = depth == "planar"
+    axis = np.array([0.3, -0.5, 0.8])
+
+    def answers(rays):
+        p, nrm = np.empty((rows.size, 3)), np.empty((rows.size, 3))
+        points_at(z, rays, planar, rows, cols, p)
+        grid_normals_of_depth(z, rays, planar, rows, cols, nrm)
+        return p, nrm, extent_along(z, rays, planar, axis, 9.5)
+
+    assert w * h >= camera_mod.COMPILED_RAYS_MIN
+    camera_mod._SHARED_RAYS.clear()
+    terms = cam.ray_source(reads=w * h - 1)
+    assert len(terms) == 11 and "rays" not in cam._cache
+    got = answers(terms)
+    o, d = cam.rays()
+    arrays = cam.ray_source()
+    assert len(arrays) == 2 and np.shares_memory(arrays[1], d)
+    want = answers(arrays)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    assert got[2] == want[2]
+    with np.errstate(invalid="ignore"):
+        t = z if not planar else (z - o[..., 2]) / d[..., 2]
+        ref = (o + t[..., None] * d).reshape(-1, 3)
+    ref[~np.isfinite(z).ravel()] = np.nan
+    np.testing.assert_array_equal(want[0], ref)
+    assert np.isfinite(want[1]).all(-1).mean() > 0.5
+
+
+def test_reading_every_ray_makes_the_rays():
+    import reshadow.camera as camera_mod
+
+    w, h = 300, 230
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=w, height=h)
+    camera_mod._SHARED_RAYS.clear()
+    assert len(cam.ray_source()) == 11
+    o, d = cam.ray_source(reads=w * h)
+    assert "rays" in cam._cache and np.shares_memory(d, cam.rays()[1])
+    assert len(cam.ray_source()) == 2  # made: read by every pass
+
+
+def test_a_small_cameras_ray_source_is_its_rays():
+    # Below COMPILED_RAYS_MIN rays() are numpy's: the kernels read those
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=7, height=5)
+    o, d = cam.ray_source()
+    np.testing.assert_array_equal(d, cam.ndc_rays(cam.pixel_ndc())[1].reshape(-1, 3))
+
+
+def test_ray_terms_of_another_size_are_refused():
+    import reshadow.camera as camera_mod
+    from reshadow._camera_kernels import points_at
+
+    w, h = 300, 230
+    assert w * h >= camera_mod.COMPILED_RAYS_MIN
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=w, height=h)
+    camera_mod._SHARED_RAYS.clear()
+    with pytest.raises(ValueError, match=r"points_at: the rays' camera is 300 x 230"):
+        points_at(np.ones((h, w + 1)), cam.ray_source(), True, np.array([0]),
+                  np.array([0]), np.empty((1, 3)))  # fmt: skip
 
 
 def test_subsample_offsets():

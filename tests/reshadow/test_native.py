@@ -98,7 +98,7 @@ def test_out_of_range_indices_are_an_index_error():
     z = np.ones((2, 2))
     o, d = _rays(4)
     with pytest.raises(IndexError, match=r"points_at"):
-        native.points_at(z, o, d, True, np.array([2]), np.array([0]),
+        native.points_at(z, (o, d), True, np.array([2]), np.array([0]),
                          np.empty((1, 3)))  # fmt: skip
     with pytest.raises(IndexError, match=r"compact"):
         native.compact(3, np.array([[0, 1, 3]]), np.empty(3, bool),
@@ -133,7 +133,7 @@ def test_points_are_origin_plus_t_direction(planar):
     np.testing.assert_array_equal(out, want)
     rows, cols = np.array([0, 3, 49]), np.array([99, 7, 0])
     at = np.empty((3, 3))
-    _camera_kernels.points_at(z.reshape(50, 100), o, d, planar, rows, cols, at)
+    _camera_kernels.points_at(z.reshape(50, 100), (o, d), planar, rows, cols, at)
     np.testing.assert_array_equal(at, want[rows * 100 + cols])
 
 

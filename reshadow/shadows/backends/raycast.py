@@ -142,24 +142,23 @@ class _DepthGrid:
     def __init__(self, depth, camera):
         self.depth = check_depth(depth)
         self.shape = self.depth.shape
-        o, d = camera.rays()
-        self._o, self._d = o.reshape(-1, 3), d.reshape(-1, 3)
+        self._camera = camera
         self._planar = camera.depth == "planar"
 
     def points_at(self, rows, cols):
         from ..._camera_kernels import points_at
 
         out = np.empty((rows.size, 3))
-        points_at(self.depth, self._o, self._d, self._planar, rows, cols, out)
+        points_at(self.depth, self._camera.ray_source(), self._planar, rows, cols, out)
         return out
 
     def normals_at(self, rows, cols):
         from ...surface._kernels import grid_normals_of_depth
 
         out = np.empty((rows.size, 3))
-        grid_normals_of_depth(
-            self.depth, self._o, self._d, self._planar, rows, cols, out
-        )
+        # 9 rays read a normal: its 3 x 3 neighbours' points
+        rays = self._camera.ray_source(reads=9 * rows.size)
+        grid_normals_of_depth(self.depth, rays, self._planar, rows, cols, out)
         return out
 
     def offset_at(self, rows, cols):

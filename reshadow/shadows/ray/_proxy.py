@@ -29,6 +29,7 @@ from __future__ import annotations
 import _reshadow_native as _native
 import numpy as np
 
+from ..._camera_kernels import kernel_rays
 from ..._constants import PROXY_PAD_PX, PROXY_PAD_REL
 from ._heightfield import CELL, _rays, pyramid, screen_matrix
 
@@ -65,7 +66,6 @@ class ProxyScene:
         self.bounds = None
         if not valid.any():
             return
-        o, d = camera.rays()
         pcam = screen_matrix(camera, np.zeros(3))
         # Leaves over the frame and one pixel round it (the pixels' boxes
         # reach half a pixel past the frame), in whole cells
@@ -81,8 +81,7 @@ class ProxyScene:
         # f's scale for the depth pad: the largest |f| of the image's points
         # (and deep points) plus its range, from one cheap pass first
         _native.hf_proxy(
-            points, valid, np.ascontiguousarray(o, np.float64).reshape(-1, 3),
-            np.ascontiguousarray(d, np.float64).reshape(-1, 3), zd, pcam,
+            points, valid, kernel_rays(camera.ray_source()), zd, pcam,
             gx, gy, float(CELL), gw, gh, pad, 0.0, fmin[: gw * gh],
             fmax[: gw * gh], box,
         )  # fmt: skip

@@ -402,9 +402,8 @@ def test_normals_of_depth_are_the_grid_normals():
     z[3:6, 0:4] = np.inf  # a hole at the image's border
     want = grid_normals(cam.points(z)).reshape(-1, 3)
     rows, cols = (g.ravel() for g in np.indices(z.shape))
-    o, d = cam.rays()
     got = np.empty((rows.size, 3))
-    grid_normals_of_depth(z, o.reshape(-1, 3), d.reshape(-1, 3), True, rows, cols, got)
+    grid_normals_of_depth(z, cam.ray_source(), True, rows, cols, got)
     assert np.isfinite(want).all(-1).mean() > 0.8
     np.testing.assert_array_equal(got, want)
 
