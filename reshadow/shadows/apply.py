@@ -46,7 +46,7 @@ from .._validation import check_rgba, validate_method
 from ..camera import COMPILED_RAYS_MIN as COMPILED_PIXELS_MIN
 from .knobs import DOUBLES as DOUBLE_MODES
 
-__all__ = ["apply_shadow", "apply_shadow_at", "DOUBLE_MODES"]
+__all__ = ["apply_shadow", "apply_shadow_at", "old_shadow", "DOUBLE_MODES"]
 
 
 def apply_shadow(
@@ -139,7 +139,7 @@ def apply_shadow(
         and _channels_compiled(maps, shadow, double)
     ):
         free = None if remedied is None or double != "channel" else ~sel
-        out, new = img.copy(), _old_shadow(shadow, (h, w), np.float32)
+        out, new = img.copy(), old_shadow(shadow, (h, w), np.float32)
         _apply_channels(img, maps, wts, new, strength, double, free, out, new)
         return out, new
     maps = maps.astype(np.float64, copy=False)
@@ -163,7 +163,7 @@ def apply_shadow(
         cast, per_channel = _weigh(wts[sel], black[sel], img)
     else:
         cast, per_channel = _weigh(wts, black, img)
-    old = _old_shadow(shadow, (h, w))
+    old = old_shadow(shadow, (h, w))
     if double == "channel":
         darken = np.maximum(0.0, cast - old)
         new = np.maximum(old, cast)
@@ -228,7 +228,7 @@ def apply_shadow_at(rgba, shadow_map, at, *, share=None, shadow=None,
     at = np.asarray(at, bool)
     if at.shape != (h, w):
         raise ValueError(f"`at` must have shape {(h, w)}, got {at.shape}")
-    new = _old_shadow(shadow, (h, w), np.float32)
+    new = old_shadow(shadow, (h, w), np.float32)
     rows, cols = np.nonzero(at)
     if not rows.size:
         return img, new
@@ -284,7 +284,7 @@ def _remedied(remedied, n) -> np.ndarray:
     return sel
 
 
-def _old_shadow(shadow, shape, dtype=np.float64) -> np.ndarray:
+def old_shadow(shadow, shape, dtype=np.float64) -> np.ndarray:
     """The ``shadow`` channel as :func:`apply_shadow` reads it: in 0 .. 1
     (NaN and -inf 0, +inf 1), as `dtype`; zeros where there is none.
 
@@ -374,7 +374,7 @@ def _apply_channels(img, maps, wts, old, strength, double, free, out, new, idx=N
     compiled pass per pixel, the same float64 operations in the same order
     (``_reshadow_native.shade_channels``), into `out` (h, w, 4) and `new`
     (h, w), which may be `img` and `old` (the shadow channel as
-    :func:`_old_shadow` reads it in float32). `free`: the lights the
+    :func:`old_shadow` reads it in float32). `free`: the lights the
     'channel' remedy leaves alone (None: none)."""
     import _reshadow_native
 

@@ -110,14 +110,18 @@ def filter_shadow_map(
     if int(width) != width or width < 1:
         raise ValueError(f"`width` must be an integer >= 1, got {width}")
     width = int(width)
-    s = s.astype(np.float32)
+    s = s.astype(np.float32, copy=False)
     valid = np.isfinite(s) if mask is None else np.asarray(mask, bool) & np.isfinite(s)
     if valid.shape != s.shape:
         raise ValueError(f"`mask` must have shape {s.shape}, got {valid.shape}")
-    lit = np.where(valid, np.clip(s, 0.0, 1.0), 0.0).astype(np.float32)
     if kind == "none":
-        out = lit
-    elif kind in ("box", "weighted"):
+        # The clip below keeps NaN and maps +-inf to the bounds, which the
+        # mask then makes NaN: what the general path gives, in two passes
+        out = np.clip(s, 0.0, 1.0)
+        out[~valid] = np.nan
+        return out
+    lit = np.where(valid, np.clip(s, 0.0, 1.0), 0.0).astype(np.float32)
+    if kind in ("box", "weighted"):
         # Neighbour counts over pixels with depth only
         black = np.where(valid, 1.0 - lit, 0.0)
         nblack = _neighbour_sums(black, width)

@@ -26,14 +26,16 @@ def shadow_maps(fractions, settings: ShadowSettings, depth) -> np.ndarray:
     """Filtered shadow maps (L, M, N) float32, 1 lit: each ``1 - fraction``."""
     from .filtering import filter_shadow_map
 
-    return np.stack(
-        [
-            filter_shadow_map(
-                1.0 - f, kind=settings.filter, width=settings.width, depth=depth
-            )
-            for f in fractions
-        ]
-    ).astype(np.float32)
+    f = np.asarray(fractions)
+    out = np.empty(f.shape, np.float32)
+    lit = np.empty(f.shape[1:], np.float32)
+    for i, fi in enumerate(f):
+        # 1 - f made in float32 as the float32 fractions give it, in one
+        # buffer for every light
+        np.subtract(np.float32(1.0), fi, out=lit, casting="unsafe")
+        out[i] = filter_shadow_map(lit, kind=settings.filter, width=settings.width,
+                                   depth=depth)  # fmt: skip
+    return out
 
 
 def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
@@ -80,9 +82,18 @@ def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
     from .apply import apply_shadow, apply_shadow_at
 
     lights = list(lights)
-    maps = shadow_maps(fractions, settings, receiver.z)
     if mode is None:
         mode = darkening_mode(receiver, lights, settings)
+    if own is None and not mode[1] and not np.any(np.asarray(fractions) > 0):
+        # Nothing blocked: every filter keeps a lit map lit and apply_shadow
+        # leaves every colour as it is, the shadow channel at its old value
+        from .apply import old_shadow
+
+        channels = dict(receiver.channels)
+        channels["shadow"] = old_shadow(receiver.channels.get("shadow"),
+                                        receiver.shape, np.float32)  # fmt: skip
+        return replace(receiver, channels=channels)
+    maps = shadow_maps(fractions, settings, receiver.z)
     self_map = None if own is None else 1.0 - np.nan_to_num(own, nan=0.0)
     at = None
     if mode[0] in ("groups", "radiometry"):

@@ -7,6 +7,7 @@ import pytest
 
 from reshadow.image import DepthImage
 from reshadow.shadows.apply import apply_shadow
+from reshadow.shadows.knobs import FILTERS
 from reshadow.shadows.lights import Light
 from reshadow.shadows.settings import resolve
 from reshadow.shadows.shading import _darkening, darkening_mode, shade, shadow_maps
@@ -108,17 +109,19 @@ def test_shading_where_shadows_fall_equals_the_dense_computation(
 
 
 @pytest.mark.parametrize("double", ["channel", "selfmap"])
+@pytest.mark.parametrize("filter", FILTERS)
 def test_a_receiver_without_shadow_comes_back_unchanged(
-    camera, plane_depth, double, monkeypatch
+    camera, plane_depth, double, filter, monkeypatch
 ):
     import reshadow.shadows.shares as shares
 
     rng = np.random.default_rng(8)
     receiver = _receiver(camera, plane_depth, rng)
     lights = receiver.camera_lights()
-    s = resolve(None, double=double)
+    s = resolve(None, double=double, filter=filter, width=2)
     frac = np.zeros((len(lights), *receiver.shape), np.float32)
     frac[:, ~receiver.has_depth] = np.nan
+    frac[0, 1, 1] = -0.25  # below 0: lit too
     own = frac.copy() if double == "selfmap" else None
     calls = []
     real = shares.radiometric_shares
@@ -129,7 +132,8 @@ def test_a_receiver_without_shadow_comes_back_unchanged(
 
     monkeypatch.setattr(shares, "radiometric_shares", counted)
     out = shade(receiver, frac, lights, s, own=own)
-    assert calls == [(0, 3)]  # no pixel's shares computed
+    # no pixel's shares computed; without a self map, no shading at all
+    assert calls == ([] if own is None else [(0, 3)])
     np.testing.assert_array_equal(out.rgba, receiver.rgba)
     old = receiver.channels["shadow"]
     want = np.clip(np.nan_to_num(old, nan=0.0), 0.0, 1.0)
