@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["pair_excess", "pixel_field", "largest_jump"]
+__all__ = ["pair_excess", "pixel_field", "largest_jump", "jump_fields", "near_far"]
 
 
 def pair_excess(d, axis: int) -> np.ndarray:
@@ -46,3 +46,35 @@ def largest_jump(ld) -> float:
     import _reshadow_native
 
     return _reshadow_native.largest_jump(np.ascontiguousarray(ld, np.float32))
+
+
+def jump_fields(ld, scale: float):
+    """(ex, ey, gx, gy) of log depth `ld` (float32 (M, N), M, N >= 2):
+    the pair excesses of its row and column differences and the int16
+    gradients Canny reads, each per-pixel field times `scale` rounded and
+    clipped, in two passes (no difference or field arrays)."""
+    import _reshadow_native
+
+    ld = np.ascontiguousarray(ld, np.float32)
+    h, w = ld.shape
+    ex = np.empty((h, w - 1), np.float32)
+    ey = np.empty((h - 1, w), np.float32)
+    gx, gy = np.empty((h, w), np.int16), np.empty((h, w), np.int16)
+    _reshadow_native.jump_fields(ld, float(scale), ex, ey, gx, gy)
+    return ex, ey, gx, gy
+
+
+def near_far(ld, ex, ey, edges, valid, strong: float):
+    """(occluding, occluded) bool (M, N): the near and far ends of the
+    jumps of :class:`segmentation.canny_depth._Jumps` (its ``_near_far``),
+    in one pass."""
+    import _reshadow_native
+
+    ld = np.ascontiguousarray(ld, np.float32)
+    occluding, occluded = np.empty(ld.shape, bool), np.empty(ld.shape, bool)
+    _reshadow_native.near_far(
+        ld, np.ascontiguousarray(ex, np.float32), np.ascontiguousarray(ey, np.float32),
+        np.ascontiguousarray(edges, bool), np.ascontiguousarray(valid, bool),
+        float(strong), occluding, occluded,
+    )  # fmt: skip
+    return occluding, occluded

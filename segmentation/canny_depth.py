@@ -123,8 +123,11 @@ def _log_depth(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     depth here.
     """
     valid = np.isfinite(z) & (z > 0)
+    # float32 before the log, as a float32 log of any input casts it: one
+    # buffer, the log in place
+    ld = np.where(valid, np.asarray(z, np.float32), np.float32(np.nan))
     with np.errstate(divide="ignore", invalid="ignore"):
-        ld = np.log(np.where(valid, z, np.nan), dtype=np.float32)
+        np.log(ld, out=ld)
     return ld, valid
 
 
@@ -365,18 +368,26 @@ class _Jumps:
         else:
             self.ld_s = self.ld
         ld = self.ld_s
-        self.dx = ld[:, 1:] - ld[:, :-1]
-        self.dy = ld[1:, :] - ld[:-1, :]
-        self.ex = _pair_excess(self.dx, 1)
-        self.ey = _pair_excess(self.dy, 0)
         self.method = method
         count("segmentation_pixels", self.z.size)
+        grads = None
+        if method == "canny" and ld.size >= COMPILED_MIN and min(ld.shape) >= 2:
+            from ._canny_kernels import jump_fields
+
+            # The excesses and Canny's gradients in two compiled passes: the
+            # values of the passes below, without their difference arrays
+            self.ex, self.ey, *grads = jump_fields(ld, GRADIENT_SCALE)
+        else:
+            dx = ld[:, 1:] - ld[:, :-1]
+            dy = ld[1:, :] - ld[:-1, :]
+            self.ex = _pair_excess(dx, 1)
+            self.ey = _pair_excess(dy, 0)
         if method == "ratio":
             # Plain depth-ratio culling: every pair over `high` is a jump, and
             # the pair's whole difference is its strength (no slope excess)
             t = np.log1p(self.high)
-            ax = np.nan_to_num(np.abs(self.dx))
-            ay = np.nan_to_num(np.abs(self.dy))
+            ax = np.nan_to_num(np.abs(dx))
+            ay = np.nan_to_num(np.abs(dy))
             jx, jy = ax > t, ay > t
             self.ex = np.where(jx, ax, 0).astype(np.float32)
             self.ey = np.where(jy, ay, 0).astype(np.float32)
@@ -387,12 +398,12 @@ class _Jumps:
             edges[1:, :] |= jy
         else:
             # Canny on the per-pixel jump field: NMS + hysteresis by OpenCV
-            gx = _pixel_field(self.dx, self.ex, 1)
-            gy = _pixel_field(self.dy, self.ey, 0)
+            if grads is None:
+                grads = (_to_int16(_pixel_field(dx, self.ex, 1)),
+                         _to_int16(_pixel_field(dy, self.ey, 0)))  # fmt: skip
             edges = (
                 cv2.Canny(
-                    _to_int16(gx),
-                    _to_int16(gy),
+                    *grads,
                     _threshold(self.low),
                     _threshold(self.high),
                     L2gradient=True,
@@ -445,6 +456,13 @@ class _Jumps:
         one or two pixels apart (the two sides of a thin pole), and a region
         boundary must not have such holes.
         """
+        if self.ld.size >= COMPILED_MIN and min(self.shape) >= 2:
+            from ._canny_kernels import near_far
+
+            self.occluding, self.occluded = near_far(
+                self.ld, self.ex, self.ey, self.edges, self.valid, self._strong
+            )
+            return
         r, c = np.nonzero(self.edges)
         kk, best = self.best_pair_at(r, c)
         r, c, kk = r[best > 0], c[best > 0], kk[best > 0]

@@ -3,6 +3,8 @@
  * line instead of a dozen passes over the image. */
 #include "native.h"
 
+#include <string.h>
+
 /* abs(x) of the opposite-sign rule: a neighbour whose slope has the
  * opposite sign of a is no slope (0); NaN stays NaN. */
 static inline float side_slope(float x, float a)
@@ -72,6 +74,14 @@ static inline float signed_excess(const float *d, const float *ex, Py_ssize_t i)
     return copysignf(ex[i], isnan(d[i]) ? 0.0f : d[i]);
 }
 
+/* The same of one pair: excess e, difference d. */
+static inline float signed_excess1(float d, float e)
+{
+    if (!(e > 0.0f))
+        return 0.0f;
+    return copysignf(e, isnan(d) ? 0.0f : d);
+}
+
 PyObject *k_pixel_field(PyObject *self, PyObject *args)
 {
     static const char *fn = "pixel_field";
@@ -114,6 +124,214 @@ PyObject *k_pixel_field(PyObject *self, PyObject *args)
     RETURN_NONE(ret);
 done:
     arr_release(a, 3);
+    return ret;
+}
+
+/* The pair excess at pair k of a line whose differences are d(k) (NaN
+ * outside 0 .. len - 1): pair_excess's rule. */
+#define PAIR_EXCESS(dk, db, df) \
+    side_excess(fabsf(dk), side_slope(db, dk), side_slope(df, dk))
+
+/* The gradient image Canny reads: scaled and rounded half to even (np.rint
+ * in the default rounding mode), clipped into int16. */
+static inline int16_t to_int16(float g, float scale)
+{
+    float v = rintf(g * scale);
+    v = v < -32767.0f ? -32767.0f : (v > 32767.0f ? 32767.0f : v);
+    return (int16_t)v;
+}
+
+/* The log depth ld (float32 (rows, n), at least 2 x 2) of a kernel of
+ * both axes' pairs, and the excesses (rows, n - 1) and (rows - 1, n) into
+ * a[1], a[2] (written when `out`). 0, or -1 with an exception set. */
+static int pair_fields_get(PyObject **ob, const char *fn, int out, Arr *a,
+                           Py_ssize_t *rows, Py_ssize_t *n)
+{
+    const Py_ssize_t any2[] = {ANY, ANY};
+    if (arr_get(ob[0], fn, "ld", E_F32, 0, 2, any2, &a[0]) < 0)
+        return -1;
+    *rows = LEN(a[0], 0);
+    *n = LEN(a[0], 1);
+    if (*rows < 2 || *n < 2) {
+        PyErr_Format(PyExc_ValueError, "%s: `ld` is %zd x %zd, at least 2 x 2",
+                     fn, *rows, *n);
+        return -1;
+    }
+    const Py_ssize_t sx[] = {*rows, *n - 1}, sy[] = {*rows - 1, *n};
+    if (arr_get(ob[1], fn, "ex", E_F32, out, 2, sx, &a[1]) < 0 ||
+        arr_get(ob[2], fn, "ey", E_F32, out, 2, sy, &a[2]) < 0)
+        return -1;
+    return 0;
+}
+
+/* jump_fields(ld, scale, ex, ey, gx, gy): from log depth ld (float32
+ * (rows, n), NaN where no depth), the pair excesses ex (rows, n - 1) along
+ * the rows and ey (rows - 1, n) down the columns (pair_excess of numpy's
+ * float32 differences), and the per-pixel fields pixel_field gives, times
+ * scale, as Canny's int16 gradients gx, gy (rows, n): the values of those
+ * passes and of the numpy rounding, without the difference and field
+ * arrays. Two passes: the excesses, then the fields that read them. */
+PyObject *k_jump_fields(PyObject *self, PyObject *args)
+{
+    static const char *fn = "jump_fields";
+    PyObject *ob[5];
+    float scale;
+    Arr a[5] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OfOOOO:jump_fields", &ob[0], &scale, &ob[1],
+                          &ob[2], &ob[3], &ob[4]))
+        return NULL;
+    Py_ssize_t rows, n;
+    if (pair_fields_get(ob, fn, 1, a, &rows, &n) < 0)
+        goto done;
+    const Py_ssize_t sg[] = {rows, n};
+    if (arr_get(ob[3], fn, "gx", E_I16, 1, 2, sg, &a[3]) < 0 ||
+        arr_get(ob[4], fn, "gy", E_I16, 1, 2, sg, &a[4]) < 0)
+        goto done;
+    const float *ld = DATA(a[0], float);
+    float *ex = DATA(a[1], float), *ey = DATA(a[2], float);
+    int16_t *gx = DATA(a[3], int16_t), *gy = DATA(a[4], int16_t);
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel if (rows * n > PAR_MIN)
+    {
+#pragma omp for schedule(static)
+        for (Py_ssize_t r = 0; r < rows; r++) {
+            const float *l = ld + r * n;
+            float *o = ex + r * (n - 1);
+            float prev = NAN, cur = l[1] - l[0];
+            for (Py_ssize_t k = 0; k + 1 < n; k++) {
+                float next = k + 2 < n ? l[k + 2] - l[k + 1] : NAN;
+                o[k] = PAIR_EXCESS(cur, prev, next);
+                prev = cur;
+                cur = next;
+            }
+            if (r + 1 >= rows)
+                continue;
+            float *oy = ey + r * n;
+            for (Py_ssize_t c = 0; c < n; c++) {
+                float dk = l[c + n] - l[c];
+                float db = r > 0 ? l[c] - l[c - n] : NAN;
+                float df = r + 2 < rows ? l[c + 2 * n] - l[c + n] : NAN;
+                oy[c] = PAIR_EXCESS(dk, db, df);
+            }
+        }
+#pragma omp for schedule(static)
+        for (Py_ssize_t r = 0; r < rows; r++) {
+            const float *l = ld + r * n;
+            const float *e = ex + r * (n - 1);
+            int16_t *g = gx + r * n;
+            float lo = 0.0f;
+            for (Py_ssize_t c = 0; c < n; c++) {
+                /* pair c starts at the pixel, pair c - 1 ends there */
+                float hi = c + 1 < n ? signed_excess1(l[c + 1] - l[c], e[c])
+                                     : 0.0f;
+                g[c] = to_int16(fabsf(hi) >= fabsf(lo) ? hi : lo, scale);
+                lo = hi;
+            }
+            g = gy + r * n;
+            for (Py_ssize_t c = 0; c < n; c++) {
+                float hi = r + 1 < rows
+                               ? signed_excess1(l[c + n] - l[c], ey[r * n + c])
+                               : 0.0f;
+                float lo = r > 0 ? signed_excess1(l[c] - l[c - n],
+                                                  ey[(r - 1) * n + c])
+                                 : 0.0f;
+                g[c] = to_int16(fabsf(hi) >= fabsf(lo) ? hi : lo, scale);
+            }
+        }
+    }
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 5);
+    return ret;
+}
+
+/* One jump pair (p, q) of near_far: the nearer end occluding, the other
+ * occluded (a NaN depth compares false: q's side is the near one). */
+static inline void mark_pair(const float *ld, Py_ssize_t p, Py_ssize_t q,
+                             unsigned char *occluding, unsigned char *occluded)
+{
+    if (ld[p] <= ld[q]) {
+        occluding[p] = 1;
+        occluded[q] = 1;
+    } else {
+        occluded[p] = 1;
+        occluding[q] = 1;
+    }
+}
+
+/* near_far(ld, ex, ey, edges, valid, strong, occluding, occluded): the
+ * near and far sides of segmentation.canny_depth._Jumps' jumps. Each edge
+ * pixel pairs with the 4-neighbour across its largest excess (right, left,
+ * down, up; the first of equals; none when it is not above 0), and every
+ * pair whose excess reaches `strong` is a jump too; of each pair the end
+ * with the smaller log depth ld is occluding, the other occluded. Then a
+ * pixel both ways is occluding, both keep valid pixels only, and an edge
+ * pixel with no pair is occluding. ld, edges, valid, the outputs (rows, n);
+ * ex (rows, n - 1), ey (rows - 1, n). One serial pass: every write sets a
+ * flag, so the order of the pairs does not matter. */
+PyObject *k_near_far(PyObject *self, PyObject *args)
+{
+    static const char *fn = "near_far";
+    PyObject *ob[7];
+    double strong; /* compared in float64, as numpy compares float32 with it */
+    Arr a[7] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOOOOdOO:near_far", &ob[0], &ob[1], &ob[2],
+                          &ob[3], &ob[4], &strong, &ob[5], &ob[6]))
+        return NULL;
+    Py_ssize_t rows, n;
+    if (pair_fields_get(ob, fn, 0, a, &rows, &n) < 0)
+        goto done;
+    const Py_ssize_t sg[] = {rows, n};
+    if (arr_get(ob[3], fn, "edges", E_BOOL, 0, 2, sg, &a[3]) < 0 ||
+        arr_get(ob[4], fn, "valid", E_BOOL, 0, 2, sg, &a[4]) < 0 ||
+        arr_get(ob[5], fn, "occluding", E_BOOL, 1, 2, sg, &a[5]) < 0 ||
+        arr_get(ob[6], fn, "occluded", E_BOOL, 1, 2, sg, &a[6]) < 0)
+        goto done;
+    const float *ld = DATA(a[0], float), *ex = DATA(a[1], float);
+    const float *ey = DATA(a[2], float);
+    const unsigned char *edges = DATA(a[3], unsigned char);
+    const unsigned char *valid = DATA(a[4], unsigned char);
+    unsigned char *ing = DATA(a[5], unsigned char);
+    unsigned char *ed = DATA(a[6], unsigned char);
+    Py_BEGIN_ALLOW_THREADS
+    memset(ing, 0, (size_t)(rows * n));
+    memset(ed, 0, (size_t)(rows * n));
+    for (Py_ssize_t r = 0; r < rows; r++) {
+        for (Py_ssize_t c = 0; c < n; c++) {
+            const Py_ssize_t p = r * n + c;
+            if (c + 1 < n && (double)ex[r * (n - 1) + c] >= strong)
+                mark_pair(ld, p, p + 1, ing, ed);
+            if (r + 1 < rows && (double)ey[p] >= strong)
+                mark_pair(ld, p, p + n, ing, ed);
+            if (!edges[p])
+                continue;
+            /* right, left, down, up; a missing pair counts 0 */
+            float cand[4] = {c + 1 < n ? ex[r * (n - 1) + c] : 0.0f,
+                             c > 0 ? ex[r * (n - 1) + c - 1] : 0.0f,
+                             r + 1 < rows ? ey[p] : 0.0f,
+                             r > 0 ? ey[p - n] : 0.0f};
+            const Py_ssize_t step[4] = {1, -1, n, -n};
+            int k = 0;
+            for (int m = 1; m < 4; m++)
+                if (cand[m] > cand[k])
+                    k = m;
+            if (cand[k] > 0.0f)
+                mark_pair(ld, p, p + step[k], ing, ed);
+        }
+    }
+    for (Py_ssize_t p = 0; p < rows * n; p++) {
+        const unsigned char far = ed[p] && !ing[p] && valid[p];
+        /* an edge pixel on neither side of a pair is occluding */
+        ing[p] = valid[p] && (ing[p] || (edges[p] && !far));
+        ed[p] = far;
+    }
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 7);
     return ret;
 }
 

@@ -80,6 +80,8 @@ static PyMethodDef methods[] = {
       "extent_along(depth, origin, direction, planar, axis, zdeep, out)"),
     K(pair_excess, "pair_excess(d, axis, out)"),
     K(pixel_field, "pixel_field(d, ex, axis, out)"),
+    K(jump_fields, "jump_fields(ld, scale, ex, ey, gx, gy)"),
+    K(near_far, "near_far(ld, ex, ey, edges, valid, strong, occluding, occluded)"),
     K(largest_jump, "largest_jump(ld) -> float"),
     K(several_components, "several_components(valid, connectivity) -> bool"),
     K(turn_excess, "turn_excess(points, usable, axis, out)"),

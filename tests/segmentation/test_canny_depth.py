@@ -320,6 +320,79 @@ def test_compiled_jump_fields_match_numpy(axis, monkeypatch):
     assert (fast > 0.1).sum() > 100
 
 
+@pytest.mark.parametrize("shape", [(300, 301), (2, 40000), (40000, 2)])
+def test_fused_jump_fields_match_the_numpy_passes(shape, monkeypatch):
+    # One kernel for the excesses and Canny's int16 gradients: the values of
+    # the difference, excess, field and rounding passes, bit for bit, with
+    # NaN, signed zeros, opposite-sign flanks and gradients past int16
+    import segmentation.canny_depth as cd
+    from segmentation._canny_kernels import jump_fields
+
+    rng = np.random.default_rng(9)
+    ld = np.cumsum(rng.normal(0, 0.01, shape), axis=-1).astype(np.float32)
+    ld[rng.random(shape) < 0.05] = np.nan
+    ld[rng.random(shape) < 0.02] = 0.0
+    ld[rng.random(shape) < 0.02] = -0.0
+    ld[::7, ::5] += 0.5  # jumps and poles
+    ld[1::11, ::3] -= 30.0  # past int16 once scaled
+    ex, ey, gx, gy = jump_fields(ld, cd.GRADIENT_SCALE)
+    monkeypatch.setattr(cd, "COMPILED_MIN", 10**12)
+    dx, dy = ld[:, 1:] - ld[:, :-1], ld[1:, :] - ld[:-1, :]
+    want_ex, want_ey = cd._pair_excess(dx, 1), cd._pair_excess(dy, 0)
+    np.testing.assert_array_equal(ex, want_ex)
+    np.testing.assert_array_equal(ey, want_ey)
+    np.testing.assert_array_equal(gx, cd._to_int16(cd._pixel_field(dx, want_ex, 1)))
+    np.testing.assert_array_equal(gy, cd._to_int16(cd._pixel_field(dy, want_ey, 0)))
+    assert gx.dtype == gy.dtype == np.int16
+    assert (np.abs(gx) == 32767).any() and (gx != 0).mean() > 0.05
+
+
+def test_edges_are_the_same_with_the_fused_fields(monkeypatch):
+    import segmentation.canny_depth as cd
+
+    rng = np.random.default_rng(4)
+    z = 5.0 + np.cumsum(rng.uniform(0, 0.002, (256, 320)), axis=1)
+    z[60:140, 90:200] = 3.0  # a box in front
+    z[rng.random(z.shape) < 0.01] = np.inf
+    z = z.astype(np.float32)
+    assert z.size >= cd.COMPILED_MIN
+    fast = cd.depth_edges(z)
+    monkeypatch.setattr(cd, "COMPILED_MIN", 10**12)
+    np.testing.assert_array_equal(fast, cd.depth_edges(z))
+    assert fast.sum() > 200
+
+
+@pytest.mark.parametrize("rgb", [False, True])
+def test_compiled_near_and_far_sides_match_numpy(rgb, monkeypatch):
+    # The compiled pairing of edge pixels and strong pairs: the numpy form's
+    # flags, with one-pixel poles (equal jumps either side), jumps two
+    # pixels apart, equal depths, holes and colour edges without a pair
+    import segmentation.canny_depth as cd
+
+    rng = np.random.default_rng(12)
+    h, w = 240, 300
+    z = 6.0 + np.cumsum(rng.uniform(0, 0.003, (h, w)), axis=1)
+    z[40:120, 50:160] = 3.0
+    z[:, 200] = 2.0  # a one-pixel pole
+    z[:, 230:232] = 2.5  # a two-pixel one
+    z[150:200, 20:60] = z[150:200, 19:20]  # a plateau of equal depth
+    z[rng.random(z.shape) < 0.01] = np.inf
+    z = z.astype(np.float32)
+    colour = None
+    if rgb:
+        colour = np.zeros((h, w, 3), np.float32)
+        colour[:, 100:] = 1.0  # a colour edge where the depth barely moves
+        z[:, 100:] *= 1.004
+    assert z.size >= cd.COMPILED_MIN
+    j = cd._Jumps(z, low=None, high=None, sigma=None, method="canny", rgb=colour)
+    fast = j.occluding.copy(), j.occluded.copy()
+    monkeypatch.setattr(cd, "COMPILED_MIN", 10**12)
+    j._near_far()
+    np.testing.assert_array_equal(fast[0], j.occluding)
+    np.testing.assert_array_equal(fast[1], j.occluded)
+    assert j.occluding.sum() > 300 and j.occluded.sum() > 300
+
+
 def _largest_of_jump_excess(z) -> float:
     _, ex, _, ey = jump_excess(z)
     return float(max(ex.max(initial=0.0), ey.max(initial=0.0), 0.0))
