@@ -384,29 +384,18 @@ class Camera:
             self._cache["rays"] = shared
         return shared.origin, shared.direction
 
-    def ray_source(self, *, reads: int | None = None) -> tuple:
+    def ray_source(self) -> tuple:
         """The pixel-centre rays as the compiled per-pixel passes take them.
 
         ``(origin, direction)``, flat (H * W, 3), where :meth:`rays` made
         them already; else the camera's terms, from which each pass makes a
         pixel's ray as it reads it: the same values bit for bit, without the
         two (H, W, 3) arrays (96 bytes a pixel of fresh memory).
-
-        Parameters
-        ----------
-        reads : int, optional
-            How many rays the pass reads (a normal reads its 3 x 3
-            neighbours'), when that may be more than one a pixel; None: one
-            a pixel or fewer. As many reads as pixels or more make the
-            arrays: a ray made costs about what its share of them costs.
         """
         shared = self._shared_rays()
-        n = self.width * self.height
-        many = reads is not None and reads >= n
-        if shared is None and (n < COMPILED_RAYS_MIN or many):
+        if shared is None and self.width * self.height < COMPILED_RAYS_MIN:
             # A small image's rays come from numpy's passes (rays()), whose
-            # last bits the compiled ones need not share; and reads of every
-            # ray several times over
+            # last bits the compiled ones need not share
             self.rays()
             shared = self._shared_rays()
         if shared is not None:

@@ -200,6 +200,42 @@ def grid_normals(points) -> np.ndarray:
     return out
 
 
+def depth_normals_at(depth, camera, rows, cols, *, points=None):
+    """:func:`grid_normals` of a depth image's points at pixels (rows, cols).
+
+    A normal reads its 3 x 3 neighbours' points. For fewer normals than a
+    ninth of the pixels each neighbour's ray is made as it is read; for more,
+    the points of every pixel once (one ray each) cost less, and are
+    returned for the next query. The same values either way.
+
+    Parameters
+    ----------
+    depth : ndarray of float64, shape (M, N)
+        `camera`'s convention; not finite: no point.
+    camera : Camera
+    rows, cols : ndarray of int, shape (K,)
+    points : ndarray of shape (M, N, 3), optional
+        ``camera.points(depth)`` where it is made already.
+
+    Returns
+    -------
+    normals : ndarray of float64, shape (K, 3)
+    points : ndarray of shape (M, N, 3) or None
+        The points of every pixel where they were used.
+    """
+    from ..surface._kernels import grid_normals_at, grid_normals_of_depth
+
+    out = np.empty((len(rows), 3))
+    if points is None and 9 * len(rows) < depth.size:
+        grid_normals_of_depth(depth, camera.ray_source(), camera.depth == "planar",
+                              rows, cols, out)  # fmt: skip
+        return out, None
+    if points is None:
+        points = camera.points(depth)
+    grid_normals_at(points, rows, cols, out)
+    return out, points
+
+
 def _check_points(points) -> np.ndarray:
     arr = np.asarray(points, np.float64)
     if arr.ndim < 2 or arr.shape[-1] != 3 or arr.size == 0:

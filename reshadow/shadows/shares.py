@@ -46,7 +46,7 @@ def receiver_frame(receiver, at=None) -> tuple[np.ndarray, np.ndarray]:
         pts = cam.points(depth)
         return pts, grid_normals(pts)
     from .._camera_kernels import points_at
-    from ..surface._kernels import grid_normals_of_depth
+    from .caster import depth_normals_at
 
     # The full grid's points and normals at the pixels asked for only: each
     # normal from its pixel's 3 x 3 neighbourhood, as grid_normals takes it
@@ -54,11 +54,11 @@ def receiver_frame(receiver, at=None) -> tuple[np.ndarray, np.ndarray]:
     if z.shape != cam.shape:
         raise ValueError(f"`depth` has shape {z.shape}, expected {cam.shape}")
     rows, cols = (np.ascontiguousarray(a, np.intp) for a in at)
-    rays = cam.ray_source(reads=9 * rows.size)
-    planar = cam.depth == "planar"
-    pts, nrm = np.empty((rows.size, 3)), np.empty((rows.size, 3))
-    points_at(z, rays, planar, rows, cols, pts)
-    grid_normals_of_depth(z, rays, planar, rows, cols, nrm)
+    nrm, grid = depth_normals_at(z, cam, rows, cols)
+    if grid is not None:
+        return grid[rows, cols], nrm
+    pts = np.empty((rows.size, 3))
+    points_at(z, cam.ray_source(), cam.depth == "planar", rows, cols, pts)
     return pts, nrm
 
 

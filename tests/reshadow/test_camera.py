@@ -281,7 +281,7 @@ def test_kernels_give_the_same_answers_from_a_cameras_ray_terms(kind, depth):
 
     assert w * h >= camera_mod.COMPILED_RAYS_MIN
     camera_mod._SHARED_RAYS.clear()
-    terms = cam.ray_source(reads=w * h - 1)
+    terms = cam.ray_source()
     assert len(terms) == 11 and "rays" not in cam._cache
     got = answers(terms)
     o, d = cam.rays()
@@ -297,18 +297,6 @@ def test_kernels_give_the_same_answers_from_a_cameras_ray_terms(kind, depth):
     ref[~np.isfinite(z).ravel()] = np.nan
     np.testing.assert_array_equal(want[0], ref)
     assert np.isfinite(want[1]).all(-1).mean() > 0.5
-
-
-def test_reading_every_ray_makes_the_rays():
-    import reshadow.camera as camera_mod
-
-    w, h = 300, 230
-    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=w, height=h)
-    camera_mod._SHARED_RAYS.clear()
-    assert len(cam.ray_source()) == 11
-    o, d = cam.ray_source(reads=w * h)
-    assert "rays" in cam._cache and np.shares_memory(d, cam.rays()[1])
-    assert len(cam.ray_source()) == 2  # made: read by every pass
 
 
 def test_a_small_cameras_ray_source_is_its_rays():

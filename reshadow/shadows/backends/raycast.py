@@ -136,29 +136,33 @@ class _PointGrid:
 
 class _DepthGrid:
     """Receivers given as a depth image and its camera: points and grid
-    normals are computed at the pixels asked for only (the points of the
-    whole grid, 48 MB at 1080p, are never made)."""
+    normals at the pixels asked for, each from its own rays; the points of
+    every pixel (48 MB at 1080p) only once a query of normals reads most of
+    them (:func:`~reshadow.shadows.caster.depth_normals_at`)."""
 
     def __init__(self, depth, camera):
         self.depth = check_depth(depth)
         self.shape = self.depth.shape
         self._camera = camera
         self._planar = camera.depth == "planar"
+        self._points = None  # every pixel's, once a query made them
 
     def points_at(self, rows, cols):
         from ..._camera_kernels import points_at
 
+        if self._points is not None:
+            return self._points[rows, cols]
         out = np.empty((rows.size, 3))
         points_at(self.depth, self._camera.ray_source(), self._planar, rows, cols, out)
         return out
 
     def normals_at(self, rows, cols):
-        from ...surface._kernels import grid_normals_of_depth
+        from ..caster import depth_normals_at
 
-        out = np.empty((rows.size, 3))
-        # 9 rays read a normal: its 3 x 3 neighbours' points
-        rays = self._camera.ray_source(reads=9 * rows.size)
-        grid_normals_of_depth(self.depth, rays, self._planar, rows, cols, out)
+        out, self._points = depth_normals_at(
+            np.asarray(self.depth, np.float64), self._camera, rows, cols,
+            points=self._points,
+        )  # fmt: skip
         return out
 
     def offset_at(self, rows, cols):

@@ -492,3 +492,33 @@ def test_a_deferred_build_that_fails_fails_at_every_query():
         with pytest.raises(RuntimeError, match="segmentation failed"):
             caster.occluded(0.9 * p, p, np.ones(len(p)))
     assert len(calls) == 2 and not caster.is_empty
+
+
+@pytest.mark.parametrize("every", [50, 2])
+def test_depth_normals_at_some_pixels_are_the_grid_normals(every):
+    # Few normals make their neighbours' rays as they read them; many make
+    # every pixel's point once and hand the grid back: the same normals
+    import reshadow.camera as camera_mod
+    from reshadow.shadows.caster import depth_normals_at, grid_normals
+
+    w, h = 300, 230
+    assert w * h >= camera_mod.COMPILED_RAYS_MIN
+    cam = Camera.look_at((1, 2, 5), (0, 0, 0), fov=50, width=w, height=h)
+    rng = np.random.default_rng(2)
+    yy, xx = np.mgrid[0:h, 0:w]
+    z = 4.0 + 0.01 * xx + 0.3 * np.sin(yy / 9.0)
+    z[rng.random(z.shape) < 0.05] = np.inf
+    z[:40, :40] = 2.0  # a depth edge
+    rows, cols = (g.ravel() for g in np.indices(z.shape))
+    rows, cols = rows[::every], cols[::every]
+    camera_mod._SHARED_RAYS.clear()
+    got, grid = depth_normals_at(z, cam, rows, cols)
+    assert (grid is None) == (9 * rows.size < z.size)
+    want = grid_normals(cam.points(z))[rows, cols]
+    np.testing.assert_array_equal(got, want)
+    assert np.isfinite(want).all(-1).mean() > 0.8
+    if grid is not None:
+        np.testing.assert_array_equal(grid, cam.points(z))
+        again, kept = depth_normals_at(z, cam, rows[:5], cols[:5], points=grid)
+        assert kept is grid
+        np.testing.assert_array_equal(again, want[:5])
