@@ -36,6 +36,14 @@ from .errors import ViewMismatchError
 #: below, the numpy passes are the reference form the tests compare with;
 #: 2^16 is a 256 x 256 image.
 COMPILED_RAYS_MIN = 1 << 16
+#: Rays a camera's passes make from its terms, in units of its pixels,
+#: before its ray arrays are made for every later pass
+#: (:meth:`Camera.ray_source`). Why 3: a ray made costs about what reading
+#: it from the arrays does, plus its sqrt and divisions; making the arrays
+#: costs about three passes (96 bytes a pixel of fresh memory). A command's
+#: few passes then need no arrays, and a caller that reshadows the same
+#: view again and again gets them from its fourth pass on.
+RAY_TERMS_PASSES = 3
 
 __all__ = [
     "Camera",
@@ -384,18 +392,29 @@ class Camera:
             self._cache["rays"] = shared
         return shared.origin, shared.direction
 
-    def ray_source(self) -> tuple:
+    def ray_source(self, *, reads: int | None = None) -> tuple:
         """The pixel-centre rays as the compiled per-pixel passes take them.
 
         ``(origin, direction)``, flat (H * W, 3), where :meth:`rays` made
         them already; else the camera's terms, from which each pass makes a
         pixel's ray as it reads it: the same values bit for bit, without the
-        two (H, W, 3) arrays (96 bytes a pixel of fresh memory).
+        two (H, W, 3) arrays (96 bytes a pixel of fresh memory). Once this
+        camera's passes have made :data:`RAY_TERMS_PASSES` times its pixels'
+        rays so, the arrays are made for the next ones.
+
+        Parameters
+        ----------
+        reads : int, optional
+            How many rays the pass reads; None: every pixel's once.
         """
         shared = self._shared_rays()
-        if shared is None and self.width * self.height < COMPILED_RAYS_MIN:
+        n = self.width * self.height
+        if shared is None and (
+            n < COMPILED_RAYS_MIN or self._made_rays(reads) > RAY_TERMS_PASSES * n
+        ):
             # A small image's rays come from numpy's passes (rays()), whose
-            # last bits the compiled ones need not share
+            # last bits the compiled ones need not share; a camera read often
+            # enough keeps its rays
             self.rays()
             shared = self._shared_rays()
         if shared is not None:
@@ -404,6 +423,14 @@ class Camera:
         shift = 0.5 if self.sampling == "center" else 0.0
         terms = (np.ascontiguousarray(a, np.float64) for a in (k0, ku, kv, c[:3, 3], c))
         return (self.width, self.height, shift, 0.0, 0.0, *terms, self._offset_rays())
+
+    def _made_rays(self, reads: int | None) -> int:
+        """The rays this camera's passes will have made from its terms with
+        one more pass of `reads` (None: every pixel)."""
+        made = self._cache.get("terms_rays", 0)
+        made += self.width * self.height if reads is None else int(reads)
+        self._cache["terms_rays"] = made
+        return made
 
     def _rays_key(self) -> tuple:
         return (self.world_to_camera.tobytes(), self.world_to_ndc.tobytes(),
@@ -455,7 +482,12 @@ class Camera:
                 "for this camera"
             )
         shared = self._shared_rays() if offsets is None else None
-        if shared is not None and depth.size >= COMPILED_RAYS_MIN:
+        big = depth.size >= COMPILED_RAYS_MIN
+        if shared is None and offsets is None and big:
+            # A pass of ray_source's count: past it, the rays' arrays
+            self.ray_source()
+            shared = self._shared_rays()
+        if shared is not None and big:
             from ._camera_kernels import points
 
             out = np.empty((depth.size, 3))
@@ -463,7 +495,7 @@ class Camera:
                    shared.origin.reshape(-1, 3), shared.direction.reshape(-1, 3),
                    self.depth == "planar", out)  # fmt: skip
             return out.reshape(*depth.shape, 3)
-        if depth.size >= COMPILED_RAYS_MIN:
+        if big:
             from ._camera_kernels import pixel_points
 
             # No rays made yet: each pixel's ray made and used in one pass

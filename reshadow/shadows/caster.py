@@ -227,8 +227,8 @@ def depth_normals_at(depth, camera, rows, cols, *, points=None):
 
     out = np.empty((len(rows), 3))
     if points is None and 9 * len(rows) < depth.size:
-        grid_normals_of_depth(depth, camera.ray_source(), camera.depth == "planar",
-                              rows, cols, out)  # fmt: skip
+        rays = camera.ray_source(reads=9 * len(rows))
+        grid_normals_of_depth(depth, rays, camera.depth == "planar", rows, cols, out)
         return out, None
     if points is None:
         points = camera.points(depth)

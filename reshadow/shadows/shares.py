@@ -58,7 +58,8 @@ def receiver_frame(receiver, at=None) -> tuple[np.ndarray, np.ndarray]:
     if grid is not None:
         return grid[rows, cols], nrm
     pts = np.empty((rows.size, 3))
-    points_at(z, cam.ray_source(), cam.depth == "planar", rows, cols, pts)
+    points_at(z, cam.ray_source(reads=rows.size), cam.depth == "planar", rows, cols,
+              pts)  # fmt: skip
     return pts, nrm
 
 

@@ -299,6 +299,37 @@ def test_kernels_give_the_same_answers_from_a_cameras_ray_terms(kind, depth):
     assert np.isfinite(want[1]).all(-1).mean() > 0.5
 
 
+def test_a_camera_read_often_makes_its_rays():
+    # Its passes make their rays from its terms until they have made
+    # RAY_TERMS_PASSES times its pixels' rays; then the arrays are made for
+    # every later pass, Camera.points' included
+    import reshadow.camera as camera_mod
+
+    w, h = 300, 230
+    passes = camera_mod.RAY_TERMS_PASSES
+    z = np.full((h, w), 4.0)
+    terms_points = _camera_of_kind("pinhole", w, h).points(z)
+    for first in ("ray_source", "points"):
+        cam = _camera_of_kind("pinhole", w, h)
+        camera_mod._SHARED_RAYS.clear()
+        assert len(cam.ray_source(reads=w * h // 2)) == 11  # half a pass
+        for _ in range(passes - 1):
+            if first == "points":
+                cam.points(z)
+            else:
+                assert len(cam.ray_source()) == 11
+        assert "rays" not in cam._cache
+        # half a pass and passes - 1 made: the next pass makes the arrays
+        if first == "points":
+            p = cam.points(z)
+            assert "rays" in cam._cache
+            np.testing.assert_array_equal(p, terms_points)
+        else:
+            src = cam.ray_source()
+            assert len(src) == 2 and np.shares_memory(src[1], cam.rays()[1])
+        assert len(cam.ray_source()) == 2
+
+
 def test_a_small_cameras_ray_source_is_its_rays():
     # Below COMPILED_RAYS_MIN rays() are numpy's: the kernels read those
     cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=40, width=7, height=5)

@@ -153,7 +153,8 @@ class _DepthGrid:
         if self._points is not None:
             return self._points[rows, cols]
         out = np.empty((rows.size, 3))
-        points_at(self.depth, self._camera.ray_source(), self._planar, rows, cols, out)
+        rays = self._camera.ray_source(reads=rows.size)
+        points_at(self.depth, rays, self._planar, rows, cols, out)
         return out
 
     def normals_at(self, rows, cols):
