@@ -38,12 +38,13 @@ from .errors import ViewMismatchError
 COMPILED_RAYS_MIN = 1 << 16
 #: Rays a camera's passes make from its terms, in units of its pixels,
 #: before its ray arrays are made for every later pass
-#: (:meth:`Camera.ray_source`). Why 3: a ray made costs about what reading
-#: it from the arrays does, plus its sqrt and divisions; making the arrays
-#: costs about three passes (96 bytes a pixel of fresh memory). A command's
-#: few passes then need no arrays, and a caller that reshadows the same
-#: view again and again gets them from its fourth pass on.
-RAY_TERMS_PASSES = 3
+#: (:meth:`Camera.ray_source`). Why 16: more than one command's passes over
+#: a view (a reshadow makes up to about seven on a layer), so that a
+#: command makes no arrays (96 bytes a pixel of fresh memory, at the peak),
+#: while a caller that reshadows the same view again and again (where a ray
+#: made costs a sqrt and divisions more than a ray read) gets them in its
+#: second call.
+RAY_TERMS_PASSES = 16
 
 __all__ = [
     "Camera",

@@ -470,8 +470,9 @@ class _Jumps:
         dc = np.array([1, -1, 0, 0])[kk]
         r2, c2 = r + dr, c + dc
         t = self._strong
-        sr, sc = np.nonzero(self.ex >= t)
-        vr, vc = np.nonzero(self.ey >= t)
+        # In float64, as the compiled pass compares (and numpy 2 does)
+        sr, sc = np.nonzero(np.asarray(self.ex, np.float64) >= t)
+        vr, vc = np.nonzero(np.asarray(self.ey, np.float64) >= t)
         r = np.concatenate([r, sr, vr])
         c = np.concatenate([c, sc, vc])
         r2 = np.concatenate([r2, sr, vr + 1])

@@ -20,6 +20,7 @@ travel as the float32 channel ``segment.id`` (integers held exactly up to
 
 from __future__ import annotations
 
+import copy
 from dataclasses import replace
 from typing import Literal
 
@@ -501,8 +502,8 @@ def add_segment_channels(image, *, labels=None, classes=None, by="depth", **kw):
     Returns
     -------
     image : reshadow.image.DepthImage
-        New image (sharing `image`'s arrays); both channels float32 holding
-        integers.
+        New image (sharing `image`'s arrays: write neither in place); both
+        channels float32 holding integers.
     """
     from .creases import classify_edges
 
@@ -529,9 +530,10 @@ def add_segment_channels(image, *, labels=None, classes=None, by="depth", **kw):
         labels = segment_for_reshadow(image, reuse=False, by=by, **seg_kw)
     if classes is None:
         classes = classify_edges(image.z, camera=image.camera, **edge_kw)
-    # The image's own arrays with the two channels added: a DepthImage's
-    # arrays are not written once made (reshadow.image)
+    # The image's own arrays with the two channels added (the library never
+    # writes a DepthImage's arrays once made), its lists copied
     channels = dict(image.channels)
     channels[SEGMENT_ID] = np.asarray(labels).astype(np.float32)
     channels[SEGMENT_EDGE] = np.asarray(classes).astype(np.float32)
-    return replace(image, channels=channels)
+    return replace(image, channels=channels, lights=list(image.lights),
+                   attributes=copy.deepcopy(image.attributes))  # fmt: skip

@@ -195,9 +195,11 @@ int pixel_rays_get(PyObject *ob, const char *fn, Py_ssize_t h, Py_ssize_t w,
     PixelTerms *t = &r->t;
     r->o = r->d = NULL;
     PyObject *terms[5];
-    if (!PyArg_ParseTuple(ob, "nndddOOOOOp", &t->w, &t->h, &t->shift, &t->sx,
-                          &t->sy, &terms[0], &terms[1], &terms[2], &terms[3],
-                          &terms[4], &t->offset))
+    char format[64];
+    snprintf(format, sizeof format, "nndddOOOOOp:%s", fn);
+    if (!PyArg_ParseTuple(ob, format, &t->w, &t->h, &t->shift, &t->sx, &t->sy,
+                          &terms[0], &terms[1], &terms[2], &terms[3], &terms[4],
+                          &t->offset))
         return -1;
     if (t->w != w || t->h != h) {
         PyErr_Format(PyExc_ValueError,

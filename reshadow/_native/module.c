@@ -17,7 +17,7 @@ static PyMethodDef methods[] = {
     K(pixel_points, "pixel_points(width, height, shift, dx, dy, k0, ku, kv, wc, "
                     "c, offset, depth, planar, out)"),
     K(points, "points(depth, origin, direction, planar, out)"),
-    K(points_at, "points_at(depth, origin, direction, planar, rows, cols, out)"),
+    K(points_at, "points_at(depth, rays, planar, rows, cols, out)"),
     K(centre_front,
       "centre_front(points, valid, labels, rel, keep, cid, mid) -> (vertices, "
       "faces)"),
@@ -36,8 +36,7 @@ static PyMethodDef methods[] = {
     K(grid_normals, "grid_normals(p, out)"),
     K(grid_normals_at, "grid_normals_at(p, rows, cols, out)"),
     K(grid_normals_of_depth,
-      "grid_normals_of_depth(depth, origin, direction, planar, rows, cols, "
-      "out)"),
+      "grid_normals_of_depth(depth, rays, planar, rows, cols, out)"),
     K(label_corners,
       "label_corners(points, valid, labels, corner_pts, counts, owner)"),
     K(label_segments, "label_segments(valid, labels, out[, connectivity])"),
@@ -71,13 +70,13 @@ static PyMethodDef methods[] = {
       "hf_any_maybe(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
       "fmax, start, items, irng, sl, gap, o, d, tmax, out) -> bool"),
     K(hf_proxy,
-      "hf_proxy(points, valid, rays_o, rays_d, zdeep, P, gx, gy, cell, gw, "
-      "gh, pad, fpad, fmin, fmax, box)"),
+      "hf_proxy(points, valid, rays, zdeep, P, gx, gy, cell, gw, gh, pad, "
+      "fpad, fmin, fmax, box)"),
     K(hf_intersect,
       "hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
       "fmax, start, items, irng, sl, gap, o, d, t, prim)"),
     K(extent_along,
-      "extent_along(depth, origin, direction, planar, axis, zdeep, out)"),
+      "extent_along(depth, rays, planar, axis, zdeep, out)"),
     K(pair_excess, "pair_excess(d, axis, out)"),
     K(pixel_field, "pixel_field(d, ex, axis, out)"),
     K(jump_fields, "jump_fields(ld, scale, ex, ey, gx, gy)"),

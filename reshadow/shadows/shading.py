@@ -76,17 +76,18 @@ def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
     Returns
     -------
     DepthImage
-        A copy with darkened colour (and light-group layers) and the updated
-        ``shadow`` channel.
+        A new image with darkened colour (and light-group layers) and the
+        updated ``shadow`` channel; where nothing darkens, its colour is the
+        receiver's own array.
     """
     from .apply import apply_shadow, apply_shadow_at
 
     lights = list(lights)
     if mode is None:
         mode = darkening_mode(receiver, lights, settings)
-    if own is None and not mode[1] and not np.any(np.asarray(fractions) > 0):
-        # Nothing blocked: every filter keeps a lit map lit and apply_shadow
-        # leaves every colour as it is, the shadow channel at its old value
+    if _nothing_darkens(receiver, fractions, settings, own, mode):
+        # apply_shadow_at with no pixel: the colour as it is (shared, not
+        # copied), the shadow channel at its old value
         from .apply import old_shadow
 
         channels = dict(receiver.channels)
@@ -120,6 +121,23 @@ def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
 
         channels.update(darkened_groups(receiver, rgba, maps, lights, groups))
     return replace(receiver, rgba=rgba, channels=channels)
+
+
+def _nothing_darkens(receiver, fractions, settings, own, mode) -> bool:
+    """Whether :func:`shade` darkens no pixel of `receiver` and its general
+    path would end in :func:`~reshadow.shadows.apply.apply_shadow_at` with
+    no pixel to shade: shares by the lights' radiometry (no light-group
+    layer to clip, no self map), and no blocked fraction above 0 (every
+    filter keeps a lit map lit)."""
+    f = np.asarray(fractions)
+    return (
+        own is None
+        and settings.double != "selfmap"
+        and mode[0] == "radiometry"
+        and not mode[1]
+        and f.shape[1:] == receiver.shape
+        and not np.any(f > 0)
+    )
 
 
 def darkening_mode(receiver, lights, settings: ShadowSettings):

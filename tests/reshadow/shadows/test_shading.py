@@ -113,10 +113,12 @@ def test_shading_where_shadows_fall_equals_the_dense_computation(
 def test_a_receiver_without_shadow_comes_back_unchanged(
     camera, plane_depth, double, filter, monkeypatch
 ):
+    import reshadow.shadows.shading as shading
     import reshadow.shadows.shares as shares
 
     rng = np.random.default_rng(8)
     receiver = _receiver(camera, plane_depth, rng)
+    receiver.channels["shadow"][0, :4] = [-0.0, 0.0, np.inf, -np.inf]
     lights = receiver.camera_lights()
     s = resolve(None, double=double, filter=filter, width=2)
     frac = np.zeros((len(lights), *receiver.shape), np.float32)
@@ -134,14 +136,40 @@ def test_a_receiver_without_shadow_comes_back_unchanged(
     out = shade(receiver, frac, lights, s, own=own)
     # no pixel's shares computed; without a self map, no shading at all
     assert calls == ([] if own is None else [(0, 3)])
+    assert (out.rgba is receiver.rgba) == (own is None)
     np.testing.assert_array_equal(out.rgba, receiver.rgba)
     old = receiver.channels["shadow"]
     want = np.clip(np.nan_to_num(old, nan=0.0), 0.0, 1.0)
     np.testing.assert_array_equal(out.channels["shadow"], want)
+    # Byte for byte what the general path gives, every filter run
+    monkeypatch.setattr(shading, "_nothing_darkens", lambda *a: False)
+    general = shade(receiver, frac, lights, s, own=own)
+    assert out.rgba.tobytes() == general.rgba.tobytes()
+    assert out.channels["shadow"].tobytes() == general.channels["shadow"].tobytes()
     # The same as a dense computation
     rgba, shadow = _dense(receiver, frac, lights, s, own=own)
     np.testing.assert_array_equal(out.rgba, rgba)
     np.testing.assert_array_equal(out.channels["shadow"], shadow)
+
+
+@pytest.mark.parametrize("strength", ["auto", 0.5])
+def test_nothing_blocked_under_other_modes_takes_the_general_path(
+    camera, plane_depth, strength
+):
+    # Without the lights' intensities (the thesis' strength) or with an
+    # explicit one, the dense apply_shadow shades: no shortcut
+    import reshadow.shadows.shading as shading
+    from reshadow.shadows.lights import Light
+
+    rng = np.random.default_rng(3)
+    receiver = _receiver(camera, plane_depth, rng)
+    lights = [Light("point", position=(0.0, 5.0, 1.0), name="key")]
+    s = resolve(None, strength=strength)
+    mode = darkening_mode(receiver, lights, s)
+    assert mode[0] in ("thesis", "explicit")
+    frac = np.zeros((1, *receiver.shape), np.float32)
+    assert not shading._nothing_darkens(receiver, frac, s, None, mode)
+    assert shade(receiver, frac, lights, s).rgba is not receiver.rgba
 
 
 def test_apply_at_reads_the_old_shadow_as_apply_shadow_does():
