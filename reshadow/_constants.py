@@ -166,12 +166,21 @@ MAX_FRAMES = 10**6
 
 #: Screen-space margin (pixels) of the heightfield ray backend
 #: (reshadow.shadows.ray._heightfield): each triangle is binned in the cells
-#: its projected box covers, and a ray's part inside a grid cell is taken
-#: over the cell widened by this, so that float64 rounding of the
-#: projections (~1e-16 relative, ~1e-12 px at 8K) never drops a triangle a
-#: ray meets from the cells it visits. 1e-3 px is far above that rounding
-#: and far below a cell (1-4 px): it adds no measurable work.
-HEIGHTFIELD_PAD_PX = 1e-3
+#: its projected box (less ``HEIGHTFIELD_SLACK_PX``) covers, and a ray's part
+#: inside a grid cell is taken over the cell widened by this, so that the
+#: slack and the float64 rounding of the projections (~1e-16 relative,
+#: ~1e-12 px at 8K) never drop a triangle a ray meets from the cells it
+#: visits. 2e-2 px is the slack plus a margin far above that rounding, and
+#: far below a cell (2 px): about 1 % more of a ray's path per cell.
+HEIGHTFIELD_PAD_PX = 2e-2
+
+#: Slack of the heightfield's binning: a triangle is listed in the cells its
+#: projected box shrunk by this covers, so that one whose vertices land a
+#: hair past a cell side (a reconstruction's corner vertices, next to the
+#: pixel corners the cells' sides run through) is listed in one cell, not
+#: two; what it leaves out lies within the pad (twice this: the other half
+#: covers rounding, far above it). Nearly every such hair is under 1e-3 px.
+HEIGHTFIELD_SLACK_PX = 1e-2
 
 #: Relative margin of the heightfield backend's depth ranges and mesh box,
 #: times the largest coordinate (or depth) magnitude, for the same reason:

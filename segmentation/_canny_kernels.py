@@ -42,7 +42,7 @@ def pixel_field(d, ex, axis: int) -> np.ndarray:
 
 def largest_jump(ld) -> float:
     """The largest pair excess over both axes of log depth `ld` (float32
-    (M, N), NaN where no depth): at least 0."""
+    (M, N), not finite where no depth): at least 0."""
     import _reshadow_native
 
     return _reshadow_native.largest_jump(np.ascontiguousarray(ld, np.float32))

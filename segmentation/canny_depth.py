@@ -263,12 +263,21 @@ def largest_jump(depth) -> float:
     whole-image test of :func:`reshadow.shadows.geometry.has_depth_jumps`
     runs on every layer a reshadow reads).
     """
-    z = check_depth(depth)
-    ld, _ = _log_depth(z)
-    if ld.size >= COMPILED_MIN:
+    return largest_jump_of_valid(check_depth(depth))
+
+
+def largest_jump_of_valid(z: np.ndarray) -> float:
+    """:func:`largest_jump` of a depth array already validated (a
+    :class:`~reshadow.image.DepthImage`'s): no copy of it is made."""
+    if z.size >= COMPILED_MIN:
         from ._canny_kernels import largest_jump as kernel
 
-        return kernel(ld)
+        # The plain log, in float32 as _log_depth makes it: the kernel
+        # counts its non-finite values (no depth, and the log of 0) as no
+        # depth, so no mask or masked copy is made
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return kernel(np.log(np.asarray(z, np.float32)))
+    ld, _ = _log_depth(z)
     dx = ld[:, 1:] - ld[:, :-1]
     dy = ld[1:, :] - ld[:-1, :]
     ex, ey = _pair_excess(dx, 1), _pair_excess(dy, 0)

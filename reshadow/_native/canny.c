@@ -335,11 +335,20 @@ done:
     return ret;
 }
 
+/* The difference hi - lo of two log depths, NaN where either is not finite
+ * (no depth: NaN, or the log of +inf, 0 or a negative depth), as numpy's
+ * float32 subtraction makes it elsewhere. */
+static inline float ld_diff(float hi, float lo)
+{
+    return isfinite(hi) && isfinite(lo) ? hi - lo : NAN;
+}
+
 /* largest_jump(ld) -> float: the largest pair excess (pair_excess's rule)
- * over both axes of the log depth ld (float32 (rows, n), NaN where no
- * depth), at least 0. The differences are made as numpy makes them
- * (float32 ld[k + 1] - ld[k]), a row at a time: no difference or excess
- * array of the image is made. */
+ * over both axes of the log depth ld (float32 (rows, n); not finite where
+ * no depth, so that the plain log of a depth image serves: no mask pass),
+ * at least 0. The differences are made as numpy makes them (float32
+ * ld[k + 1] - ld[k]), a row at a time: no difference or excess array of
+ * the image is made. */
 PyObject *k_largest_jump(PyObject *self, PyObject *args)
 {
     static const char *fn = "largest_jump";
@@ -368,7 +377,7 @@ PyObject *k_largest_jump(PyObject *self, PyObject *args)
                 continue;
             const float *row = ld + r * n;
             for (Py_ssize_t k = 0; k + 1 < n; k++)
-                dx[k] = row[k + 1] - row[k];
+                dx[k] = ld_diff(row[k + 1], row[k]);
             for (Py_ssize_t k = 0; k + 1 < n; k++) {
                 float av = dx[k];
                 float b = k > 0 ? dx[k - 1] : NAN;
@@ -383,9 +392,9 @@ PyObject *k_largest_jump(PyObject *self, PyObject *args)
                 continue;
             const float *nx = row + n;
             for (Py_ssize_t c = 0; c < n; c++) {
-                float av = nx[c] - row[c];
-                float b = r > 0 ? row[c] - row[c - n] : NAN;
-                float f = r + 2 < rows ? nx[c + n] - nx[c] : NAN;
+                float av = ld_diff(nx[c], row[c]);
+                float b = r > 0 ? ld_diff(row[c], row[c - n]) : NAN;
+                float f = r + 2 < rows ? ld_diff(nx[c + n], nx[c]) : NAN;
                 float e = side_excess(fabsf(av), side_slope(b, av),
                                       side_slope(f, av));
                 if (e > best)

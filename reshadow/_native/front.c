@@ -101,10 +101,12 @@ static PyObject *new_bytes(Py_ssize_t n)
  * 3) float64, valid (h, w) bool, labels (h, w) int64 or None (one label),
  * rel the degeneracy threshold. Fills keep (h, w, 4) bool (triangle k of
  * pixel (r, c) is kept), cid (h, w, 4) and mid (h, w) int64 (vertex ids of
- * the pixel's corners and middle; -1 where no kept triangle uses them).
- * Returns bytearrays of the vertices (V, 3) float64, each used by a kept
- * triangle, and the faces (F, 3) int32 (the mesh's own type), cell by
- * cell, k = 0..3. */
+ * the pixel's corners and middle; -1 where no kept triangle uses them);
+ * keep, cid and mid all None: none is filled (a surface without a back
+ * needs none of them, and cid and mid are 80 bytes a pixel of fresh
+ * memory). Returns bytearrays of the vertices (V, 3) float64, each used by
+ * a kept triangle, and the faces (F, 3) int32 (the mesh's own type), cell
+ * by cell, k = 0..3. */
 PyObject *k_centre_front(PyObject *self, PyObject *args)
 {
     static const char *fn = "centre_front";
@@ -112,7 +114,9 @@ PyObject *k_centre_front(PyObject *self, PyObject *args)
     double rel;
     Arr a[6] = {0};
     PyObject *ret = NULL, *vb = NULL, *fb = NULL;
-    int64_t *rowf = NULL, *rowm = NULL, *rowc = NULL, *ids = NULL;
+    int64_t *rowf = NULL, *rowm = NULL, *rowc = NULL;
+    int32_t *ids = NULL;
+    unsigned char *own_keep = NULL;
     if (!PyArg_ParseTuple(args, "OOOdOOO:centre_front", &o[0], &o[1], &o[2],
                           &rel, &o[3], &o[4], &o[5]))
         return NULL;
@@ -121,23 +125,36 @@ PyObject *k_centre_front(PyObject *self, PyObject *args)
         goto done;
     Py_ssize_t h = LEN(a[1], 0), w = LEN(a[1], 1);
     const Py_ssize_t sp[] = {h, w, 3}, shw[] = {h, w}, s4[] = {h, w, 4};
+    /* The grids: all three or none */
+    const int grids = o[3] != Py_None;
+    if (grids != (o[4] != Py_None) || grids != (o[5] != Py_None)) {
+        PyErr_Format(PyExc_TypeError, "%s: give keep, cid and mid, or none",
+                     fn);
+        return NULL;
+    }
     if (arr_get(o[0], fn, "points", E_F64, 0, 3, sp, &a[0]) < 0 ||
         (o[2] != Py_None &&
          arr_get(o[2], fn, "labels", E_I64, 0, 2, shw, &a[2]) < 0) ||
-        arr_get(o[3], fn, "keep", E_BOOL, 1, 3, s4, &a[3]) < 0 ||
-        arr_get(o[4], fn, "cid", E_I64, 1, 3, s4, &a[4]) < 0 ||
-        arr_get(o[5], fn, "mid", E_I64, 1, 2, shw, &a[5]) < 0)
+        (grids && (arr_get(o[3], fn, "keep", E_BOOL, 1, 3, s4, &a[3]) < 0 ||
+                   arr_get(o[4], fn, "cid", E_I64, 1, 3, s4, &a[4]) < 0 ||
+                   arr_get(o[5], fn, "mid", E_I64, 1, 2, shw, &a[5]) < 0)))
         goto done;
     Grid g = {DATA(a[0], double), DATA(a[1], unsigned char),
               o[2] == Py_None ? NULL : DATA(a[2], int64_t), h, w};
-    unsigned char *keep = DATA(a[3], unsigned char);
-    int64_t *cid = DATA(a[4], int64_t), *mid = DATA(a[5], int64_t);
+    if (!grids)
+        own_keep = malloc((size_t)(h * w > 0 ? h * w : 1) * 4);
+    unsigned char *keep = grids ? DATA(a[3], unsigned char) : own_keep;
+    int64_t *cid = grids ? DATA(a[4], int64_t) : NULL;
+    int64_t *mid = grids ? DATA(a[5], int64_t) : NULL;
     Py_ssize_t h1 = h + 1, w1 = w + 1;
     rowf = calloc(h + 1, sizeof *rowf);
     rowm = calloc(h + 1, sizeof *rowm);
     rowc = calloc(h1 + 1, sizeof *rowc);
+    /* Corner slots' flags, then ids: int32, as the faces (the total is
+     * checked against INT32_MAX before the first id is given) */
     ids = malloc((size_t)h1 * w1 * 4 * sizeof *ids);
-    if (rowf == NULL || rowm == NULL || rowc == NULL || ids == NULL) {
+    if (rowf == NULL || rowm == NULL || rowc == NULL || ids == NULL ||
+        keep == NULL) {
         PyErr_NoMemory();
         goto done;
     }
@@ -172,7 +189,7 @@ PyObject *k_centre_front(PyObject *self, PyObject *args)
 #pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
     for (Py_ssize_t i = 0; i < h1; i++) {
         for (Py_ssize_t j = 0; j < w1; j++) {
-            int64_t *slot = ids + 4 * (i * w1 + j);
+            int32_t *slot = ids + 4 * (i * w1 + j);
             for (int s = 0; s < 4; s++) {
                 slot[s] = 0;
                 Py_ssize_t p = slot_pixel(&g, i, j, s);
@@ -211,13 +228,13 @@ PyObject *k_centre_front(PyObject *self, PyObject *args)
     for (Py_ssize_t i = 0; i < h1; i++) {
         int64_t next = rowc[i];
         for (Py_ssize_t j = 0; j < w1; j++) {
-            int64_t *slot = ids + 4 * (i * w1 + j);
+            int32_t *slot = ids + 4 * (i * w1 + j);
             for (int s = 0; s < 4; s++) {
                 if (!slot[s]) {
                     slot[s] = -1;
                     continue;
                 }
-                slot[s] = next;
+                slot[s] = (int32_t)next;
                 corner_point(&g, i, j, slot_pixel(&g, i, j, s), vert + 3 * next);
                 next++;
             }
@@ -230,12 +247,17 @@ PyObject *k_centre_front(PyObject *self, PyObject *args)
         for (Py_ssize_t c = 0; c < w; c++) {
             Py_ssize_t p = r * w + c;
             const unsigned char *kp = keep + 4 * p;
-            int64_t *cp = cid + 4 * p;
+            int64_t own[4];
+            int64_t *cp = cid != NULL ? cid + 4 * p : own;
             if (!g.valid[p]) {
-                cp[0] = cp[1] = cp[2] = cp[3] = -1;
-                mid[p] = -1;
+                if (cid != NULL) {
+                    cp[0] = cp[1] = cp[2] = cp[3] = -1;
+                    mid[p] = -1;
+                }
                 continue;
             }
+            if (!(kp[0] | kp[1] | kp[2] | kp[3]) && cid == NULL)
+                continue; /* no face, and no grid to fill */
             for (int k = 0; k < 4; k++) {
                 Py_ssize_t i = r + SR[k], j = c + SC[k];
                 int t = (k + 2) % 4;
@@ -245,16 +267,18 @@ PyObject *k_centre_front(PyObject *self, PyObject *args)
                 mid[p] = -1;
                 continue;
             }
-            mid[p] = nextm;
+            const int64_t m = nextm;
+            if (mid != NULL)
+                mid[p] = m;
             for (int u = 0; u < 3; u++)
-                vert[3 * nextm + u] = g.pts[3 * p + u];
+                vert[3 * m + u] = g.pts[3 * p + u];
             nextm++;
             for (int k = 0; k < 4; k++) {
                 if (!kp[k])
                     continue;
                 faces[3 * nextf] = (int32_t)cp[k];
                 faces[3 * nextf + 1] = (int32_t)cp[(k + 1) % 4];
-                faces[3 * nextf + 2] = (int32_t)mid[p];
+                faces[3 * nextf + 2] = (int32_t)m;
                 nextf++;
             }
         }
@@ -268,6 +292,7 @@ done:
     free(rowm);
     free(rowc);
     free(ids);
+    free(own_keep);
     arr_release(a, 6);
     return ret;
 }

@@ -138,49 +138,132 @@ static inline float f32_up(double x)
     return (double)r < x ? nextafterf(r, INFINITY) : r;
 }
 
-/* hf_count(faces, px, py, f, gx, gy, cell, gw, gh, fpad, boxes, trng,
- * counts, cmin, cmax): one pass over the triangles. boxes[j] = (x0, x1, y0,
- * y1), the leaf cells (inclusive, clamped to the gw x gh grid) that cover
- * triangle j's projected box; trng[j] = the range of f over its
- * vertices widened by fpad (float32, rounded outwards); counts[c, k] = the
+/* The binning of one triangle: the grid and its rule, shared by hf_count
+ * and hf_fill, which recompute it rather than keep it (two passes over the
+ * faces and projections cost less than writing and reading back 24 bytes
+ * a triangle of fresh memory). */
+typedef struct {
+    const int32_t *faces;
+    const double *px, *py, *f;
+    Py_ssize_t nv, gw, gh;
+    double gx, gy, cell, slack, fpad;
+} Bins;
+
+/* Triangle j's cells x0..x1, y0..y1 (inclusive, clamped to the grid) and
+ * the range lo..hi of f over it; 0 if a vertex index is out of range. */
+static inline int tri_bins(const Bins *g, Py_ssize_t j, Py_ssize_t *x0,
+                           Py_ssize_t *x1, Py_ssize_t *y0, Py_ssize_t *y1,
+                           float *lo, float *hi)
+{
+    const int64_t ia = g->faces[3 * j], ib = g->faces[3 * j + 1],
+                  ic = g->faces[3 * j + 2];
+    const Py_ssize_t nv = g->nv;
+    if (ia < 0 || ia >= nv || ib < 0 || ib >= nv || ic < 0 || ic >= nv)
+        return 0;
+    const double *px = g->px, *py = g->py, *f = g->f;
+    /* The cells whose closed boxes cover the projected box shrunk by
+     * slack: from the one holding its low end to the last one starting
+     * below its high end (a box ending on a cell side stays out of the
+     * next cell). The reconstruction's corner vertices are depth-weighted
+     * means of pixel centres: they land a hair off the pixel corners,
+     * which are the cells' sides, and without the slack about 40 % of its
+     * triangles would be listed in a second cell for that hair. Every
+     * point of the box lies within slack of a listed cell (a box narrower
+     * than 2 slack: of the cell holding its low end plus slack), inside
+     * the pad, which is more than slack plus any rounding, that widens
+     * every cell's box in the traversal: a ray still visits a listed cell
+     * wherever it meets the triangle, and the cell's depth range holds the
+     * triangle's. */
+    const double xmin = dmin(px[ia], dmin(px[ib], px[ic])) + g->slack;
+    const double xmax = dmax(px[ia], dmax(px[ib], px[ic])) - g->slack;
+    const double ymin = dmin(py[ia], dmin(py[ib], py[ic])) + g->slack;
+    const double ymax = dmax(py[ia], dmax(py[ib], py[ic])) - g->slack;
+    Py_ssize_t a0 = (Py_ssize_t)floor((xmin - g->gx) / g->cell);
+    Py_ssize_t a1 = (Py_ssize_t)ceil((xmax - g->gx) / g->cell) - 1;
+    Py_ssize_t b0 = (Py_ssize_t)floor((ymin - g->gy) / g->cell);
+    Py_ssize_t b1 = (Py_ssize_t)ceil((ymax - g->gy) / g->cell) - 1;
+    a1 = a1 < a0 ? a0 : a1;
+    b1 = b1 < b0 ? b0 : b1;
+    a0 = a0 < 0 ? 0 : a0;
+    b0 = b0 < 0 ? 0 : b0;
+    a1 = a1 > g->gw - 1 ? g->gw - 1 : a1;
+    b1 = b1 > g->gh - 1 ? g->gh - 1 : b1;
+    *x0 = a0;
+    *x1 = a1;
+    *y0 = b0;
+    *y1 = b1;
+    /* The triangle's depth (affine) lies between its vertices'; fpad
+     * covers the rounding of a ray's depth where it meets it
+     * (_constants.HEIGHTFIELD_PAD_REL) */
+    *lo = f32_down(dmin(f[ia], dmin(f[ib], f[ic])) - g->fpad);
+    *hi = f32_up(dmax(f[ia], dmax(f[ib], f[ic])) + g->fpad);
+    return 1;
+}
+
+/* Parse the binning's arguments (faces, px, py, f, gx, gy, cell, gw, gh,
+ * slack, fpad) into *g, the arrays into a[0..3]. */
+static int get_bins(const char *fn, PyObject **ob, double gx, double gy,
+                    double cell, Py_ssize_t gw, Py_ssize_t gh, double slack,
+                    double fpad, Arr *a, Bins *g)
+{
+    const Py_ssize_t s3[] = {ANY, 3}, s1[] = {ANY};
+    if (arr_get(ob[0], fn, "faces", E_I32, 0, 2, s3, &a[0]) < 0 ||
+        arr_get(ob[1], fn, "px", E_F64, 0, 1, s1, &a[1]) < 0)
+        return -1;
+    const Py_ssize_t sv[] = {LEN(a[1], 0)};
+    if (arr_get(ob[2], fn, "py", E_F64, 0, 1, sv, &a[2]) < 0 ||
+        arr_get(ob[3], fn, "f", E_F64, 0, 1, sv, &a[3]) < 0)
+        return -1;
+    g->faces = DATA(a[0], int32_t);
+    g->px = DATA(a[1], double);
+    g->py = DATA(a[2], double);
+    g->f = DATA(a[3], double);
+    g->nv = LEN(a[1], 0);
+    g->gw = gw;
+    g->gh = gh;
+    g->gx = gx;
+    g->gy = gy;
+    g->cell = cell;
+    g->slack = slack;
+    g->fpad = fpad;
+    return 0;
+}
+
+/* hf_count(faces, px, py, f, gx, gy, cell, gw, gh, slack, fpad, counts,
+ * cmin, cmax): one pass over the triangles, each binned in the leaf cells
+ * (clamped to the gw x gh grid) that cover its projected box shrunk by
+ * slack pixels on every side (the traversal's pad, more than slack,
+ * reaches the rest; tri_bins) with the range of f over its vertices
+ * widened by fpad (float32, rounded outwards): counts[c, k] = the
  * triangles of chunk c binned in cell k (counts zeroed by the caller);
  * cmin, cmax[c, k] = the union of those triangles' ranges (empty: +inf,
  * -inf). */
 PyObject *k_hf_count(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_count";
-    PyObject *ob[9];
-    double gx, gy, cell, fpad;
+    PyObject *ob[7];
+    double gx, gy, cell, slack, fpad;
     Py_ssize_t gw, gh;
-    Arr a[9] = {0};
+    Arr a[7] = {0};
+    Bins g;
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOOOdddnndOOOOO:hf_count", &ob[0], &ob[1],
-                          &ob[2], &ob[3], &gx, &gy, &cell, &gw, &gh,
-                          &fpad, &ob[4], &ob[8], &ob[5], &ob[6], &ob[7]))
+    if (!PyArg_ParseTuple(args, "OOOOdddnnddOOO:hf_count", &ob[0], &ob[1],
+                          &ob[2], &ob[3], &gx, &gy, &cell, &gw, &gh, &slack,
+                          &fpad, &ob[4], &ob[5], &ob[6]))
         return NULL;
-    const Py_ssize_t s3[] = {ANY, 3}, s1[] = {ANY}, sc[] = {ANY, gw * gh};
-    if (arr_get(ob[0], fn, "faces", E_I32, 0, 2, s3, &a[0]) < 0 ||
-        arr_get(ob[1], fn, "px", E_F64, 0, 1, s1, &a[1]) < 0)
+    if (get_bins(fn, ob, gx, gy, cell, gw, gh, slack, fpad, a, &g) < 0)
         goto done;
-    Py_ssize_t nf = LEN(a[0], 0), nv = LEN(a[1], 0);
-    const Py_ssize_t sv[] = {nv}, sb[] = {nf, 4}, st[] = {nf, 2};
-    if (arr_get(ob[2], fn, "py", E_F64, 0, 1, sv, &a[2]) < 0 ||
-        arr_get(ob[8], fn, "trng", E_F32, 1, 2, st, &a[8]) < 0 ||
-        arr_get(ob[3], fn, "f", E_F64, 0, 1, sv, &a[3]) < 0 ||
-        arr_get(ob[4], fn, "boxes", E_I32, 1, 2, sb, &a[4]) < 0 ||
-        arr_get(ob[5], fn, "counts", E_I32, 1, 2, sc, &a[5]) < 0)
+    const Py_ssize_t sc[] = {ANY, gw * gh};
+    if (arr_get(ob[4], fn, "counts", E_I32, 1, 2, sc, &a[4]) < 0)
         goto done;
-    const Py_ssize_t sr[] = {LEN(a[5], 0), gw * gh};
-    if (arr_get(ob[6], fn, "cmin", E_F32, 1, 2, sr, &a[6]) < 0 ||
-        arr_get(ob[7], fn, "cmax", E_F32, 1, 2, sr, &a[7]) < 0)
+    const Py_ssize_t sr[] = {LEN(a[4], 0), gw * gh};
+    if (arr_get(ob[5], fn, "cmin", E_F32, 1, 2, sr, &a[5]) < 0 ||
+        arr_get(ob[6], fn, "cmax", E_F32, 1, 2, sr, &a[6]) < 0)
         goto done;
-    const int32_t *faces = DATA(a[0], int32_t);
-    const double *px = DATA(a[1], double), *py = DATA(a[2], double);
-    const double *f = DATA(a[3], double);
-    int32_t *boxes = DATA(a[4], int32_t), *counts = DATA(a[5], int32_t);
-    float *cmin = DATA(a[6], float), *cmax = DATA(a[7], float);
-    float *trng = DATA(a[8], float);
-    const Py_ssize_t nc = LEN(a[5], 0), ncell = gw * gh;
+    int32_t *counts = DATA(a[4], int32_t);
+    float *cmin = DATA(a[5], float), *cmax = DATA(a[6], float);
+    const Py_ssize_t nf = LEN(a[0], 0);
+    const Py_ssize_t nc = LEN(a[4], 0), ncell = gw * gh;
     const Py_ssize_t per = nc > 0 ? (nf + nc - 1) / nc : 0;
     int oob = 0;
     Py_BEGIN_ALLOW_THREADS
@@ -194,52 +277,12 @@ PyObject *k_hf_count(PyObject *self, PyObject *args)
         }
         Py_ssize_t j1 = (c + 1) * per < nf ? (c + 1) * per : nf;
         for (Py_ssize_t j = c * per; j < j1; j++) {
-            int64_t ia = faces[3 * j], ib = faces[3 * j + 1],
-                    ic = faces[3 * j + 2];
-            if (ia < 0 || ia >= nv || ib < 0 || ib >= nv || ic < 0 ||
-                ic >= nv) {
+            Py_ssize_t x0, x1, y0, y1;
+            float lo, hi;
+            if (!tri_bins(&g, j, &x0, &x1, &y0, &y1, &lo, &hi)) {
                 oob = 1;
-                boxes[4 * j] = 0;
-                boxes[4 * j + 1] = -1;
-                boxes[4 * j + 2] = 0;
-                boxes[4 * j + 3] = -1;
-                trng[2 * j] = INFINITY;
-                trng[2 * j + 1] = -INFINITY;
                 continue;
             }
-            /* The cells whose closed boxes cover the projected box: from
-             * the one holding its low end to the last one starting below
-             * its high end (a box ending on a cell side stays out of the
-             * next cell, as about half the reconstruction's vertices, on
-             * pixel corners, would put it). What rounding moves lies far
-             * inside the pad that widens every cell's box in the
-             * traversal, so a ray still visits a listed cell wherever it
-             * meets the triangle. */
-            double xmin = dmin(px[ia], dmin(px[ib], px[ic]));
-            double xmax = dmax(px[ia], dmax(px[ib], px[ic]));
-            double ymin = dmin(py[ia], dmin(py[ib], py[ic]));
-            double ymax = dmax(py[ia], dmax(py[ib], py[ic]));
-            Py_ssize_t x0 = (Py_ssize_t)floor((xmin - gx) / cell);
-            Py_ssize_t x1 = (Py_ssize_t)ceil((xmax - gx) / cell) - 1;
-            Py_ssize_t y0 = (Py_ssize_t)floor((ymin - gy) / cell);
-            Py_ssize_t y1 = (Py_ssize_t)ceil((ymax - gy) / cell) - 1;
-            x1 = x1 < x0 ? x0 : x1;
-            y1 = y1 < y0 ? y0 : y1;
-            x0 = x0 < 0 ? 0 : x0;
-            y0 = y0 < 0 ? 0 : y0;
-            x1 = x1 > gw - 1 ? gw - 1 : x1;
-            y1 = y1 > gh - 1 ? gh - 1 : y1;
-            boxes[4 * j] = (int32_t)x0;
-            boxes[4 * j + 1] = (int32_t)x1;
-            boxes[4 * j + 2] = (int32_t)y0;
-            boxes[4 * j + 3] = (int32_t)y1;
-            /* The triangle's depth (affine) lies between its vertices';
-             * fpad covers the rounding of a ray's depth where it meets it
-             * (_constants.HEIGHTFIELD_PAD_REL) */
-            float lo = f32_down(dmin(f[ia], dmin(f[ib], f[ic])) - fpad);
-            float hi = f32_up(dmax(f[ia], dmax(f[ib], f[ic])) + fpad);
-            trng[2 * j] = lo;
-            trng[2 * j + 1] = hi;
             for (Py_ssize_t yy = y0; yy <= y1; yy++) {
                 for (Py_ssize_t xx = x0; xx <= x1; xx++) {
                     Py_ssize_t k = yy * gw + xx;
@@ -257,60 +300,61 @@ PyObject *k_hf_count(PyObject *self, PyObject *args)
     }
     RETURN_NONE(ret);
 done:
-    arr_release(a, 9);
+    arr_release(a, 7);
     return ret;
 }
 
-/* hf_fill(boxes, trng, gw, counts, cmin, cmax, start, items, irng, fmin,
- * fmax): the CSR fill of hf_count's boxes: counts (chunks, cells) becomes
- * each chunk's write cursor (chunk c writes cell k's entries after those of
- * chunks < c: increasing ids in every cell), irng[e] = trng[items[e]] (the
- * entry's depth range beside it), and leaf cell k's depth range fmin[k],
- * fmax[k] = the chunks' ranges merged (empty: +inf, -inf). */
+/* hf_fill(faces, px, py, f, gx, gy, cell, gw, gh, slack, fpad, counts,
+ * cmin, cmax, start, items, irng, fmin, fmax): the CSR fill of hf_count's
+ * bins (the same arguments, the same chunks): counts (chunks, cells)
+ * becomes each chunk's write cursor (chunk c writes cell k's entries after
+ * those of chunks < c: increasing ids in every cell), irng[e] = the depth
+ * range of triangle items[e] (beside the entry), and leaf cell k's depth
+ * range fmin[k], fmax[k] = the chunks' ranges merged (empty: +inf, -inf).
+ * Every vertex index was checked by hf_count. */
 PyObject *k_hf_fill(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_fill";
-    PyObject *ob[10];
-    Py_ssize_t gw;
-    Arr a[10] = {0};
+    PyObject *ob[12];
+    double gx, gy, cell, slack, fpad;
+    Py_ssize_t gw, gh;
+    Arr a[12] = {0};
+    Bins g;
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOnOOOOOOOO:hf_fill", &ob[0], &ob[8], &gw,
-                          &ob[1], &ob[2], &ob[3], &ob[4], &ob[5], &ob[9],
-                          &ob[6], &ob[7]))
+    if (!PyArg_ParseTuple(args, "OOOOdddnnddOOOOOOOO:hf_fill", &ob[0], &ob[1],
+                          &ob[2], &ob[3], &gx, &gy, &cell, &gw, &gh, &slack,
+                          &fpad, &ob[4], &ob[5], &ob[6], &ob[7], &ob[8],
+                          &ob[9], &ob[10], &ob[11]))
         return NULL;
-    const Py_ssize_t sb[] = {ANY, 4}, s2[] = {ANY, ANY}, s1[] = {ANY};
-    if (arr_get(ob[0], fn, "boxes", E_I32, 0, 2, sb, &a[0]) < 0 ||
-        arr_get(ob[1], fn, "counts", E_I32, 1, 2, s2, &a[1]) < 0)
+    if (get_bins(fn, ob, gx, gy, cell, gw, gh, slack, fpad, a, &g) < 0)
         goto done;
-    const Py_ssize_t nf = LEN(a[0], 0), nc = LEN(a[1], 0);
-    const Py_ssize_t st2[] = {nf, 2};
-    if (arr_get(ob[8], fn, "trng", E_F32, 0, 2, st2, &a[8]) < 0)
+    const Py_ssize_t s1[] = {ANY}, sc[] = {ANY, gw * gh};
+    if (arr_get(ob[4], fn, "counts", E_I32, 1, 2, sc, &a[4]) < 0)
         goto done;
-    const Py_ssize_t ncell = LEN(a[1], 1);
+    const Py_ssize_t nf = LEN(a[0], 0), nc = LEN(a[4], 0);
+    const Py_ssize_t ncell = gw * gh;
     const Py_ssize_t sr[] = {nc, ncell}, ss[] = {ncell + 1};
-    if (arr_get(ob[2], fn, "cmin", E_F32, 0, 2, sr, &a[2]) < 0 ||
-        arr_get(ob[3], fn, "cmax", E_F32, 0, 2, sr, &a[3]) < 0 ||
-        arr_get(ob[4], fn, "start", E_I64, 0, 1, ss, &a[4]) < 0 ||
-        arr_get(ob[5], fn, "items", E_I32, 1, 1, s1, &a[5]) < 0 ||
-        arr_get(ob[6], fn, "fmin", E_F64, 1, 1, s1, &a[6]) < 0 ||
-        arr_get(ob[7], fn, "fmax", E_F64, 1, 1, s1, &a[7]) < 0)
+    if (arr_get(ob[5], fn, "cmin", E_F32, 0, 2, sr, &a[5]) < 0 ||
+        arr_get(ob[6], fn, "cmax", E_F32, 0, 2, sr, &a[6]) < 0 ||
+        arr_get(ob[7], fn, "start", E_I64, 0, 1, ss, &a[7]) < 0 ||
+        arr_get(ob[8], fn, "items", E_I32, 1, 1, s1, &a[8]) < 0 ||
+        arr_get(ob[10], fn, "fmin", E_F64, 1, 1, s1, &a[10]) < 0 ||
+        arr_get(ob[11], fn, "fmax", E_F64, 1, 1, s1, &a[11]) < 0)
         goto done;
-    const Py_ssize_t si2[] = {LEN(a[5], 0), 2};
+    const Py_ssize_t si2[] = {LEN(a[8], 0), 2};
     if (arr_get(ob[9], fn, "irng", E_F32, 1, 2, si2, &a[9]) < 0)
         goto done;
-    if (LEN(a[6], 0) < ncell || LEN(a[7], 0) < ncell) {
+    if (LEN(a[10], 0) < ncell || LEN(a[11], 0) < ncell) {
         PyErr_Format(PyExc_ValueError, "%s: `fmin`, `fmax` shorter than the "
                      "grid", fn);
         goto done;
     }
-    const int32_t *boxes = DATA(a[0], int32_t);
-    int32_t *counts = DATA(a[1], int32_t), *items = DATA(a[5], int32_t);
-    const float *trng = DATA(a[8], float);
+    int32_t *counts = DATA(a[4], int32_t), *items = DATA(a[8], int32_t);
     float *irng = DATA(a[9], float);
-    const float *cmin = DATA(a[2], float), *cmax = DATA(a[3], float);
-    const int64_t *start = DATA(a[4], int64_t);
-    double *fmin = DATA(a[6], double), *fmax = DATA(a[7], double);
-    const Py_ssize_t nitems = LEN(a[5], 0);
+    const float *cmin = DATA(a[5], float), *cmax = DATA(a[6], float);
+    const int64_t *start = DATA(a[7], int64_t);
+    double *fmin = DATA(a[10], double), *fmax = DATA(a[11], double);
+    const Py_ssize_t nitems = LEN(a[8], 0);
     if (start[ncell] != nitems) {
         PyErr_Format(PyExc_ValueError,
                      "%s: `items` has %zd entries, `start` ends at %lld", fn,
@@ -346,10 +390,12 @@ PyObject *k_hf_fill(PyObject *self, PyObject *args)
         int32_t *cur = counts + c * ncell;
         Py_ssize_t j1 = (c + 1) * per < nf ? (c + 1) * per : nf;
         for (Py_ssize_t j = c * per; j < j1; j++) {
-            const int32_t *b = boxes + 4 * j;
-            const float lo = trng[2 * j], hi = trng[2 * j + 1];
-            for (Py_ssize_t yy = b[2]; yy <= b[3]; yy++)
-                for (Py_ssize_t xx = b[0]; xx <= b[1]; xx++) {
+            Py_ssize_t x0, x1, y0, y1;
+            float lo, hi;
+            if (!tri_bins(&g, j, &x0, &x1, &y0, &y1, &lo, &hi))
+                continue;
+            for (Py_ssize_t yy = y0; yy <= y1; yy++)
+                for (Py_ssize_t xx = x0; xx <= x1; xx++) {
                     const int32_t e = cur[yy * gw + xx]++;
                     items[e] = (int32_t)j;
                     irng[2 * e] = lo;
@@ -360,7 +406,7 @@ PyObject *k_hf_fill(PyObject *self, PyObject *args)
     Py_END_ALLOW_THREADS
     RETURN_NONE(ret);
 done:
-    arr_release(a, 10);
+    arr_release(a, 12);
     return ret;
 }
 

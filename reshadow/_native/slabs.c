@@ -86,7 +86,7 @@ static inline void box_range(const double *n, const double *box, double *lo,
  * (nx, ny, nz, lo, hi) of every pyramid node, lo and hi widened by spad;
  * a node without a triangle of non-zero area gets n = 0, lo = -inf,
  * hi = +inf (its slab cuts nothing). Like the queries, it trusts the
- * indices of faces and items (hf_count and hf_fill made them). */
+ * indices of faces and items (hf_count checked them, hf_fill listed them). */
 PyObject *k_hf_slabs(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_slabs";

@@ -54,7 +54,8 @@ def has_depth_jumps(image) -> bool:
     int16 rounding of the gradient. Segmentation then gives every pixel one
     label.
     """
-    from segmentation import DEFAULT_HIGH, largest_jump
+    from segmentation import DEFAULT_HIGH
+    from segmentation.canny_depth import largest_jump_of_valid
 
     from ..surface._kernels import several_components
 
@@ -66,7 +67,7 @@ def has_depth_jumps(image) -> bool:
     # load for a layer that needs no segmentation)
     if not valid.all() and several_components(valid, connectivity=4):
         return True
-    big = largest_jump(z)
+    big = largest_jump_of_valid(z)
     return bool(big * np.sqrt(2.0) >= 0.9 * float(np.log1p(DEFAULT_HIGH)))
 
 

@@ -47,7 +47,7 @@ def _bool(x):
     return np.ascontiguousarray(x, np.bool_)
 
 
-def centre_front(points, valid, labels, rel):
+def centre_front(points, valid, labels, rel, *, grids=True):
     """The front surface of a centre-sampled grid, every vertex in use.
 
     Each valid pixel's four triangles join its corners k, k + 1 and its
@@ -62,14 +62,17 @@ def centre_front(points, valid, labels, rel):
     vertices : (V, 3) float64
     faces : (F, 3) int32, cell by cell, k = 0..3
     cid : (h, w, 4) int64, mid : (h, w) int64
-        Each pixel's corner and middle vertex ids (-1: unused).
-    keep : (h, w, 4) bool
+        Each pixel's corner and middle vertex ids (-1: unused); None
+        without `grids` (a surface that gets no back needs them not).
+    keep : (h, w, 4) bool, or None without `grids`
     """
     valid = _bool(valid)
     h, w = valid.shape
-    keep = np.empty((h, w, 4), np.bool_)
-    cid = np.empty((h, w, 4), np.int64)
-    mid = np.empty((h, w), np.int64)
+    keep = cid = mid = None
+    if grids:
+        keep = np.empty((h, w, 4), np.bool_)
+        cid = np.empty((h, w, 4), np.int64)
+        mid = np.empty((h, w), np.int64)
     lab = None if labels is None else _i64(labels)
     vb, fb = _native.centre_front(_f64(points), valid, lab, float(rel), keep,
                                   cid, mid)  # fmt: skip

@@ -211,13 +211,22 @@ def reconstruct(
             for a in (mask, labels, seen, zback)
         )
         camera = _crop_camera(camera, r0, r1, c0, c1)
+    zb_planar = None
+    if zback is not None and back != "none":
+        zb_planar = planar_zback(zback, z, camera)
+    # Which segments get a back, decided before the front is built: the
+    # front's vertex-id grids are made only for a back to follow
+    seg = bk = None
+    if back != "none" and valid.any():
+        seg = segments(valid, labels)
+        bk = _twins(points, valid, seg, back, camera, seen, thickness, zb_planar)
     # Surface construction (4.1.2): corner/middle vertices per cell
     compacted = False
     if camera.sampling == "center" and not extrapolate:
         # One pass per pixel, every vertex in use (the same mesh as the
         # grid below after compaction)
         vertices, faces, cid, mid, keep = centre_front(
-            points, valid, labels, DEGENERATE_AREA_REL
+            points, valid, labels, DEGENERATE_AREA_REL, grids=bk is not None
         )
         layers, keeps, cell_valid, compacted = [(cid, mid, valid)], [keep], valid, True
     elif camera.sampling == "center":
@@ -239,33 +248,27 @@ def reconstruct(
         faces = np.concatenate(
             [_gather(c, m, k) for (c, m, _), k in zip(layers, keeps, strict=True)]
         )
-    zb_planar = None
-    if zback is not None and back != "none":
-        zb_planar = planar_zback(zback, z, camera)
-    if back != "none" and len(faces):
-        seg = segments(valid, labels)
-        bk = _twins(points, valid, seg, back, camera, seen, thickness, zb_planar)
-        if bk is not None:
-            if not compacted:
-                vertices, faces, layers = _compact_grid(vertices, faces, layers)
-            extra = []
-            for (cid, mid, _), keep in zip(layers, keeps, strict=True):
-                if cell_valid is not None:
-                    cell_seg = seg
-                else:
-                    # A cell's valid corners are 8-adjacent: one segment
-                    hc, wc = mid.shape
-                    cs = np.stack(
-                        [seg[dr : dr + hc, dc : dc + wc] for dr, dc in _CORNERS],
-                        -1,
-                    )
-                    cell_seg = cs.max(-1)
-                vertices, f = _complete_back(
-                    vertices, cid, mid, keep, cell_seg, bk, camera, zb_planar, seg
+    if bk is not None and len(faces):
+        if not compacted:
+            vertices, faces, layers = _compact_grid(vertices, faces, layers)
+        extra = []
+        for (cid, mid, _), keep in zip(layers, keeps, strict=True):
+            if cell_valid is not None:
+                cell_seg = seg
+            else:
+                # A cell's valid corners are 8-adjacent: one segment
+                hc, wc = mid.shape
+                cs = np.stack(
+                    [seg[dr : dr + hc, dc : dc + wc] for dr, dc in _CORNERS],
+                    -1,
                 )
-                extra.append(f)
-            faces = np.concatenate([faces] + extra)
-            compacted = False  # a twin may have lost its faces as degenerate
+                cell_seg = cs.max(-1)
+            vertices, f = _complete_back(
+                vertices, cid, mid, keep, cell_seg, bk, camera, zb_planar, seg
+            )
+            extra.append(f)
+        faces = np.concatenate([faces] + extra)
+        compacted = False  # a twin may have lost its faces as degenerate
     if not compacted:
         vertices, faces = _compact(vertices, faces)
     count("triangles", len(faces))

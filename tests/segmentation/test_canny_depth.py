@@ -413,6 +413,8 @@ def test_largest_jump_is_the_largest_of_jump_excess(shape, monkeypatch):
     want = _largest_of_jump_excess(z)
     assert largest_jump(z) == want
     assert largest_jump(z.astype(np.float64)) == want
+    # a validated array's: the plain log, its sentinels' logs included
+    assert cd.largest_jump_of_valid(z) == want
     monkeypatch.setattr(cd, "COMPILED_MIN", 10**12)
     assert largest_jump(z) == want  # the numpy form below the size
 
@@ -422,7 +424,9 @@ def test_largest_jump_is_the_largest_of_jump_excess(shape, monkeypatch):
                   elements=depths_with_sentinels(1e3)))  # fmt: skip
 def test_largest_jump_matches_jump_excess_on_any_depth(z):
     from segmentation import largest_jump
+    from segmentation.canny_depth import largest_jump_of_valid
 
     # Tiled past the compiled size: the kernel's lines, ends and sentinels
     big = np.tile(z, (1 + (1 << 16) // z.size, 1))
     assert largest_jump(big) == _largest_of_jump_excess(big)
+    assert largest_jump_of_valid(big) == _largest_of_jump_excess(big)

@@ -234,10 +234,12 @@ def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine):
 
     def exact(rows, cols):
         """Per-light fractions (L, n) at pixels (rows, cols), as n = 1 gives."""
+        # Normals first: where they make every pixel's points, the points
+        # are read from those
+        nrm = grid.normals_at(rows, cols)
         f = shadow_fraction(
             grid.points_at(rows, cols), caster, lights, samples=samples,
-            per_light=True, offset=grid.offset_at(rows, cols),
-            normals=grid.normals_at(rows, cols),
+            per_light=True, offset=grid.offset_at(rows, cols), normals=nrm,
         )  # fmt: skip
         if lights:
             _count_queries(f[0], lights, samples)

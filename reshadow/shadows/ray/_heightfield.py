@@ -3,7 +3,10 @@
 Every caster mesh here is reconstructed from one camera's depth image, so
 each of its triangles projects into that camera's screen in front of it.
 The triangles are binned, in O(triangles), into a uniform grid of
-``CELL`` x ``CELL``-pixel cells by their projected boxes (CSR lists); each
+``CELL`` x ``CELL``-pixel cells by their projected boxes, less a slack
+(``HEIGHTFIELD_SLACK_PX``, within the pad by which the traversal widens
+every cell), so that a triangle a hair past a cell's side is listed in
+one cell, not two (CSR lists); each
 cell keeps the range of an affine depth (``w`` under perspective, the
 distance along the view axis when orthographic) over its triangles'
 vertices, and a min-max pyramid (2 x 2 cells per node, level after level)
@@ -48,15 +51,19 @@ import os
 import _reshadow_native as _native
 import numpy as np
 
-from ..._constants import HEIGHTFIELD_PAD_PX, HEIGHTFIELD_PAD_REL
+from ..._constants import (
+    HEIGHTFIELD_PAD_PX,
+    HEIGHTFIELD_PAD_REL,
+    HEIGHTFIELD_SLACK_PX,
+)
 from ..._instrument import count
 
 __all__ = ["build", "HeightfieldScene", "CELL", "screen_matrix", "pyramid"]
 
 #: Leaf cell size in pixels. A reconstructed pixel is four triangles about
-#: a pixel across: 2 x 2 cells list ~30 of them, few enough that the exact
-#: tests at a leaf stay cheap, and the grid has a quarter of the pixels'
-#: nodes (timings in the README).
+#: a pixel across: a cell of 2 x 2 pixels lists ~16 of them, few enough
+#: that the exact tests at a leaf stay cheap, and the grid has a quarter of
+#: the pixels' nodes (timings in the README).
 CELL = 2
 
 #: Largest grid, in cells, as a multiple of the camera's frame: triangles
@@ -114,19 +121,16 @@ class HeightfieldScene:
         if gw * gh > MAX_GRID_FRAMES * frame:
             raise ValueError("the projected mesh spans too many frames")
         fpad = HEIGHTFIELD_PAD_REL * float(max(abs(st[4]), abs(st[5])) + st[5] - st[4])
-        # One pass over the triangles: each one's cells and depth range
-        # (copied beside its cell-list entries), counted per chunk of
-        # contiguous ids (one per thread: no atomics) with the chunk's
-        # per-cell depth ranges; the CSR fill reuses the cells
+        # One pass over the triangles: each one's cells and depth range,
+        # counted per chunk of contiguous ids (one per thread: no atomics)
+        # with the chunk's per-cell depth ranges; the CSR fill makes the
+        # same cells again (cheaper than keeping them: hf_count)
         chunks = max(1, min(_threads(), 16))
-        boxes = np.empty((self.n_triangles, 4), np.int32)
-        trng = np.empty((self.n_triangles, 2), np.float32)
         counts = np.zeros((chunks, gw * gh), np.int32)
         cmin = np.empty((chunks, gw * gh), np.float32)
         cmax = np.empty((chunks, gw * gh), np.float32)
-        _native.hf_count(faces, px, py, f, gx, gy, CELL, gw, gh, fpad, boxes,
-                         trng, counts, cmin, cmax)  # fmt: skip
-        del px, py
+        bins = (faces, px, py, f, gx, gy, CELL, gw, gh, HEIGHTFIELD_SLACK_PX, fpad)
+        _native.hf_count(*bins, counts, cmin, cmax)
         start = np.zeros(gw * gh + 1, np.int64)
         np.cumsum(counts.sum(0, dtype=np.int64), out=start[1:])
         items = np.empty(int(start[-1]), np.int32)
@@ -136,9 +140,8 @@ class HeightfieldScene:
         off, dims = pyramid(gw, gh)
         total = int(off[-1]) + 1
         fmin, fmax = np.empty(total), np.empty(total)
-        _native.hf_fill(boxes, trng, gw, counts, cmin, cmax, start, items, irng,
-                        fmin, fmax)  # fmt: skip
-        del boxes, trng, counts, cmin, cmax
+        _native.hf_fill(*bins, counts, cmin, cmax, start, items, irng, fmin, fmax)
+        del bins, px, py, f, counts, cmin, cmax
         _native.hf_pyramid(fmin, fmax, off, dims)
         # Each node's depth gap: a solid's front and completed back leave
         # most of its depth range empty, and a ray inside the solid (from

@@ -49,6 +49,12 @@ def test_centre_front_is_the_compacted_grid(seed, labelled):
         ).all()
     assert (mid[keep.any(-1)] >= 0).all()
     assert (cid[~valid] == -1).all() and (mid[~keep.any(-1)] == -1).all()
+    # Without the id grids (a surface with no back): the same mesh
+    v2, f2, *grids = centre_front(points, valid, lab, DEGENERATE_AREA_REL,
+                                  grids=False)  # fmt: skip
+    assert grids == [None, None, None]
+    np.testing.assert_array_equal(v2, v)
+    np.testing.assert_array_equal(f2, f)
 
 
 def test_centre_front_of_nothing():

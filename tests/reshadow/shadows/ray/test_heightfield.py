@@ -414,13 +414,7 @@ def test_the_slabs_of_a_floor_at_a_grazing_angle_are_thin():
     # Camera space (+y up): a floor at y = -1 seen from the origin at a
     # grazing angle; its depth range is wide, its slabs as thin as float32
     # leaves it, and rays rising off it hit nothing (as Embree answers)
-    cam = Camera.look_at((0, 0, 0), (0, -0.2, 1), fov=60, width=64, height=48)
-    o, d = cam.rays()
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(d[..., 1] < 0, -1.0 / d[..., 1], np.nan)
-    p = o + d * t[..., None]
-    z = p[..., 2] if cam.depth == "planar" else t
-    mesh = reconstruct(np.where(t > 0, z, np.nan), cam)
+    cam, mesh = _grazing_floor()
     hf = ShadowCaster(mesh, engine="heightfield", camera=cam)
     em = ShadowCaster(mesh, engine="embree_direct")
     rng = np.random.default_rng(3)
@@ -439,6 +433,75 @@ def test_the_slabs_of_a_floor_at_a_grazing_angle_are_thin():
     down = np.tile([0.0, -1.0, 0.0], (len(pts), 1))
     assert np.array_equal(hf.occluded(pts, down, inf), em.occluded(pts, down, inf))
     assert hf.occluded(pts, down, inf).all()
+
+
+def _grazing_floor():
+    """A floor seen at a grazing angle (camera space, +y up) and its mesh:
+    its depth changes fast from pixel to pixel, so its corner vertices (means
+    of four pixels' points) land a visible hair off the pixel corners."""
+    cam = Camera.look_at((0, 0, 0), (0, -0.2, 1), fov=60, width=64, height=48)
+    o, d = cam.rays()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(d[..., 1] < 0, -1.0 / d[..., 1], np.nan)
+    p = o + d * t[..., None]
+    z = p[..., 2] if cam.depth == "planar" else t
+    return cam, reconstruct(np.where(t > 0, z, np.nan), cam)
+
+
+def _outside_listed_cells(scene, v, faces):
+    """Points of triangles outside every cell the binning lists them in
+    (within its slack of one), just inside the triangle (barycentric 1e-4
+    from the vertex that lies out), in `v`'s frame."""
+    from reshadow.shadows.ray._heightfield import HEIGHTFIELD_SLACK_PX as slack
+
+    hv = np.c_[v, np.ones(len(v))] @ scene._P
+    gx, gy, cell, _ = scene._grid
+    out = []
+    for axis, g in ((0, gx), (1, gy)):
+        x = (hv[:, axis] / hv[:, 2])[faces]
+        c0 = np.floor((x.min(1) + slack - g) / cell)
+        c1 = np.maximum(c0, np.ceil((x.max(1) - slack - g) / cell) - 1)
+        side = g + (c1 + 1) * cell  # the listed cells' high side
+        for j in np.flatnonzero(x.max(1) > side):
+            w = np.full(3, 1e-4)
+            w[int(np.argmax(x[j]))] = 1.0 - 2e-4
+            q = w @ v[faces[j]]
+            hq = np.append(q, 1.0) @ scene._P
+            if hq[axis] / hq[2] > side[j] + 1e-6:
+                out.append(q)
+    return np.array(out)
+
+
+def test_binning_slack_drops_no_hit():
+    # Triangles the binning leaves out of a cell they reach a hair into
+    # (HEIGHTFIELD_SLACK_PX) are still met there: the eye's rays through
+    # such points, whose screen path is that one point, hit each one. With
+    # no pad in the traversal they are missed: the pad is what finds them.
+    # A gently tilted plane: its corner vertices land 1e-3 px or so off
+    # the pixel corners (the cells' sides), under the slack
+    import reshadow.shadows.ray._heightfield as hfmod
+
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=60, width=64, height=48)
+    o, d = cam.rays()
+    t = 5.0 / (d @ np.array([0.15, 0.5, 1.0]))
+    z = (o + d * t[..., None])[..., 2] if cam.depth == "planar" else t
+    mesh = reconstruct(z, cam)
+    eye = o[0, 0]
+    # what the slack leaves out, plus rounding, is within the pad
+    assert hfmod.HEIGHTFIELD_PAD_PX >= 2 * hfmod.HEIGHTFIELD_SLACK_PX
+    for pad, all_hit in ((hfmod.HEIGHTFIELD_PAD_PX, True), (1e-12, False)):
+        old, hfmod.HEIGHTFIELD_PAD_PX = hfmod.HEIGHTFIELD_PAD_PX, pad
+        try:
+            hf = ShadowCaster(mesh, engine="heightfield", camera=cam)
+            hf.occluded(eye[None], np.array([[0.0, 0.0, 1.0]]), np.ones(1))
+        finally:
+            hfmod.HEIGHTFIELD_PAD_PX = old
+        v = (mesh.vertices - hf.origin).astype(np.float32).astype(np.float64)
+        q = _outside_listed_cells(hf._scene, v, mesh.faces)
+        assert len(q) > 50
+        d = q + hf.origin - eye
+        hit = hf.occluded(np.tile(eye, (len(q), 1)), d, np.full(len(q), 1.001))
+        assert hit.all() if all_hit else not hit.all()
 
 
 def test_no_gaps_at_shared_vertices_without_a_retry():
