@@ -377,10 +377,14 @@ def shade_receiver(
         other = caster.rays if domes else None
         frac, sky = _with_domes(receiver, frac, domes, other, own.rays, s,
                                 shares=how[0] == "radiometry", frame=frame)  # fmt: skip
-    del frame  # not kept through the shading: its arrays are the image's size
     if stats is not None:
         stats["shadow_s"] = stats.get("shadow_s", 0.0) + time.perf_counter() - t
-    return shade(receiver, frac, lights, s, own=own_frac, sky=sky, mode=how)
+    # The points and normals the rays started from, where a pass made them:
+    # the irradiance shares read them at the shadowed pixels, and then they
+    # are freed (the frame hands them over); no other mode reads them
+    take = frame.take if how[0] == "radiometry" else None
+    del frame
+    return shade(receiver, frac, lights, s, own=own_frac, sky=sky, mode=how, frame=take)
 
 
 class _Frame:
@@ -390,6 +394,12 @@ class _Frame:
 
     def __init__(self, receiver):
         self._receiver, self._frame = receiver, None
+
+    def take(self):
+        """The points and normals if a call made them, else None; the frame
+        keeps them no longer."""
+        made, self._frame = self._frame, None
+        return made
 
     def __call__(self):
         if self._frame is None:

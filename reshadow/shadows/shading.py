@@ -39,7 +39,7 @@ def shadow_maps(fractions, settings: ShadowSettings, depth) -> np.ndarray:
 
 
 def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
-          sky=None, mode=None):  # fmt: skip
+          sky=None, mode=None, frame=None):  # fmt: skip
     """`receiver` darkened by the blocked `fractions` (L, M, N) of `lights`.
 
     How much each blocked light takes (``strength='auto'``,
@@ -72,6 +72,13 @@ def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
         ``(mode, groups)`` of :func:`darkening_mode` for `receiver`,
         `lights` and `settings`, where the caller has it already; None:
         computed here.
+    frame : callable, optional
+        ``frame()`` -> the receiver's points and normals, (M, N, 3) each, as
+        :func:`~reshadow.shadows.shares.receiver_frame` makes them, or
+        None; called once, where the irradiance shares need them, and may
+        hand over its only reference (the arrays are then freed as soon as
+        the shadowed pixels' are read). None, or a None answer: the shares
+        make them.
 
     Returns
     -------
@@ -102,7 +109,8 @@ def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
         # apply_shadow leaves the pixel as it is
         at = _shadowed(maps, self_map if settings.double == "selfmap" else None)
     strength, share, groups = _darkening(receiver, lights, settings, mode,
-                                         own=own, sky=sky, at=at)  # fmt: skip
+                                         own=own, sky=sky, at=at,
+                                         frame=frame)  # fmt: skip
     # A dome's share, where it has one, is no second shadow: the 'channel'
     # remedy leaves it alone (apply_shadow's `remedied`)
     remedied = None
@@ -200,14 +208,14 @@ def _shadowed(maps, self_map=None) -> np.ndarray:
 
 
 def _darkening(receiver, lights, settings: ShadowSettings, how, *, own=None,
-               sky=None, at=None):  # fmt: skip
+               sky=None, at=None, frame=None):  # fmt: skip
     """(strength, share, groups) for :func:`apply_shadow`, by `how`
     (:func:`darkening_mode`'s ``(mode, groups)``):
     exact shares from the receiver's light groups (groups: name -> its R, G,
     B channel names), each pixel's shares of the lights' irradiance, or the
     lights' shares of the whole image (groups None); logged. Per-pixel
     shares at the pixels of `at` ((M, N) bool) only where it is given: (L,
-    K, 3) in ``np.nonzero(at)`` order."""
+    K, 3) in ``np.nonzero(at)`` order. `frame`: as :func:`shade` takes it."""
     from .knobs import THESIS_STRENGTH
     from .lights import light_shares
 
@@ -231,7 +239,12 @@ def _darkening(receiver, lights, settings: ShadowSettings, how, *, own=None,
             "light's share of the irradiance at each pixel", receiver.name, why,
         )  # fmt: skip
         idx = None if at is None else np.nonzero(at)
-        pts, nrm = receiver_frame(receiver, at=idx)
+        made = None if frame is None else frame()
+        if made is None:
+            pts, nrm = receiver_frame(receiver, at=idx)
+        else:
+            pts, nrm = made if idx is None else (made[0][idx], made[1][idx])
+            del made  # the grids' last reference where `frame` handed it over
         if idx is not None:
             sky = None if sky is None else np.asarray(sky)[idx]
             own = None if own is None else np.asarray(own)[(slice(None), *idx)]

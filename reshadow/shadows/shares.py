@@ -89,31 +89,44 @@ def radiometric_shares(lights, points, normals, *, samples: int, sky=None, own=N
         0 .. 1, summing to 1 over the lights where any light reaches the
         pixel, else 0 (and 0 where the receiver has no depth).
     """
+    from .._parallel import over_chunks
     from .radiometry import irradiance
 
     pts = np.asarray(points, np.float64)
     shape = pts.shape[:-1]
     flat = pts.reshape(-1, 3)
     nrm = np.asarray(normals, np.float64).reshape(-1, 3)
+    vis = None if sky is None else np.asarray(sky, np.float64).reshape(-1)
+    if own is not None:
+        own = np.asarray(own, np.float64).reshape(len(own), -1)
     lights = list(lights)
     e = np.zeros((len(lights), len(flat), 3))
-    for i, light in enumerate(lights):
-        if light.type == "dome":
-            vis = None if sky is None else np.asarray(sky, np.float64).reshape(-1)
-            e[i] = irradiance(light, flat, nrm, dome_visibility=vis)
-        else:
-            e[i] = irradiance(light, flat, nrm, samples=samples)
-            if own is not None:
-                kept = 1.0 - np.nan_to_num(np.asarray(own[i], np.float64), nan=0.0)
-                e[i] *= np.clip(kept, 0.0, 1.0).reshape(-1, 1)
-    # NaN where there is no depth (or no sky known): no light counted
-    np.nan_to_num(e, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
-    total = e.sum(0)
-    # In place, where the sum has light (0 elsewhere): the values of
-    # where(total > 0, e / total, 0) without its two (L, M, N, 3) temporaries
-    np.divide(e, total, out=e, where=total > 0)
-    e[:, ~(total > 0)] = 0.0
-    return np.clip(e, 0.0, 1.0, out=e).reshape(len(lights), *shape, 3)
+
+    def part(lo, hi):
+        # Every pixel's shares from its own point and normal alone: the
+        # pixels in chunks, side by side
+        ei = e[:, lo:hi]
+        for i, light in enumerate(lights):
+            if light.type == "dome":
+                ei[i] = irradiance(light, flat[lo:hi], nrm[lo:hi],
+                                   dome_visibility=None if vis is None
+                                   else vis[lo:hi])  # fmt: skip
+            else:
+                ei[i] = irradiance(light, flat[lo:hi], nrm[lo:hi], samples=samples)
+                if own is not None:
+                    kept = 1.0 - np.nan_to_num(own[i, lo:hi], nan=0.0)
+                    ei[i] *= np.clip(kept, 0.0, 1.0).reshape(-1, 1)
+        # NaN where there is no depth (or no sky known): no light counted
+        np.nan_to_num(ei, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+        total = ei.sum(0)
+        # In place, where the sum has light (0 elsewhere): the values of
+        # where(total > 0, e / total, 0) without its two (L, K, 3) temporaries
+        np.divide(ei, total, out=ei, where=total > 0)
+        ei[:, ~(total > 0)] = 0.0
+        np.clip(ei, 0.0, 1.0, out=ei)
+
+    over_chunks(len(flat), part)
+    return e.reshape(len(lights), *shape, 3)
 
 
 def group_shares(receiver, lights, groups, at=None) -> np.ndarray:

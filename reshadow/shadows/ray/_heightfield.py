@@ -46,8 +46,6 @@ JIT's kernels cost every process a compiler's start-up.
 
 from __future__ import annotations
 
-import os
-
 import _reshadow_native as _native
 import numpy as np
 
@@ -57,6 +55,7 @@ from ..._constants import (
     HEIGHTFIELD_SLACK_PX,
 )
 from ..._instrument import count
+from ..._parallel import threads
 
 __all__ = ["build", "HeightfieldScene", "CELL", "screen_matrix", "pyramid"]
 
@@ -125,7 +124,7 @@ class HeightfieldScene:
         # counted per chunk of contiguous ids (one per thread: no atomics)
         # with the chunk's per-cell depth ranges; the CSR fill makes the
         # same cells again (cheaper than keeping them: hf_count)
-        chunks = max(1, min(_threads(), 16))
+        chunks = max(1, min(threads(), 16))
         counts = np.zeros((chunks, gw * gh), np.int32)
         cmin = np.empty((chunks, gw * gh), np.float32)
         cmax = np.empty((chunks, gw * gh), np.float32)
@@ -283,14 +282,6 @@ def pyramid(gw: int, gh: int) -> tuple[np.ndarray, np.ndarray]:
     off = np.zeros(len(dims), np.int64)
     off[1:] = np.cumsum([w * h for w, h in dims])[:-1]
     return off, np.array(dims, np.int64)
-
-
-def _threads() -> int:
-    """CPUs this process may run on (the chunks of the build's passes)."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
 
 
 def _rays(a) -> np.ndarray:

@@ -92,6 +92,20 @@ def test_shading_where_shadows_fall_equals_the_dense_computation(
     own = own if double == "selfmap" else None
     out = shade(receiver, frac, lights, s, own=own, sky=sky)
     rgba, shadow = _dense(receiver, frac, lights, s, own=own, sky=sky)
+    # The points and normals the caller made already (the rays'): the same
+    # image bit for bit, the frame asked for once and only for the shares
+    from reshadow.shadows.shares import receiver_frame
+
+    asked = []
+
+    def frame():
+        asked.append(1)
+        return receiver_frame(receiver)
+
+    given = shade(receiver, frac, lights, s, own=own, sky=sky, frame=frame)
+    assert asked == ([] if groups else [1])
+    np.testing.assert_array_equal(given.rgba, out.rgba)
+    np.testing.assert_array_equal(given.channels["shadow"], out.channels["shadow"])
     assert out.rgba.dtype == np.float32
     assert not np.allclose(out.rgba, receiver.rgba)
     np.testing.assert_allclose(out.rgba, rgba, rtol=SPARSE_RTOL, atol=0)
@@ -188,3 +202,27 @@ def test_apply_at_reads_the_old_shadow_as_apply_shadow_does():
     assert new_at.dtype == np.float32
     assert np.array_equal(new_at, new.astype(np.float32))
     assert new_at.tolist() == [[0.0, 1.0, 0.0, 1.0, 0.0, np.float32(0.3), 1.0, 0.0]]
+
+
+def test_irradiance_shares_in_chunks_are_one_pass_bit_for_bit(monkeypatch):
+    # Many pixels' shares in chunks side by side (reshadow._parallel): each
+    # pixel's from its own point and normal, the same doubles as one pass,
+    # every kind of light, the dome's sky and the receiver's own map
+    from reshadow import _parallel
+    from reshadow.shadows.shares import radiometric_shares
+
+    rng = np.random.default_rng(5)
+    k = 3 * _parallel.MIN_CHUNK + 11
+    pts = rng.uniform(-2.0, 2.0, (k, 3)) + [0.0, 0.0, 6.0]
+    nrm = rng.normal(size=(k, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    pts[::97] = np.nan  # no depth
+    sky = rng.uniform(0.0, 1.0, k)
+    own = rng.uniform(0.0, 1.0, (len(WORLD_LIGHTS), k))
+    monkeypatch.setattr(_parallel, "threads", lambda: 3)
+    chunked = radiometric_shares(WORLD_LIGHTS, pts, nrm, samples=4, sky=sky, own=own)
+    monkeypatch.setattr(_parallel, "threads", lambda: 1)
+    whole = radiometric_shares(WORLD_LIGHTS, pts, nrm, samples=4, sky=sky, own=own)
+    np.testing.assert_array_equal(chunked, whole)
+    assert chunked.shape == (len(WORLD_LIGHTS), k, 3)
+    assert (chunked.sum(0) > 0.99).mean() > 0.5  # lit pixels' shares sum to 1
