@@ -1261,12 +1261,13 @@ done:
 
 /* ------------------------------------------------------------------ proxy */
 
-/* hf_proxy(points, valid, rays, zdeep, P, gx, gy, cell, gw, gh,
+/* hf_proxy(depth, rays, planar, zdeep, P, gx, gy, cell, gw, gh,
  * pad, fpad, fmin, fmax, box): the leaf depth ranges of a proxy for the
  * reconstruction of a centre-sampled depth image not built yet.
  *
- * points (h, w, 3) camera space, valid (h, w); rays the pixels' rays
- * (pixel_rays_get); zdeep the planar depth no back vertex passes (NaN: no
+ * depth (h, w) in the camera's convention (planar: camera-space z), rays
+ * the pixels' rays (pixel_rays_get): a pixel is reconstructed where its
+ * point there (point_at, made as it is read) is finite; zdeep the planar depth no back vertex passes (NaN: no
  * back). P maps camera-space points to (hx, hy, hw, f) as the scene's.
  * Every triangle a pixel gives (front, back, stitches) has its vertices on
  * the rays of the valid pixels of its 3 x 3 neighbourhood (a corner vertex
@@ -1288,29 +1289,32 @@ PyObject *k_hf_proxy(PyObject *self, PyObject *args)
     PixelRays rays;
     PyObject *ret = NULL;
     double *pf = NULL;
-    if (!PyArg_ParseTuple(args, "OOOdOdddnnddOOO:hf_proxy", &ob[0], &ob[1],
-                          &ob[2], &zdeep, &ob[3], &gx, &gy, &cell, &gw, &gh,
+    unsigned char *valid = NULL;
+    int planar;
+    if (!PyArg_ParseTuple(args, "OOpdOdddnnddOOO:hf_proxy", &ob[0], &ob[2],
+                          &planar, &zdeep, &ob[3], &gx, &gy, &cell, &gw, &gh,
                           &pad, &fpad, &ob[4], &ob[5], &ob[6]))
         return NULL;
     const Py_ssize_t s2[] = {ANY, ANY}, s44[] = {4, 4}, s6[] = {6};
-    if (arr_get(ob[1], fn, "valid", E_BOOL, 0, 2, s2, &a[1]) < 0)
+    if (arr_get(ob[0], fn, "depth", E_F64, 0, 2, s2, &a[0]) < 0)
         goto done;
-    Py_ssize_t h = LEN(a[1], 0), w = LEN(a[1], 1), n = h * w;
-    const Py_ssize_t sp[] = {h, w, 3}, sc[] = {gw * gh};
-    if (arr_get(ob[0], fn, "points", E_F64, 0, 3, sp, &a[0]) < 0 ||
-        pixel_rays_get(ob[2], fn, h, w, a + 7, &rays) < 0 ||
+    Py_ssize_t h = LEN(a[0], 0), w = LEN(a[0], 1), n = h * w;
+    const Py_ssize_t sc[] = {gw * gh};
+    if (pixel_rays_get(ob[2], fn, h, w, a + 7, &rays) < 0 ||
         arr_get(ob[3], fn, "P", E_F64, 0, 2, s44, &a[4]) < 0 ||
         arr_get(ob[4], fn, "fmin", E_F64, 1, 1, sc, &a[5]) < 0 ||
         arr_get(ob[5], fn, "fmax", E_F64, 1, 1, sc, &a[6]) < 0 ||
         arr_get(ob[6], fn, "box", E_F64, 1, 1, s6, &a[2]) < 0)
         goto done;
-    const double *pts = DATA(a[0], double), *P = DATA(a[4], double);
-    const unsigned char *valid = DATA(a[1], unsigned char);
+    const double *z = DATA(a[0], double), *P = DATA(a[4], double);
     double *fmin = DATA(a[5], double), *fmax = DATA(a[6], double);
     double *box = DATA(a[2], double);
-    /* pf[2 i], pf[2 i + 1]: f at pixel i's point and at its deep point */
+    /* pf[2 i], pf[2 i + 1]: f at pixel i's point and at its deep point;
+     * valid[i]: the pixel has a finite point (each made from its ray as it
+     * is read: no array of the points) */
     pf = malloc((n > 0 ? 2 * n : 1) * sizeof *pf);
-    if (pf == NULL) {
+    valid = malloc(n > 0 ? n : 1);
+    if (pf == NULL || valid == NULL) {
         PyErr_NoMemory();
         goto done;
     }
@@ -1324,16 +1328,18 @@ PyObject *k_hf_proxy(PyObject *self, PyObject *args)
                          -INFINITY};
 #pragma omp for schedule(static)
         for (Py_ssize_t i = 0; i < n; i++) {
-            if (!valid[i])
+            double q[2][3], o[3], d[3];
+            valid[i] = 0;
+            if (!isfinite(z[i]))
                 continue;
-            double q[2][3];
+            pixel_ray(&rays, i, o, d);
+            point_at(z[i], o, d, planar, q[0]);
+            if (!(isfinite(q[0][0]) && isfinite(q[0][1]) && isfinite(q[0][2])))
+                continue;
+            valid[i] = 1;
             int nq = 1;
-            for (int k = 0; k < 3; k++)
-                q[0][k] = pts[3 * i + k];
             if (deep && zdeep > q[0][2]) {
                 /* The pixel's ray at planar depth zdeep */
-                double o[3], d[3];
-                pixel_ray(&rays, i, o, d);
                 double t = (zdeep - o[2]) / d[2];
                 for (int k = 0; k < 3; k++)
                     q[1][k] = o[k] + t * d[k];
@@ -1412,6 +1418,7 @@ PyObject *k_hf_proxy(PyObject *self, PyObject *args)
     RETURN_NONE(ret);
 done:
     free(pf);
+    free(valid);
     arr_release(a, 12);
     return ret;
 }

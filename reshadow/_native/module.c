@@ -70,7 +70,7 @@ static PyMethodDef methods[] = {
       "hf_any_maybe(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
       "fmax, start, items, irng, sl, gap, o, d, tmax, out) -> bool"),
     K(hf_proxy,
-      "hf_proxy(points, valid, rays, zdeep, P, gx, gy, cell, gw, gh, pad, "
+      "hf_proxy(depth, rays, planar, zdeep, P, gx, gy, cell, gw, gh, pad, "
       "fpad, fmin, fmax, box)"),
     K(hf_intersect,
       "hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "

@@ -359,23 +359,30 @@ def _proxy(z, cam, zback, thick, back):
     """The :class:`ProxyScene` of the reconstruction :func:`build_caster`
     defers, and its :class:`~reshadow.shadows.reach.Reach` (from the points
     and their points at the back's limit, which every vertex's hull is
-    within: the proxy's own bound)."""
+    within: the proxy's own bound). Every pass makes each pixel's point
+    from its ray as it reads it: no array of the points."""
+    from .._camera_kernels import extent_along
     from ..surface import back_limit, planar_zback
-    from ..surface._kernels import finite_rows
     from .ray._proxy import ProxyScene
     from .reach import depth_reach
 
     z = np.asarray(z, np.float64)
-    points = cam.points(z)
-    valid = np.isfinite(z) & finite_rows(points)
     zdeep = None
-    if back != "none" and valid.any():
-        zs = points[..., 2][valid]
-        zbp = None if zback is None else planar_zback(zback, z, cam)
-        zdeep = back_limit(float(zs.min()), float(zs.max()), thickness=thick,
-                           zback=zbp)  # fmt: skip
-    reach = depth_reach(np.where(valid, z, np.nan), cam, zdeep=zdeep)
-    return ProxyScene(points, valid, cam, zdeep=zdeep), reach
+    if back != "none":
+        # The camera-space z range of the finite points (0 x + 0 y + z is
+        # z exactly)
+        zmin, zmax, _ = extent_along(z, cam.ray_source(reads=z.size),
+                                     cam.depth == "planar", _Z_AXIS)  # fmt: skip
+        if zmax >= zmin:
+            zbp = None if zback is None else planar_zback(zback, z, cam)
+            zdeep = back_limit(zmin, zmax, thickness=thick, zback=zbp)
+    # Pixels without a finite point are skipped by every pass
+    reach = depth_reach(z, cam, zdeep=zdeep)
+    return ProxyScene(z, cam, zdeep=zdeep), reach
+
+
+#: Camera space's z axis, along which extent_along gives the points' z.
+_Z_AXIS = np.array([0.0, 0.0, 1.0])
 
 
 def ray_caster(caster: Caster, image, settings: ShadowSettings, *, labels=None):

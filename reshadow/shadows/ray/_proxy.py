@@ -41,12 +41,12 @@ class ProxyScene:
 
     Parameters
     ----------
-    points : ndarray of shape (M, N, 3)
-        The image's points in camera space (NaN where it has no depth).
-    valid : ndarray of bool, shape (M, N)
-        The pixels that are reconstructed.
+    depth : ndarray of shape (M, N)
+        The image's depth in `camera`'s convention; its pixels whose points
+        are finite are reconstructed (each point is made from its pixel's
+        ray as it is read: no array of the points).
     camera : Camera
-        The camera of `points` (centre-sampled; every point in front of it).
+        The camera of `depth` (centre-sampled; every point in front of it).
     zdeep : float or None
         Planar depth that no back vertex passes (None: no back).
     origin : ndarray of shape (3,), optional
@@ -59,13 +59,10 @@ class ProxyScene:
         (None: nothing is reconstructed).
     """
 
-    def __init__(self, points, valid, camera, *, zdeep=None, origin=None):
-        points = np.ascontiguousarray(points, np.float64)
-        valid = np.ascontiguousarray(valid, np.bool_)
-        h, w = valid.shape
+    def __init__(self, depth, camera, *, zdeep=None, origin=None):
+        z = np.ascontiguousarray(depth, np.float64)
+        h, w = z.shape
         self.bounds = None
-        if not valid.any():
-            return
         pcam = screen_matrix(camera, np.zeros(3))
         # Leaves over the frame and one pixel round it (the pixels' boxes
         # reach half a pixel past the frame), in whole cells
@@ -81,8 +78,8 @@ class ProxyScene:
         # f's scale for the depth pad: the largest |f| of the image's points
         # (and deep points) plus its range, from one cheap pass first
         _native.hf_proxy(
-            points, valid, kernel_rays(camera.ray_source()), zd, pcam,
-            gx, gy, float(CELL), gw, gh, pad, 0.0, fmin[: gw * gh],
+            z, kernel_rays(camera.ray_source()), camera.depth == "planar", zd,
+            pcam, gx, gy, float(CELL), gw, gh, pad, 0.0, fmin[: gw * gh],
             fmax[: gw * gh], box,
         )  # fmt: skip
         lv = fmin[: gw * gh][np.isfinite(fmin[: gw * gh])]

@@ -72,7 +72,7 @@ def test_every_hit_passes_the_proxy(kind, back):
     mesh = reconstruct(z, cam, back=back)
     zs = cam.points(z)[..., 2][np.isfinite(z)]
     zdeep = None if back == "none" else 4 * zs.max() - 3 * zs.min()
-    proxy = ProxyScene(cam.points(z), np.isfinite(z), cam, zdeep=zdeep)
+    proxy = ProxyScene(z, cam, zdeep=zdeep)
     origin = proxy.origin
     scene = build(mesh.vertices - origin, mesh.faces, camera=cam, origin=origin)
     o, d, t = _rays(cam, z, 20000, 7)
@@ -90,7 +90,7 @@ def test_every_hit_passes_the_proxy(kind, back):
 def test_an_empty_image_has_an_empty_proxy():
     cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50, width=4, height=3)
     z = np.full((3, 4), np.inf)
-    proxy = ProxyScene(cam.points(z), np.isfinite(z), cam)
+    proxy = ProxyScene(z, cam)
     assert proxy.is_empty and proxy.bounds is None
     assert not proxy.maybe(np.zeros((2, 3)), np.ones((2, 3)), 1.0).any()
 
@@ -102,9 +102,9 @@ def test_a_ray_behind_a_wall_without_back_cannot_hit_it():
     z = np.full((12, 16), 5.0)
     o = np.array([[-3.0, 0.0, 6.0]])
     d = np.array([[1.0, 0.0, 0.0]])
-    flat = ProxyScene(cam.points(z), np.isfinite(z), cam, origin=np.zeros(3))
+    flat = ProxyScene(z, cam, origin=np.zeros(3))
     assert not flat.maybe(o, d, 6.0).any()
-    deep = ProxyScene(cam.points(z), np.isfinite(z), cam, zdeep=8.0,
+    deep = ProxyScene(z, cam, zdeep=8.0,
                       origin=np.zeros(3))  # fmt: skip
     assert deep.maybe(o, d, 6.0).all()
 
@@ -112,7 +112,7 @@ def test_a_ray_behind_a_wall_without_back_cannot_hit_it():
 @pytest.mark.parametrize("kind", ["ball", "slope"])
 def test_any_maybe_is_whether_some_ray_may(kind):
     cam, z = _scene(kind)
-    proxy = ProxyScene(cam.points(z), np.isfinite(z), cam, zdeep=None)
+    proxy = ProxyScene(z, cam, zdeep=None)
     o, d, t = _rays(cam, z, 3000, 11)
     may = proxy.maybe(o - proxy.origin, d, t)
     assert may.any() and not may.all()
@@ -136,7 +136,7 @@ def test_extreme_depths_keep_the_proxy_finite_and_conservative():
     pts = cam.points(z.astype(np.float64))
     zs = pts[..., 2][np.isfinite(z)]
     zdeep = back_limit(float(zs.min()), float(zs.max()))
-    proxy = ProxyScene(pts, np.isfinite(z), cam, zdeep=zdeep, origin=np.zeros(3))
+    proxy = ProxyScene(z, cam, zdeep=zdeep, origin=np.zeros(3))
     assert np.isfinite(proxy.bounds).all()
     d = cam.ndc_rays(np.array([[5.5 / 16, 5.5 / 12]]))[1]
     assert proxy.maybe(np.zeros((1, 3)), d, 2.0).all()
