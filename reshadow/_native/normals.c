@@ -122,7 +122,7 @@ done:
 
 /* grid_normals_of_depth(depth, rays, planar, rows, cols, out):
  * grid_normals_at of the camera's point grid of depth (h, w), whose points
- * are computed for each pixel's 3 x 3 neighbourhood only (rays: the
+ * are computed for each pixel and its four edge neighbours only (rays: the
  * pixels', pixel_rays_get). A neighbour outside the image counts as one
  * without depth, as at the full grid's border: the same normals. */
 PyObject *k_grid_normals_of_depth(PyObject *self, PyObject *args)
@@ -147,11 +147,15 @@ PyObject *k_grid_normals_of_depth(PyObject *self, PyObject *args)
             bad = 1;
             continue;
         }
+        /* The centre and its four edge neighbours: grid_normal reads no
+         * corner of the patch */
         double patch[27];
         for (int da = 0; da < 3; da++) {
             for (int db = 0; db < 3; db++) {
                 int64_t rr = r + da - 1, cc = c + db - 1;
                 double *q = patch + 3 * (3 * da + db);
+                if (da != 1 && db != 1)
+                    continue; /* a corner: never read */
                 if (rr >= 0 && rr < h && cc >= 0 && cc < w &&
                     isfinite(z[rr * w + cc])) {
                     Py_ssize_t i = rr * w + cc;
