@@ -162,7 +162,7 @@ done:
  * their own twins: the front face itself, reversed), then the quads (b, a,
  * a'), (b, a', b') of each silhouette edge (a, b) of `edges` (E, 2); faces
  * failing the degeneracy test of rel are dropped. Returns bytearrays: the
- * twins (k, 3) float64 and the faces (m, 3) int64. */
+ * twins (k, 3) float64 and the faces (m, 3) int32. */
 PyObject *k_back_faces(PyObject *self, PyObject *args)
 {
     static const char *fn = "back_faces";
@@ -296,18 +296,25 @@ PyObject *k_back_faces(PyObject *self, PyObject *args)
         index_error(fn, "used`/`front`/`edges");
         goto done;
     }
+    if (nv + nq > INT32_MAX) {
+        PyErr_Format(PyExc_MemoryError,
+                     "%s: %lld vertices are more than 32-bit face ids hold", fn,
+                     (long long)(nv + nq));
+        goto done;
+    }
     bq = PyByteArray_FromStringAndSize((const char *)q,
                                        3 * nq * (Py_ssize_t)sizeof(double));
-    bf = PyByteArray_FromStringAndSize(NULL, 3 * nk * (Py_ssize_t)sizeof(int64_t));
+    bf = PyByteArray_FromStringAndSize(NULL, 3 * nk * (Py_ssize_t)sizeof(int32_t));
     if (bq == NULL || bf == NULL)
         goto done;
-    int64_t *out = (int64_t *)PyByteArray_AS_STRING(bf);
+    /* int32, the mesh's own type: the front's faces join them as they are */
+    int32_t *out = (int32_t *)PyByteArray_AS_STRING(bf);
     Py_ssize_t j = 0;
     for (Py_ssize_t f = 0; f < nc; f++) {
         if (!keep[f])
             continue;
         for (int k = 0; k < 3; k++)
-            out[3 * j + k] = cand[3 * f + k];
+            out[3 * j + k] = (int32_t)cand[3 * f + k];
         j++;
     }
     ret = Py_BuildValue("(OO)", bq, bf);

@@ -31,7 +31,7 @@ static PyMethodDef methods[] = {
       "-> (twins, faces)"),
     K(keep_triangles, "keep_triangles(vertices, cid, mid, ok, rel, keep)"),
     K(gather_faces, "gather_faces(cid, mid, keep, out)"),
-    K(compact, "compact(nv, faces, used, out)"),
+    K(compact, "compact(nv, faces, used, out): faces int32 or int64"),
     K(nondegenerate, "nondegenerate(vertices, faces, rel, out)"),
     K(grid_normals, "grid_normals(p, out)"),
     K(grid_normals_at, "grid_normals_at(p, rows, cols, out)"),

@@ -121,7 +121,8 @@ done:
 }
 
 /* compact(nv, faces, used, out): used (nv,) = vertex referenced by a face;
- * out (int32, faces' shape) = faces renumbered over the used vertices. */
+ * out (int32, faces' shape) = faces (int32 or int64) renumbered over the
+ * used vertices. */
 PyObject *k_compact(PyObject *self, PyObject *args)
 {
     static const char *fn = "compact";
@@ -133,8 +134,14 @@ PyObject *k_compact(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(args, "nOOO:compact", &nv, &o[0], &o[1], &o[2]))
         return NULL;
     const Py_ssize_t s2[] = {ANY, ANY};
-    if (arr_get(o[0], fn, "faces", E_I64, 0, 2, s2, &a[0]) < 0)
-        goto done;
+    /* int32 faces (the mesh's own) as they are, else int64 */
+    int wide = 0;
+    if (arr_get(o[0], fn, "faces", E_I32, 0, 2, s2, &a[0]) < 0) {
+        PyErr_Clear();
+        wide = 1;
+        if (arr_get(o[0], fn, "faces", E_I64, 0, 2, s2, &a[0]) < 0)
+            goto done;
+    }
     const Py_ssize_t snv[] = {nv}, sf[] = {LEN(a[0], 0), LEN(a[0], 1)};
     if (arr_get(o[1], fn, "used", E_BOOL, 1, 1, snv, &a[1]) < 0 ||
         arr_get(o[2], fn, "out", E_I32, 1, 2, sf, &a[2]) < 0)
@@ -144,7 +151,8 @@ PyObject *k_compact(PyObject *self, PyObject *args)
         PyErr_NoMemory();
         goto done;
     }
-    const int64_t *f = DATA(a[0], int64_t);
+    const int64_t *f64 = wide ? DATA(a[0], int64_t) : NULL;
+    const int32_t *f32 = wide ? NULL : DATA(a[0], int32_t);
     unsigned char *used = DATA(a[1], unsigned char);
     int32_t *out = DATA(a[2], int32_t);
     Py_ssize_t n = sf[0] * sf[1];
@@ -153,11 +161,12 @@ PyObject *k_compact(PyObject *self, PyObject *args)
     for (Py_ssize_t i = 0; i < nv; i++)
         used[i] = 0;
     for (Py_ssize_t i = 0; i < n; i++) {
-        if (f[i] < 0 || f[i] >= nv) {
+        const int64_t fi = wide ? f64[i] : f32[i];
+        if (fi < 0 || fi >= nv) {
             bad = 1;
             break;
         }
-        used[f[i]] = 1;
+        used[fi] = 1;
     }
     int64_t j = 0;
     for (Py_ssize_t i = 0; i < nv; i++) {
@@ -166,7 +175,7 @@ PyObject *k_compact(PyObject *self, PyObject *args)
     }
     if (!bad)
         for (Py_ssize_t i = 0; i < n; i++)
-            out[i] = (int32_t)remap[f[i]];
+            out[i] = (int32_t)remap[wide ? f64[i] : f32[i]];
     Py_END_ALLOW_THREADS
     if (bad)
         index_error(fn, "faces");

@@ -126,14 +126,14 @@ def back_faces(vertices, used, d, zb, zlim, front, edges, move_rel, rel):
     the `front` faces reversed on the twins (but those on unmoved vertices
     only), then the stitch quads ``(b, a, a'), (b, a', b')`` of every
     silhouette edge (a, b) of `edges` (n, 2), degenerate ones (``rel``)
-    dropped.
+    dropped. Faces int32, as the mesh's.
     """
     bq, bf = _native.back_faces(
         _f64(vertices), _i64(used), _f64(d), _f64(zb), _f64(zlim), _i64(front),
         _i64(edges).reshape(-1, 2), float(move_rel), float(rel),
     )  # fmt: skip
     return (np.frombuffer(bq, np.float64).reshape(-1, 3),
-            np.frombuffer(bf, np.int64).reshape(-1, 3))  # fmt: skip
+            np.frombuffer(bf, np.int32).reshape(-1, 3))  # fmt: skip
 
 
 def face_bounds(vertices, faces):
@@ -168,9 +168,12 @@ def gather_faces(cid, mid, keep):
 def compact(nv, faces):
     """(used vertex mask, faces renumbered over the used vertices as int32).
 
-    `faces` (F, k): vertex ids in range(nv).
+    `faces` (F, k): vertex ids in range(nv), int32 (taken as they are) or
+    any other integer type (as int64).
     """
-    faces = _i64(faces)
+    if not (isinstance(faces, np.ndarray) and faces.dtype == np.int32):
+        faces = _i64(faces)
+    faces = np.ascontiguousarray(faces)
     used = np.empty(nv, np.bool_)
     out = np.empty(faces.shape, np.int32)
     _native.compact(int(nv), faces, used, out)

@@ -281,7 +281,7 @@ def _compact_grid(vertices, faces, layers):
     """
     from ._kernels import compact
 
-    used, faces = compact(len(vertices), np.ascontiguousarray(faces, np.int64))
+    used, faces = compact(len(vertices), faces)
     remap = np.where(used, np.cumsum(used) - 1, -1)
 
     def renumber(ids):
@@ -297,6 +297,6 @@ def _compact(vertices, faces):
         return np.zeros((0, 3)), np.zeros((0, 3), np.int32)
     from ._kernels import compact
 
-    used, remap = compact(len(vertices), np.ascontiguousarray(faces, np.int64))
+    used, remap = compact(len(vertices), faces)
     # A reconstruction mostly uses every vertex it made: no gathered copy then
     return (vertices if used.all() else vertices[used]), remap
