@@ -33,9 +33,12 @@ def _camera_points(z: np.ndarray, camera) -> np.ndarray:
         f = float(max(h, w))
         camera = Camera.from_intrinsics(f, f, (w - 1) / 2, (h - 1) / 2, w, h)
     # inf depth times a zero direction component is NaN, as wanted: silence
-    # the warning numpy gives for it
+    # the warning numpy gives for it. Zero depth is no depth; an image
+    # without one is taken as it is (no masked copy)
+    if (z == 0).any():
+        z = np.where(np.isfinite(z) & (z > 0), z, np.inf)
     with np.errstate(invalid="ignore"):
-        return camera.points(np.where(np.isfinite(z) & (z > 0), z, np.inf))
+        return camera.points(z)
 
 
 def _turn_excess(points: np.ndarray, usable: np.ndarray, axis: int) -> np.ndarray:

@@ -194,10 +194,11 @@ def _regions(jumps: _Jumps, min_size: int | None) -> np.ndarray:
     # Connected components of the surface between the jumps (4-connected:
     # an 8-connected edge curve separates 4-connected regions)
     interior = jumps.valid & ~jumps.jump_pixels
+    # int32 as OpenCV gives them (every later step keeps the values; the
+    # result is renumbered to int32)
     _, labels = cv2.connectedComponents(
         interior.astype(np.uint8), connectivity=4, ltype=cv2.CV_32S
     )
-    labels = labels.astype(np.int64)
     # Jump pixels join the side they belong to; isolated ones form regions
     labels = _assign_jump_pixels(labels, jumps)
     left = jumps.valid & (labels == 0)
