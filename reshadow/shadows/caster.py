@@ -203,10 +203,11 @@ def grid_normals(points) -> np.ndarray:
 def depth_normals_at(depth, camera, rows, cols, *, points=None):
     """:func:`grid_normals` of a depth image's points at pixels (rows, cols).
 
-    A normal reads its 3 x 3 neighbours' points. For fewer normals than a
-    ninth of the pixels each neighbour's ray is made as it is read; for more,
-    the points of every pixel once (one ray each) cost less, and are
-    returned for the next query. The same values either way.
+    A normal reads its own point and its four edge neighbours'. For fewer
+    normals than a third of the pixels each of those rays is made as it is
+    read; for more, the points of every pixel once (one ray each, and an
+    array of 24 bytes a pixel of fresh memory) cost less, and are returned
+    for the next query. The same values either way.
 
     Parameters
     ----------
@@ -226,8 +227,8 @@ def depth_normals_at(depth, camera, rows, cols, *, points=None):
     from ..surface._kernels import grid_normals_at, grid_normals_of_depth
 
     out = np.empty((len(rows), 3))
-    if points is None and 9 * len(rows) < depth.size:
-        rays = camera.ray_source(reads=9 * len(rows))
+    if points is None and 3 * len(rows) < depth.size:
+        rays = camera.ray_source(reads=5 * len(rows))
         grid_normals_of_depth(depth, rays, camera.depth == "planar", rows, cols, out)
         return out, None
     if points is None:

@@ -494,7 +494,7 @@ def test_a_deferred_build_that_fails_fails_at_every_query():
     assert len(calls) == 2 and not caster.is_empty
 
 
-@pytest.mark.parametrize("every", [50, 2])
+@pytest.mark.parametrize("every", [50, 4, 2])
 def test_depth_normals_at_some_pixels_are_the_grid_normals(every):
     # Few normals make their neighbours' rays as they read them; many make
     # every pixel's point once and hand the grid back: the same normals
@@ -513,7 +513,7 @@ def test_depth_normals_at_some_pixels_are_the_grid_normals(every):
     rows, cols = rows[::every], cols[::every]
     camera_mod._SHARED_RAYS.clear()
     got, grid = depth_normals_at(z, cam, rows, cols)
-    assert (grid is None) == (9 * rows.size < z.size)
+    assert (grid is None) == (3 * rows.size < z.size)
     want = grid_normals(cam.points(z))[rows, cols]
     np.testing.assert_array_equal(got, want)
     assert np.isfinite(want).all(-1).mean() > 0.8
