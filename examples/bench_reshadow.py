@@ -178,9 +178,13 @@ def run_heightfield(size, repeat):
             times.setdefault(f"{name}_build", []).append(t1 - t0)
             times.setdefault(f"{name}_query", []).append(t2 - t1)
             hits[name] = int(np.count_nonzero(res))
+            if name == "heightfield":
+                entries = sc.n_entries
             del sc
     print(f"{w}x{h}, {len(mesh.faces):,} triangles, {len(p):,} rays; "
           f"{repeat} runs, seconds (median, min-max)")  # fmt: skip
+    print(f"heightfield cell-list entries {entries:,} "
+          f"({entries / max(len(mesh.faces), 1):.2f} a triangle)")  # fmt: skip
     for k, v in times.items():
         print(f"{k:18s} {np.median(v):.3f}  {min(v):.3f}-{max(v):.3f}")
     print("hits " + ", ".join(f"{k} {v:,}" for k, v in hits.items()))

@@ -165,6 +165,12 @@ class HeightfieldScene:
         count("bvh_builds")
         count("bvh_triangles", self.n_triangles)
 
+    @property
+    def n_entries(self) -> int:
+        """Cell-list entries: each triangle once per leaf cell it is listed
+        in (about one each: the binning's slack)."""
+        return 0 if self.n_triangles == 0 else int(len(self._items))
+
     def _with_slabs(self) -> None:
         """Each node's slab along its surface's normal (padded as the box),
         built at the first query of rays without an end: a segment to a

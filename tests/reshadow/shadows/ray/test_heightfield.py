@@ -504,6 +504,28 @@ def test_binning_slack_drops_no_hit():
         assert hit.all() if all_hit else not hit.all()
 
 
+def test_binning_slack_lists_a_triangle_in_one_cell():
+    # A reconstruction's corner vertices land a hair off the pixel corners,
+    # the cells' sides: with the slack each triangle is listed once, without
+    # it a large share of them twice (the work each leaf's test does)
+    import reshadow.shadows.ray._heightfield as hfmod
+
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=60, width=64, height=48)
+    o, d = cam.rays()
+    t = 5.0 / (d @ np.array([0.15, 0.5, 1.0]))
+    z = (o + d * t[..., None])[..., 2] if cam.depth == "planar" else t
+    mesh = reconstruct(z, cam)
+    v = mesh.vertices.astype(np.float32)
+    with_slack = hfmod.HeightfieldScene(v, mesh.faces, camera=cam)
+    assert with_slack.n_entries == with_slack.n_triangles == len(mesh.faces)
+    old, hfmod.HEIGHTFIELD_SLACK_PX = hfmod.HEIGHTFIELD_SLACK_PX, 0.0
+    try:
+        exact = hfmod.HeightfieldScene(v, mesh.faces, camera=cam)
+    finally:
+        hfmod.HEIGHTFIELD_SLACK_PX = old
+    assert exact.n_entries > 1.5 * exact.n_triangles
+
+
 def test_no_gaps_at_shared_vertices_without_a_retry():
     # Rays aimed exactly at the vertices of a flat reconstruction (a light at
     # the eye): the exact watertight test hits every one of them
