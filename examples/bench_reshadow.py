@@ -162,6 +162,7 @@ def run_heightfield(size, repeat):
     direct = get_backend("embree_direct")
     times: dict[str, list[float]] = {}
     hits = {}
+    entries = 0
     for _ in range(repeat):
         for name in ("heightfield", "embree"):
             t0 = time.perf_counter()

@@ -40,12 +40,15 @@ def pixel_field(d, ex, axis: int) -> np.ndarray:
     return out
 
 
-def largest_jump(ld) -> float:
+def largest_jump(ld, *, plain: bool = False) -> float:
     """The largest pair excess over both axes of log depth `ld` (float32
-    (M, N), not finite where no depth): at least 0."""
+    (M, N), NaN where no depth; with `plain`, the log of the depth itself,
+    not finite where no depth): at least 0."""
     import _reshadow_native
 
-    return _reshadow_native.largest_jump(np.ascontiguousarray(ld, np.float32))
+    return _reshadow_native.largest_jump(
+        np.ascontiguousarray(ld, np.float32), bool(plain)
+    )
 
 
 def jump_fields(ld, scale: float):

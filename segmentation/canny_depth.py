@@ -268,16 +268,20 @@ def largest_jump(depth) -> float:
 
 def largest_jump_of_valid(z: np.ndarray) -> float:
     """:func:`largest_jump` of a depth array already validated (a
-    :class:`~reshadow.image.DepthImage`'s): no copy of it is made."""
-    if z.size >= COMPILED_MIN:
-        from ._canny_kernels import largest_jump as kernel
+    :class:`~reshadow.image.DepthImage`'s): not copied again."""
+    from ._canny_kernels import largest_jump as kernel
 
+    if z.size >= COMPILED_MIN and z.dtype == np.float32:
         # The plain log, in float32 as _log_depth makes it: the kernel
         # counts its non-finite values (no depth, and the log of 0) as no
-        # depth, so no mask or masked copy is made
+        # depth, so no mask or masked copy is made. (A float64 depth takes
+        # _log_depth: its cast to float32 can overflow or vanish where the
+        # depth itself is valid.)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return kernel(np.log(np.asarray(z, np.float32)))
+            return kernel(np.log(z), plain=True)
     ld, _ = _log_depth(z)
+    if ld.size >= COMPILED_MIN:
+        return kernel(ld)
     dx = ld[:, 1:] - ld[:, :-1]
     dy = ld[1:, :] - ld[:-1, :]
     ex, ey = _pair_excess(dx, 1), _pair_excess(dy, 0)

@@ -335,18 +335,21 @@ done:
     return ret;
 }
 
-/* The difference hi - lo of two log depths, NaN where either is not finite
- * (no depth: NaN, or the log of +inf, 0 or a negative depth), as numpy's
- * float32 subtraction makes it elsewhere. */
-static inline float ld_diff(float hi, float lo)
+/* The difference hi - lo of two log depths as numpy's float32 subtraction
+ * makes it; with `plain` (the log of the depth itself, not _log_depth's)
+ * NaN where either is not finite: the log of no depth (NaN or +inf), of 0
+ * or of a negative depth. */
+static inline float ld_diff(float hi, float lo, int plain)
 {
-    return isfinite(hi) && isfinite(lo) ? hi - lo : NAN;
+    if (plain && !(isfinite(hi) && isfinite(lo)))
+        return NAN;
+    return hi - lo;
 }
 
-/* largest_jump(ld) -> float: the largest pair excess (pair_excess's rule)
- * over both axes of the log depth ld (float32 (rows, n); not finite where
- * no depth, so that the plain log of a depth image serves: no mask pass),
- * at least 0. The differences are made as numpy makes them (float32
+/* largest_jump(ld, plain=False) -> float: the largest pair excess
+ * (pair_excess's rule) over both axes of the log depth ld (float32 (rows,
+ * n), NaN where no depth; with `plain`, the log of the depth itself, not
+ * finite where no depth: no mask pass), at least 0. The differences are made as numpy makes them (float32
  * ld[k + 1] - ld[k]), a row at a time: no difference or excess array of
  * the image is made. */
 PyObject *k_largest_jump(PyObject *self, PyObject *args)
@@ -355,7 +358,8 @@ PyObject *k_largest_jump(PyObject *self, PyObject *args)
     PyObject *ob;
     Arr a[1] = {0};
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "O:largest_jump", &ob))
+    int plain = 0;
+    if (!PyArg_ParseTuple(args, "O|p:largest_jump", &ob, &plain))
         return NULL;
     const Py_ssize_t any2[] = {ANY, ANY};
     if (arr_get(ob, fn, "ld", E_F32, 0, 2, any2, &a[0]) < 0)
@@ -377,7 +381,7 @@ PyObject *k_largest_jump(PyObject *self, PyObject *args)
                 continue;
             const float *row = ld + r * n;
             for (Py_ssize_t k = 0; k + 1 < n; k++)
-                dx[k] = ld_diff(row[k + 1], row[k]);
+                dx[k] = ld_diff(row[k + 1], row[k], plain);
             for (Py_ssize_t k = 0; k + 1 < n; k++) {
                 float av = dx[k];
                 float b = k > 0 ? dx[k - 1] : NAN;
@@ -392,9 +396,9 @@ PyObject *k_largest_jump(PyObject *self, PyObject *args)
                 continue;
             const float *nx = row + n;
             for (Py_ssize_t c = 0; c < n; c++) {
-                float av = ld_diff(nx[c], row[c]);
-                float b = r > 0 ? ld_diff(row[c], row[c - n]) : NAN;
-                float f = r + 2 < rows ? ld_diff(nx[c + n], nx[c]) : NAN;
+                float av = ld_diff(nx[c], row[c], plain);
+                float b = r > 0 ? ld_diff(row[c], row[c - n], plain) : NAN;
+                float f = r + 2 < rows ? ld_diff(nx[c + n], nx[c], plain) : NAN;
                 float e = side_excess(fabsf(av), side_slope(b, av),
                                       side_slope(f, av));
                 if (e > best)

@@ -130,7 +130,7 @@ PyObject *k_centre_front(PyObject *self, PyObject *args)
     if (grids != (o[4] != Py_None) || grids != (o[5] != Py_None)) {
         PyErr_Format(PyExc_TypeError, "%s: give keep, cid and mid, or none",
                      fn);
-        return NULL;
+        goto done;
     }
     if (arr_get(o[0], fn, "points", E_F64, 0, 3, sp, &a[0]) < 0 ||
         (o[2] != Py_None &&

@@ -1267,8 +1267,8 @@ done:
  *
  * depth (h, w) in the camera's convention (planar: camera-space z), rays
  * the pixels' rays (pixel_rays_get): a pixel is reconstructed where its
- * point there (point_at, made as it is read) is finite; zdeep the planar depth no back vertex passes (NaN: no
- * back). P maps camera-space points to (hx, hy, hw, f) as the scene's.
+ * point there (point_at, made as it is read) is finite; zdeep the planar
+ * depth no back vertex passes (NaN: no back). P maps camera-space points to (hx, hy, hw, f) as the scene's.
  * Every triangle a pixel gives (front, back, stitches) has its vertices on
  * the rays of the valid pixels of its 3 x 3 neighbourhood (a corner vertex
  * is a mean of their points, its twin on its own ray), between their

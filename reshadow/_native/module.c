@@ -81,7 +81,7 @@ static PyMethodDef methods[] = {
     K(pixel_field, "pixel_field(d, ex, axis, out)"),
     K(jump_fields, "jump_fields(ld, scale, ex, ey, gx, gy)"),
     K(near_far, "near_far(ld, ex, ey, edges, valid, strong, occluding, occluded)"),
-    K(largest_jump, "largest_jump(ld) -> float"),
+    K(largest_jump, "largest_jump(ld, plain=False) -> float"),
     K(several_components, "several_components(valid, connectivity) -> bool"),
     K(turn_excess, "turn_excess(points, usable, axis, out)"),
     K(crease_pixels, "crease_pixels(points, usable, angle, out)"),

@@ -134,10 +134,28 @@ PyObject *k_compact(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(args, "nOOO:compact", &nv, &o[0], &o[1], &o[2]))
         return NULL;
     const Py_ssize_t s2[] = {ANY, ANY};
-    /* int32 faces (the mesh's own) as they are, else int64 */
+    /* int32 faces (the mesh's own) as they are, else int64: the int64
+     * attempt is made only for a buffer of another item size, so that an
+     * int32 array's own fault (its shape, its layout) is the one reported */
     int wide = 0;
     if (arr_get(o[0], fn, "faces", E_I32, 0, 2, s2, &a[0]) < 0) {
-        PyErr_Clear();
+        Py_buffer v;
+        int four = 0;
+        PyObject *et, *ev, *tb;
+        PyErr_Fetch(&et, &ev, &tb);
+        if (PyObject_GetBuffer(o[0], &v, PyBUF_RECORDS_RO) == 0) {
+            four = v.itemsize == 4;
+            PyBuffer_Release(&v);
+        } else {
+            PyErr_Clear();
+        }
+        if (four) {
+            PyErr_Restore(et, ev, tb);
+            goto done;
+        }
+        Py_XDECREF(et);
+        Py_XDECREF(ev);
+        Py_XDECREF(tb);
         wide = 1;
         if (arr_get(o[0], fn, "faces", E_I64, 0, 2, s2, &a[0]) < 0)
             goto done;

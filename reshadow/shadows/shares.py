@@ -49,7 +49,7 @@ def receiver_frame(receiver, at=None) -> tuple[np.ndarray, np.ndarray]:
     from .caster import depth_normals_at
 
     # The full grid's points and normals at the pixels asked for only: each
-    # normal from its pixel's 3 x 3 neighbourhood, as grid_normals takes it
+    # normal from its pixel's edge neighbours, as grid_normals takes it
     z = np.ascontiguousarray(depth, np.float64)
     if z.shape != cam.shape:
         raise ValueError(f"`depth` has shape {z.shape}, expected {cam.shape}")
@@ -98,7 +98,7 @@ def radiometric_shares(lights, points, normals, *, samples: int, sky=None, own=N
     nrm = np.asarray(normals, np.float64).reshape(-1, 3)
     vis = None if sky is None else np.asarray(sky, np.float64).reshape(-1)
     if own is not None:
-        own = np.asarray(own, np.float64).reshape(len(own), -1)
+        own = np.asarray(own, np.float64).reshape(len(own), len(flat))
     lights = list(lights)
     e = np.zeros((len(lights), len(flat), 3))
 

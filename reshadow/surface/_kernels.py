@@ -197,7 +197,8 @@ def grid_normals_at(p, rows, cols, out):
 
 def grid_normals_of_depth(depth, rays, planar, rows, cols, out):
     """:func:`grid_normals_at` of the camera's point grid of `depth`, whose
-    points are computed for each pixel's 3 x 3 neighbourhood only.
+    points are computed for each pixel and its four edge neighbours only
+    (the corners of its 3 x 3 neighbourhood are never read).
 
     `rays`: the camera's pixel rays, as
     :func:`reshadow._camera_kernels.points_at` takes them. A neighbour

@@ -419,6 +419,23 @@ def test_largest_jump_is_the_largest_of_jump_excess(shape, monkeypatch):
     assert largest_jump(z) == want  # the numpy form below the size
 
 
+def test_largest_jump_of_float64_depths_past_float32_is_jump_excess_s():
+    # A valid float64 depth whose float32 cast overflows or vanishes keeps
+    # the log depth's own infinities (the numpy form's answer), not "no
+    # depth": only the plain log of a float32 depth reads them so
+    import segmentation.canny_depth as cd
+
+    rng = np.random.default_rng(4)
+    z = rng.uniform(2.0, 3.0, (300, 301))
+    z[:, 150:] = 1e39
+    z[100:, :40] = 1e-46
+    assert z.size >= cd.COMPILED_MIN
+    with np.errstate(over="ignore", invalid="ignore"):
+        want = _largest_of_jump_excess(z)
+        assert cd.largest_jump(z) == want
+        assert cd.largest_jump_of_valid(z) == want
+
+
 @settings(max_examples=60, deadline=None)
 @given(hnp.arrays(np.float32, st.tuples(st.integers(1, 9), st.integers(1, 9)),
                   elements=depths_with_sentinels(1e3)))  # fmt: skip

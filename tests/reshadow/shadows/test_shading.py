@@ -226,3 +226,6 @@ def test_irradiance_shares_in_chunks_are_one_pass_bit_for_bit(monkeypatch):
     np.testing.assert_array_equal(chunked, whole)
     assert chunked.shape == (len(WORLD_LIGHTS), k, 3)
     assert (chunked.sum(0) > 0.99).mean() > 0.5  # lit pixels' shares sum to 1
+    # no light: no share, whatever the self map's (empty) rows
+    none = radiometric_shares([], pts, nrm, samples=4, own=own[:0])
+    assert none.shape == (0, k, 3)
