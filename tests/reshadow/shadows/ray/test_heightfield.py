@@ -448,6 +448,16 @@ def _grazing_floor():
     return cam, reconstruct(np.where(t > 0, z, np.nan), cam)
 
 
+def _tilted_plane():
+    """A gently tilted plane and its mesh: its corner vertices land 1e-3 px
+    or so off the pixel corners (the cells' sides), under the slack."""
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=60, width=64, height=48)
+    o, d = cam.rays()
+    t = 5.0 / (d @ np.array([0.15, 0.5, 1.0]))
+    z = (o + d * t[..., None])[..., 2] if cam.depth == "planar" else t
+    return cam, reconstruct(z, cam)
+
+
 def _outside_listed_cells(scene, v, faces):
     """Points of triangles outside every cell the binning lists them in
     (within its slack of one), just inside the triangle (barycentric 1e-4
@@ -477,16 +487,10 @@ def test_binning_slack_drops_no_hit():
     # (HEIGHTFIELD_SLACK_PX) are still met there: the eye's rays through
     # such points, whose screen path is that one point, hit each one. With
     # no pad in the traversal they are missed: the pad is what finds them.
-    # A gently tilted plane: its corner vertices land 1e-3 px or so off
-    # the pixel corners (the cells' sides), under the slack
     import reshadow.shadows.ray._heightfield as hfmod
 
-    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=60, width=64, height=48)
-    o, d = cam.rays()
-    t = 5.0 / (d @ np.array([0.15, 0.5, 1.0]))
-    z = (o + d * t[..., None])[..., 2] if cam.depth == "planar" else t
-    mesh = reconstruct(z, cam)
-    eye = o[0, 0]
+    cam, mesh = _tilted_plane()
+    eye = cam.rays()[0][0, 0]
     # what the slack leaves out, plus rounding, is within the pad
     assert hfmod.HEIGHTFIELD_PAD_PX >= 2 * hfmod.HEIGHTFIELD_SLACK_PX
     for pad, all_hit in ((hfmod.HEIGHTFIELD_PAD_PX, True), (1e-12, False)):
@@ -510,11 +514,7 @@ def test_binning_slack_lists_a_triangle_in_one_cell():
     # it a large share of them twice (the work each leaf's test does)
     import reshadow.shadows.ray._heightfield as hfmod
 
-    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=60, width=64, height=48)
-    o, d = cam.rays()
-    t = 5.0 / (d @ np.array([0.15, 0.5, 1.0]))
-    z = (o + d * t[..., None])[..., 2] if cam.depth == "planar" else t
-    mesh = reconstruct(z, cam)
+    cam, mesh = _tilted_plane()
     v = mesh.vertices.astype(np.float32)
     with_slack = hfmod.HeightfieldScene(v, mesh.faces, camera=cam)
     assert with_slack.n_entries == with_slack.n_triangles == len(mesh.faces)
