@@ -226,6 +226,15 @@ def _camera_of_kind(kind, w, h, depth="planar"):
     return cam
 
 
+def _sentinel_depth(h, w, seed):
+    """Random depths with no-depth pixels, +inf and NaN among them."""
+    rng = np.random.default_rng(seed)
+    z = rng.uniform(2.0, 9.0, (h, w))
+    z[rng.random((h, w)) < 0.1] = np.inf
+    z[0, :3] = np.nan
+    return z
+
+
 @pytest.mark.parametrize("kind", ["pinhole", "shifted", "orthographic", "corner"])
 @pytest.mark.parametrize("offsets", [None, (0.25, -1 / 6)])
 @pytest.mark.parametrize("depth", ["planar", "ray"])
@@ -236,10 +245,7 @@ def test_points_without_rays_are_those_on_the_rays_bit_for_bit(kind, offsets, de
 
     w, h = 300, 230
     cam = _camera_of_kind(kind, w, h, depth)
-    rng = np.random.default_rng(3)
-    z = rng.uniform(2.0, 9.0, (h, w))
-    z[rng.random((h, w)) < 0.1] = np.inf
-    z[0, :3] = np.nan
+    z = _sentinel_depth(h, w, 3)
     assert w * h >= camera_mod.COMPILED_RAYS_MIN
     camera_mod._SHARED_RAYS.clear()
     p = cam.points(z, offsets=offsets)
@@ -265,10 +271,7 @@ def test_kernels_give_the_same_answers_from_a_cameras_ray_terms(kind, depth):
 
     w, h = 300, 230
     cam = _camera_of_kind(kind, w, h, depth)
-    rng = np.random.default_rng(5)
-    z = rng.uniform(2.0, 9.0, (h, w))
-    z[rng.random((h, w)) < 0.1] = np.inf
-    z[0, :3] = np.nan
+    z = _sentinel_depth(h, w, 5)
     rows, cols = (g.ravel() for g in np.indices(z.shape))
     planar = depth == "planar"
     axis = np.array([0.3, -0.5, 0.8])
