@@ -214,6 +214,8 @@ def reconstruct(
     zb_planar = None
     if zback is not None and back != "none":
         zb_planar = planar_zback(zback, z, camera)
+    if camera.sampling != "center" and min(z.shape) < 2:
+        return Mesh.empty()  # a corner-sampled grid of one row has no cell
     # Which segments get a back, decided before the front is built: the
     # front's vertex-id grids are made only for a back to follow
     seg = bk = None
@@ -236,8 +238,6 @@ def reconstruct(
         layers = [(cid, mid, ok)]
         cell_valid = valid
     else:
-        if min(z.shape) < 2:
-            return Mesh.empty()
         vertices, cids, mids, oks = _corner_grid(
             points, valid, labels, camera, extrapolate
         )
