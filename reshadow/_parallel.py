@@ -1,17 +1,19 @@
-"""Numpy work split over the CPUs: chunks of rows, each in a thread.
+"""Work split over the CPUs: chunks of rows, or whole passes, in threads.
 
-Numpy's element-wise loops release the GIL, so chunks of a long array run
-side by side in threads; each element's arithmetic is the same whatever
-the chunk, so the result is the same array bit for bit.
+Numpy's element-wise loops and the compiled kernels release the GIL, so
+chunks of a long array run side by side in threads; each element's
+arithmetic is the same whatever the chunk, so the result is the same array
+bit for bit. Values that threads share are made once (:class:`once`).
 """
 
 from __future__ import annotations
 
 import os
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
-__all__ = ["threads", "over_chunks"]
+__all__ = ["threads", "over_chunks", "once", "Beside"]
 
 #: Fewest elements a chunk takes: below this a thread's start-up and the
 #: per-call overheads of numpy outweigh what the second CPU gives.
@@ -40,3 +42,64 @@ def over_chunks(n: int, fn: Callable[[int, int], None], *, most: int = 8) -> Non
         done = [pool.submit(fn, edges[i], edges[i + 1]) for i in range(k)]
         for f in done:
             f.result()
+
+
+class once:
+    """A cached property made once per instance, whichever threads ask.
+
+    The first thread to ask makes the value under the instance's own lock
+    for the property; the others wait for it and read it. (The standard
+    library's ``cached_property`` of Python 3.11 holds one lock for every
+    instance of the class: two threads making the property of two
+    instances would take turns.) The value lives in the instance's
+    ``__dict__`` under the property's name, where later reads find it
+    first.
+    """
+
+    def __init__(self, fn: Callable):
+        self.fn = fn
+        self.name = fn.__name__
+        self.__doc__ = fn.__doc__
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        d = obj.__dict__
+        # setdefault is one step under the GIL: every thread gets one lock
+        lock = d.setdefault(f"_once_lock_{self.name}", threading.Lock())
+        with lock:
+            if self.name not in d:
+                d[self.name] = self.fn(obj)
+        return d[self.name]
+
+
+class Beside:
+    """``fn(*args, **kwargs)`` run in a thread of its own, started now.
+
+    :meth:`result` waits for it and returns its value or raises its error
+    in the caller's thread. The thread is a daemon: a caller that stops on
+    an error of its own (Ctrl-C included) need not wait for it, and a
+    process that exits does not.
+    """
+
+    def __init__(self, fn: Callable, *args, thread_name: str = "reshadow", **kwargs):
+        self._value = self._error = None
+
+        def run():
+            try:
+                self._value = fn(*args, **kwargs)
+            except BaseException as exc:  # raised in result()'s thread
+                self._error = exc
+
+        self._thread = threading.Thread(target=run, name=thread_name, daemon=True)
+        self._thread.start()
+
+    def result(self):
+        """The value of the call, once it has returned (its error if not)."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._value

@@ -22,6 +22,7 @@ sideways by the push, into the faces around that vertex.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from typing import Literal
 
@@ -84,6 +85,9 @@ class ShadowCaster:
         self._proxy = None
         self.origin = np.zeros(3)
         self._bounds = None
+        # A deferred mesh is built once, by the first thread whose rays need
+        # it; the others wait for it
+        self._lock = threading.Lock()
         if callable(mesh):
             if proxy is None:
                 raise TypeError("a deferred caster mesh needs its `proxy`")
@@ -140,20 +144,26 @@ class ShadowCaster:
         return self._mesh
 
     def _realize(self) -> None:
-        if self._make is None:
-            if self._mesh is None:
-                from ..surface import Mesh
-
-                self._mesh = Mesh.empty()
+        if self._make is None and self._mesh is not None:
             return
-        # Forgotten once it succeeds: a build that raises raises again at
-        # the next query (never read as a caster with nothing in it)
-        self._mesh = self._make()
-        self._make = None
-        count("deferred_caster_builds")
-        if not self._mesh.is_empty:
-            self._bounds = self._mesh.bounds
-        self._build(self._mesh)
+        with self._lock:
+            if self._make is None:
+                if self._mesh is None:
+                    from ..surface import Mesh
+
+                    self._mesh = Mesh.empty()
+                return
+            # Forgotten once it succeeds: a build that raises raises again
+            # at the next query (never read as a caster with nothing in it).
+            # The scene is in place before the maker goes: a thread reading
+            # is_empty meanwhile never sees neither
+            mesh = self._make()
+            if not mesh.is_empty:
+                self._bounds = mesh.bounds
+            self._build(mesh)
+            self._mesh = mesh
+            self._make = None
+            count("deferred_caster_builds")
 
     @property
     def is_empty(self) -> bool:

@@ -34,10 +34,10 @@ from __future__ import annotations
 import inspect
 import logging
 import time
-from functools import cached_property
 
 import numpy as np
 
+from .._parallel import once
 from .antialias import refine_edges, subpixel_points
 from .geometry import (
     Caster,
@@ -248,15 +248,15 @@ class ImageCasters:
         self.settings = settings
         self._given = labels
 
-    @cached_property
+    @once
     def labels(self):
         return caster_labels(self.image, self.settings, self._given)
 
-    @cached_property
+    @once
     def built(self) -> Caster:
         return build_caster(self.image, self.settings, labels=self._labels_for_build)
 
-    @cached_property
+    @once
     def rays(self):
         return ray_caster(
             self.built, self.image, self.settings, labels=self._labels_for_build
@@ -322,15 +322,37 @@ def shade_receiver(
         is shaded as untraced, which is what its rays would give.
     """
     lights = list(lights)
-    s = settings
     t = time.perf_counter()
+    plan = _plan(receiver, caster, lights, settings, traced)
+    if stats is not None:
+        stats["shadow_s"] = stats.get("shadow_s", 0.0) + time.perf_counter() - t
+    if plan is None:
+        return receiver
+    return _shade_planned(receiver, caster, lights, settings, plan, own=own,
+                          stats=stats)  # fmt: skip
+
+
+class _Plan:
+    """What one receiver's pass casts (:func:`_plan`): the indices of the
+    lights whose rays are cast (`idx`, after culling), the darkening mode
+    (:func:`darkening_mode`) and whether a dome's sky is cast."""
+
+    __slots__ = ("idx", "how", "dome_sky")
+
+    def __init__(self, idx, how, dome_sky):
+        self.idx, self.how, self.dome_sky = idx, how, dome_sky
+
+
+def _plan(receiver, caster, lights, s, traced) -> _Plan | None:
+    """The :class:`_Plan` of :func:`shade_receiver`'s pass; None when
+    `caster` has no surface (the receiver comes back unchanged)."""
     idx = list(range(len(lights))) if traced is None else sorted(traced)
     if idx and caster.built.is_empty:
         log.info(
             "reshadow: %s has no surface to cast shadows: %s unchanged",
             caster.built.name, receiver.name,
         )  # fmt: skip
-        return receiver
+        return None
     how = darkening_mode(receiver, lights, s)
     from . import reach
 
@@ -346,6 +368,14 @@ def shade_receiver(
             receiver.name, caster.built.name,
         )  # fmt: skip
         idx = []  # every light reaches every pixel: what the rays would give
+    return _Plan(idx, how, dome_sky)
+
+
+def _shade_planned(receiver, caster, lights, s, plan: _Plan, *, own=None,
+                   stats=None):  # fmt: skip
+    """:func:`shade_receiver` after its :func:`_plan`."""
+    t = time.perf_counter()
+    idx, how, dome_sky = plan.idx, plan.how, plan.dome_sky
     # The receiver's points and normals, made once for the passes that read
     # them (the lights' rays from every pixel, a dome's sky)
     frame = _Frame(receiver)
@@ -538,9 +568,45 @@ def reshadow_pair(
         return a, b
     ca = ImageCasters(a, s, labels=labels_a)
     cb = ImageCasters(b, s, labels=labels_b)
+    if not s.mutual:
+        return a, shade_receiver(b, ca, lights, s, own=cb, stats=stats)
+    t = time.perf_counter()
+    plan = _plan(a, cb, lights, s, None)
+    if stats is not None:
+        stats["shadow_s"] += time.perf_counter() - t
+    if plan is None or not plan.idx or not _side_by_side(a.shape, len(lights), s):
+        b2 = shade_receiver(b, ca, lights, s, own=cb, stats=stats)
+        a2 = a if plan is None else _shade_planned(a, cb, lights, s, plan, own=ca,
+                                                   stats=stats)  # fmt: skip
+        return a2, b2
+    # Both receivers cast rays: A's pass runs in a thread beside B's. Each
+    # builds what its rays need first (the other image's caster), so the
+    # two casters are built at once, and where one pass waits on numpy or
+    # the interpreter the other's kernels take the CPU. Each image's
+    # casters are built once, whichever pass asks first (ImageCasters). If
+    # B's pass raises, A's is not waited for
+    from .._parallel import Beside
+
+    mine = None if stats is None else {}
+    job = Beside(_shade_planned, a, cb, lights, s, plan, own=ca, stats=mine,
+                 thread_name="reshadow-receiver")  # fmt: skip
     b2 = shade_receiver(b, ca, lights, s, own=cb, stats=stats)
-    a2 = shade_receiver(a, cb, lights, s, own=ca, stats=stats) if s.mutual else a
+    a2 = job.result()
+    if stats is not None:
+        stats["shadow_s"] += mine.get("shadow_s", 0.0)
     return a2, b2
+
+
+def _side_by_side(shape, n_lights: int, s: ShadowSettings) -> bool:
+    """Whether the two receivers of a pair are shaded at once, in two
+    threads: with two CPUs or more, where the memory budget holds both
+    passes' arrays at once (:meth:`ShadowSettings.check_memory`'s estimate,
+    twice)."""
+    from .._budget import max_memory
+    from .._parallel import threads
+
+    both = 2.0 * sum(s.memory_terms(shape, n_lights).values())
+    return threads() >= 2 and both <= max_memory()
 
 
 def cast_shadow_maps(

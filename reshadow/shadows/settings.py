@@ -165,6 +165,12 @@ class ShadowSettings:
         """
         from .._budget import check_memory
 
+        terms = self.memory_terms(shape, n_lights)
+        name = max(terms, key=terms.get)
+        check_memory(sum(terms.values()), name)
+
+    def memory_terms(self, shape, n_lights: int = 1) -> dict:
+        """The terms of :meth:`check_memory`'s estimate: name -> bytes."""
         pixels = float(shape[0]) * float(shape[1])
         lights = max(int(n_lights), 1)
         res = self.resolution
@@ -179,8 +185,7 @@ class ShadowSettings:
         }
         if res is not None:
             terms[f"resolution={res}"] = float(res) ** 2 * 4 * 3
-        name = max(terms, key=terms.get)
-        check_memory(sum(terms.values()), name)
+        return terms
 
     def to_dict(self) -> dict:
         """Every knob's value (and ``quality``), as :func:`resolve` takes them."""

@@ -46,6 +46,8 @@ JIT's kernels cost every process a compiler's start-up.
 
 from __future__ import annotations
 
+import threading
+
 import _reshadow_native as _native
 import numpy as np
 
@@ -156,6 +158,7 @@ class HeightfieldScene:
         self._lo, self._hi = lo - bpad, hi + bpad
         self._bpad = bpad
         self._sl = _NO_SLABS
+        self._sl_lock = threading.Lock()  # the slabs are made once
         self._v, self._faces = v, faces
         self._grid = (gx, gy, CELL, pad)
         self._off = off
@@ -177,11 +180,14 @@ class HeightfieldScene:
         light is short, and the depth ranges cut it about as well; a ray
         to the sky crosses the screen, and the slabs save it most of its
         walk, for one more pass over the cell lists."""
-        if self._sl is _NO_SLABS:
-            sl = np.empty((len(self._fmin), 5))
-            _native.hf_slabs(self._v, self._faces, self._start, self._items,
-                             self._off, self._dims, self._bpad, sl)  # fmt: skip
-            self._sl = sl
+        if self._sl is not _NO_SLABS:
+            return
+        with self._sl_lock:
+            if self._sl is _NO_SLABS:
+                sl = np.empty((len(self._fmin), 5))
+                _native.hf_slabs(self._v, self._faces, self._start, self._items,
+                                 self._off, self._dims, self._bpad, sl)  # fmt: skip
+                self._sl = sl
 
     def _args(self):
         gx, gy, cell, pad = self._grid

@@ -494,6 +494,38 @@ def test_a_deferred_build_that_fails_fails_at_every_query():
     assert len(calls) == 2 and not caster.is_empty
 
 
+def test_a_deferred_caster_asked_by_threads_at_once_is_built_once():
+    # The two receivers of a pair query one caster from two threads: the
+    # first builds it, the others wait and read the same scene
+    import threading
+
+    cam, ball, floor = _ball_over_ground()
+    caster = _deferred(ball, cam)
+    rng = np.random.default_rng(5)
+    p = cam.points(floor)
+    p = p[np.isfinite(p).all(-1)][::7]
+    d = rng.normal(size=p.shape) + [0.0, 3.0, 0.0]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    go = threading.Barrier(4)
+    got = [None] * 4
+
+    def ask(i):
+        go.wait(timeout=30)
+        got[i] = caster.occluded(p, d, np.full(len(p), 20.0))
+
+    with _instrument.counting() as work:
+        runs = [threading.Thread(target=ask, args=(i,)) for i in range(4)]
+        for r in runs:
+            r.start()
+        for r in runs:
+            r.join()
+    assert work["deferred_caster_builds"] == 1
+    want = _deferred(ball, cam).occluded(p, d, np.full(len(p), 20.0))
+    assert want.any() and not want.all()
+    for g in got:
+        np.testing.assert_array_equal(g, want)
+
+
 @pytest.mark.parametrize("every", [50, 4, 2])
 def test_depth_normals_at_some_pixels_are_the_grid_normals(every):
     # Few normals make their neighbours' rays as they read them; many make

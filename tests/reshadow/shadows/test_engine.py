@@ -473,6 +473,56 @@ def test_shade_receiver_leaves_the_untraced_lights_unblocked():
     assert 0.0 < lost[0] < lost[1]
 
 
+def test_two_receivers_side_by_side_are_the_sequential_ones_bit_for_bit(monkeypatch):
+    # Both receivers of the dome-lit pair cast rays (the sky each hides from
+    # the other): the ball's pass runs in a thread beside the plane's, and
+    # gives the images and the work of one pass after the other
+    import threading
+
+    from reshadow import _instrument
+    from reshadow.shadows import engine
+
+    ball, plane = _dome_ball()
+    monkeypatch.setattr(engine, "_side_by_side", lambda *a: False)
+    with _instrument.counting() as work:
+        want = reshadow_pair(ball, plane)
+    once = dict(work)
+    where = []
+    planned = engine._shade_planned
+
+    def spy(*a, **k):
+        where.append(threading.current_thread().name)
+        return planned(*a, **k)
+
+    monkeypatch.setattr(engine, "_shade_planned", spy)
+    monkeypatch.setattr(engine, "_side_by_side", lambda *a: True)
+    with _instrument.counting() as work:
+        got = reshadow_pair(ball, plane)
+    assert any(w.startswith("reshadow-receiver") for w in where)
+    assert dict(work) == once and once["bvh_builds"] == 2
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g.rgba, w.rgba)
+        np.testing.assert_array_equal(g.channels["shadow"], w.channels["shadow"])
+    assert not np.array_equal(got[1].rgba, plane.rgba)
+
+
+def test_receivers_side_by_side_only_with_two_cpus_and_the_memory(monkeypatch):
+    from reshadow import _budget, _parallel
+    from reshadow.shadows.engine import _side_by_side
+    from reshadow.shadows.settings import resolve
+
+    s = resolve()
+    one = sum(s.memory_terms((1080, 1920), 2).values())
+    monkeypatch.setattr(_parallel, "threads", lambda: 2)
+    monkeypatch.setattr(_budget, "_budget", int(2.5 * one))
+    assert _side_by_side((1080, 1920), 2, s)
+    monkeypatch.setattr(_budget, "_budget", int(1.5 * one))
+    assert not _side_by_side((1080, 1920), 2, s)
+    monkeypatch.setattr(_budget, "_budget", None)
+    monkeypatch.setattr(_parallel, "threads", lambda: 1)
+    assert not _side_by_side((1080, 1920), 2, s)
+
+
 def test_the_darkening_mode_is_decided_once_per_receiver(monkeypatch):
     from reshadow.shadows import engine, shading
 
