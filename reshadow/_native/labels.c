@@ -97,31 +97,136 @@ done:
     return ret;
 }
 
-/* Root of i's tree, compressing the path to it. */
-static int64_t find(int64_t *parent, int64_t i)
+/* Runs of a grid's rows: the maximal stretches of valid pixels of one
+ * label, each a node of a union-find joining the runs of adjacent rows that
+ * touch (8-connected: also at a corner). A region filling the frame is a
+ * few runs a row: the unions cost its runs, not its pixels. */
+typedef struct {
+    Py_ssize_t n, cap;
+    Py_ssize_t *c0, *c1; /* half-open columns [c0, c1) */
+    Py_ssize_t *first;   /* first run of each row; first[h] = n */
+    Py_ssize_t *parent;
+} Runs;
+
+static void runs_free(Runs *R)
 {
-    int64_t root = i;
-    while (parent[root] != root)
-        root = parent[root];
-    while (parent[i] != root) {
-        int64_t next = parent[i];
-        parent[i] = root;
-        i = next;
+    free(R->c0);
+    free(R->c1);
+    free(R->first);
+    free(R->parent);
+}
+
+/* Union-find root of run i, halving the path on the way. */
+static Py_ssize_t run_root(Py_ssize_t *parent, Py_ssize_t i)
+{
+    while (parent[i] != i) {
+        parent[i] = parent[parent[i]];
+        i = parent[i];
     }
-    return root;
+    return i;
+}
+
+/* The runs of valid (h, w) within equal labels (NULL: one label), joined
+ * into components; *groups (if not NULL) their number. 0, or -1 when out of
+ * memory (R freed). Needs no GIL. */
+static int runs_join(Runs *R, const unsigned char *v, const int64_t *labels,
+                     Py_ssize_t h, Py_ssize_t w, int connectivity,
+                     Py_ssize_t *groups)
+{
+    R->n = 0;
+    R->cap = 1024;
+    R->c0 = malloc(R->cap * sizeof *R->c0);
+    R->c1 = malloc(R->cap * sizeof *R->c1);
+    R->first = malloc((h + 1) * sizeof *R->first);
+    R->parent = NULL;
+    if (R->c0 == NULL || R->c1 == NULL || R->first == NULL)
+        goto oom;
+    for (Py_ssize_t r = 0; r < h; r++) {
+        R->first[r] = R->n;
+        const unsigned char *row = v + r * w;
+        const int64_t *lab = labels == NULL ? NULL : labels + r * w;
+        for (Py_ssize_t c = 0; c < w;) {
+            if (!row[c]) {
+                c++;
+                continue;
+            }
+            Py_ssize_t e = c + 1;
+            while (e < w && row[e] && (lab == NULL || lab[e] == lab[c]))
+                e++;
+            if (R->n == R->cap) {
+                R->cap *= 2;
+                Py_ssize_t *n0 = realloc(R->c0, R->cap * sizeof *R->c0);
+                if (n0 != NULL)
+                    R->c0 = n0;
+                Py_ssize_t *n1 = realloc(R->c1, R->cap * sizeof *R->c1);
+                if (n1 != NULL)
+                    R->c1 = n1;
+                if (n0 == NULL || n1 == NULL)
+                    goto oom;
+            }
+            R->c0[R->n] = c;
+            R->c1[R->n] = e;
+            R->n++;
+            c = e;
+        }
+    }
+    R->first[h] = R->n;
+    R->parent = malloc((R->n > 0 ? R->n : 1) * sizeof *R->parent);
+    if (R->parent == NULL)
+        goto oom;
+    Py_ssize_t *parent = R->parent;
+    for (Py_ssize_t i = 0; i < R->n; i++)
+        parent[i] = i;
+    /* 8-connected runs also touch at a corner: one column of slack */
+    const Py_ssize_t slack = connectivity == 8 ? 1 : 0;
+    Py_ssize_t left = R->n;
+    for (Py_ssize_t r = 1; r < h; r++) {
+        /* Each run of row r against the runs of row r - 1 it touches: from
+         * the first that ends late enough (runs of a row are in column
+         * order, and one label apiece: neighbouring runs may meet without
+         * a gap) to the last that starts early enough */
+        Py_ssize_t i0 = R->first[r - 1];
+        const Py_ssize_t ie = R->first[r];
+        for (Py_ssize_t j = R->first[r]; j < R->first[r + 1]; j++) {
+            const Py_ssize_t b0 = R->c0[j], b1 = R->c1[j];
+            while (i0 < ie && R->c1[i0] + slack <= b0)
+                i0++;
+            for (Py_ssize_t i = i0; i < ie && R->c0[i] < b1 + slack; i++) {
+                /* Touching runs join where a touching pixel pair shares a
+                 * label: each run is one label, so its first pixels say */
+                if (labels != NULL &&
+                    labels[(r - 1) * w + R->c0[i]] != labels[r * w + b0])
+                    continue;
+                Py_ssize_t ri = run_root(parent, i), rj = run_root(parent, j);
+                if (ri != rj) {
+                    /* the earlier run roots its component */
+                    if (ri < rj)
+                        parent[rj] = ri;
+                    else
+                        parent[ri] = rj;
+                    left--;
+                }
+            }
+        }
+    }
+    if (groups != NULL)
+        *groups = left;
+    return 0;
+oom:
+    runs_free(R);
+    return -1;
 }
 
 /* label_segments(valid, labels, out[, connectivity]): 8- (default) or
- * 4-connected components of valid (h, w) within equal labels (union-find);
- * out (int32): 0 where not valid, else 1, 2, ... in order of first
- * appearance (row-major). */
+ * 4-connected components of valid (h, w) within equal labels (None: one
+ * label), from the rows' runs (runs_join); out (int32): 0 where not valid,
+ * else 1, 2, ... in order of first appearance (row-major). */
 PyObject *k_label_segments(PyObject *self, PyObject *args)
 {
     static const char *fn = "label_segments";
     PyObject *o[3];
     Arr a[3] = {0};
     PyObject *ret = NULL;
-    int64_t *parent = NULL;
     int32_t *ids = NULL;
     int connectivity = 8;
     if (!PyArg_ParseTuple(args, "OOO|i:label_segments", &o[0], &o[1], &o[2],
@@ -132,66 +237,92 @@ PyObject *k_label_segments(PyObject *self, PyObject *args)
     const Py_ssize_t s2[] = {ANY, ANY};
     if (arr_get(o[0], fn, "valid", E_BOOL, 0, 2, s2, &a[0]) < 0)
         goto done;
-    Py_ssize_t h = LEN(a[0], 0), w = LEN(a[0], 1), n = h * w;
+    Py_ssize_t h = LEN(a[0], 0), w = LEN(a[0], 1);
     const Py_ssize_t shw[] = {h, w};
-    if (arr_get(o[1], fn, "labels", E_I64, 0, 2, shw, &a[1]) < 0 ||
+    if ((o[1] != Py_None &&
+         arr_get(o[1], fn, "labels", E_I64, 0, 2, shw, &a[1]) < 0) ||
         arr_get(o[2], fn, "out", E_I32, 1, 2, shw, &a[2]) < 0)
         goto done;
-    parent = malloc((n > 0 ? n : 1) * sizeof *parent);
-    ids = calloc(n > 0 ? n : 1, sizeof *ids);
-    if (parent == NULL || ids == NULL) {
-        PyErr_NoMemory();
-        goto done;
-    }
     const unsigned char *valid = DATA(a[0], unsigned char);
-    const int64_t *labels = DATA(a[1], int64_t);
+    const int64_t *labels = o[1] == Py_None ? NULL : DATA(a[1], int64_t);
     int32_t *out = DATA(a[2], int32_t);
+    Runs R;
+    int failed;
     Py_BEGIN_ALLOW_THREADS
-    /* Neighbours already visited: left, up, then (8-connected) up-left and
-     * up-right */
-    static const int DR[4] = {0, -1, -1, -1}, DC[4] = {-1, 0, -1, 1};
-    const int nk = connectivity == 8 ? 4 : 2;
-    for (Py_ssize_t i = 0; i < n; i++)
-        parent[i] = i;
-    for (Py_ssize_t r = 0; r < h; r++) {
-        for (Py_ssize_t c = 0; c < w; c++) {
-            Py_ssize_t i = r * w + c;
-            if (!valid[i])
-                continue;
-            for (int k = 0; k < nk; k++) {
-                Py_ssize_t rr = r + DR[k], cc = c + DC[k];
-                if (rr < 0 || cc < 0 || cc >= w)
-                    continue;
-                Py_ssize_t q = rr * w + cc;
-                if (valid[q] && labels[q] == labels[i]) {
-                    int64_t ra = find(parent, i), rb = find(parent, q);
-                    if (ra != rb) {
-                        if (ra > rb)
-                            parent[ra] = rb;
-                        else
-                            parent[rb] = ra;
-                    }
-                }
-            }
-        }
+    failed = runs_join(&R, valid, labels, h, w, connectivity, NULL) < 0;
+    if (!failed) {
+        ids = calloc(R.n > 0 ? R.n : 1, sizeof *ids);
+        failed = ids == NULL;
     }
-    int32_t next = 0;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        if (!valid[i]) {
-            out[i] = 0;
-            continue;
+    if (!failed) {
+        /* Numbered in order of first appearance: a component's first run
+         * in row-major order holds its first pixel */
+        int32_t next = 0;
+        for (Py_ssize_t i = 0; i < R.n; i++) {
+            Py_ssize_t root = run_root(R.parent, i);
+            if (ids[root] == 0)
+                ids[root] = ++next;
+            ids[i] = ids[root];
         }
-        int64_t root = find(parent, i);
-        if (ids[root] == 0)
-            ids[root] = ++next;
-        out[i] = ids[root];
+#pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
+        for (Py_ssize_t r = 0; r < h; r++) {
+            int32_t *row = out + r * w;
+            Py_ssize_t c = 0;
+            for (Py_ssize_t i = R.first[r]; i < R.first[r + 1]; i++) {
+                for (; c < R.c0[i]; c++)
+                    row[c] = 0;
+                for (; c < R.c1[i]; c++)
+                    row[c] = ids[i];
+            }
+            for (; c < w; c++)
+                row[c] = 0;
+        }
+        runs_free(&R);
     }
     Py_END_ALLOW_THREADS
-    RETURN_NONE(ret);
+    if (failed)
+        PyErr_NoMemory();
+    else
+        RETURN_NONE(ret);
 done:
-    free(parent);
     free(ids);
     arr_release(a, 3);
+    return ret;
+}
+
+/* several_components(valid, connectivity) -> bool: whether the True pixels
+ * of valid (h, w) form more than one 4- or 8-connected component, from the
+ * rows' runs (runs_join): the memory is the runs', not a label per pixel. */
+PyObject *k_several_components(PyObject *self, PyObject *args)
+{
+    static const char *fn = "several_components";
+    PyObject *ob;
+    int connectivity;
+    Arr a[1] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "Oi:several_components", &ob, &connectivity))
+        return NULL;
+    if (check_connectivity(fn, connectivity) < 0)
+        return NULL;
+    const Py_ssize_t any2[] = {ANY, ANY};
+    if (arr_get(ob, fn, "valid", E_BOOL, 0, 2, any2, &a[0]) < 0)
+        goto done;
+    const Py_ssize_t h = LEN(a[0], 0), w = LEN(a[0], 1);
+    const unsigned char *v = DATA(a[0], unsigned char);
+    Runs R;
+    Py_ssize_t groups = 0;
+    int failed;
+    Py_BEGIN_ALLOW_THREADS
+    failed = runs_join(&R, v, NULL, h, w, connectivity, &groups) < 0;
+    if (!failed)
+        runs_free(&R);
+    Py_END_ALLOW_THREADS
+    if (failed)
+        PyErr_NoMemory();
+    else
+        ret = PyBool_FromLong(groups > 1);
+done:
+    arr_release(a, 1);
     return ret;
 }
 

@@ -254,13 +254,14 @@ def label_corners(points, valid, labels, corner_pts, counts, owner):
 
 
 def label_segments(valid, labels, out, connectivity: int = 8):
-    """8- or 4-connected components of `valid` within equal `labels`
-    (union-find).
+    """8- or 4-connected components of `valid` within equal `labels` (None:
+    one label), by union-find over the rows' runs of one label.
 
     ``out`` (int32, like `valid`): 0 where not valid, else 1, 2, ... in order
     of first appearance (row-major).
     """
-    _native.label_segments(_bool(valid), _i64(labels), out, int(connectivity))
+    labels = None if labels is None else _i64(labels)
+    _native.label_segments(_bool(valid), labels, out, int(connectivity))
 
 
 def several_components(valid, connectivity: int = 8) -> bool:

@@ -80,12 +80,12 @@ def segments(valid: np.ndarray, labels: np.ndarray | None = None) -> np.ndarray:
     from ._kernels import label_segments
 
     valid = np.asarray(valid, bool)
-    if labels is None:
-        labels = np.zeros(valid.shape, np.int64)
-    # Union-find over same-label 8-neighbour links, numbered in order of
-    # first appearance
+    if labels is not None:
+        labels = np.ascontiguousarray(labels, np.int64)
+    # Union-find over the rows' runs of one label, 8-connected, numbered in
+    # order of first appearance
     seg = np.empty(valid.shape, np.int32)
-    label_segments(valid, np.ascontiguousarray(labels, np.int64), seg)
+    label_segments(valid, labels, seg)
     return seg
 
 

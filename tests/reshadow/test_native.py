@@ -175,6 +175,46 @@ def test_label_segments_match_connected_components_on_one_label():
     np.testing.assert_array_equal(out, want)  # both number in scan order
 
 
+def _components_by_label(valid, labels, connectivity):
+    """Each label's connected components (OpenCV's), numbered in order of
+    first appearance in row-major order."""
+    import cv2
+
+    comp = np.zeros(valid.shape, np.int64)
+    top = 0
+    for lab in np.unique(labels[valid]):
+        n, c = cv2.connectedComponents(
+            (valid & (labels == lab)).astype(np.uint8), connectivity=connectivity
+        )
+        comp[c > 0] = c[c > 0] + top
+        top += n
+    flat = comp.ravel()
+    _, first = np.unique(flat, return_index=True)
+    order = {int(flat[i]): k for k, i in enumerate(sorted(first[flat[first] > 0]))}
+    return np.vectorize(lambda x: 0 if x == 0 else order[int(x)] + 1)(comp)
+
+
+@pytest.mark.parametrize("connectivity", [4, 8])
+@pytest.mark.parametrize("fill", [0.3, 0.6, 0.95])
+def test_label_segments_are_each_labels_components_in_scan_order(connectivity, fill):
+    # Runs of one label in each row, joined where they touch: the same
+    # components and numbers as every label's pixel components (stripes,
+    # blocks and single pixels of labels; runs that meet at a corner only)
+    rng = np.random.default_rng(int(10 * fill) + connectivity)
+    for h, w in [(1, 1), (1, 17), (23, 1), (31, 40)]:
+        valid = rng.random((h, w)) < fill
+        labels = rng.integers(0, 3, (h, w)) // 2 + 5 * (np.arange(w) // 7)
+        out = np.empty(valid.shape, np.int32)
+        _kernels.label_segments(valid, labels, out, connectivity=connectivity)
+        np.testing.assert_array_equal(
+            out, _components_by_label(valid, labels, connectivity)
+        )
+        _kernels.label_segments(valid, None, out, connectivity=connectivity)
+        np.testing.assert_array_equal(
+            out, _components_by_label(valid, np.zeros_like(labels), connectivity)
+        )
+
+
 @pytest.mark.parametrize("connectivity", [4, 8])
 def test_several_components_is_label_segments_finding_two(connectivity):
     rng = np.random.default_rng(5)
