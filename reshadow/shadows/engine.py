@@ -322,37 +322,15 @@ def shade_receiver(
         is shaded as untraced, which is what its rays would give.
     """
     lights = list(lights)
+    s = settings
     t = time.perf_counter()
-    plan = _plan(receiver, caster, lights, settings, traced)
-    if stats is not None:
-        stats["shadow_s"] = stats.get("shadow_s", 0.0) + time.perf_counter() - t
-    if plan is None:
-        return receiver
-    return _shade_planned(receiver, caster, lights, settings, plan, own=own,
-                          stats=stats)  # fmt: skip
-
-
-class _Plan:
-    """What one receiver's pass casts (:func:`_plan`): the indices of the
-    lights whose rays are cast (`idx`, after culling), the darkening mode
-    (:func:`darkening_mode`) and whether a dome's sky is cast."""
-
-    __slots__ = ("idx", "how", "dome_sky")
-
-    def __init__(self, idx, how, dome_sky):
-        self.idx, self.how, self.dome_sky = idx, how, dome_sky
-
-
-def _plan(receiver, caster, lights, s, traced) -> _Plan | None:
-    """The :class:`_Plan` of :func:`shade_receiver`'s pass; None when
-    `caster` has no surface (the receiver comes back unchanged)."""
     idx = list(range(len(lights))) if traced is None else sorted(traced)
     if idx and caster.built.is_empty:
         log.info(
             "reshadow: %s has no surface to cast shadows: %s unchanged",
             caster.built.name, receiver.name,
         )  # fmt: skip
-        return None
+        return receiver
     how = darkening_mode(receiver, lights, s)
     from . import reach
 
@@ -368,14 +346,6 @@ def _plan(receiver, caster, lights, s, traced) -> _Plan | None:
             receiver.name, caster.built.name,
         )  # fmt: skip
         idx = []  # every light reaches every pixel: what the rays would give
-    return _Plan(idx, how, dome_sky)
-
-
-def _shade_planned(receiver, caster, lights, s, plan: _Plan, *, own=None,
-                   stats=None):  # fmt: skip
-    """:func:`shade_receiver` after its :func:`_plan`."""
-    t = time.perf_counter()
-    idx, how, dome_sky = plan.idx, plan.how, plan.dome_sky
     # The receiver's points and normals, made once for the passes that read
     # them (the lights' rays from every pixel, a dome's sky)
     frame = _Frame(receiver)
@@ -568,27 +538,21 @@ def reshadow_pair(
         return a, b
     ca = ImageCasters(a, s, labels=labels_a)
     cb = ImageCasters(b, s, labels=labels_b)
-    if not s.mutual:
-        return a, shade_receiver(b, ca, lights, s, own=cb, stats=stats)
-    t = time.perf_counter()
-    plan = _plan(a, cb, lights, s, None)
-    if stats is not None:
-        stats["shadow_s"] += time.perf_counter() - t
-    if plan is None or not plan.idx or not _side_by_side(a.shape, len(lights), s):
+    if not s.mutual or not _side_by_side(a.shape, len(lights), s):
         b2 = shade_receiver(b, ca, lights, s, own=cb, stats=stats)
-        a2 = a if plan is None else _shade_planned(a, cb, lights, s, plan, own=ca,
-                                                   stats=stats)  # fmt: skip
+        a2 = shade_receiver(a, cb, lights, s, own=ca, stats=stats) if s.mutual else a
         return a2, b2
-    # Both receivers cast rays: A's pass runs in a thread beside B's. Each
-    # builds what its rays need first (the other image's caster), so the
-    # two casters are built at once, and where one pass waits on numpy or
-    # the interpreter the other's kernels take the CPU. Each image's
-    # casters are built once, whichever pass asks first (ImageCasters). If
-    # B's pass raises, A's is not waited for
+    # A's pass runs in a thread beside B's. Each builds what its rays need
+    # first (the other image's caster), so the two casters are built at
+    # once, and where one pass waits on numpy or the interpreter the
+    # other's kernels take the CPU; a pass with nothing to cast (its lights
+    # out of the other's reach) ends at once. Each image's casters are
+    # built once, whichever pass asks first (ImageCasters). If B's pass
+    # raises, A's is not waited for
     from .._parallel import Beside
 
     mine = None if stats is None else {}
-    job = Beside(_shade_planned, a, cb, lights, s, plan, own=ca, stats=mine,
+    job = Beside(shade_receiver, a, cb, lights, s, own=ca, stats=mine,
                  thread_name="reshadow-receiver")  # fmt: skip
     b2 = shade_receiver(b, ca, lights, s, own=cb, stats=stats)
     a2 = job.result()

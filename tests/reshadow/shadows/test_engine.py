@@ -488,13 +488,13 @@ def test_two_receivers_side_by_side_are_the_sequential_ones_bit_for_bit(monkeypa
         want = reshadow_pair(ball, plane)
     once = dict(work)
     where = []
-    planned = engine._shade_planned
+    shade = engine.shade_receiver
 
     def spy(*a, **k):
         where.append(threading.current_thread().name)
-        return planned(*a, **k)
+        return shade(*a, **k)
 
-    monkeypatch.setattr(engine, "_shade_planned", spy)
+    monkeypatch.setattr(engine, "shade_receiver", spy)
     monkeypatch.setattr(engine, "_side_by_side", lambda *a: True)
     with _instrument.counting() as work:
         got = reshadow_pair(ball, plane)
