@@ -341,6 +341,14 @@ static int edge_of(const int64_t *cid, const int64_t *mid,
     return 1;
 }
 
+/* Whether pixel p keeps any selected triangle: every kind of edge of
+ * edge_of belongs to one of its own, so a pixel without gives none. */
+static inline int any_selected(const unsigned char *sel, Py_ssize_t p)
+{
+    const unsigned char *kp = sel + 4 * p;
+    return kp[0] | kp[1] | kp[2] | kp[3];
+}
+
 /* boundary_edges(cid, mid, sel) -> bytearray of (n, 2) int64: the edges of
  * the selected triangles (sel (h, w, 4) bool) that no other selected
  * triangle shares, found on the cell grid (no edge sort), grouped by kind
@@ -376,9 +384,12 @@ PyObject *k_boundary_edges(PyObject *self, PyObject *args)
 #pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
     for (Py_ssize_t r = 0; r < h; r++) {
         int64_t e[2];
-        for (Py_ssize_t c = 0; c < w; c++)
+        for (Py_ssize_t c = 0; c < w; c++) {
+            if (!any_selected(sel, r * w + c))
+                continue;
             for (int kind = 0; kind < 12; kind++)
                 rows[kind * h + r] += edge_of(cid, mid, sel, h, w, r, c, kind, e);
+        }
     }
     total = prefix(rows, nrow);
     Py_END_ALLOW_THREADS
@@ -392,10 +403,13 @@ PyObject *k_boundary_edges(PyObject *self, PyObject *args)
         int64_t next[12];
         for (int kind = 0; kind < 12; kind++)
             next[kind] = rows[kind * h + r];
-        for (Py_ssize_t c = 0; c < w; c++)
+        for (Py_ssize_t c = 0; c < w; c++) {
+            if (!any_selected(sel, r * w + c))
+                continue;
             for (int kind = 0; kind < 12; kind++)
                 next[kind] += edge_of(cid, mid, sel, h, w, r, c, kind,
                                       edges + 2 * next[kind]);
+        }
     }
     Py_END_ALLOW_THREADS
     ret = eb;

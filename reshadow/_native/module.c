@@ -35,6 +35,7 @@ static PyMethodDef methods[] = {
     K(nondegenerate, "nondegenerate(vertices, faces, rel, out)"),
     K(grid_normals, "grid_normals(p, out)"),
     K(grid_normals_at, "grid_normals_at(p, rows, cols, out)"),
+    K(grid_normals_valid, "grid_normals_valid(p, valid, out)"),
     K(grid_normals_of_depth,
       "grid_normals_of_depth(depth, rays, planar, rows, cols, out)"),
     K(label_corners,

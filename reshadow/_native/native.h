@@ -242,6 +242,7 @@ PyObject *k_compact(PyObject *self, PyObject *args);
 PyObject *k_nondegenerate(PyObject *self, PyObject *args);
 PyObject *k_grid_normals(PyObject *self, PyObject *args);
 PyObject *k_grid_normals_at(PyObject *self, PyObject *args);
+PyObject *k_grid_normals_valid(PyObject *self, PyObject *args);
 PyObject *k_grid_normals_of_depth(PyObject *self, PyObject *args);
 PyObject *k_label_corners(PyObject *self, PyObject *args);
 PyObject *k_label_segments(PyObject *self, PyObject *args);

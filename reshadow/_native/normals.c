@@ -1,16 +1,26 @@
 /* Unit normals of point grids by central differences (reshadow.surface). */
 #include "native.h"
 
-/* Coordinate k of the difference of grid p (h, w, 3) at (r, c) along
- * (dr, dc): central where both neighbours have a point, one-sided where
- * one has, NaN where neither has. */
-static inline double grid_diff(const double *p, Py_ssize_t h, Py_ssize_t w,
-                               Py_ssize_t r, Py_ssize_t c, int dr, int dc,
-                               int k)
+#include <stdlib.h>
+
+/* Whether grid p (h, w, 3) has a point at pixel i: valid[i] where a mask
+ * is given, else a finite x. */
+static inline int has_point(const double *p, const unsigned char *valid,
+                            Py_ssize_t i)
+{
+    return valid != NULL ? valid[i] : isfinite(p[3 * i]);
+}
+
+/* Coordinate k of the difference of grid p at (r, c) along (dr, dc):
+ * central where both neighbours have a point, one-sided where one has,
+ * NaN where neither has. */
+static inline double grid_diff(const double *p, const unsigned char *valid,
+                               Py_ssize_t h, Py_ssize_t w, Py_ssize_t r,
+                               Py_ssize_t c, int dr, int dc, int k)
 {
     Py_ssize_t rb = r - dr, cb = c - dc, rf = r + dr, cf = c + dc;
-    int fb = rb >= 0 && cb >= 0 && isfinite(p[3 * (rb * w + cb)]);
-    int ff = rf < h && cf < w && isfinite(p[3 * (rf * w + cf)]);
+    int fb = rb >= 0 && cb >= 0 && has_point(p, valid, rb * w + cb);
+    int ff = rf < h && cf < w && has_point(p, valid, rf * w + cf);
     if (fb && ff)
         return 0.5 * (p[3 * (rf * w + cf) + k] - p[3 * (rb * w + cb) + k]);
     if (ff)
@@ -23,20 +33,21 @@ static inline double grid_diff(const double *p, Py_ssize_t h, Py_ssize_t w,
 /* Unit normal of grid p at (r, c) into out[0..2]: turned to face the
  * camera (negative z), NaN where the pixel has no point or the normal no
  * length. */
-static inline void grid_normal(const double *p, Py_ssize_t h, Py_ssize_t w,
-                               Py_ssize_t r, Py_ssize_t c, double *out)
+static inline void grid_normal_in(const double *p, const unsigned char *valid,
+                                  Py_ssize_t h, Py_ssize_t w, Py_ssize_t r,
+                                  Py_ssize_t c, double *out)
 {
-    double ux = grid_diff(p, h, w, r, c, 0, 1, 0);
-    double uy = grid_diff(p, h, w, r, c, 0, 1, 1);
-    double uz = grid_diff(p, h, w, r, c, 0, 1, 2);
-    double vx = grid_diff(p, h, w, r, c, 1, 0, 0);
-    double vy = grid_diff(p, h, w, r, c, 1, 0, 1);
-    double vz = grid_diff(p, h, w, r, c, 1, 0, 2);
+    double ux = grid_diff(p, valid, h, w, r, c, 0, 1, 0);
+    double uy = grid_diff(p, valid, h, w, r, c, 0, 1, 1);
+    double uz = grid_diff(p, valid, h, w, r, c, 0, 1, 2);
+    double vx = grid_diff(p, valid, h, w, r, c, 1, 0, 0);
+    double vy = grid_diff(p, valid, h, w, r, c, 1, 0, 1);
+    double vz = grid_diff(p, valid, h, w, r, c, 1, 0, 2);
     double nx = uy * vz - uz * vy;
     double ny = uz * vx - ux * vz;
     double nz = ux * vy - uy * vx;
     double n = sqrt(nx * nx + ny * ny + nz * nz);
-    if (!isfinite(p[3 * (r * w + c)]) || !(n > 0)) {
+    if (!has_point(p, valid, r * w + c) || !(n > 0)) {
         out[0] = out[1] = out[2] = NAN;
         return;
     }
@@ -44,6 +55,12 @@ static inline void grid_normal(const double *p, Py_ssize_t h, Py_ssize_t w,
     out[0] = nx * s;
     out[1] = ny * s;
     out[2] = nz * s;
+}
+
+static inline void grid_normal(const double *p, Py_ssize_t h, Py_ssize_t w,
+                               Py_ssize_t r, Py_ssize_t c, double *out)
+{
+    grid_normal_in(p, NULL, h, w, r, c, out);
 }
 
 /* grid_normals(p, out): the normals of every pixel of p (h, w, 3) into
@@ -74,6 +91,65 @@ PyObject *k_grid_normals(PyObject *self, PyObject *args)
     RETURN_NONE(ret);
 done:
     arr_release(a, 2);
+    return ret;
+}
+
+/* grid_normals_valid(p, valid, out): the normals of grid p (h, w, 3)
+ * whose pixels with a point are those of valid (h, w), at those pixels
+ * only, in row-major order into out (count of valid, 3): the values of
+ * grid_normals on p with NaN at every other pixel, without that copy. */
+PyObject *k_grid_normals_valid(PyObject *self, PyObject *args)
+{
+    static const char *fn = "grid_normals_valid";
+    PyObject *o[3];
+    Arr a[3] = {0};
+    PyObject *ret = NULL;
+    Py_ssize_t *first = NULL;
+    if (!PyArg_ParseTuple(args, "OOO:grid_normals_valid", &o[0], &o[1], &o[2]))
+        return NULL;
+    const Py_ssize_t sp[] = {ANY, ANY, 3};
+    if (arr_get(o[0], fn, "p", E_F64, 0, 3, sp, &a[0]) < 0)
+        goto done;
+    Py_ssize_t h = LEN(a[0], 0), w = LEN(a[0], 1);
+    const Py_ssize_t sv[] = {h, w}, so[] = {ANY, 3};
+    if (arr_get(o[1], fn, "valid", E_BOOL, 0, 2, sv, &a[1]) < 0 ||
+        arr_get(o[2], fn, "out", E_F64, 1, 2, so, &a[2]) < 0)
+        goto done;
+    const double *p = DATA(a[0], double);
+    const unsigned char *valid = DATA(a[1], unsigned char);
+    double *out = DATA(a[2], double);
+    first = malloc((h + 1) * sizeof *first);
+    if (first == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    /* Each row's first output row: the valid pixels before it */
+    first[0] = 0;
+    for (Py_ssize_t r = 0; r < h; r++) {
+        Py_ssize_t k = 0;
+        for (Py_ssize_t c = 0; c < w; c++)
+            k += valid[r * w + c] != 0;
+        first[r + 1] = first[r] + k;
+    }
+    if (first[h] != LEN(a[2], 0)) {
+        PyErr_Format(PyExc_ValueError,
+                     "%s: `out` has %zd rows, expected %zd (the valid pixels)",
+                     fn, LEN(a[2], 0), first[h]);
+        goto done;
+    }
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
+    for (Py_ssize_t r = 0; r < h; r++) {
+        Py_ssize_t k = first[r];
+        for (Py_ssize_t c = 0; c < w; c++)
+            if (valid[r * w + c])
+                grid_normal_in(p, valid, h, w, r, c, out + 3 * k++);
+    }
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    free(first);
+    arr_release(a, 3);
     return ret;
 }
 

@@ -190,6 +190,13 @@ def grid_normals(p, out):
     _native.grid_normals(_f64(p), out)
 
 
+def grid_normals_valid(p, valid, out):
+    """:func:`grid_normals` of `p` (h, w, 3) with NaN wherever `valid` (h,
+    w) is False, at the valid pixels only: out (count of valid, 3), in
+    row-major order (no masked copy of `p`, no (h, w, 3) normals)."""
+    _native.grid_normals_valid(_f64(p), _bool(valid), out)
+
+
 def grid_normals_at(p, rows, cols, out):
     """:func:`grid_normals` at pixels (rows[i], cols[i]) only, into out (n, 3)."""
     _native.grid_normals_at(_f64(p), _i64(rows), _i64(cols), out)

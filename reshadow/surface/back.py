@@ -147,14 +147,15 @@ def _twins(depth_pts, valid, seg, back, camera, seen=None, thickness=None,
     mode = np.where(twin, _MIRROR, _NONE)
     slabs: dict = {}
     if back in ("slab", "auto"):
-        from ._kernels import grid_normals
+        from ._kernels import grid_normals_valid
 
-        nrm = np.empty_like(depth_pts)
-        grid_normals(np.where(valid[..., None], depth_pts, np.nan), nrm.reshape(-1, 3))
+        # The valid pixels' normals, the others counting as no point
+        nv = np.empty((len(zall), 3))
+        grid_normals_valid(depth_pts, valid, nv)
         # Facet normals from interior pixels only: a boundary pixel's
         # difference may reach into another segment
-        usable = (inner & valid & np.isfinite(nrm).all(-1))[valid]
-        pv, nv = depth_pts[valid], nrm[valid]
+        usable = inner[valid] & np.isfinite(nv).all(-1)
+        pv = depth_pts[valid]
         sv = np.ones(len(pv), bool) if seen is None else seen[valid]
         order = np.argsort(sall, kind="stable")
         bounds = np.searchsorted(sall[order], np.arange(nseg + 2))

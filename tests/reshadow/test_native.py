@@ -430,3 +430,22 @@ def test_draft_reshadow_loads_no_numba():
         "print('numba' in sys.modules)\n"
     )
     assert _fresh_python(code) == "False"
+
+
+def test_grid_normals_of_the_valid_pixels_are_those_of_the_masked_grid():
+    # A curved grid with holes and pixels left out by the mask though their
+    # points are finite: the normals of the NaN-masked copy, bit for bit
+    rng = np.random.default_rng(11)
+    h, w = 37, 45
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float64)
+    p = np.stack([xx, yy, 10 + np.sin(0.3 * xx) * np.cos(0.2 * yy)], -1)
+    p[rng.random((h, w)) < 0.05] = np.inf
+    valid = np.isfinite(p).all(-1) & (rng.random((h, w)) < 0.8)
+    want = np.empty((h * w, 3))
+    _kernels.grid_normals(np.where(valid[..., None], p, np.nan), want)
+    got = np.empty((int(valid.sum()), 3))
+    _kernels.grid_normals_valid(p, valid, got)
+    np.testing.assert_array_equal(got, want[valid.ravel()])
+    assert np.isfinite(got).all(-1).mean() > 0.5
+    with pytest.raises(ValueError, match="expected"):
+        _kernels.grid_normals_valid(p, valid, np.empty((3, 3)))
