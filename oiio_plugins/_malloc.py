@@ -8,7 +8,11 @@ again, in system time on the command's critical path. With the
 threshold above a 4K image's largest arrays (256 MB, or glibc's
 documented maximum, 32 MB, where a C library refuses more), and freed
 memory kept for reuse (not trimmed until 1 GB lies free at the heap's
-top), those arrays come from memory the process already has.
+top), those arrays come from memory the process already has. Every
+thread allocates from the one heap (glibc gives each further thread an
+arena of its own, whose freed blocks no other thread reuses): a reshadow
+shades its two receivers in two threads, and their arrays then come from
+and go back to the same memory.
 
 Only the command line does this, in its own process (``console_main``):
 the Python API leaves its host's allocator alone. A user who sets glibc's
@@ -23,7 +27,7 @@ import sys
 __all__ = ["tune_allocator"]
 
 #: mallopt parameters (glibc's malloc.h)
-_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
+_M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD, _M_ARENA_MAX = -1, -2, -3, -8
 
 #: mmap thresholds tried in turn: above a 4K image's (H, W, 3) float64
 #: arrays (200 MB), then glibc's documented maximum on 64-bit systems
@@ -38,7 +42,7 @@ _TOP_PAD = 64 << 20
 
 _USER_SETTINGS = (
     "GLIBC_TUNABLES", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_",
-    "MALLOC_TOP_PAD_", "MALLOC_MMAP_MAX_",
+    "MALLOC_TOP_PAD_", "MALLOC_MMAP_MAX_", "MALLOC_ARENA_MAX",
 )  # fmt: skip
 
 
@@ -69,4 +73,5 @@ def tune_allocator() -> bool:
     threshold = any(mallopt(_M_MMAP_THRESHOLD, v) == 1 for v in _MMAP_THRESHOLDS)
     trim = mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD) == 1
     pad = mallopt(_M_TOP_PAD, _TOP_PAD) == 1
-    return threshold and trim and pad
+    one_heap = mallopt(_M_ARENA_MAX, 1) == 1
+    return threshold and trim and pad and one_heap

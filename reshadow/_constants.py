@@ -159,6 +159,12 @@ MAX_MEMORY_FRACTION = 0.5
 #: (not POSIX, or a sandbox that hides it): 8 GB.
 MAX_MEMORY_FALLBACK = 8 * 10**9
 
+#: A pair's two receivers are shaded side by side where the budget holds
+#: this many times one pass's estimate (ShadowSettings.check_memory): two
+#: passes at once, each peaking at up to about twice its estimate (the
+#: 1080p yard's plain command at 2.9 times, the 8K ball's final at 2.0).
+SIDE_BY_SIDE_ESTIMATES = 4.0
+
 #: Most frames one range may hold (``--frames``, a job's ``frames``): a
 #: million frames is 11.5 hours at 24 frames a second, far beyond any shot
 #: or sequence, and checking that many outputs already takes seconds.

@@ -564,13 +564,14 @@ def reshadow_pair(
 def _side_by_side(shape, n_lights: int, s: ShadowSettings) -> bool:
     """Whether the two receivers of a pair are shaded at once, in two
     threads: with two CPUs or more, where the memory budget holds both
-    passes' arrays at once (:meth:`ShadowSettings.check_memory`'s estimate,
-    twice)."""
+    passes' arrays at once (``SIDE_BY_SIDE_ESTIMATES`` times
+    :meth:`ShadowSettings.check_memory`'s estimate of one)."""
     from .._budget import max_memory
+    from .._constants import SIDE_BY_SIDE_ESTIMATES
     from .._parallel import threads
 
-    both = 2.0 * sum(s.memory_terms(shape, n_lights).values())
-    return threads() >= 2 and both <= max_memory()
+    one = sum(s.memory_terms(shape, n_lights).values())
+    return threads() >= 2 and SIDE_BY_SIDE_ESTIMATES * one <= max_memory()
 
 
 def cast_shadow_maps(

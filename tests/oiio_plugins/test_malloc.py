@@ -27,9 +27,19 @@ def big_maps():
             n += 1
     return n
 
-tuned = tune_allocator() if sys.argv[1] == "tune" else False
+tuned = tune_allocator() if sys.argv[1] != "plain" else False
 before = big_maps()
-keep = [np.ones(20 << 17) for _ in range(3)]  # 20 MB each, touched
+if sys.argv[1] == "thread":
+    # a thread's arrays (the second receiver's): from the same heap, or
+    # from an arena of the thread's own (a mapping of its own)
+    import threading
+
+    keep = []
+    t = threading.Thread(target=lambda: keep.append(np.ones(20 << 17)))
+    t.start()
+    t.join()
+else:
+    keep = [np.ones(20 << 17) for _ in range(3)]  # 20 MB each, touched
 print(tuned, big_maps() - before)
 """
 
@@ -55,7 +65,9 @@ def test_tuned_arrays_come_from_the_heap():
         pytest.skip("not glibc")
     assert _run("plain") == (False, 3)  # each array its own fresh mapping
     assert _run("tune") == (True, 0)  # reusable heap memory
+    assert _run("thread") == (True, 0)  # a thread's too
 
 
 def test_the_users_own_settings_are_kept():
     assert _run("tune", MALLOC_TOP_PAD_="0") == (False, 3)
+    assert _run("tune", MALLOC_ARENA_MAX="4") == (False, 3)

@@ -508,16 +508,22 @@ def test_two_receivers_side_by_side_are_the_sequential_ones_bit_for_bit(monkeypa
 
 def test_receivers_side_by_side_only_with_two_cpus_and_the_memory(monkeypatch):
     from reshadow import _budget, _parallel
+    from reshadow._constants import SIDE_BY_SIDE_ESTIMATES
     from reshadow.shadows.engine import _side_by_side
     from reshadow.shadows.settings import resolve
 
     s = resolve()
     one = sum(s.memory_terms((1080, 1920), 2).values())
     monkeypatch.setattr(_parallel, "threads", lambda: 2)
-    monkeypatch.setattr(_budget, "_budget", int(2.5 * one))
+    both = SIDE_BY_SIDE_ESTIMATES * one
+    monkeypatch.setattr(_budget, "_budget", int(1.01 * both))
     assert _side_by_side((1080, 1920), 2, s)
-    monkeypatch.setattr(_budget, "_budget", int(1.5 * one))
+    monkeypatch.setattr(_budget, "_budget", int(0.99 * both))
     assert not _side_by_side((1080, 1920), 2, s)
+    # An 8K frame's passes side by side would outgrow a 24 GB machine's budget
+    monkeypatch.setattr(_budget, "_budget", 12 * 10**9)
+    assert not _side_by_side((4320, 7680), 1, s)
+    assert _side_by_side((2160, 3840), 1, s)
     monkeypatch.setattr(_budget, "_budget", None)
     monkeypatch.setattr(_parallel, "threads", lambda: 1)
     assert not _side_by_side((1080, 1920), 2, s)
