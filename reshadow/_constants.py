@@ -160,9 +160,11 @@ MAX_MEMORY_FRACTION = 0.5
 MAX_MEMORY_FALLBACK = 8 * 10**9
 
 #: A pair's two receivers are shaded side by side where the budget holds
-#: this many times one pass's estimate (ShadowSettings.check_memory): two
-#: passes at once, each peaking at up to about twice its estimate (the
-#: 1080p yard's plain command at 2.9 times, the 8K ball's final at 2.0).
+#: this many times one pass's estimate (ShadowSettings.check_memory). A
+#: whole command, both passes one after the other, peaks at two to three
+#: times the estimate (the 1080p yard's plain command at 2.9 times, the 8K
+#: ball's final at 2.0); side by side the yard's peaks 10 % higher, the
+#: ball's final 30 %: within four estimates.
 SIDE_BY_SIDE_ESTIMATES = 4.0
 
 #: Most frames one range may hold (``--frames``, a job's ``frames``): a

@@ -1,19 +1,20 @@
 """Work split over the CPUs: chunks of rows, or whole passes, in threads.
 
-Numpy's element-wise loops and the compiled kernels release the GIL, so
-chunks of a long array run side by side in threads; each element's
+Numpy's element-wise loops and the C kernels (``_reshadow_native``)
+release the GIL, so chunks of a long array run side by side in threads; each element's
 arithmetic is the same whatever the chunk, so the result is the same array
 bit for bit. Values that threads share are made once (:class:`once`).
 """
 
 from __future__ import annotations
 
+import glob
 import os
 import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
-__all__ = ["threads", "over_chunks", "once", "Beside"]
+__all__ = ["threads", "over_chunks", "once", "Beside", "numba_threadsafe"]
 
 #: Fewest elements a chunk takes: below this a thread's start-up and the
 #: per-call overheads of numpy outweigh what the second CPU gives.
@@ -26,6 +27,31 @@ def threads() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
         return os.cpu_count() or 1
+
+
+def numba_threadsafe() -> bool:
+    """Whether numba's parallel kernels may run in two threads at once.
+
+    numba takes the TBB, then the OpenMP, then its own "workqueue"
+    threading layer, the first that loads; the workqueue layer ends the
+    process when two threads launch parallel kernels at once. This tells,
+    without importing numba, whether ``NUMBA_THREADING_LAYER`` asks for
+    the workqueue or numba ships neither of the other two.
+    """
+    import importlib.util
+
+    layer = os.environ.get("NUMBA_THREADING_LAYER", "default").strip().lower()
+    if layer == "workqueue":
+        return False
+    try:
+        spec = importlib.util.find_spec("numba")
+    except (ImportError, ValueError):
+        spec = None
+    if spec is None or not spec.submodule_search_locations:
+        return True  # no numba: no numba kernel runs
+    ufunc = os.path.join(spec.submodule_search_locations[0], "np", "ufunc")
+    pools = ("tbbpool", "omppool")
+    return any(glob.glob(os.path.join(ufunc, f"{pool}*")) for pool in pools)
 
 
 def over_chunks(n: int, fn: Callable[[int, int], None], *, most: int = 8) -> None:

@@ -253,6 +253,8 @@ PyObject *k_label_segments(PyObject *self, PyObject *args)
     if (!failed) {
         ids = calloc(R.n > 0 ? R.n : 1, sizeof *ids);
         failed = ids == NULL;
+        if (failed)
+            runs_free(&R);
     }
     if (!failed) {
         /* Numbered in order of first appearance: a component's first run

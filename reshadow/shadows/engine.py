@@ -475,7 +475,9 @@ def reshadow_pair(
     """Give two depth images of one view the shadows they cast on each other.
 
     A's visible surface is reconstructed and shadows B (thesis chapter 5);
-    with ``mutual`` (the default), B's shadows A as well.
+    with ``mutual`` (the default), B's shadows A as well: A's pass then runs
+    in a thread beside B's where the machine has the CPUs and the memory
+    (the same images as one pass after the other).
 
     Parameters
     ----------
@@ -499,7 +501,9 @@ def reshadow_pair(
         :func:`~reshadow.shadows.geometry.caster_labels`).
     stats : dict, optional
         Filled with ``shadow_s``, the seconds spent building casters and
-        computing blocked fractions, and ``settings``.
+        computing blocked fractions (each receiver's pass counted, so with
+        the two side by side more than the time they take together), and
+        ``settings``.
     **knobs
         Knobs of :data:`reshadow.shadows.settings.KNOBS` (``samples``,
         ``method``, ``strength``, ``double``, ``mutual`` ...), each over the
@@ -547,14 +551,23 @@ def reshadow_pair(
     # once, and where one pass waits on numpy or the interpreter the
     # other's kernels take the CPU; a pass with nothing to cast (its lights
     # out of the other's reach) ends at once. Each image's casters are
-    # built once, whichever pass asks first (ImageCasters). If B's pass
-    # raises, A's is not waited for
+    # built once, whichever pass asks first (ImageCasters)
     from .._parallel import Beside
 
     mine = None if stats is None else {}
     job = Beside(shade_receiver, a, cb, lights, s, own=ca, stats=mine,
                  thread_name="reshadow-receiver")  # fmt: skip
-    b2 = shade_receiver(b, ca, lights, s, own=cb, stats=stats)
+    try:
+        b2 = shade_receiver(b, ca, lights, s, own=cb, stats=stats)
+    except Exception:
+        # B's error is the one raised, once A's pass is over: nothing of
+        # the pair runs on into what the caller does next (Ctrl-C does not
+        # wait: the process is ending)
+        try:
+            job.result()
+        except Exception as also:
+            log.debug("reshadow: %s's pass failed too: %s", a.name, also)
+        raise
     a2 = job.result()
     if stats is not None:
         stats["shadow_s"] += mine.get("shadow_s", 0.0)
@@ -565,13 +578,19 @@ def _side_by_side(shape, n_lights: int, s: ShadowSettings) -> bool:
     """Whether the two receivers of a pair are shaded at once, in two
     threads: with two CPUs or more, where the memory budget holds both
     passes' arrays at once (``SIDE_BY_SIDE_ESTIMATES`` times
-    :meth:`ShadowSettings.check_memory`'s estimate of one)."""
+    :meth:`ShadowSettings.check_memory`'s estimate of one), and where
+    numba's parallel kernels may run in two threads at once
+    (:func:`reshadow._parallel.numba_threadsafe`)."""
     from .._budget import max_memory
     from .._constants import SIDE_BY_SIDE_ESTIMATES
-    from .._parallel import threads
+    from .._parallel import numba_threadsafe, threads
 
     one = sum(s.memory_terms(shape, n_lights).values())
-    return threads() >= 2 and SIDE_BY_SIDE_ESTIMATES * one <= max_memory()
+    return (
+        threads() >= 2
+        and SIDE_BY_SIDE_ESTIMATES * one <= max_memory()
+        and numba_threadsafe()  # the passes' numba kernels run at once
+    )
 
 
 def cast_shadow_maps(

@@ -527,6 +527,60 @@ def test_receivers_side_by_side_only_with_two_cpus_and_the_memory(monkeypatch):
     monkeypatch.setattr(_budget, "_budget", None)
     monkeypatch.setattr(_parallel, "threads", lambda: 1)
     assert not _side_by_side((1080, 1920), 2, s)
+    # numba's workqueue layer ends the process on parallel kernels from
+    # two threads at once
+    monkeypatch.setattr(_parallel, "threads", lambda: 2)
+    monkeypatch.setenv("NUMBA_THREADING_LAYER", "workqueue")
+    assert not _side_by_side((1080, 1920), 2, s)
+    monkeypatch.setenv("NUMBA_THREADING_LAYER", "omp")
+    assert _side_by_side((1080, 1920), 2, s)
+
+
+def test_a_deferred_pair_side_by_side_is_the_sequential_one_bit_for_bit(monkeypatch):
+    # Large enough that each caster waits for a ray that may meet it
+    # (DEFER_MIN_PIXELS) and that a camera's passes switch from rays made as
+    # they are read to the rays' arrays: whichever pass builds a caster or
+    # its slabs first, the same images
+    from reshadow import _constants
+    from reshadow.shadows import engine
+
+    ball, plane = _dome_ball(width=320, height=240)
+    assert ball.shape[0] * ball.shape[1] >= _constants.DEFER_MIN_PIXELS
+    monkeypatch.setattr(engine, "_side_by_side", lambda *a: False)
+    want = reshadow_pair(ball, plane)
+    monkeypatch.setattr(engine, "_side_by_side", lambda *a: True)
+    for _ in range(2):
+        got = reshadow_pair(ball, plane)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(g.rgba, w.rgba)
+            np.testing.assert_array_equal(g.channels["shadow"], w.channels["shadow"])
+    assert not np.array_equal(want[0].rgba, ball.rgba)
+
+
+def test_an_error_in_b_s_pass_is_raised_once_a_s_pass_is_over(monkeypatch):
+    import threading
+    import time
+
+    from reshadow.shadows import engine
+
+    ball, plane = _dome_ball()
+    shade = engine.shade_receiver
+    over = threading.Event()
+
+    def spy(receiver, *a, **k):
+        if receiver is plane:
+            raise RuntimeError("B's pass failed")
+        time.sleep(0.2)  # A's pass outlasts B's
+        try:
+            return shade(receiver, *a, **k)
+        finally:
+            over.set()
+
+    monkeypatch.setattr(engine, "shade_receiver", spy)
+    monkeypatch.setattr(engine, "_side_by_side", lambda *a: True)
+    with pytest.raises(RuntimeError, match="B's pass failed"):
+        reshadow_pair(ball, plane)
+    assert over.is_set()
 
 
 def test_the_darkening_mode_is_decided_once_per_receiver(monkeypatch):
