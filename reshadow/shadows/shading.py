@@ -238,16 +238,23 @@ def _darkening(receiver, lights, settings: ShadowSettings, how, *, own=None,
             "%s: %s; every light gives its intensity: each shadow removes its "
             "light's share of the irradiance at each pixel", receiver.name, why,
         )  # fmt: skip
-        idx = None if at is None else np.nonzero(at)
+        # The shadowed pixels in np.nonzero(at) order, by their flat index:
+        # a take of rows of the flat grids, far cheaper than indexing the
+        # (M, N, 3) grids by rows and columns
+        flat = None if at is None else np.flatnonzero(at)
         made = None if frame is None else frame()
         if made is None:
+            idx = None if flat is None else np.divmod(flat, at.shape[1])
             pts, nrm = receiver_frame(receiver, at=idx)
         else:
-            pts, nrm = made if idx is None else (made[0][idx], made[1][idx])
+            pts, nrm = made if flat is None else (
+                np.take(a.reshape(-1, 3), flat, axis=0) for a in made)  # fmt: skip
             del made  # the grids' last reference where `frame` handed it over
-        if idx is not None:
-            sky = None if sky is None else np.asarray(sky)[idx]
-            own = None if own is None else np.asarray(own)[(slice(None), *idx)]
+        if flat is not None:
+            sky = None if sky is None else np.take(np.asarray(sky).reshape(-1), flat)
+            if own is not None:
+                own = np.asarray(own)
+                own = np.take(own.reshape(len(own), -1), flat, axis=1)
         share = radiometric_shares(
             lights, pts, nrm, samples=settings.samples, sky=sky, own=own
         )
