@@ -37,7 +37,7 @@ static PyMethodDef methods[] = {
     K(grid_normals_at, "grid_normals_at(p, rows, cols, out)"),
     K(grid_normals_valid, "grid_normals_valid(p, valid, out)"),
     K(grid_normals_of_depth,
-      "grid_normals_of_depth(depth, rays, planar, rows, cols, out)"),
+      "grid_normals_of_depth(depth, rays, planar, rows, cols, out[, points])"),
     K(label_corners,
       "label_corners(points, valid, labels, corner_pts, counts, owner)"),
     K(label_segments, "label_segments(valid, labels, out[, connectivity])"),

@@ -196,26 +196,20 @@ done:
     return ret;
 }
 
-/* grid_normals_of_depth(depth, rays, planar, rows, cols, out):
+/* grid_normals_of_depth(depth, rays, planar, rows, cols, out[, points]):
  * grid_normals_at of the camera's point grid of depth (h, w), whose points
  * are computed for each pixel and its four edge neighbours only (rays: the
  * pixels', pixel_rays_get). A neighbour outside the image counts as one
  * without depth, as at the full grid's border: the same normals. */
-PyObject *k_grid_normals_of_depth(PyObject *self, PyObject *args)
+/* grid_normals_of_depth's loop over n pixels (rows, cols), also writing
+ * each pixel's own point as points_at makes it into pts (NULL: not). 1 if
+ * an index is out of range. Needs no GIL. */
+static int normals_of_depth(const double *z, const PixelRays *rays,
+                            int planar, Py_ssize_t h, Py_ssize_t w,
+                            const int64_t *rows, const int64_t *cols,
+                            Py_ssize_t n, double *out, double *pts)
 {
-    static const char *fn = "grid_normals_of_depth";
-    int planar;
-    Arr a[9] = {0};
-    PixelRays rays;
-    PyObject *ret = NULL;
-    Py_ssize_t h, w, n;
-    if (pixel_query_args(args, fn, a, &rays, &planar, &h, &w, &n) < 0)
-        goto done;
-    const double *z = DATA(a[0], double);
-    const int64_t *rows = DATA(a[1], int64_t), *cols = DATA(a[2], int64_t);
-    double *out = DATA(a[3], double);
     int bad = 0;
-    Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(static) if (n > PAR_MIN) reduction(| : bad)
     for (Py_ssize_t m = 0; m < n; m++) {
         int64_t r = rows[m], c = cols[m];
@@ -232,11 +226,22 @@ PyObject *k_grid_normals_of_depth(PyObject *self, PyObject *args)
                 double *q = patch + 3 * (3 * da + db);
                 if (da != 1 && db != 1)
                     continue; /* a corner: never read */
-                if (rr >= 0 && rr < h && cc >= 0 && cc < w &&
-                    isfinite(z[rr * w + cc])) {
-                    Py_ssize_t i = rr * w + cc;
+                int inside = rr >= 0 && rr < h && cc >= 0 && cc < w;
+                Py_ssize_t i = rr * w + cc;
+                if (da == 1 && db == 1 && pts != NULL) {
+                    /* its own point, finite depth or not, as points_at */
                     double org[3], dir[3];
-                    pixel_ray(&rays, i, org, dir);
+                    pixel_ray(rays, i, org, dir);
+                    point_at(z[i], org, dir, planar, pts + 3 * m);
+                }
+                if (inside && isfinite(z[i])) {
+                    if (da == 1 && db == 1 && pts != NULL) {
+                        for (int k = 0; k < 3; k++)
+                            q[k] = pts[3 * m + k];
+                        continue;
+                    }
+                    double org[3], dir[3];
+                    pixel_ray(rays, i, org, dir);
                     point_at(z[i], org, dir, planar, q);
                 } else {
                     /* outside, or no depth: point_at's NaN point */
@@ -246,12 +251,46 @@ PyObject *k_grid_normals_of_depth(PyObject *self, PyObject *args)
         }
         grid_normal(patch, 3, 3, 1, 1, out + 3 * m);
     }
+    return bad;
+}
+
+PyObject *k_grid_normals_of_depth(PyObject *self, PyObject *args)
+{
+    static const char *fn = "grid_normals_of_depth";
+    int planar;
+    Arr a[10] = {0};
+    PixelRays rays;
+    PyObject *ret = NULL, *head = NULL, *pob = Py_None;
+    Py_ssize_t h, w, n;
+    /* (depth, rays, planar, rows, cols, out[, points]) */
+    Py_ssize_t nargs = PyTuple_GET_SIZE(args);
+    if (nargs == 7)
+        pob = PyTuple_GET_ITEM(args, 6);
+    head = PyTuple_GetSlice(args, 0, nargs == 7 ? 6 : nargs);
+    if (head == NULL)
+        goto done;
+    if (pixel_query_args(head, fn, a, &rays, &planar, &h, &w, &n) < 0)
+        goto done;
+    double *pts = NULL;
+    if (pob != Py_None) {
+        const Py_ssize_t sn3[] = {n, 3};
+        if (arr_get(pob, fn, "points", E_F64, 1, 2, sn3, &a[9]) < 0)
+            goto done;
+        pts = DATA(a[9], double);
+    }
+    const double *z = DATA(a[0], double);
+    const int64_t *rows = DATA(a[1], int64_t), *cols = DATA(a[2], int64_t);
+    double *out = DATA(a[3], double);
+    int bad;
+    Py_BEGIN_ALLOW_THREADS
+    bad = normals_of_depth(z, &rays, planar, h, w, rows, cols, n, out, pts);
     Py_END_ALLOW_THREADS
     if (bad)
         index_error(fn, "rows`/`cols");
     else
         RETURN_NONE(ret);
 done:
-    arr_release(a, 9);
+    Py_XDECREF(head);
+    arr_release(a, 10);
     return ret;
 }

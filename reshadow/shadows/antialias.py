@@ -167,10 +167,10 @@ def refine_edges(fractions, receiver, z, backend, caster, lights, *, n: int,
     cam = receiver.camera
     # The edge pixels' points and normals only (the grid's, from the depth)
     grid = _DepthGrid(z, cam)
-    centre = grid.points_at(rows, cols)
-    nrm = (
-        ray["normals"][rows, cols] if "normals" in ray else grid.normals_at(rows, cols)
-    )
+    if "normals" in ray:
+        centre, nrm = grid.points_at(rows, cols), ray["normals"][rows, cols]
+    else:
+        centre, nrm = grid.frame_at(rows, cols)
     offsets = subsample_offsets(n)
     pts = np.stack([subpixel_points(cam, z, centre, nrm, off, (rows, cols))
                     for off in offsets])  # (S, K, 3)  # fmt: skip

@@ -210,7 +210,7 @@ def grid_normals(points) -> np.ndarray:
     return out
 
 
-def depth_normals_at(depth, camera, rows, cols, *, points=None):
+def depth_normals_at(depth, camera, rows, cols, *, points=None, own=None):
     """:func:`grid_normals` of a depth image's points at pixels (rows, cols).
 
     A normal reads its own point and its four edge neighbours'. For fewer
@@ -227,6 +227,10 @@ def depth_normals_at(depth, camera, rows, cols, *, points=None):
     rows, cols : ndarray of int, shape (K,)
     points : ndarray of shape (M, N, 3), optional
         ``camera.points(depth)`` where it is made already.
+    own : ndarray of float64, shape (K, 3), optional
+        Filled with each pixel's own point (the one its normal is made
+        around: the grid's, or as :func:`~reshadow._camera_kernels.points_at`
+        makes it), in the same pass.
 
     Returns
     -------
@@ -239,11 +243,14 @@ def depth_normals_at(depth, camera, rows, cols, *, points=None):
     out = np.empty((len(rows), 3))
     if points is None and 3 * len(rows) < depth.size:
         rays = camera.ray_source(reads=5 * len(rows))
-        grid_normals_of_depth(depth, rays, camera.depth == "planar", rows, cols, out)
+        grid_normals_of_depth(depth, rays, camera.depth == "planar", rows, cols, out,
+                              points=own)  # fmt: skip
         return out, None
     if points is None:
         points = camera.points(depth)
     grid_normals_at(points, rows, cols, out)
+    if own is not None:
+        own[...] = points[rows, cols]
     return out, points
 
 

@@ -202,7 +202,7 @@ def grid_normals_at(p, rows, cols, out):
     _native.grid_normals_at(_f64(p), _i64(rows), _i64(cols), out)
 
 
-def grid_normals_of_depth(depth, rays, planar, rows, cols, out):
+def grid_normals_of_depth(depth, rays, planar, rows, cols, out, points=None):
     """:func:`grid_normals_at` of the camera's point grid of `depth`, whose
     points are computed for each pixel and its four edge neighbours only
     (the corners of its 3 x 3 neighbourhood are never read).
@@ -210,13 +210,16 @@ def grid_normals_of_depth(depth, rays, planar, rows, cols, out):
     `rays`: the camera's pixel rays, as
     :func:`reshadow._camera_kernels.points_at` takes them. A neighbour
     outside the image counts as one without depth, as at the full grid's
-    border: the same normals.
+    border: the same normals. `points` (n, 3), optional: also each pixel's
+    own point, as :func:`~reshadow._camera_kernels.points_at` gives it.
     """
     from .._camera_kernels import kernel_rays
 
-    _native.grid_normals_of_depth(
-        _f64(depth), kernel_rays(rays), bool(planar), _i64(rows), _i64(cols), out
-    )
+    args = (_f64(depth), kernel_rays(rays), bool(planar), _i64(rows), _i64(cols), out)
+    if points is None:
+        _native.grid_normals_of_depth(*args)
+    else:
+        _native.grid_normals_of_depth(*args, points)
 
 
 def shadow_rays(p, origin, target, direction, nrm, off, rel, absolute, graze, o, d, t,

@@ -130,6 +130,11 @@ class _PointGrid:
             return out
         return None if self._nrm is None else self._nrm[rows, cols]
 
+    def frame_at(self, rows, cols):
+        """The points and normals (K, 3) at the pixels (normals None where
+        the grid has none)."""
+        return self.points_at(rows, cols), self.normals_at(rows, cols)
+
     def offset_at(self, rows, cols):
         return None if self._off is None else self._off[rows, cols]
 
@@ -146,6 +151,15 @@ class _DepthGrid:
         self._camera = camera
         self._planar = camera.depth == "planar"
         self._points = None  # every pixel's, once a query made them
+        self._z = None  # the depth as the kernels read it, once a query asks
+
+    @property
+    def _depth64(self) -> np.ndarray:
+        # float64 and C-ordered, made once for every query of the pass (each
+        # would convert the whole image again)
+        if self._z is None:
+            self._z = np.ascontiguousarray(self.depth, np.float64)
+        return self._z
 
     def points_at(self, rows, cols):
         from ..._camera_kernels import points_at
@@ -154,17 +168,19 @@ class _DepthGrid:
             return self._points[rows, cols]
         out = np.empty((rows.size, 3))
         rays = self._camera.ray_source(reads=rows.size)
-        points_at(self.depth, rays, self._planar, rows, cols, out)
+        points_at(self._depth64, rays, self._planar, rows, cols, out)
         return out
 
-    def normals_at(self, rows, cols):
+    def frame_at(self, rows, cols):
+        """The points and normals (K, 3) at the pixels, in one pass: each
+        normal is made around its pixel's own point."""
         from ..caster import depth_normals_at
 
-        out, self._points = depth_normals_at(
-            np.asarray(self.depth, np.float64), self._camera, rows, cols,
-            points=self._points,
-        )  # fmt: skip
-        return out
+        pts = np.empty((rows.size, 3))
+        nrm, self._points = depth_normals_at(
+            self._depth64, self._camera, rows, cols, points=self._points, own=pts
+        )
+        return pts, nrm
 
     def offset_at(self, rows, cols):
         return None
@@ -234,11 +250,9 @@ def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine):
 
     def exact(rows, cols):
         """Per-light fractions (L, n) at pixels (rows, cols), as n = 1 gives."""
-        # Normals first: where they make every pixel's points, the points
-        # are read from those
-        nrm = grid.normals_at(rows, cols)
+        pts, nrm = grid.frame_at(rows, cols)
         f = shadow_fraction(
-            grid.points_at(rows, cols), caster, lights, samples=samples,
+            pts, caster, lights, samples=samples,
             per_light=True, offset=grid.offset_at(rows, cols), normals=nrm,
         )  # fmt: skip
         if lights:

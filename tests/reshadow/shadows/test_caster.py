@@ -554,3 +554,15 @@ def test_depth_normals_at_some_pixels_are_the_grid_normals(every):
         again, kept = depth_normals_at(z, cam, rows[:5], cols[:5], points=grid)
         assert kept is grid
         np.testing.assert_array_equal(again, want[:5])
+    # Each pixel's own point in the same pass: points_at's, bit for bit,
+    # pixels without depth included; the same normals
+    from reshadow._camera_kernels import points_at
+
+    camera_mod._SHARED_RAYS.clear()
+    own = np.empty((rows.size, 3))
+    both, _ = depth_normals_at(z, cam, rows, cols, own=own)
+    np.testing.assert_array_equal(both, want)
+    alone = np.empty((rows.size, 3))
+    points_at(z, cam.ray_source(), cam.depth == "planar", rows, cols, alone)
+    np.testing.assert_array_equal(own, alone)
+    assert not np.isfinite(own).all()
