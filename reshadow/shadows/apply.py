@@ -301,7 +301,9 @@ def old_shadow(shadow, shape, dtype=np.float64) -> np.ndarray:
         old = np.array(shadow, dtype, order="C")
     if old.shape != tuple(shape):
         raise ValueError(f"`shadow` must have shape {tuple(shape)}, got {old.shape}")
-    np.nan_to_num(old, copy=False, nan=0.0, posinf=1.0, neginf=0.0)
+    # NaN reads 0; the clip takes +inf to 1 and -inf to 0 (nan_to_num's
+    # infinities too, and its two more passes over the image)
+    np.copyto(old, 0.0, where=np.isnan(old))
     return np.clip(old, 0, 1, out=old)
 
 

@@ -204,6 +204,22 @@ def test_apply_at_reads_the_old_shadow_as_apply_shadow_does():
     assert new_at.tolist() == [[0.0, 1.0, 0.0, 1.0, 0.0, np.float32(0.3), 1.0, 0.0]]
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_the_old_shadow_reads_as_nan_to_num_then_clip_bit_for_bit(dtype):
+    # NaN 0, +inf 1, -inf 0, the rest clipped to 0 .. 1: the bytes of
+    # nan_to_num followed by the clip, signed zeros and denormals included
+    from reshadow.shadows.apply import old_shadow
+
+    x = np.array([[np.nan, np.inf, -np.inf, -0.0, 0.0, 0.5, -2.0, 3.0, 1e-45,
+                   -1e-45, 1e300, -1e300]])  # fmt: skip
+    with np.errstate(over="ignore"):
+        want = np.array(x, dtype)
+    np.nan_to_num(want, copy=False, nan=0.0, posinf=1.0, neginf=0.0)
+    np.clip(want, 0, 1, out=want)
+    got = old_shadow(x, x.shape, dtype)
+    assert got.dtype == dtype and got.tobytes() == want.tobytes()
+
+
 def test_irradiance_shares_in_chunks_are_one_pass_bit_for_bit(monkeypatch):
     # Many pixels' shares in chunks side by side (reshadow._parallel): each
     # pixel's from its own point and normal, the same doubles as one pass,
