@@ -318,17 +318,19 @@ def _complete_back(vertices, cid, mid, keep, cell_seg, bk, camera, zback=None,
     # pixel ray and the mirror's depth on it: the silhouette plane's, the
     # mirror centre's projection on the ray for pinholes (_twins)
     used, vs, d, zb = back_rays(vertices, front, fseg, bk, camera)
-    # Facet segments: where each vertex's ray leaves its segment's slabs
+    # Facet segments: where each vertex's ray leaves its segment's slabs.
+    # The used vertices' rows by np.take (the rows of the same array as
+    # indexing gives, without its slower general path)
     p = None
     for k, (normals, centre, lo, hi) in bk.slabs.items():
         on = vs == k
         if on.any():
-            p = vertices[used] if p is None else p
+            p = np.take(vertices, used, axis=0) if p is None else p
             zb[on] = _slab_depth(p[on], d[on], normals, centre, lo, hi)
     if zback is not None:
         # Where the file gives the back depth, it replaces every guess: the
         # deepest known back of the pixels around the vertex in its segment
-        p = vertices[used] if p is None else p
+        p = np.take(vertices, used, axis=0) if p is None else p
         known = _vertex_zback(p, vs, zback, pixel_seg, camera)
         zb = np.where(np.isfinite(known), known, zb)
     # Each vertex moves along its own pixel ray to its depth, within its
