@@ -14,7 +14,7 @@ compare with the full render:
   directions) and of the whole path (reshadow + filter + apply + depth
   composite), measured in-process after two untimed warm-up runs per
   scene, with the allocator settings of the ``reshadow`` command
-  (:func:`oiio_plugins.cli.tune_process`);
+  (:func:`oiio_plugins._malloc.tune_allocator`);
 * memory: peak of tracemalloc (numpy and Python allocations; Embree's BVH
   and numba-internal buffers are not counted) over one extra, untimed run
   of the presets and of each method's base setting;
@@ -630,13 +630,15 @@ def main(argv=None):
     args = ap.parse_args(argv)
     args.command_repeat = args.command_repeat or (3 if args.quick else 5)
     out_dir = args.out
+    from oiio_plugins._malloc import tune_allocator
     from oiio_plugins.cli import tune_process
     from reshadow.shadows.knobs import SettingsError
     from reshadow.shadows.settings import resolve
 
-    # The allocator settings of the reshadow command: freed blocks up to
-    # 32 MiB are reused instead of each run faulting in fresh pages
+    # The reshadow command's process settings: one BLAS thread, and its
+    # allocator (freed image-sized blocks reused, not faulted in afresh)
     tune_process()
+    tune_allocator()
 
     jobs = [(n, args.width, None) for n in SMALL]
     if not args.quick:

@@ -548,14 +548,6 @@ class _Progress:
             self.bar.close()
 
 
-#: glibc's mallopt parameters (malloc.h)
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
-#: Largest block glibc accepts to serve from the heap (half its heap size).
-_MMAP_THRESHOLD = 32 << 20
-#: Freed heap memory kept for reuse before it is returned to the system.
-_TRIM_THRESHOLD = 256 << 20
-
-
 def tune_process() -> None:
     """Process-wide settings of the command line, before anything is read.
 
@@ -572,19 +564,6 @@ def tune_process() -> None:
                 break
         else:
             os.environ["OPENBLAS_NUM_THREADS"] = "1"
-    # glibc serves every block over 128 KiB (adaptively, up to 32 MiB) from a
-    # fresh mmap whose pages fault in one by one, ~2 us each: OpenEXR's
-    # per-chunk decode buffers alone fault in ~70 MB per 1080p file read.
-    # From the heap, freed blocks are reused instead
-    if sys.platform.startswith("linux") and "MALLOC_MMAP_THRESHOLD_" not in os.environ:
-        try:
-            import ctypes
-
-            libc = ctypes.CDLL("libc.so.6")
-            libc.mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD)
-            libc.mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD)
-        except (OSError, AttributeError):  # not glibc: its own defaults
-            pass
 
 
 def main(argv: list[str] | None = None, stats: RunStats | None = None) -> int:

@@ -38,6 +38,17 @@ if sys.argv[1] == "thread":
     t = threading.Thread(target=lambda: keep.append(np.ones(20 << 17)))
     t.start()
     t.join()
+elif sys.argv[1] == "command":
+    # the command line's own start keeps the thresholds: 40 MB arrays,
+    # over glibc's default largest heap block (32 MB)
+    import contextlib
+    import io
+
+    from oiio_plugins import cli
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        cli.main(["--help"])
+    keep = [np.ones(40 << 17) for _ in range(3)]
 else:
     keep = [np.ones(20 << 17) for _ in range(3)]  # 20 MB each, touched
 print(tuned, big_maps() - before)
@@ -66,6 +77,7 @@ def test_tuned_arrays_come_from_the_heap():
     assert _run("plain") == (False, 3)  # each array its own fresh mapping
     assert _run("tune") == (True, 0)  # reusable heap memory
     assert _run("thread") == (True, 0)  # a thread's too
+    assert _run("command") == (True, 0)  # after the command line's start
 
 
 def test_the_users_own_settings_are_kept():
