@@ -466,7 +466,13 @@ def from_imagebuf(
     else:
         rgba[..., 3] = np.isfinite(z)
     used = {idx.get(n) for n in "RGBA"} | {zi}
-    channels = {n: channel(i) for i, n in enumerate(names) if i not in used}
+    # Copies, not views: a view of one channel would keep the whole
+    # interleaved read buffer (every channel) alive with the image
+    channels = {
+        n: np.ascontiguousarray(channel(i))
+        for i, n in enumerate(names)
+        if i not in used
+    }
 
     lights = header_lights(attrs, header, source)
     attribute(attrs, header, "reshadow:thickness", source)  # checked here, once

@@ -160,6 +160,19 @@ def test_bad_files_name_file_and_reason(tmp_path, names, fill, attrs, match):
     assert str(path) in str(exc.value)
 
 
+def test_extra_channels_do_not_keep_the_read_buffer(tmp_path):
+    # A view of one channel would hold every channel's pixels as long as
+    # the image lives
+    path = tmp_path / "x.exr"
+    data = np.arange(3 * 4 * 7, dtype=np.float32).reshape(3, 4, 7)
+    _write_raw(path, data, ["R", "G", "B", "A", "Z", "id", "shadow"])
+    img = read_depth_image(path)
+    for k, name in ((5, "id"), (6, "shadow")):
+        ch = img.channels[name]
+        assert ch.base is None and ch.flags.c_contiguous
+        np.testing.assert_array_equal(ch, data[..., k])
+
+
 def test_ambiguous_depth_lists_channels_and_never_picks_normal(tmp_path):
     path = tmp_path / "n.exr"
     _write_raw(path, np.ones((3, 3, 5)), ["R", "G", "B", "depth.Z", "N.z"])
