@@ -118,13 +118,18 @@ class ShadowCaster:
         if mesh.is_empty:
             return
         engine, camera = self.engine, self.camera
-        local = mesh.vertices - self.origin
         if engine in ("auto", "heightfield") and camera is not None:
             from .ray import _heightfield
 
+            # In the local frame, rounded to float32 as the scene stores
+            # them: the float64 difference cast on output, the values of
+            # (vertices - origin).astype(float32) without its float64 copy
+            local = np.empty(mesh.vertices.shape, np.float32)
+            np.subtract(mesh.vertices, self.origin, out=local, casting="same_kind")
             self._scene = _heightfield.build(
                 local, mesh.faces, camera=camera, origin=self.origin
             )
+            del local
             if self._scene is not None:
                 self.backend = "heightfield"
                 return
@@ -135,7 +140,7 @@ class ShadowCaster:
             )
         name = get_backend(engine).__name__ if engine == "auto" else engine
         self.backend = name.rsplit("._", 1)[-1]
-        self._scene = get_backend(engine).build(local, mesh.faces)
+        self._scene = get_backend(engine).build(mesh.vertices - self.origin, mesh.faces)
 
     @property
     def mesh(self):
