@@ -31,35 +31,33 @@
 static inline double dmin(double a, double b) { return b < a ? b : a; }
 static inline double dmax(double a, double b) { return b > a ? b : a; }
 
-/* hf_project(v, P, px, py, f, stats): px, py, f of every vertex (float32
- * rows (V, 3), read exactly into float64: the rounding Embree's storage
- * applies, without a float64 copy of the mesh). stats (12,) = px min, max,
+/* hf_project(v, P, pf, stats): pf[i] = (px, py, f) of every vertex
+ * (float32 rows (V, 3), read exactly into float64: the rounding Embree's
+ * storage applies, without a float64 copy of the mesh), one row a vertex so
+ * that the binning reads a vertex in one cache line. stats (12,) = px min, max,
  * py min, max, f min, max, then the vertices' box: min x, y, z, max x, y,
  * z. Returns False if a vertex is not in front (hw <= 0) or not finite. */
 PyObject *k_hf_project(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_project";
-    PyObject *ob[6];
-    Arr a[6] = {0};
+    PyObject *ob[4];
+    Arr a[4] = {0};
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOOOOO:hf_project", &ob[0], &ob[1], &ob[2],
-                          &ob[3], &ob[4], &ob[5]))
+    if (!PyArg_ParseTuple(args, "OOOO:hf_project", &ob[0], &ob[1], &ob[2],
+                          &ob[3]))
         return NULL;
     const Py_ssize_t sv[] = {ANY, 3}, s44[] = {4, 4}, s12[] = {12};
     if (arr_get(ob[0], fn, "v", E_F32, 0, 2, sv, &a[0]) < 0)
         goto done;
     Py_ssize_t n = LEN(a[0], 0);
-    const Py_ssize_t sn[] = {n};
+    const Py_ssize_t sn[] = {n, 3};
     if (arr_get(ob[1], fn, "P", E_F64, 0, 2, s44, &a[1]) < 0 ||
-        arr_get(ob[2], fn, "px", E_F64, 1, 1, sn, &a[2]) < 0 ||
-        arr_get(ob[3], fn, "py", E_F64, 1, 1, sn, &a[3]) < 0 ||
-        arr_get(ob[4], fn, "f", E_F64, 1, 1, sn, &a[4]) < 0 ||
-        arr_get(ob[5], fn, "stats", E_F64, 1, 1, s12, &a[5]) < 0)
+        arr_get(ob[2], fn, "pf", E_F64, 1, 2, sn, &a[2]) < 0 ||
+        arr_get(ob[3], fn, "stats", E_F64, 1, 1, s12, &a[3]) < 0)
         goto done;
     const float *v = DATA(a[0], float);
     const double *P = DATA(a[1], double);
-    double *px = DATA(a[2], double), *py = DATA(a[3], double);
-    double *f = DATA(a[4], double), *st = DATA(a[5], double);
+    double *pf = DATA(a[2], double), *st = DATA(a[3], double);
     int bad = 0;
     double acc[12];
     for (int m = 0; m < 12; m += 2) {
@@ -84,16 +82,16 @@ PyObject *k_hf_project(PyObject *self, PyObject *args)
             double hy = x * P[1] + y * P[5] + z * P[9] + P[13];
             double hw = x * P[2] + y * P[6] + z * P[10] + P[14];
             double fi = x * P[3] + y * P[7] + z * P[11] + P[15];
-            f[i] = fi;
+            pf[3 * i + 2] = fi;
             /* !(hw > 0) also catches NaN */
             if (!(hw > 0.0) || !isfinite(hx + hy + fi)) {
                 lbad = 1;
-                px[i] = py[i] = 0.0;
+                pf[3 * i] = pf[3 * i + 1] = 0.0;
                 continue;
             }
             double qx = hx / hw, qy = hy / hw;
-            px[i] = qx;
-            py[i] = qy;
+            pf[3 * i] = qx;
+            pf[3 * i + 1] = qy;
             double q[6] = {qx, qy, fi, x, y, z};
             for (int m = 0; m < 6; m++) {
                 loc[2 * m] = dmin(loc[2 * m], q[m]);
@@ -119,8 +117,27 @@ PyObject *k_hf_project(PyObject *self, PyObject *args)
     }
     ret = PyBool_FromLong(!bad);
 done:
-    arr_release(a, 6);
+    arr_release(a, 4);
     return ret;
+}
+
+/* nextafterf(r, dir * INFINITY) of a non-NaN r, inline: the neighbour in
+ * the float32 bit pattern's order (one step toward zero or away from it;
+ * from a zero, the smallest subnormal of the sign of dir) */
+static inline float f32_next(float r, int dir)
+{
+    uint32_t u;
+    memcpy(&u, &r, sizeof u);
+    if (isinf(r) && (r > 0.0f) == (dir > 0))
+        return r; /* nothing lies past an infinity */
+    if (r == 0.0f)
+        u = dir > 0 ? 0x00000001u : 0x80000001u;
+    else if ((r > 0.0f) == (dir > 0))
+        u += 1; /* away from zero (to the infinity past the largest) */
+    else
+        u -= 1; /* toward zero (from an infinity, the largest finite) */
+    memcpy(&r, &u, sizeof r);
+    return r;
 }
 
 /* float32 at or below x (at or above for f32_up): the per-chunk depth
@@ -129,13 +146,13 @@ done:
 static inline float f32_down(double x)
 {
     float r = (float)x;
-    return (double)r > x ? nextafterf(r, -INFINITY) : r;
+    return (double)r > x ? f32_next(r, -1) : r;
 }
 
 static inline float f32_up(double x)
 {
     float r = (float)x;
-    return (double)r < x ? nextafterf(r, INFINITY) : r;
+    return (double)r < x ? f32_next(r, 1) : r;
 }
 
 /* The binning of one triangle: the grid and its rule, shared by hf_count
@@ -144,10 +161,33 @@ static inline float f32_up(double x)
  * a triangle of fresh memory). */
 typedef struct {
     const int32_t *faces;
-    const double *px, *py, *f;
+    const double *pf;
     Py_ssize_t nv, gw, gh;
-    double gx, gy, cell, slack, fpad;
+    /* inv: 1 / cell where that is exact (cell a power of two: x * inv is
+     * then x / cell bit for bit), else 0 */
+    double gx, gy, cell, inv, slack, fpad;
 } Bins;
+
+/* floor and ceil of a finite x well inside the integers' range (every
+ * projected vertex of a grid that passed MAX_GRID_FRAMES), as integers:
+ * the same values as floor() and ceil(), without their calls */
+static inline Py_ssize_t ifloor(double x)
+{
+    const Py_ssize_t i = (Py_ssize_t)x;
+    return i - (x < (double)i);
+}
+
+static inline Py_ssize_t iceil(double x)
+{
+    const Py_ssize_t i = (Py_ssize_t)x;
+    return i + (x > (double)i);
+}
+
+/* (x - origin) in cells: by the exact inverse where there is one */
+static inline double in_cells(const Bins *g, double x, double origin)
+{
+    return g->inv != 0.0 ? (x - origin) * g->inv : (x - origin) / g->cell;
+}
 
 /* Triangle j's cells x0..x1, y0..y1 (inclusive, clamped to the grid) and
  * the range lo..hi of f over it; 0 if a vertex index is out of range. */
@@ -160,7 +200,8 @@ static inline int tri_bins(const Bins *g, Py_ssize_t j, Py_ssize_t *x0,
     const Py_ssize_t nv = g->nv;
     if (ia < 0 || ia >= nv || ib < 0 || ib >= nv || ic < 0 || ic >= nv)
         return 0;
-    const double *px = g->px, *py = g->py, *f = g->f;
+    const double *pa = g->pf + 3 * ia, *pb = g->pf + 3 * ib,
+                 *pc = g->pf + 3 * ic;
     /* The cells whose closed boxes cover the projected box shrunk by
      * slack: from the one holding its low end to the last one starting
      * below its high end (a box ending on a cell side stays out of the
@@ -174,14 +215,14 @@ static inline int tri_bins(const Bins *g, Py_ssize_t j, Py_ssize_t *x0,
      * every cell's box in the traversal: a ray still visits a listed cell
      * wherever it meets the triangle, and the cell's depth range holds the
      * triangle's. */
-    const double xmin = dmin(px[ia], dmin(px[ib], px[ic])) + g->slack;
-    const double xmax = dmax(px[ia], dmax(px[ib], px[ic])) - g->slack;
-    const double ymin = dmin(py[ia], dmin(py[ib], py[ic])) + g->slack;
-    const double ymax = dmax(py[ia], dmax(py[ib], py[ic])) - g->slack;
-    Py_ssize_t a0 = (Py_ssize_t)floor((xmin - g->gx) / g->cell);
-    Py_ssize_t a1 = (Py_ssize_t)ceil((xmax - g->gx) / g->cell) - 1;
-    Py_ssize_t b0 = (Py_ssize_t)floor((ymin - g->gy) / g->cell);
-    Py_ssize_t b1 = (Py_ssize_t)ceil((ymax - g->gy) / g->cell) - 1;
+    const double xmin = dmin(pa[0], dmin(pb[0], pc[0])) + g->slack;
+    const double xmax = dmax(pa[0], dmax(pb[0], pc[0])) - g->slack;
+    const double ymin = dmin(pa[1], dmin(pb[1], pc[1])) + g->slack;
+    const double ymax = dmax(pa[1], dmax(pb[1], pc[1])) - g->slack;
+    Py_ssize_t a0 = ifloor(in_cells(g, xmin, g->gx));
+    Py_ssize_t a1 = iceil(in_cells(g, xmax, g->gx)) - 1;
+    Py_ssize_t b0 = ifloor(in_cells(g, ymin, g->gy));
+    Py_ssize_t b1 = iceil(in_cells(g, ymax, g->gy)) - 1;
     a1 = a1 < a0 ? a0 : a1;
     b1 = b1 < b0 ? b0 : b1;
     a0 = a0 < 0 ? 0 : a0;
@@ -195,41 +236,37 @@ static inline int tri_bins(const Bins *g, Py_ssize_t j, Py_ssize_t *x0,
     /* The triangle's depth (affine) lies between its vertices'; fpad
      * covers the rounding of a ray's depth where it meets it
      * (_constants.HEIGHTFIELD_PAD_REL) */
-    *lo = f32_down(dmin(f[ia], dmin(f[ib], f[ic])) - g->fpad);
-    *hi = f32_up(dmax(f[ia], dmax(f[ib], f[ic])) + g->fpad);
+    *lo = f32_down(dmin(pa[2], dmin(pb[2], pc[2])) - g->fpad);
+    *hi = f32_up(dmax(pa[2], dmax(pb[2], pc[2])) + g->fpad);
     return 1;
 }
 
-/* Parse the binning's arguments (faces, px, py, f, gx, gy, cell, gw, gh,
- * slack, fpad) into *g, the arrays into a[0..3]. */
+/* Parse the binning's arguments (faces, pf, gx, gy, cell, gw, gh, slack,
+ * fpad) into *g, the arrays into a[0..1]. */
 static int get_bins(const char *fn, PyObject **ob, double gx, double gy,
                     double cell, Py_ssize_t gw, Py_ssize_t gh, double slack,
                     double fpad, Arr *a, Bins *g)
 {
-    const Py_ssize_t s3[] = {ANY, 3}, s1[] = {ANY};
+    const Py_ssize_t s3[] = {ANY, 3};
     if (arr_get(ob[0], fn, "faces", E_I32, 0, 2, s3, &a[0]) < 0 ||
-        arr_get(ob[1], fn, "px", E_F64, 0, 1, s1, &a[1]) < 0)
-        return -1;
-    const Py_ssize_t sv[] = {LEN(a[1], 0)};
-    if (arr_get(ob[2], fn, "py", E_F64, 0, 1, sv, &a[2]) < 0 ||
-        arr_get(ob[3], fn, "f", E_F64, 0, 1, sv, &a[3]) < 0)
+        arr_get(ob[1], fn, "pf", E_F64, 0, 2, s3, &a[1]) < 0)
         return -1;
     g->faces = DATA(a[0], int32_t);
-    g->px = DATA(a[1], double);
-    g->py = DATA(a[2], double);
-    g->f = DATA(a[3], double);
+    g->pf = DATA(a[1], double);
     g->nv = LEN(a[1], 0);
     g->gw = gw;
     g->gh = gh;
     g->gx = gx;
     g->gy = gy;
     g->cell = cell;
+    int ex;
+    g->inv = (cell > 0.0 && frexp(cell, &ex) == 0.5) ? 1.0 / cell : 0.0;
     g->slack = slack;
     g->fpad = fpad;
     return 0;
 }
 
-/* hf_count(faces, px, py, f, gx, gy, cell, gw, gh, slack, fpad, counts,
+/* hf_count(faces, pf, gx, gy, cell, gw, gh, slack, fpad, counts,
  * cmin, cmax): one pass over the triangles, each binned in the leaf cells
  * (clamped to the gw x gh grid) that cover its projected box shrunk by
  * slack pixels on every side (the traversal's pad, more than slack,
@@ -241,29 +278,29 @@ static int get_bins(const char *fn, PyObject **ob, double gx, double gy,
 PyObject *k_hf_count(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_count";
-    PyObject *ob[7];
+    PyObject *ob[5];
     double gx, gy, cell, slack, fpad;
     Py_ssize_t gw, gh;
-    Arr a[7] = {0};
+    Arr a[5] = {0};
     Bins g;
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOOOdddnnddOOO:hf_count", &ob[0], &ob[1],
-                          &ob[2], &ob[3], &gx, &gy, &cell, &gw, &gh, &slack,
-                          &fpad, &ob[4], &ob[5], &ob[6]))
+    if (!PyArg_ParseTuple(args, "OOdddnnddOOO:hf_count", &ob[0], &ob[1],
+                          &gx, &gy, &cell, &gw, &gh, &slack, &fpad, &ob[2],
+                          &ob[3], &ob[4]))
         return NULL;
     if (get_bins(fn, ob, gx, gy, cell, gw, gh, slack, fpad, a, &g) < 0)
         goto done;
     const Py_ssize_t sc[] = {ANY, gw * gh};
-    if (arr_get(ob[4], fn, "counts", E_I32, 1, 2, sc, &a[4]) < 0)
+    if (arr_get(ob[2], fn, "counts", E_I32, 1, 2, sc, &a[2]) < 0)
         goto done;
-    const Py_ssize_t sr[] = {LEN(a[4], 0), gw * gh};
-    if (arr_get(ob[5], fn, "cmin", E_F32, 1, 2, sr, &a[5]) < 0 ||
-        arr_get(ob[6], fn, "cmax", E_F32, 1, 2, sr, &a[6]) < 0)
+    const Py_ssize_t sr[] = {LEN(a[2], 0), gw * gh};
+    if (arr_get(ob[3], fn, "cmin", E_F32, 1, 2, sr, &a[3]) < 0 ||
+        arr_get(ob[4], fn, "cmax", E_F32, 1, 2, sr, &a[4]) < 0)
         goto done;
-    int32_t *counts = DATA(a[4], int32_t);
-    float *cmin = DATA(a[5], float), *cmax = DATA(a[6], float);
+    int32_t *counts = DATA(a[2], int32_t);
+    float *cmin = DATA(a[3], float), *cmax = DATA(a[4], float);
     const Py_ssize_t nf = LEN(a[0], 0);
-    const Py_ssize_t nc = LEN(a[4], 0), ncell = gw * gh;
+    const Py_ssize_t nc = LEN(a[2], 0), ncell = gw * gh;
     const Py_ssize_t per = nc > 0 ? (nf + nc - 1) / nc : 0;
     int oob = 0;
     Py_BEGIN_ALLOW_THREADS
@@ -300,11 +337,11 @@ PyObject *k_hf_count(PyObject *self, PyObject *args)
     }
     RETURN_NONE(ret);
 done:
-    arr_release(a, 7);
+    arr_release(a, 5);
     return ret;
 }
 
-/* hf_fill(faces, px, py, f, gx, gy, cell, gw, gh, slack, fpad, counts,
+/* hf_fill(faces, pf, gx, gy, cell, gw, gh, slack, fpad, counts,
  * cmin, cmax, start, items, irng, fmin, fmax): the CSR fill of hf_count's
  * bins (the same arguments, the same chunks): counts (chunks, cells)
  * becomes each chunk's write cursor (chunk c writes cell k's entries after
@@ -315,46 +352,46 @@ done:
 PyObject *k_hf_fill(PyObject *self, PyObject *args)
 {
     static const char *fn = "hf_fill";
-    PyObject *ob[12];
+    PyObject *ob[10];
     double gx, gy, cell, slack, fpad;
     Py_ssize_t gw, gh;
-    Arr a[12] = {0};
+    Arr a[10] = {0};
     Bins g;
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOOOdddnnddOOOOOOOO:hf_fill", &ob[0], &ob[1],
-                          &ob[2], &ob[3], &gx, &gy, &cell, &gw, &gh, &slack,
-                          &fpad, &ob[4], &ob[5], &ob[6], &ob[7], &ob[8],
-                          &ob[9], &ob[10], &ob[11]))
+    if (!PyArg_ParseTuple(args, "OOdddnnddOOOOOOOO:hf_fill", &ob[0], &ob[1],
+                          &gx, &gy, &cell, &gw, &gh, &slack, &fpad, &ob[2],
+                          &ob[3], &ob[4], &ob[5], &ob[6], &ob[7], &ob[8],
+                          &ob[9]))
         return NULL;
     if (get_bins(fn, ob, gx, gy, cell, gw, gh, slack, fpad, a, &g) < 0)
         goto done;
     const Py_ssize_t s1[] = {ANY}, sc[] = {ANY, gw * gh};
-    if (arr_get(ob[4], fn, "counts", E_I32, 1, 2, sc, &a[4]) < 0)
+    if (arr_get(ob[2], fn, "counts", E_I32, 1, 2, sc, &a[2]) < 0)
         goto done;
-    const Py_ssize_t nf = LEN(a[0], 0), nc = LEN(a[4], 0);
+    const Py_ssize_t nf = LEN(a[0], 0), nc = LEN(a[2], 0);
     const Py_ssize_t ncell = gw * gh;
     const Py_ssize_t sr[] = {nc, ncell}, ss[] = {ncell + 1};
-    if (arr_get(ob[5], fn, "cmin", E_F32, 0, 2, sr, &a[5]) < 0 ||
-        arr_get(ob[6], fn, "cmax", E_F32, 0, 2, sr, &a[6]) < 0 ||
-        arr_get(ob[7], fn, "start", E_I64, 0, 1, ss, &a[7]) < 0 ||
-        arr_get(ob[8], fn, "items", E_I32, 1, 1, s1, &a[8]) < 0 ||
-        arr_get(ob[10], fn, "fmin", E_F64, 1, 1, s1, &a[10]) < 0 ||
-        arr_get(ob[11], fn, "fmax", E_F64, 1, 1, s1, &a[11]) < 0)
+    if (arr_get(ob[3], fn, "cmin", E_F32, 0, 2, sr, &a[3]) < 0 ||
+        arr_get(ob[4], fn, "cmax", E_F32, 0, 2, sr, &a[4]) < 0 ||
+        arr_get(ob[5], fn, "start", E_I64, 0, 1, ss, &a[5]) < 0 ||
+        arr_get(ob[6], fn, "items", E_I32, 1, 1, s1, &a[6]) < 0 ||
+        arr_get(ob[8], fn, "fmin", E_F64, 1, 1, s1, &a[8]) < 0 ||
+        arr_get(ob[9], fn, "fmax", E_F64, 1, 1, s1, &a[9]) < 0)
         goto done;
-    const Py_ssize_t si2[] = {LEN(a[8], 0), 2};
-    if (arr_get(ob[9], fn, "irng", E_F32, 1, 2, si2, &a[9]) < 0)
+    const Py_ssize_t si2[] = {LEN(a[6], 0), 2};
+    if (arr_get(ob[7], fn, "irng", E_F32, 1, 2, si2, &a[7]) < 0)
         goto done;
-    if (LEN(a[10], 0) < ncell || LEN(a[11], 0) < ncell) {
+    if (LEN(a[8], 0) < ncell || LEN(a[9], 0) < ncell) {
         PyErr_Format(PyExc_ValueError, "%s: `fmin`, `fmax` shorter than the "
                      "grid", fn);
         goto done;
     }
-    int32_t *counts = DATA(a[4], int32_t), *items = DATA(a[8], int32_t);
-    float *irng = DATA(a[9], float);
-    const float *cmin = DATA(a[5], float), *cmax = DATA(a[6], float);
-    const int64_t *start = DATA(a[7], int64_t);
-    double *fmin = DATA(a[10], double), *fmax = DATA(a[11], double);
-    const Py_ssize_t nitems = LEN(a[8], 0);
+    int32_t *counts = DATA(a[2], int32_t), *items = DATA(a[6], int32_t);
+    float *irng = DATA(a[7], float);
+    const float *cmin = DATA(a[3], float), *cmax = DATA(a[4], float);
+    const int64_t *start = DATA(a[5], int64_t);
+    double *fmin = DATA(a[8], double), *fmax = DATA(a[9], double);
+    const Py_ssize_t nitems = LEN(a[6], 0);
     if (start[ncell] != nitems) {
         PyErr_Format(PyExc_ValueError,
                      "%s: `items` has %zd entries, `start` ends at %lld", fn,
@@ -406,7 +443,7 @@ PyObject *k_hf_fill(PyObject *self, PyObject *args)
     Py_END_ALLOW_THREADS
     RETURN_NONE(ret);
 done:
-    arr_release(a, 12);
+    arr_release(a, 10);
     return ret;
 }
 

@@ -107,11 +107,11 @@ class HeightfieldScene:
         origin = np.zeros(3) if origin is None else np.asarray(origin, np.float64)
         m = screen_matrix(camera, origin)
         self._P = m
-        n = len(v)
-        px, py, f = np.empty(n), np.empty(n), np.empty(n)
+        # Each vertex's pixel position and depth, (px, py, f), in one row
+        pf = np.empty((len(v), 3))
         # px, py, f (min, max), the vertices' box (min xyz, max xyz)
         st = np.empty(12)
-        if not _native.hf_project(v, m, px, py, f, st):
+        if not _native.hf_project(v, m, pf, st):
             raise ValueError("a vertex is not in front of the camera (or not finite)")
         pad = HEIGHTFIELD_PAD_PX
         gx = float(np.floor(st[0] - 2 * pad))
@@ -130,7 +130,7 @@ class HeightfieldScene:
         counts = np.zeros((chunks, gw * gh), np.int32)
         cmin = np.empty((chunks, gw * gh), np.float32)
         cmax = np.empty((chunks, gw * gh), np.float32)
-        bins = (faces, px, py, f, gx, gy, CELL, gw, gh, HEIGHTFIELD_SLACK_PX, fpad)
+        bins = (faces, pf, gx, gy, CELL, gw, gh, HEIGHTFIELD_SLACK_PX, fpad)
         _native.hf_count(*bins, counts, cmin, cmax)
         start = np.zeros(gw * gh + 1, np.int64)
         np.cumsum(counts.sum(0, dtype=np.int64), out=start[1:])
@@ -142,7 +142,7 @@ class HeightfieldScene:
         total = int(off[-1]) + 1
         fmin, fmax = np.empty(total), np.empty(total)
         _native.hf_fill(*bins, counts, cmin, cmax, start, items, irng, fmin, fmax)
-        del bins, px, py, f, counts, cmin, cmax
+        del bins, pf, counts, cmin, cmax
         _native.hf_pyramid(fmin, fmax, off, dims)
         # Each node's depth gap: a solid's front and completed back leave
         # most of its depth range empty, and a ray inside the solid (from

@@ -382,6 +382,32 @@ def test_gaps_change_no_answer(case, renders, rng):
     assert hits > 0
 
 
+@pytest.mark.parametrize("cell", [3, 4])
+@pytest.mark.parametrize("case", ["ball", "back_auto", "orthographic"])
+def test_the_cell_size_changes_no_answer(case, cell, renders, rng, monkeypatch):
+    # Other leaf sizes than the default: a power of two bins by the exact
+    # inverse, another by division; every binning lists each triangle
+    # wherever a ray can meet it, so the answers are the default grid's
+    from reshadow.shadows.ray import _heightfield
+
+    mesh, cam = _mesh(case, renders)
+    plain = ShadowCaster(mesh, engine="heightfield", camera=cam)
+    monkeypatch.setattr(_heightfield, "CELL", cell)
+    other = ShadowCaster(mesh, engine="heightfield", camera=cam)
+    assert other._scene._grid[2] == cell
+    hits = 0
+    for name, (o, d, t) in _ray_sets(mesh, cam, renders[1], rng).items():
+        o = o - plain.origin
+        d = d / np.linalg.norm(d, axis=1, keepdims=True)
+        a = plain._scene.occluded(o, d, t)
+        assert np.array_equal(other._scene.occluded(o, d, t), a), name
+        assert all(np.array_equal(x, y) for x, y in
+                   zip(other._scene.intersect(o, d), plain._scene.intersect(o, d),
+                       strict=True)), name  # fmt: skip
+        hits += int(a.sum())
+    assert hits > 0
+
+
 @pytest.mark.parametrize("case", ["ball", "back_auto", "hole", "orthographic"])
 def test_slabs_change_no_answer(case, renders, rng):
     # The same rays with and without the slabs: the same hits, bit for bit
