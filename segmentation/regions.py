@@ -26,6 +26,7 @@ from typing import Literal
 
 import numpy as np
 
+from reshadow.parallel import Beside
 from reshadow.validation import check_depth, validate_method
 
 from .canny_depth import _Jumps
@@ -525,8 +526,11 @@ def add_segment_channels(image, *, labels=None, classes=None, by="depth", **kw):
         angle = _check_angle(kw.get("crease_angle"))
         by = validate_method(by, SOURCES, "by")
         jumps = _Jumps(image.z, **{k: kw.get(k) for k in _JUMP_KW}, method="canny")
+        # The edge classes beside the regions: both only read the jumps,
+        # and their compiled steps and OpenCV's release the interpreter
+        edges = Beside(_classes, jumps, image.camera, angle, thread_name="classes")
         labels = _labels_by(image, by, _regions(jumps, kw.get("min_size")))
-        classes = _classes(jumps, image.camera, angle)
+        classes = edges.result()
     if labels is None:
         labels = segment_for_reshadow(image, reuse=False, by=by, **seg_kw)
     if classes is None:
