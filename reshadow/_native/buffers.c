@@ -190,6 +190,8 @@ int pixel_rays_get(PyObject *ob, const char *fn, Py_ssize_t h, Py_ssize_t w,
             return -1;
         r->o = DATA(a[0], double);
         r->d = DATA(a[1], double);
+        r->t.w = w; /* the rows' length, for pixel_ray's index */
+        r->t.h = h;
         return 0;
     }
     PixelTerms *t = &r->t;

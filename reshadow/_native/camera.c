@@ -188,7 +188,7 @@ PyObject *k_points_at(PyObject *self, PyObject *args)
         }
         Py_ssize_t i = r * w + cc;
         double org[3], dir[3];
-        pixel_ray(&rays, i, org, dir);
+        pixel_ray(&rays, r, cc, org, dir);
         point_at(z[i], org, dir, planar, out + 3 * m);
     }
     Py_END_ALLOW_THREADS
@@ -222,8 +222,8 @@ PyObject *k_extent_along(PyObject *self, PyObject *args)
     const Py_ssize_t s2[] = {ANY, ANY}, s3[] = {3};
     if (arr_get(o[0], fn, "depth", E_F64, 0, 2, s2, &a[0]) < 0)
         goto done;
-    const Py_ssize_t n = LEN(a[0], 0) * LEN(a[0], 1);
-    if (pixel_rays_get(o[1], fn, LEN(a[0], 0), LEN(a[0], 1), a + 3, &rays) < 0 ||
+    const Py_ssize_t h = LEN(a[0], 0), w = LEN(a[0], 1), n = h * w;
+    if (pixel_rays_get(o[1], fn, h, w, a + 3, &rays) < 0 ||
         arr_get(o[2], fn, "axis", E_F64, 0, 1, s3, &a[1]) < 0 ||
         arr_get(o[3], fn, "out", E_F64, 1, 1, s3, &a[2]) < 0)
         goto done;
@@ -234,27 +234,30 @@ PyObject *k_extent_along(PyObject *self, PyObject *args)
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(static) if (n > PAR_MIN) \
     reduction(min : lo) reduction(max : hi, big)
-    for (Py_ssize_t i = 0; i < n; i++) {
-        if (!isfinite(z[i]))
-            continue; /* point_at's NaN point */
-        double p[3], oi[3], di[3];
-        pixel_ray(&rays, i, oi, di);
-        point_at(z[i], oi, di, planar, p);
-        if (!(isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2])))
-            continue;
-        for (int m = 0; m < 1 + deep; m++) {
-            if (m == 1) {
-                double t = (zdeep - oi[2]) / di[2];
+    for (Py_ssize_t r = 0; r < h; r++) {
+        for (Py_ssize_t q = 0; q < w; q++) {
+            const Py_ssize_t i = r * w + q;
+            if (!isfinite(z[i]))
+                continue; /* point_at's NaN point */
+            double p[3], oi[3], di[3];
+            pixel_ray(&rays, r, q, oi, di);
+            point_at(z[i], oi, di, planar, p);
+            if (!(isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2])))
+                continue;
+            for (int m = 0; m < 1 + deep; m++) {
+                if (m == 1) {
+                    double t = (zdeep - oi[2]) / di[2];
+                    for (int k = 0; k < 3; k++)
+                        p[k] = oi[k] + t * di[k];
+                    if (!(isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2])))
+                        continue;
+                }
+                double v = ax[0] * p[0] + ax[1] * p[1] + ax[2] * p[2];
+                lo = v < lo ? v : lo;
+                hi = v > hi ? v : hi;
                 for (int k = 0; k < 3; k++)
-                    p[k] = oi[k] + t * di[k];
-                if (!(isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2])))
-                    continue;
+                    big = fabs(p[k]) > big ? fabs(p[k]) : big;
             }
-            double v = ax[0] * p[0] + ax[1] * p[1] + ax[2] * p[2];
-            lo = v < lo ? v : lo;
-            hi = v > hi ? v : hi;
-            for (int k = 0; k < 3; k++)
-                big = fabs(p[k]) > big ? fabs(p[k]) : big;
         }
     }
     Py_END_ALLOW_THREADS

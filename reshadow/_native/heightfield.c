@@ -1364,34 +1364,37 @@ PyObject *k_hf_proxy(PyObject *self, PyObject *args)
         double loc[6] = {INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY,
                          -INFINITY};
 #pragma omp for schedule(static)
-        for (Py_ssize_t i = 0; i < n; i++) {
-            double q[2][3], o[3], d[3];
-            valid[i] = 0;
-            if (!isfinite(z[i]))
-                continue;
-            pixel_ray(&rays, i, o, d);
-            point_at(z[i], o, d, planar, q[0]);
-            if (!(isfinite(q[0][0]) && isfinite(q[0][1]) && isfinite(q[0][2])))
-                continue;
-            valid[i] = 1;
-            int nq = 1;
-            if (deep && zdeep > q[0][2]) {
-                /* The pixel's ray at planar depth zdeep */
-                double t = (zdeep - o[2]) / d[2];
-                for (int k = 0; k < 3; k++)
-                    q[1][k] = o[k] + t * d[k];
-                nq = isfinite(q[1][0] + q[1][1] + q[1][2]) ? 2 : 1;
-            }
-            /* Without a deep point the pixel's range is its point's f */
-            for (int m = 0; m < nq; m++) {
-                double f = q[m][0] * P[3] + q[m][1] * P[7] + q[m][2] * P[11] +
-                           P[15];
-                pf[2 * i + m] = f;
-                if (nq == 1)
-                    pf[2 * i + 1] = f;
-                for (int k = 0; k < 3; k++) {
-                    loc[k] = dmin(loc[k], q[m][k]);
-                    loc[3 + k] = dmax(loc[3 + k], q[m][k]);
+        for (Py_ssize_t r = 0; r < h; r++) {
+            for (Py_ssize_t col = 0; col < w; col++) {
+                const Py_ssize_t i = r * w + col;
+                double q[2][3], o[3], d[3];
+                valid[i] = 0;
+                if (!isfinite(z[i]))
+                    continue;
+                pixel_ray(&rays, r, col, o, d);
+                point_at(z[i], o, d, planar, q[0]);
+                if (!(isfinite(q[0][0]) && isfinite(q[0][1]) && isfinite(q[0][2])))
+                    continue;
+                valid[i] = 1;
+                int nq = 1;
+                if (deep && zdeep > q[0][2]) {
+                    /* The pixel's ray at planar depth zdeep */
+                    double t = (zdeep - o[2]) / d[2];
+                    for (int k = 0; k < 3; k++)
+                        q[1][k] = o[k] + t * d[k];
+                    nq = isfinite(q[1][0] + q[1][1] + q[1][2]) ? 2 : 1;
+                }
+                /* Without a deep point the pixel's range is its point's f */
+                for (int m = 0; m < nq; m++) {
+                    double f = q[m][0] * P[3] + q[m][1] * P[7] + q[m][2] * P[11] +
+                               P[15];
+                    pf[2 * i + m] = f;
+                    if (nq == 1)
+                        pf[2 * i + 1] = f;
+                    for (int k = 0; k < 3; k++) {
+                        loc[k] = dmin(loc[k], q[m][k]);
+                        loc[3 + k] = dmax(loc[3 + k], q[m][k]);
+                    }
                 }
             }
         }

@@ -142,11 +142,14 @@ typedef struct {
 int pixel_rays_get(PyObject *ob, const char *fn, Py_ssize_t h, Py_ssize_t w,
                    Arr *a, PixelRays *r);
 
-/* Pixel i's ray (row-major) from r: org, dir (3,) each. */
-static inline void pixel_ray(const PixelRays *r, Py_ssize_t i, double *org,
-                             double *dir)
+/* The ray of pixel (row, col) from r: org, dir (3,) each. By row and
+ * column, not by the flat index: a per-pixel pass makes millions of rays,
+ * and splitting an index again costs a 64-bit division each. */
+static inline void pixel_ray(const PixelRays *r, Py_ssize_t row,
+                             Py_ssize_t col, double *org, double *dir)
 {
     if (r->o != NULL) {
+        const Py_ssize_t i = row * r->t.w + col;
         for (int k = 0; k < 3; k++) {
             org[k] = r->o[3 * i + k];
             dir[k] = r->d[3 * i + k];
@@ -155,7 +158,7 @@ static inline void pixel_ray(const PixelRays *r, Py_ssize_t i, double *org,
     }
     /* the zeros pixel_rays' caller gives it, as its origin */
     org[0] = org[1] = org[2] = 0.0;
-    pixel_terms_ray(&r->t, i / r->t.w, i % r->t.w, org, dir);
+    pixel_terms_ray(&r->t, row, col, org, dir);
 }
 
 /* The arguments of a per-pixel query of a depth image, (depth, rays,

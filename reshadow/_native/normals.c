@@ -231,7 +231,7 @@ static int normals_of_depth(const double *z, const PixelRays *rays,
                 if (da == 1 && db == 1 && pts != NULL) {
                     /* its own point, finite depth or not, as points_at */
                     double org[3], dir[3];
-                    pixel_ray(rays, i, org, dir);
+                    pixel_ray(rays, rr, cc, org, dir);
                     point_at(z[i], org, dir, planar, pts + 3 * m);
                 }
                 if (inside && isfinite(z[i])) {
@@ -241,7 +241,7 @@ static int normals_of_depth(const double *z, const PixelRays *rays,
                         continue;
                     }
                     double org[3], dir[3];
-                    pixel_ray(rays, i, org, dir);
+                    pixel_ray(rays, rr, cc, org, dir);
                     point_at(z[i], org, dir, planar, q);
                 } else {
                     /* outside, or no depth: point_at's NaN point */

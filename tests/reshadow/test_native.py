@@ -137,6 +137,32 @@ def test_points_are_origin_plus_t_direction(planar):
     np.testing.assert_array_equal(at, want[rows * 100 + cols])
 
 
+@pytest.mark.parametrize("planar", [True, False])
+def test_extent_along_is_the_points_extent_from_terms_and_arrays(planar):
+    # A pass over every pixel makes each ray by row and column, from the
+    # camera's terms or from its ray arrays: the same extent as numpy's
+    # over the points, bit for bit
+    h = -(-COMPILED_RAYS_MIN // 97) + 1  # the size the compiled passes make rays
+    cam = Camera.look_at((0, 0, 0), (0.2, 0.1, 1), fov=50, width=97, height=h)
+    z = np.random.default_rng(3).uniform(2, 9, cam.shape)
+    z[::5, ::7] = np.inf
+    axis = np.array([0.3, -0.5, 0.8])
+    terms = cam.ray_source()
+    assert len(terms) == 11
+    got = _camera_kernels.extent_along(z, terms, planar, axis, 20.0)
+    o, d = (a.reshape(-1, 3) for a in cam.rays())
+    assert _camera_kernels.extent_along(z, (o, d), planar, axis, 20.0) == got
+    with np.errstate(invalid="ignore"):
+        zf = z.ravel()
+        t = (zf - o[:, 2]) / d[:, 2] if planar else zf
+        p = o + t[:, None] * d
+        deep = o + ((20.0 - o[:, 2]) / d[:, 2])[:, None] * d
+    ok = np.isfinite(zf)
+    both = np.concatenate([p[ok], deep[ok]])
+    v = both[:, 0] * axis[0] + both[:, 1] * axis[1] + both[:, 2] * axis[2]
+    assert got == (v.min(), v.max(), np.abs(both).max())
+
+
 def test_grid_normals_of_a_tilted_plane():
     h, w = 60, 80
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float64)
