@@ -56,12 +56,19 @@ static void principal_axis(const double *m, double *n)
         double y[3];
         for (int i = 0; i < 3; i++)
             y[i] = (a[i][0] * x[0] + a[i][1] * x[1] + a[i][2] * x[2]) / len;
-        len = sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2]);
-        if (!(len > 0.0) || !isfinite(len))
+        double ylen = sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2]);
+        if (!(ylen > 0.0) || !isfinite(ylen))
             break;
+        /* A fixed point, bit for bit (a flat region's after a step or
+         * two): every further step would give it again */
+        const int same = y[0] == x[0] && y[1] == x[1] && y[2] == x[2] &&
+                         ylen == len;
+        len = ylen;
         x[0] = y[0];
         x[1] = y[1];
         x[2] = y[2];
+        if (same)
+            break;
     }
     len = sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]);
     n[0] = x[0] / len;
