@@ -82,6 +82,8 @@ class ShadowCaster:
         self.backend = ""
         self._scene = None
         self._make = None
+        # A built deferred caster's maker, where its mesh is not kept
+        self._remake = None
         self._proxy = None
         self.origin = np.zeros(3)
         self._bounds = None
@@ -144,16 +146,20 @@ class ShadowCaster:
 
     @property
     def mesh(self):
-        """The caster's surface (built now if it was deferred)."""
+        """The caster's surface (built now if it was deferred; a deferred
+        one in a heightfield scene is made again: the scene keeps its own
+        float32 copy, not the mesh)."""
         self._realize()
+        if self._mesh is None and self._remake is not None:
+            return self._remake()
         return self._mesh
 
     def _realize(self) -> None:
-        if self._make is None and self._mesh is not None:
+        if self._make is None and (self._mesh is not None or self._remake is not None):
             return
         with self._lock:
             if self._make is None:
-                if self._mesh is None:
+                if self._mesh is None and self._remake is None:
                     from ..surface import Mesh
 
                     self._mesh = Mesh.empty()
@@ -166,7 +172,13 @@ class ShadowCaster:
             if not mesh.is_empty:
                 self._bounds = mesh.bounds
             self._build(mesh)
-            self._mesh = mesh
+            if self.backend == "heightfield":
+                # The scene holds the vertices (float32, local): the mesh's
+                # float64 ones are not kept beside them (`mesh` makes it
+                # again for a caller who asks)
+                self._remake = self._make
+            else:
+                self._mesh = mesh
             self._make = None
             count("deferred_caster_builds")
 

@@ -447,6 +447,37 @@ def test_a_caster_no_ray_reaches_is_never_built():
     assert work["deferred_caster_builds"] == 1 and np.nanmax(frac) == 1.0
 
 
+def test_a_built_deferred_caster_keeps_no_mesh_beside_its_scene():
+    # The heightfield scene holds the vertices: the mesh's float64 copy is
+    # not kept, and `mesh` makes the same surface again
+    import gc
+    import weakref
+
+    cam, ball, _ = _ball_over_ground()
+    made = []
+
+    def make():
+        made.append(reconstruct(ball, cam, back="auto"))
+        return made[-1]
+
+    from reshadow.shadows.geometry import _proxy
+
+    caster = ShadowCaster(
+        make, camera=cam, proxy=_proxy(ball, cam, None, None, "auto")[0]
+    )
+    assert not caster.is_empty
+    caster._realize()
+    assert caster.backend == "heightfield"
+    first = weakref.ref(made.pop().vertices)
+    gc.collect()
+    assert first() is None  # nothing holds the built mesh's vertices
+    again = caster.mesh
+    want = reconstruct(ball, cam, back="auto")
+    np.testing.assert_array_equal(again.vertices, want.vertices)
+    np.testing.assert_array_equal(again.faces, want.faces)
+    assert not caster.is_empty and caster.bounds is not None
+
+
 def test_a_deferred_caster_needs_its_proxy():
     cam, ball, _ = _ball_over_ground()
     with pytest.raises(TypeError, match="proxy"):
