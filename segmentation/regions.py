@@ -26,6 +26,7 @@ from typing import Literal
 
 import numpy as np
 
+from reshadow.arrays import nonzero_pixels
 from reshadow.parallel import Beside
 from reshadow.validation import check_depth, validate_method
 
@@ -91,7 +92,7 @@ def _assign_jump_pixels(labels: np.ndarray, jumps: _Jumps) -> np.ndarray:
     more pixels thick is filled from both sides.
     """
     ld = np.where(np.isfinite(jumps.ld), jumps.ld, np.inf).astype(np.float32)
-    r, c = np.nonzero(jumps.jump_pixels & (labels == 0))
+    r, c = nonzero_pixels(jumps.jump_pixels & (labels == 0))
     if len(r) == 0:
         return labels
     # The pixel's own jump: the pair of largest excess and its |difference|

@@ -22,6 +22,8 @@ import inspect
 
 import numpy as np
 
+from ..arrays import nonzero_pixels
+
 __all__ = ["EDGE_JUMP", "JITTER_MAX_FOOTPRINT", "edge_pixels", "refine_edges",
            "subpixel_points"]  # fmt: skip
 
@@ -161,7 +163,7 @@ def refine_edges(fractions, receiver, z, backend, caster, lights, *, n: int,
     from ..camera import subsample_offsets
     from .backends.raycast import _DepthGrid
 
-    rows, cols = np.nonzero(edge_pixels(fractions))
+    rows, cols = nonzero_pixels(edge_pixels(fractions))
     if rows.size == 0:
         return fractions
     cam = receiver.camera

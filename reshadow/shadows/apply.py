@@ -43,6 +43,7 @@ from typing import Literal
 import numpy as np
 
 from .._validation import check_rgba, validate_method
+from ..arrays import nonzero_pixels
 from ..camera import COMPILED_RAYS_MIN as COMPILED_PIXELS_MIN
 from .knobs import DOUBLES as DOUBLE_MODES
 
@@ -229,7 +230,7 @@ def apply_shadow_at(rgba, shadow_map, at, *, share=None, shadow=None,
     if at.shape != (h, w):
         raise ValueError(f"`at` must have shape {(h, w)}, got {at.shape}")
     new = old_shadow(shadow, (h, w), np.float32)
-    rows, cols = np.nonzero(at)
+    rows, cols = nonzero_pixels(at)
     if not rows.size:
         return img, new
     maps = _as_maps(shadow_map, (h, w), "shadow_map", keep_float=True)

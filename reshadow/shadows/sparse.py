@@ -21,6 +21,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..arrays import nonzero_pixels
+
 __all__ = ["lattice", "finer_step", "refine"]
 
 
@@ -129,7 +131,7 @@ def refine(
         if todo is not None:
             # The corners of the cells of the unresolved pixels only
             want = np.zeros((ys.size, xs.size), bool)
-            r, c = np.nonzero(todo)
+            r, c = nonzero_pixels(todo)
             r0, r1 = _cell_corners(r, ys.size, s)
             c0, c1 = _cell_corners(c, xs.size, s)
             for a in (r0, r1):
@@ -174,7 +176,7 @@ def refine(
         todo = np.isfinite(z)
     # The pixels no lattice resolved: their own values, read back where
     # they were cast as a sample already
-    rows, cols = np.nonzero(todo)
+    rows, cols = nonzero_pixels(todo)
     got = fy.on(rows) & fx.on(cols)
     got[got] = known[fy.of(rows[got]), fx.of(cols[got])]
     if got.any():

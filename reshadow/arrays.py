@@ -1,0 +1,37 @@
+"""Array helpers shared by the core and the packages over it.
+
+>>> import numpy as np
+>>> from reshadow.arrays import nonzero_pixels
+>>> rows, cols = nonzero_pixels(np.array([[False, True], [True, True]]))
+>>> rows.tolist(), cols.tolist()
+([0, 1, 1], [1, 0, 1])
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["nonzero_pixels"]
+
+
+def nonzero_pixels(mask) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of a 2-D mask's True pixels, in row-major order.
+
+    Parameters
+    ----------
+    mask : array_like of bool, shape (M, N)
+
+    Returns
+    -------
+    rows, cols : ndarray of intp, shape (n,)
+        ``np.nonzero(mask)``, values and dtype.
+    """
+    mask = np.asarray(mask, bool)
+    if mask.ndim != 2:
+        raise ValueError(f"`mask` must be 2-D, got shape {mask.shape}")
+    # From the flat indices: numpy's nonzero of a 2-D array walks it with a
+    # multi-index, several times slower than flatnonzero at image sizes
+    flat = np.flatnonzero(mask)
+    if mask.shape[1] == 0:
+        return flat, flat.copy()
+    return np.divmod(flat, mask.shape[1])

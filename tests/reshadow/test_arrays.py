@@ -1,0 +1,28 @@
+"""reshadow.arrays: helpers shared by the core and segmentation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from reshadow.arrays import nonzero_pixels
+
+
+@pytest.mark.parametrize("shape", [(37, 53), (1, 9), (9, 1), (0, 4), (4, 0)])
+@pytest.mark.parametrize("fill", [0.0, 0.1, 0.9, 1.0])
+def test_nonzero_pixels_is_numpys_nonzero(shape, fill):
+    rng = np.random.default_rng(int(100 * fill) + shape[0])
+    mask = rng.random(shape) < fill
+    wide = np.zeros((shape[0], 2 * shape[1]), bool)
+    wide[:, ::2] = mask
+    strided = wide[:, ::2]  # a view: every other column
+    for m in (mask, np.asfortranarray(mask), strided):
+        got, want = nonzero_pixels(m), np.nonzero(m)
+        for g, w in zip(got, want, strict=True):
+            assert g.dtype == w.dtype
+            np.testing.assert_array_equal(g, w)
+
+
+def test_nonzero_pixels_takes_a_2d_mask_only():
+    with pytest.raises(ValueError, match="2-D"):
+        nonzero_pixels(np.ones(5, bool))
