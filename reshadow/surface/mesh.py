@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -69,6 +68,8 @@ class Mesh:
         The file is written next to `path` under a temporary name and renamed,
         so a reader never sees a half-written mesh.
         """
+        import tempfile  # only here: every reshadow builds meshes, few export them
+
         path = Path(path)
         file_type = file_type or path.suffix.lstrip(".").lower()
         if not file_type:
