@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["nonzero_pixels"]
+__all__ = ["nonzero_pixels", "masked_rows"]
 
 
 def nonzero_pixels(mask) -> tuple[np.ndarray, np.ndarray]:
@@ -35,3 +35,28 @@ def nonzero_pixels(mask) -> tuple[np.ndarray, np.ndarray]:
     if mask.shape[1] == 0:
         return flat, flat.copy()
     return np.divmod(flat, mask.shape[1])
+
+
+def masked_rows(a, mask) -> np.ndarray:
+    """``a[mask]``: the rows of a grid at a mask's True pixels, row-major.
+
+    Parameters
+    ----------
+    a : ndarray of shape (M, N, k)
+    mask : array_like of bool, shape (M, N)
+
+    Returns
+    -------
+    ndarray of shape (n, k), a's dtype
+    """
+    a = np.asarray(a)
+    mask = np.asarray(mask, bool)
+    if a.ndim != 3 or mask.shape != a.shape[:2]:
+        raise ValueError(
+            f"`a` must be (M, N, k) over `mask`'s (M, N), got {a.shape} and "
+            f"{mask.shape}"
+        )
+    # By np.take at the flat indices: numpy's boolean indexing of the first
+    # two axes of a 3-D array takes its general path, several times slower
+    # at image sizes
+    return np.take(a.reshape(-1, a.shape[2]), np.flatnonzero(mask), axis=0)

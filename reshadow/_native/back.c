@@ -328,3 +328,48 @@ done:
     arr_release(a, 7);
     return ret;
 }
+
+/* masked_mean(x, mask, out): out (3,) = the mean of the rows of x (n, 3)
+ * where mask (n,) holds, numpy's x[mask].mean(0) bit for bit: each column
+ * summed row by row in order (as numpy reduces the first axis of a C-ordered
+ * array), then divided by the count; NaN where no row is taken. Without the
+ * gathered copy, and one pass where numpy's reduction loops a row at a
+ * time. */
+PyObject *k_masked_mean(PyObject *self, PyObject *args)
+{
+    static const char *fn = "masked_mean";
+    PyObject *o[3];
+    Arr a[3] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOO:masked_mean", &o[0], &o[1], &o[2]))
+        return NULL;
+    const Py_ssize_t sx[] = {ANY, 3}, s3[] = {3};
+    if (arr_get(o[0], fn, "x", E_F64, 0, 2, sx, &a[0]) < 0)
+        goto done;
+    const Py_ssize_t n = LEN(a[0], 0), sn[] = {n};
+    if (arr_get(o[1], fn, "mask", E_BOOL, 0, 1, sn, &a[1]) < 0 ||
+        arr_get(o[2], fn, "out", E_F64, 1, 1, s3, &a[2]) < 0)
+        goto done;
+    const double *x = DATA(a[0], double);
+    const unsigned char *m = DATA(a[1], unsigned char);
+    double *out = DATA(a[2], double);
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0;
+    Py_ssize_t count = 0;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t i = 0; i < n; i++) {
+        if (!m[i])
+            continue;
+        s0 += x[3 * i];
+        s1 += x[3 * i + 1];
+        s2 += x[3 * i + 2];
+        count++;
+    }
+    Py_END_ALLOW_THREADS
+    out[0] = s0 / (double)count;
+    out[1] = s1 / (double)count;
+    out[2] = s2 / (double)count;
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 3);
+    return ret;
+}

@@ -29,6 +29,7 @@ static PyMethodDef methods[] = {
     K(back_faces,
       "back_faces(vertices, used, d, zb, zlim, front, edges, move_rel, rel) "
       "-> (twins, faces)"),
+    K(masked_mean, "masked_mean(x, mask, out)"),
     K(keep_triangles, "keep_triangles(vertices, cid, mid, ok, rel, keep)"),
     K(gather_faces, "gather_faces(cid, mid, keep, out)"),
     K(compact, "compact(nv, faces, used, out): faces int32 or int64"),

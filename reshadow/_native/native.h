@@ -237,6 +237,7 @@ PyObject *k_boundary_edges(PyObject *self, PyObject *args);
 PyObject *k_face_bounds(PyObject *self, PyObject *args);
 PyObject *k_back_rays(PyObject *self, PyObject *args);
 PyObject *k_back_faces(PyObject *self, PyObject *args);
+PyObject *k_masked_mean(PyObject *self, PyObject *args);
 PyObject *k_hf_maybe(PyObject *self, PyObject *args);
 PyObject *k_hf_any_maybe(PyObject *self, PyObject *args);
 PyObject *k_hf_proxy(PyObject *self, PyObject *args);

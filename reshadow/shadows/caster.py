@@ -416,7 +416,9 @@ def shadow_fraction(
                         caster, flat, targets, direction, nrm, off, light=light,
                         at=sel,
                     )  # fmt: skip
-    out[:, ~good] = np.nan
+    # NaN where no point, by a broadcast where (a boolean index on the
+    # second axis takes numpy's general path)
+    np.copyto(out, np.nan, where=~good)
     out = out.reshape((len(lights),) + shape)
     if per_light:
         return out

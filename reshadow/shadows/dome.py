@@ -28,6 +28,7 @@ import numpy as np
 
 from .._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL
 from .._instrument import count
+from ..surface._kernels import finite_rows
 
 __all__ = ["dome_occlusion", "sky_step"]
 
@@ -149,8 +150,10 @@ def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None,
     off = None
     if offset is not None:
         off = np.broadcast_to(np.asarray(offset, np.float64), shape).reshape(-1)
-    good = np.isfinite(flat).all(-1)
-    rays = good & np.isfinite(nrm).all(-1)
+    # All three coordinates finite, row by row (compiled: numpy's reduction
+    # over a last axis of three takes a loop a row)
+    good = finite_rows(flat)
+    rays = good & finite_rows(nrm)
     blocked = np.zeros(len(flat))
     visible = np.ones(len(flat))
     caster = None if caster is None or caster.is_empty else caster

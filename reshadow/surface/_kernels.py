@@ -19,6 +19,7 @@ __all__ = [
     "boundary_edges",
     "back_rays",
     "back_faces",
+    "masked_mean",
     "face_bounds",
     "keep_triangles",
     "gather_faces",
@@ -134,6 +135,14 @@ def back_faces(vertices, used, d, zb, zlim, front, edges, move_rel, rel):
     )  # fmt: skip
     return (np.frombuffer(bq, np.float64).reshape(-1, 3),
             np.frombuffer(bf, np.int32).reshape(-1, 3))  # fmt: skip
+
+
+def masked_mean(x, mask):
+    """``x[mask].mean(0)`` of rows x (n, 3) (mask (n,) bool), bit for bit:
+    numpy's row-by-row sums and its division, in one compiled pass."""
+    out = np.empty(3)
+    _native.masked_mean(_f64(x), _bool(mask), out)
+    return out
 
 
 def face_bounds(vertices, faces):

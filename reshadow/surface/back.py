@@ -23,6 +23,7 @@ from .._constants import (
     FLAT_FACET_COS,
     MIRROR_BORDER_FRACTION,
 )
+from ..arrays import masked_rows
 
 log = logging.getLogger(__name__)
 _NONE, _MIRROR, _SLAB = 0, 1, 2
@@ -101,7 +102,7 @@ def _twins(depth_pts, valid, seg, back, camera, seen=None, thickness=None,
     zshift = np.zeros(nseg + 1)
     centres = np.full((nseg + 1, 3), np.nan)
     perspective = camera.is_perspective
-    pts = depth_pts[sil]
+    pts = masked_rows(depth_pts, sil)
     sid = seg[sil]
     order = np.argsort(sid, kind="stable")
     pts, sid = pts[order], sid[order]
@@ -147,21 +148,23 @@ def _twins(depth_pts, valid, seg, back, camera, seen=None, thickness=None,
     mode = np.where(twin, _MIRROR, _NONE)
     slabs: dict = {}
     if back in ("slab", "auto"):
-        from ._kernels import grid_normals_valid
+        from ._kernels import finite_rows, grid_normals_valid
 
         # The valid pixels' normals, the others counting as no point
         nv = np.empty((len(zall), 3))
         grid_normals_valid(depth_pts, valid, nv)
         # Facet normals from interior pixels only: a boundary pixel's
         # difference may reach into another segment
-        usable = inner[valid] & np.isfinite(nv).all(-1)
-        pv = depth_pts[valid]
+        usable = inner[valid] & finite_rows(nv)
+        pv = masked_rows(depth_pts, valid)
         sv = np.ones(len(pv), bool) if seen is None else seen[valid]
         order = np.argsort(sall, kind="stable")
         bounds = np.searchsorted(sall[order], np.arange(nseg + 2))
         for k in np.flatnonzero(twin):
             ix = order[bounds[k] : bounds[k + 1]]
-            fit = _slab_fit(pv[ix], nv[ix][usable[ix]])
+            # np.take: the rows fancy indexing gives, by its faster path
+            fit = _slab_fit(np.take(pv, ix, axis=0),
+                            np.take(nv, ix, axis=0)[usable[ix]])  # fmt: skip
             if fit is None:
                 continue
             normals, coverage, centre, lo, hi = fit
@@ -190,6 +193,8 @@ def _dominant_normals(nrm: np.ndarray):
     removes them; a round that gathers under ``FACET_MIN_SHARE`` of the
     normals ends the search (what is left is edges and curvature).
     """
+    from ._kernels import masked_mean
+
     cos_t = np.cos(np.radians(FACET_ANGLE_DEG))
     total = len(nrm)
     rest = nrm
@@ -203,7 +208,7 @@ def _dominant_normals(nrm: np.ndarray):
         c = cand[int(np.argmax((sub @ cand.T > cos_t).sum(0)))]
         for _ in range(2):
             near = rest @ c > cos_t
-            m = rest[near].mean(0)
+            m = masked_mean(rest, near)  # rest[near].mean(0), bit for bit
             c = m / np.linalg.norm(m)
         near = rest @ c > cos_t
         if near.sum() < FACET_MIN_SHARE * total:
@@ -227,8 +232,10 @@ def _slab_fit(q: np.ndarray, nrm: np.ndarray):
     if len(normals) == 0:
         return None
     centre = q.mean(0)
-    s = (q - centre) @ normals.T
-    return normals, coverage, centre, s.min(0), s.max(0)
+    # Each facet's row contiguous for its min and max: numpy reduces the
+    # first axis of an (n, K) array a row at a time, ten times slower
+    s = np.ascontiguousarray(((q - centre) @ normals.T).T)
+    return normals, coverage, centre, s.min(1), s.max(1)
 
 
 def _thicken(n, centre, lo, hi, camera, thickness):
@@ -313,7 +320,9 @@ def _complete_back(vertices, cid, mid, keep, cell_seg, bk, camera, zback=None,
     if not sel.any():
         return vertices, np.zeros((0, 3), np.int64)
     front = gather_faces(cid, mid, sel)
-    fseg = np.broadcast_to(cell_seg[..., None], sel.shape)[sel]
+    # Each face's segment: sel's flat index over (h, w, 4) is four times its
+    # cell's plus k (the order of boolean indexing, without a broadcast)
+    fseg = cell_seg.ravel()[np.flatnonzero(sel) >> 2]
     # Each used vertex's segment (8-connected segments never share one), its
     # pixel ray and the mirror's depth on it: the silhouette plane's, the
     # mirror centre's projection on the ray for pinholes (_twins)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reshadow.arrays import nonzero_pixels
+from reshadow.arrays import masked_rows, nonzero_pixels
 
 
 @pytest.mark.parametrize("shape", [(37, 53), (1, 9), (9, 1), (0, 4), (4, 0)])
@@ -26,3 +26,16 @@ def test_nonzero_pixels_is_numpys_nonzero(shape, fill):
 def test_nonzero_pixels_takes_a_2d_mask_only():
     with pytest.raises(ValueError, match="2-D"):
         nonzero_pixels(np.ones(5, bool))
+
+
+@pytest.mark.parametrize("shape", [(37, 53, 3), (1, 9, 2), (0, 4, 3), (5, 6, 1)])
+def test_masked_rows_is_boolean_indexing(shape):
+    rng = np.random.default_rng(shape[0])
+    a = rng.normal(size=shape)
+    mask = rng.random(shape[:2]) < 0.4
+    for grid in (a, np.asfortranarray(a), a[:, ::-1]):
+        got = masked_rows(grid, mask)
+        assert got.dtype == grid.dtype
+        np.testing.assert_array_equal(got, grid[mask])
+    with pytest.raises(ValueError, match="over"):
+        masked_rows(a, mask[:, :-1] if shape[1] else mask[:-1])

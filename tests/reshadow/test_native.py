@@ -163,6 +163,18 @@ def test_extent_along_is_the_points_extent_from_terms_and_arrays(planar):
     assert got == (v.min(), v.max(), np.abs(both).max())
 
 
+def test_masked_mean_is_numpys_mean_of_the_rows():
+    # Row-by-row sums, as numpy reduces the first axis: bit for bit at any
+    # length, with magnitudes that make the summation order show
+    rng = np.random.default_rng(1)
+    for n in (1, 7, 8, 9, 17, 1023, 4097, 123457):
+        x = rng.normal(size=(n, 3)) * 10.0 ** rng.uniform(-8, 8, (n, 1))
+        m = rng.random(n) < 0.7
+        m[-1] = True
+        np.testing.assert_array_equal(_kernels.masked_mean(x, m), x[m].mean(0))
+    assert np.isnan(_kernels.masked_mean(np.ones((4, 3)), np.zeros(4, bool))).all()
+
+
 def test_grid_normals_of_a_tilted_plane():
     h, w = 60, 80
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float64)
