@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["nonzero_pixels", "masked_rows"]
+__all__ = ["nonzero_pixels", "masked_rows", "abs_max_rows"]
 
 
 def nonzero_pixels(mask) -> tuple[np.ndarray, np.ndarray]:
@@ -60,3 +60,19 @@ def masked_rows(a, mask) -> np.ndarray:
     # two axes of a 3-D array takes its general path, several times slower
     # at image sizes
     return np.take(a.reshape(-1, a.shape[2]), np.flatnonzero(mask), axis=0)
+
+
+def abs_max_rows(a) -> np.ndarray:
+    """``np.abs(a).max(-1)``: each row's largest magnitude, a (n, k), k >= 1.
+
+    Column by column with ``np.maximum`` (exact, NaN propagating as the
+    reduction does): numpy reduces a last axis of a few elements a row at a
+    time, ten times slower.
+    """
+    a = np.asarray(a)
+    if a.ndim != 2 or a.shape[1] == 0:
+        raise ValueError(f"`a` must be (n, k) with k >= 1, got shape {a.shape}")
+    out = np.abs(a[:, 0])
+    for j in range(1, a.shape[1]):
+        np.maximum(out, np.abs(a[:, j]), out=out)
+    return out

@@ -28,6 +28,7 @@ import numpy as np
 
 from .._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL
 from .._instrument import count
+from ..arrays import abs_max_rows
 from ..surface._kernels import finite_rows
 
 __all__ = ["dome_occlusion", "sky_step"]
@@ -261,7 +262,7 @@ def _below_plane(p, nrm, caster) -> np.ndarray:
     # The box's farthest reach along n: n . centre + |n| . half
     with np.errstate(invalid="ignore"):
         reach = nrm @ centre + np.abs(nrm) @ half - np.einsum("ij,ij->i", nrm, p)
-        return reach < -(RAY_OFFSET_REL * np.abs(p).max(-1) + RAY_OFFSET_ABS)
+        return reach < -(RAY_OFFSET_REL * abs_max_rows(p) + RAY_OFFSET_ABS)
 
 
 def _cast(p, nrm, dirs, caster, own, off, toward, want):
@@ -293,7 +294,7 @@ def _hits(c, p, nrm, dirs, off) -> np.ndarray:
     # on the normal's side), by the shadow rays' offset in the caster's
     # local frame (why: reshadow.shadows.caster)
     local = p - c.origin
-    eps = RAY_OFFSET_REL * np.abs(local).max(-1) + RAY_OFFSET_ABS
+    eps = RAY_OFFSET_REL * abs_max_rows(local) + RAY_OFFSET_ABS
     if off is not None:
         eps = np.fmax(eps, off)
     o = (local + eps[:, None] * nrm).astype(np.float32)

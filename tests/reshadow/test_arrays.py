@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reshadow.arrays import masked_rows, nonzero_pixels
+from reshadow.arrays import abs_max_rows, masked_rows, nonzero_pixels
 
 
 @pytest.mark.parametrize("shape", [(37, 53), (1, 9), (9, 1), (0, 4), (4, 0)])
@@ -39,3 +39,17 @@ def test_masked_rows_is_boolean_indexing(shape):
         np.testing.assert_array_equal(got, grid[mask])
     with pytest.raises(ValueError, match="over"):
         masked_rows(a, mask[:, :-1] if shape[1] else mask[:-1])
+
+
+def test_abs_max_rows_is_the_reduction():
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(1000, 3)) * 10.0 ** rng.uniform(-5, 5, (1000, 3))
+    a[::7, 1] = np.nan
+    a[::11, 2] = -np.inf
+    a[::13] = -0.0
+    for k in (1, 2, 3):
+        got, want = abs_max_rows(a[:, :k]), np.abs(a[:, :k]).max(-1)
+        np.testing.assert_array_equal(got, want)
+        assert np.array_equal(np.signbit(got), np.signbit(want))
+    with pytest.raises(ValueError, match="k >= 1"):
+        abs_max_rows(np.ones((3, 0)))
