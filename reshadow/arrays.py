@@ -59,7 +59,8 @@ def masked_rows(a, mask) -> np.ndarray:
     # By np.take at the flat indices: numpy's boolean indexing of the first
     # two axes of a 3-D array takes its general path, several times slower
     # at image sizes
-    return np.take(a.reshape(-1, a.shape[2]), np.flatnonzero(mask), axis=0)
+    rows = a.reshape(a.shape[0] * a.shape[1], a.shape[2])
+    return np.take(rows, np.flatnonzero(mask), axis=0)
 
 
 def abs_max_rows(a) -> np.ndarray:

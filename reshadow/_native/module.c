@@ -52,13 +52,13 @@ static PyMethodDef methods[] = {
     K(shade_channels,
       "shade_channels(img, idx, maps, wts, free, old, strength, channel, out, "
       "new)"),
-    K(hf_project, "hf_project(v, P, px, py, f, stats)"),
+    K(hf_project, "hf_project(v, P, pf, stats)"),
     K(hf_count,
-      "hf_count(faces, px, py, f, gx, gy, cell, gw, gh, slack, fpad, counts, "
-      "cmin, cmax)"),
+      "hf_count(faces, pf, gx, gy, cell, gw, gh, slack, fpad, counts, cmin, "
+      "cmax)"),
     K(hf_fill,
-      "hf_fill(faces, px, py, f, gx, gy, cell, gw, gh, slack, fpad, counts, "
-      "cmin, cmax, start, items, irng, fmin, fmax)"),
+      "hf_fill(faces, pf, gx, gy, cell, gw, gh, slack, fpad, counts, cmin, "
+      "cmax, start, items, irng, fmin, fmax)"),
     K(hf_pyramid, "hf_pyramid(fmin, fmax, off, dims)"),
     K(hf_slabs, "hf_slabs(v, faces, start, items, off, dims, spad, sl)"),
     K(hf_gaps, "hf_gaps(start, irng, off, dims, fmin, fmax, gap)"),

@@ -146,9 +146,13 @@ class ShadowCaster:
 
     @property
     def mesh(self):
-        """The caster's surface (built now if it was deferred; a deferred
-        one in a heightfield scene is made again: the scene keeps its own
-        float32 copy, not the mesh)."""
+        """The caster's surface (built now if it was deferred).
+
+        A deferred one in a heightfield scene is made again at each call, a
+        new mesh each time: the scene keeps its own float32 copy of the
+        vertices, not the mesh, and the caster keeps the function that
+        made it (its depth and labels) instead.
+        """
         self._realize()
         if self._mesh is None and self._remake is not None:
             return self._remake()

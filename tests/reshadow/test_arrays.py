@@ -28,7 +28,9 @@ def test_nonzero_pixels_takes_a_2d_mask_only():
         nonzero_pixels(np.ones(5, bool))
 
 
-@pytest.mark.parametrize("shape", [(37, 53, 3), (1, 9, 2), (0, 4, 3), (5, 6, 1)])
+@pytest.mark.parametrize(
+    "shape", [(37, 53, 3), (1, 9, 2), (0, 4, 3), (5, 6, 1), (5, 6, 0)]
+)
 def test_masked_rows_is_boolean_indexing(shape):
     rng = np.random.default_rng(shape[0])
     a = rng.normal(size=shape)
