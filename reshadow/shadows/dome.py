@@ -71,9 +71,11 @@ CHUNK_RAYS = 1 << 22
 #: (:func:`coherent_order`): a few pixels a tile at 1080p, the keys 16 bits.
 ORDER_TILES = 256
 
-#: Rays per query of a batch (a tile of points, all their directions): the
-#: query's own copies of them stay a few MB.
-SKY_BATCH_RAYS = 1 << 16
+#: Rays per query of a batch (tiles of points, all their directions): the
+#: query's own copies of them stay a few MB, and each query is long enough
+#: that the per-batch gathers and the kernel's start cost little beside it
+#: (timings in the README).
+SKY_BATCH_RAYS = 1 << 18
 
 
 def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None,
