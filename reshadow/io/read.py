@@ -247,28 +247,58 @@ def _find_z(names: list[str], source: str, z_channel: int = -1) -> int | None:
     return None
 
 
-def _pixels(buf, fmt, source: str, file: str | None):
-    """All of `buf`'s pixels (h * w * channels, `fmt`), None if unreadable.
+#: Rows read at a time from a scanline file: a multiple of the 1, 16 or 32
+#: rows of every EXR compression's chunk but DWAB's 256 (see _strip_rows).
+_READ_ROWS = 64
 
-    From `file` by an ImageInput when given: one read of the whole image,
-    which costs about half of ImageBuf's tile-cache path for a 1080p EXR.
+
+def _strip_rows(spec) -> int:
+    """Rows of a strip of :func:`_pixel_strips`: whole chunks of the file."""
+    comp = str(spec.getattribute("compression") or "").lower()
+    return 256 if comp.startswith("dwab") else _READ_ROWS
+
+
+def _pixel_strips(buf, fmt, source: str, file: str | None):
+    """`buf`'s pixels as `fmt`, top to bottom: ``(r0, r1, pixels)`` with
+    pixels of shape (r1 - r0, W, channels), rows counted from the data
+    window's top.
+
+    From `file` by an ImageInput when given. A scanline file is read a strip
+    of a few chunks at a time: no image-sized interleaved buffer is made (or
+    touched, page by page, in a fresh process) only to be split into the
+    image's arrays. Otherwise one strip: all of `buf`, or one read of the
+    whole image, which costs about half of ImageBuf's tile-cache path.
     """
+    spec = buf.spec()
+    h, w, n = spec.height, spec.width, spec.nchannels
     if file is None:
         raw = buf.get_pixels(fmt)
         _check(buf, source)
-        return raw
+        if raw is None:
+            raise OIIOError(f"{source}: could not read pixels")
+        yield 0, h, raw.reshape(h, w, n)
+        return
     oiio = _oiio()
     inp = oiio.ImageInput.open(file)
     if inp is None:
         raise OIIOError(f"{source}: {oiio.geterror() or 'cannot open'}")
     try:
-        raw = inp.read_image(0, 0, 0, buf.spec().nchannels, fmt)
-        if raw is None or inp.has_error:
-            raise OIIOError(f"{source}: {inp.geterror() or 'could not read pixels'}")
+        fspec = inp.spec()
+        rows = h if fspec.tile_width else _strip_rows(fspec)
+        for r0 in range(0, h, rows):
+            r1 = min(h, r0 + rows)
+            if fspec.tile_width:
+                raw = inp.read_image(0, 0, 0, n, fmt)
+            else:
+                raw = inp.read_scanlines(0, 0, spec.y + r0, spec.y + r1, 0, 0, n, fmt)
+            if raw is None or inp.has_error:
+                raise OIIOError(
+                    f"{source}: {inp.geterror() or 'could not read pixels'}"
+                )
+            yield r0, r1, raw.reshape(r1 - r0, w, n)
     finally:
         inp.close()
     oiio.geterror()  # the read's own messages are reported above
-    return raw
 
 
 def from_imagebuf(
@@ -339,10 +369,6 @@ def from_imagebuf(
         oiio.INT16,
         oiio.INT32,
     )
-    raw = _pixels(buf, fmt if is_int else oiio.FLOAT, source, file)
-    if raw is None:
-        raise OIIOError(f"{source}: could not read pixels")
-    raw = raw.reshape(h, w, spec.nchannels)
     # Display window: pixels are addressed from its upper-left corner
     dw, dh, dx, dy = spec.full_width, spec.full_height, spec.full_x, spec.full_y
     if (dw, dh) == (0, 0):
@@ -359,13 +385,29 @@ def from_imagebuf(
         check_memory(
             4.0 * dw * dh * (spec.nchannels + 5), f"{source}: display window {dw}x{dh}"
         )
-    maxval = float(np.iinfo(raw.dtype).max) if is_int else 1.0
 
-    def channel(i):
-        c = raw[..., i]
-        return c.astype(np.float32) / np.float32(maxval) if is_int else c
-
+    # Each channel into an array of its own as the pixels are read: colour,
+    # the file's depth (unless a depth file gives it) and the other channels
     zi = _find_z(names, source)
+    idx = {n: i for i, n in enumerate(names)}
+    rgba = np.zeros((h, w, 4), np.float32)
+    planes = [(idx[n], rgba[..., k]) for k, n in enumerate("RGBA") if n in idx]
+    used = {idx.get(n) for n in "RGBA"} | {zi}
+    extra = {n: i for i, n in enumerate(names) if i not in used}
+    channels = {n: np.empty((h, w), np.float32) for n in extra}
+    planes += [(extra[n], c) for n, c in channels.items()]
+    zmain = None
+    for r0, r1, px in _pixel_strips(buf, fmt if is_int else oiio.FLOAT, source, file):
+        if zi is not None and depth_buf is None:
+            if zmain is None:
+                zmain = np.empty((h, w), px.dtype)
+            zmain[r0:r1] = px[..., zi]
+        # an integer file's colour and extras as fractions of its largest value
+        scale = np.float32(np.iinfo(px.dtype).max) if is_int else None
+        for i, dest in planes:
+            c = px[..., i]
+            dest[r0:r1] = c.astype(np.float32) / scale if is_int else c
+
     zsrc = source
     if depth_buf is not None:
         dspec = depth_buf.spec()
@@ -413,7 +455,7 @@ def from_imagebuf(
             f"channels: {', '.join(names)})"
         )
     else:
-        zraw, zint = raw[..., zi], is_int
+        zraw, zint = zmain, is_int
         zattrs, zheader = attrs, header
         fmts = list(spec.channelformats) or [fmt] * spec.nchannels
         if fmts[zi].basetype == oiio.HALF:
@@ -443,7 +485,8 @@ def from_imagebuf(
         z = dequantize_depth(zraw, zbytes, zmin, zmax)
         zstep = (zmax - zmin) / (2 ** (8 * zbytes) - 2)
     else:
-        z = np.array(zraw, np.float32)
+        # the file's float depth was read into an array of its own
+        z = zraw if zraw is zmain else np.array(zraw, np.float32)
         zstep = None
     # (NaN -> +inf and the negative-depth check are DepthImage's own)
     if np.isnan(z).all():
@@ -454,25 +497,8 @@ def from_imagebuf(
         z[z >= BLENDER_NO_DEPTH] = np.inf
 
     # Colour: RGBA where present; a missing alpha means opaque where depth is
-    idx = {n: i for i, n in enumerate(names)}
-    rgba = np.zeros((h, w, 4), np.float32)
-    for k, n in enumerate("RGB"):
-        if n in idx:
-            rgba[..., k] = channel(idx[n])
-    if "A" in idx:
-        rgba[..., 3] = channel(idx["A"])
-    elif any(n in idx for n in "RGB"):
-        rgba[..., 3] = 1.0
-    else:
-        rgba[..., 3] = np.isfinite(z)
-    used = {idx.get(n) for n in "RGBA"} | {zi}
-    # Copies, not views: a view of one channel would keep the whole
-    # interleaved read buffer (every channel) alive with the image
-    channels = {
-        n: np.ascontiguousarray(channel(i))
-        for i, n in enumerate(names)
-        if i not in used
-    }
+    if "A" not in idx:
+        rgba[..., 3] = 1.0 if any(n in idx for n in "RGB") else np.isfinite(z)
 
     lights = header_lights(attrs, header, source)
     attribute(attrs, header, "reshadow:thickness", source)  # checked here, once

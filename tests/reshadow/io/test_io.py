@@ -266,6 +266,41 @@ def test_data_window_placed_in_display_window(tmp_path):
     assert np.isinf(img.z[0]).all() and (img.z[1:3, 1:3] == 2).all()
 
 
+@pytest.mark.parametrize("compression, tiled", [
+    ("zip", False), ("dwab", False), ("none", False), ("piz", False), ("zip", True),
+])  # fmt: skip
+def test_strips_read_every_row_of_a_data_window(tmp_path, compression, tiled):
+    # 300 rows from row 7 of the display window: several strips (DWAB's 256-row
+    # chunks too) and a part strip, each channel to its own array; the values
+    # as OpenImageIO's whole read gives them (DWAB is lossy)
+    h, w = 300, 9
+    rng = np.random.default_rng(3)
+    data = rng.uniform(0.5, 4.0, (h, w, 7)).astype(np.float32)
+    spec = oiio.ImageSpec(w, h, 7, oiio.FLOAT)
+    spec.channelnames = ("R", "G", "B", "A", "Z", "id", "shadow")
+    spec.x, spec.y = 2, 7
+    spec.full_x, spec.full_y, spec.full_width, spec.full_height = 0, 0, w + 2, h + 9
+    spec.attribute("compression", compression)
+    buf = oiio.ImageBuf(spec)
+    buf.set_pixels(oiio.ROI(), data)
+    if tiled:
+        buf.set_write_tiles(32, 32)
+    path = tmp_path / "s.exr"
+    assert buf.write(str(path))
+    inp = oiio.ImageInput.open(str(path))
+    assert bool(inp.spec().tile_width) == tiled
+    want = inp.read_image(0, 0, 0, 7, oiio.FLOAT).reshape(h, w, 7)
+    inp.close()
+    img = read_depth_image(path)
+    assert img.shape == (h + 9, w + 2)
+    rows, cols = slice(7, 7 + h), slice(2, 2 + w)
+    np.testing.assert_array_equal(img.rgba[rows, cols], want[..., :4])
+    np.testing.assert_array_equal(img.z[rows, cols], want[..., 4])
+    for k, name in ((5, "id"), (6, "shadow")):
+        np.testing.assert_array_equal(img.channels[name][rows, cols], want[..., k])
+    assert np.isinf(img.z[:7]).all() and np.isinf(img.z[:, :2]).all()
+
+
 def test_missing_camera_says_so(tmp_path):
     img = DepthImage(None, np.ones((2, 2)), source="x.png")
     with pytest.raises(DepthImageError, match="drop the camera matrices"):
