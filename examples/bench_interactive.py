@@ -30,16 +30,22 @@ one warm-up run of each):
 * ``reshadow A' B' --reshadow --zcomposite -o C`` on copies of A and B whose
   headers hold no light
 
-and, asked for by ``--commands``, two of one input:
+and, asked for by ``--commands``, three of one input:
 
 * ``reshadow A -o C`` (copy) and ``reshadow A --segment -o C`` (segment):
   the depth-edge segmentation's cost over the copy is the median of the
-  rounds' differences
+  rounds' differences. The copy hands the file's compressed chunks to the
+  writer untouched; ``--segment`` must decompress every pixel and compress
+  two more channels, so a third command does that reading and writing alone:
+* ``oiiotool A --ch <A's channels>,segment.edge=0,segment.id=0 -o C``
+  (addch): the same pixels read and the same channels written, with
+  constant segment channels; ``--segment`` over it is the segmentation's
+  own cost in a whole command
 
 ``--modifiers :knob=value...`` is appended to every ``--reshadow`` (a
 knob against the default). ``--commands KEY,...`` times only those (keys:
-oiiotool, zcomposite, draft, plain, final, nolights, copy, segment; by
-default all but the last two; oiiotool, the anchor, always runs).
+oiiotool, zcomposite, draft, plain, final, nolights, copy, segment, addch;
+by default all but the last three; oiiotool, the anchor, always runs).
 
 Reported per command: the median wall time; the median (and quartiles) of
 its time over oiiotool's *in the same round*, a paired ratio, steadier on a
@@ -72,6 +78,9 @@ HERE = Path(__file__).resolve().parent
 #: Scene name -> the two layers composited (A first)
 LAYERS = {"ball_over_plane": ("ball", "plane")}
 
+#: The channels --segment adds, as oiiotool's --ch appends them (zeros)
+_ADDCH = ("segment.edge", "segment.id")
+
 #: Command key -> (label, reshadow arguments between the inputs and -o; None:
 #: oiiotool's --zover), and whether it reads the copies without lights
 COMMANDS = {
@@ -100,9 +109,15 @@ COMMANDS = {
     # One input: a plain copy, and the depth-edge segmentation on top of it
     "copy": ("`reshadow A -o C`", [], None),
     "segment": ("`reshadow A --segment -o C`", ["--segment"], None),
+    # oiiotool reading A and writing it with --segment's two channels added
+    "addch": (
+        "`oiiotool A --ch ...,segment.edge=0,segment.id=0 -o C`",
+        _ADDCH,
+        None,
+    ),
 }
 
-#: The commands run unless --commands says (copy and segment: on request).
+#: The commands run unless --commands says (copy, segment, addch: on request).
 DEFAULT_COMMANDS = ("oiiotool", "zcomposite", "draft", "plain", "final", "nolights")
 
 
@@ -178,7 +193,7 @@ def commands(
     out = {}
     for key in keys:
         _, args, bare = COMMANDS[key]
-        if args is not None and modifiers:
+        if args is not None and args is not _ADDCH and modifiers:
             args = [x + modifiers if x.startswith("--reshadow") else x for x in args]
         a, b = (
             (str(paths["A0"]), str(paths["B0"]))
@@ -186,13 +201,29 @@ def commands(
             else (str(paths["A"]), str(paths["B"]))
         )
         c = str(work / f"C_{key}.exr")
-        if args is None:
+        if args is _ADDCH:
+            chans = [*_channel_names(a), *(f"{n}=0" for n in _ADDCH)]
+            out[key] = [tool, a, "--ch", ",".join(chans), "-o", c]
+        elif args is None:
             out[key] = [tool, a, b, "--zover", "-o", c]
         elif bare is None:  # one input
             out[key] = [*rs, a, *args, "-o", c]
         else:
             out[key] = [*rs, a, b, *args, "-o", c]
     return out
+
+
+def _channel_names(path: str) -> list[str]:
+    """The channel names of the file at `path`, in its order."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise SystemExit(f"{path}: {oiio.geterror()}")
+    try:
+        return list(inp.spec().channelnames)
+    finally:
+        inp.close()
 
 
 def scores_of(output: Path, renders: Path) -> tuple[float, float]:
@@ -271,6 +302,12 @@ def bench(name, width, height, args, tool, env) -> str:
                                                      strict=True)])  # fmt: skip
         lines += ["", f"`--segment` over the copy: {gap:.3f} s (median of the "
                       "rounds' differences)."]  # fmt: skip
+    if "segment" in times and "addch" in times:
+        _, gap, _ = quartiles([s - c for s, c in zip(times["segment"], times["addch"],
+                                                     strict=True)])  # fmt: skip
+        lines += ["", "`--segment` over oiiotool's same reading and writing "
+                      f"(addch): {gap:.3f} s (median of the rounds' "
+                      "differences)."]  # fmt: skip
     lines += [
         "",
         f"oiiotool's median: {statistics.median(anchor):.3f} s; machine: "
@@ -324,7 +361,7 @@ def main(argv=None) -> int:
         *(k for k in COMMANDS if k in keys and k != "oiiotool"),
     ]
     if args.runstats == "all":
-        args.runstats = set(args.commands) - {"oiiotool"}
+        args.runstats = set(args.commands) - {"oiiotool", "addch"}
     elif args.runstats == "none":
         args.runstats = set()
     else:
@@ -332,7 +369,7 @@ def main(argv=None) -> int:
         unknown = sorted(args.runstats - set(args.commands) - {""})
         if unknown:
             ap.error(f"--runstats {unknown} not among the commands timed")
-        args.runstats -= {"oiiotool", ""}
+        args.runstats -= {"oiiotool", "addch", ""}
     args.sizes = args.sizes or ("320x180" if args.quick else "1920x1080")
     args.repeat = args.repeat or (1 if args.quick else 5)
     tool = oiiotool()

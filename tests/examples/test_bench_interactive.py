@@ -23,14 +23,15 @@ from benchutil import oiiotool  # noqa: E402
 
 #: The commands timed (keys of the script's COMMANDS) and their rows' labels:
 #: the anchor, one reshadowing command reading the lights, the one that
-#: reads files without lights (no shadow to score), and the one-input copy
-#: and segmentation
+#: reads files without lights (no shadow to score), and the one-input copy,
+#: segmentation and oiiotool's reading and writing of segmentation's channels
 COMMANDS = {
     "oiiotool": "`oiiotool A B --zover -o C`",
     "draft": "`reshadow A B --reshadow:quality=draft --zcomposite -o C`",
     "nolights": "`reshadow A' B' --reshadow --zcomposite -o C`",
     "copy": "`reshadow A -o C`",
     "segment": "`reshadow A --segment -o C`",
+    "addch": "`oiiotool A --ch ...,segment.edge=0,segment.id=0 -o C`",
 }
 RESHADOWING = ("draft",)
 
@@ -67,6 +68,14 @@ def test_quick_run_writes_each_row_asked_for_with_ious_in_0_1(tmp_path):
     assert "oiiotool's median:" in table
     assert "interleaved rounds, --reshadow:samples=2" in table.splitlines()[0]
     assert re.search(r"`--segment` over the copy: -?\d+\.\d{3} s", table)
+    assert re.search(r"reading and writing \(addch\): -?\d+\.\d{3} s", table)
+    # addch wrote the segment's channels, after A's own
+    import OpenImageIO as oiio
+
+    work = tmp_path / "work" / "ball_over_plane_64x36_point"
+    names = oiio.ImageBuf(str(work / "C_addch.exr")).spec().channelnames
+    seg = oiio.ImageBuf(str(work / "C_segment.exr")).spec().channelnames
+    assert sorted(names) == sorted(seg)
     # One --runstats block, of the command asked for
     assert table.count("reshadow runtime statistics:") == 1
     block = table.split("`--runstats` of one run")[1]
