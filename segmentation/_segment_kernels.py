@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["turn_excess", "crease_pixels", "label_components"]
+__all__ = ["turn_excess", "crease_pixels", "crease_pixels_of_depth", "label_components"]
 
 
 def turn_excess(points, usable, axis: int) -> np.ndarray:
@@ -57,12 +57,44 @@ def crease_pixels(points, usable, angle: float) -> np.ndarray:
         columns exceeds `angle` and is a maximum along that axis: larger
         than the excess before, at least the one after (0 past the border).
     """
+    return _creases(np.ascontiguousarray(points, np.float64), usable, angle)
+
+
+def crease_pixels_of_depth(depth, camera, usable, angle: float) -> np.ndarray:
+    """:func:`crease_pixels` of ``camera.points(depth)``, zero depth as none.
+
+    The same answer bit for bit, without the (M, N, 3) float64 points (24
+    bytes a pixel of fresh memory): the pass makes each row's points from
+    the depth and the camera's rays (:meth:`reshadow.camera.Camera.ray_source`)
+    as it reads them.
+
+    Parameters
+    ----------
+    depth : array_like of shape (M, N)
+        In `camera`'s depth convention; +inf, NaN and 0 mean no depth.
+    camera : reshadow.camera.Camera
+        Of shape (M, N).
+    usable, angle
+        As :func:`crease_pixels`.
+    """
+    z = np.asarray(depth)
+    if z.shape != camera.shape:
+        raise ValueError(
+            f"`depth` has shape {z.shape}, expected {camera.shape} for this camera"
+        )
+    # float32 depth is read as it is (its float64 value, exactly, as
+    # Camera.points converts it); anything else as float64
+    z = np.ascontiguousarray(z, np.float32 if z.dtype == np.float32 else np.float64)
+    rays = camera.ray_source() if z.size else ()
+    return _creases((z, rays, camera.depth == "planar"), usable, angle)
+
+
+def _creases(source, usable, angle: float) -> np.ndarray:
     import _reshadow_native
 
-    p = np.ascontiguousarray(points, np.float64)
     ok = np.ascontiguousarray(usable, bool)
     out = np.empty(ok.shape, bool)
-    _reshadow_native.crease_pixels(p, ok, float(angle), out)
+    _reshadow_native.crease_pixels(source, ok, float(angle), out)
     return out
 
 

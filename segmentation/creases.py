@@ -21,24 +21,18 @@ __all__ = ["classify_edges", "DEFAULT_CREASE_ANGLE"]
 DEFAULT_CREASE_ANGLE = 20.0
 
 
-def _camera_points(z: np.ndarray, camera) -> np.ndarray:
-    """Camera-space points of the pixels (NaN where no depth)."""
+def _points_camera(z: np.ndarray, camera):
+    """`camera`, or where it is None the image-space stand-in for `z`."""
     from reshadow.camera import Camera
 
-    if camera is None:
-        # Image-space stand-in: a pinhole with focal length = the larger image
-        # side (a ~53 degree field), planar depth. Angles between normals do
-        # not depend on the depth's scale, only roughly on this focal length.
-        h, w = z.shape
-        f = float(max(h, w))
-        camera = Camera.from_intrinsics(f, f, (w - 1) / 2, (h - 1) / 2, w, h)
-    # inf depth times a zero direction component is NaN, as wanted: silence
-    # the warning numpy gives for it. Zero depth is no depth; an image
-    # without one is taken as it is (no masked copy)
-    if (z == 0).any():
-        z = np.where(np.isfinite(z) & (z > 0), z, np.inf)
-    with np.errstate(invalid="ignore"):
-        return camera.points(z)
+    if camera is not None:
+        return camera
+    # Image-space stand-in: a pinhole with focal length = the larger image
+    # side (a ~53 degree field), planar depth. Angles between normals do
+    # not depend on the depth's scale, only roughly on this focal length.
+    h, w = z.shape
+    f = float(max(h, w))
+    return Camera.from_intrinsics(f, f, (w - 1) / 2, (h - 1) / 2, w, h)
 
 
 def _turn_excess(points: np.ndarray, usable: np.ndarray, axis: int) -> np.ndarray:
@@ -59,16 +53,18 @@ def _turn_excess(points: np.ndarray, usable: np.ndarray, axis: int) -> np.ndarra
     return turn_excess(points, usable, axis)
 
 
-def _crease_pixels(points: np.ndarray, usable: np.ndarray, angle: float) -> np.ndarray:
+def _crease_pixels(z: np.ndarray, camera, usable: np.ndarray, angle: float):
     """Usable pixels whose turn excess along an axis exceeds `angle` degrees.
 
+    The turn is that of the camera-space points of depth `z` (zero, +inf
+    and NaN: no point; :func:`_points_camera` gives a camera that is None).
     Thinned to one pixel by non-maximum suppression along that axis (the
-    strict-before / non-strict-after rule of OpenCV's Canny); pixels whose
-    points are not finite are not usable.
+    strict-before / non-strict-after rule of OpenCV's Canny); pixels without
+    a finite point are not usable.
     """
-    from ._segment_kernels import crease_pixels
+    from ._segment_kernels import crease_pixels_of_depth
 
-    return crease_pixels(points, usable, angle)
+    return crease_pixels_of_depth(z, _points_camera(z, camera), usable, angle)
 
 
 def classify_edges(
@@ -135,10 +131,8 @@ def _classes(jumps: _Jumps, camera, angle: float) -> np.ndarray:
     valid = jumps.valid
     out = np.zeros(jumps.shape, np.uint8)
     # Creases: the turn of the camera's points, away from jumps and holes
-    pts = _camera_points(jumps.z, camera)
-    out[_crease_pixels(pts, valid & ~jumps.jump_pixels, angle)] = (
-        EdgeClass.HIGH_CURVATURE
-    )
+    usable = valid & ~jumps.jump_pixels
+    out[_crease_pixels(jumps.z, camera, usable, angle)] = EdgeClass.HIGH_CURVATURE
     # Pixels next to no depth (8-neighbourhood)
     holes = cv2.dilate((~valid).astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     out[holes & valid] = EdgeClass.NAN_BOUNDARY

@@ -86,7 +86,7 @@ static PyMethodDef methods[] = {
     K(largest_jump, "largest_jump(ld, plain=False) -> float"),
     K(several_components, "several_components(valid, connectivity) -> bool"),
     K(turn_excess, "turn_excess(points, usable, axis, out)"),
-    K(crease_pixels, "crease_pixels(points, usable, angle, out)"),
+    K(crease_pixels, "crease_pixels(source, usable, angle, out)"),
     K(label_components, "label_components(a, b, out)"),
     K(upsample_fraction,
       "upsample_fraction(depth, ys, xs, step, coarse, depth_rel, spread, out, "

@@ -6,6 +6,7 @@
 #include "native.h"
 
 #include <stdlib.h>
+#include <string.h>
 
 /* Degrees per radian as numpy's float64 degrees() multiplies by it. */
 static const double DEG = 180.0 / 3.14159265358979323846;
@@ -27,6 +28,20 @@ static inline double tangent_angle(const double *a, const double *b)
 }
 
 
+/* The turn at a pixel between the tangents b - a and d - c of its points a
+ * (k - 1), b (k), c (k + 1) and d (k + 2) along an axis, as axis_turns
+ * takes it, in float32. */
+static inline float turn_of(const double *a, const double *b, const double *c,
+                            const double *d)
+{
+    double ta[3], tb[3];
+    for (int j = 0; j < 3; j++) {
+        ta[j] = b[j] - a[j];
+        tb[j] = d[j] - c[j];
+    }
+    return (float)tangent_angle(ta, tb);
+}
+
 /* The turns of one axis into turn (h, w): at pixel k of a line (a row for
  * axis 1, a column for axis 0) the angle between the tangents P[k] - P[k-1]
  * and P[k+2] - P[k+1], NaN unless pixels k-1 .. k+2 are usable, rounded to
@@ -47,12 +62,8 @@ static void axis_turns(const double *p, const unsigned char *ok, Py_ssize_t h,
             const Py_ssize_t i0 = here - step;
             if (!(ok[i0] && ok[here] && ok[here + step] && ok[here + 2 * step]))
                 continue;
-            double ta[3], tb[3];
-            for (int j = 0; j < 3; j++) {
-                ta[j] = p[3 * here + j] - p[3 * i0 + j];
-                tb[j] = p[3 * (here + 2 * step) + j] - p[3 * (here + step) + j];
-            }
-            turn[here] = (float)tangent_angle(ta, tb);
+            turn[here] = turn_of(p + 3 * i0, p + 3 * here, p + 3 * (here + step),
+                                 p + 3 * (here + 2 * step));
         }
     }
 }
@@ -134,66 +145,197 @@ done:
     return ret;
 }
 
-/* crease_pixels(points, usable, angle, out): the usable pixels with finite
+/* Where crease_pixels takes its points from: a points array (h * w, 3), or
+ * (p NULL) a depth image, float32 or float64, and its pixels' rays, each
+ * pixel's point made as Camera.points makes it (point_at on pixel_ray). */
+typedef struct {
+    const double *p;
+    const float *z32;
+    const double *z64;
+    PixelRays rays;
+    int planar;
+    Py_ssize_t w;
+} PointSource;
+
+/* Row r's points into row (w, 3) and, into ok (w,), whether each pixel is
+ * usable with a finite point. A zero depth is no depth, as
+ * segmentation.creases._camera_points gives it to Camera.points (+inf: NaN
+ * points). */
+static void source_row(const PointSource *s, const unsigned char *usable,
+                       Py_ssize_t r, double *row, unsigned char *ok)
+{
+    const Py_ssize_t w = s->w;
+    for (Py_ssize_t c = 0; c < w; c++) {
+        const Py_ssize_t i = r * w + c;
+        double *pt = row + 3 * c;
+        if (s->p != NULL) {
+            for (int j = 0; j < 3; j++)
+                pt[j] = s->p[3 * i + j];
+        } else {
+            double z = s->z32 != NULL ? (double)s->z32[i] : s->z64[i];
+            double org[3], dir[3];
+            pixel_ray(&s->rays, r, c, org, dir);
+            point_at(z == 0.0 ? INFINITY : z, org, dir, s->planar, pt);
+        }
+        ok[c] = usable[i] && isfinite(pt[0]) && isfinite(pt[1]) &&
+                isfinite(pt[2]);
+    }
+}
+
+/* Rows per band of band_turns: each band makes 3 rows beyond its own again
+ * (its ring's first rows), under 5 % more points. */
+#define TURN_BAND 64
+
+/* axis_turns' fields of both axes (turn0 down the columns, turn1 along the
+ * rows) and `ok` for rows r0 .. r1 - 1, from points made a row at a time
+ * into a ring of the four rows a column's turn reads (k - 1 .. k + 2):
+ * no (h, w, 3) points are stored. ring: 4 * w * 3 doubles, okring: 4 * w. */
+static void band_turns(const PointSource *s, const unsigned char *usable,
+                       Py_ssize_t h, Py_ssize_t r0, Py_ssize_t r1, double *ring,
+                       unsigned char *okring, unsigned char *ok, float *turn0,
+                       float *turn1)
+{
+    const Py_ssize_t w = s->w;
+    Py_ssize_t next = r0 > 0 ? r0 - 1 : 0; /* the next row to make */
+    for (Py_ssize_t k = r0; k < r1; k++) {
+        for (; next <= k + 2 && next < h; next++)
+            source_row(s, usable, next, ring + (next % 4) * 3 * w,
+                       okring + (next % 4) * w);
+        const double *p0 = ring + (k % 4) * 3 * w;
+        const unsigned char *o0 = okring + (k % 4) * w;
+        float *t0 = turn0 + k * w, *t1 = turn1 + k * w;
+        memcpy(ok + k * w, o0, (size_t)w);
+        for (Py_ssize_t c = 0; c < w; c++) {
+            t1[c] = NAN;
+            if (c >= 1 && c + 2 < w && o0[c - 1] && o0[c] && o0[c + 1] &&
+                o0[c + 2])
+                t1[c] = turn_of(p0 + 3 * (c - 1), p0 + 3 * c, p0 + 3 * (c + 1),
+                                p0 + 3 * (c + 2));
+        }
+        if (k < 1 || k + 2 >= h) {
+            for (Py_ssize_t c = 0; c < w; c++)
+                t0[c] = NAN;
+            continue;
+        }
+        const double *pm = ring + ((k - 1) % 4) * 3 * w;
+        const double *p1 = ring + ((k + 1) % 4) * 3 * w;
+        const double *p2 = ring + ((k + 2) % 4) * 3 * w;
+        const unsigned char *om = okring + ((k - 1) % 4) * w;
+        const unsigned char *o1 = okring + ((k + 1) % 4) * w;
+        const unsigned char *o2 = okring + ((k + 2) % 4) * w;
+        for (Py_ssize_t c = 0; c < w; c++) {
+            t0[c] = NAN;
+            if (om[c] && o0[c] && o1[c] && o2[c])
+                t0[c] = turn_of(pm + 3 * c, p0 + 3 * c, p1 + 3 * c, p2 + 3 * c);
+        }
+    }
+}
+
+/* crease_pixels(source, usable, angle, out): the usable pixels with finite
  * points whose turn excess along an axis (turn_excess) exceeds `angle`
  * degrees and is a maximum along that axis: larger than the excess before
  * it, at least the one after it (OpenCV Canny's non-maximum rule; 0 past
- * the border). out bool (h, w). `angle` is compared in float32, as numpy
+ * the border). source: points float64 (h, w, 3), or (depth, rays, planar)
+ * with depth float32 or float64 (h, w) and the pixels' rays
+ * (pixel_rays_get), whose points are made as the pass reads them. usable
+ * bool (h, w), out bool (h, w). `angle` is compared in float32, as numpy
  * compares a float32 array with a Python float. */
 PyObject *k_crease_pixels(PyObject *self, PyObject *args)
 {
     static const char *fn = "crease_pixels";
     PyObject *ob[3];
     double angle_d;
-    Arr a[3] = {0};
+    Arr a[8] = {0};
     PyObject *ret = NULL;
-    Py_ssize_t h, w;
+    PointSource src = {0};
     if (!PyArg_ParseTuple(args, "OOdO:crease_pixels", &ob[0], &ob[1], &angle_d,
                           &ob[2]))
         return NULL;
-    if (turn_args(ob, fn, E_BOOL, a, &h, &w) < 0)
+    const Py_ssize_t any2[] = {ANY, ANY};
+    if (arr_get(ob[1], fn, "usable", E_BOOL, 0, 2, any2, &a[1]) < 0)
         goto done;
+    const Py_ssize_t h = LEN(a[1], 0), w = LEN(a[1], 1);
+    const Py_ssize_t shw[] = {h, w}, sp[] = {h, w, 3};
+    if (arr_get(ob[2], fn, "out", E_BOOL, 1, 2, shw, &a[2]) < 0)
+        goto done;
+    if (PyTuple_Check(ob[0])) {
+        PyObject *z, *rays;
+        if (!PyArg_ParseTuple(ob[0], "OOp:crease_pixels", &z, &rays,
+                              &src.planar))
+            goto done;
+        if (arr_get(z, fn, "depth", E_F32, 0, 2, shw, &a[0]) == 0)
+            src.z32 = DATA(a[0], float);
+        else {
+            PyErr_Clear();
+            if (arr_get(z, fn, "depth", E_F64, 0, 2, shw, &a[0]) < 0)
+                goto done;
+            src.z64 = DATA(a[0], double);
+        }
+        if (h * w > 0 && pixel_rays_get(rays, fn, h, w, a + 3, &src.rays) < 0)
+            goto done;
+    } else {
+        if (arr_get(ob[0], fn, "points", E_F64, 0, 3, sp, &a[0]) < 0)
+            goto done;
+        src.p = DATA(a[0], double);
+    }
+    src.w = w;
     const size_t npx = (size_t)(h * w > 0 ? h * w : 1);
-    /* usable with finite points; the turns, then the excesses, per axis */
+    const Py_ssize_t nband = (h + TURN_BAND - 1) / TURN_BAND;
+    /* ok, the turns of both axes, then the excesses (the rows' into the
+     * columns' turns once those are spent) */
     unsigned char *ok = malloc(npx);
-    float *turn = malloc(npx * sizeof(float));
-    float *ex0 = malloc(npx * sizeof(float)), *ex1 = malloc(npx * sizeof(float));
-    if (ok == NULL || turn == NULL || ex0 == NULL || ex1 == NULL) {
-        free(ok), free(turn), free(ex0), free(ex1);
+    float *turn0 = malloc(npx * sizeof(float)), *turn1 = malloc(npx * sizeof(float));
+    float *ex0 = malloc(npx * sizeof(float));
+    if (ok == NULL || turn0 == NULL || turn1 == NULL || ex0 == NULL) {
+        free(ok), free(turn0), free(turn1), free(ex0);
         PyErr_NoMemory();
         goto done;
     }
-    const double *p = DATA(a[0], double);
     const unsigned char *usable = DATA(a[1], unsigned char);
     unsigned char *out = DATA(a[2], unsigned char);
     const float angle = (float)angle_d;
+    int failed = 0;
     Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (h * w > PAR_MIN) reduction(| : failed)
+    for (Py_ssize_t b = 0; b < nband; b++) {
+        double *ring = malloc((size_t)(4 * 3 * w) * sizeof(double));
+        unsigned char *okring = malloc((size_t)(4 * w));
+        if (ring == NULL || okring == NULL)
+            failed = 1;
+        else {
+            const Py_ssize_t r0 = b * TURN_BAND;
+            const Py_ssize_t r1 = r0 + TURN_BAND < h ? r0 + TURN_BAND : h;
+            band_turns(&src, usable, h, r0, r1, ring, okring, ok, turn0, turn1);
+        }
+        free(ring), free(okring);
+    }
+    if (!failed) {
+        float *ex1 = turn0;
+        axis_excess(turn0, h, w, 0, ex0);
+        axis_excess(turn1, h, w, 1, ex1);
 #pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
-    for (Py_ssize_t i = 0; i < h * w; i++)
-        ok[i] = usable[i] && isfinite(p[3 * i]) && isfinite(p[3 * i + 1]) &&
-                isfinite(p[3 * i + 2]);
-    axis_turns(p, ok, h, w, 0, turn);
-    axis_excess(turn, h, w, 0, ex0);
-    axis_turns(p, ok, h, w, 1, turn);
-    axis_excess(turn, h, w, 1, ex1);
-#pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
-    for (Py_ssize_t r = 0; r < h; r++) {
-        for (Py_ssize_t c = 0; c < w; c++) {
-            const Py_ssize_t i = r * w + c;
-            const float s0 = ex0[i], s1 = ex1[i];
-            const float b0 = r > 0 ? ex0[i - w] : 0.0f;
-            const float f0 = r + 1 < h ? ex0[i + w] : 0.0f;
-            const float b1 = c > 0 ? ex1[i - 1] : 0.0f;
-            const float f1 = c + 1 < w ? ex1[i + 1] : 0.0f;
-            out[i] = ok[i] && ((s0 > angle && s0 > b0 && s0 >= f0) ||
-                               (s1 > angle && s1 > b1 && s1 >= f1));
+        for (Py_ssize_t r = 0; r < h; r++) {
+            for (Py_ssize_t c = 0; c < w; c++) {
+                const Py_ssize_t i = r * w + c;
+                const float s0 = ex0[i], s1 = ex1[i];
+                const float b0 = r > 0 ? ex0[i - w] : 0.0f;
+                const float f0 = r + 1 < h ? ex0[i + w] : 0.0f;
+                const float b1 = c > 0 ? ex1[i - 1] : 0.0f;
+                const float f1 = c + 1 < w ? ex1[i + 1] : 0.0f;
+                out[i] = ok[i] && ((s0 > angle && s0 > b0 && s0 >= f0) ||
+                                   (s1 > angle && s1 > b1 && s1 >= f1));
+            }
         }
     }
     Py_END_ALLOW_THREADS
-    free(ok), free(turn), free(ex0), free(ex1);
+    free(ok), free(turn0), free(turn1), free(ex0);
+    if (failed) {
+        PyErr_NoMemory();
+        goto done;
+    }
     RETURN_NONE(ret);
 done:
-    arr_release(a, 3);
+    arr_release(a, 8);
     return ret;
 }
 

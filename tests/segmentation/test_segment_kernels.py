@@ -184,3 +184,59 @@ def test_label_components_edges():
         label_components([2**40], [1], 5)  # beyond any int32 label
     with pytest.raises(ValueError, match="one length"):
         label_components([0, 1], [1], 5)
+
+
+def _depth_camera(kind, w, h, depth):
+    from reshadow.camera import Camera
+
+    if kind == "orthographic":
+        w2n = np.zeros((4, 4))
+        w2n[0, 0], w2n[1, 1], w2n[3, 0], w2n[3, 1], w2n[3, 3] = 0.1, -0.1, 0.5, 0.5, 1
+        w2n[2, 2] = 1
+        return Camera(np.eye(4), w2n, w, h, depth=depth)
+    cam = Camera.look_at((1, 2, 5), (0, 0, 0), fov=50, width=w, height=h, depth=depth)
+    if kind == "shifted":
+        # float32 round-off of a header: the eye a hair off the origin
+        c2n = cam.camera_to_ndc.astype(np.float32).astype(np.float64)
+        cam = Camera(np.eye(4), c2n, w, h, depth=depth)
+    return cam
+
+
+@pytest.mark.parametrize("kind", ["pinhole", "shifted", "orthographic"])
+@pytest.mark.parametrize("depth", ["planar", "ray"])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("shape", [(150, 47), (300, 230), (3, 5)])
+def test_crease_pixels_of_depth_are_those_of_the_cameras_points(
+    kind, depth, dtype, shape
+):
+    # The points made row by row (in bands of rows: 150 and 300 rows cross
+    # several) from the depth and the camera's rays are Camera.points' bit
+    # for bit: the numpy rays of a small image, the compiled terms of one of
+    # 69 000 pixels; zero depth, +inf and NaN are no depth
+    from segmentation._segment_kernels import crease_pixels_of_depth
+
+    h, w = shape
+    cam = _depth_camera(kind, w, h, depth)
+    rng = np.random.default_rng(5)
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    z = (4 + 0.05 * np.abs(x - w / 3) + 0.5 * np.sin(y / 7)).astype(dtype)
+    holes = rng.random((h, w))
+    z[holes < 0.02] = 0
+    z[(holes >= 0.02) & (holes < 0.03)] = np.inf
+    z[(holes >= 0.03) & (holes < 0.04)] = np.nan
+    usable = rng.random((h, w)) > 0.05
+    want = np.where(np.isfinite(z) & (z > 0), z, np.inf)
+    with np.errstate(invalid="ignore"):
+        pts = cam.points(want)
+    expected = crease_pixels(pts, usable, 5.0)
+    assert expected.any() or h < 10  # a 3 x 5 image has no room for one
+    got = crease_pixels_of_depth(z, cam, usable, 5.0)
+    np.testing.assert_array_equal(got, expected)
+
+
+def test_crease_pixels_of_depth_refuse_another_cameras_shape():
+    from segmentation._segment_kernels import crease_pixels_of_depth
+
+    cam = _depth_camera("pinhole", 8, 6, "planar")
+    with pytest.raises(ValueError, match="expected"):
+        crease_pixels_of_depth(np.ones((6, 9)), cam, np.ones((6, 9), bool), 20.0)
