@@ -33,7 +33,9 @@ from __future__ import annotations
 
 import inspect
 import logging
+import threading
 import time
+import weakref
 
 import numpy as np
 
@@ -247,6 +249,22 @@ class ImageCasters:
         self.image = image
         self.settings = settings
         self._given = labels
+        self._points_lock = threading.Lock()
+        self._points = None
+
+    def points(self) -> np.ndarray:
+        """``camera.points(geometry_depth(image))``, read-only: the same
+        array for the receiver's frame and the caster's reconstruction while
+        either holds it (a weak reference: kept no longer than they keep
+        it), made again otherwise."""
+        with self._points_lock:
+            pts = None if self._points is None else self._points()
+            if pts is None:
+                cam = self.image.require_camera("computing positions")
+                pts = cam.points(geometry_depth(self.image))
+                pts.flags.writeable = False
+                self._points = weakref.ref(pts)
+        return pts
 
     @once
     def labels(self):
@@ -254,7 +272,8 @@ class ImageCasters:
 
     @once
     def built(self) -> Caster:
-        return build_caster(self.image, self.settings, labels=self._labels_for_build)
+        labels, points = self._labels_for_build, self.points
+        return build_caster(self.image, self.settings, labels=labels, points=points)
 
     @once
     def rays(self):
@@ -346,9 +365,12 @@ def shade_receiver(
             receiver.name, caster.built.name,
         )  # fmt: skip
         idx = []  # every light reaches every pixel: what the rays would give
+    if own is None:
+        own = ImageCasters(receiver, s)
     # The receiver's points and normals, made once for the passes that read
-    # them (the lights' rays from every pixel, a dome's sky)
-    frame = _Frame(receiver)
+    # them (the lights' rays from every pixel, a dome's sky); the points are
+    # those its own caster's reconstruction reads
+    frame = _Frame(receiver, own.points)
     if len(idx) == len(lights):
         frac = blocked_fractions(receiver, caster.built, lights, s, frame=frame)
     else:
@@ -359,8 +381,6 @@ def shade_receiver(
             frac[idx] = blocked_fractions(
                 receiver, caster.built, [lights[i] for i in idx], s, frame=frame
             )
-    if own is None:
-        own = ImageCasters(receiver, s)
     own_frac = None
     if s.double == "selfmap":
         # The receiver's own shadows do not depend on the other caster:
@@ -392,8 +412,8 @@ class _Frame:
     (:func:`~reshadow.shadows.shares.receiver_frame`), made at the first
     call and kept for the next."""
 
-    def __init__(self, receiver):
-        self._receiver, self._frame = receiver, None
+    def __init__(self, receiver, points=None):
+        self._receiver, self._points, self._frame = receiver, points, None
 
     def take(self):
         """The points and normals if a call made them, else None; the frame
@@ -405,7 +425,7 @@ class _Frame:
         if self._frame is None:
             from .shares import receiver_frame
 
-            self._frame = receiver_frame(self._receiver)
+            self._frame = receiver_frame(self._receiver, points=self._points)
         return self._frame
 
 

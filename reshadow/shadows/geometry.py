@@ -265,7 +265,9 @@ class Caster:
     reach: object = None
 
 
-def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
+def build_caster(
+    image, settings: ShadowSettings, *, labels=None, points=None
+) -> Caster:
     """Build a caster image for `settings`' backend.
 
     Parameters
@@ -278,6 +280,10 @@ def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
         only when they are needed: a deferred caster that no ray reaches
         never segments its image (at ``density`` 1, where the labels
         change the mesh but not the depth the proxy bounds).
+    points : callable, optional
+        Returns ``camera.points(geometry_depth(image))`` where it is made
+        already (only read); the reconstruction of a caster at full
+        ``density`` takes them instead of making its own.
 
     Returns
     -------
@@ -307,11 +313,13 @@ def build_caster(image, settings: ShadowSettings, *, labels=None) -> Caster:
         zback, _, _ = downsample_depth(zback, cam0, settings.density, labels=labels)
 
     def build():
+        # the image's own points at full density (its depth and camera)
+        pts = None if points is None or settings.density != 1 else points()
         return reconstruct(
             z, cam, labels=lab if later is None else later(),
             back=settings.back, hidden=settings.hidden,
             extrapolate=settings.extrapolate, zback=zback,
-            thickness=thickness(image),
+            thickness=thickness(image), points=pts,
         )  # fmt: skip
 
     if _deferrable(settings, cam) and np.count_nonzero(np.isfinite(z)) >= _defer_min():

@@ -19,7 +19,7 @@ import numpy as np
 __all__ = ["darkened_groups", "group_shares", "radiometric_shares", "receiver_frame"]
 
 
-def receiver_frame(receiver, at=None) -> tuple[np.ndarray, np.ndarray]:
+def receiver_frame(receiver, at=None, *, points=None) -> tuple[np.ndarray, np.ndarray]:
     """The points and normals a receiver's shadow rays start from.
 
     Parameters
@@ -28,6 +28,9 @@ def receiver_frame(receiver, at=None) -> tuple[np.ndarray, np.ndarray]:
         With a camera.
     at : tuple of ndarray, optional
         ``(rows, cols)`` of the pixels wanted; None: every pixel.
+    points : callable, optional
+        Without `at`: returns the receiver's camera points of its geometry
+        depth where they are made already (only read); None: made here.
 
     Returns
     -------
@@ -43,7 +46,7 @@ def receiver_frame(receiver, at=None) -> tuple[np.ndarray, np.ndarray]:
     cam = receiver.require_camera("computing positions")
     depth = geometry_depth(receiver)
     if at is None:
-        pts = cam.points(depth)
+        pts = cam.points(depth) if points is None else points()
         return pts, grid_normals(pts)
     from .._camera_kernels import points_at
     from .caster import depth_normals_at

@@ -103,6 +103,7 @@ def reconstruct(
     seen=None,
     zback=None,
     thickness: float | None = None,
+    points=None,
 ) -> Mesh:
     """Triangulate the visible surface of a depth image (thesis section 4.1).
 
@@ -159,6 +160,9 @@ def reconstruct(
         The contract's ``reshadow:thickness`` (scene units): the depth a
         segment that is one flat facet gets behind it under 'slab' and
         'auto' (without it such a facet is a card: no thickness).
+    points : ndarray of float64, shape (M, N, 3), optional
+        ``camera.points(depth)`` where it is made already (it is only read);
+        None: made here.
 
     Returns
     -------
@@ -191,7 +195,12 @@ def reconstruct(
     labels = _check_grid(labels, z.shape, "labels", "int")
     seen = _check_grid(seen, z.shape, "seen", "bool")
     # World coordinate retrieval (thesis 4.1.1), in camera space
-    points = camera.points(z.astype(np.float64))
+    if points is None:
+        points = camera.points(z.astype(np.float64))
+    elif np.shape(points) != (*z.shape, 3):
+        raise ValueError(
+            f"`points` has shape {np.shape(points)}, expected {(*z.shape, 3)}"
+        )
     valid = np.isfinite(z) & finite_rows(points)
     if mask is not None:
         valid &= mask

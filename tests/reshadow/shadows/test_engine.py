@@ -1006,3 +1006,45 @@ def test_each_receiver_s_normals_are_made_once(monkeypatch):
     monkeypatch.setattr(caster_mod, "grid_normals", counted)
     reshadow_pair(a, b)
     assert len(calls) == 2  # one per receiver
+
+
+@pytest.mark.parametrize("side_by_side", [False, True])
+def test_each_images_points_are_made_once_for_its_frame_and_its_caster(
+    monkeypatch, side_by_side
+):
+    # The dome-lit pair: each image is a receiver (its frame's points) and
+    # a caster (its reconstruction's points); the same camera points serve
+    # both, read-only, and the result is the one made with two calls each
+    from reshadow.camera import Camera
+    from reshadow.shadows import engine
+
+    ball, plane = _dome_ball()
+    monkeypatch.setattr(engine, "_side_by_side", lambda *a: side_by_side)
+    made = []
+    points = Camera.points
+
+    def spy(self, depth, **kw):
+        out = points(self, depth, **kw)
+        made.append(out)
+        return out
+
+    monkeypatch.setattr(Camera, "points", spy)
+    got = reshadow_pair(ball, plane)
+    shared = [p for p in made if not p.flags.writeable]
+    assert len(shared) == 2 and len(made) == 2, len(made)
+    monkeypatch.setattr(engine.ImageCasters, "points", lambda self: spy(
+        self.image.camera, engine.geometry_depth(self.image)))  # fmt: skip
+    made.clear()
+    want = reshadow_pair(ball, plane)
+    assert len(made) == 4  # each image's points made twice
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g.rgba, w.rgba)
+    assert not np.array_equal(got[1].rgba, plane.rgba)
+
+
+def test_reconstruct_refuses_points_of_another_shape(camera):
+    from reshadow.surface import reconstruct
+
+    z = np.full((camera.height, camera.width), 5.0)
+    with pytest.raises(ValueError, match="`points` has shape"):
+        reconstruct(z, camera, points=np.zeros((2, 2, 3)))
