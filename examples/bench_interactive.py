@@ -4,6 +4,7 @@
         [--scenes yard_1080p,ball_over_plane] [--sizes 1920x1080,3840x2160]
         [--repeat 5] [--lights scene|point] [--work DIR]
         [--commands oiiotool,draft,plain] [--runstats draft|all|none]
+        [--tree DIR ...]
     PYTHONPATH=. python examples/bench_interactive.py --quick   # 320x180, 1 round
     PYTHONPATH=. python examples/bench_interactive.py --scenes ball_over_plane \
         --lights point --repeat 3 --work ~/.cache/bench_interactive
@@ -58,6 +59,14 @@ the plain command) and the composite's PSNR against the full render
 run of each reshadow command with ``--runstats`` gives where its time goes
 (``--runstats KEY,...``: of those only; ``none``: of none).
 
+``--tree DIR`` (repeatable) times every reshadow command of another
+checkout too, in the same rounds, right after this checkout's: the same
+hour's figures for two versions, a paired comparison that the machine's
+drift from one hour to the next does not blur (``git worktree add DIR
+REV``). Its Python packages come first on its commands' path; its compiled
+module is its own where it has one built in place, else this checkout's,
+taken only where the two checkouts' C sources are the same.
+
 The table goes to ``examples/out/bench_interactive_<scene>_<size>.md``
 (``--out DIR`` elsewhere) and is printed.
 """
@@ -68,10 +77,11 @@ import argparse
 import os
 import platform
 import statistics
+import sys
 import tempfile
 from pathlib import Path
 
-from benchutil import bench_env, oiiotool, quartiles, reshadow_cmd, run_child
+from benchutil import REPO, bench_env, oiiotool, quartiles, reshadow_cmd, run_child
 
 HERE = Path(__file__).resolve().parent
 
@@ -186,10 +196,14 @@ def commands(
     tool: str,
     keys=tuple(COMMANDS),
     modifiers: str = "",
+    *,
+    rs: list[str] | None = None,
+    suffix: str = "",
 ) -> dict[str, list[str]]:
-    """Command key -> argv of `keys`; each writes ``<work>/C_<key>.exr``;
-    `modifiers` (``:knob=value...``) appended to every ``--reshadow``."""
-    rs = reshadow_cmd()
+    """Command key -> argv of `keys`; each writes ``<work>/C_<key><suffix>.exr``;
+    `modifiers` (``:knob=value...``) appended to every ``--reshadow``; `rs`
+    starts the reshadow commands (default :func:`benchutil.reshadow_cmd`)."""
+    rs = reshadow_cmd() if rs is None else rs
     out = {}
     for key in keys:
         _, args, bare = COMMANDS[key]
@@ -200,7 +214,7 @@ def commands(
             if bare
             else (str(paths["A"]), str(paths["B"]))
         )
-        c = str(work / f"C_{key}.exr")
+        c = str(work / f"C_{key}{suffix}.exr")
         if args is _ADDCH:
             chans = [*_channel_names(a), *(f"{n}=0" for n in _ADDCH)]
             out[key] = [tool, a, "--ch", ",".join(chans), "-o", c]
@@ -224,6 +238,35 @@ def _channel_names(path: str) -> list[str]:
         return list(inp.spec().channelnames)
     finally:
         inp.close()
+
+
+def _reshadows(key: str) -> bool:
+    """Whether command `key` runs reshadow (those a --tree runs too)."""
+    return COMMANDS[key][1] is not None and COMMANDS[key][1] is not _ADDCH
+
+
+def _native_sources(tree: Path) -> dict[str, bytes]:
+    root = tree / "reshadow" / "_native"
+    return {p.name: p.read_bytes() for p in sorted(root.glob("*")) if p.is_file()}
+
+
+def tree_env(tree: Path) -> dict:
+    """The environment of a --tree checkout's commands: its packages first,
+    its compiled module or, of the same C sources, this checkout's."""
+    tree = tree.resolve()
+    if not (tree / "reshadow").is_dir() or not (tree / "oiio_plugins").is_dir():
+        raise SystemExit(f"--tree {tree}: not a checkout of this project")
+    first = [str(tree)]
+    if not any(tree.glob("_reshadow_native*")):
+        if _native_sources(tree) != _native_sources(REPO):
+            raise SystemExit(
+                f"--tree {tree}: no compiled module built there, and its C sources "
+                "differ from this checkout's: build it in place first"
+            )
+        first.append(str(REPO))
+    env = bench_env()
+    env["PYTHONPATH"] = os.pathsep.join([*first, os.environ.get("PYTHONPATH", "")])
+    return env
 
 
 def scores_of(output: Path, renders: Path) -> tuple[float, float]:
@@ -258,20 +301,40 @@ def bench(name, width, height, args, tool, env) -> str:
     renders = render_inputs(name, width, height, args.work, args.lights)
     work = args.work / f"{name}_{width}x{height}_{args.lights}"
     paths = bench_inputs(renders, work)
-    cases = commands(paths, work, tool, args.commands, args.modifiers)
-    for cmd in cases.values():  # warm caches (files, numba's kernel cache)
-        run_child(cmd, env)
-    times: dict[str, list[float]] = {k: [] for k in cases}
-    rss: dict[str, list[int]] = {k: [] for k in cases}
+    # (key, tree) -> (argv, env): tree None is this checkout; each --tree's
+    # run of a command right after this checkout's
+    mine = commands(paths, work, tool, args.commands, args.modifiers)
+    theirs = [
+        commands(
+            paths,
+            work,
+            tool,
+            [k for k in args.commands if _reshadows(k)],
+            args.modifiers,
+            rs=[sys.executable, "-m", "oiio_plugins"],
+            suffix=f"_tree{i + 1}",
+        )  # fmt: skip
+        for i in range(len(args.tree))
+    ]
+    cases = {}
+    for key, cmd in mine.items():
+        cases[(key, None)] = (cmd, env)
+        for i, more in enumerate(theirs):
+            if key in more:
+                cases[(key, i)] = (more[key], args.tree_envs[i])
+    for cmd, e in cases.values():  # warm caches (files, bytecode)
+        run_child(cmd, e)
+    times: dict[tuple, list[float]] = {k: [] for k in cases}
+    rss: dict[tuple, list[int]] = {k: [] for k in cases}
     for r in range(args.repeat):
-        for key, cmd in cases.items():
-            dt, peak, _ = run_child(cmd, env)
-            times[key].append(dt)
+        for case, (cmd, e) in cases.items():
+            dt, peak, _ = run_child(cmd, e)
+            times[case].append(dt)
             if peak is not None:
-                rss[key].append(peak)
+                rss[case].append(peak)
         print(f"  {name} {width}x{height}: round {r + 1}/{args.repeat}", flush=True)
-    stats = {k: runstats(cmd, env) for k, cmd in cases.items() if k in args.runstats}
-    anchor = times["oiiotool"]
+    stats = {k: runstats(cmd, env) for k, cmd in mine.items() if k in args.runstats}
+    anchor = times[("oiiotool", None)]
     lights = "without its dome" if args.lights == "point" else "its own lights"
     lines = [
         f"`python examples/bench_interactive.py`: {name}, {width}x{height} "
@@ -283,13 +346,17 @@ def bench(name, width, height, args, tool, env) -> str:
         "| peak memory | shadow IoU | PSNR |",
         "|---|---:|---:|---:|---:|---:|",
     ]
-    for key, values in times.items():
+    for (key, tree), values in times.items():
         label, cmd_args, bare = COMMANDS[key]
+        if args.tree and _reshadows(key):
+            label += " (this checkout)" if tree is None else f" ({args.tree[tree]})"
         q1, q2, q3 = quartiles([v / a for v, a in zip(values, anchor, strict=True)])
-        mem = f"{statistics.median(rss[key]) / 2**20:.0f} MB" if rss[key] else "—"
+        mem = (f"{statistics.median(rss[(key, tree)]) / 2**20:.0f} MB"
+               if rss[(key, tree)] else "—")  # fmt: skip
         lit = cmd_args is not None and bare is False
         if lit and any(x.startswith("--reshadow") for x in cmd_args):
-            iou, db = scores_of(work / f"C_{key}.exr", renders)
+            suffix = "" if tree is None else f"_tree{tree + 1}"
+            iou, db = scores_of(work / f"C_{key}{suffix}.exr", renders)
             iou_text = f"{iou:.3f} | {db:.2f} dB"
         else:
             iou_text = "— | —"
@@ -297,17 +364,9 @@ def bench(name, width, height, args, tool, env) -> str:
             f"| {label} | {statistics.median(values):.3f} | {q2:.2f} "
             f"({q1:.2f}–{q3:.2f}) | {mem} | {iou_text} |"
         )
-    if "segment" in times and "copy" in times:
-        _, gap, _ = quartiles([s - c for s, c in zip(times["segment"], times["copy"],
-                                                     strict=True)])  # fmt: skip
-        lines += ["", f"`--segment` over the copy: {gap:.3f} s (median of the "
-                      "rounds' differences)."]  # fmt: skip
-    if "segment" in times and "addch" in times:
-        _, gap, _ = quartiles([s - c for s, c in zip(times["segment"], times["addch"],
-                                                     strict=True)])  # fmt: skip
-        lines += ["", "`--segment` over oiiotool's same reading and writing "
-                      f"(addch): {gap:.3f} s (median of the rounds' "
-                      "differences)."]  # fmt: skip
+    for tree in [None, *range(len(args.tree))]:
+        name = str(args.tree[tree]) if tree is not None else ""
+        lines += _segment_gaps(times, tree, name or ("this checkout" * bool(args.tree)))
     lines += [
         "",
         f"oiiotool's median: {statistics.median(anchor):.3f} s; machine: "
@@ -319,6 +378,24 @@ def bench(name, width, height, args, tool, env) -> str:
     for key, text in stats.items():
         lines += [COMMANDS[key][0], "", "```", text, "```", ""]
     return "\n".join(lines).rstrip() + "\n"
+
+
+def _segment_gaps(times: dict, tree, name: str) -> list[str]:
+    """The lines giving --segment's time over the copy and over addch."""
+    seg = times.get(("segment", tree))
+    if seg is None:
+        return []
+    who = f" ({name})" if name else ""
+    out = []
+    addch = "oiiotool's same reading and writing (addch)"
+    for key, what in (("copy", "the copy"), ("addch", addch)):
+        other = times.get((key, tree)) or times.get((key, None))
+        if other is None:
+            continue
+        _, gap, _ = quartiles([s - c for s, c in zip(seg, other, strict=True)])
+        out += ["", f"`--segment`{who} over {what}: {gap:.3f} s (median of the "
+                    "rounds' differences)."]  # fmt: skip
+    return out
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -344,6 +421,14 @@ def main(argv=None) -> int:
         "--commands",
         default=",".join(DEFAULT_COMMANDS),
         help="command keys to time, comma-separated (oiiotool always runs)",
+    )
+    ap.add_argument(
+        "--tree",
+        action="append",
+        default=[],
+        type=Path,
+        help="another checkout whose reshadow commands run too, in the same "
+        "rounds (repeatable)",
     )
     ap.add_argument(
         "--runstats",
@@ -375,6 +460,7 @@ def main(argv=None) -> int:
     tool = oiiotool()
     if tool is None:
         raise SystemExit("oiiotool is not on PATH")
+    args.tree_envs = [tree_env(t) for t in args.tree]
     env = bench_env()
     with tempfile.TemporaryDirectory() as tmp:
         if args.work is None:

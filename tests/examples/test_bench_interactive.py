@@ -89,3 +89,42 @@ def test_unknown_command_key_is_refused():
     )  # fmt: skip
     assert proc.returncode == 2
     assert "nope" in proc.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(oiiotool() is None, reason="oiiotool is not installed")
+def test_a_tree_runs_each_reshadow_command_in_the_same_rounds(tmp_path):
+    # This checkout given again as --tree: each reshadow command has a row
+    # of each, oiiotool's commands one; --segment's gaps for each
+    out = tmp_path / "out"
+    cmd = [sys.executable, str(SCRIPT), "--quick", "--sizes", "64x36"]
+    cmd += ["--scenes", "ball_over_plane", "--lights", "point", "--runstats", "none"]
+    cmd += ["--commands", "oiiotool,draft,copy,segment,addch", "--tree", str(REPO)]
+    cmd += ["--work", str(tmp_path / "work"), "--out", str(out)]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, env=_ENV)
+    assert proc.returncode == 0, proc.stderr
+    table = (out / "bench_interactive_ball_over_plane_64x36.md").read_text()
+    rows = [line for line in table.splitlines() if line.startswith("| `")]
+    labels = [row.split(" | ")[0] for row in rows]
+    assert len(rows) == 8, labels  # oiiotool, addch once; draft, copy, segment twice
+    for key in ("draft", "copy", "segment"):
+        mine = [lb for lb in labels if lb.startswith(f"| {COMMANDS[key]}")]
+        assert len(mine) == 2 and mine[0].endswith("(this checkout)"), mine
+        assert mine[1].endswith(f"({REPO})"), mine
+    draft = [r for r in rows if r.startswith(f"| {COMMANDS['draft']}")]
+    assert all(0.0 <= float(r.split("|")[5]) <= 1.0 for r in draft)
+    assert table.count("over the copy:") == 2
+    assert table.count("(addch):") == 2
+
+
+def test_a_tree_that_is_not_a_checkout_or_lacks_its_module_is_refused(tmp_path):
+    run = [sys.executable, str(SCRIPT), "--quick", "--tree"]
+    proc = subprocess.run([*run, str(tmp_path)], cwd=REPO, capture_output=True,
+                          text=True, env=_ENV)  # fmt: skip
+    assert proc.returncode != 0 and "not a checkout" in proc.stderr
+    for d in ("reshadow/_native", "oiio_plugins"):
+        (tmp_path / d).mkdir(parents=True)
+    (tmp_path / "reshadow/_native/module.c").write_text("/* another version */\n")
+    proc = subprocess.run([*run, str(tmp_path)], cwd=REPO, capture_output=True,
+                          text=True, env=_ENV)  # fmt: skip
+    assert proc.returncode != 0 and "C sources differ" in proc.stderr
