@@ -20,7 +20,9 @@ File forms
 
 Modules
 -------
-* :mod:`.read`: :func:`read_depth_image`, :func:`from_imagebuf`;
+* :mod:`.read`: :func:`read_depth_image`, :func:`from_imagebuf`; its
+  helpers :mod:`.layers` (the view layers of multi-part and multi-layer
+  files) and :mod:`.deep` (deep images flattened);
 * :mod:`.write`: :func:`write_depth_image`, :func:`to_imagebuf`,
   :func:`write_preview_png`;
 * :mod:`.atomic`: :func:`atomic_write`, :func:`atomic_write_strips`;

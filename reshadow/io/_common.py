@@ -9,6 +9,9 @@ import os
 
 from ..errors import DepthImageError, OIIOError
 
+#: Channel names accepted as depth, in order of preference (OIIO's z_channel).
+Z_NAMES = ("Z", "depth.Z", "depth")
+
 #: Attributes this module reads and writes itself (not carried verbatim).
 _MANAGED = {
     "worldToCamera",

@@ -18,7 +18,9 @@ from ..camera import Camera
 from ..errors import DepthImageError, LightError, OIIOError
 from ..image import DepthImage
 from ..shadows.lights import lights_from_json
-from ._common import _MANAGED, _check, _oiio, filename
+from ._common import _MANAGED, Z_NAMES, _check, _oiio, filename
+from .deep import flatten_deep
+from .layers import layer_imagebuf, layers_of, parts_of, pick_layer, plain_parts
 from .quantized import check_quantized, depth_sidecar, dequantize_depth
 
 __all__ = [
@@ -32,9 +34,6 @@ __all__ = [
 ]
 
 
-#: Channel names accepted as depth, in order of preference (OIIO's z_channel).
-Z_NAMES = ("Z", "depth.Z", "depth")
-
 #: The depth Blender writes where a pixel's centre ray hits nothing (float32
 #: ``1e10`` exactly, in Cycles' and EEVEE's Depth pass, single- or multi-layer).
 #: Read as no depth (+inf) only from files whose ``Software`` header starts
@@ -42,13 +41,6 @@ Z_NAMES = ("Z", "depth.Z", "depth")
 #: the contract reserves +inf, NaN and (with zeroisinf) 0 for no depth and no
 #: finite value, so a contract file keeps a depth of 1e10 or more as it is.
 BLENDER_NO_DEPTH = 1e10
-
-#: Pass names that hold a layer's beauty (Blender's ``<layer>.Combined.R``,
-#: Nuke's ``rgba.R``) and its depth (``<layer>.Depth.Z``, ``depth.Z``).
-_BEAUTY_PASSES = ("Combined", "RGBA", "rgba")
-_DEPTH_PASSES = ("Depth", "depth")
-#: Header attributes that describe one part's storage, not the image.
-_PART_ONLY = ("name", "type", "openexr:chunkCount")
 
 
 # --------------------------------------------------------------------------
@@ -339,7 +331,7 @@ def from_imagebuf(
     spec = buf.spec()
     _check(buf, source)
     if spec.deep:
-        buf = _flatten_deep(buf, source)
+        buf = flatten_deep(buf, source)
         spec = buf.spec()
         file = None
     limit = MAX_PIXELS_DEFAULT if max_pixels is None else int(max_pixels)
@@ -412,7 +404,7 @@ def from_imagebuf(
     if depth_buf is not None:
         dspec = depth_buf.spec()
         if dspec.deep:
-            depth_buf = _flatten_deep(depth_buf, source)
+            depth_buf = flatten_deep(depth_buf, source)
             dspec = depth_buf.spec()
         dnames = list(dspec.channelnames)
         dz = _find_z(dnames, source)
@@ -516,106 +508,6 @@ def from_imagebuf(
     return img
 
 
-def _flatten_deep(buf, source: str):
-    """A deep image as the contract's flat one.
-
-    Colour and the other channels are composited front to back (``over``,
-    premultiplied, by the samples' ``A``); ``Z`` is the nearest sample's
-    depth; ``Zback``, where the file has it, is the back of the surface
-    entered there: the nearest sample and every sample that starts before its
-    back (overlapping or touching samples are one volume). Pixels without
-    samples have no depth (+inf) and no colour.
-
-    OpenImageIO's ``flatten`` gives the pixels of zero or one sample; the
-    pixels of several are composited here, in depth order (``flatten`` takes
-    the samples in the order stored, and averages their depths).
-
-    Raises
-    ------
-    DepthImageError
-        If the deep image has no ``Z`` channel.
-    OIIOError
-        If OpenImageIO fails to read or flatten the samples.
-    """
-    oiio = _oiio()
-    spec = buf.spec()
-    names = list(spec.channelnames)
-    zs = [i for i, n in enumerate(names) if n in Z_NAMES]
-    if len(zs) != 1:
-        raise DepthImageError(
-            f"{source}: deep image with {'no' if not zs else 'more than one'} depth "
-            f"channel (looked for {', '.join(Z_NAMES)}; channels: {', '.join(names)})"
-        )
-    zc = zs[0]
-    zb = names.index("Zback") if "Zback" in names else None
-    ac = names.index("A") if "A" in names else None
-    deep = buf.deepdata()
-    _check(buf, source)
-    w, h, nc = spec.width, spec.height, spec.nchannels
-    flat = oiio.ImageBufAlgo.flatten(buf)
-    _check(flat, f"{source}: flattening the deep samples")
-    pixels = np.array(flat.get_pixels(oiio.FLOAT), np.float32).reshape(w * h, nc)
-    _check(flat, source)
-    counts = np.array([deep.samples(p) for p in range(w * h)])
-    pixels[counts == 0] = 0.0
-    pixels[counts == 0, zc] = np.inf
-    if zb is not None:
-        pixels[counts == 0, zb] = np.inf
-    multi = np.flatnonzero(counts > 1)
-    if multi.size:
-        pixels[multi] = _composite_samples(deep, multi, counts[multi], nc, zc, zb, ac)
-    out_spec = flat.spec().copy()
-    out_spec.set_format(oiio.FLOAT)
-    result = oiio.ImageBuf(out_spec)
-    if not result.set_pixels(oiio.ROI(), pixels.reshape(h, w, nc)):
-        raise OIIOError(f"{source}: flattening the deep samples: {result.geterror()}")
-    return result
-
-
-def _composite_samples(deep, where, counts, nc, zc, zb, ac) -> np.ndarray:
-    """The flat pixels `where` (each of `counts` > 1 samples) of `deep`.
-
-    Samples in depth order (NaN last); colour composited front to back by
-    ``A`` (without ``A``, the nearest sample's); ``Z`` the nearest depth;
-    ``Zback`` the farthest back of the samples that each start before the
-    back so far. Returns float32 of shape (len(where), nc).
-    """
-    values = [
-        deep.deep_value(p, c, s)
-        for p, n in zip(where.tolist(), counts.tolist(), strict=True)
-        for s in range(n)
-        for c in range(nc)
-    ]
-    v = np.asarray(values, np.float64).reshape(-1, nc)
-    owner = np.repeat(np.arange(where.size), counts)
-    front = v[:, zc]
-    v = v[np.lexsort((np.where(np.isnan(front), np.inf, front), owner))]
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    if ac is None:
-        out = v[starts].copy()  # no alpha: the nearest sample covers the pixel
-    else:
-        out = np.zeros((where.size, nc))
-        clear = np.ones(where.size)  # the part of each pixel not yet covered
-        for k in range(int(counts.max())):
-            m = counts > k
-            rows = v[starts[m] + k]
-            out[m] += clear[m, None] * rows
-            clear[m] *= 1.0 - np.clip(rows[:, ac], 0.0, 1.0)
-    out[:, zc] = v[starts, zc]
-    if zb is not None:
-        end = v[starts, zb].copy()
-        going = np.ones(where.size, bool)
-        for k in range(1, int(counts.max())):
-            going &= counts > k
-            rows = v[starts[going] + k]
-            more = rows[:, zc] <= end[going]
-            idx = np.flatnonzero(going)
-            end[idx[more]] = np.maximum(end[idx[more]], rows[more, zb])
-            going[idx[~more]] = False
-        out[:, zb] = end
-    return out.astype(np.float32)
-
-
 def _to_display_window(img: DepthImage, spec, dw, dh, dx, dy) -> DepthImage:
     """Place the data window's pixels into the display window (no depth around)."""
     out_z = np.full((dh, dw), np.inf, np.float32)
@@ -646,176 +538,6 @@ def _camera_from(attrs, header, source, width, height) -> Camera | None:
         raise DepthImageError(f"{source}: bad camera: {exc}") from None
 
 
-def _role(name: str) -> tuple[str, str] | None:
-    """``(layer, role)`` of a channel name, role one of R G B A Z; else None.
-
-    The renderers' conventions: the contract's ``R G B A Z`` (and ``depth.Z``,
-    ``depth``) are the unnamed layer ``""``; Blender writes
-    ``<layer>.Combined.R`` ... and ``<layer>.Depth.Z``; Nuke and OIIO write
-    ``<layer>.R`` ... and ``<layer>.Z`` (or ``<layer>.depth.Z``), with the main
-    layer as ``R G B A`` (or ``rgba.R`` ...) beside ``depth.Z``.
-    """
-    if name in Z_NAMES:
-        return "", "Z"
-    if name in ("R", "G", "B", "A"):
-        return "", name
-    prefix, _, comp = name.rpartition(".")
-    if not prefix:
-        return None
-    layer, _, pass_ = prefix.rpartition(".")
-    if comp in ("R", "G", "B", "A"):
-        return (layer, comp) if pass_ in _BEAUTY_PASSES else (prefix, comp)
-    if comp == "Z":
-        return (layer, "Z") if pass_ in _DEPTH_PASSES else (prefix, "Z")
-    if comp in _DEPTH_PASSES:
-        return prefix, "Z"
-    return None
-
-
-def _parts(path: str) -> list[tuple[int, str, list[str], tuple]]:
-    """``(subimage, part name, channel names, data window)`` of every part."""
-    oiio = _oiio()
-    inp = oiio.ImageInput.open(path)
-    if inp is None:
-        raise OIIOError(f"{path}: cannot read: {oiio.geterror()}")
-    parts = []
-    try:
-        s = 0
-        while inp.seek_subimage(s, 0):
-            spec = inp.spec()
-            name = spec.getattribute("name")
-            window = (spec.x, spec.y, spec.width, spec.height)
-            parts.append((s, name or "", list(spec.channelnames), window))
-            s += 1
-    finally:
-        inp.close()
-    oiio.geterror()  # seeking past the last part leaves a message; not an error
-    return parts
-
-
-def _layers(path: str, parts) -> dict[str, dict[str, tuple[int, int, str]]]:
-    """Layers with a depth: layer -> role -> ``(subimage, channel, name)``."""
-    found: dict[str, dict[str, list]] = {}
-    for s, _, names, _ in parts:
-        for c, n in enumerate(names):
-            role = _role(n)
-            if role is not None:
-                found.setdefault(role[0], {}).setdefault(role[1], []).append((s, c, n))
-    layers = {}
-    for layer, roles in found.items():
-        if "Z" not in roles:
-            continue  # a light group or other colour layer, not a view layer
-        for role, hits in roles.items():
-            if len(hits) > 1:
-                raise DepthImageError(
-                    f"{path}: ambiguous {'depth' if role == 'Z' else role} in layer "
-                    f"{_layer_label(layer)}: channels {', '.join(h[2] for h in hits)}"
-                )
-        layers[layer] = {role: hits[0] for role, hits in roles.items()}
-    return layers
-
-
-def _layer_label(layer: str) -> str:
-    return repr(layer) if layer else "(default)"
-
-
-def _pick_layer(path: str, layers: dict, layer: str | None, parts) -> str:
-    listed = ", ".join(_layer_label(k) for k in layers)
-    if layer is not None:
-        if layer in layers:
-            return layer
-        if not layers:
-            raise DepthImageError(
-                f"{path}: no layer {layer!r}: no layer has a depth channel "
-                f"(parts: {', '.join(p[1] or str(p[0]) for p in parts)})"
-            )
-        raise DepthImageError(
-            f"{path}: no layer {layer!r} with a depth channel (layers: {listed})"
-        )
-    if not layers:
-        names = [n for p in parts for n in p[2]]
-        raise DepthImageError(
-            f"{path}: no depth channel (looked for {', '.join(Z_NAMES)}, "
-            f"<layer>.Depth.Z, <layer>.Z; channels: {', '.join(names)})"
-        )
-    if len(layers) == 1:
-        return next(iter(layers))
-    if "" in layers:
-        return ""
-    raise DepthImageError(
-        f"{path}: {len(layers)} layers have a depth ({listed}); pick one with "
-        "layer= (-i:layer=NAME)"
-    )
-
-
-def _layer_imagebuf(path: str, parts, roles: dict):
-    """One ImageBuf with the layer's R G B A Z and the file's other channels.
-
-    Every part of the depth's data window is kept: channels of other layers,
-    Cryptomatte and light groups under their full names. Dropped: parts of
-    another size, and channels whose names would read as this layer's beauty
-    or depth (the bare ``R G B A Z`` of another layer).
-    """
-    oiio = _oiio()
-    zs = roles["Z"][0]
-    window = parts[zs][3]
-    picked = {roles[r][:2]: r for r in ("R", "G", "B", "A", "Z") if r in roles}
-    reserved = {"R", "G", "B", "A", *Z_NAMES}
-    bufs = {}
-
-    def part_buf(s):
-        if s not in bufs:
-            buf = oiio.ImageBuf(path, s, 0)
-            if not buf.read(s, 0, force=True) or buf.has_error:
-                raise OIIOError(f"{path}: cannot read part {s}: {buf.geterror()}")
-            bufs[s] = buf
-        return bufs[s]
-
-    pieces = []  # (subimage, channel indices, new names), in output order
-    for r in ("R", "G", "B", "A", "Z"):
-        if r in roles:
-            pieces.append((roles[r][0], (roles[r][1],), (r,)))
-    for s, _, names, win in parts:
-        if win != window:
-            continue
-        keep = [
-            (c, n)
-            for c, n in enumerate(names)
-            if (s, c) not in picked and n not in reserved
-        ]
-        if keep:
-            pieces.append((s, tuple(c for c, _ in keep), tuple(n for _, n in keep)))
-    out = None
-    for s, chans, names in pieces:
-        piece = oiio.ImageBufAlgo.channels(part_buf(s), chans, newchannelnames=names)
-        _check(piece, f"{path}: part {s}")
-        out = piece if out is None else oiio.ImageBufAlgo.channel_append(out, piece)
-        _check(out, f"{path}: part {s}")
-    # Header: the first part's (Blender keeps its metadata there), then the
-    # depth's and the beauty's; not the part names
-    spec = out.specmod()
-    for s in dict.fromkeys((0, zs, roles.get("R", roles["Z"])[0])):
-        for a in part_buf(s).spec().extra_attribs:
-            if a.name in _PART_ONLY or a.name.startswith("oiio:"):
-                continue
-            if spec.getattribute(a.name) is None:
-                spec.attribute(a.name, a.type, a.value)
-    for name in _PART_ONLY:
-        spec.erase_attribute(name)
-    return out
-
-
-def _plain_parts(parts) -> bool:
-    """True for one part with a depth channel and no view-layer channels."""
-    names = parts[0][2]
-    bare = ("R", "G", "B", "A", *Z_NAMES)
-    return (
-        len(parts) == 1
-        and any(n in Z_NAMES for n in names)
-        and not any(n not in bare and (_role(n) or "?")[0] == "" for n in names)
-    )
-
-
 def reads_as_imagebuf(path) -> bool:
     """True if :func:`read_depth_image` of `path` (no `layer`, no
     `depth_path`) is :func:`from_imagebuf` of the file's ImageBuf.
@@ -824,7 +546,7 @@ def reads_as_imagebuf(path) -> bool:
     view layers: a caller that already reads the file into an ImageBuf (in
     a background thread) can convert that one instead of reading again.
     """
-    return _plain_parts(_parts(filename(path)))
+    return plain_parts(parts_of(filename(path)))
 
 
 def read_depth_image(
@@ -865,7 +587,8 @@ def read_depth_image(
     Notes
     -----
     Beauty and depth are found across the file's parts (OpenEXR multi-part,
-    one OIIO subimage each) by their channel names (see :func:`_role`). The
+    one OIIO subimage each) by their channel names (see
+    :func:`reshadow.io.layers.layers_of`). The
     other channels are kept in :attr:`DepthImage.channels` under their full
     names (``ViewLayer.CryptoObject00.r``, ``ViewLayer.Combined_key.R`` ...);
     a single-part file with the contract's ``Z`` reads as it always has.
@@ -879,12 +602,12 @@ def read_depth_image(
     if os.path.getsize(path) == 0:
         raise DepthImageError(f"{path}: empty file")
     if depth_path is None:
-        parts = _parts(path)
-        if layer is not None or not _plain_parts(parts):
-            layers = _layers(path, parts)
+        parts = parts_of(path)
+        if layer is not None or not plain_parts(parts):
+            layers = layers_of(path, parts)
             if layer is not None or layers or len(parts) > 1:
-                name = _pick_layer(path, layers, layer, parts)
-                buf = _layer_imagebuf(path, parts, layers[name])
+                name = pick_layer(path, layers, layer, parts)
+                buf = layer_imagebuf(path, parts, layers[name])
                 return from_imagebuf(
                     buf, source=path, zeroisinf=zeroisinf, max_pixels=max_pixels
                 )
