@@ -33,22 +33,13 @@ from __future__ import annotations
 
 import inspect
 import logging
-import threading
 import time
-import weakref
 
 import numpy as np
 
-from .._parallel import once
 from .antialias import refine_edges, subpixel_points
-from .geometry import (
-    Caster,
-    build_caster,
-    caster_labels,
-    geometry_depth,
-    labels_never_fail,
-    ray_caster,
-)
+from .casters import Frame, ImageCasters
+from .geometry import Caster, geometry_depth
 from .settings import ShadowSettings, resolve
 from .shading import darkening_mode, full_shadow_strength, shade, shadow_maps
 
@@ -221,76 +212,6 @@ def _supersampled(backend, receiver, z, caster, lights, settings, knobs, ray):
 # one receiver by one caster
 
 
-class ImageCasters:
-    """One image as a caster for `settings`, each form built on first use.
-
-    Parameters
-    ----------
-    image : DepthImage
-        With a camera.
-    settings : ShadowSettings
-    labels : ndarray of int, shape (M, N), optional
-        Its region labels; None:
-        :func:`~reshadow.shadows.geometry.caster_labels`'s, on first use.
-
-    Attributes
-    ----------
-    labels : ndarray of int or None
-        The region labels both forms are built with.
-    built : Caster
-        For the backend's shadow rays
-        (:func:`~reshadow.shadows.geometry.build_caster`).
-    rays : ShadowCaster or None
-        For rays of any direction, a dome's
-        (:func:`~reshadow.shadows.geometry.ray_caster`); None when empty.
-    """
-
-    def __init__(self, image, settings: ShadowSettings, *, labels=None):
-        self.image = image
-        self.settings = settings
-        self._given = labels
-        self._points_lock = threading.Lock()
-        self._points = None
-
-    def points(self) -> np.ndarray:
-        """``camera.points(geometry_depth(image))``, read-only: the same
-        array for the receiver's frame and the caster's reconstruction while
-        either holds it (a weak reference: kept no longer than they keep
-        it), made again otherwise."""
-        with self._points_lock:
-            pts = None if self._points is None else self._points()
-            if pts is None:
-                cam = self.image.require_camera("computing positions")
-                pts = cam.points(geometry_depth(self.image))
-                pts.flags.writeable = False
-                self._points = weakref.ref(pts)
-        return pts
-
-    @once
-    def labels(self):
-        return caster_labels(self.image, self.settings, self._given)
-
-    @once
-    def built(self) -> Caster:
-        labels, points = self._labels_for_build, self.points
-        return build_caster(self.image, self.settings, labels=labels, points=points)
-
-    @once
-    def rays(self):
-        return ray_caster(
-            self.built, self.image, self.settings, labels=self._labels_for_build
-        )
-
-    @property
-    def _labels_for_build(self):
-        # Labels that cannot fail wait for the mesh's build (a deferred
-        # caster no ray reaches is never segmented); others are made now,
-        # so that their errors are reported whatever the rays do
-        if self._given is None and labels_never_fail(self.image, self.settings):
-            return lambda: self.labels
-        return self.labels
-
-
 def shade_receiver(
     receiver,
     caster: ImageCasters | None,
@@ -370,7 +291,7 @@ def shade_receiver(
     # The receiver's points and normals, made once for the passes that read
     # them (the lights' rays from every pixel, a dome's sky); the points are
     # those its own caster's reconstruction reads
-    frame = _Frame(receiver, own.points)
+    frame = Frame(receiver, own.points)
     if len(idx) == len(lights):
         frac = blocked_fractions(receiver, caster.built, lights, s, frame=frame)
     else:
@@ -405,28 +326,6 @@ def shade_receiver(
     take = frame.take if how[0] == "radiometry" else None
     del frame
     return shade(receiver, frac, lights, s, own=own_frac, sky=sky, mode=how, frame=take)
-
-
-class _Frame:
-    """A receiver's points and normals
-    (:func:`~reshadow.shadows.shares.receiver_frame`), made at the first
-    call and kept for the next."""
-
-    def __init__(self, receiver, points=None):
-        self._receiver, self._points, self._frame = receiver, points, None
-
-    def take(self):
-        """The points and normals if a call made them, else None; the frame
-        keeps them no longer."""
-        made, self._frame = self._frame, None
-        return made
-
-    def __call__(self):
-        if self._frame is None:
-            from .shares import receiver_frame
-
-            self._frame = receiver_frame(self._receiver, points=self._points)
-        return self._frame
 
 
 def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False,

@@ -108,20 +108,20 @@ def test_a_caster_no_ray_reaches_is_never_segmented(layers, monkeypatch):
     # plane's shadow rays reach, are (their labels split the two spheres)
     from reshadow import _constants
     from reshadow.image import DepthImage
-    from reshadow.shadows import engine, reshadow_pair
+    from reshadow.shadows import casters, reshadow_pair
 
     caster, plane = layers
     # Without its Cryptomatte: 'auto' segments it by depth alone, which
     # cannot fail (labels that may fail are made up front)
     plane = DepthImage(plane.rgba, plane.z, plane.camera, plane.lights)
     segmented = []
-    real = engine.caster_labels
+    real = casters.caster_labels
 
     def spy(image, *args, **kwargs):
         segmented.append(image is caster)
         return real(image, *args, **kwargs)
 
-    monkeypatch.setattr(engine, "caster_labels", spy)
+    monkeypatch.setattr(casters, "caster_labels", spy)
     monkeypatch.setattr(_constants, "DEFER_MIN_PIXELS", 0)
     a1, b1 = reshadow_pair(caster, plane)
     assert segmented == [True]
