@@ -195,7 +195,7 @@ def test_the_graph_sees_function_level_relative_and_lazy_imports():
     # function level: `from .cli import main` inside oiio_plugins.main()
     assert "oiio_plugins.cli" in graph["oiio_plugins"]
     # `from package import module` names the module
-    assert "reshadow.frames" in graph["oiio_plugins.cli"]
+    assert "reshadow.frames" in graph["oiio_plugins._checks"]
     # a lazy name of a package: `from segmentation import segment_depth`
     assert "segmentation.regions" in graph["segmentation.completion"]
 
