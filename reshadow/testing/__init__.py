@@ -9,7 +9,8 @@ known, shadows included; this package makes them from analytic scenes.
 * :mod:`.scene_file`: the TOML scene format (:func:`load_scene`,
   :func:`default_scene`);
 * :mod:`.render`: a ray tracer that writes depth images by the contract
-  (:func:`render`, :func:`render_layers`);
+  (:func:`render`, :func:`render_layers`); its rays in :mod:`._tracer`,
+  its Cryptomatte layers in :mod:`.cryptomatte`;
 * :mod:`.metrics`: shadow IoU and PSNR against a full render;
 * :mod:`.demo`: the ``reshadow --demo`` comparison.
 
