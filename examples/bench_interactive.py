@@ -77,7 +77,6 @@ import argparse
 import os
 import platform
 import statistics
-import sys
 import tempfile
 from pathlib import Path
 
@@ -266,6 +265,10 @@ def tree_env(tree: Path) -> dict:
         first.append(str(REPO))
     env = bench_env()
     env["PYTHONPATH"] = os.pathsep.join([*first, os.environ.get("PYTHONPATH", "")])
+    # `python -m` (where no entry point is installed) would put the working
+    # directory before PYTHONPATH: a run from this checkout's root would
+    # import this checkout's packages, not the tree's
+    env["PYTHONSAFEPATH"] = "1"
     return env
 
 
@@ -302,18 +305,12 @@ def bench(name, width, height, args, tool, env) -> str:
     work = args.work / f"{name}_{width}x{height}_{args.lights}"
     paths = bench_inputs(renders, work)
     # (key, tree) -> (argv, env): tree None is this checkout; each --tree's
-    # run of a command right after this checkout's
+    # run of a command right after this checkout's, started the same way
+    # (its environment puts the tree's packages first)
     mine = commands(paths, work, tool, args.commands, args.modifiers)
+    reshadowing = [k for k in args.commands if _reshadows(k)]
     theirs = [
-        commands(
-            paths,
-            work,
-            tool,
-            [k for k in args.commands if _reshadows(k)],
-            args.modifiers,
-            rs=[sys.executable, "-m", "oiio_plugins"],
-            suffix=f"_tree{i + 1}",
-        )  # fmt: skip
+        commands(paths, work, tool, reshadowing, args.modifiers, suffix=f"_tree{i + 1}")
         for i in range(len(args.tree))
     ]
     cases = {}
@@ -365,8 +362,8 @@ def bench(name, width, height, args, tool, env) -> str:
             f"({q1:.2f}–{q3:.2f}) | {mem} | {iou_text} |"
         )
     for tree in [None, *range(len(args.tree))]:
-        name = str(args.tree[tree]) if tree is not None else ""
-        lines += _segment_gaps(times, tree, name or ("this checkout" * bool(args.tree)))
+        who = str(args.tree[tree]) if tree is not None else ""
+        lines += _segment_gaps(times, tree, who or ("this checkout" * bool(args.tree)))
     lines += [
         "",
         f"oiiotool's median: {statistics.median(anchor):.3f} s; machine: "

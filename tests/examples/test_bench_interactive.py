@@ -128,3 +128,32 @@ def test_a_tree_that_is_not_a_checkout_or_lacks_its_module_is_refused(tmp_path):
     proc = subprocess.run([*run, str(tmp_path)], cwd=REPO, capture_output=True,
                           text=True, env=_ENV)  # fmt: skip
     assert proc.returncode != 0 and "C sources differ" in proc.stderr
+
+
+@pytest.mark.skipif(oiiotool() is None, reason="oiiotool is not installed")
+def test_a_trees_commands_run_its_own_packages_from_this_checkouts_root(tmp_path):
+    # A tree whose command line only leaves a mark beside its output: run
+    # from this checkout's root, where `python -m` would put the working
+    # directory (this checkout) before the tree's packages
+    import shutil
+
+    tree = tmp_path / "tree"
+    shutil.copytree(REPO / "reshadow" / "_native", tree / "reshadow" / "_native")
+    (tree / "oiio_plugins").mkdir()
+    (tree / "oiio_plugins" / "__init__.py").write_text("")
+    body = "import sys\nopen(sys.argv[-1] + '.tree', 'w').close()\nsys.exit(0)\n"
+    (tree / "oiio_plugins" / "__main__.py").write_text(body)
+    (tree / "oiio_plugins" / "cli.py").write_text(
+        "def console_main():\n    import runpy\n"
+        "    runpy.run_module('oiio_plugins.__main__', run_name='__main__')\n"
+    )
+    work = tmp_path / "work"
+    cmd = [sys.executable, str(SCRIPT), "--quick", "--sizes", "48x27"]
+    cmd += ["--scenes", "ball_over_plane", "--lights", "point", "--runstats", "none"]
+    cmd += ["--commands", "oiiotool,copy", "--tree", str(tree)]
+    cmd += ["--work", str(work), "--out", str(tmp_path / "out")]
+    proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, env=_ENV)
+    assert proc.returncode == 0, proc.stderr
+    marks = list(work.rglob("C_copy_tree1.exr.tree"))
+    assert len(marks) == 1, sorted(p.name for p in work.rglob("*"))
+    assert not list(work.rglob("C_copy.exr.tree"))  # this checkout's own copy
