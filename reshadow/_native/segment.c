@@ -158,9 +158,8 @@ typedef struct {
 } PointSource;
 
 /* Row r's points into row (w, 3) and, into ok (w,), whether each pixel is
- * usable with a finite point. A zero depth is no depth, as
- * segmentation.creases._camera_points gives it to Camera.points (+inf: NaN
- * points). */
+ * usable with a finite point. A zero depth is no depth (+inf: NaN points),
+ * as segmentation.creases reads a depth image. */
 static void source_row(const PointSource *s, const unsigned char *usable,
                        Py_ssize_t r, double *row, unsigned char *ok)
 {

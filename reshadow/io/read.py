@@ -240,14 +240,15 @@ def _find_z(names: list[str], source: str, z_channel: int = -1) -> int | None:
 
 
 #: Rows read at a time from a scanline file: a multiple of the 1, 16 or 32
-#: rows of every EXR compression's chunk but DWAB's 256 (see _strip_rows).
+#: rows of an EXR compression's chunk, but for those of 256 (see _strip_rows).
 _READ_ROWS = 64
 
 
 def _strip_rows(spec) -> int:
-    """Rows of a strip of :func:`_pixel_strips`: whole chunks of the file."""
+    """Rows of a strip of :func:`_pixel_strips`: whole chunks of the file
+    (DWAB's and HTJ2K-256's chunks are 256 rows)."""
     comp = str(spec.getattribute("compression") or "").lower()
-    return 256 if comp.startswith("dwab") else _READ_ROWS
+    return 256 if comp.startswith("dwab") or "256" in comp else _READ_ROWS
 
 
 def _pixel_strips(buf, fmt, source: str, file: str | None):
@@ -402,28 +403,29 @@ def from_imagebuf(
 
     zsrc = source
     if depth_buf is not None:
+        # The depth file's own problems name it, not the colour file
+        zsrc = str(getattr(depth_buf, "name", "") or source)
         dspec = depth_buf.spec()
         if dspec.deep:
-            depth_buf = flatten_deep(depth_buf, source)
+            depth_buf = flatten_deep(depth_buf, zsrc)
             dspec = depth_buf.spec()
         dnames = list(dspec.channelnames)
-        dz = _find_z(dnames, source)
+        dz = _find_z(dnames, zsrc)
         if dspec.nchannels != 1 and dz is None:
             raise DepthImageError(
-                f"{source}: the depth image has channels {', '.join(dnames)}: "
+                f"{zsrc}: the depth image has channels {', '.join(dnames)}: "
                 "expected one depth channel"
             )
         if (dspec.width, dspec.height) != (w, h):
             raise DepthImageError(
-                f"{source}: depth image is {dspec.width}x{dspec.height} but the "
-                f"colour image is {w}x{h}"
+                f"{zsrc}: depth image is {dspec.width}x{dspec.height} but the "
+                f"colour image {source} is {w}x{h}"
             )
         d_is_int = dspec.format.basetype in (oiio.UINT8, oiio.UINT16, oiio.UINT32)
         draw = depth_buf.get_pixels(dspec.format if d_is_int else oiio.FLOAT)
-        _check(depth_buf, source)
+        _check(depth_buf, zsrc)
         draw = draw.reshape(h, w, dspec.nchannels)[..., 0 if dz is None else dz]
         dattrs = _attr_dict(dspec)
-        zsrc = str(getattr(depth_buf, "name", "") or source)
         dheader = _header_json(dattrs, zsrc)
         # A PNG pair carries one id per write: colour and depth of two
         # writes are never read as one image (older files have no id)

@@ -208,6 +208,26 @@ def test_truncated_exr_is_an_error(image, tmp_path):
         read_depth_image(path)
 
 
+def test_a_truncated_or_mismatched_depth_file_is_named(image, tmp_path):
+    # A PNG pair's problems with its depth file name the depth file
+    img = DepthImage(
+        np.full((64, 96, 4), 0.5), np.linspace(1, 9, 64 * 96).reshape(64, 96)
+    )
+    path = tmp_path / "p.png"
+    write_depth_image(img, path)
+    side = tmp_path / "p.Z.png"
+    data = side.read_bytes()
+    side.write_bytes(data[: len(data) // 2])
+    with pytest.raises(OIIOError) as exc:
+        read_depth_image(path)
+    assert str(side) in str(exc.value)
+    small = oiio.ImageBuf(oiio.ImageSpec(8, 6, 1, oiio.UINT16))
+    assert small.write(str(side))
+    with pytest.raises(DepthImageError, match="depth image is 8x6") as exc:
+        read_depth_image(path)
+    assert str(exc.value).startswith(str(side))
+
+
 @pytest.mark.parametrize("content", [b"", b"this is not an image at all" * 10])
 def test_empty_and_corrupt_files(tmp_path, content):
     path = tmp_path / "c.exr"
