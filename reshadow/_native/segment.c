@@ -297,8 +297,10 @@ PyObject *k_crease_pixels(PyObject *self, PyObject *args)
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(static) if (h * w > PAR_MIN) reduction(| : failed)
     for (Py_ssize_t b = 0; b < nband; b++) {
-        double *ring = malloc((size_t)(4 * 3 * w) * sizeof(double));
-        unsigned char *okring = malloc((size_t)(4 * w));
+        /* at least one element: malloc(0) may give NULL */
+        const size_t wn = (size_t)(w > 0 ? w : 1);
+        double *ring = malloc(4 * 3 * wn * sizeof(double));
+        unsigned char *okring = malloc(4 * wn);
         if (ring == NULL || okring == NULL)
             failed = 1;
         else {
