@@ -145,8 +145,9 @@ RECEIVER_DEPTH_REL = 0.02
 
 #: ... and only where the samples' blocked fractions differ by at most this
 #: for every light: a hard shadow's edge (0 next to 1) is always cast
-#: exactly, a penumbra (a quarter of the light's samples per pixel or less)
-#: is interpolated.
+#: exactly. Where an area light is sampled with several rays, one sample's
+#: share of it is the most instead (reshadow.shadows.backends.raycast): a
+#: wide penumbra is interpolated, a shadow a few pixels wide is cast.
 RECEIVER_SPREAD = 0.25
 
 #: Share of the machine's physical memory that one run may plan to use

@@ -201,7 +201,9 @@ KNOBS = (
          "BVH build) when every caster vertex is in front of that camera, "
          "else the fastest Embree", ENGINES),
     Knob("receiver_density", "int", None, "rays from every n-th receiver "
-         "pixel and the depth and shadow edges between", lo=1, hi=16,
+         "pixel and the depth and shadow edges between (default: an area "
+         "light's from the image's size, 2 to 4, with one ray a pixel to "
+         "its centre; every pixel for the other lights)", lo=1, hi=16,
          method="raycast"),
     Knob("resolution", "int", None, "shadow-map size in texels", lo=16,
          hi=16384, method="shadowmap"),

@@ -260,6 +260,16 @@ class Light:
             world_to_light=wtl,
         )
 
+    @property
+    def centre(self) -> np.ndarray:
+        """(3,) float64: the light's centre (a rect light's middle, the
+        position of the others)."""
+        pos = np.asarray(self.position, np.float64)
+        if self.type == "rect":
+            u, v = np.asarray(self.u, np.float64), np.asarray(self.v, np.float64)
+            return pos + 0.5 * (u + v)
+        return pos
+
     def sample_points(self, n: int, *, seed: int = 0) -> np.ndarray:
         """`n` stratified sample points on the light, shape (n, 3).
 

@@ -23,7 +23,12 @@ import numpy as np
 
 from ..arrays import nonzero_pixels
 
-__all__ = ["lattice", "finer_step", "refine"]
+__all__ = ["lattice", "finer_step", "refine", "GUARD_TOL"]
+
+#: A mix within this of 0 (or 1) reads as every sample lit (or blocked)
+#: against a pixel's guard (:func:`refine`): the mix of four equal values
+#: is that value only to within the rounding of its bilinear weights.
+GUARD_TOL = 1e-5
 
 
 def lattice(n: int, step: int) -> np.ndarray:
@@ -68,6 +73,21 @@ def _cell_corners(idx, n_samples, step):
     return k0, k0 + 1
 
 
+def _against_guard(out, guard, mixed) -> np.ndarray:
+    """(M, N) bool: the `mixed` pixels whose mix in some layer is 0 where
+    their guard is 1, or 1 where it is 0 (:func:`refine`)."""
+    bad = np.zeros(mixed.shape, bool)
+    r, c = nonzero_pixels(mixed)
+    if r.size == 0:
+        return bad
+    for v, g in zip(out, guard, strict=True):
+        gv = g[r, c]
+        mv = v[r, c]
+        hit = ((gv == 1) & (mv <= GUARD_TOL)) | ((gv == 0) & (mv >= 1 - GUARD_TOL))
+        bad[r[hit], c[hit]] = True
+    return bad
+
+
 def refine(
     depth,
     step: int,
@@ -77,6 +97,7 @@ def refine(
     spread: float,
     depth_rel: float,
     also: Callable | None = None,
+    guard=None,
 ) -> np.ndarray:
     """Values of every receiver pixel from a lattice of samples, refined.
 
@@ -100,6 +121,13 @@ def refine(
         ``also(ys, xs, step)`` -> (M, N) bool: pixels that must not take the
         mix of that lattice (rows `ys`, columns `xs`) whatever their
         samples say.
+    guard : ndarray of shape (layers, M, N), optional
+        A cheap value of each pixel in {0, 1} (NaN: none for that layer),
+        such as one ray of its own: a pixel does not take a mix of 0 where
+        its guard is 1, nor a mix of 1 where it is 0 (within
+        :data:`GUARD_TOL`). A shadow, or a gap of light, narrower than the
+        lattice's step between its samples, which every sample around it
+        misses, is cast where the guard sees it.
 
     Returns
     -------
@@ -161,14 +189,19 @@ def refine(
             upsample_fraction(z, ys, xs, s, coarse, depth_rel, spread, out, todo)
             if also is not None:
                 todo |= also(ys, xs, s)
+            if guard is not None:
+                todo |= _against_guard(out, guard, ~todo & np.isfinite(z))
         else:
             # The unresolved pixels only: those that take this lattice's
             # mix leave `todo`
             kept = None if also is None else also(ys, xs, s) & todo
+            before = None if guard is None else todo.copy()
             upsample_fraction(z, ys, xs, s, coarse, depth_rel, spread, out, todo,
                               todo)  # fmt: skip
             if kept is not None:
                 todo |= kept
+            if guard is not None:
+                todo |= _against_guard(out, guard, before & ~todo)
         if not todo.any():
             return out
         s = finer_step(s)

@@ -16,10 +16,77 @@ from ..._instrument import count
 from ..._validation import check_depth, validate_method
 from ..lights import Light
 
-__all__ = ["fraction", "fraction_of_depth", "CASTER"]
+__all__ = ["fraction", "fraction_of_depth", "CASTER", "area_step", "light_steps"]
 
 #: What the backend takes as its caster: a reconstructed mesh.
 CASTER = "mesh"
+
+#: Pixels of an image's longer side per step of an area light's sparse
+#: receivers (:func:`area_step`), and the steps allowed
+AREA_STEP_PIXELS = 480
+AREA_STEPS = (2, 4)
+
+
+def area_step(shape) -> int:
+    """The receivers' step for an area light sampled with several rays, on
+    an image of `shape` (rows, columns): one step per
+    :data:`AREA_STEP_PIXELS` of its longer side, within :data:`AREA_STEPS`.
+
+    An area light's shadow changes smoothly over its penumbra and not at
+    all over its umbra and the lit ground: the pixels between samples take
+    their mix, and only the edges between (depth edges, a contact's sharp
+    outline, a shadow the samples around it miss, which each pixel's own
+    ray to the light's centre sees) cast every sample of their own. The
+    steps were chosen by the PSNR and shadow IoU of area-light scenes
+    against their full renders (README, "Area lights").
+    """
+    n = round(max(int(shape[0]), int(shape[1])) / AREA_STEP_PIXELS)
+    return int(min(max(n, AREA_STEPS[0]), AREA_STEPS[1]))
+
+
+def light_steps(lights, samples: int, receiver_density, shape) -> list[int]:
+    """Each light's receiver step: `receiver_density` where given, else
+    :func:`area_step` for an area light sampled with more than one ray and
+    1 (every pixel) for the rest: a point light's one ray a pixel is as
+    cheap as any guard of it, and a shadow narrower than a step would go."""
+    if receiver_density is not None:
+        return [int(receiver_density)] * len(lights)
+    sparse = area_step(shape) if int(samples) > 1 else 1
+    return [sparse if lt.is_area else 1 for lt in lights]
+
+
+def _check_density(receiver_density) -> None:
+    if receiver_density is not None and (
+        int(receiver_density) != receiver_density or receiver_density < 1
+    ):
+        raise ValueError(
+            f"`receiver_density` must be an integer >= 1, got {receiver_density}"
+        )
+
+
+def _by_step(lights, steps, one, per_light, shape):
+    """(L, M, N) (or their share-weighted sum) of the lights, each group of
+    one step from ``one(group, step)`` -> (len(group), M, N)."""
+    from ..lights import light_shares
+
+    lights = list(lights)
+    groups = {}
+    for i, st in enumerate(steps):
+        groups.setdefault(st, []).append(i)
+    if len(groups) == 1:
+        ((st, _),) = groups.items()
+        out = one(lights, st)
+    else:
+        out = None
+        for st, idx in groups.items():
+            f = one([lights[i] for i in idx], st)
+            if out is None:
+                out = np.empty((len(lights), *f.shape[1:]), np.float32)
+            out[idx] = f
+    if per_light:
+        return out
+    wts = light_shares(lights).astype(np.float32)
+    return np.tensordot(wts, out, axes=1).astype(np.float32)
 
 
 def fraction(
@@ -32,7 +99,7 @@ def fraction(
     engine: str = "auto",
     offset=None,
     normals="auto",
-    receiver_density: int = 1,
+    receiver_density: int | None = None,
 ) -> np.ndarray:
     """Fraction of the light a caster blocks, by ray casting.
 
@@ -59,24 +126,47 @@ def fraction(
         lattice does: next to a depth edge (``RECEIVER_DEPTH_REL``) or a
         shadow edge (fractions differing by more than
         ``RECEIVER_SPREAD``). Sampled and re-cast pixels get exactly the
-        values of n = 1; a shadow narrower than n pixels that falls between
-        samples is missed. Needs a grid of points (M, N, 3).
+        values of n = 1. Every pixel also casts one ray to an area light's
+        centre, and casts all its samples where that ray contradicts its
+        mix (:func:`reshadow.shadows.sparse.refine`'s guard); a point
+        light's shadow narrower than n pixels that falls between samples
+        is missed. Needs a grid of points (M, N, 3) where any light's step
+        is over 1. None (the default): :func:`light_steps` (area lights
+        sampled with several rays sparse, the rest at every pixel).
 
     Returns
     -------
     blocked : ndarray of float32, shape (M, N) or (L, M, N)
         0 lit .. 1 blocked; NaN where `points` is NaN.
     """
-    if int(receiver_density) != receiver_density or receiver_density < 1:
-        raise ValueError(
-            f"`receiver_density` must be an integer >= 1, got {receiver_density}"
-        )
-    if receiver_density > 1:
-        return _sparse_fraction(
-            _PointGrid(points, normals, offset), caster, lights,
-            int(receiver_density), samples=samples, per_light=per_light,
-            engine=engine,
-        )  # fmt: skip
+    _check_density(receiver_density)
+    lights = list(lights)
+    pts = np.asarray(points)
+    shape = pts.shape[:2] if pts.ndim == 3 else (0, 0)
+    steps = light_steps(lights, samples, receiver_density, shape)
+    if pts.ndim != 3 and receiver_density is None:
+        steps = [1] * len(lights)  # not a grid: every point casts its rays
+    if not lights or max(steps) == 1:
+        return _dense(points, caster, lights, samples=samples, per_light=per_light,
+                      engine=engine, offset=offset, normals=normals)  # fmt: skip
+    from ..caster import ShadowCaster
+
+    if not isinstance(caster, ShadowCaster):
+        caster = ShadowCaster(caster, engine=engine)
+    grid = _PointGrid(points, normals, offset)
+
+    def one(group, step):
+        if step == 1:
+            return _dense(points, caster, group, samples=samples, per_light=True,
+                          engine=engine, offset=offset, normals=normals)  # fmt: skip
+        return _sparse_fraction(grid, caster, group, step, samples=samples,
+                                per_light=True, engine=engine)  # fmt: skip
+
+    return _by_step(lights, steps, one, per_light, grid.shape)
+
+
+def _dense(points, caster, lights, *, samples, per_light, engine, offset, normals):
+    """:func:`fraction` at every point."""
     from ..caster import shadow_fraction
 
     out = shadow_fraction(
@@ -94,6 +184,52 @@ def _count_queries(first, lights, samples) -> None:
     """Count one query per receiver point with depth and light sample."""
     n = int(np.isfinite(first).sum()) if lights else 0
     count("shadow_queries", n * sum(samples if lt.is_area else 1 for lt in lights))
+
+
+def _spread(lights, samples) -> float:
+    """The most by which a cell's samples may differ and still be mixed:
+    one sample's share of the light where an area light is sampled with
+    several rays (a wide penumbra changes by less between samples; a
+    shadow a few pixels wide, by more), else ``RECEIVER_SPREAD`` (a point
+    light's fractions are 0 or 1: any spread below 1 mixes the same)."""
+    from ..._constants import RECEIVER_SPREAD
+
+    if int(samples) > 1 and any(lt.is_area for lt in lights):
+        return 1.0 / int(samples)
+    return RECEIVER_SPREAD
+
+
+def _guard(grid, caster, lights, samples, whole):
+    """(L, M, N) float32: each pixel's one ray to the centre of each area
+    light sampled with several rays (1 blocked, 0 not; NaN for the other
+    lights and where no depth), or None when no light has one."""
+    from dataclasses import replace
+
+    from ...arrays import nonzero_pixels
+    from ..caster import shadow_fraction
+
+    area = [i for i, lt in enumerate(lights) if lt.is_area and int(samples) > 1]
+    if not area:
+        return None
+    centres = [replace(lights[i], type="point", position=tuple(lights[i].centre),
+                       radius=0.0) for i in area]  # fmt: skip
+    h, w = grid.shape
+    guard = np.full((len(lights), h, w), np.nan, np.float32)
+    if whole is not None:
+        pts, nrm = whole()
+        # (from fraction_of_depth: a depth grid, the default offsets)
+        guard[area] = shadow_fraction(pts, caster, centres, per_light=True,
+                                      normals=nrm)  # fmt: skip
+    else:
+        rows, cols = nonzero_pixels(np.isfinite(grid.depth))
+        pts, nrm = grid.frame_at(rows, cols)
+        g = shadow_fraction(pts, caster, centres, per_light=True, normals=nrm,
+                            offset=grid.offset_at(rows, cols))  # fmt: skip
+        for k, i in enumerate(area):
+            guard[i, rows, cols] = g[k]
+    # Work: one query per guarded light and receiver with depth
+    count("shadow_queries", int(np.isfinite(guard[area[0]]).sum()) * len(area))
+    return guard
 
 
 class _PointGrid:
@@ -195,7 +331,7 @@ def fraction_of_depth(
     samples: int = 1,
     per_light: bool = False,
     engine: str = "auto",
-    receiver_density: int = 1,
+    receiver_density: int | None = None,
     frame=None,
 ) -> np.ndarray:
     """:func:`fraction` of the receivers of a depth image.
@@ -215,30 +351,55 @@ def fraction_of_depth(
         ``frame()`` -> the receivers' points and normals, (M, N, 3) each,
         as ``camera.points(depth)`` and their grid normals give them (made
         once for every pass of a receiver that needs them: a dome's sky
-        reads them too); used with `receiver_density` 1. None: made here.
+        reads them too); used by the lights cast at every pixel and by the
+        area lights' guard rays. None: made here.
 
     Returns
     -------
     blocked : ndarray of float32, shape (M, N) or (L, M, N)
     """
-    if int(receiver_density) != receiver_density or receiver_density < 1:
-        raise ValueError(
-            f"`receiver_density` must be an integer >= 1, got {receiver_density}"
-        )
-    if receiver_density == 1:
-        pts, nrm = (camera.points(depth), "auto") if frame is None else frame()
-        return fraction(pts, caster, lights, samples=samples, per_light=per_light,
-                        engine=engine, normals=nrm)  # fmt: skip
-    return _sparse_fraction(
-        _DepthGrid(depth, camera), caster, lights, int(receiver_density),
-        samples=samples, per_light=per_light, engine=engine,
-    )  # fmt: skip
+    _check_density(receiver_density)
+    from ..caster import ShadowCaster
+
+    lights = list(lights)
+    z = check_depth(depth)
+    steps = light_steps(lights, samples, receiver_density, z.shape)
+    made = []
+
+    def whole():
+        # Every pixel's points and normals, once for every group that reads
+        # them
+        if not made:
+            made.append((camera.points(z), "auto") if frame is None else frame())
+        return made[0]
+
+    if not lights or max(steps) == 1:
+        pts, nrm = whole()
+        return _dense(pts, caster, lights, samples=samples, per_light=per_light,
+                      engine=engine, offset=None, normals=nrm)  # fmt: skip
+    if not isinstance(caster, ShadowCaster):
+        caster = ShadowCaster(caster, engine=engine)
+    grid = _DepthGrid(z, camera)
+
+    def one(group, step):
+        if step == 1:
+            pts, nrm = whole()
+            return _dense(pts, caster, group, samples=samples, per_light=True,
+                          engine=engine, offset=None, normals=nrm)  # fmt: skip
+        return _sparse_fraction(grid, caster, group, step, samples=samples,
+                                per_light=True, engine=engine, whole=whole)  # fmt: skip
+
+    return _by_step(lights, steps, one, per_light, z.shape)
 
 
-def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine):
+def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine,
+                     whole=None):  # fmt: skip
     """:func:`fraction` from every `step`-th receiver, refined where the
-    samples disagree (:func:`reshadow.shadows.sparse.refine`)."""
-    from ..._constants import RECEIVER_DEPTH_REL, RECEIVER_SPREAD
+    samples disagree (:func:`reshadow.shadows.sparse.refine`), and where an
+    area light's guard (one ray a pixel to its centre) disagrees with the
+    mix. `whole()` -> every pixel's points and normals, where the grid has
+    them made already (the guard reads them)."""
+    from ..._constants import RECEIVER_DEPTH_REL
     from ..caster import ShadowCaster, shadow_fraction
     from ..lights import light_shares
     from ..sparse import refine
@@ -259,10 +420,12 @@ def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine):
             _count_queries(f[0], lights, samples)
         return f
 
+    guard = _guard(grid, caster, lights, samples, whole)
     # Rays from the lattice's pixels, mixes between samples that agree,
     # rays from the pixels at the edges between
     out = refine(grid.depth, step, exact, layers=len(lights),
-                 spread=RECEIVER_SPREAD, depth_rel=RECEIVER_DEPTH_REL)  # fmt: skip
+                 spread=_spread(lights, samples), depth_rel=RECEIVER_DEPTH_REL,
+                 guard=guard)  # fmt: skip
     if per_light:
         return out
     if not lights:

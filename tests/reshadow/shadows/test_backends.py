@@ -419,7 +419,7 @@ def test_receiver_density_casts_fewer_rays_and_interpolates_penumbrae():
     pts = cam.points(zr)
     raycast = METHODS["raycast"]
     with counting() as c:
-        full = raycast.fraction(pts, caster, [light], samples=16)
+        full = raycast.fraction(pts, caster, [light], samples=16, receiver_density=1)
     n_full = c["shadow_queries"]
     with counting() as c:
         sparse = raycast.fraction(pts, caster, [light], samples=16, receiver_density=3)
@@ -528,3 +528,86 @@ def test_jitter_lands_on_the_tangent_plane():
     on = np.abs(got[good] @ n0 - 5.0) < 1e-6 * np.linalg.norm(got[good], axis=-1)
     assert on.mean() > 0.95
     assert np.abs(got[good] - centre[good]).max() > 1e-3
+
+
+def test_light_steps_make_area_lights_sparse_by_default():
+    from reshadow.shadows.backends.raycast import area_step, light_steps
+
+    point = Light("point", position=(0.0, 5.0, 0.0))
+    sphere = Light("sphere", position=(0.0, 5.0, 0.0), radius=0.5)
+    hd = (1080, 1920)
+    assert light_steps([point, sphere], 16, None, hd) == [1, area_step(hd)]
+    assert light_steps([point, sphere], 1, None, hd) == [1, 1]
+    assert light_steps([point, sphere], 16, 3, hd) == [3, 3]
+    assert area_step((240, 320)) == 2 and area_step(hd) == 4
+    assert area_step((4320, 7680)) == 4
+
+
+def _strip_under_a_light_at_the_eye(width=41, height=33):
+    """A plane facing the camera, a strip three pixels wide (columns 9-11)
+    before it, and a small sphere light at the eye: the strip's shadow
+    falls on columns 9-11, between the samples of a lattice of step 4."""
+    cam = Camera.look_at((0, 0, 6), (0, 0, 0), fov=40, width=width, height=height)
+    zr = np.full((height, width), 6.0)
+    zc = np.full((height, width), np.inf)
+    zc[:, 9:12] = 4.0
+    light = Light("sphere", position=(0.0, 0.0, 6.0), radius=0.02).transformed(
+        cam.world_to_camera
+    )
+    return cam, zr, build_caster("raycast", zc, cam, back="none"), light
+
+
+def test_area_lights_guard_sees_a_shadow_between_samples(monkeypatch):
+    from reshadow.shadows.backends import raycast
+
+    cam, zr, caster, light = _strip_under_a_light_at_the_eye()
+    dense = raycast.fraction_of_depth(
+        zr, cam, caster, [light], samples=16, receiver_density=1
+    )
+    # (the strip's ends, in the first and last rows, hide part of the light)
+    assert (dense[1:-1, 10] > 0.9).all() and not dense[:, [8, 12]].any()
+    sparse = raycast.fraction_of_depth(
+        zr, cam, caster, [light], samples=16, receiver_density=4
+    )
+    # The strip's ends, whose centre rays graze its edge, are not guarded
+    np.testing.assert_array_equal(sparse[1:-1, 10], dense[1:-1, 10])
+    # The case is a hard one: without the guard every sample misses it
+    monkeypatch.setattr(raycast, "_guard", lambda *a: None)
+    blind = raycast.fraction_of_depth(
+        zr, cam, caster, [light], samples=16, receiver_density=4
+    )
+    assert not blind[:, 10].any()
+
+
+def test_a_point_light_beside_an_area_light_is_cast_at_every_pixel():
+    from reshadow.shadows.backends import raycast
+
+    cam, zr, zc = _two_spheres_scene(120, 90)
+    w2c = cam.world_to_camera
+    point = Light("point", position=(1.0, 5.0, 1.0)).transformed(w2c)
+    sphere = Light("sphere", position=(-1.0, 5.0, 1.0), radius=0.6).transformed(w2c)
+    caster = build_caster("raycast", zc, cam, back="none")
+    both = raycast.fraction_of_depth(
+        zr, cam, caster, [point, sphere], samples=16, per_light=True
+    )
+    alone = [
+        raycast.fraction_of_depth(zr, cam, caster, [lt], samples=16, per_light=True)
+        for lt in (point, sphere)
+    ]
+    dense = raycast.fraction_of_depth(
+        zr, cam, caster, [point], samples=16, per_light=True, receiver_density=1
+    )
+    np.testing.assert_array_equal(both[0], dense[0])
+    np.testing.assert_array_equal(both[1], alone[1][0])
+    assert 0.05 < np.nanmean(both[1]) < 0.5
+    # the same from the grid of points
+    pts = raycast.fraction(cam.points(zr), caster, [point, sphere], samples=16,
+                           per_light=True)  # fmt: skip
+    np.testing.assert_array_equal(pts, both)
+
+
+def test_a_rect_lights_centre_is_its_middle():
+    rect = Light("rect", position=(1.0, 2.0, 3.0), u=(2.0, 0.0, 0.0), v=(0.0, 0.0, 4.0))
+    np.testing.assert_array_equal(rect.centre, [2.0, 2.0, 5.0])
+    sphere = Light("sphere", position=(1.0, 2.0, 3.0), radius=1.0)
+    np.testing.assert_array_equal(sphere.centre, [1.0, 2.0, 3.0])

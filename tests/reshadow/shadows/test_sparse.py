@@ -94,3 +94,30 @@ def test_no_depth_is_nan_and_depth_edges_are_cast():
     cc = np.mgrid[:h, :w][1]
     good = np.isfinite(depth)
     np.testing.assert_allclose(out[good], (0.01 * cc)[good], rtol=0, atol=1e-6)
+
+
+def test_a_guard_casts_a_line_every_sample_misses():
+    # A line of 1 two columns from every sample column: each cell's
+    # samples agree on 0, and only the guard (the line's own value, as one
+    # ray a pixel sees it) sends its pixels to be cast
+    h, w, step = 17, 25, 4
+    line = lambda r, c: (c == 10).astype(np.float64)  # noqa: E731
+    rr, cc = np.mgrid[:h, :w]
+    assert not _refine(_Field(line), (h, w), step).any()
+    guard = line(rr, cc)[None].astype(np.float32)
+    field = _Field(line)
+    out = _refine(field, (h, w), step, guard=guard)
+    np.testing.assert_array_equal(out, line(rr, cc))
+    # the line's pixels and the lattices' samples, not every pixel
+    assert field.cast < h * w / 2
+
+
+def test_a_guard_that_agrees_changes_nothing():
+    h, w, step = 33, 41, 8
+    field = _Field(lambda r, c: 0.002 * r + 0.003 * c)
+    want = _refine(field, (h, w), step)
+    guard = np.full((1, h, w), np.nan, np.float32)
+    guard[0, :, :20] = 0.0  # lit where the field is under 1
+    n = field.cast
+    np.testing.assert_array_equal(_refine(field, (h, w), step, guard=guard), want)
+    assert field.cast == 2 * n
