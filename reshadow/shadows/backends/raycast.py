@@ -125,14 +125,15 @@ def fraction(
         (:mod:`reshadow.shadows.sparse`), and cast their own rays where no
         lattice does: next to a depth edge (``RECEIVER_DEPTH_REL``) or a
         shadow edge (fractions differing by more than
-        ``RECEIVER_SPREAD``). Sampled and re-cast pixels get exactly the
-        values of n = 1. Every pixel also casts one ray to an area light's
-        centre, and casts all its samples where that ray contradicts its
-        mix (:func:`reshadow.shadows.sparse.refine`'s guard); a point
-        light's shadow narrower than n pixels that falls between samples
-        is missed. Needs a grid of points (M, N, 3) where any light's step
-        is over 1. None (the default): :func:`light_steps` (area lights
-        sampled with several rays sparse, the rest at every pixel).
+        ``RECEIVER_SPREAD``; for an area light sampled with several rays,
+        one sample's share of it). Sampled and re-cast pixels get exactly
+        the values of n = 1; a shadow narrower than n pixels that falls
+        between samples is missed. Needs a grid of points (M, N, 3). None
+        (the default): :func:`light_steps` (area lights sampled with
+        several rays sparse, the rest at every pixel), and every pixel
+        casts one ray to each sparse area light's centre, and all its
+        samples where that ray contradicts its mix
+        (:func:`reshadow.shadows.sparse.refine`'s guard).
 
     Returns
     -------
@@ -160,7 +161,8 @@ def fraction(
             return _dense(points, caster, group, samples=samples, per_light=True,
                           engine=engine, offset=offset, normals=normals)  # fmt: skip
         return _sparse_fraction(grid, caster, group, step, samples=samples,
-                                per_light=True, engine=engine)  # fmt: skip
+                                per_light=True, engine=engine,
+                                guarded=receiver_density is None)  # fmt: skip
 
     return _by_step(lights, steps, one, per_light, grid.shape)
 
@@ -387,18 +389,19 @@ def fraction_of_depth(
             return _dense(pts, caster, group, samples=samples, per_light=True,
                           engine=engine, offset=None, normals=nrm)  # fmt: skip
         return _sparse_fraction(grid, caster, group, step, samples=samples,
-                                per_light=True, engine=engine, whole=whole)  # fmt: skip
+                                per_light=True, engine=engine, whole=whole,
+                                guarded=receiver_density is None)  # fmt: skip
 
     return _by_step(lights, steps, one, per_light, z.shape)
 
 
 def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine,
-                     whole=None):  # fmt: skip
+                     whole=None, guarded=True):  # fmt: skip
     """:func:`fraction` from every `step`-th receiver, refined where the
     samples disagree (:func:`reshadow.shadows.sparse.refine`), and where an
     area light's guard (one ray a pixel to its centre) disagrees with the
-    mix. `whole()` -> every pixel's points and normals, where the grid has
-    them made already (the guard reads them)."""
+    mix (`guarded`). `whole()` -> every pixel's points and normals, where
+    the grid has them made already (the guard reads them)."""
     from ..._constants import RECEIVER_DEPTH_REL
     from ..caster import ShadowCaster, shadow_fraction
     from ..lights import light_shares
@@ -420,7 +423,7 @@ def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine,
             _count_queries(f[0], lights, samples)
         return f
 
-    guard = _guard(grid, caster, lights, samples, whole)
+    guard = _guard(grid, caster, lights, samples, whole) if guarded else None
     # Rays from the lattice's pixels, mixes between samples that agree,
     # rays from the pixels at the edges between
     out = refine(grid.depth, step, exact, layers=len(lights),

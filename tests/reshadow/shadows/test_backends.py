@@ -566,13 +566,12 @@ def test_area_lights_guard_sees_a_shadow_between_samples(monkeypatch):
     )
     # (the strip's ends, in the first and last rows, hide part of the light)
     assert (dense[1:-1, 10] > 0.9).all() and not dense[:, [8, 12]].any()
-    sparse = raycast.fraction_of_depth(
-        zr, cam, caster, [light], samples=16, receiver_density=4
-    )
+    monkeypatch.setattr(raycast, "area_step", lambda shape: 4)
+    sparse = raycast.fraction_of_depth(zr, cam, caster, [light], samples=16)
     # The strip's ends, whose centre rays graze its edge, are not guarded
     np.testing.assert_array_equal(sparse[1:-1, 10], dense[1:-1, 10])
     # The case is a hard one: without the guard every sample misses it
-    monkeypatch.setattr(raycast, "_guard", lambda *a: None)
+    # (a step given, as the draft preset gives it, casts no guard rays)
     blind = raycast.fraction_of_depth(
         zr, cam, caster, [light], samples=16, receiver_density=4
     )
