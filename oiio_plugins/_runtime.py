@@ -210,6 +210,18 @@ class Image:
         if self._buf is not None or self._reader is not None:
             return  # the pixels are read, or being read, as an ImageBuf
         self.header()  # a bad header fails here, in the caller's thread
+        if self.scene is not None:
+            # USD's libraries load here, not in the thread: a dlopen there
+            # holds the loader's lock and waits for the GIL that this
+            # thread's OpenImageIO calls hold while they wait for the same
+            # lock (the first use of a thread-local of a library loaded
+            # meanwhile): each thread would wait for the other for ever
+            from reshadow.io.usd import load_usd
+
+            try:
+                load_usd()
+            except ImportError:
+                pass  # the thread's read_shot says what is missing
         self._making = _InThread(self._make_depth, f"read {self.path}")
 
     def depth(self):

@@ -53,7 +53,7 @@ from ..camera import Camera, perspective_matrix
 from ..errors import SceneDescriptionError
 from ..shadows.lights import Light
 
-__all__ = ["SceneDescriptionError", "Shot", "read_shot"]
+__all__ = ["SceneDescriptionError", "Shot", "read_shot", "load_usd"]
 
 log = logging.getLogger(__name__)
 
@@ -90,6 +90,12 @@ class Shot:
     up_axis: str = "Y"
     camera_path: str = ""
     path: str = ""
+
+
+def load_usd() -> None:
+    """Load USD's modules now (in the calling thread); ImportError if
+    usd-core is missing."""
+    _import_pxr()
 
 
 def _import_pxr():

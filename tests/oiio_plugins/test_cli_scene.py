@@ -145,3 +145,31 @@ def test_two_cameras_need_scene_camera(tmp_path, capsys):
     assert not out.exists()
     assert main(["--scene:camera=/root/Camera/Camera", str(path), *tail]) == 0
     assert read_depth_image(out).camera is not None
+
+
+def test_a_background_read_with_a_stage_loads_usd_in_the_callers_thread():
+    # Regression: USD's libraries loaded in the reading thread (a dlopen,
+    # holding the loader's lock, waiting for the GIL) while the main thread
+    # held the GIL in an OpenImageIO call waiting for that lock: the two
+    # waited for each other for ever. In a fresh process, so that USD is
+    # not loaded yet
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, threading\n"
+        "import oiio_plugins._runtime as rt\n"
+        "names = []\n"
+        "class Held:\n"
+        "    def __init__(self, fn, name):\n"
+        "        names.append(name)\n"
+        "        self.usd = 'pxr.Usd' in sys.modules\n"
+        "rt._InThread = Held\n"
+        f"img = rt.Image(path={str(DATA / 'ball_point.ball.exr')!r}, "
+        f"scene=({str(DATA / 'ball_point.usda')!r}, None, None))\n"
+        "assert 'pxr.Usd' not in sys.modules\n"
+        "img.start_depth()\n"
+        "assert names and img._making.usd, 'USD not loaded before the thread'\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
