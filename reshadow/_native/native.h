@@ -256,6 +256,7 @@ PyObject *k_shadow_rays(PyObject *self, PyObject *args);
 PyObject *k_jitter_points(PyObject *self, PyObject *args);
 PyObject *k_blend(PyObject *self, PyObject *args);
 PyObject *k_shade_channels(PyObject *self, PyObject *args);
+PyObject *k_area_irradiance(PyObject *self, PyObject *args);
 PyObject *k_hf_project(PyObject *self, PyObject *args);
 PyObject *k_hf_count(PyObject *self, PyObject *args);
 PyObject *k_hf_fill(PyObject *self, PyObject *args);

@@ -131,3 +131,102 @@ done:
     arr_release(a, 8);
     return ret;
 }
+
+/* numpy's maximum(0.0, x): NaN stays NaN. */
+static inline double max0(double x)
+{
+    return (x > 0.0 || isnan(x)) ? x : 0.0;
+}
+
+/* area_irradiance(p, n, q, kind, centre, radius, axis, scale, intensity,
+ * out): the unoccluded irradiance of an area light at points p (M, 3)
+ * with normals n (M, 3) (NaN rows: cosine 1), the sum over its sample
+ * points q (S, 3) of reshadow.shadows.radiometry.sample_weights' weights,
+ * into out (M,) float64, sample by sample in order:
+ *
+ *   v = q - p, d2 = v . v, l = v / sqrt(d2) (0 where d2 = 0)
+ *   w = (n . l NaN ? 1 : max(n . l, 0)) * (d2 > 0 ? 1 / d2 : 0)
+ *   sphere (kind 1): w *= max(0, -(l . (q - centre) / radius)) * scale
+ *   rect (kind 2):   w *= max(0, -(l . axis)) * scale
+ *   out += intensity * w
+ *
+ * scale: 4 / S for a sphere, 1 / S for a rect (dA cos over L's
+ * normalisation); axis the rect's emitting unit normal. */
+PyObject *k_area_irradiance(PyObject *self, PyObject *args)
+{
+    static const char *fn = "area_irradiance";
+    PyObject *ob[6];
+    int kind;
+    double radius, scale, intensity;
+    Arr a[6] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OOOiOdOddO:area_irradiance", &ob[0], &ob[1],
+                          &ob[2], &kind, &ob[3], &radius, &ob[4], &scale,
+                          &intensity, &ob[5]))
+        return NULL;
+    const Py_ssize_t s3[] = {ANY, 3}, v3[] = {3};
+    if (arr_get(ob[0], fn, "p", E_F64, 0, 2, s3, &a[0]) < 0)
+        goto done;
+    const Py_ssize_t m = LEN(a[0], 0);
+    const Py_ssize_t sm3[] = {m, 3}, sm[] = {m};
+    if (arr_get(ob[1], fn, "n", E_F64, 0, 2, sm3, &a[1]) < 0 ||
+        arr_get(ob[2], fn, "q", E_F64, 0, 2, s3, &a[2]) < 0 ||
+        arr_get(ob[3], fn, "centre", E_F64, 0, 1, v3, &a[3]) < 0 ||
+        arr_get(ob[4], fn, "axis", E_F64, 0, 1, v3, &a[4]) < 0 ||
+        arr_get(ob[5], fn, "out", E_F64, 1, 1, sm, &a[5]) < 0)
+        goto done;
+    if (kind != 1 && kind != 2) {
+        PyErr_Format(PyExc_ValueError, "%s: kind must be 1 (sphere) or 2 (rect)",
+                     fn);
+        goto done;
+    }
+    const double *p = DATA(a[0], double), *nr = DATA(a[1], double);
+    const double *q = DATA(a[2], double), *c = DATA(a[3], double);
+    const double *ax = DATA(a[4], double);
+    double *out = DATA(a[5], double);
+    const Py_ssize_t ns = LEN(a[2], 0);
+    /* Each sample's emitting direction, once: (q - centre) / radius for a
+     * sphere, as numpy makes it a sample at a time; the axis for a rect */
+    double *em = PyMem_RawMalloc((size_t)(ns > 0 ? ns : 1) * 3 * sizeof(double));
+    if (em == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    for (Py_ssize_t k = 0; k < ns; k++)
+        for (int j = 0; j < 3; j++)
+            em[3 * k + j] = kind == 1 ? (q[3 * k + j] - c[j]) / radius : ax[j];
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (m > PAR_MIN)
+    for (Py_ssize_t i = 0; i < m; i++) {
+        const double *pi = p + 3 * i, *ni = nr + 3 * i;
+        double total = 0.0;
+        for (Py_ssize_t k = 0; k < ns; k++) {
+            const double *s = q + 3 * k;
+            const double v0 = s[0] - pi[0], v1 = s[1] - pi[1], v2 = s[2] - pi[2];
+            const double d2 = v0 * v0 + v1 * v1 + v2 * v2;
+            const double dist = sqrt(d2);
+            double l0 = 0.0, l1 = 0.0, l2 = 0.0;
+            if (dist > 0.0) { /* false for NaN: 0, as numpy's where */
+                l0 = v0 / dist;
+                l1 = v1 / dist;
+                l2 = v2 / dist;
+            }
+            const double falloff = d2 > 0.0 ? 1.0 / d2 : 0.0;
+            const double cn = ni[0] * l0 + ni[1] * l1 + ni[2] * l2;
+            const double cr = isnan(cn) ? 1.0 : (cn >= 0.0 ? cn : 0.0);
+            double w = cr * falloff;
+            const double *e = em + 3 * k;
+            const double t = -(l0 * e[0] + l1 * e[1] + l2 * e[2]);
+            w *= max0(t) * scale;
+            total += intensity * w;
+        }
+        out[i] = total;
+    }
+    Py_END_ALLOW_THREADS
+    PyMem_RawFree(em);
+    ret = Py_None;
+    Py_INCREF(ret);
+done:
+    arr_release(a, 6);
+    return ret;
+}

@@ -176,11 +176,14 @@ def refine_edges(fractions, receiver, z, backend, caster, lights, *, n: int,
     offsets = subsample_offsets(n)
     pts = np.stack([subpixel_points(cam, z, centre, nrm, off, (rows, cols))
                     for off in offsets])  # (S, K, 3)  # fmt: skip
-    # The sub-samples are cast exactly: a receiver-density pass would take
-    # the (S, K) stack of them for an image and interpolate across it
-    knobs = {k: v for k, v in knobs.items() if k != "receiver_density"}
-    extra = {}
+    # The sub-samples are cast exactly: a receiver-density pass (one asked
+    # for, or an area light's by default) would take the (S, K) stack of
+    # them for an image and interpolate across it
     params = inspect.signature(backend.fraction).parameters
+    knobs = {k: v for k, v in knobs.items() if k != "receiver_density"}
+    if "receiver_density" in params:
+        knobs["receiver_density"] = 1
+    extra = {}
     if "normals" in params:
         extra["normals"] = np.broadcast_to(nrm, pts.shape)
     if "offset" in ray:

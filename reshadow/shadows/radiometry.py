@@ -118,8 +118,34 @@ def irradiance(light, points, normals, *, samples: int = 16, dome_visibility=Non
         m = np.asarray(points).reshape(-1, 3).shape[0]
         vis = np.ones(m) if dome_visibility is None else np.asarray(dome_visibility)
         return (math.pi * light.intensity * vis)[:, None] * colour
-    total = sample_weights(light, points, normals, samples).sum(0)
+    if light.is_area and int(samples) > 1:
+        total = _area_irradiance(light, points, normals, int(samples))
+    else:
+        total = sample_weights(light, points, normals, samples).sum(0)
     return total[:, None] * colour
+
+
+def _area_irradiance(light, points, normals, samples: int) -> np.ndarray:
+    """(M,) float64: ``sample_weights(...).sum(0)`` of an area light in one
+    compiled pass a point, without the (samples, M) weights (256 MB at
+    1080p and 16 samples): the same formulas, summed in the same order
+    (equal to within float64 rounding: numpy's dot products may add in
+    another order)."""
+    import _reshadow_native as _native
+
+    p = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3))
+    n = np.ascontiguousarray(np.asarray(normals, np.float64).reshape(-1, 3))
+    q = np.ascontiguousarray(light.sample_points(samples), np.float64)
+    centre = np.asarray(light.position, np.float64)
+    if light.type == "sphere":
+        kind, axis, scale = 1, np.zeros(3), 4.0 / len(q)
+    else:
+        axis = -np.cross(light.u, light.v)
+        kind, axis, scale = 2, axis / np.linalg.norm(axis), 1.0 / len(q)
+    out = np.empty(len(p))
+    _native.area_irradiance(p, n, q, kind, centre, float(light.radius), axis,
+                            scale, float(light.intensity), out)  # fmt: skip
+    return out
 
 
 def hemisphere_directions(normals, samples: int, *, seed: int = 0) -> np.ndarray:

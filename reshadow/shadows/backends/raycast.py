@@ -224,6 +224,8 @@ def _guard(grid, caster, lights, samples, whole):
                                       normals=nrm)  # fmt: skip
     else:
         rows, cols = nonzero_pixels(np.isfinite(grid.depth))
+        if rows.size == 0:
+            return None  # no receiver: nothing to guard
         pts, nrm = grid.frame_at(rows, cols)
         g = shadow_fraction(pts, caster, centres, per_light=True, normals=nrm,
                             offset=grid.offset_at(rows, cols))  # fmt: skip

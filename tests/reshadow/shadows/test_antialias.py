@@ -109,3 +109,45 @@ def test_edge_sub_samples_are_cast_exactly_under_receiver_density(ball_and_plane
     draft = resolve(antialias=3, receiver_density=2)
     got = blocked_fractions(plane, caster, lights, draft)
     np.testing.assert_array_equal(got[:, edges], want[:, edges])
+
+
+def test_edge_sub_samples_of_an_area_light_are_cast_exactly(
+    ball_and_plane, monkeypatch
+):
+    # Regression: an area light's receivers are sparse by default, and the
+    # edge pass's (sub-samples, edge pixels) stack of points was taken for
+    # an image and interpolated across
+    import functools
+    from dataclasses import replace
+
+    from reshadow.shadows.backends import raycast
+    from reshadow.shadows.engine import blocked_fractions
+    from reshadow.shadows.geometry import build_caster
+    from reshadow.shadows.settings import resolve
+
+    ball, plane = ball_and_plane
+    lights = [
+        replace(lt, type="sphere", radius=0.3).transformed(ball.camera.world_to_camera)
+        for lt in ball.lights
+        if lt.type == "point"
+    ]
+    s = resolve(antialias=3, samples=8)
+    caster = build_caster(ball, s, labels=None)
+    real, stacks = raycast.fraction, []
+
+    @functools.wraps(real)  # the edge pass reads the backend's keywords
+    def fraction(pts, *a, **k):
+        out = real(pts, *a, **k)
+        if np.ndim(pts) == 3 and np.shape(pts)[0] == 9:
+            # each sub-sample as its own point, cast at every point
+            flat = real(np.reshape(pts, (-1, 1, 3)), *a,
+                        **{**k, "normals": np.reshape(k["normals"], (-1, 1, 3)),
+                           "receiver_density": 1})  # fmt: skip
+            stacks.append((out, flat.reshape(out.shape)))
+        return out
+
+    monkeypatch.setattr(raycast, "fraction", fraction)
+    f = blocked_fractions(plane, caster, lights, s)
+    assert stacks and np.nanmax(f) > 0.9
+    for got, want in stacks:
+        np.testing.assert_array_equal(got, want)

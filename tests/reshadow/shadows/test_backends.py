@@ -610,3 +610,16 @@ def test_a_rect_lights_centre_is_its_middle():
     np.testing.assert_array_equal(rect.centre, [2.0, 2.0, 5.0])
     sphere = Light("sphere", position=(1.0, 2.0, 3.0), radius=1.0)
     np.testing.assert_array_equal(sphere.centre, [1.0, 2.0, 3.0])
+
+
+def test_a_grid_without_depth_under_an_area_light_is_all_nan():
+    # Regression: the guard cast rays from none of its points and raised
+    from reshadow.shadows.backends import raycast
+
+    cam, zr, caster, light = _strip_under_a_light_at_the_eye(8, 6)
+    none = np.full((6, 8, 3), np.nan)
+    got = raycast.fraction(none, caster, [light], samples=8, per_light=True)
+    assert got.shape == (1, 6, 8) and np.isnan(got).all()
+    z = np.full((6, 8), np.inf)
+    got = raycast.fraction_of_depth(z, cam, caster, [light], samples=8)
+    assert np.isnan(got).all()

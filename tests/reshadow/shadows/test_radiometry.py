@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from reshadow.shadows.lights import Light
-from reshadow.shadows.radiometry import hemisphere_directions, irradiance
+from reshadow.shadows.radiometry import (
+    hemisphere_directions,
+    irradiance,
+    sample_weights,
+)
 
 UP = np.array([[0.0, 1.0, 0.0]])
 ORIGIN = np.zeros((1, 3))
@@ -69,3 +75,36 @@ def test_hemisphere_directions_are_cosine_weighted_about_each_normal():
     assert (cos >= -1e-12).all()
     # E[cos] under a cosine-weighted density is 2/3
     np.testing.assert_allclose(cos.mean(0), 2 / 3, atol=0.01)
+
+
+@pytest.mark.parametrize(
+    "light",
+    [
+        Light("sphere", position=(1.0, 5.0, 1.0), radius=0.6, intensity=3.0),
+        Light(
+            "rect",
+            position=(1.0, 5.0, 1.0),
+            u=(2.0, 0.0, 0.0),
+            v=(0.0, 0.3, -1.5),
+            intensity=2.0,
+        ),  # fmt: skip
+    ],
+    ids=["sphere", "rect"],
+)
+@pytest.mark.parametrize("samples", [4, 16])
+def test_an_area_lights_irradiance_is_the_sum_of_its_sample_weights(light, samples):
+    # The compiled sum against the weights it replaces, with points and
+    # normals missing (NaN), a point at the light's centre and points
+    # behind a rect light
+    rng = np.random.default_rng(1)
+    p = rng.normal(size=(2000, 3)) * 3
+    n = rng.normal(size=(2000, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    p[::97] = np.nan
+    n[::101] = np.nan
+    p[5] = light.position
+    want = sample_weights(light, p, n, samples).sum(0)
+    got = irradiance(replace(light, color=(1.0, 1.0, 1.0)), p, n, samples=samples)
+    assert (want > 0).sum() > 500 and (want == 0).sum() > 100
+    np.testing.assert_allclose(got[:, 0], want, rtol=1e-12, atol=1e-14 * want.max())
+    np.testing.assert_array_equal(got[:, 0], got[:, 2])
