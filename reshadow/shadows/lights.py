@@ -287,9 +287,7 @@ class Light:
         check_memory(24.0 * n, f"samples={n}")  # n points of 3 float64
         pos = np.asarray(self.position, np.float64)
         if not self.is_area or n == 1:
-            if self.type == "rect":
-                pos = pos + 0.5 * (np.asarray(self.u) + np.asarray(self.v))
-            return np.repeat(pos[None], n, axis=0)
+            return np.repeat(self.centre[None], n, axis=0)
         if self.type == "sphere":
             # Fibonacci sphere: evenly spread, no clumping, deterministic
             i = np.arange(n) + 0.5
