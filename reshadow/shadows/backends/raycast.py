@@ -48,10 +48,11 @@ def light_steps(lights, samples: int, receiver_density, shape) -> list[int]:
     """Each light's receiver step: `receiver_density` where given, else
     :func:`area_step` for an area light sampled with more than one ray and
     1 (every pixel) for the rest: a point light's one ray a pixel is as
-    cheap as any guard of it, and a shadow narrower than a step would go."""
+    cheap as any guard of it, and a shadow narrower than a step would go.
+    `shape` None: the receivers are no grid, and every one casts its rays."""
     if receiver_density is not None:
         return [int(receiver_density)] * len(lights)
-    sparse = area_step(shape) if int(samples) > 1 else 1
+    sparse = area_step(shape) if int(samples) > 1 and shape is not None else 1
     return [sparse if lt.is_area else 1 for lt in lights]
 
 
@@ -64,10 +65,23 @@ def _check_density(receiver_density) -> None:
         )
 
 
-def _by_step(lights, steps, one, per_light, shape):
-    """(L, M, N) (or their share-weighted sum) of the lights, each group of
-    one step from ``one(group, step)`` -> (len(group), M, N)."""
+def _by_step(lights, steps, dense, grid, caster, *, samples, per_light, engine,
+             guarded, whole=None):  # fmt: skip
+    """(L, M, N) (or their share-weighted sum) of the lights: the group of
+    step 1 from ``dense(group)`` -> (len(group), M, N), each other group
+    from :func:`_sparse_fraction` of `grid` at its step."""
+    from ..caster import ShadowCaster
     from ..lights import light_shares
+
+    if not isinstance(caster, ShadowCaster):
+        caster = ShadowCaster(caster, engine=engine)
+
+    def one(group, step):
+        if step == 1:
+            return dense(group)
+        return _sparse_fraction(grid, caster, group, step, samples=samples,
+                                per_light=True, engine=engine, whole=whole,
+                                guarded=guarded)  # fmt: skip
 
     lights = list(lights)
     groups = {}
@@ -143,28 +157,18 @@ def fraction(
     _check_density(receiver_density)
     lights = list(lights)
     pts = np.asarray(points)
-    shape = pts.shape[:2] if pts.ndim == 3 else (0, 0)
-    steps = light_steps(lights, samples, receiver_density, shape)
-    if pts.ndim != 3 and receiver_density is None:
-        steps = [1] * len(lights)  # not a grid: every point casts its rays
-    if not lights or max(steps) == 1:
-        return _dense(points, caster, lights, samples=samples, per_light=per_light,
+    steps = light_steps(lights, samples, receiver_density,
+                        pts.shape[:2] if pts.ndim == 3 else None)  # fmt: skip
+
+    def dense(group, per_light=True):
+        return _dense(points, caster, group, samples=samples, per_light=per_light,
                       engine=engine, offset=offset, normals=normals)  # fmt: skip
-    from ..caster import ShadowCaster
 
-    if not isinstance(caster, ShadowCaster):
-        caster = ShadowCaster(caster, engine=engine)
-    grid = _PointGrid(points, normals, offset)
-
-    def one(group, step):
-        if step == 1:
-            return _dense(points, caster, group, samples=samples, per_light=True,
-                          engine=engine, offset=offset, normals=normals)  # fmt: skip
-        return _sparse_fraction(grid, caster, group, step, samples=samples,
-                                per_light=True, engine=engine,
-                                guarded=receiver_density is None)  # fmt: skip
-
-    return _by_step(lights, steps, one, per_light, grid.shape)
+    if not lights or max(steps) == 1:
+        return dense(lights, per_light)
+    return _by_step(lights, steps, dense, _PointGrid(points, normals, offset), caster,
+                    samples=samples, per_light=per_light, engine=engine,
+                    guarded=receiver_density is None)  # fmt: skip
 
 
 def _dense(points, caster, lights, *, samples, per_light, engine, offset, normals):
@@ -363,8 +367,6 @@ def fraction_of_depth(
     blocked : ndarray of float32, shape (M, N) or (L, M, N)
     """
     _check_density(receiver_density)
-    from ..caster import ShadowCaster
-
     lights = list(lights)
     z = check_depth(depth)
     steps = light_steps(lights, samples, receiver_density, z.shape)
@@ -377,24 +379,16 @@ def fraction_of_depth(
             made.append((camera.points(z), "auto") if frame is None else frame())
         return made[0]
 
-    if not lights or max(steps) == 1:
+    def dense(group, per_light=True):
         pts, nrm = whole()
-        return _dense(pts, caster, lights, samples=samples, per_light=per_light,
+        return _dense(pts, caster, group, samples=samples, per_light=per_light,
                       engine=engine, offset=None, normals=nrm)  # fmt: skip
-    if not isinstance(caster, ShadowCaster):
-        caster = ShadowCaster(caster, engine=engine)
-    grid = _DepthGrid(z, camera)
 
-    def one(group, step):
-        if step == 1:
-            pts, nrm = whole()
-            return _dense(pts, caster, group, samples=samples, per_light=True,
-                          engine=engine, offset=None, normals=nrm)  # fmt: skip
-        return _sparse_fraction(grid, caster, group, step, samples=samples,
-                                per_light=True, engine=engine, whole=whole,
-                                guarded=receiver_density is None)  # fmt: skip
-
-    return _by_step(lights, steps, one, per_light, z.shape)
+    if not lights or max(steps) == 1:
+        return dense(lights, per_light)
+    return _by_step(lights, steps, dense, _DepthGrid(z, camera), caster,
+                    samples=samples, per_light=per_light, engine=engine,
+                    guarded=receiver_density is None, whole=whole)  # fmt: skip
 
 
 def _sparse_fraction(grid, caster, lights, step, *, samples, per_light, engine,
