@@ -210,64 +210,62 @@ class Image:
         if self._buf is not None or self._reader is not None:
             return  # the pixels are read, or being read, as an ImageBuf
         self.header()  # a bad header fails here, in the caller's thread
-        if self.scene is not None:
-            # USD's libraries load here, not in the thread: a dlopen there
-            # holds the loader's lock and waits for the GIL that this
-            # thread's OpenImageIO calls hold while they wait for the same
-            # lock (the first use of a thread-local of a library loaded
-            # meanwhile): each thread would wait for the other for ever
-            from reshadow.io.usd import load_usd
-
-            try:
-                load_usd()
-            except ImportError:
-                pass  # the thread's read_shot says what is missing
         self._making = _InThread(self._make_depth, f"read {self.path}")
 
     def depth(self):
-        """The image as a DepthImage, validated by the contract."""
+        """The image as a DepthImage, validated by the contract; with the
+        camera and lights of its ``--scene`` stage where the file has none."""
         making, self._making = self._making, None
-        if making is not None:
-            making.result()
-        return self._make_depth()
+        made = making.result() if making is not None else None
+        if self._depth is None:
+            image, from_file = made if made is not None else self._make_depth()
+            if from_file and self.scene is not None:
+                # The stage is read here, in the caller's thread, never in
+                # the reading thread: USD's libraries load at its first use
+                # (a dlopen), and one in that thread, holding the loader's
+                # lock and waiting for the GIL, waits for ever for this
+                # thread's OpenImageIO calls, which hold the GIL and wait
+                # for that lock
+                image = _with_shot(image, *self.scene)
+            self._depth = image
+        return self._depth
 
     def _make_depth(self):
-        if self._depth is None:
-            from reshadow.io import from_imagebuf, read_depth_image, reads_as_imagebuf
+        """(the image's own DepthImage, whether it is read from its file);
+        kept by :meth:`depth` (it may run in the reading thread)."""
+        from reshadow.io import from_imagebuf, read_depth_image, reads_as_imagebuf
 
-            if self.path is not None and self._buf is None:
-                if (
-                    self._reader is not None
-                    and self.depth_path is None
-                    and self.layer is None
-                    and reads_as_imagebuf(self.path)
-                ):
-                    # the ImageBuf being read in the background (start_read)
-                    # is the file's DepthImage: converted, not read again
-                    self._depth = from_imagebuf(
-                        self.buf,
-                        source=self.path,
-                        zeroisinf=self.zeroisinf,
-                        max_pixels=self.max_pixels,
-                    )
-                else:
-                    self._depth = read_depth_image(
-                        self.path,
-                        zeroisinf=self.zeroisinf,
-                        depth_path=self.depth_path,
-                        layer=self.layer,
-                        max_pixels=self.max_pixels,
-                    )
-                if self.scene is not None:
-                    self._depth = _with_shot(self._depth, *self.scene)
-            else:
-                self._depth = from_imagebuf(
-                    self.buf,
-                    source=self.name,
-                    zeroisinf=self.zeroisinf,
-                    max_pixels=self.max_pixels,
-                )
-        return self._depth
+        if self.path is None or self._buf is not None:
+            image = from_imagebuf(
+                self.buf,
+                source=self.name,
+                zeroisinf=self.zeroisinf,
+                max_pixels=self.max_pixels,
+            )
+            return image, False
+        if (
+            self._reader is not None
+            and self.depth_path is None
+            and self.layer is None
+            and reads_as_imagebuf(self.path)
+        ):
+            # the ImageBuf being read in the background (start_read) is
+            # the file's DepthImage: converted, not read again
+            image = from_imagebuf(
+                self.buf,
+                source=self.path,
+                zeroisinf=self.zeroisinf,
+                max_pixels=self.max_pixels,
+            )
+        else:
+            image = read_depth_image(
+                self.path,
+                zeroisinf=self.zeroisinf,
+                depth_path=self.depth_path,
+                layer=self.layer,
+                max_pixels=self.max_pixels,
+            )
+        return image, True
 
     @property
     def is_direct_read(self) -> bool:
@@ -518,14 +516,16 @@ def _shot(scene: str, camera: str | None, time, width: int, height: int):
     except OSError:
         stamp = None  # read_shot says what is wrong with the path
     key = (scene, stamp, camera, time, width, height)
-    if key not in _SHOTS:
-        from reshadow.io import read_shot
+    with _SHOTS_LOCK:  # each stage read once, whichever thread asks first
+        if key not in _SHOTS:
+            from reshadow.io import read_shot
 
-        _SHOTS[key] = read_shot(
-            scene, camera=camera, time=time, width=width, height=height
-        )
-    return _SHOTS[key]
+            _SHOTS[key] = read_shot(
+                scene, camera=camera, time=time, width=width, height=height
+            )
+        return _SHOTS[key]
 
 
 #: Stages read by --scene, by (file, its mtime, camera, time, width, height).
 _SHOTS: dict = {}
+_SHOTS_LOCK = threading.Lock()

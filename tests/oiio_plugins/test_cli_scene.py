@@ -147,29 +147,35 @@ def test_two_cameras_need_scene_camera(tmp_path, capsys):
     assert read_depth_image(out).camera is not None
 
 
-def test_a_background_read_with_a_stage_loads_usd_in_the_callers_thread():
+def test_a_background_read_with_a_stage_reads_the_stage_in_the_callers_thread():
     # Regression: USD's libraries loaded in the reading thread (a dlopen,
     # holding the loader's lock, waiting for the GIL) while the main thread
     # held the GIL in an OpenImageIO call waiting for that lock: the two
-    # waited for each other for ever. In a fresh process, so that USD is
-    # not loaded yet
+    # waited for each other for ever. The reading thread must not touch
+    # USD at all (a stage's first read loads plug-ins too); the caller's
+    # depth() reads the stage. In a fresh process, so that USD is not
+    # loaded yet
     import subprocess
     import sys
 
     code = (
         "import sys, threading\n"
         "import oiio_plugins._runtime as rt\n"
-        "names = []\n"
-        "class Held:\n"
-        "    def __init__(self, fn, name):\n"
-        "        names.append(name)\n"
-        "        self.usd = 'pxr.Usd' in sys.modules\n"
-        "rt._InThread = Held\n"
+        "seen = []\n"
+        "real = rt._shot\n"
+        "def shot(*a):\n"
+        "    seen.append(threading.current_thread() is threading.main_thread())\n"
+        "    return real(*a)\n"
+        "rt._shot = shot\n"
         f"img = rt.Image(path={str(DATA / 'ball_point.ball.exr')!r}, "
         f"scene=({str(DATA / 'ball_point.usda')!r}, None, None))\n"
-        "assert 'pxr.Usd' not in sys.modules\n"
         "img.start_depth()\n"
-        "assert names and img._making.usd, 'USD not loaded before the thread'\n"
+        "img._making._thread.join()\n"
+        "assert 'pxr.Usd' not in sys.modules, 'USD loaded by the reading thread'\n"
+        "assert not seen, 'the stage read in the reading thread'\n"
+        "depth = img.depth()\n"
+        "assert seen == [True] and depth.camera is not None and depth.lights\n"
+        "assert img.depth() is depth and seen == [True]\n"
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
