@@ -49,9 +49,10 @@ static PyMethodDef methods[] = {
       "absolute, graze, o, d, t)"),
     K(jitter_points, "jitter_points(flat, o, d, centre, nrm, kmax, out)"),
     K(blend, "blend(A, za, B, zb, zeroisinf, out_rgba, out_z)"),
-    K(area_irradiance,
-      "area_irradiance(p, n, q, kind, centre, radius, axis, scale, intensity, "
+    K(light_irradiance,
+      "light_irradiance(p, n, q, kind, centre, radius, axis, scale, intensity, "
       "out)"),
+    K(normalize_shares, "normalize_shares(e, lo, hi)"),
     K(shade_channels,
       "shade_channels(img, idx, maps, wts, free, old, strength, channel, out, "
       "new)"),

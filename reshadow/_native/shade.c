@@ -138,29 +138,34 @@ static inline double max0(double x)
     return (x > 0.0 || isnan(x)) ? x : 0.0;
 }
 
-/* area_irradiance(p, n, q, kind, centre, radius, axis, scale, intensity,
- * out): the unoccluded irradiance of an area light at points p (M, 3)
- * with normals n (M, 3) (NaN rows: cosine 1), the sum over its sample
- * points q (S, 3) of reshadow.shadows.radiometry.sample_weights' weights,
- * into out (M,) float64, sample by sample in order:
+/* light_irradiance(p, n, q, kind, centre, radius, axis, scale, intensity,
+ * out): the unoccluded irradiance of a point, directional or area light at
+ * points p (M, 3) with normals n (M, 3) (NaN rows: cosine 1), no colour:
+ * the sum over the light's rows q (S, 3) of
+ * reshadow.shadows.radiometry.sample_weights' weights, into out (M,)
+ * float64, row by row in order:
  *
- *   v = q - p, d2 = v . v, l = v / sqrt(d2) (0 where d2 = 0)
- *   w = (n . l NaN ? 1 : max(n . l, 0)) * (d2 > 0 ? 1 / d2 : 0)
+ *   directional (kind 3): q the unit direction towards the light,
+ *                    w = (n . q NaN ? 1 : max(n . q, 0))
+ *   else:            v = q - p, d2 = v . v, l = v / sqrt(d2) (0 where
+ *                    d2 = 0), w = (n . l NaN ? 1 : max(n . l, 0)) *
+ *                    (d2 > 0 ? 1 / d2 : 0), and for an area light
  *   sphere (kind 1): w *= max(0, -(l . (q - centre) / radius)) * scale
  *   rect (kind 2):   w *= max(0, -(l . axis)) * scale
  *   out += intensity * w
  *
- * scale: 4 / S for a sphere, 1 / S for a rect (dA cos over L's
- * normalisation); axis the rect's emitting unit normal. */
-PyObject *k_area_irradiance(PyObject *self, PyObject *args)
+ * kind 0 is a point light (its one row its position). scale: 4 / S for a
+ * sphere, 1 / S for a rect (dA cos over L's normalisation); axis the
+ * rect's emitting unit normal. */
+PyObject *k_light_irradiance(PyObject *self, PyObject *args)
 {
-    static const char *fn = "area_irradiance";
+    static const char *fn = "light_irradiance";
     PyObject *ob[6];
     int kind;
     double radius, scale, intensity;
     Arr a[6] = {0};
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOOiOdOddO:area_irradiance", &ob[0], &ob[1],
+    if (!PyArg_ParseTuple(args, "OOOiOdOddO:light_irradiance", &ob[0], &ob[1],
                           &ob[2], &kind, &ob[3], &radius, &ob[4], &scale,
                           &intensity, &ob[5]))
         return NULL;
@@ -175,8 +180,10 @@ PyObject *k_area_irradiance(PyObject *self, PyObject *args)
         arr_get(ob[4], fn, "axis", E_F64, 0, 1, v3, &a[4]) < 0 ||
         arr_get(ob[5], fn, "out", E_F64, 1, 1, sm, &a[5]) < 0)
         goto done;
-    if (kind != 1 && kind != 2) {
-        PyErr_Format(PyExc_ValueError, "%s: kind must be 1 (sphere) or 2 (rect)",
+    if (kind < 0 || kind > 3) {
+        PyErr_Format(PyExc_ValueError,
+                     "%s: kind must be 0 (point), 1 (sphere), 2 (rect) or 3 "
+                     "(directional)",
                      fn);
         goto done;
     }
@@ -195,6 +202,7 @@ PyObject *k_area_irradiance(PyObject *self, PyObject *args)
     for (Py_ssize_t k = 0; k < ns; k++)
         for (int j = 0; j < 3; j++)
             em[3 * k + j] = kind == 1 ? (q[3 * k + j] - c[j]) / radius : ax[j];
+    const int area = kind == 1 || kind == 2;
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(static) if (m > PAR_MIN)
     for (Py_ssize_t i = 0; i < m; i++) {
@@ -202,6 +210,11 @@ PyObject *k_area_irradiance(PyObject *self, PyObject *args)
         double total = 0.0;
         for (Py_ssize_t k = 0; k < ns; k++) {
             const double *s = q + 3 * k;
+            if (kind == 3) {
+                const double cn = ni[0] * s[0] + ni[1] * s[1] + ni[2] * s[2];
+                total += intensity * (isnan(cn) ? 1.0 : (cn >= 0.0 ? cn : 0.0));
+                continue;
+            }
             const double v0 = s[0] - pi[0], v1 = s[1] - pi[1], v2 = s[2] - pi[2];
             const double d2 = v0 * v0 + v1 * v1 + v2 * v2;
             const double dist = sqrt(d2);
@@ -215,9 +228,11 @@ PyObject *k_area_irradiance(PyObject *self, PyObject *args)
             const double cn = ni[0] * l0 + ni[1] * l1 + ni[2] * l2;
             const double cr = isnan(cn) ? 1.0 : (cn >= 0.0 ? cn : 0.0);
             double w = cr * falloff;
-            const double *e = em + 3 * k;
-            const double t = -(l0 * e[0] + l1 * e[1] + l2 * e[2]);
-            w *= max0(t) * scale;
+            if (area) {
+                const double *e = em + 3 * k;
+                const double t = -(l0 * e[0] + l1 * e[1] + l2 * e[2]);
+                w *= max0(t) * scale;
+            }
             total += intensity * w;
         }
         out[i] = total;
@@ -228,5 +243,54 @@ PyObject *k_area_irradiance(PyObject *self, PyObject *args)
     Py_INCREF(ret);
 done:
     arr_release(a, 6);
+    return ret;
+}
+
+/* normalize_shares(e, lo, hi): each pixel's shares of its lights'
+ * irradiance, in place over pixels lo .. hi - 1 of e (L, K, 3) float64, a
+ * pixel and channel at a time: NaN and infinite values count 0 (no light),
+ * the lights' sum in order, then each e / sum where the sum is above 0
+ * (else 0), clipped to 0 .. 1: numpy's nan_to_num, sum(0), divide(where=)
+ * and clip in one pass. */
+PyObject *k_normalize_shares(PyObject *self, PyObject *args)
+{
+    static const char *fn = "normalize_shares";
+    PyObject *ob;
+    Py_ssize_t lo, hi;
+    Arr a[1] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "Onn:normalize_shares", &ob, &lo, &hi))
+        return NULL;
+    const Py_ssize_t s3[] = {ANY, ANY, 3};
+    if (arr_get(ob, fn, "e", E_F64, 1, 3, s3, &a[0]) < 0)
+        goto done;
+    const Py_ssize_t nl = LEN(a[0], 0), m = 3 * LEN(a[0], 1);
+    if (lo < 0 || hi < lo || 3 * hi > m) {
+        PyErr_Format(PyExc_ValueError, "%s: pixels %zd .. %zd out of range", fn,
+                     lo, hi);
+        goto done;
+    }
+    double *e = DATA(a[0], double);
+    const Py_ssize_t i0 = 3 * lo, i1 = 3 * hi;
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (i1 - i0 > PAR_MIN)
+    for (Py_ssize_t i = i0; i < i1; i++) {
+        double total = 0.0;
+        for (Py_ssize_t l = 0; l < nl; l++) {
+            double *x = e + l * m + i;
+            if (!isfinite(*x))
+                *x = 0.0;
+            total = l == 0 ? *x : total + *x;
+        }
+        for (Py_ssize_t l = 0; l < nl; l++) {
+            double *x = e + l * m + i;
+            const double v = total > 0.0 ? *x / total : 0.0;
+            *x = v < 0.0 ? 0.0 : (v > 1.0 ? 1.0 : v);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 1);
     return ret;
 }

@@ -12,7 +12,10 @@ shade:
   Integrated over its sample points (:meth:`Light.sample_points`, uniform
   on the sphere): each sample stands for ``4 pi R^2 / n`` of the surface
   and gives ``L dA cos(theta_l) cos(theta) / d^2``, ``theta_l`` at the
-  light's surface (samples facing away give nothing).
+  light's surface (samples facing away give nothing). Sampled once, it is
+  the point light at its centre (``I cos(theta) / r^2``: a uniform sphere's
+  irradiance on a point that sees all of it); its one sample's own
+  ``cos(theta_l)`` at the centre means nothing.
 * ``rect`` (corner q, edges u, v, area A): one-sided, emitting towards
   ``-(u x v)`` (a USD ``RectLight``'s and Blender's area light's -Z, with u
   along the light's X and v along its Y), radiance ``L = I / A`` so that
@@ -83,13 +86,13 @@ def sample_weights(light, points, normals, samples: int) -> np.ndarray:
             lv = np.where(dist[:, None] > 0, lv, 0.0)
             falloff = np.where(d2 > 0, 1.0 / d2, 0.0)
         w = _cos(n, lv) * falloff
-        if light.type == "sphere" and light.is_area:
+        if light.type == "sphere" and light.is_area and len(q) > 1:
             # L dA cos(theta_l): L = I / (pi R^2), dA = 4 pi R^2 / n
             m = (s - np.asarray(light.position, np.float64)) / light.radius
             w *= np.maximum(0.0, -(lv @ m)) * (4.0 / len(q))
         elif light.type == "rect" and light.is_area:
             # L dA cos(theta_l): L = I / A, dA = A / n; emits along -(u x v)
-            m = -np.cross(light.u, light.v)
+            m = -np.cross(np.asarray(light.u, np.float64), light.v)
             m /= np.linalg.norm(m)
             w *= np.maximum(0.0, -(lv @ m)) / len(q)
         out[k] = light.intensity * w
@@ -118,16 +121,12 @@ def irradiance(light, points, normals, *, samples: int = 16, dome_visibility=Non
         m = np.asarray(points).reshape(-1, 3).shape[0]
         vis = np.ones(m) if dome_visibility is None else np.asarray(dome_visibility)
         return (math.pi * light.intensity * vis)[:, None] * colour
-    if light.is_area and int(samples) > 1:
-        total = _area_irradiance(light, points, normals, int(samples))
-    else:
-        total = sample_weights(light, points, normals, samples).sum(0)
-    return total[:, None] * colour
+    return _irradiance(light, points, normals, int(samples))[:, None] * colour
 
 
-def _area_irradiance(light, points, normals, samples: int) -> np.ndarray:
-    """(M,) float64: ``sample_weights(...).sum(0)`` of an area light in one
-    compiled pass a point, without the (samples, M) weights (256 MB at
+def _irradiance(light, points, normals, samples: int) -> np.ndarray:
+    """(M,) float64: ``sample_weights(...).sum(0)`` in one compiled pass a
+    point, without the (samples, M) weights of an area light (256 MB at
     1080p and 16 samples): the same formulas, summed in the same order
     (equal to within float64 rounding: numpy's dot products may add in
     another order)."""
@@ -135,16 +134,28 @@ def _area_irradiance(light, points, normals, samples: int) -> np.ndarray:
 
     p = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3))
     n = np.ascontiguousarray(np.asarray(normals, np.float64).reshape(-1, 3))
-    q = np.ascontiguousarray(light.sample_points(samples), np.float64)
-    centre = np.asarray(light.position, np.float64)
-    if light.type == "sphere":
-        kind, axis, scale = 1, np.zeros(3), 4.0 / len(q)
+    centre = np.zeros(3)
+    axis, scale = np.zeros(3), 1.0
+    if light.type == "directional":
+        d = -np.asarray(light.direction, np.float64)
+        kind, q = 3, (d / np.linalg.norm(d))[None]
+    elif not light.is_area or (light.type == "sphere" and samples <= 1):
+        # A sphere sampled once: its centre, a point light of its intensity
+        # (sample_weights)
+        kind, q = 0, light.sample_points(1)[:1]
     else:
-        axis = -np.cross(light.u, light.v)
-        kind, axis, scale = 2, axis / np.linalg.norm(axis), 1.0 / len(q)
+        q = light.sample_points(samples)
+        centre = np.asarray(light.position, np.float64)
+        if light.type == "sphere":
+            kind, scale = 1, 4.0 / len(q)
+        else:
+            axis = -np.cross(np.asarray(light.u, np.float64), light.v)
+            kind, axis, scale = 2, axis / np.linalg.norm(axis), 1.0 / len(q)
     out = np.empty(len(p))
-    _native.area_irradiance(p, n, q, kind, centre, float(light.radius), axis,
-                            scale, float(light.intensity), out)  # fmt: skip
+    q = np.ascontiguousarray(q, np.float64)
+    radius = float(light.radius) if kind == 1 else 0.0
+    _native.light_irradiance(p, n, q, kind, centre, radius, axis, scale,
+                             float(light.intensity), out)  # fmt: skip
     return out
 
 

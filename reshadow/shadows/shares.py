@@ -92,6 +92,8 @@ def radiometric_shares(lights, points, normals, *, samples: int, sky=None, own=N
         0 .. 1, summing to 1 over the lights where any light reaches the
         pixel, else 0 (and 0 where the receiver has no depth).
     """
+    import _reshadow_native as _native
+
     from .._parallel import over_chunks
     from .radiometry import irradiance
 
@@ -119,14 +121,10 @@ def radiometric_shares(lights, points, normals, *, samples: int, sky=None, own=N
                 if own is not None:
                     kept = 1.0 - np.nan_to_num(own[i, lo:hi], nan=0.0)
                     ei[i] *= np.clip(kept, 0.0, 1.0).reshape(-1, 1)
-        # NaN where there is no depth (or no sky known): no light counted
-        np.nan_to_num(ei, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
-        total = ei.sum(0)
-        # In place, where the sum has light (0 elsewhere): the values of
-        # where(total > 0, e / total, 0) without its two (L, K, 3) temporaries
-        np.divide(ei, total, out=ei, where=total > 0)
-        ei[:, ~(total > 0)] = 0.0
-        np.clip(ei, 0.0, 1.0, out=ei)
+        # NaN where there is no depth (or no sky known): no light counted;
+        # then each share of the sum, 0 where nothing lights the pixel (one
+        # compiled pass, in place)
+        _native.normalize_shares(e, lo, hi)
 
     over_chunks(len(flat), part)
     return e.reshape(len(lights), *shape, 3)

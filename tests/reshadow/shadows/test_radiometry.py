@@ -80,6 +80,8 @@ def test_hemisphere_directions_are_cosine_weighted_about_each_normal():
 @pytest.mark.parametrize(
     "light",
     [
+        Light("point", position=(1.0, 5.0, 1.0), intensity=3.0),
+        Light("directional", direction=(0.3, -1.0, 0.2), intensity=3.0),
         Light("sphere", position=(1.0, 5.0, 1.0), radius=0.6, intensity=3.0),
         Light(
             "rect",
@@ -89,13 +91,13 @@ def test_hemisphere_directions_are_cosine_weighted_about_each_normal():
             intensity=2.0,
         ),  # fmt: skip
     ],
-    ids=["sphere", "rect"],
+    ids=["point", "directional", "sphere", "rect"],
 )
-@pytest.mark.parametrize("samples", [4, 16])
-def test_an_area_lights_irradiance_is_the_sum_of_its_sample_weights(light, samples):
+@pytest.mark.parametrize("samples", [1, 4, 16])
+def test_a_lights_irradiance_is_the_sum_of_its_sample_weights(light, samples):
     # The compiled sum against the weights it replaces, with points and
     # normals missing (NaN), a point at the light's centre and points
-    # behind a rect light
+    # behind the surface or a rect light
     rng = np.random.default_rng(1)
     p = rng.normal(size=(2000, 3)) * 3
     n = rng.normal(size=(2000, 3))
@@ -106,5 +108,24 @@ def test_an_area_lights_irradiance_is_the_sum_of_its_sample_weights(light, sampl
     want = sample_weights(light, p, n, samples).sum(0)
     got = irradiance(replace(light, color=(1.0, 1.0, 1.0)), p, n, samples=samples)
     assert (want > 0).sum() > 500 and (want == 0).sum() > 100
+    assert np.isnan(want).sum() < 30  # NaN points only (normals: cosine 1)
     np.testing.assert_allclose(got[:, 0], want, rtol=1e-12, atol=1e-14 * want.max())
     np.testing.assert_array_equal(got[:, 0], got[:, 2])
+
+
+@pytest.mark.parametrize("samples", [1, 16])
+def test_a_sphere_sampled_once_is_its_point_light(samples):
+    # Regression: one sample is the sphere's centre, where the sample's own
+    # cos(theta_l) is 0: the light gave no irradiance, so its shadows took
+    # no share and did not darken. Once it is the point light; with more
+    # samples the estimate of it
+    light = Light("sphere", (0.0, 5.0, 0.0), radius=0.5, intensity=10.0)
+    point = Light("point", (0.0, 5.0, 0.0), intensity=10.0)
+    p = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 1.0]])
+    n = np.array([[0.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
+    want = irradiance(point, p, n)[:, 0]
+    got = irradiance(light, p, n, samples=samples)[:, 0]
+    weights = sample_weights(light, p, n, samples).sum(0)
+    rtol = 1e-12 if samples == 1 else 0.15
+    np.testing.assert_allclose(got, want, rtol=rtol)
+    np.testing.assert_allclose(weights, want, rtol=rtol)

@@ -245,3 +245,29 @@ def test_irradiance_shares_in_chunks_are_one_pass_bit_for_bit(monkeypatch):
     # no light: no share, whatever the self map's (empty) rows
     none = radiometric_shares([], pts, nrm, samples=4, own=own[:0])
     assert none.shape == (0, k, 3)
+
+
+def test_the_shares_of_each_pixels_irradiance_are_the_array_rule():
+    # The compiled pass against numpy's rule it replaces: no light where a
+    # value is NaN or infinite, each light's part of the sum, 0 where
+    # nothing lights the pixel, in 0 .. 1
+    import _reshadow_native as _native
+
+    rng = np.random.default_rng(7)
+    e = rng.uniform(0.0, 2.0, (3, 5000, 3))
+    e[0, ::7] = np.nan
+    e[1, ::11, 1] = np.inf
+    e[2, ::13] = -np.inf
+    e[:, ::17] = 0.0  # unlit
+    e[1, ::19, 2] = -0.5  # a negative part: shares clipped
+    want = np.nan_to_num(e, nan=0.0, posinf=0.0, neginf=0.0)
+    total = want.sum(0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        want = np.clip(np.where(total > 0, want / total, 0.0), 0.0, 1.0)
+    got = e.copy()
+    _native.normalize_shares(got, 0, 2500)
+    _native.normalize_shares(got, 2500, 5000)
+    np.testing.assert_array_equal(got, want)
+    assert (got[:, ::17] == 0).all() and ((got.sum(0) > 0.99).mean() > 0.5)
+    with pytest.raises(ValueError, match="out of range"):
+        _native.normalize_shares(got, 0, 5001)
