@@ -31,7 +31,7 @@ from .._instrument import count
 from ..arrays import abs_max_rows
 from ..surface._kernels import finite_rows
 
-__all__ = ["dome_occlusion", "sky_step"]
+__all__ = ["dome_occlusion", "sparse_dome_occlusion", "sky_step"]
 
 #: Neighbouring sky samples (blocked fraction and own visibility) that
 #: differ by more than this are not interpolated: the pixels between cast
@@ -187,27 +187,59 @@ def dome_occlusion(points, normals, caster, own, *, samples: int, offset=None,
 
 
 def _sparse(pts, normals, caster, own, *, samples, offset, needed, step):
+    """:func:`dome_occlusion` of a grid of points from every `step`-th
+    pixel (:func:`sparse_dome_occlusion`)."""
+    nrm = np.asarray(normals, np.float64)
+    # camera-space z: one surface's is smooth, a depth edge's jumps
+    return sparse_dome_occlusion(
+        pts[..., 2], lambda rows, cols: (pts[rows, cols], nrm[rows, cols]),
+        caster, own, samples=samples, offset=offset, needed=needed, step=step,
+    )  # fmt: skip
+
+
+def sparse_dome_occlusion(depth, frame_at, caster, own, *, samples: int,
+                          offset=None, needed=None, step: int):  # fmt: skip
     """:func:`dome_occlusion` from every `step`-th pixel, refined where the
-    samples disagree (:func:`reshadow.shadows.sparse.refine`)."""
+    samples disagree (:func:`reshadow.shadows.sparse.refine`).
+
+    Parameters
+    ----------
+    depth : ndarray of shape (M, N)
+        The receivers' depth (smooth over a surface, jumping at its edges);
+        not finite: no receiver.
+    frame_at : callable
+        ``frame_at(rows, cols)`` -> the points and normals (K, 3) of the
+        pixels (rows, cols), as :func:`dome_occlusion` takes them: only
+        those the sparse sky reads are made.
+    caster, own, samples, offset, needed
+        As :func:`dome_occlusion`.
+    step : int
+        The lattice's step, > 1.
+
+    Returns
+    -------
+    blocked, visible : ndarray of float32, shape (M, N)
+        As :func:`dome_occlusion`.
+    """
     from .._constants import RECEIVER_DEPTH_REL
     from .sparse import refine
 
-    h, w = pts.shape[:2]
-    nrm = np.asarray(normals, np.float64)
+    h, w = depth.shape
     off = None if offset is None else np.broadcast_to(
         np.asarray(offset, np.float64), (h, w))  # fmt: skip
     want = None if needed is None else np.asarray(needed, bool)
 
     def at(rows, cols):
+        pts, nrm = frame_at(rows, cols)
         return np.stack(dome_occlusion(
-            pts[rows, cols], nrm[rows, cols], caster, own, samples=samples,
+            pts, nrm, caster, own, samples=samples,
             offset=None if off is None else off[rows, cols],
             needed=None if want is None else want[rows, cols],
         ))  # fmt: skip
 
     also = None
     if want is not None:
-        wanted = want & np.isfinite(pts[..., 2])
+        wanted = want & np.isfinite(depth)
 
         def also(ys, xs, s):
             # A sample that was not needed reads V_own = 1 without casting:
@@ -217,8 +249,7 @@ def _sparse(pts, normals, caster, own, *, samples, offset, needed, step):
             # any other
             return wanted & ~_cells_all(want, ys, xs, s)
 
-    # camera-space z: one surface's is smooth, a depth edge's jumps
-    out = refine(pts[..., 2], step, at, layers=2, spread=SKY_SPREAD,
+    out = refine(depth, step, at, layers=2, spread=SKY_SPREAD,
                  depth_rel=RECEIVER_DEPTH_REL, also=also)  # fmt: skip
     return out[0], out[1]
 

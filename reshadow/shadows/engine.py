@@ -324,8 +324,10 @@ def shade_receiver(
     # the irradiance shares read them at the shadowed pixels, and then they
     # are freed (the frame hands them over); no other mode reads them
     take = frame.take if how[0] == "radiometry" else None
+    at = frame.at if take is not None and not frame.made else None
     del frame
-    return shade(receiver, frac, lights, s, own=own_frac, sky=sky, mode=how, frame=take)
+    return shade(receiver, frac, lights, s, own=own_frac, sky=sky, mode=how,
+                 frame=take, frame_at=at)  # fmt: skip
 
 
 def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False,
@@ -338,7 +340,7 @@ def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False
     is needed where the dome is blocked and, when it enters the lights'
     radiometric `shares`, where another light is: elsewhere nothing darkens.
     """
-    from .dome import dome_occlusion, sky_step
+    from .dome import dome_occlusion, sky_step, sparse_dome_occlusion
     from .shares import receiver_frame
 
     rest = [i for i in range(len(fractions)) if i not in rows]
@@ -350,12 +352,21 @@ def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False
         with np.errstate(invalid="ignore"):
             needed = np.zeros(receiver.shape, bool) if not (shares and rest) else (
                 np.asarray(fractions)[rest] > 0).any(0)  # fmt: skip
-    pts, nrm = receiver_frame(receiver) if frame is None else frame()
-    blocked, sky = dome_occlusion(
-        pts, nrm, other, own, samples=settings.samples,
-        offset=receiver.zstep or None, needed=needed,
-        density=settings.sky_density or sky_step(receiver.shape),
-    )  # fmt: skip
+    step = settings.sky_density or sky_step(receiver.shape)
+    if frame is not None and not frame.made and step > 1:
+        # No other pass made every pixel's points and normals: the sparse
+        # sky makes those of the pixels it casts from only
+        blocked, sky = sparse_dome_occlusion(
+            geometry_depth(receiver), frame.at, other, own,
+            samples=settings.samples, offset=receiver.zstep or None,
+            needed=needed, step=step,
+        )  # fmt: skip
+    else:
+        pts, nrm = receiver_frame(receiver) if frame is None else frame()
+        blocked, sky = dome_occlusion(
+            pts, nrm, other, own, samples=settings.samples,
+            offset=receiver.zstep or None, needed=needed, density=step,
+        )  # fmt: skip
     out = np.array(fractions, np.float32)
     out[rows] = blocked
     return out, sky

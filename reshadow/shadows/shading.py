@@ -39,7 +39,7 @@ def shadow_maps(fractions, settings: ShadowSettings, depth) -> np.ndarray:
 
 
 def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
-          sky=None, mode=None, frame=None):  # fmt: skip
+          sky=None, mode=None, frame=None, frame_at=None):  # fmt: skip
     """`receiver` darkened by the blocked `fractions` (L, M, N) of `lights`.
 
     How much each blocked light takes (``strength='auto'``,
@@ -78,7 +78,11 @@ def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
         None; called once, where the irradiance shares need them, and may
         hand over its only reference (the arrays are then freed as soon as
         the shadowed pixels' are read). None, or a None answer: the shares
-        make them.
+        make them at the shadowed pixels, by `frame_at` where it is given.
+    frame_at : callable, optional
+        ``frame_at(rows, cols)`` -> the points and normals (K, 3) of those
+        pixels, the same values (:meth:`reshadow.shadows.casters.Frame.at`);
+        None: :func:`~reshadow.shadows.shares.receiver_frame` makes them.
 
     Returns
     -------
@@ -109,8 +113,8 @@ def shade(receiver, fractions, lights, settings: ShadowSettings, *, own=None,
         # apply_shadow leaves the pixel as it is
         at = _shadowed(maps, self_map if settings.double == "selfmap" else None)
     strength, share, groups = _darkening(receiver, lights, settings, mode,
-                                         own=own, sky=sky, at=at,
-                                         frame=frame)  # fmt: skip
+                                         own=own, sky=sky, at=at, frame=frame,
+                                         frame_at=frame_at)  # fmt: skip
     # A dome's share, where it has one, is no second shadow: the 'channel'
     # remedy leaves it alone (apply_shadow's `remedied`)
     remedied = None
@@ -208,14 +212,15 @@ def _shadowed(maps, self_map=None) -> np.ndarray:
 
 
 def _darkening(receiver, lights, settings: ShadowSettings, how, *, own=None,
-               sky=None, at=None, frame=None):  # fmt: skip
+               sky=None, at=None, frame=None, frame_at=None):  # fmt: skip
     """(strength, share, groups) for :func:`apply_shadow`, by `how`
     (:func:`darkening_mode`'s ``(mode, groups)``):
     exact shares from the receiver's light groups (groups: name -> its R, G,
     B channel names), each pixel's shares of the lights' irradiance, or the
     lights' shares of the whole image (groups None); logged. Per-pixel
     shares at the pixels of `at` ((M, N) bool) only where it is given: (L,
-    K, 3) in ``np.nonzero(at)`` order. `frame`: as :func:`shade` takes it."""
+    K, 3) in ``np.nonzero(at)`` order. `frame`, `frame_at`: as :func:`shade`
+    takes them."""
     from .knobs import THESIS_STRENGTH
     from .lights import light_shares
 
@@ -245,7 +250,10 @@ def _darkening(receiver, lights, settings: ShadowSettings, how, *, own=None,
         made = None if frame is None else frame()
         if made is None:
             idx = None if flat is None else np.divmod(flat, at.shape[1])
-            pts, nrm = receiver_frame(receiver, at=idx)
+            if idx is not None and frame_at is not None:
+                pts, nrm = frame_at(*idx)
+            else:
+                pts, nrm = receiver_frame(receiver, at=idx)
         else:
             pts, nrm = made if flat is None else (
                 np.take(a.reshape(-1, 3), flat, axis=0) for a in made)  # fmt: skip
