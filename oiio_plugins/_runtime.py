@@ -158,10 +158,14 @@ class Image:
             if self._source is not None:
                 self._buf = self._source.to_buf()
                 self._source = None
-            elif self._depth is not None:
+            elif self._depth is not None or (
+                self._making is not None and not self._making.is_current()
+            ):
                 from reshadow.io import to_imagebuf
 
-                self._buf = to_imagebuf(self._depth)
+                # the DepthImage made, or being made, with its stage's camera
+                # and lights: converted, not read again
+                self._buf = to_imagebuf(self.depth())
             else:
                 self._buf = self._read_buf()
         return self._buf
@@ -210,7 +214,34 @@ class Image:
         if self._buf is not None or self._reader is not None:
             return  # the pixels are read, or being read, as an ImageBuf
         self.header()  # a bad header fails here, in the caller's thread
+        if self.scene is not None:
+            self._read_stage()
         self._making = _InThread(self._make_depth, f"read {self.path}")
+
+    def _read_stage(self) -> None:
+        """Read the ``--scene`` stage now, in the caller's thread, before the
+        reading thread starts: USD's libraries and plug-ins load at a
+        stage's first read (dlopens), and one while another thread reads,
+        holding the loader's lock and waiting for the GIL that an
+        OpenImageIO call of that thread holds while it waits for the same
+        lock, waits for ever. :meth:`depth` takes the stage from the cache
+        (its time and size from the header, as the image will give them);
+        an error is said there, where the stage is needed (a file with its
+        own camera and lights needs none)."""
+        from reshadow.errors import SceneDescriptionError
+
+        scene, camera, frame = self.scene
+        spec = self.header()
+        time = frame
+        if time is None:
+            try:
+                time = float(spec.getattribute("Frame"))
+            except (TypeError, ValueError):
+                time = None
+        try:
+            _shot(scene, camera, time, spec.full_width, spec.full_height)
+        except (ImportError, SceneDescriptionError):
+            pass
 
     def depth(self):
         """The image as a DepthImage, validated by the contract; with the
@@ -333,6 +364,10 @@ class _InThread:
             self._value = self._fn()
         except BaseException as exc:  # raised by result(), in the caller's thread
             self._error = exc
+
+    def is_current(self) -> bool:
+        """Whether the caller runs in this thread (its result not yet made)."""
+        return threading.current_thread() is self._thread
 
     def result(self):
         self._thread.join()

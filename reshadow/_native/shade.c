@@ -265,7 +265,7 @@ PyObject *k_normalize_shares(PyObject *self, PyObject *args)
     if (arr_get(ob, fn, "e", E_F64, 1, 3, s3, &a[0]) < 0)
         goto done;
     const Py_ssize_t nl = LEN(a[0], 0), m = 3 * LEN(a[0], 1);
-    if (lo < 0 || hi < lo || 3 * hi > m) {
+    if (lo < 0 || hi < lo || hi > LEN(a[0], 1)) {
         PyErr_Format(PyExc_ValueError, "%s: pixels %zd .. %zd out of range", fn,
                      lo, hi);
         goto done;

@@ -353,9 +353,12 @@ def _with_domes(receiver, fractions, rows, other, own, settings, *, shares=False
             needed = np.zeros(receiver.shape, bool) if not (shares and rest) else (
                 np.asarray(fractions)[rest] > 0).any(0)  # fmt: skip
     step = settings.sky_density or sky_step(receiver.shape)
-    if frame is not None and not frame.made and step > 1:
+    planar = receiver.camera.depth == "planar"
+    if frame is not None and not frame.made and step > 1 and planar:
         # No other pass made every pixel's points and normals: the sparse
-        # sky makes those of the pixels it casts from only
+        # sky makes those of the pixels it casts from only (its depth edges
+        # found on the planar depth, the points' camera-space z; a ray
+        # depth is not: the whole frame's z then)
         blocked, sky = sparse_dome_occlusion(
             geometry_depth(receiver), frame.at, other, own,
             samples=settings.samples, offset=receiver.zstep or None,

@@ -139,7 +139,7 @@ def _irradiance(light, points, normals, samples: int) -> np.ndarray:
     if light.type == "directional":
         d = -np.asarray(light.direction, np.float64)
         kind, q = 3, (d / np.linalg.norm(d))[None]
-    elif not light.is_area or (light.type == "sphere" and samples <= 1):
+    elif not light.is_area or (light.type == "sphere" and samples == 1):
         # A sphere sampled once: its centre, a point light of its intensity
         # (sample_weights)
         kind, q = 0, light.sample_points(1)[:1]

@@ -147,35 +147,59 @@ def test_two_cameras_need_scene_camera(tmp_path, capsys):
     assert read_depth_image(out).camera is not None
 
 
-def test_a_background_read_with_a_stage_reads_the_stage_in_the_callers_thread():
+def test_a_background_read_with_a_stage_reads_the_stage_before_the_thread():
     # Regression: USD's libraries loaded in the reading thread (a dlopen,
     # holding the loader's lock, waiting for the GIL) while the main thread
     # held the GIL in an OpenImageIO call waiting for that lock: the two
-    # waited for each other for ever. The reading thread must not touch
-    # USD at all (a stage's first read loads plug-ins too); the caller's
-    # depth() reads the stage. In a fresh process, so that USD is not
-    # loaded yet
+    # waited for each other for ever. The stage (whose first read loads
+    # USD and its plug-ins) is read in the caller's thread before the
+    # reading thread starts, and the reading thread reads none. In a fresh
+    # process, so that USD is not loaded yet
     import subprocess
     import sys
 
     code = (
         "import sys, threading\n"
         "import oiio_plugins._runtime as rt\n"
-        "seen = []\n"
-        "real = rt._shot\n"
+        "seen, started = [], []\n"
+        "real, thread = rt._shot, rt._InThread\n"
         "def shot(*a):\n"
         "    seen.append(threading.current_thread() is threading.main_thread())\n"
         "    return real(*a)\n"
-        "rt._shot = shot\n"
+        "class Held(thread):\n"
+        "    def __init__(self, fn, name):\n"
+        "        started.append(('pxr.Usd' in sys.modules, len(seen)))\n"
+        "        super().__init__(fn, name)\n"
+        "rt._shot, rt._InThread = shot, Held\n"
         f"img = rt.Image(path={str(DATA / 'ball_point.ball.exr')!r}, "
         f"scene=({str(DATA / 'ball_point.usda')!r}, None, None))\n"
+        "assert 'pxr.Usd' not in sys.modules\n"
         "img.start_depth()\n"
-        "img._making._thread.join()\n"
-        "assert 'pxr.Usd' not in sys.modules, 'USD loaded by the reading thread'\n"
-        "assert not seen, 'the stage read in the reading thread'\n"
+        "assert started == [(True, 1)], started\n"
         "depth = img.depth()\n"
-        "assert seen == [True] and depth.camera is not None and depth.lights\n"
-        "assert img.depth() is depth and seen == [True]\n"
+        "assert all(seen) and depth.camera is not None and depth.lights\n"
+        "assert len(rt._SHOTS) == 1, 'the stage read twice'\n"
+        "assert img.depth() is depth\n"
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
+
+
+def test_a_background_reads_imagebuf_has_the_stages_camera(monkeypatch):
+    # Regression: the ImageBuf of an image whose DepthImage was read in the
+    # background was read again from the file, without the stage's camera
+    # and lights, and disagreed with its depth()
+    import oiio_plugins._runtime as rt
+    import reshadow.io as rio
+
+    img = rt.Image(path=str(DATA / "ball_point.ball.exr"),
+                   scene=(str(DATA / "ball_point.usda"), None, None))  # fmt: skip
+    img.start_depth()
+    reads = []
+    real = rio.read_depth_image
+    monkeypatch.setattr(rio, "read_depth_image",
+                        lambda *a, **k: reads.append(1) or real(*a, **k))  # fmt: skip
+    spec = img.buf.spec()
+    assert spec.getattribute("worldToCamera") is not None
+    assert spec.getattribute("reshadow:lights")
+    assert not reads and img.depth().camera is not None

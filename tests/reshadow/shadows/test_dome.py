@@ -357,3 +357,37 @@ def test_coherent_order_is_a_permutation_that_keeps_tiles_together():
     # as errors)
     q[2] = [1e300, -1e300, 1e-300]
     assert sorted(coherent_order(q)) == list(range(5))
+
+
+def _ray_depth(img):
+    """`img` with its camera's depth along each pixel's ray."""
+    from dataclasses import replace
+
+    _, d = img.camera.rays()
+    return replace(img, z=(img.z / d[..., 2]).astype(np.float32),
+                   camera=replace(img.camera, depth="ray"))  # fmt: skip
+
+
+@pytest.mark.parametrize("depth", ["planar", "ray"])
+def test_a_sparse_sky_from_its_own_pixels_is_the_whole_frames(monkeypatch, depth):
+    # With a dome alone no pass makes every pixel's points and normals: the
+    # sparse sky makes those it reads (Frame.at), the same composite as
+    # from the whole frame. Regression: a ray depth is not the points'
+    # camera-space z, on which the sky's depth edges are found (the whole
+    # frame's then)
+    from reshadow.shadows import casters
+
+    box, ground = box_on_ground([Light("dome", intensity=0.4)])
+    if depth == "ray":
+        box, ground = _ray_depth(box), _ray_depth(ground)
+    calls = []
+    at = casters.Frame.at
+    monkeypatch.setattr(casters.Frame, "at", lambda self, r, c: calls.append(1)
+                        or at(self, r, c))  # fmt: skip
+    lazy = reshadow_pair(box, ground, samples=16, sky_density=4)
+    assert bool(calls) == (depth == "planar")
+    monkeypatch.setattr(casters.Frame, "made", property(lambda self: True))
+    whole = reshadow_pair(box, ground, samples=16, sky_density=4)
+    for a, b in zip(lazy, whole, strict=True):
+        np.testing.assert_array_equal(a.rgba, b.rgba)
+    assert (whole[1].rgba[..., 0] < ground.rgba[..., 0]).any()
