@@ -1048,3 +1048,56 @@ def test_reconstruct_refuses_points_of_another_shape(camera):
     z = np.full((camera.height, camera.width), 5.0)
     with pytest.raises(ValueError, match="`points` has shape"):
         reconstruct(z, camera, points=np.zeros((2, 2, 3)))
+
+
+def _bounds():
+    """(knob, value) pairs: each knob at its bounds (the costly ones at a
+    small top) and at each of its choices, with its backend's method."""
+    from reshadow.shadows.knobs import KNOBS
+
+    cap = {"samples": 24, "supersample": 3, "antialias": 4, "resolution": 256,
+           "steps": 64, "density": 4, "width": 16, "decimate": 0.9}  # fmt: skip
+    out = []
+    for k in KNOBS:
+        if k.kind == "choice":
+            vals = [c for c in k.choices if c not in (k.aliases or {})]
+        elif k.kind == "bool":
+            vals = [False, True]
+        else:
+            lo = 0.0 if k.lo is None else k.lo
+            hi = min(10.0 if k.hi is None else k.hi, cap.get(k.name, np.inf))
+            vals = [type(lo)(lo) if k.kind == "float" else int(lo),
+                    float(hi) if k.kind == "float" else int(hi)]  # fmt: skip
+            vals += [c for c in k.choices]  # strength='auto'
+        out += [(k, v) for v in vals]
+    return out
+
+
+@pytest.mark.parametrize("knob,value", _bounds(),
+                         ids=lambda x: getattr(x, "name", str(x)))  # fmt: skip
+def test_every_knob_at_its_bounds_shades_a_scene_of_every_light(knob, value):
+    # Every knob at its lowest and highest value and every choice, on a
+    # scene of every kind of light (area lights sampled once and more):
+    # no error, finite colours, never brighter than the layers, and the
+    # lights' shadows darkening the ground somewhere
+    from _box_scene import box_and_ground
+
+    lights = [
+        Light("sphere", position=(1.0, 4.0, 1.0), radius=0.4, intensity=20.0),
+        Light("rect", position=(-1.5, 3.0, -0.5), u=(0.0, 0.0, 1.0),
+              v=(1.0, 0.0, 0.0), intensity=15.0),  # emits down
+        Light("directional", direction=(0.3, -1.0, 0.2), intensity=1.0),
+        Light("point", position=(-2.0, 3.0, 1.0), intensity=10.0),
+        Light("dome", intensity=0.1),
+    ]  # fmt: skip
+    box, ground = box_and_ground(lights, size=(64, 48))
+    kw = {knob.name: value}
+    if knob.method is not None:
+        kw["method"] = knob.method
+    box2, ground2 = reshadow_pair(box, ground, **kw)
+    for before, after in ((box, box2), (ground, ground2)):
+        assert np.isfinite(after.rgba).all()
+        assert (after.rgba[..., :3] <= before.rgba[..., :3] + 1e-6).all()
+    dark = ground2.rgba[..., 0] < ground.rgba[..., 0] - 1e-3
+    if kw.get("strength") != 0.0:
+        assert dark.sum() > 10
