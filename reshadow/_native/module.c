@@ -51,7 +51,7 @@ static PyMethodDef methods[] = {
     K(blend, "blend(A, za, B, zb, zeroisinf, out_rgba, out_z)"),
     K(light_irradiance,
       "light_irradiance(p, n, q, kind, centre, radius, axis, scale, intensity, "
-      "out)"),
+      "out[, weights])"),
     K(normalize_shares, "normalize_shares(e, lo, hi)"),
     K(shade_channels,
       "shade_channels(img, idx, maps, wts, free, old, strength, channel, out, "

@@ -156,18 +156,19 @@ static inline double max0(double x)
  *
  * kind 0 is a point light (its one row its position). scale: 4 / S for a
  * sphere, 1 / S for a rect (dA cos over L's normalisation); axis the
- * rect's emitting unit normal. */
+ * rect's emitting unit normal. weights (S, M) float64, optional: each
+ * row's intensity * w, the terms of the sum. */
 PyObject *k_light_irradiance(PyObject *self, PyObject *args)
 {
     static const char *fn = "light_irradiance";
-    PyObject *ob[6];
+    PyObject *ob[7] = {0};
     int kind;
     double radius, scale, intensity;
-    Arr a[6] = {0};
+    Arr a[7] = {0};
     PyObject *ret = NULL;
-    if (!PyArg_ParseTuple(args, "OOOiOdOddO:light_irradiance", &ob[0], &ob[1],
+    if (!PyArg_ParseTuple(args, "OOOiOdOddO|O:light_irradiance", &ob[0], &ob[1],
                           &ob[2], &kind, &ob[3], &radius, &ob[4], &scale,
-                          &intensity, &ob[5]))
+                          &intensity, &ob[5], &ob[6]))
         return NULL;
     const Py_ssize_t s3[] = {ANY, 3}, v3[] = {3};
     if (arr_get(ob[0], fn, "p", E_F64, 0, 2, s3, &a[0]) < 0)
@@ -180,6 +181,12 @@ PyObject *k_light_irradiance(PyObject *self, PyObject *args)
         arr_get(ob[4], fn, "axis", E_F64, 0, 1, v3, &a[4]) < 0 ||
         arr_get(ob[5], fn, "out", E_F64, 1, 1, sm, &a[5]) < 0)
         goto done;
+    const Py_ssize_t ns = LEN(a[2], 0);
+    const Py_ssize_t ssm[] = {ns, m};
+    const int each = ob[6] != NULL && ob[6] != Py_None;
+    if (each && arr_get(ob[6], fn, "weights", E_F64, 1, 2, ssm, &a[6]) < 0)
+        goto done;
+    double *wout = each ? DATA(a[6], double) : NULL;
     if (kind < 0 || kind > 3) {
         PyErr_Format(PyExc_ValueError,
                      "%s: kind must be 0 (point), 1 (sphere), 2 (rect) or 3 "
@@ -191,7 +198,6 @@ PyObject *k_light_irradiance(PyObject *self, PyObject *args)
     const double *q = DATA(a[2], double), *c = DATA(a[3], double);
     const double *ax = DATA(a[4], double);
     double *out = DATA(a[5], double);
-    const Py_ssize_t ns = LEN(a[2], 0);
     /* Each sample's emitting direction, once: (q - centre) / radius for a
      * sphere, as numpy makes it a sample at a time; the axis for a rect */
     double *em = PyMem_RawMalloc((size_t)(ns > 0 ? ns : 1) * 3 * sizeof(double));
@@ -212,7 +218,10 @@ PyObject *k_light_irradiance(PyObject *self, PyObject *args)
             const double *s = q + 3 * k;
             if (kind == 3) {
                 const double cn = ni[0] * s[0] + ni[1] * s[1] + ni[2] * s[2];
-                total += intensity * (isnan(cn) ? 1.0 : (cn >= 0.0 ? cn : 0.0));
+                const double wk = intensity * (isnan(cn) ? 1.0 : (cn >= 0.0 ? cn : 0.0));
+                if (wout != NULL)
+                    wout[k * m + i] = wk;
+                total += wk;
                 continue;
             }
             const double v0 = s[0] - pi[0], v1 = s[1] - pi[1], v2 = s[2] - pi[2];
@@ -233,6 +242,8 @@ PyObject *k_light_irradiance(PyObject *self, PyObject *args)
                 const double t = -(l0 * e[0] + l1 * e[1] + l2 * e[2]);
                 w *= max0(t) * scale;
             }
+            if (wout != NULL)
+                wout[k * m + i] = intensity * w;
             total += intensity * w;
         }
         out[i] = total;
@@ -242,7 +253,7 @@ PyObject *k_light_irradiance(PyObject *self, PyObject *args)
     ret = Py_None;
     Py_INCREF(ret);
 done:
-    arr_release(a, 6);
+    arr_release(a, 7);
     return ret;
 }
 

@@ -63,40 +63,13 @@ def sample_weights(light, points, normals, samples: int) -> np.ndarray:
         the first axis is the light's irradiance at each point (times
         ``intensity``, not its colour).
     """
-    p = np.asarray(points, np.float64).reshape(-1, 3)
-    n = np.asarray(normals, np.float64).reshape(-1, 3)
-    if light.type == "directional":
-        d = -np.asarray(light.direction, np.float64)
-        d /= np.linalg.norm(d)
-        return (light.intensity * _cos(n, np.broadcast_to(d, p.shape)))[None]
     if light.type == "dome":
         raise ValueError("a dome light's irradiance depends on occlusion: use "
                          "irradiance(..., dome_visibility=)")  # fmt: skip
-    q = light.sample_points(int(samples) if light.is_area else 1)
-    if not light.is_area:
-        q = q[:1]
-    out = np.empty((len(q), len(p)))
-    for k, s in enumerate(q):
-        v = s - p
-        d2 = np.einsum("ij,ij->i", v, v)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            dist = np.sqrt(d2)
-            lv = v / dist[:, None]
-            # A light at the point itself: no direction, no light from it
-            lv = np.where(dist[:, None] > 0, lv, 0.0)
-            falloff = np.where(d2 > 0, 1.0 / d2, 0.0)
-        w = _cos(n, lv) * falloff
-        if light.type == "sphere" and light.is_area and len(q) > 1:
-            # L dA cos(theta_l): L = I / (pi R^2), dA = 4 pi R^2 / n
-            m = (s - np.asarray(light.position, np.float64)) / light.radius
-            w *= np.maximum(0.0, -(lv @ m)) * (4.0 / len(q))
-        elif light.type == "rect" and light.is_area:
-            # L dA cos(theta_l): L = I / A, dA = A / n; emits along -(u x v)
-            m = -np.cross(np.asarray(light.u, np.float64), light.v)
-            m /= np.linalg.norm(m)
-            w *= np.maximum(0.0, -(lv @ m)) / len(q)
-        out[k] = light.intensity * w
-    return out
+    p, n, args = _kernel_args(light, points, normals, samples)
+    weights = np.empty((len(args[0]), len(p)))
+    _light_irradiance(p, n, args, np.empty(len(p)), weights)
+    return weights
 
 
 def irradiance(light, points, normals, *, samples: int = 16, dome_visibility=None):
@@ -127,36 +100,46 @@ def irradiance(light, points, normals, *, samples: int = 16, dome_visibility=Non
 def _irradiance(light, points, normals, samples: int) -> np.ndarray:
     """(M,) float64: ``sample_weights(...).sum(0)`` in one compiled pass a
     point, without the (samples, M) weights of an area light (256 MB at
-    1080p and 16 samples): the same formulas, summed in the same order
-    (equal to within float64 rounding: numpy's dot products may add in
-    another order)."""
-    import _reshadow_native as _native
+    1080p and 16 samples): the same terms, summed in the same order."""
+    p, n, args = _kernel_args(light, points, normals, samples)
+    out = np.empty(len(p))
+    _light_irradiance(p, n, args, out)
+    return out
 
+
+def _kernel_args(light, points, normals, samples: int):
+    """(points, normals, (kind, rows, centre, radius, axis, scale)) of the
+    compiled formulas (``light_irradiance`` in ``reshadow/_native/shade.c``):
+    a directional light's one row its unit direction towards it, a point
+    light's (and a sphere's sampled once: its centre, the point light of its
+    intensity) its position, an area light's its sample points."""
     p = np.ascontiguousarray(np.asarray(points, np.float64).reshape(-1, 3))
     n = np.ascontiguousarray(np.asarray(normals, np.float64).reshape(-1, 3))
-    centre = np.zeros(3)
-    axis, scale = np.zeros(3), 1.0
+    centre, axis, scale, radius = np.zeros(3), np.zeros(3), 1.0, 0.0
     if light.type == "directional":
         d = -np.asarray(light.direction, np.float64)
         kind, q = 3, (d / np.linalg.norm(d))[None]
     elif not light.is_area or (light.type == "sphere" and samples == 1):
-        # A sphere sampled once: its centre, a point light of its intensity
-        # (sample_weights)
+        # A sphere sampled once: its centre, whose own cos(theta_l) means
+        # nothing (module docstring)
         kind, q = 0, light.sample_points(1)[:1]
     else:
-        q = light.sample_points(samples)
+        q = light.sample_points(int(samples))
         centre = np.asarray(light.position, np.float64)
         if light.type == "sphere":
-            kind, scale = 1, 4.0 / len(q)
+            kind, scale, radius = 1, 4.0 / len(q), float(light.radius)
         else:
             axis = -np.cross(np.asarray(light.u, np.float64), light.v)
             kind, axis, scale = 2, axis / np.linalg.norm(axis), 1.0 / len(q)
-    out = np.empty(len(p))
     q = np.ascontiguousarray(q, np.float64)
-    radius = float(light.radius) if kind == 1 else 0.0
-    _native.light_irradiance(p, n, q, kind, centre, radius, axis, scale,
-                             float(light.intensity), out)  # fmt: skip
-    return out
+    return p, n, (q, kind, centre, radius, axis, scale, float(light.intensity))
+
+
+def _light_irradiance(p, n, args, out, weights=None) -> None:
+    """The compiled sum into `out` (M,), each row's term into `weights`."""
+    import _reshadow_native as _native
+
+    _native.light_irradiance(p, n, *args, out, weights)
 
 
 def hemisphere_directions(normals, samples: int, *, seed: int = 0) -> np.ndarray:
@@ -211,9 +194,3 @@ def hemisphere_directions(normals, samples: int, *, seed: int = 0) -> np.ndarray
         oc += np.multiply(y, t2[c], out=part)
         oc += np.multiply(z, nrm[:, c], out=part)
     return out
-
-
-def _cos(n, lv) -> np.ndarray:
-    """max(0, n . l); 1 where the normal is unknown (NaN)."""
-    c = np.einsum("ij,ij->i", n, lv)
-    return np.where(np.isnan(c), 1.0, np.maximum(c, 0.0))

@@ -77,6 +77,35 @@ def test_hemisphere_directions_are_cosine_weighted_about_each_normal():
     np.testing.assert_allclose(cos.mean(0), 2 / 3, atol=0.01)
 
 
+def _reference_weights(light, p, n, samples):
+    """The contract's formulas (module docstring of
+    reshadow.shadows.radiometry) in numpy, one sample point at a time:
+    (S, M) each sample's irradiance, no colour."""
+    lights_cos = lambda c: np.where(np.isnan(c), 1.0, np.maximum(c, 0.0))  # noqa: E731
+    if light.type == "directional":
+        d = -np.asarray(light.direction, float)
+        return (light.intensity * lights_cos(n @ (d / np.linalg.norm(d))))[None]
+    once = not light.is_area or (light.type == "sphere" and samples == 1)
+    q = light.sample_points(1 if once else samples)
+    out = []
+    for s in q:
+        v = s - p
+        d2 = (v * v).sum(1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dist = np.sqrt(d2)
+            lv = np.where(dist[:, None] > 0, v / dist[:, None], 0.0)
+            w = lights_cos((n * lv).sum(1)) * np.where(d2 > 0, 1.0 / d2, 0.0)
+        if not once and light.type == "sphere":
+            m = (s - np.asarray(light.position)) / light.radius
+            w = w * np.maximum(0.0, -(lv @ m)) * (4.0 / len(q))
+        elif not once:
+            m = -np.cross(light.u, light.v)
+            m = m / np.linalg.norm(m)
+            w = w * np.maximum(0.0, -(lv @ m)) / len(q)
+        out.append(light.intensity * w)
+    return np.array(out)
+
+
 @pytest.mark.parametrize(
     "light",
     [
@@ -95,9 +124,9 @@ def test_hemisphere_directions_are_cosine_weighted_about_each_normal():
 )
 @pytest.mark.parametrize("samples", [1, 4, 16])
 def test_a_lights_irradiance_is_the_sum_of_its_sample_weights(light, samples):
-    # The compiled sum against the weights it replaces, with points and
-    # normals missing (NaN), a point at the light's centre and points
-    # behind the surface or a rect light
+    # The compiled terms and their sum against the contract's formulas in
+    # numpy, with points and normals missing (NaN), a point at the light's
+    # centre and points behind the surface or a rect light
     rng = np.random.default_rng(1)
     p = rng.normal(size=(2000, 3)) * 3
     n = rng.normal(size=(2000, 3))
@@ -105,7 +134,11 @@ def test_a_lights_irradiance_is_the_sum_of_its_sample_weights(light, samples):
     p[::97] = np.nan
     n[::101] = np.nan
     p[5] = light.position
-    want = sample_weights(light, p, n, samples).sum(0)
+    terms = _reference_weights(light, p, n, samples)
+    each = sample_weights(light, p, n, samples)
+    assert each.shape == terms.shape
+    np.testing.assert_allclose(each, terms, rtol=1e-12, atol=1e-14 * terms.max())
+    want = terms.sum(0)
     got = irradiance(replace(light, color=(1.0, 1.0, 1.0)), p, n, samples=samples)
     assert (want > 0).sum() > 500 and (want == 0).sum() > 100
     assert np.isnan(want).sum() < 30  # NaN points only (normals: cosine 1)
