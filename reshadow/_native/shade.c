@@ -139,8 +139,9 @@ static inline double max0(double x)
 }
 
 /* light_irradiance(p, n, q, kind, centre, radius, axis, scale, intensity,
- * out): the unoccluded irradiance of a point, directional or area light at
- * points p (M, 3) with normals n (M, 3) (NaN rows: cosine 1), no colour:
+ * out[, weights]): the unoccluded irradiance of a point, directional or
+ * area light at points p (M, 3) with normals n (M, 3) (NaN rows: cosine
+ * 1), no colour:
  * the sum over the light's rows q (S, 3) of
  * reshadow.shadows.radiometry.sample_weights' weights, into out (M,)
  * float64, row by row in order:
@@ -218,7 +219,8 @@ PyObject *k_light_irradiance(PyObject *self, PyObject *args)
             const double *s = q + 3 * k;
             if (kind == 3) {
                 const double cn = ni[0] * s[0] + ni[1] * s[1] + ni[2] * s[2];
-                const double wk = intensity * (isnan(cn) ? 1.0 : (cn >= 0.0 ? cn : 0.0));
+                const double cr = isnan(cn) ? 1.0 : (cn >= 0.0 ? cn : 0.0);
+                const double wk = intensity * cr;
                 if (wout != NULL)
                     wout[k * m + i] = wk;
                 total += wk;
