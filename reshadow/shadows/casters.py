@@ -100,7 +100,7 @@ class Frame:
 
     def __init__(self, receiver, points=None):
         self._receiver, self._points, self._frame = receiver, points, None
-        self._z = self._grid = None  # at()'s depth and every pixel's points
+        self._z = None  # at()'s depth, as the kernels read it
 
     @property
     def made(self) -> bool:
@@ -109,26 +109,17 @@ class Frame:
 
     def at(self, rows, cols):
         """The points and normals (K, 3) at pixels (rows, cols): the frame's
-        where it is made, else made for those pixels only (the same values:
-        :func:`~reshadow.shadows.caster.depth_normals_at`, which makes the
-        points of every pixel once, kept for the next call, where most are
-        asked for)."""
+        where it is made, else made for those pixels only
+        (:func:`~reshadow.shadows.shares.receiver_frame`'s, the same
+        values), the depth its kernels read kept for the next call."""
         if self._frame is not None:
             pts, nrm = self._frame
             return pts[rows, cols], nrm[rows, cols]
-        from .caster import depth_normals_at
+        from .shares import receiver_frame
 
         if self._z is None:
             self._z = np.ascontiguousarray(geometry_depth(self._receiver), np.float64)
-        if self._grid is None and self._points is not None and (
-                3 * np.size(rows) >= self._z.size):  # fmt: skip
-            self._grid = self._points()  # most pixels: the shared points
-        pts = np.empty((np.size(rows), 3))
-        nrm, grid = depth_normals_at(self._z, self._receiver.camera, rows, cols,
-                                     points=self._grid, own=pts)  # fmt: skip
-        if grid is not None:
-            self._grid = grid
-        return pts, nrm
+        return receiver_frame(self._receiver, (rows, cols), depth=self._z)
 
     def take(self):
         """The points and normals if a call made them, else None; the frame

@@ -19,7 +19,8 @@ import numpy as np
 __all__ = ["darkened_groups", "group_shares", "radiometric_shares", "receiver_frame"]
 
 
-def receiver_frame(receiver, at=None, *, points=None) -> tuple[np.ndarray, np.ndarray]:
+def receiver_frame(receiver, at=None, *, points=None,
+                   depth=None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """The points and normals a receiver's shadow rays start from.
 
     Parameters
@@ -31,6 +32,9 @@ def receiver_frame(receiver, at=None, *, points=None) -> tuple[np.ndarray, np.nd
     points : callable, optional
         Without `at`: returns the receiver's camera points of its geometry
         depth where they are made already (only read); None: made here.
+    depth : ndarray of float64, shape (M, N), optional
+        With `at`: the receiver's geometry depth, C-ordered, where the
+        caller keeps it for several calls; None: made here.
 
     Returns
     -------
@@ -44,25 +48,21 @@ def receiver_frame(receiver, at=None, *, points=None) -> tuple[np.ndarray, np.nd
     from .geometry import geometry_depth
 
     cam = receiver.require_camera("computing positions")
-    depth = geometry_depth(receiver)
     if at is None:
-        pts = cam.points(depth) if points is None else points()
+        pts = cam.points(geometry_depth(receiver)) if points is None else points()
         return pts, grid_normals(pts)
-    from .._camera_kernels import points_at
     from .caster import depth_normals_at
 
     # The full grid's points and normals at the pixels asked for only: each
-    # normal from its pixel's edge neighbours, as grid_normals takes it
-    z = np.ascontiguousarray(depth, np.float64)
+    # normal from its pixel's edge neighbours, as grid_normals takes it, and
+    # its point in the same pass
+    z = np.ascontiguousarray(geometry_depth(receiver) if depth is None else depth,
+                             np.float64)  # fmt: skip
     if z.shape != cam.shape:
         raise ValueError(f"`depth` has shape {z.shape}, expected {cam.shape}")
     rows, cols = (np.ascontiguousarray(a, np.intp) for a in at)
-    nrm, grid = depth_normals_at(z, cam, rows, cols)
-    if grid is not None:
-        return grid[rows, cols], nrm
     pts = np.empty((rows.size, 3))
-    points_at(z, cam.ray_source(reads=rows.size), cam.depth == "planar", rows, cols,
-              pts)  # fmt: skip
+    nrm, _ = depth_normals_at(z, cam, rows, cols, own=pts)
     return pts, nrm
 
 
