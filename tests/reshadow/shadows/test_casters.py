@@ -28,17 +28,17 @@ def test_a_frames_pixels_are_the_whole_frames(depth, share):
     rng = np.random.default_rng(3)
     pick = np.flatnonzero(rng.random(image.z.size) < share)
     rows, cols = np.divmod(pick, image.z.shape[1])
-    for points in (None, ImageCasters(image, resolve()).points):
-        frame = Frame(image, points)
-        p, n = frame.at(rows, cols)
-        assert not frame.made
-        np.testing.assert_array_equal(p, pts[rows, cols])
-        np.testing.assert_array_equal(n, nrm[rows, cols])
-        p2, n2 = frame.at(rows[:7], cols[:7])  # a second call, any cache
-        np.testing.assert_array_equal(p2, pts[rows[:7], cols[:7]])
-        np.testing.assert_array_equal(n2, nrm[rows[:7], cols[:7]])
-    assert np.isnan(p).any() and np.isfinite(p).any()  # pixels without depth too
     frame = Frame(image)
+    p, n = frame.at(rows, cols)
+    assert not frame.made
+    np.testing.assert_array_equal(p, pts[rows, cols])
+    np.testing.assert_array_equal(n, nrm[rows, cols])
+    p2, n2 = frame.at(rows[:7], cols[:7])  # a second call: its kept depth
+    np.testing.assert_array_equal(p2, pts[rows[:7], cols[:7]])
+    np.testing.assert_array_equal(n2, nrm[rows[:7], cols[:7]])
+    assert np.isnan(p).any() and np.isfinite(p).any()  # pixels without depth too
+    # the whole frame, from the caster's shared points, once it is made
+    frame = Frame(image, ImageCasters(image, resolve()).points)
     frame()
     assert frame.made
     p, n = frame.at(rows, cols)
