@@ -207,6 +207,14 @@ HEIGHTFIELD_PAD_REL = 1e-9
 PROXY_PAD_PX = 0.05
 PROXY_PAD_REL = 1e-5
 
+#: A caster whose points all lie within this fraction of their largest
+#: coordinate magnitude of one plane is that plane
+#: (reshadow.shadows.ray._plane): a float32 depth puts a plane's points
+#: ~6e-8 of their distance off it, and every shadow ray starts
+#: ``RAY_OFFSET_REL`` (7.6e-6) off its surface, so a ray the plane and its
+#: mesh answer differently grazes the surface within rounding.
+PLANE_TOL_REL = 1e-6
+
 #: Casters with fewer depth pixels than this are reconstructed at once
 #: rather than deferred behind a proxy (reshadow.shadows.geometry): their
 #: surface costs about what the proxy's own pass does (256 x 256 pixels:

@@ -62,6 +62,12 @@ class ShadowCaster:
         With a callable `mesh`: which rays may meet it
         (:class:`reshadow.shadows.ray._proxy.ProxyScene`); its box and
         origin are the caster's.
+    scene : PlaneScene, optional
+        With a callable `mesh` instead of a `proxy`: the scene that answers
+        for that mesh without building it (a caster that is one plane,
+        :class:`reshadow.shadows.ray._plane.PlaneScene`); its box and
+        origin are the caster's, and `mesh` is called only when the mesh
+        itself is asked for.
 
     Attributes
     ----------
@@ -73,7 +79,8 @@ class ShadowCaster:
         deferred mesh is built when it is asked for.
     """
 
-    def __init__(self, mesh, *, engine: str = "auto", camera=None, proxy=None):
+    def __init__(self, mesh, *, engine: str = "auto", camera=None, proxy=None,
+                 scene=None):  # fmt: skip
         from .ray import BACKENDS
 
         validate_method(engine, ("auto", *BACKENDS), "engine")
@@ -90,6 +97,11 @@ class ShadowCaster:
         # A deferred mesh is built once, by the first thread whose rays need
         # it; the others wait for it
         self._lock = threading.Lock()
+        if callable(mesh) and scene is not None:
+            self._mesh = None
+            self._scene, self._remake, self.backend = scene, mesh, "plane"
+            self._bounds, self.origin = scene.bounds, scene.origin
+            return
         if callable(mesh):
             if proxy is None:
                 raise TypeError("a deferred caster mesh needs its `proxy`")

@@ -326,6 +326,10 @@ def build_caster(
         # Built when a shadow ray may meet it, if ever
         from .caster import ShadowCaster
 
+        if settings.engine == "auto" and zback is None and thickness(image) is None:
+            plane = _plane(z, cam, settings, lab if later is None else later, build)
+            if plane is not None:
+                return Caster(image.name, settings.method, *plane)
         proxy, reach = _proxy(z, cam, zback, thickness(image), settings.back)
         obj = ShadowCaster(build, engine=settings.engine, camera=cam, proxy=proxy)
         return Caster(image.name, settings.method, obj, proxy.is_empty, reach)
@@ -355,6 +359,43 @@ def _deferrable(settings: ShadowSettings, cam) -> bool:
         and settings.hidden == "none"
         and not settings.decimate
     )
+
+
+def _plane(z, cam, settings: ShadowSettings, labels, build):
+    """(ShadowCaster, False, Reach) of a deferred caster that is one plane
+    (:class:`~reshadow.shadows.ray._plane.PlaneScene`), or None.
+
+    Only a reconstruction with no back is the plane: with no back asked
+    for, or of one region (a lone flat facet: 'auto' and 'slab' give it
+    none; `zback` and a thickness are ruled out by the caller). `labels`:
+    the regions, or a callable giving them (called for the first ray that
+    meets the plane).
+    """
+    from .._camera_kernels import extent_along
+    from .caster import ShadowCaster
+    from .ray._plane import PlaneScene, is_plane
+    from .reach import depth_reach
+
+    if settings.back not in ("none", "auto", "slab"):
+        return None
+    reach = depth_reach(z, cam)
+    if not is_plane(reach):
+        return None
+    rays, planar = cam.ray_source(reads=3 * z.size), cam.depth == "planar"
+    box = np.array([extent_along(z, rays, planar, axis)[:2] for axis in np.eye(3)]).T
+    if cam.is_perspective and not box[0, 2] > 0:
+        return None  # a point on or behind the eye: no heightfield for it
+    from ..surface import reconstruct
+
+    def mesh(lab, mask=None):
+        return reconstruct(z, cam, labels=lab, mask=mask, back="none")
+
+    scene = PlaneScene(
+        z, cam, normal=reach.normal, offset=0.5 * (reach.low + reach.high),
+        bounds=box, mesh=mesh, labels=labels,
+        whole=None if settings.back == "none" else build,
+    )  # fmt: skip
+    return ShadowCaster(build, camera=cam, scene=scene), False, reach
 
 
 def _defer_min() -> int:

@@ -197,9 +197,10 @@ KNOBS = (
     Knob("extrapolate", "bool", False, "reconstruct with extrapolated "
          "silhouette corners (thesis fig. 4.7)"),
     Knob("engine", "choice", "auto", "ray-casting backend of the exact "
-         "ray cast: auto = heightfield (the caster camera's screen grid, no "
-         "BVH build) when every caster vertex is in front of that camera, "
-         "else the fastest Embree", ENGINES),
+         "ray cast: auto = the plane itself for a caster that is one plane, "
+         "else heightfield (the caster camera's screen grid, no BVH build) "
+         "when every caster vertex is in front of that camera, else the "
+         "fastest Embree", ENGINES),
     Knob("receiver_density", "int", None, "rays from every n-th receiver "
          "pixel and the depth and shadow edges between (default: an area "
          "light's from the image's size, 2 to 4, with one ray a pixel to "

@@ -16,6 +16,13 @@ BVH backend otherwise (no camera: a bare mesh, a decimated one); an explicit
 ``'embree_direct'`` or ``'embree'`` always builds the BVH. Both answer the
 same ray for ray, but for rays that touch an edge or a vertex within
 float32 rounding.
+
+Two scenes answer for a depth image's reconstruction before (or instead
+of) building it, and are not picked by name: :mod:`._proxy` (which rays
+may meet it) and :mod:`._plane` (a caster that is one plane, answered by
+the plane and the triangles near its outline only; what
+:func:`reshadow.shadows.geometry.build_caster` takes under
+``engine='auto'``).
 """
 
 from __future__ import annotations

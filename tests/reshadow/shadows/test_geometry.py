@@ -149,3 +149,61 @@ def test_segment_ids_without_cryptomatte_fails_up_front(layers, monkeypatch):
     monkeypatch.setattr(_constants, "DEFER_MIN_PIXELS", 0)
     with pytest.raises(CryptomatteError):
         reshadow_pair(bare, plane, segment="ids", lights=[light], back="none")
+
+
+# --------------------------------------------------------------------------
+# a caster that is one plane
+
+
+def _plane_caster(plane, monkeypatch, **knobs):
+    from reshadow import _constants
+    from reshadow.shadows.geometry import build_caster
+
+    monkeypatch.setattr(_constants, "DEFER_MIN_PIXELS", 0)
+    return build_caster(plane, resolve(**knobs))
+
+
+def test_a_plane_layer_is_cast_as_its_plane(layers, monkeypatch):
+    _, plane = layers
+    caster = _plane_caster(plane, monkeypatch)
+    assert caster.obj.backend == "plane" and caster.reach is not None
+    # Asked for, its mesh is the reconstruction the heightfield would hold
+    ref = _plane_caster(plane, monkeypatch, engine="heightfield")
+    assert ref.obj.backend == ""  # deferred behind its proxy
+    assert np.array_equal(caster.obj.mesh.faces, ref.obj.mesh.faces)
+    # Not a plane: the spheres; a back that is not the plane's own
+    caster_layer, _ = layers
+    assert _plane_caster(caster_layer, monkeypatch).obj.backend != "plane"
+    assert _plane_caster(plane, monkeypatch, back="mirror").obj.backend != "plane"
+
+
+@pytest.mark.parametrize("back", ["auto", "none"])
+def test_a_plane_in_regions_shadows_as_its_mesh(layers, monkeypatch, back):
+    # Two labelled regions: no triangle joins them, so the plane has a seam
+    # (back 'none': the plane test round it); with a back each region is
+    # completed apart, and every ray goes through the whole mesh. The
+    # spheres are lit from under the plane, by a point and a sphere light
+    from reshadow.shadows.engine import blocked_fractions
+    from reshadow.shadows.geometry import build_caster
+    from reshadow.shadows.lights import Light
+
+    spheres, plane = layers
+    lab = np.where(np.isfinite(plane.z), 1, 0).astype(np.int32)
+    lab[:, 30:] *= 2
+    w2c = spheres.camera.world_to_camera
+    lights = [
+        Light("point", position=(1.0, -3.0, 1.0)).transformed(w2c),
+        Light("sphere", position=(7.5, -0.5, 0.0), radius=1.0).transformed(w2c),
+    ]
+    got = {}
+    for engine in ("auto", "heightfield"):
+        s = resolve(back=back, engine=engine)
+        caster = _plane_caster(plane, monkeypatch, back=back, engine=engine)
+        assert (caster.obj.backend == "plane") == (engine == "auto")
+        caster = build_caster(plane, s, labels=lab)
+        got[engine] = blocked_fractions(spheres, caster, lights, s)
+    a, b = got["auto"], got["heightfield"]
+    seen = np.isfinite(b)
+    assert 0.05 < (b[seen] > 0).mean() < 0.95  # some shadow, not all
+    assert np.array_equal(np.isfinite(a), seen)
+    assert (np.abs(a - b)[seen] > 1e-6).mean() <= 0.002

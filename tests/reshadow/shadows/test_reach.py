@@ -103,7 +103,7 @@ def test_out_of_reach_is_never_wrong(monkeypatch, deferred):
         lights = _in_camera(box, light)
         caster = build_caster(ground, s)
         assert caster.reach is not None
-        assert (caster.obj._make is not None) == deferred  # not built yet
+        assert (caster.obj._mesh is None) == deferred  # not built yet
         out = cannot_shadow(caster.reach, box.z, box.camera, lights)
         said.append(out)
         if out:

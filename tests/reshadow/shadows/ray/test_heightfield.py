@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _triangles import crossings
 
 from reshadow.camera import Camera
 from reshadow.shadows.caster import ShadowCaster
@@ -208,19 +209,8 @@ def _reference(v, f, o, d, tmax):
     ``TIE_BARY`` of the triangle's edges, or meets a triangle within
     ``TIE_T_REL`` of its origin.
     """
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    e1, e2 = b - a, c - a
-    p = np.cross(d, e2)
-    det = np.einsum("ij,ij->i", e1, p)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / det
-        s = o - a
-        u = np.einsum("ij,ij->i", s, p) * inv
-        q = np.cross(s, e1)
-        w = (q @ d) * inv
-        t = np.einsum("ij,ij->i", e2, q) * inv
-    ok = (t > 0) & (t < tmax) & (det != 0)
-    margin = np.minimum(np.minimum(u, w), 1.0 - u - w)
+    t, margin = crossings(v, f, o, d)
+    ok = (t > 0) & (t < tmax)
     hit = bool((ok & (margin >= 0)).any())
     tie = bool((ok & (np.abs(margin) <= TIE_BARY)).any()) or bool(
         (ok & (margin >= 0) & (t < TIE_T_REL * np.abs(o).max())).any()

@@ -1,0 +1,216 @@
+"""Rays against a caster that is one plane: no mesh to build for most of it.
+
+A ground, a wall, a backdrop or a shadow catcher rendered on its own layer
+is a depth image whose points all lie on one plane (within
+``PLANE_TOL_REL``). Its reconstruction (:func:`reshadow.surface.reconstruct`,
+centre-sampled, with no back: a lone flat facet gets none) lies on that
+plane too: every vertex is a pixel's point or a mean of such points. And
+it covers the whole square of every *inside* pixel, one whose 3 x 3
+neighbourhood is reconstructed in one region:
+
+* a pixel's four triangles reach its corners, each the mean of the points
+  of the pixels round that corner; a perspective projection keeps a mean of
+  points in front of the camera inside the hull of their projections (its
+  weights are the points' depths), so each corner projects into the square
+  between those pixels' centres, and the fan stays inside its pixel's
+  3 x 3 neighbourhood;
+* the fans of a 3 x 3 block share their vertices and turn one way, so they
+  tile the polygon of the block's outer corners, which holds the middle
+  pixel's square.
+
+So a ray meets the reconstruction where it meets the plane over an inside
+pixel. Anywhere else it can only meet the fans of the pixels within one of
+a pixel that is not inside: those fans alone are reconstructed (from their
+pixels' depths and one more ring's, which their corners read) into a small
+heightfield scene, built for the first ray that needs it. No reconstruction
+of the whole image, no proxy: the plane test costs a few passes over the
+rays.
+
+The answers are the heightfield's on the whole mesh but for rays that graze
+the plane, or meet an inside pixel's edge at the horizon, within float32
+rounding (``tests/reshadow/shadows/ray/test_plane.py`` counts them).
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from ..._constants import PLANE_TOL_REL
+from ..._instrument import count
+from ._heightfield import _rays, screen_matrix
+
+__all__ = ["PlaneScene", "is_plane"]
+
+
+def is_plane(reach) -> bool:
+    """Whether a depth image's :class:`~reshadow.shadows.reach.Reach`
+    (its points' extent along their flattest axis) is one plane."""
+    return (
+        reach is not None
+        and reach.scale > 0
+        and reach.high - reach.low <= PLANE_TOL_REL * reach.scale
+    )
+
+
+def _dilate(mask: np.ndarray) -> np.ndarray:
+    """`mask` grown by one pixel, 8-connected (outside the frame: False)."""
+    out = mask.copy()
+    out[1:] |= mask[:-1]
+    out[:-1] |= mask[1:]
+    grown = out.copy()
+    out[:, 1:] |= grown[:, :-1]
+    out[:, :-1] |= grown[:, 1:]
+    return out
+
+
+def inside_pixels(valid: np.ndarray, labels=None) -> np.ndarray:
+    """The pixels whose 3 x 3 neighbourhood is all `valid` and, with
+    `labels`, of one label (outside the frame counts as not valid)."""
+    h, w = valid.shape
+    inside = np.zeros_like(valid)
+    if h < 3 or w < 3:
+        return inside
+    core = np.s_[1 : h - 1, 1 : w - 1]
+    inside[core] = valid[core]
+    lab = None if labels is None else np.asarray(labels)
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if dr == dc == 0:
+                continue
+            near = np.s_[1 + dr : h - 1 + dr, 1 + dc : w - 1 + dc]
+            inside[core] &= valid[near]
+            if lab is not None:
+                inside[core] &= lab[near] == lab[core]
+    return inside
+
+
+class PlaneScene:
+    """A plane caster's hit test: the plane over its inside pixels, the
+    reconstruction's own triangles near its outline.
+
+    Parameters
+    ----------
+    depth : ndarray of shape (M, N)
+        The caster's depth (`camera`'s convention); every finite point lies
+        on the plane (:func:`is_plane`).
+    camera : Camera
+        Centre-sampled; every point in front of it.
+    normal : ndarray of shape (3,)
+        The plane's unit normal (camera space).
+    offset : float
+        ``normal . x`` on the plane.
+    bounds : ndarray of shape (2, 3)
+        The points' camera-space box; its centre is the local frame's origin.
+    mesh : callable
+        ``mesh(labels, mask=None)`` gives the reconstruction with `labels`
+        of the pixels where `mask` (M, N) is True (None: every pixel), the
+        others counting as no point: the same triangles as the whole
+        image's at the pixels whose neighbours are all in `mask`.
+    labels : ndarray of int, shape (M, N), or callable, optional
+        The regions the reconstruction keeps apart (no triangle joins two),
+        or a function giving them, called for the first ray that meets the
+        plane.
+    whole : callable, optional
+        Gives the caster's own reconstruction, where it is the plane only
+        if `labels` make one region (a back completes each of several
+        regions apart): if they make more, every ray is cast through its
+        heightfield. None: the plane whatever the labels.
+
+    Attributes
+    ----------
+    bounds, origin : ndarray
+        The box (2, 3) and the local frame's origin (3,), camera space.
+    """
+
+    def __init__(self, depth, camera, *, normal, offset, bounds, mesh,
+                 labels=None, whole=None):  # fmt: skip
+        self._z = np.asarray(depth)
+        self.bounds = np.asarray(bounds, np.float64)
+        self.origin = 0.5 * (self.bounds[0] + self.bounds[1])
+        self._normal = np.asarray(normal, np.float64)
+        self._offset = float(offset) - float(self._normal @ self.origin)
+        self._P = screen_matrix(camera, self.origin)
+        self._camera = camera
+        self._mesh, self._labels, self._whole = mesh, labels, whole
+        self._inside = None
+        # The heightfield of the outline's fans (or of the whole mesh), each
+        # made once, for the first ray that needs it
+        self._scene = None
+        self._lock = threading.Lock()
+
+    def _heightfield(self, mesh):
+        from . import _heightfield
+
+        local = np.empty(mesh.vertices.shape, np.float32)
+        np.subtract(mesh.vertices, self.origin, out=local, casting="same_kind")
+        scene = _heightfield.build(local, mesh.faces, camera=self._camera,
+                                   origin=self.origin)  # fmt: skip
+        if scene is None:
+            raise ValueError("a plane caster's mesh is not in front of its camera")
+        return scene
+
+    def _resolve(self) -> None:
+        """The inside pixels, from the labels (made now if deferred), and
+        the scene of the outline's fans; or the whole mesh's."""
+        if self._scene is not None:
+            return
+        with self._lock:
+            if self._scene is not None:
+                return
+            lab = self._labels() if callable(self._labels) else self._labels
+            valid = np.isfinite(self._z)
+            if lab is not None and self._whole is not None:
+                ids = np.asarray(lab)[valid]
+                if len(ids) and ids.min() != ids.max():
+                    self._scene = self._heightfield(self._whole())
+                    return
+            inside = inside_pixels(valid, lab)
+            # The fans that can cover a point off the inside pixels: those
+            # of the pixels within one of a pixel not inside; their corners
+            # read one more ring
+            near = valid & _dilate(~inside)
+            keep = valid & _dilate(near)
+            self._scene = self._heightfield(self._mesh(lab, keep))
+            self._inside = inside
+
+    def occluded(self, origins, directions, tmax=None) -> np.ndarray:
+        """:meth:`HeightfieldScene.occluded
+        <reshadow.shadows.ray._heightfield.HeightfieldScene.occluded>`'s
+        answers (the same arguments, in the local frame) for the plane's
+        reconstruction."""
+        o = _rays(origins)
+        d = _rays(directions)
+        n = len(o)
+        out = np.zeros(n, bool)
+        if n == 0:
+            return out
+        t = np.broadcast_to(
+            np.asarray(np.inf if tmax is None else tmax, np.float32), (n,)
+        )
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # The ray parameter where each meets the plane (NaN, inf:
+            # parallel to it), in float64 from the float32 rays
+            s = (self._offset - o @ self._normal) / (d @ self._normal)
+            on = np.flatnonzero((s > 0) & (s < t))
+        if len(on) == 0:
+            return out
+        self._resolve()
+        if self._inside is None:
+            return self._scene.occluded(o, d, t)
+        count("rays", n)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q = o[on] + s[on, None] * d[on]
+            hq = q @ self._P[:3, :3] + self._P[3, :3]
+            col = np.floor(hq[:, 0] / hq[:, 2])
+            row = np.floor(hq[:, 1] / hq[:, 2])
+        h, w = self._inside.shape
+        seen = (hq[:, 2] > 0) & (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        hit = np.zeros(len(on), bool)
+        hit[seen] = self._inside[row[seen].astype(np.intp), col[seen].astype(np.intp)]
+        out[on[hit]] = True
+        rest = on[~hit]
+        if len(rest):
+            out[rest] = self._scene.occluded(o[rest], d[rest], t[rest])
+        return out
