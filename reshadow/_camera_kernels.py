@@ -78,11 +78,16 @@ def extent_along(depth, rays, planar, axis, zdeep=None):
     """(smallest, largest axis . p, largest |coordinate|) over the finite
     points at `depth` (h, w) on the pixels' `rays` (as :func:`points_at`'s),
     and with `zdeep` their rays' points at camera-space z = zdeep; (inf,
-    -inf, 0) when there is none."""
-    out = np.empty(3)
-    _native.extent_along(_f64(depth), kernel_rays(rays), bool(planar), _f64(axis),
+    -inf, 0) when there is none. `axis` (3,), or up to four axes (k, 3) in
+    the same pass: then the smallest and largest are arrays (k,)."""
+    ax = _f64(axis)
+    axes = ax.reshape(-1, 3)
+    out = np.empty(2 * len(axes) + 1)
+    _native.extent_along(_f64(depth), kernel_rays(rays), bool(planar), axes,
                          np.nan if zdeep is None else float(zdeep), out)  # fmt: skip
-    return float(out[0]), float(out[1]), float(out[2])
+    if ax.ndim == 1:
+        return float(out[0]), float(out[1]), float(out[2])
+    return out[0:-1:2], out[1:-1:2], float(out[-1])
 
 
 def kernel_rays(rays) -> tuple:

@@ -202,11 +202,13 @@ done:
     return ret;
 }
 
-/* extent_along(depth, rays, planar, axis, zdeep, out): over the points
+/* extent_along(depth, rays, planar, axes, zdeep, out): over the points
  * at depth (h, w) on the pixels' rays (pixel_rays_get) that are finite,
  * and with a finite zdeep their rays' points at camera-space z = zdeep,
- * out (3,) = the smallest and largest axis . p and the largest |coordinate|
- * (inf, -inf, 0 when there is none). One pass, no points stored. */
+ * out (2 k + 1,) = the smallest and largest axes[j] . p of each of the k
+ * axes (k, 3), 1 <= k <= EXTENT_AXES, then the largest |coordinate| (inf,
+ * -inf, 0 when there is none). One pass, no points stored. */
+#define EXTENT_AXES 4
 PyObject *k_extent_along(PyObject *self, PyObject *args)
 {
     static const char *fn = "extent_along";
@@ -219,21 +221,33 @@ PyObject *k_extent_along(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(args, "OOpOdO:extent_along", &o[0], &o[1], &planar,
                           &o[2], &zdeep, &o[3]))
         return NULL;
-    const Py_ssize_t s2[] = {ANY, ANY}, s3[] = {3};
+    const Py_ssize_t s2[] = {ANY, ANY}, sa[] = {ANY, 3};
     if (arr_get(o[0], fn, "depth", E_F64, 0, 2, s2, &a[0]) < 0)
         goto done;
     const Py_ssize_t h = LEN(a[0], 0), w = LEN(a[0], 1), n = h * w;
     if (pixel_rays_get(o[1], fn, h, w, a + 3, &rays) < 0 ||
-        arr_get(o[2], fn, "axis", E_F64, 0, 1, s3, &a[1]) < 0 ||
-        arr_get(o[3], fn, "out", E_F64, 1, 1, s3, &a[2]) < 0)
+        arr_get(o[2], fn, "axes", E_F64, 0, 2, sa, &a[1]) < 0)
+        goto done;
+    const int k = (int)LEN(a[1], 0);
+    if (k < 1 || k > EXTENT_AXES) {
+        PyErr_Format(PyExc_ValueError, "%s: 1 to %d axes, got %d", fn,
+                     EXTENT_AXES, k);
+        goto done;
+    }
+    const Py_ssize_t so[] = {2 * k + 1};
+    if (arr_get(o[3], fn, "out", E_F64, 1, 1, so, &a[2]) < 0)
         goto done;
     const double *z = DATA(a[0], double), *ax = DATA(a[1], double);
     double *out = DATA(a[2], double);
     const int deep = isfinite(zdeep);
-    double lo = INFINITY, hi = -INFINITY, big = 0.0;
+    double lo[EXTENT_AXES], hi[EXTENT_AXES], big = 0.0;
+    for (int j = 0; j < EXTENT_AXES; j++) {
+        lo[j] = INFINITY;
+        hi[j] = -INFINITY;
+    }
     Py_BEGIN_ALLOW_THREADS
 #pragma omp parallel for schedule(static) if (n > PAR_MIN) \
-    reduction(min : lo) reduction(max : hi, big)
+    reduction(min : lo[:EXTENT_AXES]) reduction(max : hi[:EXTENT_AXES], big)
     for (Py_ssize_t r = 0; r < h; r++) {
         for (Py_ssize_t q = 0; q < w; q++) {
             const Py_ssize_t i = r * w + q;
@@ -247,23 +261,28 @@ PyObject *k_extent_along(PyObject *self, PyObject *args)
             for (int m = 0; m < 1 + deep; m++) {
                 if (m == 1) {
                     double t = (zdeep - oi[2]) / di[2];
-                    for (int k = 0; k < 3; k++)
-                        p[k] = oi[k] + t * di[k];
+                    for (int c = 0; c < 3; c++)
+                        p[c] = oi[c] + t * di[c];
                     if (!(isfinite(p[0]) && isfinite(p[1]) && isfinite(p[2])))
                         continue;
                 }
-                double v = ax[0] * p[0] + ax[1] * p[1] + ax[2] * p[2];
-                lo = v < lo ? v : lo;
-                hi = v > hi ? v : hi;
-                for (int k = 0; k < 3; k++)
-                    big = fabs(p[k]) > big ? fabs(p[k]) : big;
+                for (int j = 0; j < k; j++) {
+                    const double *aj = ax + 3 * j;
+                    double v = aj[0] * p[0] + aj[1] * p[1] + aj[2] * p[2];
+                    lo[j] = v < lo[j] ? v : lo[j];
+                    hi[j] = v > hi[j] ? v : hi[j];
+                }
+                for (int c = 0; c < 3; c++)
+                    big = fabs(p[c]) > big ? fabs(p[c]) : big;
             }
         }
     }
     Py_END_ALLOW_THREADS
-    out[0] = lo;
-    out[1] = hi;
-    out[2] = big;
+    for (int j = 0; j < k; j++) {
+        out[2 * j] = lo[j];
+        out[2 * j + 1] = hi[j];
+    }
+    out[2 * k] = big;
     RETURN_NONE(ret);
 done:
     arr_release(a, 8);

@@ -82,7 +82,7 @@ static PyMethodDef methods[] = {
       "hf_intersect(v, faces, P, lo, hi, gx, gy, cell, pad, off, dims, fmin, "
       "fmax, start, items, irng, sl, gap, o, d, t, prim)"),
     K(extent_along,
-      "extent_along(depth, rays, planar, axis, zdeep, out)"),
+      "extent_along(depth, rays, planar, axes, zdeep, out)"),
     K(pair_excess, "pair_excess(d, axis, out)"),
     K(pixel_field, "pixel_field(d, ex, axis, out)"),
     K(jump_fields, "jump_fields(ld, scale, ex, ey, gx, gy)"),

@@ -371,18 +371,17 @@ def _plane(z, cam, settings: ShadowSettings, labels, build):
     the regions, or a callable giving them (called for the first ray that
     meets the plane).
     """
-    from .._camera_kernels import extent_along
+    from .._constants import PLANE_TOL_REL
     from .caster import ShadowCaster
-    from .ray._plane import PlaneScene, is_plane
-    from .reach import depth_reach
+    from .ray._plane import PlaneScene
+    from .reach import plane_reach
 
     if settings.back not in ("none", "auto", "slab"):
         return None
-    reach = depth_reach(z, cam)
-    if not is_plane(reach):
+    found = plane_reach(z, cam, PLANE_TOL_REL)
+    if found is None:
         return None
-    rays, planar = cam.ray_source(reads=3 * z.size), cam.depth == "planar"
-    box = np.array([extent_along(z, rays, planar, axis)[:2] for axis in np.eye(3)]).T
+    reach, box = found
     if cam.is_perspective and not box[0, 2] > 0:
         return None  # a point on or behind the eye: no heightfield for it
     from ..surface import reconstruct

@@ -28,7 +28,10 @@ import numpy as np
 
 from .._constants import CULL_MARGIN_REL, RAY_OFFSET_ABS
 
-__all__ = ["Reach", "caster_reach", "depth_reach", "cannot_shadow", "out_of_reach"]
+__all__ = [
+    "Reach", "caster_reach", "depth_reach", "plane_reach", "cannot_shadow",
+    "out_of_reach",
+]  # fmt: skip
 
 #: Points the caster's flattest axis is estimated from, at most: the axis
 #: only picks the direction tried; the extents along it use every point.
@@ -78,28 +81,63 @@ def caster_reach(vertices) -> Reach | None:
     return Reach(n, float(along.min()), float(along.max()), float(np.abs(v).max()))
 
 
-def depth_reach(depth, camera, *, zdeep=None) -> Reach | None:
-    """The :class:`Reach` of a depth image's reconstruction before it is
-    built: its pixels' points and, with `zdeep` (the back's limit, camera
-    space z), their rays' points there. None when no pixel has a point."""
-    from .._camera_kernels import extent_along, points_at
+def _sampled_axis(z, camera, rays, planar):
+    """(points (k, 3), their flattest axis or None) of a strided subset of
+    the pixels (the axis only picks the direction tried; the extents along
+    it use every point)."""
+    from .._camera_kernels import points_at
 
-    z = np.ascontiguousarray(depth, np.float64)
-    rays = camera.ray_source()
-    planar = camera.depth == "planar"
-    # The axis from a strided subset of the points (it only picks the
-    # direction tried; the extents below take every point)
     k = max(1, z.size // _AXIS_POINTS)
     flat = np.arange(0, z.size, k)
     pts = np.empty((flat.size, 3))
     points_at(z, rays, planar, flat // z.shape[1], flat % z.shape[1], pts)
-    n = _flattest(pts)
+    return pts, _flattest(pts)
+
+
+def depth_reach(depth, camera, *, zdeep=None) -> Reach | None:
+    """The :class:`Reach` of a depth image's reconstruction before it is
+    built: its pixels' points and, with `zdeep` (the back's limit, camera
+    space z), their rays' points there. None when no pixel has a point."""
+    from .._camera_kernels import extent_along
+
+    z = np.ascontiguousarray(depth, np.float64)
+    rays = camera.ray_source()
+    planar = camera.depth == "planar"
+    _, n = _sampled_axis(z, camera, rays, planar)
     if n is None:
         return None
     lo, hi, big = extent_along(z, rays, planar, n, zdeep)
     if not hi >= lo:
         return None
     return Reach(n, lo, hi, big)
+
+
+def plane_reach(depth, camera, tol_rel: float):
+    """(Reach, box) of a depth image whose points all lie within `tol_rel`
+    of their largest coordinate magnitude of one plane, across its
+    flattest axis; None for any other.
+
+    `box` (2, 3) is the points' camera-space box, from the same pass. The
+    strided subset the axis comes from must lie within `tol_rel` of its own
+    largest coordinate too: an image off the plane is ruled out before the
+    pass (a plane's points are off it by their float32 rounding, ~6e-8 of
+    their own magnitude, and pass both)."""
+    from .._camera_kernels import extent_along
+
+    z = np.ascontiguousarray(depth, np.float64)
+    rays = camera.ray_source(reads=z.size)
+    planar = camera.depth == "planar"
+    pts, n = _sampled_axis(z, camera, rays, planar)
+    if n is None:
+        return None
+    p = pts[np.isfinite(pts).all(-1)]
+    along = p @ n
+    if np.ptp(along) > tol_rel * np.abs(p).max():
+        return None
+    lo, hi, big = extent_along(z, rays, planar, np.vstack([n, np.eye(3)]))
+    if not (hi[0] >= lo[0] and hi[0] - lo[0] <= tol_rel * big):
+        return None
+    return Reach(n, float(lo[0]), float(hi[0]), big), np.stack([lo[1:], hi[1:]])
 
 
 def _light_low(light, n) -> float:

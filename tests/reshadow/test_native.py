@@ -163,6 +163,22 @@ def test_extent_along_is_the_points_extent_from_terms_and_arrays(planar):
     assert got == (v.min(), v.max(), np.abs(both).max())
 
 
+def test_extent_along_several_axes_is_each_axis_extent():
+    # Up to four axes in one pass: each one's extent as a pass of its own
+    cam = Camera.look_at((0, 0, 0), (0.2, 0.1, 1), fov=50, width=97, height=40)
+    z = np.random.default_rng(5).uniform(2, 9, cam.shape)
+    z[::3, ::4] = np.nan
+    axes = np.array([[0.3, -0.5, 0.8], [1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]])
+    rays = cam.ray_source()
+    for k in (1, 2, 4):
+        lo, hi, big = _camera_kernels.extent_along(z, rays, True, axes[:k])
+        for j in range(k):
+            one = _camera_kernels.extent_along(z, rays, True, axes[j])
+            assert (lo[j], hi[j], big) == one
+    with pytest.raises(ValueError, match="1 to 4 axes"):
+        _camera_kernels.extent_along(z, rays, True, np.ones((5, 3)))
+
+
 def test_masked_mean_is_numpys_mean_of_the_rows():
     # Row-by-row sums, as numpy reduces the first axis: bit for bit at any
     # length, with magnitudes that make the summation order show

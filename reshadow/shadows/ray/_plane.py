@@ -2,9 +2,10 @@
 
 A ground, a wall, a backdrop or a shadow catcher rendered on its own layer
 is a depth image whose points all lie on one plane (within
-``PLANE_TOL_REL``). Its reconstruction (:func:`reshadow.surface.reconstruct`,
-centre-sampled, with no back: a lone flat facet gets none) lies on that
-plane too: every vertex is a pixel's point or a mean of such points. And
+``PLANE_TOL_REL``: :func:`reshadow.shadows.reach.plane_reach`). Its
+reconstruction (:func:`reshadow.surface.reconstruct`, centre-sampled, with
+no back: a lone flat facet gets none) lies on that plane too: every vertex
+is a pixel's point or a mean of such points. And
 it covers the whole square of every *inside* pixel, one whose 3 x 3
 neighbourhood is reconstructed in one region:
 
@@ -37,21 +38,10 @@ import threading
 
 import numpy as np
 
-from ..._constants import PLANE_TOL_REL
 from ..._instrument import count
 from ._heightfield import _rays, screen_matrix
 
-__all__ = ["PlaneScene", "is_plane"]
-
-
-def is_plane(reach) -> bool:
-    """Whether a depth image's :class:`~reshadow.shadows.reach.Reach`
-    (its points' extent along their flattest axis) is one plane."""
-    return (
-        reach is not None
-        and reach.scale > 0
-        and reach.high - reach.low <= PLANE_TOL_REL * reach.scale
-    )
+__all__ = ["PlaneScene", "inside_pixels"]
 
 
 def _dilate(mask: np.ndarray) -> np.ndarray:
@@ -94,7 +84,7 @@ class PlaneScene:
     ----------
     depth : ndarray of shape (M, N)
         The caster's depth (`camera`'s convention); every finite point lies
-        on the plane (:func:`is_plane`).
+        on the plane (:func:`reshadow.shadows.reach.plane_reach`).
     camera : Camera
         Centre-sampled; every point in front of it.
     normal : ndarray of shape (3,)

@@ -16,10 +16,11 @@ import numpy as np
 import pytest
 from _triangles import crossings
 
+from reshadow._constants import PLANE_TOL_REL
 from reshadow.camera import Camera
 from reshadow.shadows.caster import ShadowCaster
-from reshadow.shadows.ray._plane import PlaneScene, inside_pixels, is_plane
-from reshadow.shadows.reach import depth_reach
+from reshadow.shadows.ray._plane import PlaneScene, inside_pixels
+from reshadow.shadows.reach import plane_reach
 from reshadow.surface import reconstruct
 
 #: Barycentric distance to a triangle's edges within which a ray is a tie.
@@ -88,14 +89,15 @@ def _case(case):
 
 def _scenes(case):
     z, cam, lab = _case(case)
-    reach = depth_reach(z, cam)
-    assert is_plane(reach)
+    reach, box = plane_reach(z, cam, PLANE_TOL_REL)
     mesh = reconstruct(z, cam, labels=lab)
     ref = ShadowCaster(mesh, engine="heightfield", camera=cam)
-    lo, hi = mesh.bounds
+    # The box of the points is the mesh's (its vertices are the points and
+    # means of them)
+    assert np.allclose(box, mesh.bounds, rtol=0, atol=1e-12)
     scene = PlaneScene(
         z, cam, normal=reach.normal, offset=0.5 * (reach.low + reach.high),
-        bounds=np.stack([lo, hi]),
+        bounds=box,
         mesh=lambda lab, mask=None: reconstruct(z, cam, labels=lab, mask=mask),
         labels=lab,
     )  # fmt: skip
@@ -208,12 +210,15 @@ def test_inside_pixels_have_a_whole_neighbourhood_of_one_label():
 
 
 def test_a_plane_needs_its_points_within_the_tolerance():
-    from reshadow import _constants
-
     cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50, width=W, height=H)
     z = _plane_depth(cam, [0.1, 0.3, 1.0], 4.0)
-    assert is_plane(depth_reach(z, cam))
-    bumped = z.copy()
-    bumped[10, 10] *= 1 + 20 * _constants.PLANE_TOL_REL
-    assert not is_plane(depth_reach(bumped, cam))
-    assert not is_plane(None)
+    reach, box = plane_reach(z, cam, PLANE_TOL_REL)
+    n = np.array([0.1, 0.3, 1.0]) / np.linalg.norm([0.1, 0.3, 1.0])
+    assert abs(abs(reach.normal @ n) - 1) < 1e-9
+    assert reach.high - reach.low <= PLANE_TOL_REL * reach.scale
+    # One pixel off it, in the strided subset or not
+    for r, c in ((0, 0), (17, 23)):
+        bumped = z.copy()
+        bumped[r, c] *= 1 + 20 * PLANE_TOL_REL
+        assert plane_reach(bumped, cam, PLANE_TOL_REL) is None
+    assert plane_reach(np.full(z.shape, np.nan), cam, PLANE_TOL_REL) is None
