@@ -131,15 +131,15 @@ class PlaneScene:
         self._lock = threading.Lock()
 
     def _heightfield(self, mesh):
+        """`mesh`'s heightfield in the local frame; a BVH's where it does
+        not fit one (its answers for the same rays, in its own frame)."""
         from . import _heightfield
 
         local = np.empty(mesh.vertices.shape, np.float32)
         np.subtract(mesh.vertices, self.origin, out=local, casting="same_kind")
         scene = _heightfield.build(local, mesh.faces, camera=self._camera,
                                    origin=self.origin)  # fmt: skip
-        if scene is None:
-            raise ValueError("a plane caster's mesh is not in front of its camera")
-        return scene
+        return scene if scene is not None else _Shifted(mesh, self.origin)
 
     def _resolve(self) -> None:
         """The inside pixels, from the labels (made now if deferred), and
@@ -204,3 +204,17 @@ class PlaneScene:
         if len(rest):
             out[rest] = self._scene.occluded(o[rest], d[rest], t[rest])
         return out
+
+
+class _Shifted:
+    """A :class:`~reshadow.shadows.caster.ShadowCaster` of `mesh` (its
+    fastest BVH backend) queried in another local frame (`origin`)."""
+
+    def __init__(self, mesh, origin):
+        from ..caster import ShadowCaster
+
+        self._caster, self._origin = ShadowCaster(mesh), origin
+
+    def occluded(self, origins, directions, tmax=None):
+        o = np.asarray(origins, np.float64) + self._origin
+        return self._caster.occluded(o, directions, np.inf if tmax is None else tmax)

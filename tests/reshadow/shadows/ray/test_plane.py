@@ -19,6 +19,7 @@ from _triangles import crossings
 from reshadow._constants import PLANE_TOL_REL
 from reshadow.camera import Camera
 from reshadow.shadows.caster import ShadowCaster
+from reshadow.shadows.ray import available_backends
 from reshadow.shadows.ray._plane import PlaneScene, inside_pixels
 from reshadow.shadows.reach import plane_reach
 from reshadow.surface import reconstruct
@@ -167,6 +168,21 @@ def test_the_plane_answers_as_the_heightfield_of_its_mesh(case, rng):
             assert _tie(v, mesh.faces, oi, di, float(np.float32(t[i]))), (name, i)
     # Neither all hits nor all misses: the rays test something
     assert 100 < hits < total - 100
+
+
+@pytest.mark.skipif("embree_direct" not in available_backends(), reason="needs Embree")
+def test_an_outline_no_heightfield_holds_goes_to_a_bvh(rng, monkeypatch):
+    from reshadow.shadows.ray import _heightfield
+
+    z, cam, mesh, ref, scene = _scenes("holes")
+    monkeypatch.setattr(_heightfield, "build", lambda *a, **k: None)
+    rays = _rays(mesh, cam, rng)
+    o, d, t = rays["at_vertices"]
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    a = ref.occluded(o, d, t)
+    b = scene.occluded(o - scene.origin, d, t)
+    assert scene._scene.__class__.__name__ == "_Shifted"
+    assert 0 < a.sum() < len(a) and (a != b).mean() < 0.01
 
 
 @pytest.mark.parametrize("case", CASES)
