@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["nonzero_pixels", "masked_rows", "abs_max_rows"]
+__all__ = ["nonzero_pixels", "masked_rows", "pixel_values", "abs_max_rows"]
 
 
 def nonzero_pixels(mask) -> tuple[np.ndarray, np.ndarray]:
@@ -61,6 +61,39 @@ def masked_rows(a, mask) -> np.ndarray:
     # at image sizes
     rows = a.reshape(a.shape[0] * a.shape[1], a.shape[2])
     return np.take(rows, np.flatnonzero(mask), axis=0)
+
+
+def pixel_values(a, rows, cols, out=None) -> np.ndarray:
+    """``a[rows, cols]``: a grid's values (M, N) or rows (M, N, k) at pixels.
+
+    Parameters
+    ----------
+    a : ndarray of shape (M, N) or (M, N, k)
+    rows, cols : ndarray of int, shape (n,)
+        In range (not checked beyond numpy's own bounds check).
+    out : ndarray of shape (n,) or (n, k), optional
+        Filled instead of a new array (a's dtype).
+
+    Returns
+    -------
+    ndarray of shape (n,) or (n, k), a's dtype
+    """
+    a = np.asarray(a)
+    if a.ndim not in (2, 3):
+        raise ValueError(f"`a` must be (M, N) or (M, N, k), got shape {a.shape}")
+    if not a.flags.c_contiguous:
+        # a broadcast or strided view: its flat form would be a copy
+        got = a[rows, cols]
+        if out is None:
+            return got
+        out[...] = got
+        return out
+    # By np.take at the flat indices: numpy's indexing by two index arrays
+    # walks a multi-index iterator, several times slower at image sizes
+    flat = np.asarray(rows, np.intp) * a.shape[1] + np.asarray(cols, np.intp)
+    if a.ndim == 2:
+        return np.take(a.reshape(-1), flat, out=out)
+    return np.take(a.reshape(-1, a.shape[2]), flat, axis=0, out=out)
 
 
 def abs_max_rows(a) -> np.ndarray:

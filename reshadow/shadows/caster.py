@@ -31,6 +31,7 @@ import numpy as np
 from .._constants import GRAZING_SIDE_COS, RAY_OFFSET_ABS, RAY_OFFSET_REL
 from .._instrument import count
 from .._validation import validate_method
+from ..arrays import pixel_values
 from .lights import Light, light_shares
 
 __all__ = ["ShadowCaster", "shadow_fraction", "shadow_map", "grid_normals"]
@@ -283,7 +284,7 @@ def depth_normals_at(depth, camera, rows, cols, *, points=None, own=None):
         points = camera.points(depth)
     grid_normals_at(points, rows, cols, out)
     if own is not None:
-        own[...] = points[rows, cols]
+        pixel_values(points, rows, cols, out=own)
     return out, points
 
 

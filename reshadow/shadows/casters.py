@@ -10,6 +10,7 @@ import weakref
 import numpy as np
 
 from .._parallel import once
+from ..arrays import pixel_values
 from .geometry import (
     Caster,
     build_caster,
@@ -114,7 +115,7 @@ class Frame:
         values), the depth its kernels read kept for the next call."""
         if self._frame is not None:
             pts, nrm = self._frame
-            return pts[rows, cols], nrm[rows, cols]
+            return pixel_values(pts, rows, cols), pixel_values(nrm, rows, cols)
         from .shares import receiver_frame
 
         if self._z is None:

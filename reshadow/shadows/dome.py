@@ -28,7 +28,7 @@ import numpy as np
 
 from .._constants import RAY_OFFSET_ABS, RAY_OFFSET_REL
 from .._instrument import count
-from ..arrays import abs_max_rows
+from ..arrays import abs_max_rows, pixel_values
 from ..surface._kernels import finite_rows
 
 __all__ = ["dome_occlusion", "sparse_dome_occlusion", "sky_step"]
@@ -190,10 +190,14 @@ def _sparse(pts, normals, caster, own, *, samples, offset, needed, step):
     """:func:`dome_occlusion` of a grid of points from every `step`-th
     pixel (:func:`sparse_dome_occlusion`)."""
     nrm = np.asarray(normals, np.float64)
+
+    def at(rows, cols):
+        return pixel_values(pts, rows, cols), pixel_values(nrm, rows, cols)
+
     # camera-space z: one surface's is smooth, a depth edge's jumps
     return sparse_dome_occlusion(
-        pts[..., 2], lambda rows, cols: (pts[rows, cols], nrm[rows, cols]),
-        caster, own, samples=samples, offset=offset, needed=needed, step=step,
+        pts[..., 2], at, caster, own, samples=samples, offset=offset,
+        needed=needed, step=step,
     )  # fmt: skip
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reshadow.arrays import abs_max_rows, masked_rows, nonzero_pixels
+from reshadow.arrays import abs_max_rows, masked_rows, nonzero_pixels, pixel_values
 
 
 @pytest.mark.parametrize("shape", [(37, 53), (1, 9), (9, 1), (0, 4), (4, 0)])
@@ -55,3 +55,20 @@ def test_abs_max_rows_is_the_reduction():
         assert np.array_equal(np.signbit(got), np.signbit(want))
     with pytest.raises(ValueError, match="k >= 1"):
         abs_max_rows(np.ones((3, 0)))
+
+
+def test_pixel_values_are_the_fancy_index():
+    rng = np.random.default_rng(6)
+    a = rng.normal(size=(31, 47, 3))
+    rows, cols = rng.integers(0, 31, 500), rng.integers(0, 47, 500)
+    for grid in (a, a[..., 0].copy(), np.asfortranarray(a), a[:, ::-1],
+                 np.broadcast_to(a[:1], a.shape)):  # fmt: skip
+        want = grid[rows, cols]
+        got = pixel_values(grid, rows, cols)
+        assert got.dtype == grid.dtype
+        np.testing.assert_array_equal(got, want)
+        out = np.empty_like(want)
+        assert pixel_values(grid, rows, cols, out=out) is out
+        np.testing.assert_array_equal(out, want)
+    with pytest.raises(ValueError, match="M, N"):
+        pixel_values(np.ones(4), rows, cols)

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..._instrument import count
 from ..._validation import check_depth, validate_method
+from ...arrays import pixel_values
 from ..lights import Light
 
 __all__ = ["fraction", "fraction_of_depth", "CASTER", "area_step", "light_steps"]
@@ -263,7 +264,7 @@ class _PointGrid:
             np.asarray(offset, np.float64), self.shape)  # fmt: skip
 
     def points_at(self, rows, cols):
-        return self._p[rows, cols]
+        return pixel_values(self._p, rows, cols)
 
     def normals_at(self, rows, cols):
         if isinstance(self._nrm, str):
@@ -272,7 +273,7 @@ class _PointGrid:
             out = np.empty((rows.size, 3))
             grid_normals_at(self._p, rows, cols, out)  # the full grid's normals
             return out
-        return None if self._nrm is None else self._nrm[rows, cols]
+        return None if self._nrm is None else pixel_values(self._nrm, rows, cols)
 
     def frame_at(self, rows, cols):
         """The points and normals (K, 3) at the pixels (normals None where
@@ -309,7 +310,7 @@ class _DepthGrid:
         from ..._camera_kernels import points_at
 
         if self._points is not None:
-            return self._points[rows, cols]
+            return pixel_values(self._points, rows, cols)
         out = np.empty((rows.size, 3))
         rays = self._camera.ray_source(reads=rows.size)
         points_at(self._depth64, rays, self._planar, rows, cols, out)
