@@ -73,6 +73,23 @@ def _cell_corners(idx, n_samples, step):
     return k0, k0 + 1
 
 
+def _outer(a, rows, cols) -> np.ndarray:
+    """``a[..., rows[:, None], cols]``: the grid of `a`'s (last two axes)
+    rows by columns, by two takes (numpy's outer fancy index walks a
+    multi-index iterator, several times slower)."""
+    return np.take(np.take(a, rows, axis=-2), cols, axis=-1)
+
+
+def _put(val, known, flat, values) -> None:
+    """Store the samples `values` (layers, n) at the flat lattice positions
+    `flat` (n,) of `val` (layers, FY, FX) and mark them `known` (FY, FX)."""
+    rows = val.reshape(len(val), -1)  # views: val and known are C-ordered
+    values = np.reshape(values, (len(val), -1))
+    for k in range(len(val)):
+        np.put(rows[k], flat, values[k])
+    np.put(known.reshape(-1), flat, True)
+
+
 def _against_guard(out, guard, mixed) -> np.ndarray:
     """(M, N) bool: the `mixed` pixels whose mix in some layer is 0 where
     their guard is 1, or 1 where it is 0 (:func:`refine`)."""
@@ -165,25 +182,21 @@ def refine(
             for a in (r0, r1):
                 for b in (c0, c1):
                     want[a, b] = True
-        grid = np.ix_(fy.of(ys), fx.of(xs))
+        gy, gx = fy.of(ys), fx.of(xs)
         if todo is None:
             # The first lattice: every sample, row by row (np.nonzero's
             # order), its indices repeated and tiled, not searched for
-            gy, gx = grid[0].ravel(), grid[1].ravel()
             rows, cols = np.repeat(ys, xs.size), np.tile(xs, ys.size)
-            val[:, gy[:, None], gx[None, :]] = sample(rows, cols).reshape(
-                layers, ys.size, xs.size)  # fmt: skip
-            known[gy[:, None], gx[None, :]] = True
+            _put(val, known, (gy[:, None] * fx.size + gx).ravel(), sample(rows, cols))
         else:
-            new = want & ~known[grid]
-            new &= np.isfinite(z[np.ix_(ys, xs)])  # a corner without depth: NaN
+            new = want & ~_outer(known, gy, gx)
+            new &= np.isfinite(_outer(z, ys, xs))  # a corner without depth: NaN
             i, j = np.nonzero(new)
             if i.size:
                 rows, cols = ys[i], xs[j]
-                at = fy.of(rows), fx.of(cols)
-                val[(slice(None), *at)] = sample(rows, cols)
-                known[at] = True
-        coarse = val[(slice(None), *grid)]
+                flat = fy.of(rows) * fx.size + fx.of(cols)
+                _put(val, known, flat, sample(rows, cols))
+        coarse = _outer(val, gy, gx)
         if todo is None:
             todo = np.empty((h, w), bool)
             upsample_fraction(z, ys, xs, s, coarse, depth_rel, spread, out, todo)
@@ -211,11 +224,18 @@ def refine(
     # they were cast as a sample already
     rows, cols = nonzero_pixels(todo)
     got = fy.on(rows) & fx.on(cols)
-    got[got] = known[fy.of(rows[got]), fx.of(cols[got])]
+    at = fy.of(rows[got]) * fx.size + fx.of(cols[got])
+    got[got] = np.take(known.reshape(-1), at)
+    flat = out.reshape(layers, -1)  # a view: out is C-ordered
     if got.any():
-        out[:, rows[got], cols[got]] = val[:, fy.of(rows[got]), fx.of(cols[got])]
+        at = fy.of(rows[got]) * fx.size + fx.of(cols[got])
+        known_vals = np.take(val.reshape(layers, -1), at, axis=1)
+        for k in range(layers):
+            np.put(flat[k], rows[got] * w + cols[got], known_vals[k])
     if not got.all():
-        out[:, rows[~got], cols[~got]] = sample(rows[~got], cols[~got])
+        cast = np.reshape(sample(rows[~got], cols[~got]), (layers, -1))
+        for k in range(layers):
+            np.put(flat[k], rows[~got] * w + cols[~got], cast[k])
     if step == 1:
         out[:, ~np.isfinite(z)] = np.nan
     return out
