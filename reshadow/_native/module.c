@@ -96,6 +96,7 @@ static PyMethodDef methods[] = {
       "upsample_fraction(depth, ys, xs, step, coarse, depth_rel, spread, out, "
       "need, todo)"),
     K(block_depth, "block_depth(z, f, labels, out, lab)"),
+    K(range_edges, "range_edges(fractions, jump, edges)"),
     {NULL, NULL, 0, NULL},
 };
 

@@ -277,6 +277,7 @@ PyObject *k_turn_excess(PyObject *self, PyObject *args);
 PyObject *k_crease_pixels(PyObject *self, PyObject *args);
 PyObject *k_label_components(PyObject *self, PyObject *args);
 PyObject *k_upsample_fraction(PyObject *self, PyObject *args);
+PyObject *k_range_edges(PyObject *self, PyObject *args);
 PyObject *k_block_depth(PyObject *self, PyObject *args);
 
 #endif

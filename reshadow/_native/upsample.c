@@ -1,6 +1,8 @@
 /* Kernels of the subsampled receiver pass and of depth downsampling:
- * upsample_fraction (reshadow.shadows.backends.raycast) and block_depth
- * (reshadow.shadows.geometry.downsample_depth). */
+ * upsample_fraction (reshadow.shadows.backends.raycast), block_depth
+ * (reshadow.shadows.geometry.downsample_depth), and range_edges, the
+ * shadow-edge pixels the antialiasing pass refines
+ * (reshadow.shadows.antialias). */
 #include "native.h"
 
 /* (k0, k1, t): the samples around pixel i and i's weight towards k1. */
@@ -302,5 +304,62 @@ PyObject *k_block_depth(PyObject *self, PyObject *args)
     RETURN_NONE(ret);
 done:
     arr_release(a, 4);
+    return ret;
+}
+
+/* range_edges(fractions, jump, edges): fractions float32 (L, h, w), not
+ * finite where there is no value; edges bool (h, w): some layer has a
+ * value at the pixel and the largest less the smallest of its values over
+ * the pixel's 3 x 3 neighbourhood (within the image) exceeds jump, all in
+ * float32: reshadow.shadows.antialias.edge_pixels' numpy form, bit for
+ * bit, in one pass. */
+PyObject *k_range_edges(PyObject *self, PyObject *args)
+{
+    static const char *fn = "range_edges";
+    PyObject *ob[2];
+    double jump;
+    Arr a[2] = {0};
+    PyObject *ret = NULL;
+    if (!PyArg_ParseTuple(args, "OdO:range_edges", &ob[0], &jump, &ob[1]))
+        return NULL;
+    const Py_ssize_t s3[] = {ANY, ANY, ANY};
+    if (arr_get(ob[0], fn, "fractions", E_F32, 0, 3, s3, &a[0]) < 0)
+        goto done;
+    const Py_ssize_t nl = LEN(a[0], 0), h = LEN(a[0], 1), w = LEN(a[0], 2);
+    const Py_ssize_t s2[] = {h, w};
+    if (arr_get(ob[1], fn, "edges", E_BOOL, 1, 2, s2, &a[1]) < 0)
+        goto done;
+    const float *f = DATA(a[0], float);
+    unsigned char *e = DATA(a[1], unsigned char);
+    const float jf = (float)jump;
+    Py_BEGIN_ALLOW_THREADS
+#pragma omp parallel for schedule(static) if (h * w > PAR_MIN)
+    for (Py_ssize_t r = 0; r < h; r++) {
+        const Py_ssize_t r0 = r > 0 ? r - 1 : 0, r1 = r + 1 < h ? r + 1 : r;
+        for (Py_ssize_t c = 0; c < w; c++) {
+            const Py_ssize_t c0 = c > 0 ? c - 1 : 0, c1 = c + 1 < w ? c + 1 : c;
+            unsigned char hit = 0;
+            for (Py_ssize_t l = 0; l < nl && !hit; l++) {
+                const float *fl = f + l * h * w;
+                if (!isfinite(fl[r * w + c]))
+                    continue;
+                float hi = -INFINITY, lo = INFINITY;
+                for (Py_ssize_t y = r0; y <= r1; y++)
+                    for (Py_ssize_t x = c0; x <= c1; x++) {
+                        const float v = fl[y * w + x];
+                        if (isfinite(v)) {
+                            hi = v > hi ? v : hi;
+                            lo = v < lo ? v : lo;
+                        }
+                    }
+                hit = (float)(hi - lo) > jf;
+            }
+            e[r * w + c] = hit;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    RETURN_NONE(ret);
+done:
+    arr_release(a, 2);
     return ret;
 }

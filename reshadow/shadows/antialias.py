@@ -108,28 +108,15 @@ def edge_pixels(fractions, *, jump: float = EDGE_JUMP) -> np.ndarray:
     edges : ndarray of bool, shape (M, N)
         False where the pixel has no depth.
     """
-    edges = np.zeros(fractions.shape[1:], bool)
-    for f in fractions:
-        f = np.asarray(f, np.float32)
-        good = np.isfinite(f)
-        # No depth: neither the largest nor the smallest of a neighbourhood
-        hi = _spread(np.where(good, f, -np.inf), np.maximum)
-        lo = _spread(np.where(good, f, np.inf), np.minimum)
-        edges |= good & (hi - lo > jump)
+    import _reshadow_native
+
+    f = np.ascontiguousarray(fractions, np.float32)
+    edges = np.empty(f.shape[1:], bool)
+    # One compiled pass: each light's largest less smallest value over the
+    # 3 x 3 neighbourhood (its pixels with a value), in float32 as numpy's
+    # form of the rule compares them
+    _reshadow_native.range_edges(f, float(jump), edges)
     return edges
-
-
-def _spread(a, op):
-    """`op` (np.maximum or np.minimum) over each 3 x 3 neighbourhood, the
-    border repeated: a pass along the rows, then one down the columns (the
-    3 x 3 box is separable)."""
-    out = a.copy()
-    op(out[:, 1:], a[:, :-1], out=out[:, 1:])
-    op(out[:, :-1], a[:, 1:], out=out[:, :-1])
-    rows = out.copy()
-    op(out[1:], rows[:-1], out=out[1:])
-    op(out[:-1], rows[1:], out=out[:-1])
-    return out
 
 
 def refine_edges(fractions, receiver, z, backend, caster, lights, *, n: int,

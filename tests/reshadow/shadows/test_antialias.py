@@ -50,6 +50,33 @@ def test_edges_are_where_a_fraction_jumps():
     assert not antialias.edge_pixels(g).any()
 
 
+def _edge_pixels_numpy(fractions, jump):
+    """The rule in numpy: each light's max less min over the 3 x 3 (the
+    pixels with a value, the image's border clipping it), in float32."""
+    edges = np.zeros(fractions.shape[1:], bool)
+    for f in fractions:
+        good = np.isfinite(f)
+        hi = np.pad(np.where(good, f, -np.inf), 1, constant_values=-np.inf)
+        lo = np.pad(np.where(good, f, np.inf), 1, constant_values=np.inf)
+        h, w = f.shape
+        win = [(dy, dx) for dy in range(3) for dx in range(3)]
+        top = np.max([hi[dy : dy + h, dx : dx + w] for dy, dx in win], axis=0)
+        low = np.min([lo[dy : dy + h, dx : dx + w] for dy, dx in win], axis=0)
+        edges |= good & ((top - low) > np.float32(jump))
+    return edges
+
+
+@pytest.mark.parametrize("shape", [(3, 40, 57), (1, 1, 1), (2, 1, 9), (1, 7, 1)])
+def test_edge_pixels_are_the_rule_in_numpy(shape, rng):
+    f = rng.choice(np.float32([0, 0.1, 0.25, 0.5, 0.75, 1.0]), shape)
+    f = f + rng.normal(size=shape).astype(np.float32) * 1e-7
+    f[rng.random(shape) < 0.2] = np.nan
+    f[rng.random(shape) < 0.02] = np.inf
+    for jump in (antialias.EDGE_JUMP, 0.1, 0.5):
+        got = antialias.edge_pixels(f, jump=jump)
+        np.testing.assert_array_equal(got, _edge_pixels_numpy(f, jump))
+
+
 @pytest.fixture(scope="module")
 def ball_and_plane():
     pytest.importorskip("embreex")
