@@ -365,25 +365,31 @@ def _plane(z, cam, settings: ShadowSettings, labels, build):
     """(ShadowCaster, False, Reach) of a deferred caster that is one plane
     (:class:`~reshadow.shadows.ray._plane.PlaneScene`), or None.
 
-    Only a reconstruction with no back is the plane: with no back asked
-    for, or of one region (a lone flat facet: 'auto' and 'slab' give it
-    none; `zback` and a thickness are ruled out by the caller). `labels`:
-    the regions, or a callable giving them (called for the first ray that
-    meets the plane).
+    Only a reconstruction with no back off the plane is the plane: with no
+    back asked for, or where 'auto' and 'slab' complete every segment by
+    the slab of its one facet (:func:`_flat_backs`; `zback` and a
+    thickness are ruled out by the caller). `labels`: the regions, or a
+    callable giving them, called now where a back is asked for (a plane's
+    are one region, in a pass), else for the first ray that meets the
+    plane.
     """
-    from .._constants import PLANE_TOL_REL
+    from .._constants import PLANE_TOL_ABS, PLANE_TOL_REL
     from .caster import ShadowCaster
     from .ray._plane import PlaneScene
     from .reach import plane_reach
 
     if settings.back not in ("none", "auto", "slab"):
         return None
-    found = plane_reach(z, cam, PLANE_TOL_REL)
+    found = plane_reach(z, cam, PLANE_TOL_REL, PLANE_TOL_ABS)
     if found is None:
         return None
     reach, box = found
     if cam.is_perspective and not box[0, 2] > 0:
         return None  # a point on or behind the eye: no heightfield for it
+    if settings.back != "none":
+        labels = labels() if callable(labels) else labels
+        if not _flat_backs(np.isfinite(z), labels):
+            return None
     from ..surface import reconstruct
 
     def mesh(lab, mask=None):
@@ -392,9 +398,27 @@ def _plane(z, cam, settings: ShadowSettings, labels, build):
     scene = PlaneScene(
         z, cam, normal=reach.normal, offset=0.5 * (reach.low + reach.high),
         bounds=box, mesh=mesh, labels=labels,
-        whole=None if settings.back == "none" else build,
     )  # fmt: skip
     return ShadowCaster(build, camera=cam, scene=scene), False, reach
+
+
+def _flat_backs(valid, labels) -> bool:
+    """Whether every segment of a plane's pixels (8-connected, one label)
+    has 3 pixels or more whose four neighbours are in it: then 'auto' and
+    'slab' give each the slab of its one facet, no thicker than the
+    points' own distance from the plane, or no back at all; a segment with
+    fewer interior normals is mirrored, with a thickness of its own
+    (:func:`reshadow.surface.back._twins`)."""
+    from ..surface import segments
+
+    seg = segments(valid, labels)
+    h, w = seg.shape
+    pad = np.pad(seg, 1)
+    inner = seg > 0
+    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+        inner &= pad[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] == seg
+    counts = np.bincount(seg[inner], minlength=int(seg.max()) + 1)[1:]
+    return bool((counts >= 3).all())
 
 
 def _defer_min() -> int:

@@ -112,16 +112,16 @@ def depth_reach(depth, camera, *, zdeep=None) -> Reach | None:
     return Reach(n, lo, hi, big)
 
 
-def plane_reach(depth, camera, tol_rel: float):
-    """(Reach, box) of a depth image whose points all lie within `tol_rel`
-    of their largest coordinate magnitude of one plane, across its
-    flattest axis; None for any other.
+def plane_reach(depth, camera, tol_rel: float, tol_abs: float = np.inf):
+    """(Reach, box) of a depth image whose points all lie within
+    ``min(tol_rel * L, tol_abs)`` of one plane across their flattest axis,
+    L the largest coordinate magnitude about the centre of their box (the
+    local frame's); None for any other.
 
     `box` (2, 3) is the points' camera-space box, from the same pass. The
-    strided subset the axis comes from must lie within `tol_rel` of its own
-    largest coordinate too: an image off the plane is ruled out before the
-    pass (a plane's points are off it by their float32 rounding, ~6e-8 of
-    their own magnitude, and pass both)."""
+    strided subset the axis comes from must lie within the same bound of
+    its own box's: an image off the plane is ruled out before the pass (a
+    plane's points are off it by their float32 rounding and pass both)."""
     from .._camera_kernels import extent_along
 
     z = np.ascontiguousarray(depth, np.float64)
@@ -132,10 +132,12 @@ def plane_reach(depth, camera, tol_rel: float):
         return None
     p = pts[np.isfinite(pts).all(-1)]
     along = p @ n
-    if np.ptp(along) > tol_rel * np.abs(p).max():
+    half = 0.5 * float((p.max(0) - p.min(0)).max())
+    if np.ptp(along) > min(tol_rel * half, tol_abs):
         return None
     lo, hi, big = extent_along(z, rays, planar, np.vstack([n, np.eye(3)]))
-    if not (hi[0] >= lo[0] and hi[0] - lo[0] <= tol_rel * big):
+    half = 0.5 * float((hi[1:] - lo[1:]).max())
+    if not (hi[0] >= lo[0] and hi[0] - lo[0] <= min(tol_rel * half, tol_abs)):
         return None
     return Reach(n, float(lo[0]), float(hi[0]), big), np.stack([lo[1:], hi[1:]])
 

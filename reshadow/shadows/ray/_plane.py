@@ -2,11 +2,12 @@
 
 A ground, a wall, a backdrop or a shadow catcher rendered on its own layer
 is a depth image whose points all lie on one plane (within
-``PLANE_TOL_REL``: :func:`reshadow.shadows.reach.plane_reach`). Its
-reconstruction (:func:`reshadow.surface.reconstruct`, centre-sampled, with
-no back: a lone flat facet gets none) lies on that plane too: every vertex
-is a pixel's point or a mean of such points. And
-it covers the whole square of every *inside* pixel, one whose 3 x 3
+``PLANE_TOL_REL`` and ``PLANE_TOL_ABS``:
+:func:`reshadow.shadows.reach.plane_reach`). Its reconstruction
+(:func:`reshadow.surface.reconstruct`, centre-sampled, with no back off
+the plane: :func:`reshadow.shadows.geometry.build_caster` checks) lies on
+that plane too: every vertex is a pixel's point or a mean of such points.
+And it covers the whole square of every *inside* pixel, one whose 3 x 3
 neighbourhood is reconstructed in one region:
 
 * a pixel's four triangles reach its corners, each the mean of the points
@@ -102,11 +103,6 @@ class PlaneScene:
         The regions the reconstruction keeps apart (no triangle joins two),
         or a function giving them, called for the first ray that meets the
         plane.
-    whole : callable, optional
-        Gives the caster's own reconstruction, where it is the plane only
-        if `labels` make one region (a back completes each of several
-        regions apart): if they make more, every ray is cast through its
-        heightfield. None: the plane whatever the labels.
 
     Attributes
     ----------
@@ -115,7 +111,7 @@ class PlaneScene:
     """
 
     def __init__(self, depth, camera, *, normal, offset, bounds, mesh,
-                 labels=None, whole=None):  # fmt: skip
+                 labels=None):  # fmt: skip
         self._z = np.asarray(depth)
         self.bounds = np.asarray(bounds, np.float64)
         self.origin = 0.5 * (self.bounds[0] + self.bounds[1])
@@ -123,11 +119,11 @@ class PlaneScene:
         self._offset = float(offset) - float(self._normal @ self.origin)
         self._P = screen_matrix(camera, self.origin)
         self._camera = camera
-        self._mesh, self._labels, self._whole = mesh, labels, whole
-        self._inside = None
-        # The heightfield of the outline's fans (or of the whole mesh), each
-        # made once, for the first ray that needs it
-        self._scene = None
+        self._mesh, self._labels = mesh, labels
+        # (inside pixels, the heightfield of the outline's fans), made once
+        # for the first ray that needs them and published together: a
+        # thread never sees one without the other
+        self._made = None
         self._lock = threading.Lock()
 
     def _heightfield(self, mesh):
@@ -141,29 +137,24 @@ class PlaneScene:
                                    origin=self.origin)  # fmt: skip
         return scene if scene is not None else _Shifted(mesh, self.origin)
 
-    def _resolve(self) -> None:
-        """The inside pixels, from the labels (made now if deferred), and
-        the scene of the outline's fans; or the whole mesh's."""
-        if self._scene is not None:
-            return
+    def _resolve(self):
+        """(inside pixels, the outline's heightfield), from the labels (made
+        now if deferred)."""
+        made = self._made
+        if made is not None:
+            return made
         with self._lock:
-            if self._scene is not None:
-                return
-            lab = self._labels() if callable(self._labels) else self._labels
-            valid = np.isfinite(self._z)
-            if lab is not None and self._whole is not None:
-                ids = np.asarray(lab)[valid]
-                if len(ids) and ids.min() != ids.max():
-                    self._scene = self._heightfield(self._whole())
-                    return
-            inside = inside_pixels(valid, lab)
-            # The fans that can cover a point off the inside pixels: those
-            # of the pixels within one of a pixel not inside; their corners
-            # read one more ring
-            near = valid & _dilate(~inside)
-            keep = valid & _dilate(near)
-            self._scene = self._heightfield(self._mesh(lab, keep))
-            self._inside = inside
+            if self._made is None:
+                lab = self._labels() if callable(self._labels) else self._labels
+                valid = np.isfinite(self._z)
+                inside = inside_pixels(valid, lab)
+                # The fans that can cover a point off the inside pixels:
+                # those of the pixels within one of a pixel not inside;
+                # their corners read one more ring
+                near = valid & _dilate(~inside)
+                keep = valid & _dilate(near)
+                self._made = inside, self._heightfield(self._mesh(lab, keep))
+            return self._made
 
     def occluded(self, origins, directions, tmax=None) -> np.ndarray:
         """:meth:`HeightfieldScene.occluded
@@ -186,23 +177,21 @@ class PlaneScene:
             on = np.flatnonzero((s > 0) & (s < t))
         if len(on) == 0:
             return out
-        self._resolve()
-        if self._inside is None:
-            return self._scene.occluded(o, d, t)
+        inside, outline = self._resolve()
         count("rays", n)
         with np.errstate(divide="ignore", invalid="ignore"):
             q = o[on] + s[on, None] * d[on]
             hq = q @ self._P[:3, :3] + self._P[3, :3]
             col = np.floor(hq[:, 0] / hq[:, 2])
             row = np.floor(hq[:, 1] / hq[:, 2])
-        h, w = self._inside.shape
+        h, w = inside.shape
         seen = (hq[:, 2] > 0) & (col >= 0) & (col < w) & (row >= 0) & (row < h)
         hit = np.zeros(len(on), bool)
-        hit[seen] = self._inside[row[seen].astype(np.intp), col[seen].astype(np.intp)]
+        hit[seen] = inside[row[seen].astype(np.intp), col[seen].astype(np.intp)]
         out[on[hit]] = True
         rest = on[~hit]
         if len(rest):
-            out[rest] = self._scene.occluded(o[rest], d[rest], t[rest])
+            out[rest] = outline.occluded(o[rest], d[rest], t[rest])
         return out
 
 

@@ -102,13 +102,18 @@ def _assert_same_shadows(built, deferred):
         assert differ.mean() <= 0.002, differ.sum()
 
 
-def test_a_caster_no_ray_reaches_is_never_segmented(layers, monkeypatch):
-    # The plane under the spheres casts no shadow on them: deferred, it is
-    # never built, and its image never segmented; the spheres, which the
-    # plane's shadow rays reach, are (their labels split the two spheres)
+@pytest.mark.parametrize("engine", ["heightfield", "auto"])
+def test_a_caster_no_ray_reaches_is_never_segmented(layers, monkeypatch, engine):
+    # The plane under the spheres casts no shadow on them: deferred behind
+    # its proxy, it is never built, and its image never segmented; the
+    # spheres, which the plane's shadow rays reach, are (their labels split
+    # the two spheres). As a plane caster (engine 'auto') its labels are
+    # made up front, to know its back is its plane (one region, in a pass),
+    # and no part of its surface is built
     from reshadow import _constants
     from reshadow.image import DepthImage
     from reshadow.shadows import casters, reshadow_pair
+    from reshadow.shadows.caster import ShadowCaster
 
     caster, plane = layers
     # Without its Cryptomatte: 'auto' segments it by depth alone, which
@@ -123,12 +128,21 @@ def test_a_caster_no_ray_reaches_is_never_segmented(layers, monkeypatch):
 
     monkeypatch.setattr(casters, "caster_labels", spy)
     monkeypatch.setattr(_constants, "DEFER_MIN_PIXELS", 0)
-    a1, b1 = reshadow_pair(caster, plane)
-    assert segmented == [True]
+    built = []
+    build = ShadowCaster._build
+
+    def spy_build(self, mesh):
+        built.append(1)
+        return build(self, mesh)
+
+    monkeypatch.setattr(ShadowCaster, "_build", spy_build)
+    a1, b1 = reshadow_pair(caster, plane, engine=engine)
+    assert sorted(segmented) == ([True] if engine == "heightfield" else [False, True])
+    assert built == [1]  # the spheres' mesh only
     # The same shadows as with both segmented up front (nothing deferred)
     monkeypatch.setattr(_constants, "DEFER_MIN_PIXELS", 10**9)
     segmented.clear()
-    a0, b0 = reshadow_pair(caster, plane)
+    a0, b0 = reshadow_pair(caster, plane, engine=engine)
     assert sorted(segmented) == [False, True]
     _assert_same_shadows((a0, b0), (a1, b1))
 
@@ -167,22 +181,46 @@ def test_a_plane_layer_is_cast_as_its_plane(layers, monkeypatch):
     _, plane = layers
     caster = _plane_caster(plane, monkeypatch)
     assert caster.obj.backend == "plane" and caster.reach is not None
-    # Asked for, its mesh is the reconstruction the heightfield would hold
-    ref = _plane_caster(plane, monkeypatch, engine="heightfield")
-    assert ref.obj.backend == ""  # deferred behind its proxy
-    assert np.array_equal(caster.obj.mesh.faces, ref.obj.mesh.faces)
+    # Its box is its mesh's (every vertex a point or a mean of points)
+    mesh = caster.obj.mesh
+    np.testing.assert_allclose(caster.obj.bounds, mesh.bounds, rtol=0, atol=1e-12)
+    along = mesh.vertices @ caster.reach.normal
+    assert (
+        caster.reach.low - 1e-9
+        <= along.min()
+        <= along.max()
+        <= caster.reach.high + 1e-9
+    )
     # Not a plane: the spheres; a back that is not the plane's own
-    caster_layer, _ = layers
-    assert _plane_caster(caster_layer, monkeypatch).obj.backend != "plane"
+    spheres, _ = layers
+    assert _plane_caster(spheres, monkeypatch).obj.backend != "plane"
     assert _plane_caster(plane, monkeypatch, back="mirror").obj.backend != "plane"
+
+
+def test_a_plane_with_an_island_too_small_for_a_facet_is_its_mesh(layers, monkeypatch):
+    # A patch of the plane seen alone (through a gap) with too few interior
+    # pixels for a facet's normal is mirrored by 'auto' and 'slab': a back
+    # off the plane, so the caster is its mesh; with no back it is the plane
+    from reshadow.image import DepthImage
+
+    _, plane = layers
+    z = np.array(plane.z, np.float32)
+    r, c = 40, 32  # on the plane, away from the frame's edge
+    assert np.isfinite(z[r - 3 : r + 4, c - 3 : c + 4]).all()
+    z[r - 3 : r + 4, c - 3 : c + 4] = np.nan
+    z[r, c] = plane.z[r, c]  # one pixel alone in the gap
+    island = DepthImage(plane.rgba, z, plane.camera, plane.lights)
+    for back in ("auto", "slab"):
+        assert _plane_caster(island, monkeypatch, back=back).obj.backend != "plane"
+    assert _plane_caster(island, monkeypatch, back="none").obj.backend == "plane"
 
 
 @pytest.mark.parametrize("back", ["auto", "none"])
 def test_a_plane_in_regions_shadows_as_its_mesh(layers, monkeypatch, back):
     # Two labelled regions: no triangle joins them, so the plane has a seam
-    # (back 'none': the plane test round it); with a back each region is
-    # completed apart, and every ray goes through the whole mesh. The
-    # spheres are lit from under the plane, by a point and a sphere light
+    # (the outline's fans round it); with a back each region gets its
+    # facet's slab, no thicker than the plane. The spheres are lit from
+    # under the plane, by a point and a sphere light
     from reshadow.shadows.engine import blocked_fractions
     from reshadow.shadows.geometry import build_caster
     from reshadow.shadows.lights import Light

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from _triangles import crossings
 
-from reshadow._constants import PLANE_TOL_REL
+from reshadow._constants import PLANE_TOL_ABS, PLANE_TOL_REL
 from reshadow.camera import Camera
 from reshadow.shadows.caster import ShadowCaster
 from reshadow.shadows.ray import available_backends
@@ -33,7 +33,9 @@ TIE_T_REL = 1e-5
 
 W, H = 40, 30
 
-CASES = ["grazing_floor", "tilted", "holes", "cut", "labels", "orthographic"]
+CASES = [
+    "grazing_floor", "tilted", "holes", "cut", "labels", "orthographic", "ray_depth",
+]  # fmt: skip
 
 
 def _ortho():
@@ -79,6 +81,11 @@ def _case(case):
     if case == "labels":
         lab = np.where(np.arange(W)[None, :] < 17, 1, 2).repeat(H, 0).astype(np.int32)
         return tilted, flat, lab
+    if case == "ray_depth":
+        # Depth along each pixel's ray, not the view axis
+        cam = Camera.look_at((0, 0, 0), (0, -0.25, 1), fov=60, width=W, height=H,
+                             depth="ray")  # fmt: skip
+        return _plane_depth(cam, [0.1, 1, 0.05], -1.0), cam, None
     if case == "orthographic":
         cam = _ortho()
         yy, xx = np.mgrid[0:H, 0:W]
@@ -90,7 +97,7 @@ def _case(case):
 
 def _scenes(case):
     z, cam, lab = _case(case)
-    reach, box = plane_reach(z, cam, PLANE_TOL_REL)
+    reach, box = plane_reach(z, cam, PLANE_TOL_REL, PLANE_TOL_ABS)
     mesh = reconstruct(z, cam, labels=lab)
     ref = ShadowCaster(mesh, engine="heightfield", camera=cam)
     # The box of the points is the mesh's (its vertices are the points and
@@ -141,6 +148,12 @@ def _rays(mesh, cam, rng):
     return out
 
 
+def _unit(o, d, t):
+    """The same segments with unit directions (their lengths scaled)."""
+    norm = np.linalg.norm(d, axis=1)
+    return o, d / norm[:, None], t * norm
+
+
 def _tie(v, faces, o, d, tmax) -> bool:
     """Whether one ray (float64, local frame) is a tie on the mesh."""
     t, margin = crossings(v, faces, o, d)
@@ -157,7 +170,7 @@ def test_the_plane_answers_as_the_heightfield_of_its_mesh(case, rng):
     v = (mesh.vertices - scene.origin).astype(np.float32).astype(np.float64)
     hits = total = 0
     for name, (o, d, t) in _rays(mesh, cam, rng).items():
-        d = d / np.linalg.norm(d, axis=1, keepdims=True)
+        o, d, t = _unit(o, d, t)
         a = ref.occluded(o, d, t)
         b = scene.occluded(o - scene.origin, d, t)
         hits += int(a.sum())
@@ -175,14 +188,17 @@ def test_an_outline_no_heightfield_holds_goes_to_a_bvh(rng, monkeypatch):
     from reshadow.shadows.ray import _heightfield
 
     z, cam, mesh, ref, scene = _scenes("holes")
+    v = (mesh.vertices - scene.origin).astype(np.float32).astype(np.float64)
     monkeypatch.setattr(_heightfield, "build", lambda *a, **k: None)
-    rays = _rays(mesh, cam, rng)
-    o, d, t = rays["at_vertices"]
-    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    o, d, t = _unit(*_rays(mesh, cam, rng)["at_vertices"])
     a = ref.occluded(o, d, t)
     b = scene.occluded(o - scene.origin, d, t)
-    assert scene._scene.__class__.__name__ == "_Shifted"
-    assert 0 < a.sum() < len(a) and (a != b).mean() < 0.01
+    assert type(scene._made[1]).__name__ == "_Shifted"
+    assert 100 < a.sum() < len(a) - 100
+    for i in np.flatnonzero(a != b):
+        oi = (o[i] - scene.origin).astype(np.float32).astype(np.float64)
+        di = d[i].astype(np.float32).astype(np.float64)
+        assert _tie(v, mesh.faces, oi, di, float(np.float32(t[i]))), i
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -228,13 +244,26 @@ def test_inside_pixels_have_a_whole_neighbourhood_of_one_label():
 def test_a_plane_needs_its_points_within_the_tolerance():
     cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50, width=W, height=H)
     z = _plane_depth(cam, [0.1, 0.3, 1.0], 4.0)
-    reach, box = plane_reach(z, cam, PLANE_TOL_REL)
+    reach, box = plane_reach(z, cam, PLANE_TOL_REL, PLANE_TOL_ABS)
     n = np.array([0.1, 0.3, 1.0]) / np.linalg.norm([0.1, 0.3, 1.0])
     assert abs(abs(reach.normal @ n) - 1) < 1e-9
-    assert reach.high - reach.low <= PLANE_TOL_REL * reach.scale
+    assert reach.high - reach.low <= PLANE_TOL_ABS
     # One pixel off it, in the strided subset or not
     for r, c in ((0, 0), (17, 23)):
         bumped = z.copy()
         bumped[r, c] *= 1 + 20 * PLANE_TOL_REL
-        assert plane_reach(bumped, cam, PLANE_TOL_REL) is None
+        assert plane_reach(bumped, cam, PLANE_TOL_REL, PLANE_TOL_ABS) is None
     assert plane_reach(np.full(z.shape, np.nan), cam, PLANE_TOL_REL) is None
+
+
+def test_a_plane_far_for_its_size_is_not_one():
+    # 1000 units away, a degree across: float32 depth puts its points
+    # further off their plane than a ray starts off its receiver
+    # (PLANE_TOL_ABS), so its own points' rays would start behind it
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=1.0, width=W, height=H)
+    z = _plane_depth(cam, [0.0, 0.3, 1.0], 1000.0).astype(np.float32)
+    assert plane_reach(z, cam, PLANE_TOL_REL, PLANE_TOL_ABS) is None
+    # the same plane 4 units away and seen 50 degrees wide is one
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50.0, width=W, height=H)
+    z = _plane_depth(cam, [0.0, 0.3, 1.0], 4.0).astype(np.float32)
+    assert plane_reach(z, cam, PLANE_TOL_REL, PLANE_TOL_ABS) is not None
