@@ -393,7 +393,20 @@ def _plane(z, cam, settings: ShadowSettings, labels, build):
     from ..surface import reconstruct
 
     def mesh(lab, mask=None):
-        return reconstruct(z, cam, labels=lab, mask=mask, back="none")
+        pts = None
+        if mask is not None:
+            # The points of the pixels in `mask` only, the others none: the
+            # same mesh as from every pixel's, without a pass over them all
+            from .._camera_kernels import points_at
+            from ..arrays import nonzero_pixels
+
+            pts = np.full((*z.shape, 3), np.nan)
+            rows, cols = nonzero_pixels(mask)
+            got = np.empty((len(rows), 3))
+            points_at(np.asarray(z, np.float64), cam.ray_source(reads=len(rows)),
+                      cam.depth == "planar", rows, cols, got)  # fmt: skip
+            pts.reshape(-1, 3)[rows * z.shape[1] + cols] = got
+        return reconstruct(z, cam, labels=lab, mask=mask, back="none", points=pts)
 
     scene = PlaneScene(
         z, cam, normal=reach.normal, offset=0.5 * (reach.low + reach.high),

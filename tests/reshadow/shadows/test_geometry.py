@@ -245,3 +245,24 @@ def test_a_plane_in_regions_shadows_as_its_mesh(layers, monkeypatch, back):
     assert 0.05 < (b[seen] > 0).mean() < 0.95  # some shadow, not all
     assert np.array_equal(np.isfinite(a), seen)
     assert (np.abs(a - b)[seen] > 1e-6).mean() <= 0.002
+
+
+def test_a_plane_casters_outline_is_the_mesh_of_its_pixels(layers, monkeypatch):
+    # The outline's fans are reconstructed from the points of the kept
+    # pixels only: the same mesh as from every pixel's points
+    from reshadow.shadows.geometry import geometry_depth
+    from reshadow.surface import reconstruct
+
+    _, plane = layers
+    scene = _plane_caster(plane, monkeypatch).obj._scene
+    z = geometry_depth(plane)
+    keep = np.zeros(z.shape, bool)
+    keep[20:30] = True  # a band across the plane and a strip down it
+    keep[:, 40:44] = True
+    keep[24:26, 10:14] = False
+    keep &= np.isfinite(z)
+    got = scene._mesh(None, keep)
+    want = reconstruct(z, plane.camera, mask=keep, back="none")
+    assert len(want.faces) > 0
+    assert np.array_equal(got.vertices, want.vertices)
+    assert np.array_equal(got.faces, want.faces)
