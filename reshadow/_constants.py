@@ -208,19 +208,13 @@ PROXY_PAD_PX = 0.05
 PROXY_PAD_REL = 1e-5
 
 #: A caster whose points all lie within this fraction of the largest
-#: coordinate magnitude of its local frame (its box's half extent), and
-#: within ``PLANE_TOL_ABS``, of one plane is that plane
-#: (reshadow.shadows.ray._plane): a float32 depth puts a plane's points
-#: ~6e-8 of their distance off it; a ray the plane and its mesh answer
-#: differently passes within that much of the surface (a tie).
+#: coordinate magnitude of its local frame (its box's half extent) of one
+#: plane is that plane (reshadow.shadows.ray._plane): a float32 depth puts
+#: a plane's points ~6e-8 of their distance off it (a renderer's, a few
+#: times that); a ray the plane and its mesh answer differently passes
+#: within that much of the surface (a tie), or starts on it (a receiver on
+#: the plane: the plane scene's band).
 PLANE_TOL_REL = 1e-6
-
-#: ... and within this absolute width (scene units): every shadow ray
-#: starts ``RAY_OFFSET_ABS`` or more off its receiver along its normal, so
-#: a receiver on the plane starts on its own side of the fitted plane,
-#: never behind it (a plane far from the camera for its size, whose
-#: rounding is wider, is cast as its mesh).
-PLANE_TOL_ABS = RAY_OFFSET_ABS
 
 #: Casters with fewer depth pixels than this are reconstructed at once
 #: rather than deferred behind a proxy (reshadow.shadows.geometry): their

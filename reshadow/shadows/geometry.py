@@ -373,14 +373,14 @@ def _plane(z, cam, settings: ShadowSettings, labels, build):
     are one region, in a pass), else for the first ray that meets the
     plane.
     """
-    from .._constants import PLANE_TOL_ABS, PLANE_TOL_REL
+    from .._constants import PLANE_TOL_REL
     from .caster import ShadowCaster
     from .ray._plane import PlaneScene
     from .reach import plane_reach
 
     if settings.back not in ("none", "auto", "slab"):
         return None
-    found = plane_reach(z, cam, PLANE_TOL_REL, PLANE_TOL_ABS)
+    found = plane_reach(z, cam, PLANE_TOL_REL)
     if found is None:
         return None
     reach, box = found
@@ -409,8 +409,8 @@ def _plane(z, cam, settings: ShadowSettings, labels, build):
         return reconstruct(z, cam, labels=lab, mask=mask, back="none", points=pts)
 
     scene = PlaneScene(
-        z, cam, normal=reach.normal, offset=0.5 * (reach.low + reach.high),
-        bounds=box, mesh=mesh, labels=labels,
+        z, cam, normal=reach.normal, extent=(reach.low, reach.high), bounds=box,
+        mesh=mesh, labels=labels,
     )  # fmt: skip
     return ShadowCaster(build, camera=cam, scene=scene), False, reach
 

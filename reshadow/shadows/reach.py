@@ -112,11 +112,11 @@ def depth_reach(depth, camera, *, zdeep=None) -> Reach | None:
     return Reach(n, lo, hi, big)
 
 
-def plane_reach(depth, camera, tol_rel: float, tol_abs: float = np.inf):
+def plane_reach(depth, camera, tol_rel: float):
     """(Reach, box) of a depth image whose points all lie within
-    ``min(tol_rel * L, tol_abs)`` of one plane across their flattest axis,
-    L the largest coordinate magnitude about the centre of their box (the
-    local frame's); None for any other.
+    ``tol_rel * L`` of one plane across their flattest axis, L the largest
+    coordinate magnitude about the centre of their box (the local
+    frame's); None for any other.
 
     `box` (2, 3) is the points' camera-space box, from the same pass. The
     strided subset the axis comes from must lie within the same bound of
@@ -133,11 +133,11 @@ def plane_reach(depth, camera, tol_rel: float, tol_abs: float = np.inf):
     p = pts[np.isfinite(pts).all(-1)]
     along = p @ n
     half = 0.5 * float((p.max(0) - p.min(0)).max())
-    if np.ptp(along) > min(tol_rel * half, tol_abs):
+    if np.ptp(along) > tol_rel * half:
         return None
     lo, hi, big = extent_along(z, rays, planar, np.vstack([n, np.eye(3)]))
     half = 0.5 * float((hi[1:] - lo[1:]).max())
-    if not (hi[0] >= lo[0] and hi[0] - lo[0] <= min(tol_rel * half, tol_abs)):
+    if not (hi[0] >= lo[0] and hi[0] - lo[0] <= tol_rel * half):
         return None
     return Reach(n, float(lo[0]), float(hi[0]), big), np.stack([lo[1:], hi[1:]])
 

@@ -2,8 +2,7 @@
 
 A ground, a wall, a backdrop or a shadow catcher rendered on its own layer
 is a depth image whose points all lie on one plane (within
-``PLANE_TOL_REL`` and ``PLANE_TOL_ABS``:
-:func:`reshadow.shadows.reach.plane_reach`). Its reconstruction
+``PLANE_TOL_REL``: :func:`reshadow.shadows.reach.plane_reach`). Its reconstruction
 (:func:`reshadow.surface.reconstruct`, centre-sampled, with no back off
 the plane: :func:`reshadow.shadows.geometry.build_caster` checks) lies on
 that plane too: every vertex is a pixel's point or a mean of such points.
@@ -28,9 +27,18 @@ heightfield scene, built for the first ray that needs it. No reconstruction
 of the whole image, no proxy: the plane test costs a few passes over the
 rays.
 
+A ray that starts within the band the points span across the plane (a
+receiver on the plane, pushed off it by less than the band is wide)
+starts on the caster's surface: it meets it nowhere else, and its own
+receiver's offset (along its normal, to its light's side) is what keeps
+it off where it starts, so it counts as meeting nothing. The mesh agrees
+but where the start lies within the points' own rounding of the surface
+(a receiver of another layer touching the plane: a tie).
+
 The answers are the heightfield's on the whole mesh but for rays that graze
-the plane, or meet an inside pixel's edge at the horizon, within float32
-rounding (``tests/reshadow/shadows/ray/test_plane.py`` counts them).
+the plane, start on it, or meet an inside pixel's edge at the horizon,
+within float32 rounding (``tests/reshadow/shadows/ray/test_plane.py``
+counts them).
 """
 
 from __future__ import annotations
@@ -40,7 +48,12 @@ import threading
 import numpy as np
 
 from ..._instrument import count
+from ...arrays import abs_max_rows
 from ._heightfield import _rays, screen_matrix
+
+#: float32's relative rounding: of the rays' origins, which the scenes
+#: read as float32
+_F32_EPS = float(np.finfo(np.float32).eps)
 
 __all__ = ["PlaneScene", "inside_pixels"]
 
@@ -90,8 +103,8 @@ class PlaneScene:
         Centre-sampled; every point in front of it.
     normal : ndarray of shape (3,)
         The plane's unit normal (camera space).
-    offset : float
-        ``normal . x`` on the plane.
+    extent : (float, float)
+        The smallest and largest ``normal . x`` over the points.
     bounds : ndarray of shape (2, 3)
         The points' camera-space box; its centre is the local frame's origin.
     mesh : callable
@@ -110,13 +123,17 @@ class PlaneScene:
         The box (2, 3) and the local frame's origin (3,), camera space.
     """
 
-    def __init__(self, depth, camera, *, normal, offset, bounds, mesh,
+    def __init__(self, depth, camera, *, normal, extent, bounds, mesh,
                  labels=None):  # fmt: skip
         self._z = np.asarray(depth)
         self.bounds = np.asarray(bounds, np.float64)
         self.origin = 0.5 * (self.bounds[0] + self.bounds[1])
         self._normal = np.asarray(normal, np.float64)
-        self._offset = float(offset) - float(self._normal @ self.origin)
+        low, high = (float(e) for e in extent)
+        self._offset = 0.5 * (low + high) - float(self._normal @ self.origin)
+        # The band the points span about the plane: a ray that starts in
+        # it (widened by its origin's float32 rounding) starts on it
+        self._band = high - low
         self._P = screen_matrix(camera, self.origin)
         self._camera = camera
         self._mesh, self._labels = mesh, labels
@@ -172,9 +189,12 @@ class PlaneScene:
         )
         with np.errstate(divide="ignore", invalid="ignore"):
             # The ray parameter where each meets the plane (NaN, inf:
-            # parallel to it), in float64 from the float32 rays
-            s = (self._offset - o @ self._normal) / (d @ self._normal)
-            on = np.flatnonzero((s > 0) & (s < t))
+            # parallel to it), in float64 from the float32 rays; none for
+            # a ray that starts on it (module docstring)
+            gap = self._offset - o @ self._normal
+            s = gap / (d @ self._normal)
+            start = np.abs(gap) <= self._band + _F32_EPS * abs_max_rows(o)
+            on = np.flatnonzero((s > 0) & (s < t) & ~start)
         if len(on) == 0:
             return out
         inside, outline = self._resolve()

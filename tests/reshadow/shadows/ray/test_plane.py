@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from _triangles import crossings
 
-from reshadow._constants import PLANE_TOL_ABS, PLANE_TOL_REL
+from reshadow._constants import PLANE_TOL_REL, RAY_OFFSET_ABS, RAY_OFFSET_REL
 from reshadow.camera import Camera
 from reshadow.shadows.caster import ShadowCaster
 from reshadow.shadows.ray import available_backends
@@ -97,15 +97,14 @@ def _case(case):
 
 def _scenes(case):
     z, cam, lab = _case(case)
-    reach, box = plane_reach(z, cam, PLANE_TOL_REL, PLANE_TOL_ABS)
+    reach, box = plane_reach(z, cam, PLANE_TOL_REL)
     mesh = reconstruct(z, cam, labels=lab)
     ref = ShadowCaster(mesh, engine="heightfield", camera=cam)
     # The box of the points is the mesh's (its vertices are the points and
     # means of them)
     assert np.allclose(box, mesh.bounds, rtol=0, atol=1e-12)
     scene = PlaneScene(
-        z, cam, normal=reach.normal, offset=0.5 * (reach.low + reach.high),
-        bounds=box,
+        z, cam, normal=reach.normal, extent=(reach.low, reach.high), bounds=box,
         mesh=lambda lab, mask=None: reconstruct(z, cam, labels=lab, mask=mask),
         labels=lab,
     )  # fmt: skip
@@ -244,26 +243,61 @@ def test_inside_pixels_have_a_whole_neighbourhood_of_one_label():
 def test_a_plane_needs_its_points_within_the_tolerance():
     cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50, width=W, height=H)
     z = _plane_depth(cam, [0.1, 0.3, 1.0], 4.0)
-    reach, box = plane_reach(z, cam, PLANE_TOL_REL, PLANE_TOL_ABS)
+    reach, box = plane_reach(z, cam, PLANE_TOL_REL)
     n = np.array([0.1, 0.3, 1.0]) / np.linalg.norm([0.1, 0.3, 1.0])
     assert abs(abs(reach.normal @ n) - 1) < 1e-9
-    assert reach.high - reach.low <= PLANE_TOL_ABS
+    assert reach.high - reach.low <= PLANE_TOL_REL * 0.5 * (box[1] - box[0]).max()
     # One pixel off it, in the strided subset or not
     for r, c in ((0, 0), (17, 23)):
         bumped = z.copy()
         bumped[r, c] *= 1 + 20 * PLANE_TOL_REL
-        assert plane_reach(bumped, cam, PLANE_TOL_REL, PLANE_TOL_ABS) is None
+        assert plane_reach(bumped, cam, PLANE_TOL_REL) is None
     assert plane_reach(np.full(z.shape, np.nan), cam, PLANE_TOL_REL) is None
-
-
-def test_a_plane_far_for_its_size_is_not_one():
     # 1000 units away, a degree across: float32 depth puts its points
-    # further off their plane than a ray starts off its receiver
-    # (PLANE_TOL_ABS), so its own points' rays would start behind it
-    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=1.0, width=W, height=H)
-    z = _plane_depth(cam, [0.0, 0.3, 1.0], 1000.0).astype(np.float32)
-    assert plane_reach(z, cam, PLANE_TOL_REL, PLANE_TOL_ABS) is None
-    # the same plane 4 units away and seen 50 degrees wide is one
-    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=50.0, width=W, height=H)
-    z = _plane_depth(cam, [0.0, 0.3, 1.0], 4.0).astype(np.float32)
-    assert plane_reach(z, cam, PLANE_TOL_REL, PLANE_TOL_ABS) is not None
+    # further off their plane than a millionth of its extent
+    far = Camera.look_at((0, 0, 0), (0, 0, 1), fov=1.0, width=W, height=H)
+    z = _plane_depth(far, [0.0, 0.3, 1.0], 1000.0).astype(np.float32)
+    assert plane_reach(z, far, PLANE_TOL_REL) is None
+
+
+def test_a_receiver_on_the_plane_is_not_shadowed_by_it(rng):
+    # A plate facing the camera 50 units away: its box's centre is on it,
+    # so its own points near that centre are pushed off it by little more
+    # than RAY_OFFSET_ABS, less than float32 depth (and a renderer's
+    # rounding, `noise`) puts them off the fitted plane: some start behind
+    # it. Their sky rays, on their normal's side, are hidden by neither the
+    # plane (they start in its band, on the surface) nor its mesh
+    cam = Camera.look_at((0, 0, 0), (0, 0, 1), fov=60, width=160, height=120)
+    z = _plane_depth(cam, [0.0, 0.02, 1.0], 50.0)
+    noise = 5e-8  # relative: a renderer's rounding of its depth
+    z = (z * (1 + noise * rng.normal(size=z.shape))).astype(np.float32)
+    reach, box = plane_reach(z, cam, PLANE_TOL_REL)
+    mesh = reconstruct(z, cam)
+    ref = ShadowCaster(mesh, engine="heightfield", camera=cam)
+    scene = PlaneScene(
+        z, cam, normal=reach.normal, extent=(reach.low, reach.high), bounds=box,
+        mesh=lambda lab, mask=None: reconstruct(z, cam, labels=lab, mask=mask),
+    )  # fmt: skip
+    p = cam.points(z.astype(np.float64)).reshape(-1, 3)
+    p = p[np.isfinite(p).all(1)]
+    nrm = reach.normal * -np.sign(reach.normal @ p.mean(0))  # towards the eye
+    local = p - scene.origin
+    eps = RAY_OFFSET_REL * np.abs(local).max(1) + RAY_OFFSET_ABS
+    o = local + eps[:, None] * nrm
+    d = rng.normal(size=p.shape)
+    d *= np.sign(d @ nrm)[:, None]  # the normal's side
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    behind = (o @ scene._normal - scene._offset) * (nrm @ scene._normal) < 0
+    assert behind.sum() > 0
+    assert not scene.occluded(o, d, None).any()
+    assert not ref.occluded(o + scene.origin, d, np.full(len(o), np.inf)).any()
+    # The same rays turned into the plane meet it as its mesh does (but
+    # those that pass the plate's edge) where they start off its band; in
+    # the band they start on the surface (ties)
+    off = np.abs(o @ scene._normal - scene._offset) > 2 * scene._band
+    assert off.sum() > 100
+    inward = scene.occluded(o[off], -d[off], None)
+    assert inward.mean() > 0.5
+    np.testing.assert_array_equal(
+        inward, ref.occluded(o[off] + scene.origin, -d[off], np.full(off.sum(), np.inf))
+    )
