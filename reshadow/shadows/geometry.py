@@ -423,14 +423,10 @@ def _flat_backs(valid, labels) -> bool:
     fewer interior normals is mirrored, with a thickness of its own
     (:func:`reshadow.surface.back._twins`)."""
     from ..surface import segments
+    from ..surface.back import interior
 
     seg = segments(valid, labels)
-    h, w = seg.shape
-    pad = np.pad(seg, 1)
-    inner = seg > 0
-    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
-        inner &= pad[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] == seg
-    counts = np.bincount(seg[inner], minlength=int(seg.max()) + 1)[1:]
+    counts = np.bincount(seg[interior(seg) & valid], minlength=int(seg.max()) + 1)[1:]
     return bool((counts >= 3).all())
 
 

@@ -46,6 +46,18 @@ class _Back:
     centres: np.ndarray  # mirror centre (pinhole cameras), NaN: the plane
 
 
+def interior(seg: np.ndarray) -> np.ndarray:
+    """(M, N) bool: the pixels whose four neighbours are in their own
+    segment of `seg` (off the image: in none), the interior whose normals
+    give a segment's facets (:func:`_twins`)."""
+    h, w = seg.shape
+    pad = np.pad(seg, 1, constant_values=0)
+    inner = np.ones(seg.shape, bool)
+    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+        inner &= pad[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] == seg
+    return inner
+
+
 def _twins(depth_pts, valid, seg, back, camera, seen=None, thickness=None,
            zback=None):  # fmt: skip
     """Which segments get a back surface, and how (a :class:`_Back`).
@@ -54,15 +66,11 @@ def _twins(depth_pts, valid, seg, back, camera, seen=None, thickness=None,
     plane; `zback` (M, N) planar depth where each pixel's ray leaves its
     surface (NaN: unknown) lifts a segment's depth limit to what it says.
     """
-    h, w = valid.shape
     nseg = int(seg.max())
     if nseg == 0:
         return None
     # Boundary pixels: a 4-neighbour outside the segment (or off the image)
-    pad = np.pad(seg, 1, constant_values=0)
-    inner = np.ones_like(valid)
-    for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
-        inner &= pad[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] == seg
+    inner = interior(seg)
     boundary = valid & ~inner
     border = np.zeros_like(valid)
     border[0, :] = border[-1, :] = border[:, 0] = border[:, -1] = True
